@@ -1,0 +1,27 @@
+# Two entry points (README): `make demo` and `make test`. Each bootstraps .venv when missing.
+PY ?= python3.11
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test bench clean
+
+$(STAMP): requirements.txt requirements-test.txt setup.py
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip==26.3
+	$(BIN)/pip install -q -r requirements-test.txt
+	$(BIN)/pip install -q --no-deps --no-build-isolation -e .
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/drive-ros run config/scenarios/demo.yaml --out out/demo
+	$(BIN)/drive-ros plot out/demo/bag --out out/demo/step.png
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q test
+
+bench: $(STAMP)
+	$(BIN)/python -m drive_ros.bench
+
+clean:
+	rm -rf $(VENV) out build install log

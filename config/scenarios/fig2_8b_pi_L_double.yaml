@@ -1,0 +1,13 @@
+name: fig2_8b_pi_L_double
+description: PI symmetric optimum with the controller assuming twice the inductance (L̂ = 2L, Δ = 1), zero speed, i_q step 0 -> 4 A at 2 ms.
+reproduces: "Fig. 2.8 (b): PI, symmetric optimum, L̂ = 2L, 0 rpm"
+seed_reports: "a badly damped oscillation and a much stronger overshoot; stability limit stated at Δ = 1.7, (2.37) gives L̂ ≈ 3.6 L"
+seed: 1
+T_s: 62.5e-6
+duration: 0.008
+inverter: {limit: circle, u_max: 220.0, hold: ab}
+load: {mode: speed, speed_rpm: 0}
+controller: {type: pi, scale: {L_d: 2.0, L_q: 2.0}}
+references:
+  i_q: [[0.0, 0.0], [0.002, 4.0]]
+metrics: {signal: i_q}

@@ -1,0 +1,160 @@
+"""``drive-ros``: run scenarios, inspect and plot bags.
+
+Exit codes: 0 success, 1 run fault (timeout, lost messages, node error), 2 bad input (scenario,
+override, arguments) — in that case nothing was started and nothing was written.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import time
+from pathlib import Path
+
+from drive_ros import paths
+from drive_ros.core import scenario as scenario_mod
+from drive_ros.core.bench import compute_time_stats, n_periods
+
+EXIT_BAD_INPUT = 2
+
+
+def _fail(msg: str, code: int = EXIT_BAD_INPUT):
+    print(f"drive-ros: error: {msg}", file=sys.stderr)
+    raise SystemExit(code)
+
+
+def _prepare_out(out: Path, force: bool) -> None:
+    if out.exists() and any(out.iterdir()):
+        if not force:
+            _fail(f"output directory {out} exists and is not empty (use --force to replace it)")
+        shutil.rmtree(out)
+    out.mkdir(parents=True, exist_ok=True)
+
+
+def cmd_run(a) -> int:
+    path = paths.scenario(a.scenario)
+    try:
+        sc = scenario_mod.load(path, a.set or [], a.seed)
+    except scenario_mod.ScenarioError as exc:
+        _fail(f"scenario {path}: {exc}")
+    out = Path(a.out) if a.out else Path("out") / sc["name"]
+    _prepare_out(out, a.force)
+    resolved = out / "scenario.yaml"
+    resolved.write_text(scenario_mod.dump(sc))
+    mode = "in-process" if a.in_process else "single-process" if a.single_process else \
+        "multi-process"
+    K = n_periods(sc)
+    print(f"drive-ros: {sc['name']}: {K} periods of {sc['T_s'] * 1e6:g} µs "
+          f"({sc['duration'] * 1e3:g} ms simulated), {mode} graph -> {out}", file=sys.stderr)
+    from drive_ros import launcher
+
+    t0 = time.monotonic()
+    nodes = {}
+    if a.in_process:
+        def progress(k, n):
+            print(f"drive-ros: progress {k}/{n} periods", file=sys.stderr)
+        bench = launcher.run_in_process(sc, out / "bag", progress=progress)
+        code = 0
+        budget = sc["T_s"] - sc["sensor"]["conversion_time"]
+        compute = compute_time_stats(bench.controller.compute_ns, budget)
+    else:
+        code = launcher.run_graph(sc, resolved, out, single_process=a.single_process,
+                                  domain_id=a.domain_id)
+        report = out / "nodes.json"
+        if report.exists():
+            nodes = json.loads(report.read_text())
+        ctrl = nodes.get("roles", {}).get("controller", {})
+        compute = {k.split("/", 1)[1]: float(v) for k, v in ctrl.items()
+                   if k.startswith("compute/")}
+    wall = time.monotonic() - t0
+    if not (out / "bag" / "metadata.yaml").exists():
+        print(f"drive-ros: run failed (exit {code}), no bag written", file=sys.stderr)
+        return code or 1
+    summary = make_summary(sc, out / "bag", mode, wall, compute, nodes, code)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    print(json.dumps(summary, indent=2))
+    return code
+
+
+def make_summary(sc, bag_dir: Path, mode: str, wall: float, compute: dict, nodes: dict,
+                 code: int) -> dict:
+    from drive_ros.bag.reader import read_signals
+    from drive_ros.core.summary import step_summary, voltage_summary
+
+    signals = read_signals(bag_dir)
+    sim = n_periods(sc) * sc["T_s"]
+    faults = {r: v.get("fault") for r, v in nodes.get("roles", {}).items() if v.get("fault")}
+    return {
+        "scenario": sc["name"], "reproduces": sc["reproduces"], "seed_reports": sc["seed_reports"],
+        "seed": sc["seed"], "mode": mode, "exit_code": code, "faults": faults,
+        "periods": n_periods(sc), "T_s": sc["T_s"], "simulated_time_s": sim,
+        "wall_time_s": wall, "real_time_factor": sim / wall if wall > 0 else None,
+        "periods_per_second": n_periods(sc) / wall if wall > 0 else None,
+        "controller_compute_time": compute,
+        "step": step_summary(sc, signals),
+        "voltage": voltage_summary(signals),
+        "bag": str(bag_dir),
+    }
+
+
+def cmd_info(a) -> int:
+    from drive_ros.bag.reader import bag_info
+
+    print(json.dumps(bag_info(a.bag), indent=2, default=str))
+    return 0
+
+
+def cmd_plot(a) -> int:
+    from drive_ros.bag.reader import read_signals
+    from drive_ros.plot import plot_signals
+
+    out = plot_signals(read_signals(a.bag), Path(a.out), title=a.title or str(a.bag))
+    print(f"drive-ros: wrote {out}", file=sys.stderr)
+    return 0
+
+
+def cmd_list(_a) -> int:
+    for p in sorted((paths.config_dir() / "scenarios").glob("*.yaml")):
+        sc = scenario_mod.load(p)
+        print(f"{p.stem:28s} {sc['reproduces']}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="drive-ros", description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run", help="run a scenario, record a bag, print the summary")
+    r.add_argument("scenario", help="scenario file, or a name in config/scenarios")
+    r.add_argument("--out", help="output directory (default out/<scenario name>)")
+    r.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a scenario field, e.g. controller.scale.L_q=2")
+    r.add_argument("--seed", type=int, help="random seed (overrides the scenario's)")
+    g = r.add_mutually_exclusive_group()
+    g.add_argument("--single-process", action="store_true",
+                   help="all nodes in one process (one executor)")
+    g.add_argument("--in-process", action="store_true",
+                   help="no ROS graph: the core stepper, same numbers and bag")
+    r.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default: a free one)")
+    r.add_argument("--force", action="store_true", help="replace a non-empty output directory")
+    r.set_defaults(func=cmd_run)
+    i = sub.add_parser("info", help="topics, counts and duration of a bag")
+    i.add_argument("bag")
+    i.set_defaults(func=cmd_info)
+    p = sub.add_parser("plot", help="plot a bag to PNG")
+    p.add_argument("bag")
+    p.add_argument("--out", required=True)
+    p.add_argument("--title")
+    p.set_defaults(func=cmd_plot)
+    s = sub.add_parser("list", help="list the scenarios in config/scenarios")
+    s.set_defaults(func=cmd_list)
+    return ap
+
+
+def main(argv=None) -> None:
+    a = build_parser().parse_args(argv)
+    raise SystemExit(a.func(a))
+
+
+if __name__ == "__main__":
+    main()

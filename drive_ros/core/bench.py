@@ -1,0 +1,313 @@
+"""The four stages of the test bench, shared by the in-process stepper and the rclpy nodes.
+
+Each stage turns its inputs of one sampling period into *records* ``(topic, stamp_ns, values)``
+(topics and value layout: :mod:`drive_ros.core.topics`). The nodes call exactly these methods on the
+values they receive, and the stepper calls them in the lockstep order of Fig. 2.4, so a graph run and
+an in-process run compute bit-identical numbers by construction.
+
+Lockstep order of period k (t_k = k T_s):
+
+1. ``PlantStage.outputs()``: analog signals at t_k and the voltage held over [t_k, t_k+1).
+2. ``SensorStage.measure()``: A/D sample and encoder reading of t_k.
+3. ``SpeedStage.step()`` (every N periods): torque reference from the speed PI.
+4. ``ControllerStage.step()``: u[k+1] from the sample of t_k, stamped t_k+1.
+5. ``PlantStage.command(u[k+1])``: integrate [t_k, t_k+1) under u[k], then hold u[k+1].
+
+So a measurement of t_k acts on the plant from t_k+1 on and is first seen in the sample of t_k+2:
+the computational plus plant delay of two periods (section 2.5).
+"""
+from __future__ import annotations
+
+import math
+import time
+from array import array
+from dataclasses import replace
+
+import numpy as np
+
+from .control.openloop import OpenLoopVoltage
+from .control.pi import PICurrentController
+from .control.speed import SpeedPI
+from .inverter import VoltageLimit
+from .mechanics import ImposedSpeed, InertiaLoad
+from .params import FluxHarmonic, PMSMParams
+from .pmsm import PMSMPlant
+from .profiles import Profile
+from .sensor import CurrentSensor, Encoder
+from .transforms import ab_to_dq, abc_to_ab, dq_to_ab, rot
+
+RPM = 2.0 * math.pi / 60.0
+Record = tuple[str, int, tuple[float, ...]]
+
+
+def period_ns(sc: dict) -> int:
+    """Sampling period T_s of a scenario in integer ns."""
+    return int(round(sc["T_s"] * 1e9))
+
+
+def n_periods(sc: dict) -> int:
+    """Number of lockstep periods of a run (duration / T_s, rounded)."""
+    return max(1, int(round(sc["duration"] / sc["T_s"])))
+
+
+def machine_params(sc: dict) -> PMSMParams:
+    """The true machine (plant) parameters of a scenario."""
+    p = dict(sc["machine"]["params"])
+    p["omega_rated"] = p.pop("speed_rated_rpm") * RPM
+    harmonics = tuple(FluxHarmonic(**h) for h in sc["machine"]["harmonics"])
+    return PMSMParams(harmonics=harmonics, **p)
+
+
+def controller_params(sc: dict) -> PMSMParams:
+    """The controller's own model copy: machine values, absolute overrides, then scale factors.
+
+    Harmonics are not part of the controller's model.
+    """
+    p = replace(machine_params(sc), harmonics=())
+    c = sc["controller"]
+    overrides = {k: v for k, v in c["params"].items() if v is not None}
+    p = replace(p, **overrides)
+    return replace(p, **{k: getattr(p, k) * f for k, f in c["scale"].items()})
+
+
+def voltage_limit(sc: dict) -> VoltageLimit:
+    inv = sc["inverter"]
+    if inv["limit"] == "circle":
+        return VoltageLimit("circle", u_max=inv["u_max"])
+    return VoltageLimit("hexagon", u_dc=inv["u_dc"])
+
+
+def _profile(sc_points, interp: str, scale: float = 1.0) -> Profile:
+    return Profile.from_points(sc_points, interp=interp, scale=scale)
+
+
+class PlantStage:
+    """Machine + inverter + load drive: the owner of physical time."""
+
+    def __init__(self, sc: dict):
+        self.params = machine_params(sc)
+        self.T_s = sc["T_s"]
+        load = sc["load"]
+        if load["mode"] == "speed":
+            mech = ImposedSpeed(_profile(load["speed_rpm"], load["interp"], RPM))
+        else:
+            mech = InertiaLoad(load["J"], _profile(load["load_torque"], load["interp"]),
+                               friction=load["friction"])
+        init = sc["machine"]["initial"]
+        self.hold = sc["inverter"]["hold"]
+        self.plant = PMSMPlant(self.params, self.T_s, mech, hold=self.hold,
+                               i_dq0=(init["i_d"], init["i_q"]), theta_m0=init["theta_m"])
+        self.limit = voltage_limit(sc)
+        self.command_topic = "u_s_ab_cmd" if self.hold == "ab" else "u_s_dq_cmd"
+        self.u_held = np.zeros(2)  # voltage held over the current period, in the hold frame (V)
+
+    @property
+    def t_ns(self) -> int:
+        return self.plant.t_ns
+
+    def analog(self) -> dict:
+        return self.plant.analog()
+
+    def outputs(self) -> list[Record]:
+        """Analog signals at t_k and the voltage applied over [t_k, t_k+1)."""
+        a = self.plant.analog()
+        t = self.plant.t_ns
+        theta_el = self.params.n_p * a["theta_m"]
+        w_el = self.params.n_p * a["omega_m"]
+        if self.hold == "ab":
+            u_ab = self.u_held
+            x = 0.5 * w_el * self.T_s  # mean of rot(-θ(t)) over the period: rot(-θ_mid)·sin(x)/x
+            u_dq = (rot(-(theta_el + x)) @ u_ab) * (math.sin(x) / x if x != 0.0 else 1.0)
+        else:
+            u_dq = self.u_held
+            u_ab = dq_to_ab(u_dq, theta_el)
+        i_abc, i_dq = a["i_abc"], a["i_dq"]
+        return [
+            ("i_s_abc", t, (float(i_abc[0]), float(i_abc[1]), float(i_abc[2]))),
+            ("i_s_dq", t, (float(i_dq[0]), float(i_dq[1]), 0.0)),
+            ("rotor_state", t, (float(a["theta_m"]), float(a["omega_m"]), float(a["torque"]))),
+            ("u_s_ab_applied", t, (float(u_ab[0]), float(u_ab[1]), 0.0)),
+            ("u_s_dq_applied", t, (float(u_dq[0]), float(u_dq[1]), 0.0)),
+        ]
+
+    def command(self, u_cmd) -> None:
+        """Receive u[k+1] (in the hold frame): integrate [t_k, t_k+1) under u[k], then hold u[k+1]."""
+        self.plant.step(self.u_held)
+        u = np.array([float(u_cmd[0]), float(u_cmd[1])])
+        if self.hold == "ab":
+            self.u_held = self.limit.limit_ab(u)
+        else:
+            theta_el = self.params.n_p * self.plant.analog()["theta_m"]
+            self.u_held = self.limit.limit_dq(u, theta_el)
+
+
+class SensorStage:
+    """Current A/D converter and encoder (Fig. 2.4: sampled at the interrupt instant t_k)."""
+
+    def __init__(self, sc: dict, rng: np.random.Generator):
+        s = sc["sensor"]
+        self.current = CurrentSensor(sc["T_s"], conversion_time=s["conversion_time"],
+                                     extra_delay=s["extra_delay"], gain=tuple(s["gain"]),
+                                     offset=tuple(s["offset"]), noise_std=s["noise_std"],
+                                     lsb=s["lsb"], rng=rng)
+        self.encoder = Encoder(counts_per_rev=s["encoder_counts"], speed_window=s["speed_window"],
+                               T_s=sc["T_s"])
+
+    def measure(self, t_ns: int, i_abc, theta_m: float, omega_m: float) -> list[Record]:
+        i = self.current.sample(np.asarray(i_abc, dtype=float))
+        th, w = self.encoder.sample(theta_m, omega_m)
+        return [
+            ("i_s_abc_meas", t_ns, (float(i[0]), float(i[1]), float(i[2]))),
+            ("rotor_meas", t_ns, (float(th), float(w), 0.0)),
+        ]
+
+
+def _finite(value) -> bool:
+    return isinstance(value, float) and math.isfinite(value)
+
+
+class SpeedStage:
+    """Speed PI, run every ``decimation`` periods (Fig. 5.8 cascade)."""
+
+    def __init__(self, sc: dict):
+        c = sc["speed_control"]
+        self.decimation = c["decimation"]
+        T_s_speed = self.decimation * sc["T_s"]
+        if c["K_p"] is None or c["T_i"] is None:
+            # equivalent delay: speed sampling plus the closed current loop (~4 T_s)
+            T_sigma = T_s_speed + 4.0 * sc["T_s"]
+            so = SpeedPI.symmetric_optimum(sc["load"]["J"], T_sigma, T_s_speed, c["tau_max"])
+            K_p = c["K_p"] if c["K_p"] is not None else so.K_p
+            T_i = c["T_i"] if c["T_i"] is not None else so.T_i
+        else:
+            K_p, T_i = c["K_p"], c["T_i"]
+        self.pi = SpeedPI(K_p, T_i, T_s_speed, c["tau_max"])
+        self.profile = _profile(sc["references"]["speed_rpm"], sc["references"]["interp"], RPM)
+        self.external: float | None = None
+        self.pending: float | None = None
+        self.k = 0
+
+    def external_speed(self, value) -> str | None:
+        """Queue an external speed reference (rad/s); returns an error text if rejected."""
+        if not _finite(value):
+            return f"speed_ref {value!r} rejected: not a finite number"
+        self.pending = value
+        return None
+
+    def due(self, k: int) -> bool:
+        return k % self.decimation == 0
+
+    def step(self, t_ns: int, omega_meas: float) -> list[Record]:
+        if self.pending is not None:
+            self.external, self.pending = self.pending, None
+        w_ref = self.external if self.external is not None else self.profile.value(t_ns)
+        tau = self.pi.step(w_ref, omega_meas)
+        return [("rotor_ref", t_ns, (0.0, float(w_ref), float(tau)))]
+
+
+class ControllerStage:
+    """Current controller with reference handling and the controller's frame transforms."""
+
+    def __init__(self, sc: dict):
+        self.params = controller_params(sc)
+        c = sc["controller"]
+        self.T_s = sc["T_s"]
+        self.type = c["type"]
+        self.advance = c["angle_advance"]
+        u_max = c["u_max"] if c["u_max"] is not None else voltage_limit(sc).inscribed_radius
+        p = self.params
+        if self.type == "pi":
+            self.law = PICurrentController(p.L_d, p.L_q, p.R_s, p.psi_pm, self.T_s, u_max,
+                                           decoupling=c["pi"]["decoupling"],
+                                           two_dof=c["pi"]["two_dof"])
+        else:
+            ol = c["openloop"]
+            self.law = OpenLoopVoltage(ol["frame"], _profile(ol["u_1"], ol["interp"]),
+                                       _profile(ol["u_2"], ol["interp"]))
+        refs = sc["references"]
+        self.speed_mode = sc["speed_control"]["enabled"]
+        self.i_d_ref = _profile(refs["i_d"], refs["interp"])
+        self.i_q_ref = None if refs["i_q"] is None else _profile(refs["i_q"], refs["interp"])
+        self.torque_ref = _profile(refs["torque"] if refs["torque"] is not None else 0.0,
+                                   refs["interp"])
+        self.tau_limit = 3.0 * p.tau_rated
+        self.external: float | None = None
+        self.pending: float | None = None
+        self.tau_from_speed = 0.0
+        self.compute_ns = array("q")
+
+    def external_torque(self, value) -> str | None:
+        """Queue an external torque reference (N·m) for the next period; error text if rejected.
+
+        Non-finite values are rejected; values beyond ±3 τ_rated are clamped (and reported).
+        """
+        if not _finite(value):
+            return f"torque_ref {value!r} rejected: not a finite number"
+        clamped = min(max(value, -self.tau_limit), self.tau_limit)
+        self.pending = clamped
+        if clamped != value:
+            return f"torque_ref {value} clamped to {clamped} (limit ±3 τ_rated)"
+        return None
+
+    def speed_reference(self, omega_ref: float, tau_ref: float) -> None:
+        """Torque reference from the speed PI (rotor_ref), held until its next update."""
+        self.tau_from_speed = tau_ref
+
+    def _references(self, t_ns: int) -> tuple[float, float, float]:
+        """(τ*, i_d*, i_q*) for the period of t_ns."""
+        if self.pending is not None:
+            self.external, self.pending = self.pending, None
+        if self.speed_mode:
+            tau = self.tau_from_speed
+        elif self.external is not None:
+            tau = self.external
+        else:
+            tau = self.torque_ref.value(t_ns)
+        i_d = self.i_d_ref.value(t_ns)
+        if self.i_q_ref is not None and self.external is None and not self.speed_mode:
+            i_q = self.i_q_ref.value(t_ns)
+        else:
+            i_q = self.params.i_q_for_torque(tau)
+        return tau, i_d, i_q
+
+    def step(self, t_ns: int, i_abc_meas, theta_m: float, omega_m: float) -> list[Record]:
+        """u[k+1] from the sample of t_k; records stamped t_k, commands stamped t_k+1."""
+        start = time.perf_counter_ns()
+        n_p = self.params.n_p
+        theta_el, w_el = n_p * theta_m, n_p * omega_m
+        i_dq = ab_to_dq(abc_to_ab(np.asarray(i_abc_meas, dtype=float)), theta_el)
+        tau, i_d_ref, i_q_ref = self._references(t_ns)
+        theta_u = theta_el + self.advance * w_el * self.T_s
+        if self.type == "pi":
+            u_dq = self.law.step(i_dq, np.array([i_d_ref, i_q_ref]), w_el)
+            u_ab = dq_to_ab(u_dq, theta_u)
+        else:
+            u = self.law.step(t_ns + int(round(self.T_s * 1e9)))
+            if self.law.frame == "ab":
+                u_ab, u_dq = u, ab_to_dq(u, theta_u)
+            else:
+                u_dq, u_ab = u, dq_to_ab(u, theta_u)
+        self.compute_ns.append(time.perf_counter_ns() - start)
+        t_next = t_ns + int(round(self.T_s * 1e9))
+        out = [
+            ("i_s_dq_meas", t_ns, (float(i_dq[0]), float(i_dq[1]), 0.0)),
+            ("i_s_dq_ref", t_ns, (float(i_d_ref), float(i_q_ref), 0.0)),
+            ("u_s_dq_cmd", t_next, (float(u_dq[0]), float(u_dq[1]), 0.0)),
+            ("u_s_ab_cmd", t_next, (float(u_ab[0]), float(u_ab[1]), 0.0)),
+        ]
+        if not self.speed_mode:
+            out.append(("rotor_ref", t_ns, (0.0, 0.0, float(tau))))
+        return out
+
+
+def compute_time_stats(samples_ns, budget_s: float) -> dict:
+    """Median/p99/max controller compute time (µs) and the median's share of the budget."""
+    if len(samples_ns) == 0:
+        return {}
+    a = np.frombuffer(samples_ns, dtype=np.int64) if isinstance(samples_ns, array) else \
+        np.asarray(samples_ns, dtype=np.int64)
+    us = a / 1e3
+    med = float(np.median(us))
+    return {"n": int(a.size), "median_us": med, "p99_us": float(np.percentile(us, 99)),
+            "max_us": float(us.max()), "budget_us": budget_s * 1e6,
+            "median_budget_fraction": med / (budget_s * 1e6)}

@@ -1,0 +1,90 @@
+"""Inverter voltage limit (seed section 2.4; appendix B: 220 V on the test bench, 325 V with SVM).
+
+Two shapes of the set of applicable (peak, amplitude-invariant) phase-voltage vectors:
+
+- ``"circle"`` of radius ``u_max`` (V);
+- ``"hexagon"`` of a two-level inverter with DC-link voltage ``u_dc`` (V): vertices at
+  ``2/3 u_dc`` on the directions of the active switching vectors (0°, 60°, …, from the α axis),
+  inscribed circle ``u_dc / sqrt(3)`` (the limit of linear space-vector modulation).
+
+A vector outside is scaled back along its own direction onto the boundary (direction-preserving
+limit). Vectors within a relative 1e-12 of the boundary count as on it.
+"""
+from __future__ import annotations
+
+import math
+import numbers
+
+import numpy as np
+
+from .transforms import ab_to_dq, dq_to_ab
+
+KINDS = ("circle", "hexagon")
+_TOL = 1e-12
+# unit normals of the hexagon's edges (30°, 90°, 150°; the other three are their negatives)
+_NORMALS = np.array([[math.cos(a), math.sin(a)] for a in (math.pi / 6, math.pi / 2,
+                                                            5 * math.pi / 6)])
+
+
+def _positive(x) -> bool:
+    return (isinstance(x, numbers.Real) and not isinstance(x, bool) and math.isfinite(x)
+            and x > 0)
+
+
+class VoltageLimit:
+    """Voltage limit of the inverter.
+
+    Parameters
+    ----------
+    kind : {"circle", "hexagon"}
+        Shape of the limit.
+    u_max : float, optional
+        Circle radius (V, peak phase-voltage vector); required for ``"circle"`` only.
+    u_dc : float, optional
+        DC-link voltage (V); required for ``"hexagon"`` only.
+    """
+
+    def __init__(self, kind: str, u_max: float | None = None, u_dc: float | None = None):
+        if kind not in KINDS:
+            raise ValueError(f"kind: must be one of {KINDS}, got {kind!r}")
+        if kind == "circle":
+            if not _positive(u_max):
+                raise ValueError(f"u_max: must be a finite number > 0 for a circle, got {u_max!r}")
+            if u_dc is not None:
+                raise ValueError("u_dc: only used with kind='hexagon'")
+        else:
+            if not _positive(u_dc):
+                raise ValueError(f"u_dc: must be a finite number > 0 for a hexagon, got {u_dc!r}")
+            if u_max is not None:
+                raise ValueError("u_max: only used with kind='circle'")
+        self.kind = kind
+        self.u_max = None if u_max is None else float(u_max)
+        self.u_dc = None if u_dc is None else float(u_dc)
+
+    @property
+    def inscribed_radius(self) -> float:
+        """Radius (V) of the largest circle inside the limit: ``u_max`` or ``u_dc / sqrt(3)``."""
+        return self.u_max if self.kind == "circle" else self.u_dc / math.sqrt(3.0)
+
+    def _ratio(self, u_ab: np.ndarray) -> float:
+        """How far ``u_ab`` reaches relative to the boundary along its direction (1 = on it)."""
+        if self.kind == "circle":
+            m = math.hypot(u_ab[0], u_ab[1])
+        else:
+            m = float(np.max(np.abs(_NORMALS @ u_ab)))
+        return m / self.inscribed_radius
+
+    def limit_ab(self, u_ab) -> np.ndarray:
+        """Limited stationary-frame voltage (V), shape (2,), same direction as ``u_ab``."""
+        u = np.array(u_ab, dtype=float)
+        r = self._ratio(u)
+        return u / r if r > 1.0 + _TOL else u
+
+    def limit_dq(self, u_dq, theta_el: float) -> np.ndarray:
+        """Limited rotor-frame voltage (V), shape (2,); ``theta_el`` (rad) places the hexagon."""
+        return ab_to_dq(self.limit_ab(dq_to_ab(u_dq, theta_el)), theta_el)
+
+    def saturated(self, u, theta_el: float | None = None) -> bool:
+        """True if ``u`` lies outside the limit; ``u`` is αβ, or dq when ``theta_el`` is given."""
+        u = np.array(u, dtype=float) if theta_el is None else dq_to_ab(u, theta_el)
+        return self._ratio(u) > 1.0 + _TOL

@@ -1,0 +1,116 @@
+"""Mechanical side of the test bench: imposed speed (load drive in speed mode) or inertia (2.11).
+
+Both classes give the plant the same small interface:
+
+- ``imposed`` (bool): True if the speed is a prescribed function of time;
+- ``speed_constant_on(t0_ns, t1_ns)``: True if the speed is constant on ``[t0_ns, t1_ns)``
+  independently of the electrical state (then the electrical model is linear and solved exactly);
+- ``breakpoints(t0_ns, t1_ns)``: the profile's breakpoints strictly inside the interval, where the
+  plant splits its integration;
+- ``affine(t0_ns, t1_ns)``: ``(value at t0, slope per s)`` of the driving profile on a segment
+  without inner breakpoints (the profile is affine there).
+
+Times are integer ns, as in :mod:`drive_ros.core.profiles`.
+"""
+from __future__ import annotations
+
+import math
+import numbers
+
+from .profiles import Profile
+
+
+def _check_profile(profile, field: str) -> None:
+    if not isinstance(profile, Profile):
+        raise ValueError(f"{field}: must be a Profile, got {type(profile).__name__}")
+
+
+def _real(x) -> bool:
+    return isinstance(x, numbers.Real) and not isinstance(x, bool)
+
+
+def _breakpoints(profile: Profile, t0_ns: int, t1_ns: int) -> tuple[int, ...]:
+    return tuple(sorted({t for t in profile.times_ns if t0_ns < t < t1_ns}))
+
+
+def _affine(profile: Profile, t0_ns: int, t1_ns: int) -> tuple[float, float]:
+    v0 = profile.value(t0_ns)
+    if profile.interp == "step":
+        return v0, 0.0
+    return v0, (profile.value(t1_ns) - v0) / ((t1_ns - t0_ns) * 1e-9)
+
+
+class ImposedSpeed:
+    """Speed imposed by the load drive (speed mode), the seed's test-bench setting.
+
+    Parameters
+    ----------
+    profile : Profile
+        Mechanical speed ``omega_M(t)`` (rad/s).
+    """
+
+    imposed = True
+
+    def __init__(self, profile: Profile):
+        _check_profile(profile, "profile")
+        self.profile = profile
+
+    def omega_at(self, t_ns: int) -> float:
+        """Imposed mechanical speed (rad/s) at ``t_ns`` (ns)."""
+        return self.profile.value(t_ns)
+
+    def speed_constant_on(self, t0_ns: int, t1_ns: int) -> bool:
+        """True if the imposed speed is constant on ``[t0_ns, t1_ns)``."""
+        return self.profile.is_constant_on(t0_ns, t1_ns)
+
+    def breakpoints(self, t0_ns: int, t1_ns: int) -> tuple[int, ...]:
+        """Speed-profile breakpoints strictly inside ``(t0_ns, t1_ns)`` (ns)."""
+        return _breakpoints(self.profile, t0_ns, t1_ns)
+
+    def affine(self, t0_ns: int, t1_ns: int) -> tuple[float, float]:
+        """``(omega_M(t0) in rad/s, d omega_M/dt in rad/s²)`` on a breakpoint-free segment."""
+        return _affine(self.profile, t0_ns, t1_ns)
+
+
+class InertiaLoad:
+    """Free shaft with inertia, load torque and viscous friction, (2.11) extended:
+
+    ``J d omega_M/dt = tau_M - tau_L(t) - friction * omega_M``.
+
+    Parameters
+    ----------
+    J : float
+        Moment of inertia Θ (kg·m²), > 0.
+    load_torque : Profile
+        Load torque ``tau_L(t)`` (N·m), positive opposing positive motor torque.
+    friction : float
+        Viscous friction coefficient (N·m·s/rad), ≥ 0.
+    """
+
+    imposed = False
+
+    def __init__(self, J: float, load_torque: Profile, friction: float = 0.0):
+        if not (_real(J) and math.isfinite(J) and J > 0):
+            raise ValueError(f"J: must be a finite number > 0, got {J!r}")
+        if not (_real(friction) and math.isfinite(friction) and friction >= 0):
+            raise ValueError(f"friction: must be a finite number >= 0, got {friction!r}")
+        _check_profile(load_torque, "load_torque")
+        self.J = float(J)
+        self.load_torque = load_torque
+        self.friction = float(friction)
+
+    def speed_constant_on(self, t0_ns: int, t1_ns: int) -> bool:
+        """Always False: the speed depends on the electrical torque."""
+        return False
+
+    def breakpoints(self, t0_ns: int, t1_ns: int) -> tuple[int, ...]:
+        """Load-torque breakpoints strictly inside ``(t0_ns, t1_ns)`` (ns)."""
+        return _breakpoints(self.load_torque, t0_ns, t1_ns)
+
+    def affine(self, t0_ns: int, t1_ns: int) -> tuple[float, float]:
+        """``(tau_L(t0) in N·m, d tau_L/dt in N·m/s)`` on a breakpoint-free segment."""
+        return _affine(self.load_torque, t0_ns, t1_ns)
+
+    def omega_dot(self, tau_m: float, tau_l: float, omega_m: float) -> float:
+        """Mechanical acceleration (rad/s²) from (2.11) with viscous friction."""
+        return (tau_m - tau_l - self.friction * omega_m) / self.J

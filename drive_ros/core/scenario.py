@@ -1,0 +1,328 @@
+"""Scenario files: schema, validation and ``--set`` overrides.
+
+A scenario (YAML) describes one experiment: machine, inverter, sensor, load, controller, references,
+duration and seed. Validation happens before anything starts; every error names the field by its
+dotted path (``controller.scale.L_q``) and raises :class:`ScenarioError`. The validated scenario is a
+plain nested dict with every default filled in, so it can be written back out and reloaded unchanged.
+
+Units are SI except where the key says otherwise (``*_rpm``).
+"""
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+
+class ScenarioError(ValueError):
+    """A scenario or override is invalid; ``field`` is the dotted path of the culprit."""
+
+    def __init__(self, field: str, message: str):
+        super().__init__(f"{field}: {message}" if field else message)
+        self.field = field
+
+
+@dataclass(frozen=True)
+class F:
+    """One scalar/list field of the schema."""
+
+    kind: str  # "float", "int", "bool", "str", "choice", "points", "floats3", "floats2", "harmonics"
+    default: Any = None
+    lo: float | None = None
+    hi: float | None = None
+    choices: tuple = ()
+    lo_open: bool = False  # True: value must be > lo
+    optional: bool = False  # None allowed
+
+
+def _pos(default, optional=False):
+    return F("float", default, lo=0.0, lo_open=True, optional=optional)
+
+
+SCHEMA: dict[str, Any] = {
+    "name": F("str", "unnamed"),
+    "description": F("str", ""),
+    "reproduces": F("str", ""),
+    "seed_reports": F("str", ""),
+    "seed": F("int", 0, lo=0, hi=2**63 - 1),
+    "T_s": F("float", 62.5e-6, lo=1e-6, hi=1e-2),
+    "duration": F("float", 0.02, lo=0.0, hi=3600.0, lo_open=True),
+    "machine": {
+        "type": F("choice", "pmsm", choices=("pmsm",)),
+        "params": {
+            "R_s": _pos(0.92),
+            "L_d": _pos(4.8e-3),
+            "L_q": _pos(7.2e-3),
+            "psi_pm": F("float", 0.334, lo=0.0, hi=100.0),
+            "n_p": F("int", 3, lo=1, hi=100),
+            "k_fe": F("float", 1.27, lo=0.0, hi=1e3),
+            "i_rated": _pos(8.0),
+            "tau_rated": _pos(10.5),
+            "speed_rated_rpm": _pos(3000.0),
+            "u_rated": _pos(560.0),
+        },
+        "harmonics": F("harmonics", []),
+        "initial": {
+            "i_d": F("float", 0.0, lo=-1e4, hi=1e4),
+            "i_q": F("float", 0.0, lo=-1e4, hi=1e4),
+            "theta_m": F("float", 0.0, lo=-1e6, hi=1e6),
+        },
+    },
+    "inverter": {
+        "limit": F("choice", "circle", choices=("circle", "hexagon")),
+        "u_max": _pos(220.0, optional=True),
+        "u_dc": _pos(None, optional=True),
+        "hold": F("choice", "ab", choices=("ab", "dq")),
+    },
+    "sensor": {
+        "conversion_time": F("float", 0.0, lo=0.0, hi=1e-2),
+        "extra_delay": F("int", 0, lo=0, hi=1000),
+        "gain": F("floats3", [1.0, 1.0, 1.0]),
+        "offset": F("floats3", [0.0, 0.0, 0.0]),
+        "noise_std": F("float", 0.0, lo=0.0, hi=1e3),
+        "lsb": F("float", 0.0, lo=0.0, hi=1e3),
+        "encoder_counts": F("int", 0, lo=0, hi=2**31),
+        "speed_window": F("int", 1, lo=1, hi=100000),
+    },
+    "load": {
+        "mode": F("choice", "speed", choices=("speed", "inertia")),
+        "speed_rpm": F("points", [[0.0, 0.0]]),
+        "interp": F("choice", "step", choices=("step", "linear")),
+        "J": _pos(1e-2),
+        "load_torque": F("points", [[0.0, 0.0]]),
+        "friction": F("float", 0.0, lo=0.0, hi=1e3),
+    },
+    "controller": {
+        "type": F("choice", "pi", choices=("pi", "openloop")),
+        "params": {
+            # absolute values of the controller's own model copy (default: the machine's)
+            "R_s": _pos(None, optional=True),
+            "L_d": _pos(None, optional=True),
+            "L_q": _pos(None, optional=True),
+            "psi_pm": F("float", None, lo=0.0, hi=100.0, optional=True),
+        },
+        "scale": {
+            # multiplicative model error: L_q: 2.0 means L̂_q = 2 L_q (Fig. 2.8 b)
+            "R_s": _pos(1.0),
+            "L_d": _pos(1.0),
+            "L_q": _pos(1.0),
+            "psi_pm": F("float", 1.0, lo=0.0, hi=100.0),
+        },
+        "u_max": _pos(None, optional=True),
+        "angle_advance": F("float", 1.5, lo=-10.0, hi=10.0),
+        "pi": {
+            "decoupling": F("bool", False),
+            "two_dof": F("bool", False),
+        },
+        "openloop": {
+            "frame": F("choice", "dq", choices=("dq", "ab")),
+            "u_1": F("points", [[0.0, 0.0]]),
+            "u_2": F("points", [[0.0, 0.0]]),
+            "interp": F("choice", "step", choices=("step", "linear")),
+        },
+    },
+    "references": {
+        "torque": F("points", None, optional=True),
+        "i_d": F("points", [[0.0, 0.0]]),
+        "i_q": F("points", None, optional=True),
+        "speed_rpm": F("points", [[0.0, 0.0]]),
+        "interp": F("choice", "step", choices=("step", "linear")),
+    },
+    "speed_control": {
+        "enabled": F("bool", False),
+        "decimation": F("int", 16, lo=1, hi=100000),
+        "K_p": _pos(None, optional=True),
+        "T_i": _pos(None, optional=True),
+        "tau_max": _pos(10.5),
+    },
+    "metrics": {
+        "signal": F("choice", "i_q", choices=("i_d", "i_q", "torque", "speed")),
+        "t_step": F("float", None, lo=0.0, hi=3600.0, optional=True),
+    },
+}
+
+
+def _check_number(path: str, f: F, v):
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ScenarioError(path, f"expected a number, got {type(v).__name__} {v!r}")
+    v = float(v)
+    if not math.isfinite(v):
+        raise ScenarioError(path, f"must be finite, got {v}")
+    if f.lo is not None and (v < f.lo or (f.lo_open and v == f.lo)):
+        raise ScenarioError(path, f"must be {'>' if f.lo_open else '>='} {f.lo}, got {v}")
+    if f.hi is not None and v > f.hi:
+        raise ScenarioError(path, f"must be <= {f.hi}, got {v}")
+    return v
+
+
+def _check_field(path: str, f: F, v):
+    if v is None:
+        if f.optional:
+            return None
+        raise ScenarioError(path, "must not be null")
+    if f.kind == "float":
+        return _check_number(path, f, v)
+    if f.kind == "int":
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise ScenarioError(path, f"expected an integer, got {type(v).__name__} {v!r}")
+        return int(_check_number(path, f, v))
+    if f.kind == "bool":
+        if not isinstance(v, bool):
+            raise ScenarioError(path, f"expected true/false, got {v!r}")
+        return v
+    if f.kind == "str":
+        if not isinstance(v, str):
+            raise ScenarioError(path, f"expected a string, got {type(v).__name__}")
+        return v
+    if f.kind == "choice":
+        if v not in f.choices:
+            raise ScenarioError(path, f"must be one of {list(f.choices)}, got {v!r}")
+        return v
+    if f.kind in ("floats3", "floats2"):
+        n = 3 if f.kind == "floats3" else 2
+        if not isinstance(v, list) or len(v) != n:
+            raise ScenarioError(path, f"expected a list of {n} numbers, got {v!r}")
+        return [_check_number(f"{path}[{i}]", F("float"), x) for i, x in enumerate(v)]
+    if f.kind == "points":
+        return _check_points(path, v)
+    if f.kind == "harmonics":
+        return _check_harmonics(path, v)
+    raise AssertionError(f.kind)
+
+
+def _check_points(path: str, v):
+    """A profile: a number (constant) or a list of ``[t, value]`` with non-decreasing t >= 0."""
+    if isinstance(v, (int, float)) and not isinstance(v, bool):
+        return [[0.0, _check_number(path, F("float"), v)]]
+    if not isinstance(v, list) or not v:
+        raise ScenarioError(path, f"expected a number or a list of [t, value] points, got {v!r}")
+    out, t_prev = [], 0.0
+    for i, p in enumerate(v):
+        if not isinstance(p, list) or len(p) != 2:
+            raise ScenarioError(f"{path}[{i}]", f"expected [t, value], got {p!r}")
+        t = _check_number(f"{path}[{i}][0]", F("float", lo=0.0, hi=3600.0), p[0])
+        if t < t_prev:
+            raise ScenarioError(f"{path}[{i}][0]", f"times must not decrease ({t} < {t_prev})")
+        t_prev = t
+        out.append([t, _check_number(f"{path}[{i}][1]", F("float", lo=-1e6, hi=1e6), p[1])])
+    return out
+
+
+HARMONIC_FIELDS = {
+    "order": F("int", None, lo=1, hi=1000),
+    "psi_d": F("float", 0.0, lo=-10.0, hi=10.0),
+    "psi_q": F("float", 0.0, lo=-10.0, hi=10.0),
+    "phase": F("float", 0.0, lo=-100.0, hi=100.0),
+}
+
+
+def _check_harmonics(path: str, v):
+    if not isinstance(v, list):
+        raise ScenarioError(path, f"expected a list of harmonics, got {v!r}")
+    return [_validate(f"{path}[{i}]", HARMONIC_FIELDS, h) for i, h in enumerate(v)]
+
+
+def _validate(path: str, schema: dict, data) -> dict:
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ScenarioError(path, f"expected a mapping, got {type(data).__name__}")
+    for key in data:
+        if key not in schema:
+            where = f"{path}.{key}" if path else str(key)
+            raise ScenarioError(where, f"unknown key (allowed: {', '.join(schema)})")
+    out = {}
+    for key, spec in schema.items():
+        sub = f"{path}.{key}" if path else key
+        if isinstance(spec, dict):
+            out[key] = _validate(sub, spec, data.get(key))
+        elif key in data:
+            out[key] = _check_field(sub, spec, data[key])
+        elif spec.default is None and not spec.optional:
+            raise ScenarioError(sub, "is required")
+        else:
+            out[key] = copy.deepcopy(spec.default)
+    return out
+
+
+def _check_consistency(sc: dict) -> None:
+    t_s_ns = sc["T_s"] * 1e9
+    if abs(t_s_ns - round(t_s_ns)) > 1e-6:
+        raise ScenarioError("T_s", f"must be a whole number of nanoseconds, got {sc['T_s']}")
+    inv = sc["inverter"]
+    if inv["limit"] == "circle" and inv["u_max"] is None:
+        raise ScenarioError("inverter.u_max", "is required for limit: circle")
+    if inv["limit"] == "hexagon" and inv["u_dc"] is None:
+        raise ScenarioError("inverter.u_dc", "is required for limit: hexagon")
+    refs = sc["references"]
+    if refs["torque"] is not None and refs["i_q"] is not None:
+        raise ScenarioError("references.i_q", "give either references.torque or references.i_q")
+    if sc["speed_control"]["enabled"] and sc["load"]["mode"] != "inertia":
+        raise ScenarioError("speed_control.enabled", "speed control needs load.mode: inertia")
+
+
+def validate(raw) -> dict:
+    """Validate a raw scenario mapping; return it with every default filled in."""
+    sc = _validate("", SCHEMA, raw)
+    _check_consistency(sc)
+    return sc
+
+
+def apply_override(raw: dict, assignment: str) -> None:
+    """Apply one ``--set key.path=value`` (value parsed as YAML) to a raw scenario mapping."""
+    if "=" not in assignment:
+        raise ScenarioError(assignment, "an override must look like key.path=value")
+    key, text = assignment.split("=", 1)
+    parts = key.strip().split(".")
+    if not all(parts):
+        raise ScenarioError(key, "empty key in override")
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ScenarioError(key, f"value is not valid YAML: {exc}") from None
+    node, spec = raw, SCHEMA
+    for i, part in enumerate(parts):
+        where = ".".join(parts[: i + 1])
+        if not isinstance(spec, dict) or part not in spec:
+            raise ScenarioError(where, "unknown key")
+        spec = spec[part]
+        if i == len(parts) - 1:
+            node[part] = value
+        else:
+            child = node.get(part)
+            if child is None:
+                child = node[part] = {}
+            if not isinstance(child, dict):
+                raise ScenarioError(where, "is not a mapping")
+            node = child
+
+
+def load(path: str | Path, overrides: list[str] = (), seed: int | None = None) -> dict:
+    """Read, override and validate a scenario file."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ScenarioError("", f"cannot read scenario {path}: {exc.strerror}") from None
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ScenarioError("", f"{path} is not valid YAML: {exc}") from None
+    if raw is None:
+        raw = {}
+    if not isinstance(raw, dict):
+        raise ScenarioError("", f"{path}: a scenario must be a mapping")
+    for assignment in overrides:
+        apply_override(raw, assignment)
+    if seed is not None:
+        raw["seed"] = seed
+    return validate(raw)
+
+
+def dump(sc: dict) -> str:
+    """YAML text of a validated scenario (reloads to the same dict)."""
+    return yaml.safe_dump(sc, sort_keys=False)

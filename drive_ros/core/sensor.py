@@ -1,0 +1,154 @@
+"""Current sensor (A/D converter) and encoder models, sampled once per period (Fig. 2.4).
+
+Timing (seed section 2.5, Fig. 2.4): at the interrupt instant ``t_k`` the new voltage ``u[k]`` is
+modulated and the phase currents are sampled; the sample is the current **at** ``t_k``. The A/D
+conversion time is a latency: the controller can only start once the sample is available, so its
+compute budget is ``T_s - conversion_time``. The voltage it computes is applied at ``t_{k+1}``
+whatever the conversion time (computational delay), so the conversion time does not change the
+sampled value.
+"""
+from __future__ import annotations
+
+import math
+import numbers
+from collections import deque
+
+import numpy as np
+
+
+def _nonneg(x) -> bool:
+    return (isinstance(x, numbers.Real) and not isinstance(x, bool) and math.isfinite(x)
+            and x >= 0)
+
+
+def _period(T_s) -> float:
+    if not (_nonneg(T_s) and T_s > 0):
+        raise ValueError(f"T_s: must be a finite number > 0, got {T_s!r}")
+    return float(T_s)
+
+
+def _vec3(x, field: str) -> np.ndarray:
+    v = np.array(x, dtype=float)
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise ValueError(f"{field}: must be three finite numbers")
+    return v
+
+
+class CurrentSensor:
+    """Phase-current measurement: gain/offset error, noise, quantization, extra delay.
+
+    Parameters
+    ----------
+    T_s : float
+        Sampling period (s).
+    conversion_time : float
+        A/D conversion latency (s), ``0 <= conversion_time < T_s``; shortens
+        :attr:`compute_budget`, does not change the sampled value.
+    extra_delay : int
+        Additional delay in whole samples (FIFO), ≥ 0.
+    gain, offset : array_like, shape (3,)
+        Per-phase gain (–) and offset (A): ``gain * i + offset``.
+    noise_std : float
+        Standard deviation of additive white Gaussian noise per phase (A), ≥ 0.
+    lsb : float
+        Quantization step (A); 0 disables quantization. Rounds to the nearest multiple of ``lsb``
+        (ties to even).
+    rng : numpy.random.Generator or None
+        Noise source; required when ``noise_std > 0`` (three normal draws per sample).
+
+    Notes
+    -----
+    Order per sample: gain/offset, noise, quantization, then the extra delay. Until the FIFO holds
+    ``extra_delay + 1`` samples the output is the first sample taken (the converter's register
+    holds it), so ``sample`` returns a defined value from the first call on.
+    """
+
+    def __init__(self, T_s: float, conversion_time: float = 0.0, extra_delay: int = 0,
+                 gain=(1.0, 1.0, 1.0), offset=(0.0, 0.0, 0.0), noise_std: float = 0.0,
+                 lsb: float = 0.0, rng: np.random.Generator | None = None):
+        self.T_s = _period(T_s)
+        if not (_nonneg(conversion_time) and conversion_time < self.T_s):
+            raise ValueError(f"conversion_time: must satisfy 0 <= conversion_time < T_s, "
+                             f"got {conversion_time!r}")
+        if not (isinstance(extra_delay, numbers.Integral) and not isinstance(extra_delay, bool)
+                and extra_delay >= 0):
+            raise ValueError(f"extra_delay: must be an integer >= 0, got {extra_delay!r}")
+        if not _nonneg(noise_std):
+            raise ValueError(f"noise_std: must be a finite number >= 0, got {noise_std!r}")
+        if not _nonneg(lsb):
+            raise ValueError(f"lsb: must be a finite number >= 0, got {lsb!r}")
+        if rng is not None and not isinstance(rng, np.random.Generator):
+            raise ValueError("rng: must be a numpy.random.Generator or None")
+        if noise_std > 0 and rng is None:
+            raise ValueError("rng: a numpy.random.Generator is required when noise_std > 0")
+        self.conversion_time = float(conversion_time)
+        self.extra_delay = int(extra_delay)
+        self.gain = _vec3(gain, "gain")
+        self.offset = _vec3(offset, "offset")
+        self.noise_std = float(noise_std)
+        self.lsb = float(lsb)
+        self.rng = rng
+        self._fifo: deque[np.ndarray] = deque(maxlen=self.extra_delay + 1)
+
+    @property
+    def compute_budget(self) -> float:
+        """Time (s) left for the controller after the conversion: ``T_s - conversion_time``."""
+        return self.T_s - self.conversion_time
+
+    def sample(self, i_abc) -> np.ndarray:
+        """Measure the phase currents ``i_abc`` (A, shape (3,)) at ``t_k``; returns (3,) A."""
+        y = self.gain * _vec3(i_abc, "i_abc") + self.offset
+        if self.noise_std > 0:
+            y = y + self.rng.normal(0.0, self.noise_std, 3)
+        if self.lsb > 0:
+            y = self.lsb * np.round(y / self.lsb)
+        self._fifo.append(y)
+        return self._fifo[0].copy()
+
+
+class Encoder:
+    """Incremental encoder with difference-quotient speed.
+
+    Parameters
+    ----------
+    T_s : float
+        Sampling period (s).
+    counts_per_rev : int
+        Counts per mechanical revolution; 0 = ideal (angle and speed pass through exactly).
+    speed_window : int
+        Number of samples of the difference quotient, ≥ 1.
+
+    Notes
+    -----
+    ``theta_meas = floor(theta_m * cpr / 2 pi) * 2 pi / cpr`` on the unwrapped angle, and
+    ``omega_meas[k] = (theta_meas[k] - theta_meas[k - W]) / (W T_s)``. At the first sample the
+    history is filled as if the rotor had turned at the given ``omega_m`` before (the quantized
+    angles of ``theta_m - j omega_m T_s``), so the first speed is not a start-up artefact.
+    """
+
+    def __init__(self, T_s: float, counts_per_rev: int = 0, speed_window: int = 1):
+        self.T_s = _period(T_s)
+        if not (isinstance(counts_per_rev, numbers.Integral) and not isinstance(counts_per_rev, bool)
+                and counts_per_rev >= 0):
+            raise ValueError(f"counts_per_rev: must be an integer >= 0, got {counts_per_rev!r}")
+        if not (isinstance(speed_window, numbers.Integral) and not isinstance(speed_window, bool)
+                and speed_window >= 1):
+            raise ValueError(f"speed_window: must be an integer >= 1, got {speed_window!r}")
+        self.counts_per_rev = int(counts_per_rev)
+        self.speed_window = int(speed_window)
+        self._hist: deque[float] = deque(maxlen=self.speed_window + 1)
+
+    def _quantize(self, theta_m: float) -> float:
+        counts = math.floor(theta_m * self.counts_per_rev / (2.0 * math.pi))
+        return counts * 2.0 * math.pi / self.counts_per_rev
+
+    def sample(self, theta_m: float, omega_m: float) -> tuple[float, float]:
+        """Measure at ``t_k``: returns ``(theta_m_meas in rad, omega_m_meas in rad/s)``."""
+        if self.counts_per_rev == 0:
+            return float(theta_m), float(omega_m)
+        if not self._hist:
+            for j in range(self.speed_window, 0, -1):
+                self._hist.append(self._quantize(theta_m - j * omega_m * self.T_s))
+        q = self._quantize(theta_m)
+        self._hist.append(q)
+        return q, (q - self._hist[0]) / (self.speed_window * self.T_s)

@@ -1,0 +1,72 @@
+"""The topic table of a test bench graph: one place for names, kinds, publishers, subscribers, units.
+
+Kinds (mapped to ROS message types in ``drive_ros.nodes.messages``):
+``vec3`` geometry_msgs/Vector3Stamped (x, y, z; the frame is in the topic name: x=d, y=q or
+x=α, y=β or x=a, y=b, z=c), ``joint`` sensor_msgs/JointState with one joint ``rotor`` (position rad,
+velocity rad/s, effort N·m), ``scalar`` std_msgs/Float64, ``status`` diagnostic_msgs/DiagnosticArray.
+
+Stamps follow the lockstep protocol (Fig. 2.4): everything measured or computed from the sample at
+``t_k`` is stamped ``t_k``; a voltage command computed from it is stamped ``t_{k+1}``, the instant
+the inverter starts to apply it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+ROLES = ("plant", "current_sensor", "controller", "speed_pi", "recorder")
+
+
+@dataclass(frozen=True)
+class Topic:
+    name: str
+    kind: str
+    publisher: str  # role, or "external"
+    subscribers: tuple[str, ...]  # roles that consume it in the loop (besides the recorder)
+    rate: str
+    units: str
+    description: str
+    stamped: bool = True
+
+
+def topic_table(sc: dict) -> list[Topic]:
+    """Data topics of the graph described by a validated scenario, in recording order."""
+    speed = sc["speed_control"]["enabled"]
+    cmd_hold = sc["inverter"]["hold"]
+    ref_pub = "speed_pi" if speed else "controller"
+    ref_subs = ("controller",) if speed else ()
+    dec = f"every {sc['speed_control']['decimation']} T_s" if speed else "T_s"
+    return [
+        Topic("i_s_abc", "vec3", "plant", ("current_sensor",), "T_s", "A",
+              "true phase currents a, b, c at t_k"),
+        Topic("i_s_dq", "vec3", "plant", (), "T_s", "A", "true stator current d, q at t_k"),
+        Topic("rotor_state", "joint", "plant", ("current_sensor",), "T_s", "rad, rad/s, N·m",
+              "true rotor angle (mechanical, unwrapped), speed, air-gap torque at t_k"),
+        Topic("u_s_ab_applied", "vec3", "plant", (), "T_s", "V",
+              "inverter output α, β held over [t_k, t_k+1) (after the voltage limit)"),
+        Topic("u_s_dq_applied", "vec3", "plant", (), "T_s", "V",
+              "period mean of the applied voltage in dq"),
+        Topic("i_s_abc_meas", "vec3", "current_sensor", ("controller",), "T_s", "A",
+              "sampled phase currents (A/D model) of t_k"),
+        Topic("rotor_meas", "joint", "current_sensor",
+              ("controller", "speed_pi") if speed else ("controller",), "T_s", "rad, rad/s",
+              "encoder angle and speed of t_k"),
+        Topic("rotor_ref", "joint", ref_pub, ref_subs, dec, "rad/s, N·m",
+              "applied mechanical references: speed (velocity), torque (effort)"),
+        Topic("i_s_dq_meas", "vec3", "controller", (), "T_s", "A",
+              "measured current in the controller's dq frame, t_k"),
+        Topic("i_s_dq_ref", "vec3", "controller", (), "T_s", "A", "current reference d, q at t_k"),
+        Topic("u_s_dq_cmd", "vec3", "controller", ("plant",) if cmd_hold == "dq" else (), "T_s", "V",
+              "voltage command d, q, stamped t_k+1"),
+        Topic("u_s_ab_cmd", "vec3", "controller", ("plant",) if cmd_hold == "ab" else (), "T_s", "V",
+              "voltage command α, β (angle at application + advance), stamped t_k+1"),
+        Topic("torque_ref", "scalar", "external", ("controller",), "on arrival", "N·m",
+              "external torque reference, applied from the next period on", stamped=False),
+        Topic("speed_ref", "scalar", "external", ("speed_pi",), "on arrival", "rad/s",
+              "external speed reference, applied from the next period on", stamped=False),
+    ]
+
+
+def graph_roles(sc: dict) -> tuple[str, ...]:
+    """Roles (node processes) of the graph of a scenario."""
+    speed = sc["speed_control"]["enabled"]
+    return tuple(r for r in ROLES if r != "speed_pi" or speed)

@@ -1,0 +1,46 @@
+"""Space-vector transforms (amplitude-invariant Clarke, Park).
+
+Conventions (seed section 2.1/2.2): peak-valued space vectors, so a balanced three-phase set of
+amplitude ``I`` maps to an αβ vector of length ``I``; the zero-sequence component is dropped.
+The dq frame is the rotor frame with the d axis on the PM flux; ``theta_el = n_p * theta_m`` (rad)
+is the angle from the α axis to the d axis.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+_SQRT3 = math.sqrt(3.0)
+
+
+def rot(theta: float) -> np.ndarray:
+    """Rotation matrix ``[[cos, -sin], [sin, cos]]`` by ``theta`` (rad), shape (2, 2)."""
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([[c, -s], [s, c]])
+
+
+def abc_to_ab(x_abc) -> np.ndarray:
+    """Amplitude-invariant Clarke transform, shape (3,) -> (2,); zero sequence dropped."""
+    a, b, c = (float(v) for v in x_abc)
+    return np.array([(2.0 * a - b - c) / 3.0, (b - c) / _SQRT3])
+
+
+def ab_to_abc(x_ab) -> np.ndarray:
+    """Inverse amplitude-invariant Clarke transform (zero sequence 0), shape (2,) -> (3,)."""
+    al, be = float(x_ab[0]), float(x_ab[1])
+    return np.array([al, -0.5 * al + 0.5 * _SQRT3 * be, -0.5 * al - 0.5 * _SQRT3 * be])
+
+
+def ab_to_dq(x_ab, theta_el: float) -> np.ndarray:
+    """Stationary αβ -> rotor dq: ``rot(-theta_el) @ x_ab``, shape (2,)."""
+    c, s = math.cos(theta_el), math.sin(theta_el)
+    al, be = float(x_ab[0]), float(x_ab[1])
+    return np.array([c * al + s * be, -s * al + c * be])
+
+
+def dq_to_ab(x_dq, theta_el: float) -> np.ndarray:
+    """Rotor dq -> stationary αβ: ``rot(theta_el) @ x_dq``, shape (2,)."""
+    c, s = math.cos(theta_el), math.sin(theta_el)
+    d, q = float(x_dq[0]), float(x_dq[1])
+    return np.array([c * d - s * q, s * d + c * q])

@@ -1,0 +1,64 @@
+"""Controller node: current control law chosen by the scenario (``controller.type``).
+
+Subscribes the measurement of t_k (and, in speed control, the speed PI's ``rotor_ref``), publishes
+u[k+1] stamped t_k+1. ``torque_ref`` (std_msgs/Float64, N·m) from any publisher is applied from the
+next period on; non-finite values are rejected and logged, the last valid value is kept.
+"""
+from __future__ import annotations
+
+from drive_ros.core.bench import ControllerStage, compute_time_stats
+
+from .base import BenchNode, StampJoiner, spin_nodes
+from .messages import DATA_QOS, MSG_TYPES, REF_QOS, from_msg
+
+
+class ControllerNode(BenchNode):
+    role = "controller"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.stage = ControllerStage(self.sc)
+        self.make_publishers()
+        inputs = ["i_s_abc_meas", "rotor_meas"]
+        if self.stage.speed_mode:
+            inputs.append("rotor_ref")
+            dec_ns = self.sc["speed_control"]["decimation"] * self.T_s_ns
+            with_ref = ("i_s_abc_meas", "rotor_meas", "rotor_ref")
+            required = lambda t: with_ref if t % dec_ns == 0 else with_ref[:2]  # noqa: E731
+        else:
+            required = lambda t: ("i_s_abc_meas", "rotor_meas")  # noqa: E731
+        self.joiner = StampJoiner(required, self.on_period)
+        for topic in inputs:
+            kind = self.topics[topic].kind
+            self.create_subscription(
+                MSG_TYPES[kind], topic,
+                lambda msg, topic=topic, kind=kind: self.joiner.add(topic, *from_msg(kind, msg)),
+                DATA_QOS)
+        self.create_subscription(MSG_TYPES["scalar"], "torque_ref", self.on_torque_ref, REF_QOS)
+
+    def on_torque_ref(self, msg) -> None:
+        problem = self.stage.external_torque(msg.data)
+        if problem:
+            self.get_logger().warning(problem)
+        else:
+            self.get_logger().info(f"torque_ref {msg.data} N·m applied from the next period on")
+
+    def on_period(self, t_ns: int, inputs: dict) -> None:
+        if "rotor_ref" in inputs:
+            _, w_ref, tau_ref = inputs["rotor_ref"]
+            self.stage.speed_reference(w_ref, tau_ref)
+        i_meas, rotor = inputs["i_s_abc_meas"], inputs["rotor_meas"]
+        self.publish_records(self.stage.step(t_ns, i_meas, rotor[0], rotor[1]))
+
+    def end_values(self) -> dict:
+        budget = self.sc["T_s"] - self.sc["sensor"]["conversion_time"]
+        stats = compute_time_stats(self.stage.compute_ns, budget)
+        return {f"compute/{k}": v for k, v in stats.items()}
+
+
+def main(args=None) -> None:
+    raise SystemExit(spin_nodes([ControllerNode], args))
+
+
+if __name__ == "__main__":
+    main()

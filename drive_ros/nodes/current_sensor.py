@@ -1,0 +1,36 @@
+"""Current sensor node: A/D model of the phase currents and the encoder (Fig. 2.4)."""
+from __future__ import annotations
+
+from drive_ros.core.bench import SensorStage
+from drive_ros.core.stepper import sensor_rng
+
+from .base import BenchNode, StampJoiner, spin_nodes
+from .messages import DATA_QOS, MSG_TYPES, from_msg
+
+
+class CurrentSensorNode(BenchNode):
+    role = "current_sensor"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.stage = SensorStage(self.sc, sensor_rng(self.sc["seed"]))
+        self.make_publishers()
+        self.joiner = StampJoiner(lambda t: ("i_s_abc", "rotor_state"), self.on_period)
+        for topic in ("i_s_abc", "rotor_state"):
+            kind = self.topics[topic].kind
+            self.create_subscription(
+                MSG_TYPES[kind], topic,
+                lambda msg, topic=topic, kind=kind: self.joiner.add(topic, *from_msg(kind, msg)),
+                DATA_QOS)
+
+    def on_period(self, t_ns: int, inputs: dict) -> None:
+        rotor = inputs["rotor_state"]
+        self.publish_records(self.stage.measure(t_ns, inputs["i_s_abc"], rotor[0], rotor[1]))
+
+
+def main(args=None) -> None:
+    raise SystemExit(spin_nodes([CurrentSensorNode], args))
+
+
+if __name__ == "__main__":
+    main()

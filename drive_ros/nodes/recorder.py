@@ -1,0 +1,146 @@
+"""Recorder node: raw subscriptions to every topic of the graph, written to a rosbag2 MCAP bag.
+
+Log time of a stamped message is its header stamp (simulated time); of an unstamped one
+(``torque_ref``/``speed_ref`` from outside) the latest simulated time seen on ``i_s_abc``.
+The bag is closed when every node's end marker says how many messages it published and that many
+have arrived, or after ``end_timeout`` s (then with an error), or on SIGINT/SIGTERM: in every case
+it is a complete, readable bag of what was recorded. Parameter ``bag_dir`` (string): output
+directory (must not exist or be empty).
+"""
+from __future__ import annotations
+
+import json
+import time
+from collections import Counter
+from pathlib import Path
+
+from rclpy.duration import Duration
+from rclpy.parameter import Parameter
+
+from rclpy.serialization import deserialize_message
+
+from drive_ros.bag.cdr import encode
+from drive_ros.bag.recording import SortedRecording
+from drive_ros.bag.schemas import qos_profile_yaml
+from drive_ros.bag.writer import BagWriter
+
+from .base import BenchNode, spin_nodes
+from .messages import DATA_DEPTH, DATA_QOS, MSG_TYPES, REF_QOS, TYPE_NAMES, from_msg
+
+# Hold messages this many periods of simulated time before writing, so that the interleaving
+# of topics on arrival never changes the file (see drive_ros.bag.recording).
+SORT_MARGIN_PERIODS = 2000
+DATA_QOS_YAML = qos_profile_yaml("reliable", "volatile", "keep_last", DATA_DEPTH)
+REF_QOS_YAML = qos_profile_yaml("reliable", "volatile", "keep_last", 10)
+
+
+def open_recording(bag_dir, topics, margin_ns: int) -> SortedRecording:
+    """A bag with one channel per topic of the table, in table order."""
+    writer = BagWriter(bag_dir)
+    for t in topics:
+        qos = DATA_QOS_YAML if t.stamped else REF_QOS_YAML
+        writer.add_topic(t.name, TYPE_NAMES[t.kind], qos)
+    return SortedRecording(writer, [t.name for t in topics], margin_ns)
+
+
+class RecorderNode(BenchNode):
+    role = "recorder"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.bag_dir = self._param("bag_dir", Parameter.Type.STRING, "bag")
+        self.end_timeout = self._param("end_timeout", Parameter.Type.DOUBLE, 10.0)
+        self.report_file = self._param("report_file", Parameter.Type.STRING, "")
+        topics = list(self.topics.values())
+        self.recording = open_recording(self.bag_dir, topics, SORT_MARGIN_PERIODS * self.T_s_ns)
+        self.received = Counter()
+        self.now_ns = 0
+        self.end_wait_start = None
+        for t in topics:
+            qos = DATA_QOS if t.stamped else REF_QOS
+            self.create_subscription(MSG_TYPES[t.kind], t.name,
+                                     lambda data, t=t: self.on_message(t, data), qos, raw=True)
+        self.create_timer(0.05, self.check_complete, clock=self.steady)
+
+    def on_message(self, topic, data: bytes) -> None:
+        if self.recording.closed:
+            return
+        if topic.stamped:
+            try:
+                t_ns, values = from_msg(topic.kind, deserialize_message(data, MSG_TYPES[topic.kind]))
+            except (ValueError, TypeError) as exc:
+                self.get_logger().warning(f"malformed message on {topic.name} not recorded: {exc}")
+                return
+            data = encode(topic.kind, t_ns, values)  # canonical bytes (see drive_ros.bag.cdr)
+        else:
+            t_ns = self.now_ns
+        self.recording.add(topic.name, data, t_ns)
+        self.received[topic.name] += 1
+        if topic.name == "i_s_abc":
+            self.now_ns = t_ns
+            self.recording.advance(t_ns)
+
+    def on_run_end(self, role: str) -> None:
+        if self.end_wait_start is None:
+            self.end_wait_start = time.monotonic()
+        self.check_complete()
+
+    def expected(self) -> Counter | None:
+        roles = [r for r in self.roles if r != self.role]
+        if not all(r in self.ended_roles for r in roles):
+            return None
+        want = Counter()
+        for r in roles:
+            for key, value in self.ended_roles[r].items():
+                if key.startswith("count/"):
+                    want[key[len("count/"):]] += int(value)
+        return want
+
+    def check_complete(self) -> None:
+        if self.recording.closed or self.end_wait_start is None:
+            return
+        want = self.expected()
+        if want is not None and all(self.received[k] >= n for k, n in want.items()):
+            self.close_and_end(fault="")
+        elif time.monotonic() - self.end_wait_start > self.end_timeout:
+            missing = {k: n - self.received[k] for k, n in (want or {}).items()
+                       if self.received[k] < n}
+            self.close_and_end(fault=f"end markers or messages missing after "
+                                     f"{self.end_timeout} s: {missing or 'markers'}")
+
+    def close_and_end(self, fault: str) -> None:
+        self.recording.close()
+        if fault:
+            self.get_logger().error(fault)
+            self.exit_code = 1
+        if self.recording.late:
+            self.get_logger().warning(f"{self.recording.late} messages arrived later than the "
+                                      f"sort margin; bag order not deterministic")
+        self.published.update(self.received)
+        self.publish_run_end(self.now_ns, {"late": self.recording.late, "fault": fault},
+                             level=2 if fault else 0, message=fault)
+        self._end_pub.wait_for_all_acked(Duration(seconds=2.0))
+        self.write_report()
+        self.done = True
+
+    def write_report(self) -> None:
+        """End markers of all roles (counts, faults, compute-time statistics) as JSON."""
+        if self.report_file:
+            report = {"roles": self.ended_roles, "received": dict(self.received),
+                      "late": self.recording.late}
+            Path(self.report_file).write_text(json.dumps(report, indent=1, sort_keys=True))
+
+    def shutdown(self, interrupted: bool) -> None:
+        if not self.recording.closed:
+            self.recording.close()
+            self.write_report()
+            self.get_logger().warning(f"interrupted: bag {self.bag_dir} closed with "
+                                      f"{sum(self.received.values())} messages")
+
+
+def main(args=None) -> None:
+    raise SystemExit(spin_nodes([RecorderNode], args))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,39 @@
+"""Speed PI node: every ``speed_control.decimation`` periods, torque reference from the speed error.
+
+``speed_ref`` (std_msgs/Float64, rad/s) from any publisher is applied from its next update on.
+"""
+from __future__ import annotations
+
+from drive_ros.core.bench import SpeedStage
+
+from .base import BenchNode, spin_nodes
+from .messages import DATA_QOS, MSG_TYPES, REF_QOS, from_msg
+
+
+class SpeedPINode(BenchNode):
+    role = "speed_pi"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.stage = SpeedStage(self.sc)
+        self.make_publishers()
+        self.create_subscription(MSG_TYPES["joint"], "rotor_meas", self.on_rotor, DATA_QOS)
+        self.create_subscription(MSG_TYPES["scalar"], "speed_ref", self.on_speed_ref, REF_QOS)
+
+    def on_speed_ref(self, msg) -> None:
+        problem = self.stage.external_speed(msg.data)
+        if problem:
+            self.get_logger().warning(problem)
+
+    def on_rotor(self, msg) -> None:
+        t_ns, (_, omega, _) = from_msg("joint", msg)
+        if self.stage.due(t_ns // self.T_s_ns):
+            self.publish_records(self.stage.step(t_ns, omega))
+
+
+def main(args=None) -> None:
+    raise SystemExit(spin_nodes([SpeedPINode], args))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,29 @@
+"""Where the package's data lives (source tree, pip install, or a colcon/ROS install)."""
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+PACKAGE = "drive_ros"
+
+
+def config_dir() -> Path:
+    """The ``config/`` directory: the source tree's, else ``<prefix>/share/drive_ros/config``."""
+    here = Path(__file__).resolve().parents[1] / "config"
+    if here.is_dir():
+        return here
+    prefixes = [sys.prefix] + os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)
+    for prefix in filter(None, prefixes):
+        candidate = Path(prefix) / "share" / PACKAGE / "config"
+        if candidate.is_dir():
+            return candidate
+    raise FileNotFoundError("drive_ros config directory not found")
+
+
+def scenario(name_or_path: str) -> Path:
+    """A scenario by path, or by name in ``config/scenarios`` (``demo`` -> ``demo.yaml``)."""
+    p = Path(name_or_path)
+    if p.suffix in (".yaml", ".yml") or p.exists():
+        return p
+    return config_dir() / "scenarios" / f"{name_or_path}.yaml"
