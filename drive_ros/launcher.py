@@ -127,7 +127,7 @@ def _stop_after(procs, grace: float) -> None:
 def run_in_process(sc: dict, bag_dir: Path, progress=None):
     """Run the in-process stepper and write its records to a bag exactly as the recorder would."""
     from drive_ros.bag.cdr import encode
-    from drive_ros.nodes.recorder import open_recording
+    from drive_ros.bag.recording import open_recording
 
     topics = topic_table(sc)
     kinds = {t.name: t.kind for t in topics}

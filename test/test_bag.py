@@ -130,10 +130,11 @@ def plain(obj):
     if hasattr(obj, "get_fields_and_field_types"):  # rclpy
         names = list(obj.get_fields_and_field_types())
     elif dataclasses.is_dataclass(obj):  # rosbags
-        names = [f.name for f in dataclasses.fields(obj) if f.name != "__msgtype__"]
+        names = [f.name for f in dataclasses.fields(obj)]
     else:  # mcap_ros2 dynamic class
         names = list(obj.__slots__)
-    return {name: plain(getattr(obj, name)) for name in names}
+    # ROS 2 field names are lowercase; skip constants (uppercase) and rosbags' __msgtype__
+    return {n: plain(getattr(obj, n)) for n in names if n.islower() and not n.startswith("_")}
 
 
 def test_rosbags_reads_every_message(bag, records):

@@ -95,17 +95,25 @@ def test_exact_step_matches_solve_ivp_at_constant_speed(omega_m, hold, harmonics
         i_max = max(i_max, float(np.max(np.abs(i_ref))))
     assert plant.t_ns == N_PERIODS * 62_500
     assert plant.theta_m == pytest.approx(omega_m * N_PERIODS * T_S, abs=1e-12)
-    print(f"max |i - i_ref| = {err:.2e} A")
     assert err <= 1e-8
     assert i_max > 1.0  # the currents did move
 
 
-@pytest.mark.parametrize("harmonics", [(), HARMONICS], ids=["linear_flux", "harmonics_6_12"])
-def test_inertia_load_matches_solve_ivp_with_2_11(harmonics):
-    """Free shaft, load-torque step inside a period: RK4 path vs (2.8)–(2.11)."""
+LOADS = {  # load torque (N·m): a step, and a ramp, both with breakpoints inside a period
+    "step": (Profile.from_points([(0.0, 0.0), (5.01e-3, 4.0)]),
+             lambda t: 4.0 if t >= 5.01e-3 else 0.0),
+    "ramp": (Profile.from_points([(0.0, 0.0), (2.0e-3, 0.0), (8.01e-3, 6.0)], "linear"),
+             lambda t: min(max(t - 2.0e-3, 0.0), 6.01e-3) / 6.01e-3 * 6.0),
+}
+
+
+@pytest.mark.parametrize("harmonics, load_kind", [((), "step"), (HARMONICS, "ramp")],
+                         ids=["linear_flux-step", "harmonics_6_12-ramp"])
+def test_inertia_load_matches_solve_ivp_with_2_11(harmonics, load_kind):
+    """Free shaft with a load-torque profile: RK4 path vs (2.8)–(2.11)."""
     p = PMSMParams(harmonics=harmonics)
-    J, fr, t_step, tau_l = 2e-3, 1e-3, 5.01e-3, 4.0
-    load = Profile.from_points([(0.0, 0.0), (t_step, tau_l)])
+    J, fr = 2e-3, 1e-3
+    load, tau_L_of_t = LOADS[load_kind]
     plant = PMSMPlant(p, T_S, InertiaLoad(J, load, friction=fr), hold="ab", omega_m0=100.0)
 
     def f(t, x):  # x = (i_d, i_q, theta_m, omega_m - 100 rad/s): rtol acts on the deviation
@@ -121,8 +129,7 @@ def test_inertia_load_matches_solve_ivp_with_2_11(harmonics):
         di_d = (u_d - p.R_s * i_d - e_d + w * psi_q) / p.L_d
         di_q = (u_q - p.R_s * i_q - e_q - w * psi_d) / p.L_q
         tau_m = 1.5 * p.n_p * (psi_d * i_q - psi_q * i_d)
-        tau_L = tau_l if t >= t_step else 0.0
-        return [di_d, di_q, om, (tau_m - tau_L - fr * om) / J]  # (2.11) with friction
+        return [di_d, di_q, om, (tau_m - tau_L_of_t(t) - fr * om) / J]  # (2.11), friction
 
     rng = np.random.default_rng(7)
     x = np.zeros(4)
@@ -132,14 +139,13 @@ def test_inertia_load_matches_solve_ivp_with_2_11(harmonics):
         w = p.n_p * (x[3] + 100.0)
         u_dq = np.array([-w * p.L_q * x[1], w * p.psi_pm + p.R_s * 6.0]) + rng.uniform(-30, 30, 2)
         u_ab = rot(p.n_p * x[2]) @ u_dq
-        edges = [t0, t_step, t1] if t0 < t_step < t1 else [t0, t1]
+        edges = [t0] + [b * 1e-9 for b in load.times_ns if t0 < b * 1e-9 < t1] + [t1]
         for ta, tb in zip(edges, edges[1:]):
             x = solve_ivp(f, (ta, tb), x, **TOL).y[:, -1]
         plant.step(u_ab)
         err = max(err, float(np.max(np.abs(plant.i_dq - x[:2]))))
         assert plant.theta_m == pytest.approx(x[2], abs=1e-10)
         assert plant.omega_m - 100.0 == pytest.approx(x[3], abs=1e-9)
-    print(f"max |i - i_ref| = {err:.2e} A")
     assert err <= 1e-8
     assert abs(x[3]) > 1.0  # the speed did vary
 
@@ -165,7 +171,6 @@ def test_imposed_speed_ramp_matches_solve_ivp():
         err = max(err, float(np.max(np.abs(plant.i_dq - i_ref))))
     assert plant.omega_m == pytest.approx(a * N_PERIODS * T_S, rel=1e-12)
     assert plant.theta_m == pytest.approx(0.5 * a * (N_PERIODS * T_S) ** 2, rel=1e-12)
-    print(f"max |i - i_ref| = {err:.2e} A")
     assert err <= 1e-8
 
 
@@ -201,6 +206,17 @@ def test_sixth_harmonic_gives_ripple_at_six_times_f_el():
     freqs = np.fft.rfftfreq(n, T_S)
     assert freqs[np.argmax(spec)] == pytest.approx(6 * f_el)
     assert np.ptp(i_q) > 1e-2  # a real ripple, not rounding noise
+
+
+def test_flux_and_torque_with_harmonics():
+    p = PMSMParams(harmonics=HARMONICS)
+    i_d, i_q, th = -2.0, 6.0, 0.7
+    psi_d = p.L_d * i_d + p.psi_pm + 0.010 * math.cos(6 * th + 0.3) + 0.004 * math.cos(12 * th - 1.0)
+    psi_q = p.L_q * i_q + 0.008 * math.sin(6 * th + 0.3) + 0.003 * math.sin(12 * th - 1.0)
+    assert np.allclose(p.flux([i_d, i_q], th), [psi_d, psi_q], rtol=1e-15)
+    assert p.torque([i_d, i_q], th) == pytest.approx(1.5 * 3 * (psi_d * i_q - psi_q * i_d),
+                                                     rel=1e-14)
+    assert p.torque([i_d, i_q], th) != pytest.approx(TABLE_B1.torque([i_d, i_q]), rel=1e-3)
 
 
 def test_reluctance_torque_2_10():

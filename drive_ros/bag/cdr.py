@@ -66,3 +66,73 @@ def encode(kind: str, t_ns: int, values, frame_id: str = "", joint: str = "rotor
     else:
         raise ValueError(f"no canonical CDR for kind {kind!r}")
     return o.bytes()
+
+
+class _In:
+    def __init__(self, data: bytes):
+        if len(data) < 4 or data[0] != 0 or data[1] not in (0, 1):
+            raise ValueError("not a plain CDR message (bad encapsulation header)")
+        self.e = "<" if data[1] == 1 else ">"
+        self.data = memoryview(data)[4:]
+        self.pos = 0
+
+    def unpack(self, code: str, size: int):
+        self.pos += -self.pos % size
+        v = struct.unpack_from(self.e + code, self.data, self.pos)[0]
+        self.pos += size
+        return v
+
+    def string(self) -> str:
+        n = self.unpack("I", 4)
+        if n == 0 or self.pos + n > len(self.data):
+            raise ValueError("bad string length")
+        s = bytes(self.data[self.pos:self.pos + n - 1]).decode()
+        self.pos += n
+        return s
+
+    def doubles(self) -> list[float]:
+        n = self.unpack("I", 4)
+        if n > (len(self.data) - self.pos) // 8 + 1:
+            raise ValueError("bad sequence length")
+        return [self.unpack("d", 8) for _ in range(n)]
+
+    def header_ns(self) -> int:
+        sec = self.unpack("i", 4)
+        nsec = self.unpack("I", 4)
+        self.string()
+        return sec * 1_000_000_000 + nsec
+
+
+def decode(kind: str, data: bytes) -> tuple[int, tuple[float, ...]]:
+    """``(stamp_ns, values)`` of a CDR message of kind ``vec3``, ``joint`` (first joint; effort 0
+    when absent) or ``scalar`` (stamp 0). Raises ValueError on malformed data."""
+    try:
+        r = _In(data)
+        if kind == "vec3":
+            t = r.header_ns()
+            return t, (r.unpack("d", 8), r.unpack("d", 8), r.unpack("d", 8))
+        if kind == "joint":
+            t = r.header_ns()
+            for _ in range(r.unpack("I", 4)):
+                r.string()
+            pos, vel, eff = r.doubles(), r.doubles(), r.doubles()
+            if not pos or not vel:
+                raise ValueError("JointState needs position and velocity of one joint")
+            return t, (pos[0], vel[0], eff[0] if eff else 0.0)
+        if kind == "scalar":
+            return 0, (r.unpack("d", 8),)
+    except struct.error as exc:
+        raise ValueError(f"truncated {kind} message: {exc}") from None
+    raise ValueError(f"no canonical CDR for kind {kind!r}")
+
+
+def stamp_ns(data: bytes) -> int:
+    """Header stamp (ns) of a CDR message that starts with std_msgs/Header."""
+    try:
+        return _In(data).header_ns()
+    except struct.error as exc:
+        raise ValueError(f"truncated message: {exc}") from None
+
+
+TYPE_NAMES = {"vec3": "geometry_msgs/msg/Vector3Stamped", "joint": "sensor_msgs/msg/JointState",
+              "scalar": "std_msgs/msg/Float64", "status": "diagnostic_msgs/msg/DiagnosticArray"}

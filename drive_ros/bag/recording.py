@@ -10,7 +10,15 @@ from __future__ import annotations
 
 import heapq
 
+from drive_ros.core.topics import DATA_DEPTH
+
+from .cdr import TYPE_NAMES
+from .schemas import qos_profile_yaml
 from .writer import BagWriter
+
+# The QoS the bench publishers offer (drive_ros.nodes.messages), as the bag records it.
+DATA_QOS_YAML = qos_profile_yaml("reliable", "volatile", "keep_last", DATA_DEPTH)
+REF_QOS_YAML = qos_profile_yaml("reliable", "volatile", "keep_last", 10)
 
 
 class SortedRecording:
@@ -48,3 +56,11 @@ class SortedRecording:
         if self.heap:
             self.advance(max(item[0] for item in self.heap) + self.margin_ns)
         self.writer.close()
+
+
+def open_recording(bag_dir, topics, margin_ns: int) -> SortedRecording:
+    """A bag with one channel per topic of the table (``drive_ros.core.topics``), in table order."""
+    writer = BagWriter(bag_dir)
+    for t in topics:
+        writer.add_topic(t.name, TYPE_NAMES[t.kind], DATA_QOS_YAML if t.stamped else REF_QOS_YAML)
+    return SortedRecording(writer, [t.name for t in topics], margin_ns)

@@ -22,7 +22,7 @@ from pathlib import Path
 import yaml
 from mcap.writer import CompressionType, Writer
 
-from .schemas import canonical_cdr, msg_definition, type_hash
+from .schemas import canonical_cdr, msg_definition, type_hash, qos_profile_yaml
 
 __all__ = ["BagWriter", "LIBRARY", "CHUNK_SIZE"]
 
@@ -164,7 +164,7 @@ class BagWriter:
                         "name": name,
                         "type": info["type"],
                         "serialization_format": "cdr",
-                        "offered_qos_profiles": yaml.safe_load(info["qos_yaml"]),
+                        "offered_qos_profiles": yaml.safe_load(qos_profile_yaml()),
                         "type_description_hash": info["hash"],
                     },
                     "message_count": info["count"],

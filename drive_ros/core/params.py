@@ -114,7 +114,7 @@ class PMSMParams:
         for h in self.harmonics:
             arg = h.order * theta_el + h.phase
             psi_d += h.psi_d * math.cos(arg)
-            psi_q += 0.0
+            psi_q += h.psi_q * math.sin(arg)
         return np.array([psi_d, psi_q])
 
     def torque(self, i_dq, theta_el: float = 0.0) -> float:

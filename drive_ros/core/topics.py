@@ -13,6 +13,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+# Queue depth of the loop topics (reliable, keep-last): a lagging recorder loses nothing.
+DATA_DEPTH = 1000
 ROLES = ("plant", "current_sensor", "controller", "speed_pi", "recorder")
 
 

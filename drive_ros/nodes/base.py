@@ -36,7 +36,9 @@ from drive_ros.core import scenario as scenario_mod
 from drive_ros.core.bench import period_ns
 from drive_ros.core.topics import graph_roles, topic_table
 
-from .messages import CONTROL_QOS, DATA_QOS, MSG_TYPES, status_msg, to_msg
+from drive_ros.bag.cdr import decode, encode
+
+from .messages import CONTROL_QOS, DATA_QOS, MSG_TYPES, status_msg
 
 EXIT_OK, EXIT_FAULT, EXIT_CONFIG = 0, 1, 2
 
@@ -97,8 +99,25 @@ class BenchNode(Node):
         for topic, t_ns, values in recs:
             pub = self.pubs.get(topic)
             if pub is not None:
-                pub.publish(to_msg(self.topics[topic].kind, t_ns, values))
+                pub.publish(encode(self.topics[topic].kind, t_ns, values))
                 self.published[topic] += 1
+
+    def subscribe_data(self, topic: str, callback) -> None:
+        """Raw subscription to a loop topic; ``callback(topic, t_ns, values)``.
+
+        A malformed message is logged and dropped; the run goes on.
+        """
+        kind = self.topics[topic].kind
+
+        def on_data(data: bytes) -> None:
+            try:
+                t_ns, values = decode(kind, data)
+            except ValueError as exc:
+                self.get_logger().warning(f"malformed message on {topic} rejected: {exc}")
+                return
+            callback(topic, t_ns, values)
+
+        self.create_subscription(MSG_TYPES[kind], topic, on_data, DATA_QOS, raw=True)
 
     def expected_readers(self, topic: str) -> int:
         t = self.topics[topic]

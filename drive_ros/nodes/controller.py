@@ -9,7 +9,7 @@ from __future__ import annotations
 from drive_ros.core.bench import ControllerStage, compute_time_stats
 
 from .base import BenchNode, StampJoiner, spin_nodes
-from .messages import DATA_QOS, MSG_TYPES, REF_QOS, from_msg
+from .messages import MSG_TYPES, REF_QOS
 
 
 class ControllerNode(BenchNode):
@@ -29,11 +29,7 @@ class ControllerNode(BenchNode):
             required = lambda t: ("i_s_abc_meas", "rotor_meas")  # noqa: E731
         self.joiner = StampJoiner(required, self.on_period)
         for topic in inputs:
-            kind = self.topics[topic].kind
-            self.create_subscription(
-                MSG_TYPES[kind], topic,
-                lambda msg, topic=topic, kind=kind: self.joiner.add(topic, *from_msg(kind, msg)),
-                DATA_QOS)
+            self.subscribe_data(topic, self.joiner.add)
         self.create_subscription(MSG_TYPES["scalar"], "torque_ref", self.on_torque_ref, REF_QOS)
 
     def on_torque_ref(self, msg) -> None:

@@ -5,7 +5,6 @@ from drive_ros.core.bench import SensorStage
 from drive_ros.core.stepper import sensor_rng
 
 from .base import BenchNode, StampJoiner, spin_nodes
-from .messages import DATA_QOS, MSG_TYPES, from_msg
 
 
 class CurrentSensorNode(BenchNode):
@@ -17,11 +16,7 @@ class CurrentSensorNode(BenchNode):
         self.make_publishers()
         self.joiner = StampJoiner(lambda t: ("i_s_abc", "rotor_state"), self.on_period)
         for topic in ("i_s_abc", "rotor_state"):
-            kind = self.topics[topic].kind
-            self.create_subscription(
-                MSG_TYPES[kind], topic,
-                lambda msg, topic=topic, kind=kind: self.joiner.add(topic, *from_msg(kind, msg)),
-                DATA_QOS)
+            self.subscribe_data(topic, self.joiner.add)
 
     def on_period(self, t_ns: int, inputs: dict) -> None:
         rotor = inputs["rotor_state"]

@@ -14,7 +14,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from drive_ros.core.bench import PlantStage, n_periods
 
 from .base import BenchNode, spin_nodes
-from .messages import CONTROL_QOS, DATA_QOS, MSG_TYPES, from_msg, stamp
+from .messages import CONTROL_QOS, DATA_QOS, MSG_TYPES, stamp
 
 
 class PlantNode(BenchNode):
@@ -27,8 +27,7 @@ class PlantNode(BenchNode):
         self.k = 0
         self.make_publishers()
         self.clock_pub = self.create_publisher(ClockMsg, "/clock", DATA_QOS)
-        self.create_subscription(MSG_TYPES["vec3"], self.stage.command_topic, self.on_command,
-                                 DATA_QOS)
+        self.subscribe_data(self.stage.command_topic, self.on_command)
         self.create_subscription(MSG_TYPES["status"], "graph_ready", self.on_ready_marker,
                                  CONTROL_QOS)
         self.ready_roles: set[str] = set()
@@ -58,10 +57,9 @@ class PlantNode(BenchNode):
         self.publish_records(self.stage.outputs())
         self.last_period_wall = time.monotonic()
 
-    def on_command(self, msg) -> None:
+    def on_command(self, _topic: str, t_ns: int, values) -> None:
         if not self.running:
             return
-        t_ns, values = from_msg("vec3", msg)
         expected = self.stage.t_ns + self.T_s_ns
         if t_ns != expected:
             self.get_logger().warning(f"command stamped {t_ns} ns ignored (expected {expected})")

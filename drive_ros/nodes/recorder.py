@@ -17,30 +17,17 @@ from pathlib import Path
 from rclpy.duration import Duration
 from rclpy.parameter import Parameter
 
-from rclpy.serialization import deserialize_message
-
-from drive_ros.bag.cdr import encode
-from drive_ros.bag.recording import SortedRecording
-from drive_ros.bag.schemas import qos_profile_yaml
-from drive_ros.bag.writer import BagWriter
+from drive_ros.bag.cdr import TYPE_NAMES, stamp_ns
+from drive_ros.bag.recording import open_recording
 
 from .base import BenchNode, spin_nodes
-from .messages import DATA_DEPTH, DATA_QOS, MSG_TYPES, REF_QOS, TYPE_NAMES, from_msg
+from drive_ros.core.topics import DATA_DEPTH
+
+from .messages import DATA_QOS, MSG_TYPES, REF_QOS
 
 # Hold messages this many periods of simulated time before writing, so that the interleaving
 # of topics on arrival never changes the file (see drive_ros.bag.recording).
 SORT_MARGIN_PERIODS = 2000
-DATA_QOS_YAML = qos_profile_yaml("reliable", "volatile", "keep_last", DATA_DEPTH)
-REF_QOS_YAML = qos_profile_yaml("reliable", "volatile", "keep_last", 10)
-
-
-def open_recording(bag_dir, topics, margin_ns: int) -> SortedRecording:
-    """A bag with one channel per topic of the table, in table order."""
-    writer = BagWriter(bag_dir)
-    for t in topics:
-        qos = DATA_QOS_YAML if t.stamped else REF_QOS_YAML
-        writer.add_topic(t.name, TYPE_NAMES[t.kind], qos)
-    return SortedRecording(writer, [t.name for t in topics], margin_ns)
 
 
 class RecorderNode(BenchNode):
@@ -67,11 +54,10 @@ class RecorderNode(BenchNode):
             return
         if topic.stamped:
             try:
-                t_ns, values = from_msg(topic.kind, deserialize_message(data, MSG_TYPES[topic.kind]))
-            except (ValueError, TypeError) as exc:
+                t_ns = stamp_ns(data)
+            except ValueError as exc:
                 self.get_logger().warning(f"malformed message on {topic.name} not recorded: {exc}")
                 return
-            data = encode(topic.kind, t_ns, values)  # canonical bytes (see drive_ros.bag.cdr)
         else:
             t_ns = self.now_ns
         self.recording.add(topic.name, data, t_ns)

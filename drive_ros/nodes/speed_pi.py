@@ -7,7 +7,7 @@ from __future__ import annotations
 from drive_ros.core.bench import SpeedStage
 
 from .base import BenchNode, spin_nodes
-from .messages import DATA_QOS, MSG_TYPES, REF_QOS, from_msg
+from .messages import MSG_TYPES, REF_QOS
 
 
 class SpeedPINode(BenchNode):
@@ -17,7 +17,7 @@ class SpeedPINode(BenchNode):
         super().__init__(**kwargs)
         self.stage = SpeedStage(self.sc)
         self.make_publishers()
-        self.create_subscription(MSG_TYPES["joint"], "rotor_meas", self.on_rotor, DATA_QOS)
+        self.subscribe_data("rotor_meas", self.on_rotor)
         self.create_subscription(MSG_TYPES["scalar"], "speed_ref", self.on_speed_ref, REF_QOS)
 
     def on_speed_ref(self, msg) -> None:
@@ -25,8 +25,8 @@ class SpeedPINode(BenchNode):
         if problem:
             self.get_logger().warning(problem)
 
-    def on_rotor(self, msg) -> None:
-        t_ns, (_, omega, _) = from_msg("joint", msg)
+    def on_rotor(self, _topic: str, t_ns: int, values) -> None:
+        omega = values[1]
         if self.stage.due(t_ns // self.T_s_ns):
             self.publish_records(self.stage.step(t_ns, omega))
 
