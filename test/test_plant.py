@@ -46,7 +46,7 @@ def psi_ab(p, i_ab, th):
 
 
 def ref_ab_rhs(p, u_ab_of_t, omega_el, theta_of_t):
-    """(2.6): u_ab = R i_ab + dPsi_ab/dt, dPsi_ab/dt = L_ab(th) di_ab/dt + dPsi_ab/dth * omega_el."""
+    """(2.6): u_ab = R i_ab + dPsi_ab/dt, dPsi_ab/dt = L_ab(th) di_ab/dt + omega_el dPsi_ab/dth."""
     def f(t, i_ab):
         th = theta_of_t(t)
         dpsi_dth = np.imag(psi_ab(p, i_ab, th + 1e-30j)) / 1e-30
@@ -211,7 +211,8 @@ def test_sixth_harmonic_gives_ripple_at_six_times_f_el():
 def test_flux_and_torque_with_harmonics():
     p = PMSMParams(harmonics=HARMONICS)
     i_d, i_q, th = -2.0, 6.0, 0.7
-    psi_d = p.L_d * i_d + p.psi_pm + 0.010 * math.cos(6 * th + 0.3) + 0.004 * math.cos(12 * th - 1.0)
+    psi_d = (p.L_d * i_d + p.psi_pm + 0.010 * math.cos(6 * th + 0.3)
+             + 0.004 * math.cos(12 * th - 1.0))
     psi_q = p.L_q * i_q + 0.008 * math.sin(6 * th + 0.3) + 0.003 * math.sin(12 * th - 1.0)
     assert np.allclose(p.flux([i_d, i_q], th), [psi_d, psi_q], rtol=1e-15)
     assert p.torque([i_d, i_q], th) == pytest.approx(1.5 * 3 * (psi_d * i_q - psi_q * i_d),
@@ -326,7 +327,8 @@ def test_voltage_limit_hexagon_and_circle():
     assert np.array_equal(circ.limit_ab([100.0, 50.0]), [100.0, 50.0])
     assert circ.inscribed_radius == 220.0
     for kwargs, field in [(dict(kind="square", u_max=1.0), "kind"),
-                          (dict(kind="circle"), "u_max"), (dict(kind="circle", u_max=-1.0), "u_max"),
+                          (dict(kind="circle"), "u_max"),
+                          (dict(kind="circle", u_max=-1.0), "u_max"),
                           (dict(kind="hexagon", u_dc=0.0), "u_dc"),
                           (dict(kind="circle", u_max=1.0, u_dc=1.0), "u_dc")]:
         with pytest.raises(ValueError, match=field):

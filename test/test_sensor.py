@@ -57,7 +57,8 @@ def test_extra_delay_is_a_fifo_holding_the_first_sample():
 
 
 @pytest.mark.parametrize("kwargs, field", [
-    (dict(conversion_time=T_S), "conversion_time"), (dict(conversion_time=-1e-6), "conversion_time"),
+    (dict(conversion_time=T_S), "conversion_time"),
+    (dict(conversion_time=-1e-6), "conversion_time"),
     (dict(extra_delay=-1), "extra_delay"), (dict(extra_delay=1.5), "extra_delay"),
     (dict(noise_std=-0.1), "noise_std"), (dict(noise_std=0.1), "rng"), (dict(lsb=-1.0), "lsb"),
     (dict(gain=(1.0, 1.0)), "gain"), (dict(offset=(0.0, math.nan, 0.0)), "offset")])

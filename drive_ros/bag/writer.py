@@ -22,7 +22,7 @@ from pathlib import Path
 import yaml
 from mcap.writer import CompressionType, Writer
 
-from .schemas import canonical_cdr, msg_definition, type_hash, qos_profile_yaml
+from .schemas import canonical_cdr, msg_definition, type_hash
 
 __all__ = ["BagWriter", "LIBRARY", "CHUNK_SIZE"]
 
@@ -140,7 +140,7 @@ class BagWriter:
         info["count"] += 1
         self._mcap.add_message(channel_id=info["channel_id"], log_time=int(log_time_ns),
                                data=data, publish_time=int(publish_time_ns),
-                               sequence=info["count"] & 0xFFFFFFFF)
+                               sequence=info["count"] - 1)
         self._count += 1
         self._start_ns = log_time_ns if self._start_ns is None else min(self._start_ns, log_time_ns)
         self._end_ns = max(self._end_ns, log_time_ns)
@@ -164,7 +164,7 @@ class BagWriter:
                         "name": name,
                         "type": info["type"],
                         "serialization_format": "cdr",
-                        "offered_qos_profiles": yaml.safe_load(qos_profile_yaml()),
+                        "offered_qos_profiles": yaml.safe_load(info["qos_yaml"]),
                         "type_description_hash": info["hash"],
                     },
                     "message_count": info["count"],

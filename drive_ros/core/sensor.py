@@ -21,6 +21,10 @@ def _nonneg(x) -> bool:
             and x >= 0)
 
 
+def _count(x, minimum: int) -> bool:
+    return isinstance(x, numbers.Integral) and not isinstance(x, bool) and x >= minimum
+
+
 def _period(T_s) -> float:
     if not (_nonneg(T_s) and T_s > 0):
         raise ValueError(f"T_s: must be a finite number > 0, got {T_s!r}")
@@ -70,8 +74,7 @@ class CurrentSensor:
         if not (_nonneg(conversion_time) and conversion_time < self.T_s):
             raise ValueError(f"conversion_time: must satisfy 0 <= conversion_time < T_s, "
                              f"got {conversion_time!r}")
-        if not (isinstance(extra_delay, numbers.Integral) and not isinstance(extra_delay, bool)
-                and extra_delay >= 0):
+        if not _count(extra_delay, 0):
             raise ValueError(f"extra_delay: must be an integer >= 0, got {extra_delay!r}")
         if not _nonneg(noise_std):
             raise ValueError(f"noise_std: must be a finite number >= 0, got {noise_std!r}")
@@ -128,11 +131,9 @@ class Encoder:
 
     def __init__(self, T_s: float, counts_per_rev: int = 0, speed_window: int = 1):
         self.T_s = _period(T_s)
-        if not (isinstance(counts_per_rev, numbers.Integral) and not isinstance(counts_per_rev, bool)
-                and counts_per_rev >= 0):
+        if not _count(counts_per_rev, 0):
             raise ValueError(f"counts_per_rev: must be an integer >= 0, got {counts_per_rev!r}")
-        if not (isinstance(speed_window, numbers.Integral) and not isinstance(speed_window, bool)
-                and speed_window >= 1):
+        if not _count(speed_window, 1):
             raise ValueError(f"speed_window: must be an integer >= 1, got {speed_window!r}")
         self.counts_per_rev = int(counts_per_rev)
         self.speed_window = int(speed_window)

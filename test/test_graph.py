@@ -1,0 +1,217 @@
+"""The bench as a ROS 2 graph: determinism, bags, external references, interruption.
+
+Every graph here runs real rclpy nodes over Fast DDS (separate processes unless stated) in a
+ROS_DOMAIN_ID of its own.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+
+from drive_ros.bag.reader import read_messages, read_signals
+from drive_ros.core import scenario
+from drive_ros.core.bench import controller_params
+from drive_ros.core.stepper import SignalCollector, run
+from drive_ros.launcher import DomainLease
+
+from conftest import CLI, REPO, SCENARIOS, run_cli
+
+SHORT = ["--set", "duration=0.004", "--set", "references.torque=[[0,0],[0.001,5.0]]"]
+
+
+@pytest.fixture(scope="module")
+def demo_runs(tmp_path_factory):
+    """The demo (shortened) run four ways: multi-process twice, single-process, in-process."""
+    base = tmp_path_factory.mktemp("demo")
+    out = {}
+    for name, extra in (("mp1", []), ("mp2", []), ("sp", ["--single-process"]),
+                        ("ip", ["--in-process"])):
+        run_cli("run", SCENARIOS / "demo.yaml", "--out", base / name, *SHORT, *extra)
+        out[name] = base / name
+    return out
+
+
+def _mcap(d):
+    return (d / "bag" / "bag_0.mcap").read_bytes()
+
+
+def test_same_scenario_twice_gives_bit_identical_bags(demo_runs):
+    assert _mcap(demo_runs["mp1"]) == _mcap(demo_runs["mp2"])
+    assert (demo_runs["mp1"] / "bag" / "metadata.yaml").read_bytes() == \
+        (demo_runs["mp2"] / "bag" / "metadata.yaml").read_bytes()
+
+
+def test_multi_process_equals_single_process_bag(demo_runs):
+    assert _mcap(demo_runs["mp1"]) == _mcap(demo_runs["sp"])
+
+
+def test_graph_equals_in_process_stepper(demo_runs):
+    assert _mcap(demo_runs["mp1"]) == _mcap(demo_runs["ip"])
+    # and the numbers equal the core stepper's own records, without any bag in between
+    sc = scenario.load(demo_runs["mp1"] / "scenario.yaml")
+    collect = SignalCollector(sc)
+    run(sc, sink=collect)
+    expected = collect.signals()
+    got = read_signals(demo_runs["mp1"] / "bag")
+    assert set(expected) <= set(got)
+    for topic, cols in expected.items():
+        for field, values in cols.items():
+            np.testing.assert_array_equal(got[topic][field], values, err_msg=f"{topic}.{field}")
+
+
+def test_bag_holds_every_period_of_every_topic(demo_runs):
+    sc = scenario.load(demo_runs["mp1"] / "scenario.yaml")
+    K = round(sc["duration"] / sc["T_s"])
+    sig = read_signals(demo_runs["mp1"] / "bag")
+    T = round(sc["T_s"] * 1e9)
+    for topic in ("i_s_abc", "i_s_dq", "rotor_state", "i_s_abc_meas", "rotor_meas",
+                  "i_s_dq_ref", "rotor_ref"):
+        np.testing.assert_array_equal(sig[topic]["t"], np.arange(K) * T, err_msg=topic)
+    for topic in ("u_s_dq_cmd", "u_s_ab_cmd"):  # u[k+1] stamped t_k+1
+        np.testing.assert_array_equal(sig[topic]["t"], np.arange(1, K + 1) * T, err_msg=topic)
+
+
+def test_two_step_delay_of_fig_2_4(demo_runs):
+    """The command computed from the sample of t_k is applied over [t_k+1, t_k+2)."""
+    sig = read_signals(demo_runs["mp1"] / "bag")
+    cmd, applied = sig["u_s_ab_cmd"], sig["u_s_ab_applied"]
+    # applied at t_j is the (limited) command stamped t_j; the first period holds zero voltage
+    assert applied["x"][0] == 0.0 and applied["y"][0] == 0.0
+    n = len(applied["t"]) - 1
+    mag_cmd = np.hypot(cmd["x"][:n], cmd["y"][:n])
+    ok = mag_cmd <= 220.0
+    np.testing.assert_array_equal(applied["x"][1:][ok], cmd["x"][:n][ok])
+    np.testing.assert_array_equal(applied["t"][1:], cmd["t"][:n])
+
+
+def test_reference_step_is_first_seen_two_samples_later():
+    """At standstill and rest, an i_q* step at t_k0 moves the current first at t_k0+2 (Fig. 2.4)."""
+    sc = scenario.load(SCENARIOS / "fig2_8a_pi_nominal.yaml")
+    collect = SignalCollector(sc)
+    run(sc, sink=collect)
+    sig = collect.signals()
+    ref, i = sig["i_s_dq_ref"]["y"], sig["i_s_dq"]["y"]
+    k0 = int(np.flatnonzero(ref > 0)[0])
+    assert i[k0] == 0.0 and i[k0 + 1] == 0.0 and i[k0 + 2] > 0.1
+
+
+def test_summary_json(demo_runs):
+    s = json.loads((demo_runs["mp1"] / "summary.json").read_text())
+    assert s["exit_code"] == 0 and s["periods"] == 64 and s["mode"] == "multi-process"
+    assert s["controller_compute_time"]["n"] == 64
+    assert s["step"]["signal"] == "i_q" and s["step"]["final"] == pytest.approx(
+        5.0 / (1.5 * 3 * 0.334))
+    assert s["real_time_factor"] > 0
+
+
+def _publisher_script(domain: int, values: list, delay: float) -> str:
+    """A separate rclpy process publishing std_msgs/Float64 as `ros2 topic pub` does."""
+    return textwrap.dedent(f"""
+        import os, time, rclpy
+        from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy, HistoryPolicy
+        from std_msgs.msg import Float64
+        rclpy.init()
+        node = rclpy.create_node("topic_pub")
+        qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
+        pub = node.create_publisher(Float64, "torque_ref", qos)
+        t0 = time.monotonic()
+        while pub.get_subscription_count() < 2 and time.monotonic() - t0 < 60:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        time.sleep({delay})
+        for v in {values!r}:
+            pub.publish(Float64(data=float(v)))
+            t1 = time.monotonic()
+            while time.monotonic() - t1 < 0.5:
+                rclpy.spin_once(node, timeout_sec=0.05)
+        pub.wait_for_all_acked()
+        node.destroy_node()
+        rclpy.shutdown()
+    """)
+
+
+def test_external_torque_ref_from_a_separate_publisher(tmp_path):
+    """/torque_ref from another process is applied from the next period on and recorded;
+    a NaN is rejected and the last valid value kept."""
+    lease = DomainLease()
+    try:
+        env = dict(os.environ, ROS_DOMAIN_ID=str(lease.domain),
+                   ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+        pub = subprocess.Popen([sys.executable, "-c",
+                                _publisher_script(lease.domain, [4.0, "nan"], 1.0)], env=env)
+        out = tmp_path / "ext"
+        proc = run_cli("run", SCENARIOS / "demo.yaml", "--out", out, "--set", "duration=0.3",
+                       "--set", "references.torque=0", "--set", "load.speed_rpm=0",
+                       "--domain-id", lease.domain, env=env, check=False, timeout=600)
+        pub.wait(timeout=60)
+    finally:
+        lease.release()
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "rejected" in proc.stderr  # the NaN, logged by the controller
+    sig = read_signals(out / "bag")
+    raw = sig["torque_ref"]["data"]
+    assert raw[0] == 4.0 and math.isnan(raw[1])
+    tau = sig["rotor_ref"]["effort"]
+    k = int(np.flatnonzero(tau != 0.0)[0])
+    assert 0 < k < len(tau) - 1
+    np.testing.assert_array_equal(tau[k:], 4.0)  # applied from then on, NaN did not replace it
+    # applied from the period after its arrival: the recorder logs it at the sim time it saw
+    t_arrival = sig["torque_ref"]["t"][0]
+    assert sig["rotor_ref"]["t"][k] >= t_arrival
+    sc = scenario.load(out / "scenario.yaml")
+    iq = controller_params(sc).i_q_for_torque(4.0)
+    np.testing.assert_array_equal(sig["i_s_dq_ref"]["y"][k:], iq)
+
+
+def test_sigint_leaves_a_readable_bag(tmp_path):
+    out = tmp_path / "int"
+    proc = subprocess.Popen([*CLI, "run", str(SCENARIOS / "demo.yaml"), "--out", str(out),
+                             "--set", "duration=2.0"], cwd=REPO, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    for line in proc.stderr:
+        if "progress" in line or time.monotonic() > deadline:
+            break
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode != 0
+    msgs = list(read_messages(out / "bag"))
+    assert len(msgs) > 100
+    # rosbags, an independent reader, opens it too and sees the same count
+    from rosbags.rosbag2 import Reader
+    with Reader(out / "bag") as reader:
+        assert sum(1 for _ in reader.messages()) == len(msgs)
+    t = [m[2] for m in msgs]
+    assert t == sorted(t)
+
+
+@pytest.mark.parametrize("override, field", [
+    ("controller.scale.L_q=abc", "controller.scale.L_q"),
+    ("controller.typo=1", "controller.typo"),
+    ("duration=.nan", "duration"),
+    ("inverter.u_max=-5", "inverter.u_max"),
+    ("machine.params.L_d=1e400", "machine.params.L_d"),
+])
+def test_bad_input_names_the_field_and_starts_nothing(tmp_path, override, field):
+    out = tmp_path / "bad"
+    proc = run_cli("run", SCENARIOS / "demo.yaml", "--out", out, "--set", override, check=False)
+    assert proc.returncode == 2
+    assert field in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert not out.exists()
+
+
+def test_bad_scenario_file(tmp_path, scenario_file):
+    p = scenario_file({"name": "x", "load": {"mode": "sped"}})
+    proc = run_cli("run", p, "--out", tmp_path / "o", check=False)
+    assert proc.returncode == 2 and "load.mode" in proc.stderr and not (tmp_path / "o").exists()
