@@ -1,5 +1,5 @@
 name: fig2_8a_pi_nominal
-description: PI symmetric optimum at nominal inductance, zero speed, i_q step 0 -> 4 A at 2 ms.
+description: PI symmetric optimum at nominal inductance, zero speed, i_q step 0 -> 2 A at 2 ms.
 reproduces: "Fig. 2.8 (a): PI, symmetric optimum, nominal parameters, 0 rpm"
 seed_reports: "characteristic overshoot 40.4 % (measured); the discrete loop (2.37) gives about 31 %"
 seed: 1
@@ -9,5 +9,5 @@ inverter: {limit: circle, u_max: 220.0, hold: ab}
 load: {mode: speed, speed_rpm: 0}
 controller: {type: pi}
 references:
-  i_q: [[0.0, 0.0], [0.002, 4.0]]
+  i_q: [[0.0, 0.0], [0.002, 2.0]]
 metrics: {signal: i_q}

@@ -1,5 +1,5 @@
 name: fig2_8b_pi_L_double
-description: PI symmetric optimum with the controller assuming twice the inductance (L̂ = 2L, Δ = 1), zero speed, i_q step 0 -> 4 A at 2 ms.
+description: PI symmetric optimum with the controller assuming twice the inductance (L̂ = 2L, Δ = 1), zero speed, i_q step 0 -> 2 A at 2 ms.
 reproduces: "Fig. 2.8 (b): PI, symmetric optimum, L̂ = 2L, 0 rpm"
 seed_reports: "a badly damped oscillation and a much stronger overshoot; stability limit stated at Δ = 1.7, (2.37) gives L̂ ≈ 3.6 L"
 seed: 1
@@ -9,5 +9,5 @@ inverter: {limit: circle, u_max: 220.0, hold: ab}
 load: {mode: speed, speed_rpm: 0}
 controller: {type: pi, scale: {L_d: 2.0, L_q: 2.0}}
 references:
-  i_q: [[0.0, 0.0], [0.002, 4.0]]
+  i_q: [[0.0, 0.0], [0.002, 2.0]]
 metrics: {signal: i_q}

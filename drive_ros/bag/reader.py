@@ -16,6 +16,7 @@ from pathlib import Path, PurePath
 import numpy as np
 import yaml
 from mcap.exceptions import EndOfFile
+from mcap.opcode import Opcode
 from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
 from rclpy.serialization import deserialize_message
@@ -23,6 +24,7 @@ from rclpy.serialization import deserialize_message
 __all__ = ["read_raw", "read_messages", "read_signals", "bag_info"]
 
 _MCAP_MAGIC = b"\x89MCAP0\r\n"
+_FOOTER_LENGTH = 8 + 8 + 4  # summary_start, summary_offset_start, summary_crc
 
 
 def _metadata(bag_dir: Path) -> dict | None:
@@ -49,12 +51,15 @@ def _mcap_files(bag_dir: Path, metadata: dict | None) -> list[Path]:
 
 
 def _is_complete(path: Path) -> bool:
-    """True if the MCAP file ends with the closing magic (it was finished)."""
+    """True if the MCAP file ends with a footer record and the magic (the writer finished it)."""
+    tail_size = 1 + 8 + _FOOTER_LENGTH + len(_MCAP_MAGIC)
     with open(path, "rb") as f:
-        if f.seek(0, 2) < 2 * len(_MCAP_MAGIC):
+        if f.seek(0, 2) < len(_MCAP_MAGIC) + tail_size:
             return False
-        f.seek(-len(_MCAP_MAGIC), 2)
-        return f.read() == _MCAP_MAGIC
+        f.seek(-tail_size, 2)
+        tail = f.read()
+    return (tail[0] == Opcode.FOOTER and int.from_bytes(tail[1:9], "little") == _FOOTER_LENGTH
+            and tail[-len(_MCAP_MAGIC):] == _MCAP_MAGIC)
 
 
 class _McapScan:

@@ -140,7 +140,7 @@ class BagWriter:
         info["count"] += 1
         self._mcap.add_message(channel_id=info["channel_id"], log_time=int(log_time_ns),
                                data=data, publish_time=int(publish_time_ns),
-                               sequence=info["count"] - 1)
+                               sequence=info["count"] & 0xFFFFFFFF)
         self._count += 1
         self._start_ns = log_time_ns if self._start_ns is None else min(self._start_ns, log_time_ns)
         self._end_ns = max(self._end_ns, log_time_ns)

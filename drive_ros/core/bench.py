@@ -228,7 +228,7 @@ class ControllerStage:
         self.speed_mode = sc["speed_control"]["enabled"]
         self.i_d_ref = _profile(refs["i_d"], refs["interp"])
         self.i_q_ref = None if refs["i_q"] is None else _profile(refs["i_q"], refs["interp"])
-        self.torque_ref = _profile(refs["torque"] if refs["torque"] is not None else 0.0,
+        self.torque_ref = _profile(refs["torque"] if refs["torque"] is not None else [[0.0, 0.0]],
                                    refs["interp"])
         self.tau_limit = 3.0 * p.tau_rated
         self.external: float | None = None
