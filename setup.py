@@ -17,7 +17,6 @@ setup(
         (f"share/{PACKAGE}/config/scenarios", glob("config/scenarios/*.yaml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.py")),
     ],
-    package_data={PACKAGE: ["../config/scenarios/*.yaml"]},
     install_requires=["setuptools"],
     extras_require={"test": ["pytest", "rosbags", "hypothesis"]},
     zip_safe=True,

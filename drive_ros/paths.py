@@ -9,11 +9,12 @@ PACKAGE = "drive_ros"
 
 
 def config_dir() -> Path:
-    """The ``config/`` directory: the source tree's, else ``<prefix>/share/drive_ros/config``."""
-    here = Path(__file__).resolve().parents[1] / "config"
-    if here.is_dir():
-        return here
-    prefixes = [sys.prefix] + os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)
+    """The ``config/`` directory: the source checkout's, else ``<prefix>/share/drive_ros/config``
+    of the first install prefix (``AMENT_PREFIX_PATH`` entries, then this Python's prefix)."""
+    root = Path(__file__).resolve().parents[1]
+    if (root / "package.xml").is_file() and (root / "config").is_dir():
+        return root / "config"
+    prefixes = os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) + [sys.prefix]
     for prefix in filter(None, prefixes):
         candidate = Path(prefix) / "share" / PACKAGE / "config"
         if candidate.is_dir():

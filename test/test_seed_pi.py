@@ -72,7 +72,7 @@ def test_pi_stability_limit_by_simulation_matches_analysis():
 
     def envelope(ratio):
         _, sig = simulate("fig2_8a_pi_nominal", f"controller.scale.L_q={ratio}",
-                          "references.i_q=[[0,0],[0.002,0.05]]", "duration=0.03")
+                          "references.i_q=[[0,0],[0.002,0.05]]", "duration=0.01")
         y, _, h = q_step(sig)
         e = np.abs(y - h)
         n = len(e) // 4

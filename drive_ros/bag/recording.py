@@ -24,7 +24,8 @@ REF_QOS_YAML = qos_profile_yaml("reliable", "volatile", "keep_last", 10)
 class SortedRecording:
     """Sorts messages by (log_time, topic rank, arrival order) before writing them."""
 
-    def __init__(self, writer: BagWriter, topic_order: list[str], margin_ns: int = 0):
+    def __init__(self, writer: BagWriter, topic_order: list[str], margin_ns: int = 0,
+                 canonical: frozenset[str] = frozenset()):
         self.writer = writer
         self.rank = {name: i for i, name in enumerate(topic_order)}
         self.margin_ns = margin_ns
@@ -33,6 +34,7 @@ class SortedRecording:
         self.written_until = -1
         self.late = 0
         self.closed = False
+        self.canonical = canonical  # topics whose bytes come from drive_ros.bag.cdr.encode
 
     def add(self, topic: str, data: bytes, log_time_ns: int) -> None:
         if log_time_ns < self.written_until:
@@ -46,7 +48,7 @@ class SortedRecording:
         heap = self.heap
         while heap and heap[0][0] <= limit:
             t, _, _, topic, data = heapq.heappop(heap)
-            self.writer.write(topic, data, t, t)
+            self.writer.write(topic, data, t, t, canonical=topic in self.canonical)
             self.written_until = t
 
     def close(self) -> None:
@@ -63,4 +65,5 @@ def open_recording(bag_dir, topics, margin_ns: int) -> SortedRecording:
     writer = BagWriter(bag_dir)
     for t in topics:
         writer.add_topic(t.name, TYPE_NAMES[t.kind], DATA_QOS_YAML if t.stamped else REF_QOS_YAML)
-    return SortedRecording(writer, [t.name for t in topics], margin_ns)
+    stamped = frozenset(t.name for t in topics if t.stamped)  # published as cdr.encode bytes
+    return SortedRecording(writer, [t.name for t in topics], margin_ns, canonical=stamped)

@@ -114,7 +114,8 @@ class BagWriter:
         self._topics[name] = {"channel_id": channel_id, "type": type_name, "qos_yaml": qos_yaml,
                               "hash": digest, "count": 0}
 
-    def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int) -> None:
+    def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int,
+              canonical: bool = False) -> None:
         """Append one serialized message.
 
         Parameters
@@ -128,6 +129,9 @@ class BagWriter:
             Receive time (ns), MCAP ``log_time``.
         publish_time_ns : int
             Send time (ns), MCAP ``publish_time``.
+        canonical : bool
+            The caller guarantees ``data`` is already canonical (``drive_ros.bag.cdr.encode``):
+            skip the re-encoding (about 10 µs per message).
         """
         self._check_open()
         try:
@@ -136,7 +140,8 @@ class BagWriter:
             raise KeyError(f"topic {topic!r} was not added to the bag") from None
         if log_time_ns < 0 or publish_time_ns < 0:
             raise ValueError(f"topic {topic!r}: negative time ({log_time_ns}, {publish_time_ns})")
-        data = canonical_cdr(info["type"], data)
+        if not canonical:
+            data = canonical_cdr(info["type"], data)
         info["count"] += 1
         self._mcap.add_message(channel_id=info["channel_id"], log_time=int(log_time_ns),
                                data=data, publish_time=int(publish_time_ns),

@@ -1,0 +1,29 @@
+"""Layering (DESIGN): drive_ros.core never imports rclpy, neither directly nor through others."""
+from __future__ import annotations
+
+import pkgutil
+import re
+import subprocess
+import sys
+
+from conftest import REPO
+
+import drive_ros.core
+
+
+def test_core_sources_do_not_import_rclpy():
+    offenders = [str(p.relative_to(REPO)) for p in (REPO / "drive_ros" / "core").rglob("*.py")
+                 if re.search(r"^\s*(import|from)\s+(rclpy|rosidl|std_msgs|geometry_msgs)",
+                              p.read_text(), re.M)]
+    assert offenders == []
+
+
+def test_importing_all_of_core_loads_no_ros_module():
+    mods = [m.name for m in pkgutil.walk_packages(drive_ros.core.__path__, "drive_ros.core.")]
+    code = (f"import sys\nfor m in {mods!r}: __import__(m)\n"
+            "bad = [m for m in sys.modules if m.split('.')[0] in "
+            "('rclpy', 'std_msgs', 'geometry_msgs', 'sensor_msgs', 'rosidl_parser')]\n"
+            "print(bad); sys.exit(1 if bad else 0)")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert len(mods) >= 10
