@@ -54,7 +54,9 @@ def cmd_run(a) -> int:
     if a.in_process:
         def progress(k, n):
             print(f"drive-ros: progress {k}/{n} periods", file=sys.stderr)
+        t_loop = time.monotonic()
         bench = launcher.run_in_process(sc, out / "bag", progress=progress)
+        loop_s = time.monotonic() - t_loop
         code = 0
         budget = sc["T_s"] - sc["sensor"]["conversion_time"]
         compute = compute_time_stats(bench.controller.compute_ns, budget)
@@ -64,6 +66,7 @@ def cmd_run(a) -> int:
         report = out / "nodes.json"
         if report.exists():
             nodes = json.loads(report.read_text())
+        loop_s = float(nodes.get("roles", {}).get("plant", {}).get("loop_wall_s", "nan"))
         ctrl = nodes.get("roles", {}).get("controller", {})
         compute = {k.split("/", 1)[1]: float(v) for k, v in ctrl.items()
                    if k.startswith("compute/")}
@@ -71,14 +74,15 @@ def cmd_run(a) -> int:
     if not (out / "bag" / "metadata.yaml").exists():
         print(f"drive-ros: run failed (exit {code}), no bag written", file=sys.stderr)
         return code or 1
-    summary = make_summary(sc, out / "bag", mode, wall, compute, nodes, code)
+    summary = make_summary(sc, out / "bag", mode, wall, loop_s, compute, nodes, code)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     print(json.dumps(summary, indent=2))
     return code
 
 
-def make_summary(sc, bag_dir: Path, mode: str, wall: float, compute: dict, nodes: dict,
-                 code: int) -> dict:
+def make_summary(sc, bag_dir: Path, mode: str, wall: float, loop_s: float, compute: dict,
+                 nodes: dict, code: int) -> dict:
+    """summary.json: wall time includes start-up and discovery; the loop rate excludes them."""
     from drive_ros.bag.reader import read_signals
     from drive_ros.core.summary import step_summary, voltage_summary
 
@@ -90,7 +94,7 @@ def make_summary(sc, bag_dir: Path, mode: str, wall: float, compute: dict, nodes
         "seed": sc["seed"], "mode": mode, "exit_code": code, "faults": faults,
         "periods": n_periods(sc), "T_s": sc["T_s"], "simulated_time_s": sim,
         "wall_time_s": wall, "real_time_factor": sim / wall if wall > 0 else None,
-        "periods_per_second": n_periods(sc) / wall if wall > 0 else None,
+        "loop_periods_per_second": n_periods(sc) / loop_s if loop_s > 0 else None,
         "controller_compute_time": compute,
         "step": step_summary(sc, signals),
         "voltage": voltage_summary(signals),

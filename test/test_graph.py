@@ -215,3 +215,21 @@ def test_bad_scenario_file(tmp_path, scenario_file):
     p = scenario_file({"name": "x", "load": {"mode": "sped"}})
     proc = run_cli("run", p, "--out", tmp_path / "o", check=False)
     assert proc.returncode == 2 and "load.mode" in proc.stderr and not (tmp_path / "o").exists()
+
+
+def test_speed_cascade_graph_with_speed_pi_node(tmp_path):
+    """speed_pi as its own process: the speed follows the step, torque stays within its limit,
+    and the multi-process bag equals the in-process one."""
+    runs = {}
+    for name, extra in (("mp", []), ("ip", ["--in-process"])):
+        runs[name] = tmp_path / name
+        run_cli("run", SCENARIOS / "speed_step_pi.yaml", "--out", runs[name], *extra)
+    assert _mcap(runs["mp"]) == _mcap(runs["ip"])
+    sig = read_signals(runs["mp"] / "bag")
+    ref = sig["rotor_ref"]
+    assert np.all(np.diff(ref["t"]) == 16 * 62_500)  # the speed loop runs every 16 periods
+    assert np.max(np.abs(ref["effort"])) == pytest.approx(10.5)
+    w = sig["rotor_state"]["velocity"]
+    assert w[-1] == pytest.approx(500 * 2 * math.pi / 60, rel=0.02)
+    s = json.loads((runs["mp"] / "summary.json").read_text())
+    assert s["step"]["signal"] == "speed" and abs(s["step"]["steady_state_error"]) < 0.5

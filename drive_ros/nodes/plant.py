@@ -48,6 +48,7 @@ class PlantNode(BenchNode):
 
     def on_ready(self) -> None:
         self.running = True
+        self.t_first_period = time.monotonic()
         self.get_logger().info(f"graph ready ({', '.join(self.roles)}); running {self.K} periods")
         self.publish_period()
 
@@ -76,7 +77,9 @@ class PlantNode(BenchNode):
             self.publish_period()
 
     def end(self, t_ns: int, fault: str = "") -> None:
-        self.publish_run_end(t_ns, {"t_end_ns": t_ns, "periods": self.k, "fault": fault},
+        loop_s = time.monotonic() - self.t_first_period
+        self.publish_run_end(t_ns, {"t_end_ns": t_ns, "periods": self.k, "fault": fault,
+                                    "loop_wall_s": loop_s},
                              level=2 if fault else 0, message=fault)
         self.ended_roles.setdefault(self.role, {})
         if "recorder" not in self.roles:
