@@ -1,5 +1,5 @@
 # Two entry points (README): `make demo` and `make test`. Each bootstraps .venv when missing.
-PY ?= python3.11
+PY ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed

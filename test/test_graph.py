@@ -177,14 +177,16 @@ def test_sigint_leaves_a_readable_bag(tmp_path):
     proc = subprocess.Popen([*CLI, "run", str(SCENARIOS / "demo.yaml"), "--out", str(out),
                              "--set", "duration=2.0"], cwd=REPO, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 120
-    for line in proc.stderr:
-        if "progress" in line or time.monotonic() > deadline:
+    seen = []
+    for line in proc.stderr:  # wait until the plant reports progress: the graph is running
+        seen.append(line)
+        if "progress" in line:
             break
+    assert proc.poll() is None, "".join(seen)[-3000:]
     time.sleep(1.0)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode != 0
+    assert proc.returncode == 130, err[-3000:]
     msgs = list(read_messages(out / "bag"))
     assert len(msgs) > 100
     # rosbags, an independent reader, opens it too and sees the same count

@@ -27,3 +27,14 @@ def test_importing_all_of_core_loads_no_ros_module():
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert len(mods) >= 10
+
+
+def test_readme_topic_table_lists_every_topic():
+    """The README's topic table stays true to drive_ros.core.topics."""
+    from drive_ros.core import scenario
+    from drive_ros.core.topics import topic_table
+
+    readme = (REPO / "README.md").read_text()
+    sc = scenario.load(REPO / "config" / "scenarios" / "speed_step_pi.yaml")
+    for t in topic_table(sc):
+        assert f"| `{t.name}` |" in readme, t.name

@@ -107,3 +107,20 @@ def test_every_scenario_file_is_valid_and_names_its_figure():
         sc = scenario.load(p)
         assert sc["name"] == p.stem
         assert sc["reproduces"] and sc["seed_reports"], p.name
+
+
+def _ripple(sig, t_from):
+    t = sig["i_s_dq"]["t"] / 1e9
+    tail = t >= t_from
+    return np.std(sig["i_s_dq"]["y"][tail]), np.std(sig["i_s_dq"]["x"][tail])
+
+
+def test_2dof_harmonic_ripple_is_that_of_the_sole_pi():
+    """Fig. 2.9 (d): "the disturbance response is identical to the sole PI controller"."""
+    _, pi = simulate("fig2_8d_pi_2000rpm_harmonics")
+    _, dof = simulate("fig2_9d_2dof_2000rpm_harmonics")
+    rq_pi, rd_pi = _ripple(pi, 0.015)
+    rq_dof, rd_dof = _ripple(dof, 0.015)
+    assert rq_dof == pytest.approx(rq_pi, rel=0.05) and rd_dof == pytest.approx(rd_pi, rel=0.05)
+    # the calibration of the harmonic amplitudes (scenario file): seed 140 mA q, 50 mA d
+    assert rq_pi == pytest.approx(0.140, rel=0.05) and rd_pi == pytest.approx(0.050, rel=0.1)

@@ -1,8 +1,9 @@
 name: fig2_9d_2dof_2000rpm_harmonics
 description: >
   2DoF (model feedforward + PI on the delayed reference) at 2000 rpm (100 Hz electrical) with spatial flux harmonics (6th and 12th in
-  the dq frame), i_q step 0 -> 1 A at 5 ms. The seed gives no harmonic amplitudes: the values here
-  are a plant assumption of this project (ψ_6 of about 0.6 % of ψ_PM), documented in the README.
+  the dq frame), i_q step 0 -> 1 A at 5 ms. The seed gives no harmonic amplitudes: ψ_q6 = 1.33 mVs (0.4 % of ψ_PM)
+  was identified from Fig. 2.8 (d) (PI ripple 140 mA RMS on q, 50 mA on d), so for the plain PI
+  that ripple is a calibration, not a prediction; every other controller's ripple is a prediction.
 reproduces: "Fig. 2.9 (d): 2DoF (feedforward + PI), symmetric optimum, 2000 rpm, flux harmonics"
 seed_reports: "disturbance (harmonic ripple) response identical to the sole PI"
 seed: 1
@@ -10,8 +11,8 @@ T_s: 62.5e-6
 duration: 0.03
 machine:
   harmonics:
-    - {order: 6, psi_d: 0.0007, psi_q: 0.002, phase: 0.0}
-    - {order: 12, psi_d: 0.0001, psi_q: 0.0003, phase: 0.5}
+    - {order: 6, psi_d: 0.0, psi_q: 0.00133, phase: 0.0}
+    - {order: 12, psi_d: 0.0, psi_q: 0.0001, phase: 0.0}
 inverter: {limit: circle, u_max: 220.0, hold: ab}
 load: {mode: speed, speed_rpm: 2000}
 controller: {type: pi, pi: {two_dof: true}}
