@@ -119,10 +119,14 @@ def cmd_plot(a) -> int:
 
 
 def cmd_list(_a) -> int:
+    bad = 0
     for p in sorted((paths.config_dir() / "scenarios").glob("*.yaml")):
-        sc = scenario_mod.load(p)
-        print(f"{p.stem:28s} {sc['reproduces']}")
-    return 0
+        try:
+            print(f"{p.stem:32s} {scenario_mod.load(p)['reproduces']}")
+        except scenario_mod.ScenarioError as exc:
+            bad += 1
+            print(f"{p.stem:32s} INVALID: {exc}")
+    return EXIT_BAD_INPUT if bad else 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -139,7 +143,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="all nodes in one process (one executor)")
     g.add_argument("--in-process", action="store_true",
                    help="no ROS graph: the core stepper, same numbers and bag")
-    r.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default: a free one)")
+    r.add_argument("--domain-id", type=int, choices=range(0, 233), metavar="0..232",
+                   help="ROS_DOMAIN_ID (default: a free one)")
     r.add_argument("--force", action="store_true", help="replace a non-empty output directory")
     r.set_defaults(func=cmd_run)
     i = sub.add_parser("info", help="topics, counts and duration of a bag")

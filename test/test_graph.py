@@ -25,7 +25,11 @@ from drive_ros.launcher import DomainLease
 
 from conftest import CLI, REPO, SCENARIOS, run_cli
 
-SHORT = ["--set", "duration=0.004", "--set", "references.torque=[[0,0],[0.001,5.0]]"]
+# the demo, shortened, with a noisy quantizing current sensor and a finite-resolution encoder,
+# so determinism covers the seeded random streams too
+SHORT = ["--set", "duration=0.004", "--set", "references.torque=[[0,0],[0.001,5.0]]",
+         "--set", "sensor.noise_std=0.02", "--set", "sensor.lsb=0.01",
+         "--set", "sensor.encoder_counts=4096", "--set", "sensor.speed_window=4"]
 
 
 @pytest.fixture(scope="module")
@@ -68,6 +72,58 @@ def test_graph_equals_in_process_stepper(demo_runs):
             np.testing.assert_array_equal(got[topic][field], values, err_msg=f"{topic}.{field}")
 
 
+def test_independent_readers_see_exactly_what_the_bench_published(demo_runs):
+    """rosbags and mcap + mcap-ros2-support decode every message of the graph's bag to the values
+    the core stages produced (the stepper's records)."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    sc = scenario.load(demo_runs["mp1"] / "scenario.yaml")
+    collect = SignalCollector(sc)
+    run(sc, sink=collect)
+    expected = {(topic, t): v for topic, rows in collect.rows.items() for t, *v in rows}
+
+    def values(msg):
+        if hasattr(msg, "vector"):
+            return [msg.vector.x, msg.vector.y, msg.vector.z]
+        return [msg.position[0], msg.velocity[0], msg.effort[0]]
+
+    def stamp(msg):
+        return msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+
+    bag = demo_runs["mp1"] / "bag"
+    store = get_typestore(Stores.ROS2_KILTED)
+    got_rosbags = {}
+    with Reader(bag) as reader:
+        for conn, t, raw in reader.messages():
+            msg = store.deserialize_cdr(raw, conn.msgtype)
+            assert t == stamp(msg)
+            got_rosbags[(conn.topic, t)] = values(msg)
+    got_mcap = {}
+    with open(next(bag.glob("*.mcap")), "rb") as f:
+        for _, channel, message, msg in make_reader(
+                f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            got_mcap[(channel.topic, message.log_time)] = values(msg)
+    assert got_rosbags == expected
+    assert got_mcap == expected
+
+
+def test_seed_selects_the_noise_realization(tmp_path):
+    sc = scenario.load(SCENARIOS / "demo.yaml", [a for a in SHORT if a != "--set"])
+
+    def meas(seed):
+        c = SignalCollector(sc)
+        run(dict(sc, seed=seed), sink=c)
+        return c.signals()["i_s_abc_meas"]["x"]
+
+    a, b, c = meas(1), meas(1), meas(2)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+    assert np.all(np.abs(np.round(a / 0.01) * 0.01 - a) < 1e-12)  # quantized to the LSB
+
+
 def test_bag_holds_every_period_of_every_topic(demo_runs):
     sc = scenario.load(demo_runs["mp1"] / "scenario.yaml")
     K = round(sc["duration"] / sc["T_s"])
@@ -88,7 +144,7 @@ def test_two_step_delay_of_fig_2_4(demo_runs):
     assert applied["x"][0] == 0.0 and applied["y"][0] == 0.0
     n = len(applied["t"]) - 1
     mag_cmd = np.hypot(cmd["x"][:n], cmd["y"][:n])
-    ok = mag_cmd <= 220.0
+    ok = mag_cmd < 220.0
     np.testing.assert_array_equal(applied["x"][1:][ok], cmd["x"][:n][ok])
     np.testing.assert_array_equal(applied["t"][1:], cmd["t"][:n])
 

@@ -4,7 +4,7 @@ description: >
   control tuned by the symmetric optimum (T_n = 8 T_s, V_R = L/(4 T_s)), 16 kHz, torque step
   0 -> 5 N·m at 5 ms (i_q* = 3.33 A).
 reproduces: "Section 2.7 / Fig. 2.8: PI current control, symmetric optimum, step at 2000 rpm (no flux harmonics)"
-seed_reports: "Fig. 2.8a: 40.4 % overshoot measured at 0 rpm; (2.37) gives about 31 % (see README, "Seed numbers")"
+seed_reports: "Fig. 2.8a: 40.4 % overshoot measured at 0 rpm; (2.37) gives about 31 % (see README, Seed numbers)"
 seed: 1
 T_s: 62.5e-6
 duration: 0.02

@@ -1,0 +1,63 @@
+"""The drive-ros CLI as a user calls it: info, plot, list, and the open-loop controller."""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from drive_ros.core import scenario
+from drive_ros.core.stepper import SignalCollector, run
+
+from conftest import SCENARIOS, run_cli
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("cli") / "run"
+    run_cli("run", "fig2_8a_pi_nominal", "--out", out, "--in-process")
+    return out
+
+
+def test_info_reports_topics_and_counts(short_run):
+    info = json.loads(run_cli("info", short_run / "bag").stdout)
+    assert info["topics"]["i_s_dq"]["message_count"] == 128
+    assert info["topics"]["i_s_dq"]["type"] == "geometry_msgs/msg/Vector3Stamped"
+    assert info["duration_ns"] == 128 * 62_500
+
+
+def test_plot_writes_a_png(short_run, tmp_path):
+    png = tmp_path / "step.png"
+    run_cli("plot", short_run / "bag", "--out", png)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+
+
+def test_list_names_every_scenario_with_its_figure():
+    out = run_cli("list").stdout
+    for p in SCENARIOS.glob("*.yaml"):
+        assert p.stem in out
+    assert "Fig. 2.8 (b)" in out
+
+
+def test_existing_output_directory_is_not_overwritten_without_force(short_run):
+    proc = run_cli("run", "fig2_8a_pi_nominal", "--out", short_run, "--in-process", check=False)
+    assert proc.returncode == 2 and "--force" in proc.stderr
+    assert (short_run / "bag" / "metadata.yaml").exists()
+
+
+def test_openloop_voltage_step_gives_the_rl_step_response():
+    """Open-loop dq voltage step at standstill (identification experiment): i_q follows the
+    closed-form RL response (2.31) exactly, starting at the scheduled instant (no delay)."""
+    sc = scenario.load(SCENARIOS / "fig2_8a_pi_nominal.yaml", [
+        "controller.type=openloop", "controller.openloop.u_2=[[0,0],[0.001,10.0]]",
+        "duration=0.004"])
+    c = SignalCollector(sc)
+    run(sc, sink=c)
+    sig = c.signals()
+    t = sig["i_s_dq"]["t"] / 1e9
+    R, L = 0.92, 7.2e-3
+    expected = np.where(t > 0.001, 10.0 / R * (1 - np.exp(-(t - 0.001) * R / L)), 0.0)
+    np.testing.assert_allclose(sig["i_s_dq"]["y"], expected, atol=1e-9)
+    np.testing.assert_allclose(sig["i_s_dq"]["x"], 0.0, atol=1e-12)
+    assert math.isclose(sig["u_s_dq_applied"]["y"][-1], 10.0)
