@@ -41,6 +41,7 @@ from drive_ros.bag.cdr import decode, encode
 from .messages import CONTROL_QOS, DATA_QOS, MSG_TYPES, status_msg
 
 EXIT_OK, EXIT_FAULT, EXIT_CONFIG = 0, 1, 2
+END_LINGER = 30.0  # s (wall) a node waits for the recorder's end marker before giving up
 
 
 class ConfigError(Exception):
@@ -77,7 +78,8 @@ class BenchNode(Node):
         self._end_pub = self.create_publisher(MSG_TYPES["status"], "run_end", CONTROL_QOS)
         self.create_subscription(MSG_TYPES["status"], "run_end", self._on_run_end, CONTROL_QOS)
         self.ended_roles: dict[str, dict] = {}
-        self._ready_timer = self.create_timer(0.02, self._check_ready, clock=self.steady)
+        self._ended_at: float | None = None  # wall time this node published its end marker
+        self.create_timer(0.02, self._housekeeping, clock=self.steady)
         self._t_start = time.monotonic()
 
     # -- parameters ---------------------------------------------------------------------------
@@ -129,9 +131,16 @@ class BenchNode(Node):
         return all(pub.get_subscription_count() >= self.expected_readers(name)
                    for name, pub in self.pubs.items())
 
+    def _housekeeping(self) -> None:
+        """Ready handshake until ready; after the end marker, give up waiting for the recorder
+        after ``END_LINGER`` s (it died or was killed): exit with a fault."""
+        if not self.is_ready:
+            self._check_ready()
+        elif (self._ended_at is not None and not self.done
+              and time.monotonic() - self._ended_at > END_LINGER):
+            self.fail(f"no end marker from the recorder {END_LINGER} s after the run ended")
+
     def _check_ready(self) -> None:
-        if self.is_ready:
-            return
         if self.publishers_matched() and self.inputs_ready():
             self.is_ready = True
             self._ready_pub.publish(status_msg(0, self.role, {"ready": "true"}))
@@ -177,7 +186,11 @@ class BenchNode(Node):
 
     def finish_run(self, t_end_ns) -> None:
         self.publish_run_end(int(t_end_ns), self.end_values())
+        self.mark_ended()
+
+    def mark_ended(self) -> None:
         self.ended_roles.setdefault(self.role, {})
+        self._ended_at = time.monotonic()
 
     def end_values(self) -> dict:
         return {}

@@ -81,7 +81,7 @@ class PlantNode(BenchNode):
         self.publish_run_end(t_ns, {"t_end_ns": t_ns, "periods": self.k, "fault": fault,
                                     "loop_wall_s": loop_s},
                              level=2 if fault else 0, message=fault)
-        self.ended_roles.setdefault(self.role, {})
+        self.mark_ended()
         if "recorder" not in self.roles:
             self.done = True
 
