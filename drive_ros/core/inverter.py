@@ -17,13 +17,15 @@ import numbers
 
 import numpy as np
 
-from .transforms import ab_to_dq, dq_to_ab
+from .transforms import dq_to_ab
 
 KINDS = ("circle", "hexagon")
 _TOL = 1e-12
 # unit normals of the hexagon's edges (30°, 90°, 150°; the other three are their negatives)
 _NORMALS = np.array([[math.cos(a), math.sin(a)] for a in (math.pi / 6, math.pi / 2,
                                                             5 * math.pi / 6)])
+_N = tuple(tuple(n) for n in _NORMALS.tolist())  # the same normals as float pairs
+_F8 = np.dtype(np.float64)
 
 
 def _positive(x) -> bool:
@@ -60,29 +62,47 @@ class VoltageLimit:
         self.kind = kind
         self.u_max = None if u_max is None else float(u_max)
         self.u_dc = None if u_dc is None else float(u_dc)
+        self._circle = kind == "circle"
+        self._r_in = self.inscribed_radius
 
     @property
     def inscribed_radius(self) -> float:
         """Radius (V) of the largest circle inside the limit: ``u_max`` or ``u_dc / sqrt(3)``."""
         return self.u_max if self.kind == "circle" else self.u_dc / math.sqrt(3.0)
 
-    def _ratio(self, u_ab: np.ndarray) -> float:
+    def _ratio(self, u_ab) -> float:
         """How far ``u_ab`` reaches relative to the boundary along its direction (1 = on it)."""
-        if self.kind == "circle":
-            m = math.hypot(u_ab[0], u_ab[1])
+        return self._ratio_f(float(u_ab[0]), float(u_ab[1]))
+
+    def _ratio_f(self, a: float, b: float) -> float:
+        if self._circle:
+            m = math.hypot(a, b)
         else:
-            m = float(np.max(np.abs(_NORMALS @ u_ab)))
-        return m / self.inscribed_radius
+            (n0a, n0b), (n1a, n1b), (n2a, n2b) = _N
+            m = max(abs(n0a * a + n0b * b), abs(n1a * a + n1b * b), abs(n2a * a + n2b * b))
+        return m / self._r_in
+
+    def _limit_f(self, a: float, b: float) -> tuple[float, float]:
+        r = self._ratio_f(a, b)
+        return (a / r, b / r) if r > 1.0 + _TOL else (a, b)
 
     def limit_ab(self, u_ab) -> np.ndarray:
         """Limited stationary-frame voltage (V), shape (2,), same direction as ``u_ab``."""
-        u = np.array(u_ab, dtype=float)
-        r = self._ratio(u)
-        return u / r if r > 1.0 + _TOL else u
+        if not (type(u_ab) is np.ndarray and u_ab.dtype is _F8 and u_ab.shape == (2,)):
+            u_ab = np.array(u_ab, dtype=float)
+            if u_ab.shape != (2,):  # not a 2-vector: the generic array path
+                r = self._ratio(u_ab)
+                return u_ab / r if r > 1.0 + _TOL else u_ab
+        return np.array(self._limit_f(*u_ab.tolist()))
 
     def limit_dq(self, u_dq, theta_el: float) -> np.ndarray:
         """Limited rotor-frame voltage (V), shape (2,); ``theta_el`` (rad) places the hexagon."""
-        return ab_to_dq(self.limit_ab(dq_to_ab(u_dq, theta_el)), theta_el)
+        c, s = math.cos(theta_el), math.sin(theta_el)
+        if type(u_dq) is np.ndarray and u_dq.ndim == 1:
+            u_dq = u_dq.tolist()
+        d, q = float(u_dq[0]), float(u_dq[1])
+        a, b = self._limit_f(c * d - s * q, s * d + c * q)  # dq_to_ab, limit, ab_to_dq
+        return np.array([c * a + s * b, -s * a + c * b])
 
     def saturated(self, u, theta_el: float | None = None) -> bool:
         """True if ``u`` lies outside the limit; ``u`` is αβ, or dq when ``theta_el`` is given."""

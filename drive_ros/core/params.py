@@ -109,13 +109,16 @@ class PMSMParams:
         theta_el : float
             Electrical rotor angle (rad); only the harmonics depend on it.
         """
-        psi_d = self.L_d * float(i_dq[0]) + self.psi_pm
-        psi_q = self.L_q * float(i_dq[1])
+        return np.array(self._flux(float(i_dq[0]), float(i_dq[1]), theta_el))
+
+    def _flux(self, i_d: float, i_q: float, theta_el: float) -> tuple[float, float]:
+        psi_d = self.L_d * i_d + self.psi_pm
+        psi_q = self.L_q * i_q
         for h in self.harmonics:
             arg = h.order * theta_el + h.phase
             psi_d += h.psi_d * math.cos(arg)
             psi_q += h.psi_q * math.sin(arg)
-        return np.array([psi_d, psi_q])
+        return psi_d, psi_q
 
     def torque(self, i_dq, theta_el: float = 0.0) -> float:
         """Air-gap torque ``1.5 n_p (psi_d i_q - psi_q i_d)`` (N·m).
@@ -123,13 +126,15 @@ class PMSMParams:
         Without harmonics this is (2.10),
         ``1.5 n_p psi_pm i_q + 1.5 n_p (L_d - L_q) i_d i_q``.
         """
-        psi = self.flux(i_dq, theta_el)
-        return 1.5 * self.n_p * (psi[0] * float(i_dq[1]) - psi[1] * float(i_dq[0]))
+        i_d, i_q = float(i_dq[0]), float(i_dq[1])
+        psi_d, psi_q = self._flux(i_d, i_q, theta_el)
+        return 1.5 * self.n_p * (psi_d * i_q - psi_q * i_d)
 
     def i_q_for_torque(self, tau: float) -> float:
         """q current (A) for torque ``tau`` (N·m), ``tau / (1.5 n_p psi_pm)``, reluctance torque
         neglected (the controllers' conversion)."""
-        _require(self.psi_pm > 0, "psi_pm", "must be > 0 to convert torque to i_q")
+        if not self.psi_pm > 0:
+            raise ValueError("psi_pm: must be > 0 to convert torque to i_q")
         return tau / (1.5 * self.n_p * self.psi_pm)
 
 

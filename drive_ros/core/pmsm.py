@@ -33,12 +33,13 @@ from scipy.linalg import expm
 
 from .mechanics import ImposedSpeed, InertiaLoad
 from .params import PMSMParams
-from .transforms import ab_to_abc, dq_to_ab
 
 HOLDS = ("ab", "dq")
 _RK4_H_FUND = 0.005  # max omega_el * h and R/L * h of an RK4 substep
 _RK4_H_HARM = 0.02  # max order * omega_el * h (harmonic back-EMF terms are small)
 _CACHE_SIZE = 256
+_HALF_SQRT3 = 0.5 * math.sqrt(3.0)
+_F8 = np.dtype(np.float64)
 
 
 class PMSMPlant:
@@ -113,13 +114,24 @@ class PMSMPlant:
         self.theta_m = float(theta_m0)
         self.omega_m = w0
         self._harm = tuple((h.order, h.psi_d, h.psi_q, h.phase) for h in params.harmonics)
+        self._harm_phase = tuple((h, ph) for h, _, _, ph in self._harm)
         self._max_order = max([1] + [h[0] for h in self._harm])
-        self._cache: dict[float, np.ndarray] = {}
+        self._n_p = params.n_p
+        self._cache: dict[float, tuple[tuple[float, ...], tuple[float, ...]]] = {}
 
     @property
     def theta_el(self) -> float:
         """Electrical angle ``n_p theta_m`` (rad), unwrapped."""
-        return self.params.n_p * self.theta_m
+        return self._n_p * self.theta_m
+
+    def _current(self) -> tuple[float, float]:
+        """``i_dq`` as two floats."""
+        i = self.i_dq
+        if type(i) is np.ndarray and i.shape == (2,):
+            i_d, i_q = i.tolist()
+        else:
+            i_d, i_q = i[0], i[1]
+        return float(i_d), float(i_q)
 
     def step(self, u) -> None:
         """Advance exactly one period ``[t_k, t_k + T_s)`` with ``u`` held.
@@ -129,8 +141,12 @@ class PMSMPlant:
         u : array_like, shape (2,)
             Held voltage (V): αβ for ``hold="ab"``, dq for ``hold="dq"``.
         """
-        u = np.array(u, dtype=float)
-        if u.shape != (2,) or not np.all(np.isfinite(u)):
+        if not (type(u) is np.ndarray and u.dtype is _F8 and u.shape == (2,)):
+            u = np.array(u, dtype=float)
+            if u.shape != (2,):
+                raise ValueError("u: must be two finite numbers (V)")
+        u = tuple(u.tolist())
+        if not (math.isfinite(u[0]) and math.isfinite(u[1])):
             raise ValueError("u: must be two finite numbers (V)")
         t0, t1 = self.t_ns, self.t_ns + self.T_s_ns
         mech = self.mechanics
@@ -147,19 +163,24 @@ class PMSMPlant:
     def analog(self) -> dict:
         """Analog signals at ``t_ns``: ``i_abc`` (3,) A, ``i_dq`` (2,) A, ``theta_m`` rad,
         ``omega_m`` rad/s, ``torque`` N·m (air-gap torque, (2.10) with harmonics)."""
-        th = self.theta_el
+        th = self._n_p * self.theta_m
+        i_d, i_q = self._current()
+        c, s = math.cos(th), math.sin(th)
+        i_a, i_b = c * i_d - s * i_q, s * i_d + c * i_q  # dq_to_ab, then ab_to_abc
+        h_a, h_b = -0.5 * i_a, _HALF_SQRT3 * i_b
         return {
-            "i_abc": ab_to_abc(dq_to_ab(self.i_dq, th)),
-            "i_dq": self.i_dq.copy(),
+            "i_abc": np.array([i_a, h_a + h_b, h_a - h_b]),
+            "i_dq": np.array([i_d, i_q]),
             "theta_m": self.theta_m,
             "omega_m": self.omega_m,
-            "torque": self.params.torque(self.i_dq, th),
+            "torque": self.params.torque((i_d, i_q), th),
         }
 
     # --- exact path -------------------------------------------------------------------------
 
-    def _transition(self, omega_m: float) -> np.ndarray:
-        """First two rows of ``expm(A T_s)`` of the augmented system at speed ``omega_m``."""
+    def _transition(self, omega_m: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """First two rows of ``expm(A T_s)`` of the augmented system at speed ``omega_m``, as
+        tuples of floats (cheaper to apply to the 5 + 2 n_harmonics state than a numpy product)."""
         phi = self._cache.get(omega_m)
         if phi is None:
             p = self.params
@@ -182,29 +203,40 @@ class PMSMPlant:
                 A[1, c] = -w * (a + h * b) / p.L_q
                 A[c, s] = -h * w  # d/dt [cos, sin](h theta_el + phi) = h omega_el J [cos, sin]
                 A[s, c] = h * w
-            phi = expm(A * self.T_s)[:2].copy()
+            r0, r1 = expm(A * self.T_s)[:2].tolist()
+            phi = (tuple(r0), tuple(r1))
             if len(self._cache) >= _CACHE_SIZE:
                 self._cache.pop(next(iter(self._cache)))
             self._cache[omega_m] = phi
         return phi
 
-    def _step_exact(self, u: np.ndarray, omega_m: float) -> None:
-        th = self.theta_el
+    def _step_exact(self, u: tuple[float, float], omega_m: float) -> None:
+        th = self._n_p * self.theta_m
+        u0, u1 = u
         if self.hold == "ab":
             c, s = math.cos(th), math.sin(th)
-            w_d, w_q = c * u[0] + s * u[1], -s * u[0] + c * u[1]
+            w_d, w_q = c * u0 + s * u1, -s * u0 + c * u1
         else:
-            w_d, w_q = u[0], u[1]
-        z = [self.i_dq[0], self.i_dq[1], w_d, w_q, 1.0]
-        for h, _, _, ph in self._harm:
-            z += [math.cos(h * th + ph), math.sin(h * th + ph)]
-        self.i_dq = self._transition(omega_m) @ np.array(z)
+            w_d, w_q = u0, u1
+        i_d, i_q = self._current()
+        r0, r1 = self._transition(omega_m)
+        # z(T_s)[:2] = phi @ [i_d, i_q, w_d, w_q, 1, cos/sin(h theta_el + phi_h)...], unrolled
+        d = r0[0] * i_d + r0[1] * i_q + r0[2] * w_d + r0[3] * w_q + r0[4]
+        q = r1[0] * i_d + r1[1] * i_q + r1[2] * w_d + r1[3] * w_q + r1[4]
+        j = 5
+        for h, ph in self._harm_phase:
+            arg = h * th + ph
+            ca, sa = math.cos(arg), math.sin(arg)
+            d += r0[j] * ca + r0[j + 1] * sa
+            q += r1[j] * ca + r1[j + 1] * sa
+            j += 2
+        self.i_dq = np.array([d, q])
         self.theta_m += omega_m * self.T_s
         self.omega_m = omega_m
 
     # --- RK4 path ---------------------------------------------------------------------------
 
-    def _rk4_segment(self, u: np.ndarray, ta: int, tb: int) -> None:
+    def _rk4_segment(self, u: tuple[float, float], ta: int, tb: int) -> None:
         p = self.params
         n_p, R, L_d, L_q, psi_pm = p.n_p, p.R_s, p.L_d, p.L_q, p.psi_pm
         harm = self._harm
@@ -244,7 +276,7 @@ class PMSMPlant:
             return did, diq, om_m, dom
 
         T = (tb - ta) * 1e-9
-        x = [float(self.i_dq[0]), float(self.i_dq[1]), self.theta_m,
+        x = [*self._current(), self.theta_m,
              v_a if imposed else self.omega_m]
         k1 = f(0.0, *x)
         w_el = n_p * (abs(x[3]) + abs(k1[3]) * T)  # bound on omega_el over the segment

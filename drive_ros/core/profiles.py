@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 
 INTERPOLATIONS = ("step", "linear")
+_bisect_left, _bisect_right = bisect.bisect_left, bisect.bisect_right
 
 
 def seconds_to_ns(t: float) -> int:
@@ -54,19 +55,24 @@ class Profile:
 
     def value(self, t_ns: int) -> float:
         """Value at ``t_ns`` (ns)."""
-        i = bisect.bisect_right(self.times_ns, t_ns) - 1
+        times = self.times_ns
+        i = _bisect_right(times, t_ns) - 1
         if i < 0:
             return self.values[0]
-        if self.interp == "step" or i == len(self.times_ns) - 1:
+        if self.interp == "step" or i == len(times) - 1:
             return self.values[i]
-        t0, t1 = self.times_ns[i], self.times_ns[i + 1]
+        t0, t1 = times[i], times[i + 1]
         v0, v1 = self.values[i], self.values[i + 1]
         return v0 + (v1 - v0) * (t_ns - t0) / (t1 - t0)
 
     def is_constant_on(self, t0_ns: int, t1_ns: int) -> bool:
         """True if the value does not change on ``[t0_ns, t1_ns)``."""
+        times = self.times_ns
+        if len(times) == 1:  # a constant
+            return True
         v0 = self.value(t0_ns)
-        inside = [t for t in self.times_ns if t0_ns < t < t1_ns]
-        if self.interp == "step":
-            return all(self.value(t) == v0 for t in inside)
-        return all(self.value(t) == v0 for t in inside + [t1_ns])
+        # breakpoints t0_ns < t < t1_ns (times are sorted)
+        inside = times[_bisect_right(times, t0_ns):_bisect_left(times, t1_ns)]
+        if self.interp != "step" and self.value(t1_ns) != v0:
+            return False
+        return not inside or all(self.value(t) == v0 for t in inside)

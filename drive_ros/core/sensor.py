@@ -15,6 +15,8 @@ from collections import deque
 
 import numpy as np
 
+_TWO_PI = 2.0 * math.pi
+
 
 def _nonneg(x) -> bool:
     return (isinstance(x, numbers.Real) and not isinstance(x, bool) and math.isfinite(x)
@@ -36,6 +38,26 @@ def _vec3(x, field: str) -> np.ndarray:
     if v.shape != (3,) or not np.all(np.isfinite(v)):
         raise ValueError(f"{field}: must be three finite numbers")
     return v
+
+
+_F8 = np.dtype(np.float64)
+_isfinite = math.isfinite
+
+
+def _floats3(x, field: str) -> tuple[float, float, float]:
+    """:func:`_vec3` as three floats (no array for the common float64 (3,) input)."""
+    if not (type(x) is np.ndarray and x.dtype is _F8 and x.shape == (3,)):
+        x = _vec3(x, field)
+    a, b, c = x.tolist()
+    if not (_isfinite(a) and _isfinite(b) and _isfinite(c)):
+        raise ValueError(f"{field}: must be three finite numbers")
+    return a, b, c
+
+
+def _round_half_even(x: float) -> float:
+    """``numpy.round`` of one float: nearest integer, ties to even, with the sign of ``x``
+    (so -0.3 gives -0.0 as in numpy)."""
+    return math.copysign(float(round(x)), x) if _isfinite(x) else x
 
 
 class CurrentSensor:
@@ -91,7 +113,9 @@ class CurrentSensor:
         self.noise_std = float(noise_std)
         self.lsb = float(lsb)
         self.rng = rng
-        self._fifo: deque[np.ndarray] = deque(maxlen=self.extra_delay + 1)
+        self._gain = tuple(self.gain.tolist())
+        self._offset = tuple(self.offset.tolist())
+        self._fifo: deque[tuple[float, float, float]] = deque(maxlen=self.extra_delay + 1)
 
     @property
     def compute_budget(self) -> float:
@@ -100,13 +124,20 @@ class CurrentSensor:
 
     def sample(self, i_abc) -> np.ndarray:
         """Measure the phase currents ``i_abc`` (A, shape (3,)) at ``t_k``; returns (3,) A."""
-        y = self.gain * _vec3(i_abc, "i_abc") + self.offset
+        a, b, c = _floats3(i_abc, "i_abc")
+        (g_a, g_b, g_c), (o_a, o_b, o_c) = self._gain, self._offset
+        a, b, c = g_a * a + o_a, g_b * b + o_b, g_c * c + o_c
         if self.noise_std > 0:
-            y = y + self.rng.normal(0.0, self.noise_std, 3)
-        if self.lsb > 0:
-            y = self.lsb * np.round(y / self.lsb)
-        self._fifo.append(y)
-        return self._fifo[0].copy()
+            n_a, n_b, n_c = self.rng.normal(0.0, self.noise_std, 3).tolist()
+            a, b, c = a + n_a, b + n_b, c + n_c
+        lsb = self.lsb
+        if lsb > 0:
+            a = lsb * _round_half_even(a / lsb)
+            b = lsb * _round_half_even(b / lsb)
+            c = lsb * _round_half_even(c / lsb)
+        fifo = self._fifo
+        fifo.append((a, b, c))
+        return np.array(fifo[0])
 
 
 class Encoder:
@@ -140,8 +171,9 @@ class Encoder:
         self._hist: deque[float] = deque(maxlen=self.speed_window + 1)
 
     def _quantize(self, theta_m: float) -> float:
-        counts = math.floor(theta_m * self.counts_per_rev / (2.0 * math.pi))
-        return counts * 2.0 * math.pi / self.counts_per_rev
+        cpr = self.counts_per_rev
+        counts = math.floor(theta_m * cpr / _TWO_PI)
+        return counts * 2.0 * math.pi / cpr
 
     def sample(self, theta_m: float, omega_m: float) -> tuple[float, float]:
         """Measure at ``t_k``: returns ``(theta_m_meas in rad, omega_m_meas in rad/s)``."""

@@ -14,6 +14,7 @@ import numpy as np
 _SQRT3 = math.sqrt(3.0)
 _HALF_SQRT3 = 0.5 * _SQRT3
 _ndarray = np.ndarray
+_empty = np.empty
 
 # The transforms take any indexable input; a 1-D numpy array (the common case) is read through
 # ``tolist()``, which is several times cheaper than indexing it element by element. The arithmetic
@@ -23,7 +24,12 @@ _ndarray = np.ndarray
 def rot(theta: float) -> np.ndarray:
     """Rotation matrix ``[[cos, -sin], [sin, cos]]`` by ``theta`` (rad), shape (2, 2)."""
     c, s = math.cos(theta), math.sin(theta)
-    return np.array([[c, -s], [s, c]])
+    m = _empty((2, 2))  # filled element by element: cheaper than np.array of nested lists
+    m[0, 0] = c
+    m[0, 1] = -s
+    m[1, 0] = s
+    m[1, 1] = c
+    return m
 
 
 def abc_to_ab(x_abc) -> np.ndarray:
@@ -32,7 +38,7 @@ def abc_to_ab(x_abc) -> np.ndarray:
         x_abc = x_abc.tolist()
     a, b, c = x_abc
     a, b, c = float(a), float(b), float(c)
-    return np.array(((2.0 * a - b - c) / 3.0, (b - c) / _SQRT3))
+    return np.array([(2.0 * a - b - c) / 3.0, (b - c) / _SQRT3])
 
 
 def ab_to_abc(x_ab) -> np.ndarray:
@@ -40,7 +46,7 @@ def ab_to_abc(x_ab) -> np.ndarray:
     if type(x_ab) is _ndarray and x_ab.ndim == 1:
         x_ab = x_ab.tolist()
     al, be = float(x_ab[0]), float(x_ab[1])
-    return np.array((al, -0.5 * al + _HALF_SQRT3 * be, -0.5 * al - _HALF_SQRT3 * be))
+    return np.array([al, -0.5 * al + _HALF_SQRT3 * be, -0.5 * al - _HALF_SQRT3 * be])
 
 
 def ab_to_dq(x_ab, theta_el: float) -> np.ndarray:
@@ -49,7 +55,7 @@ def ab_to_dq(x_ab, theta_el: float) -> np.ndarray:
     if type(x_ab) is _ndarray and x_ab.ndim == 1:
         x_ab = x_ab.tolist()
     al, be = float(x_ab[0]), float(x_ab[1])
-    return np.array((c * al + s * be, -s * al + c * be))
+    return np.array([c * al + s * be, -s * al + c * be])
 
 
 def dq_to_ab(x_dq, theta_el: float) -> np.ndarray:
@@ -58,4 +64,4 @@ def dq_to_ab(x_dq, theta_el: float) -> np.ndarray:
     if type(x_dq) is _ndarray and x_dq.ndim == 1:
         x_dq = x_dq.tolist()
     d, q = float(x_dq[0]), float(x_dq[1])
-    return np.array((c * d - s * q, s * d + c * q))
+    return np.array([c * d - s * q, s * d + c * q])

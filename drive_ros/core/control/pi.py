@@ -18,6 +18,7 @@ see :mod:`drive_ros.core.analysis.pi_loop`.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,12 +30,24 @@ __all__ = ["PITuning", "PICurrentController"]
 _SAT_TOL = 1e-9
 
 
-def _clip_circle(u: np.ndarray, u_max: float) -> np.ndarray:
-    """Scale the vector ``u`` (V) back onto the circle of radius ``u_max`` (V) if it lies outside."""
-    norm = float(np.hypot(u[0], u[1]))
+_ndarray = np.ndarray
+
+
+def _pair(x) -> tuple[float, float]:
+    """The two components of a 2-vector (array_like) as floats."""
+    if type(x) is _ndarray and x.ndim == 1:
+        x = x.tolist()
+    return float(x[0]), float(x[1])
+
+
+def _clip_circle(u_d: float, u_q: float, u_max: float) -> tuple[float, float]:
+    """Scale the vector ``(u_d, u_q)`` (V) back onto the circle of radius ``u_max`` (V) if it lies
+    outside."""
+    norm = math.hypot(u_d, u_q)
     if norm <= u_max:
-        return u.copy()
-    return u * (u_max / norm)
+        return u_d, u_q
+    f = u_max / norm
+    return u_d * f, u_q * f
 
 
 @dataclass(frozen=True)
@@ -130,15 +143,21 @@ class PICurrentController:
         self.two_dof = bool(two_dof)
         self._V_R = np.array(self.tuning.V_R, dtype=float)
         self._K_iT = self._V_R * self.T_s / self.tuning.T_n  # integrator gain per sample (V/A)
+        # the same constants as floats for the per-period arithmetic (done on floats, not arrays)
+        self._Lf = tuple(self.L.tolist())
+        self._L_Ts = tuple((self.L / self.T_s).tolist())
+        self._V_Rf = tuple(self._V_R.tolist())
+        self._K_iTf = tuple(self._K_iT.tolist())
         self.reset()
 
     def reset(self) -> None:
         """Zero the integrator, the reference history and the recorded signals."""
-        self._x = np.zeros(2)            # integrator state x[k-1] (V)
-        self._ref_1 = np.zeros(2)        # i*[k-1] (A)
-        self._ref_2 = np.zeros(2)        # i*[k-2] (A)
+        # internal 2-vectors are (d, q) tuples of floats
+        self._x = (0.0, 0.0)             # integrator state x[k-1] (V)
+        self._ref_1 = (0.0, 0.0)         # i*[k-1] (A)
+        self._ref_2 = (0.0, 0.0)         # i*[k-2] (A)
         self._pending = None             # (ref, dx, u_unsat) between output() and update()
-        self._sig = {name: np.zeros(2) for name in
+        self._sig = {name: (0.0, 0.0) for name in
                      ("e_dq", "u_i_dq", "u_ff_dq", "u_dq_unsat", "u_dq_cmd")}
 
     def output(self, i_dq_meas, i_dq_ref, omega_el: float) -> np.ndarray:
@@ -153,44 +172,62 @@ class PICurrentController:
         omega_el : float
             Electrical angular speed (rad/s), used by the decoupling.
         """
-        i = np.asarray(i_dq_meas, dtype=float)
-        ref = np.asarray(i_dq_ref, dtype=float)
-        u_ff = np.zeros(2)
+        return np.array(self._output(i_dq_meas, i_dq_ref, omega_el))
+
+    def _output(self, i_dq_meas, i_dq_ref, omega_el: float) -> tuple[float, float]:
+        i_d, i_q = _pair(i_dq_meas)
+        ref = r_d, r_q = _pair(i_dq_ref)
+        ff_d = ff_q = 0.0
         if self.two_dof:
-            e = self._ref_2 - i
-            u_ff += self.L / self.T_s * (ref - self._ref_1) + self.R_s * self._ref_1
+            e_d, e_q = self._ref_2[0] - i_d, self._ref_2[1] - i_q
+            r1_d, r1_q = self._ref_1
+            R = self.R_s
+            ff_d += self._L_Ts[0] * (r_d - r1_d) + R * r1_d
+            ff_q += self._L_Ts[1] * (r_q - r1_q) + R * r1_q
         else:
-            e = ref - i
+            e_d, e_q = r_d - i_d, r_q - i_q
         if self.decoupling:
-            u_ff += omega_el * np.array([-self.L[1] * i[1], self.L[0] * i[0] + self.psi_pm])
-        dx = self._K_iT * e
-        u_unsat = self._V_R * e + self._x + dx + u_ff
-        u = _clip_circle(u_unsat, self.u_max)
+            L_d, L_q = self._Lf
+            ff_d += omega_el * (-L_q * i_q)
+            ff_q += omega_el * (L_d * i_d + self.psi_pm)
+        K_d, K_q = self._K_iTf
+        V_d, V_q = self._V_Rf
+        dx = dx_d, dx_q = K_d * e_d, K_q * e_q
+        u_unsat = (V_d * e_d + self._x[0] + dx_d + ff_d, V_q * e_q + self._x[1] + dx_q + ff_q)
+        u = _clip_circle(u_unsat[0], u_unsat[1], self.u_max)
         self._pending = (ref, dx, u_unsat)
-        self._sig.update(e_dq=e, u_ff_dq=u_ff, u_dq_unsat=u_unsat)
+        sig = self._sig
+        sig["e_dq"] = (e_d, e_q)
+        sig["u_ff_dq"] = (ff_d, ff_q)
+        sig["u_dq_unsat"] = u_unsat
         return u
 
     def update(self, u_dq_applied) -> None:
         """Advance the state with the voltage actually applied for ``u[k+1]`` (V, dq); see Notes."""
+        self._update(*_pair(u_dq_applied))
+
+    def _update(self, a_d: float, a_q: float) -> None:
         if self._pending is None:
             raise RuntimeError("update() must follow output()")
-        ref, dx, u_unsat = self._pending
-        u_applied = np.asarray(u_dq_applied, dtype=float)
-        excess = u_unsat - u_applied
-        norm = float(np.hypot(excess[0], excess[1]))
-        if norm > _SAT_TOL * max(1.0, float(np.hypot(u_unsat[0], u_unsat[1]))):
-            n = excess / norm
-            dx = dx - max(0.0, float(dx @ n)) * n
-        self._x = self._x + dx
+        ref, (dx_d, dx_q), (un_d, un_q) = self._pending
+        ex_d, ex_q = un_d - a_d, un_q - a_q
+        norm = math.hypot(ex_d, ex_q)
+        if norm > _SAT_TOL * max(1.0, math.hypot(un_d, un_q)):
+            n_d, n_q = ex_d / norm, ex_q / norm
+            p = max(0.0, dx_d * n_d + dx_q * n_q)
+            dx_d, dx_q = dx_d - p * n_d, dx_q - p * n_q
+        x = self._x = (self._x[0] + dx_d, self._x[1] + dx_q)
         self._ref_2, self._ref_1 = self._ref_1, ref
         self._pending = None
-        self._sig.update(u_i_dq=self._x.copy(), u_dq_cmd=u_applied.copy())
+        sig = self._sig
+        sig["u_i_dq"] = x
+        sig["u_dq_cmd"] = (a_d, a_q)
 
     def step(self, i_dq_meas, i_dq_ref, omega_el: float) -> np.ndarray:
         """One control period: ``u[k+1]`` (V, dq) from ``i[k]``, ``i*[k]`` (A) and ``ω_el`` (rad/s)."""
-        u = self.output(i_dq_meas, i_dq_ref, omega_el)
-        self.update(u)
-        return u
+        u = self._output(i_dq_meas, i_dq_ref, omega_el)
+        self._update(*u)
+        return np.array(u)
 
     def signals(self) -> dict[str, np.ndarray]:
         """Internal signals of the last period (copies), for recording.
@@ -199,4 +236,4 @@ class PICurrentController:
         (V), ``u_ff_dq`` feedforward part (2DoF + decoupling, V), ``u_dq_unsat`` output before the
         voltage limit (V), ``u_dq_cmd`` applied output (V).
         """
-        return {k: v.copy() for k, v in self._sig.items()}
+        return {k: np.array(v) for k, v in self._sig.items()}
