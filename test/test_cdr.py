@@ -50,3 +50,12 @@ def test_nan_and_inf_survive():
     assert math.isnan(v[0])
     assert decode("vec3", encode("vec3", 1, (math.inf, -math.inf, 0.0)))[1][:2] == (math.inf,
                                                                                      -math.inf)
+
+
+@pytest.mark.parametrize("kind", ["vec3", "joint"])
+def test_fast_layout_equals_the_general_encoder_and_other_frames_decode(kind):
+    values = (1.5, -2.25, 3.0)
+    fast = encode(kind, 123_456_789_012, values)
+    general = encode(kind, 123_456_789_012, values, frame_id="x")  # general path
+    assert decode(kind, general) == decode(kind, fast) == (123_456_789_012, values)
+    assert canonical_cdr(TYPE_NAMES[kind], general) == general

@@ -48,8 +48,25 @@ class _Out:
         return ENCAPSULATION_LE + bytes(self.body)
 
 
+# Precompiled layouts of the bench's own messages (empty frame_id, one joint "rotor"); the
+# general encoder below gives the same bytes (tested) and serves other frame ids / joint names.
+_VEC3 = struct.Struct("<4siII4s3d")
+_JOINT = struct.Struct("<4siII4sII6s2xI4xdI4xdI4xd")
+_SCALAR = struct.Struct("<4sd")
+_NUL4 = b"\x00\x00\x00\x00"
+
+
 def encode(kind: str, t_ns: int, values, frame_id: str = "", joint: str = "rotor") -> bytes:
     """CDR bytes of a record ``(t_ns, values)`` of kind ``vec3``, ``joint`` or ``scalar``."""
+    if not frame_id and joint == "rotor":
+        sec, nsec = divmod(t_ns, 1_000_000_000)
+        if kind == "vec3":
+            return _VEC3.pack(ENCAPSULATION_LE, sec, nsec, 1, _NUL4, *values)
+        if kind == "joint":
+            return _JOINT.pack(ENCAPSULATION_LE, sec, nsec, 1, _NUL4, 1, 6, b"rotor\x00",
+                               1, values[0], 1, values[1], 1, values[2])
+        if kind == "scalar":
+            return _SCALAR.pack(ENCAPSULATION_LE, values[0])
     o = _Out()
     if kind == "vec3":
         o.header(t_ns, frame_id)
@@ -106,6 +123,14 @@ class _In:
 def decode(kind: str, data: bytes) -> tuple[int, tuple[float, ...]]:
     """``(stamp_ns, values)`` of a CDR message of kind ``vec3``, ``joint`` (first joint; effort 0
     when absent) or ``scalar`` (stamp 0). Raises ValueError on malformed data."""
+    if data[:4] == ENCAPSULATION_LE:  # fast path: the bench's own layouts
+        if kind == "vec3" and len(data) == _VEC3.size and data[12:16] == b"\x01\x00\x00\x00":
+            _, sec, nsec, _, _, x, y, z = _VEC3.unpack(data)
+            return sec * 1_000_000_000 + nsec, (x, y, z)
+        if kind == "joint" and len(data) == _JOINT.size and data[12:16] == b"\x01\x00\x00\x00":
+            f = _JOINT.unpack(data)
+            if f[5] == 1 and f[8] == f[10] == f[12] == 1:
+                return f[1] * 1_000_000_000 + f[2], (f[9], f[11], f[13])
     try:
         r = _In(data)
         if kind == "vec3":
