@@ -150,8 +150,8 @@ def test_limit_q0_fast_estimator_is_4():
 
 
 def test_q0_without_estimator_never_unstable_and_slow_estimator_more_robust():
-    assert stability_limit(q=0.0) == math.inf
-    assert stability_limit(q=0.0, estimator=True, T_LP=SLOW) == math.inf      # "even higher limits"
+    assert stability_limit(q=0.0, hi=8.0) == math.inf
+    assert stability_limit(q=0.0, estimator=True, T_LP=SLOW, hi=8.0) == math.inf   # "even higher"
     assert stability_limit(q=1.0, estimator=True, T_LP=SLOW) > stability_limit(
         q=1.0, estimator=True, T_LP=FAST)
 

@@ -162,7 +162,7 @@ def _block_equations(T_s, R, L, R_hat, L_hat, q, estimator, T_LP):
     N = [[z0, c(0.0, -b)], [z0, z0], [c(0.0, 1.0 - q), z0], [c(1.0), z0]]
     if estimator:                                                                   # (D.16)
         alpha = estimator_alpha(T_s, T_LP)
-        M.append([c(0.0, alpha / b_h, -alpha * P / b_h), z0, z0, c(0.0, 0.0, -alpha), c(1.0, -1.0)])
+        M.append([c(0.0, alpha / b_h, -alpha / b_h), z0, z0, c(0.0, 0.0, -alpha), c(1.0, -1.0)])
     else:
         M.append([z0, z0, z0, z0, c(1.0)])
     N.append([z0, z0])
@@ -399,7 +399,8 @@ def pole_map_png(path, cases: list[dict], title: str, *, T_s: float = T_S_B1, R:
     n = len(cases)
     cols = min(n, 2)
     rows = int(math.ceil(n / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 4.8 * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 4.8 * rows), squeeze=False,
+                             layout="constrained")
     all_r = np.concatenate([np.asarray(c.get("ratios", default), dtype=float) for c in cases])
     norm = Normalize(vmin=float(all_r.min()), vmax=float(all_r.max()))
     cmap = plt.get_cmap("viridis")
