@@ -25,6 +25,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from .control.deadbeat import DeadbeatController
 from .control.openloop import OpenLoopVoltage
 from .control.pi import PICurrentController
 from .control.speed import SpeedPI
@@ -205,6 +206,21 @@ class SpeedStage:
         return [("rotor_ref", t_ns, (0.0, float(w_ref), float(tau)))]
 
 
+# DeadbeatController.signals() key -> (topic, stamp offset in periods)
+DEADBEAT_SIGNALS = {"u_r": ("u_r_dq_cmd", 1), "e_hat": ("e_s_dq_est", 1),
+                    "i_pred": ("i_s_dq_pred", 1), "i_fb": ("i_s_dq_fb", 1),
+                    "i_ref_gov": ("i_s_dq_ref_gov", 0)}
+
+
+def deadbeat_limit(sc: dict, u_max: float) -> tuple[float, float]:
+    """(U_d, U_q) of the deadbeat's rectangle: configured, or U_d = 0.2 u_max with the corners on
+    the controller's voltage circle (so the rectangle never asks the inverter for more)."""
+    if sc["controller"]["u_limit"] is not None:
+        return tuple(sc["controller"]["u_limit"])
+    U_d = 0.2 * u_max
+    return U_d, math.sqrt(u_max * u_max - U_d * U_d)
+
+
 class ControllerStage:
     """Current controller with reference handling and the controller's frame transforms."""
 
@@ -212,6 +228,7 @@ class ControllerStage:
         self.params = controller_params(sc)
         c = sc["controller"]
         self.T_s = sc["T_s"]
+        self.T_s_ns = period_ns(sc)
         self.type = c["type"]
         self.advance = c["angle_advance"]
         u_max = c["u_max"] if c["u_max"] is not None else voltage_limit(sc).inscribed_radius
@@ -220,6 +237,14 @@ class ControllerStage:
             self.law = PICurrentController(p.L_d, p.L_q, p.R_s, p.psi_pm, self.T_s, u_max,
                                            decoupling=c["pi"]["decoupling"],
                                            two_dof=c["pi"]["two_dof"])
+        elif self.type == "deadbeat":
+            db = c["deadbeat"]
+            q = tuple(db["q"]) if isinstance(db["q"], list) else db["q"]
+            self.law = DeadbeatController(
+                p.L_d, p.L_q, p.R_s, self.T_s, deadbeat_limit(sc, u_max), q=q,
+                T_LP=3.0 * self.T_s if db["T_LP"] is None else db["T_LP"],
+                estimator=db["estimator"], delay_compensation=db["delay_compensation"],
+                governor=db["governor"])
         else:
             ol = c["openloop"]
             self.law = OpenLoopVoltage(ol["frame"], _profile(ol["u_1"], ol["interp"]),
@@ -278,17 +303,17 @@ class ControllerStage:
         i_dq = ab_to_dq(abc_to_ab(np.asarray(i_abc_meas, dtype=float)), theta_el)
         tau, i_d_ref, i_q_ref = self._references(t_ns)
         theta_u = theta_el + self.advance * w_el * self.T_s
-        if self.type == "pi":
+        if self.type in ("pi", "deadbeat"):
             u_dq = self.law.step(i_dq, np.array([i_d_ref, i_q_ref]), w_el)
             u_ab = dq_to_ab(u_dq, theta_u)
         else:
-            u = self.law.step(t_ns + int(round(self.T_s * 1e9)))
+            u = self.law.step(t_ns + self.T_s_ns)
             if self.law.frame == "ab":
                 u_ab, u_dq = u, ab_to_dq(u, theta_u)
             else:
                 u_dq, u_ab = u, dq_to_ab(u, theta_u)
         self.compute_ns.append(time.perf_counter_ns() - start)
-        t_next = t_ns + int(round(self.T_s * 1e9))
+        t_next = t_ns + self.T_s_ns
         out = [
             ("i_s_dq_meas", t_ns, (float(i_dq[0]), float(i_dq[1]), 0.0)),
             ("i_s_dq_ref", t_ns, (float(i_d_ref), float(i_q_ref), 0.0)),
@@ -297,6 +322,10 @@ class ControllerStage:
         ]
         if not self.speed_mode:
             out.append(("rotor_ref", t_ns, (0.0, 0.0, float(tau))))
+        if self.type == "deadbeat":
+            for key, v in self.law.signals().items():
+                topic, offset = DEADBEAT_SIGNALS[key]
+                out.append((topic, t_ns + offset * self.T_s_ns, (float(v[0]), float(v[1]), 0.0)))
         return out
 
 

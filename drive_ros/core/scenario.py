@@ -97,7 +97,7 @@ SCHEMA: dict[str, Any] = {
         "friction": F("float", 0.0, lo=0.0, hi=1e3),
     },
     "controller": {
-        "type": F("choice", "pi", choices=("pi", "openloop")),
+        "type": F("choice", "pi", choices=("pi", "deadbeat", "openloop")),
         "params": {
             # absolute values of the controller's own model copy (default: the machine's)
             "R_s": _pos(None, optional=True),
@@ -113,10 +113,20 @@ SCHEMA: dict[str, Any] = {
             "psi_pm": F("float", 1.0, lo=0.0, hi=100.0, lo_open=True),
         },
         "u_max": _pos(None, optional=True),
+        # deadbeat's rectangular limit (3.11)/(3.12) [U_d, U_q] (V); default: the rectangle with
+        # U_d = 0.2 u_max whose corners touch the controller's voltage circle
+        "u_limit": F("floats2", None, lo=0.0, lo_open=True, optional=True),
         "angle_advance": F("float", 1.5, lo=-10.0, hi=10.0),
         "pi": {
             "decoupling": F("bool", False),
             "two_dof": F("bool", False),
+        },
+        "deadbeat": {
+            "q": F("q", 0.5),  # 1 conventional (3.31), 0 feedforward (3.37), else mixed (3.44)
+            "estimator": F("bool", True),
+            "T_LP": F("float", None, lo=0.0, hi=1.0, optional=True),  # null: 3 T_s; 0: α = 1
+            "delay_compensation": F("bool", True),
+            "governor": F("bool", True),
         },
         "openloop": {
             "frame": F("choice", "dq", choices=("dq", "ab")),
@@ -186,7 +196,15 @@ def _check_field(path: str, f: F, v):
         n = 3 if f.kind == "floats3" else 2
         if not isinstance(v, list) or len(v) != n:
             raise ScenarioError(path, f"expected a list of {n} numbers, got {v!r}")
-        return [_check_number(f"{path}[{i}]", F("float"), x) for i, x in enumerate(v)]
+        item = F("float", lo=f.lo, hi=f.hi, lo_open=f.lo_open)
+        return [_check_number(f"{path}[{i}]", item, x) for i, x in enumerate(v)]
+    if f.kind == "q":  # one value, or [q_d, q_q], each in [0, 1]
+        item = F("float", lo=0.0, hi=1.0)
+        if isinstance(v, list):
+            if len(v) != 2:
+                raise ScenarioError(path, f"expected a number or [q_d, q_q], got {v!r}")
+            return [_check_number(f"{path}[{i}]", item, x) for i, x in enumerate(v)]
+        return _check_number(path, item, v)
     if f.kind == "points":
         return _check_points(path, v)
     if f.kind == "harmonics":

@@ -30,6 +30,21 @@ class Topic:
     stamped: bool = True
 
 
+# Internal signals of the deadbeat controller (Fig. 3.1–3.4), all in dq (x = d, y = q).
+DEADBEAT_TOPICS = [
+    Topic("u_r_dq_cmd", "vec3", "controller", (), "T_s", "V",
+          "deadbeat part u_R of the command (u = u_R + ê), stamped t_k+1"),
+    Topic("e_s_dq_est", "vec3", "controller", (), "T_s", "V",
+          "disturbance estimate ê (3.10), part of the command stamped t_k+1"),
+    Topic("i_s_dq_pred", "vec3", "controller", (), "T_s", "A",
+          "delay-compensated prediction i[k+1|k] (2.29), stamped t_k+1"),
+    Topic("i_s_dq_fb", "vec3", "controller", (), "T_s", "A",
+          "mixed feedback value i_FB (3.40), stamped t_k+1"),
+    Topic("i_s_dq_ref_gov", "vec3", "controller", (), "T_s", "A",
+          "reference after the governor, stamped t_k like i_s_dq_ref"),
+]
+
+
 def topic_table(sc: dict) -> list[Topic]:
     """Data topics of the graph described by a validated scenario, in recording order."""
     speed = sc["speed_control"]["enabled"]
@@ -61,6 +76,7 @@ def topic_table(sc: dict) -> list[Topic]:
               "voltage command d, q, stamped t_k+1"),
         Topic("u_s_ab_cmd", "vec3", "controller", ("plant",) if cmd_hold == "ab" else (), "T_s", "V",
               "voltage command α, β (angle at application + advance), stamped t_k+1"),
+        *(DEADBEAT_TOPICS if sc["controller"]["type"] == "deadbeat" else []),
         Topic("torque_ref", "scalar", "external", ("controller",), "on arrival", "N·m",
               "external torque reference, applied from the next period on", stamped=False),
         Topic("speed_ref", "scalar", "external", ("speed_pi",), "on arrival", "rad/s",
