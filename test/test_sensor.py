@@ -106,3 +106,13 @@ def test_encoder_validation():
             Encoder(T_S, **kwargs)
     with pytest.raises(ValueError, match="T_s"):
         Encoder(0.0)
+
+
+def test_ping_hits_exactly_the_scheduled_samples():
+    """Fig. 4.12's periodic interference: one sample every ping_period, from ping_start on."""
+    from drive_ros.core.sensor import CurrentSensor as CS
+    s = CS(62.5e-6, ping=(0.0, 1.0, -1.0), ping_period=5, ping_start=2)
+    out = np.array([s.sample(np.zeros(3)) for _ in range(14)])
+    hit = np.flatnonzero(out[:, 1] != 0.0)
+    np.testing.assert_array_equal(hit, [2, 7, 12])
+    np.testing.assert_array_equal(out[hit], [[0.0, 1.0, -1.0]] * 3)

@@ -150,7 +150,9 @@ class SensorStage:
         self.current = CurrentSensor(sc["T_s"], conversion_time=s["conversion_time"],
                                      extra_delay=s["extra_delay"], gain=tuple(s["gain"]),
                                      offset=tuple(s["offset"]), noise_std=s["noise_std"],
-                                     lsb=s["lsb"], rng=rng)
+                                     lsb=s["lsb"], rng=rng, ping=tuple(s["ping"]),
+                                     ping_period=int(round(s["ping_period"] / sc["T_s"])),
+                                     ping_start=int(round(s["ping_start"] / sc["T_s"])))
         self.encoder = Encoder(counts_per_rev=s["encoder_counts"], speed_window=s["speed_window"],
                                T_s=sc["T_s"])
 

@@ -85,6 +85,10 @@ SCHEMA: dict[str, Any] = {
         "offset": F("floats3", [0.0, 0.0, 0.0]),
         "noise_std": F("float", 0.0, lo=0.0, hi=1e3),
         "lsb": F("float", 0.0, lo=0.0, hi=1e3),
+        # periodic interference on the measurement lines (Fig. 4.12): per-phase amplitude (A)
+        "ping": F("floats3", [0.0, 0.0, 0.0], lo=-1e3, hi=1e3),
+        "ping_period": F("float", 0.0, lo=0.0, hi=3600.0),  # s; 0 = no ping
+        "ping_start": F("float", 0.0, lo=0.0, hi=3600.0),   # s
         "encoder_counts": F("int", 0, lo=0, hi=2**31),
         "speed_window": F("int", 1, lo=1, hi=100000),
     },

@@ -81,6 +81,11 @@ class CurrentSensor:
         (ties to even).
     rng : numpy.random.Generator or None
         Noise source; required when ``noise_std > 0`` (three normal draws per sample).
+    ping : array_like, shape (3,)
+        Per-phase amplitude (A) of a periodic electromagnetic "ping" on the measurement lines, as in
+        the seed's noise experiment (Fig. 4.12): added to one sample every ``ping_period`` samples.
+    ping_period, ping_start : int
+        Samples between pings (0 = no ping) and the sample index of the first one.
 
     Notes
     -----
@@ -91,7 +96,8 @@ class CurrentSensor:
 
     def __init__(self, T_s: float, conversion_time: float = 0.0, extra_delay: int = 0,
                  gain=(1.0, 1.0, 1.0), offset=(0.0, 0.0, 0.0), noise_std: float = 0.0,
-                 lsb: float = 0.0, rng: np.random.Generator | None = None):
+                 lsb: float = 0.0, rng: np.random.Generator | None = None,
+                 ping=(0.0, 0.0, 0.0), ping_period: int = 0, ping_start: int = 0):
         self.T_s = _period(T_s)
         if not (_nonneg(conversion_time) and conversion_time < self.T_s):
             raise ValueError(f"conversion_time: must satisfy 0 <= conversion_time < T_s, "
@@ -106,6 +112,11 @@ class CurrentSensor:
             raise ValueError("rng: must be a numpy.random.Generator or None")
         if noise_std > 0 and rng is None:
             raise ValueError("rng: a numpy.random.Generator is required when noise_std > 0")
+        if not (_count(ping_period, 0) and _count(ping_start, 0)):
+            raise ValueError("ping_period, ping_start: must be integers >= 0 (samples)")
+        self._ping = _floats3(ping, "ping")
+        self._ping_period, self._ping_start = int(ping_period), int(ping_start)
+        self._n = 0  # samples taken
         self.conversion_time = float(conversion_time)
         self.extra_delay = int(extra_delay)
         self.gain = _vec3(gain, "gain")
@@ -130,6 +141,11 @@ class CurrentSensor:
         if self.noise_std > 0:
             n_a, n_b, n_c = self.rng.normal(0.0, self.noise_std, 3).tolist()
             a, b, c = a + n_a, b + n_b, c + n_c
+        n, self._n = self._n, self._n + 1
+        if self._ping_period and n >= self._ping_start and \
+                (n - self._ping_start) % self._ping_period == 0:
+            p_a, p_b, p_c = self._ping
+            a, b, c = a + p_a, b + p_b, c + p_c
         lsb = self.lsb
         if lsb > 0:
             a = lsb * _round_half_even(a / lsb)
