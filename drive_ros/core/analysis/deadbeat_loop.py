@@ -162,7 +162,7 @@ def _block_equations(T_s, R, L, R_hat, L_hat, q, estimator, T_LP):
     N = [[z0, c(0.0, -b)], [z0, z0], [c(0.0, 1.0 - q), z0], [c(1.0), z0]]
     if estimator:                                                                   # (D.16)
         alpha = estimator_alpha(T_s, T_LP)
-        M.append([c(0.0, alpha / b_h, -alpha / b_h), z0, z0, c(0.0, 0.0, -alpha), c(1.0, -1.0)])
+        M.append([c(0.0, alpha / b_h, -alpha * P / b_h), z0, z0, c(0.0, 0.0, -alpha), c(1.0, -1.0)])
     else:
         M.append([z0, z0, z0, z0, c(1.0)])
     N.append([z0, z0])
