@@ -129,6 +129,81 @@ def cmd_list(_a) -> int:
     return EXIT_BAD_INPUT if bad else 0
 
 
+def cmd_sweep(a) -> int:
+    from drive_ros import sweep
+
+    path = paths.scenario(a.scenario)
+    try:
+        grid = sweep.parse_grid(a.grid)
+        n = len(sweep.variants(path, grid, a.set or [], a.seed))
+    except scenario_mod.ScenarioError as exc:
+        _fail(f"scenario {path}: {exc}")
+    out = Path(a.out) if a.out else Path("out") / f"sweep_{Path(path).stem}"
+    _prepare_out(out, a.force)
+    print(f"drive-ros: sweep of {path.stem}: {n} variants, {a.jobs} processes -> {out}",
+          file=sys.stderr)
+    rows = sweep.run_sweep(path, grid, out, a.set or [], a.seed, a.jobs, progress=lambda k, n:
+                           print(f"drive-ros: progress {k}/{n} variants", file=sys.stderr))
+    print((out / "sweep.md").read_text(), end="")
+    return 0 if rows else 1
+
+
+FIGURES = {  # pole-map panels of the seed's figures (drive_ros.core.analysis.deadbeat_loop)
+    "2.7": [{"kind": "pi", "plant": "exact"}],
+    "4.2": [{"q": 1.0}, {"q": 1.0, "estimator": True, "T_LP": "fast"},
+            {"q": 1.0, "estimator": True, "T_LP": "fast", "response": "disturbance"},
+            {"q": 1.0, "estimator": True, "T_LP": 2e-3}],
+    "4.5": [{"q": 0.0, "estimator": True, "T_LP": "fast"},
+            {"q": 0.0, "estimator": True, "T_LP": "fast", "response": "disturbance"}],
+    "4.9": [{"q": 0.5}, {"q": 0.5, "estimator": True, "T_LP": "fast"},
+            {"q": 0.5, "estimator": True, "T_LP": "fast", "response": "disturbance"},
+            {"q": 0.5, "estimator": True, "T_LP": 2e-3}],
+}
+
+
+def cmd_analyze(a) -> int:
+    """Closed-loop analysis of one axis (RL plant, two-step delay): poles, limits, pole maps."""
+    import numpy as np
+
+    from drive_ros.core.analysis import deadbeat_loop as dl
+    from drive_ros.core.analysis import pi_loop
+
+    T_s, R, L = a.T_s, a.R, a.L
+    T_LP = None if a.T_LP in ("none", "0") else 3 * T_s if a.T_LP == "fast" else float(a.T_LP)
+    L_hat, R_hat = a.L_ratio * L, a.R_ratio * R
+    if a.controller == "pi":
+        num, den = pi_loop.pi_closed_loop(T_s, R, L, L_hat, R_hat, a.two_dof, plant="exact")
+        limit = pi_loop.stability_limit(T_s, R, L, plant="exact")
+        report = {"controller": "pi (symmetric optimum)", "two_dof": a.two_dof}
+    else:
+        est = not a.no_estimator
+        T_LP = T_LP if est else None
+        args = (T_s, R, L, R_hat, L_hat, a.q, est, T_LP)
+        num, den = dl.deadbeat_tf(*args)
+        limit = dl.stability_limit("L_hat_over_L", T_s, R, L, R_hat, L, a.q, est, T_LP)
+        report = {"controller": "deadbeat", "q": a.q, "estimator": est, "T_LP_s": T_LP,
+                  "steady_state_ratio": dl.steady_state_ratio(*args)}
+        if est:
+            report["estimator_poles"] = [str(p) for p in dl.estimator_poles(T_s, T_LP)]
+            report["estimator_poles_real"] = bool(dl.estimator_poles_real(T_s, T_LP))
+    p = np.roots(den)
+    report.update({"T_s": T_s, "R": R, "L": L, "L_hat_over_L": a.L_ratio,
+                   "R_hat_over_R": a.R_ratio, "poles": [str(complex(z)) for z in p],
+                   "max_pole_radius": float(np.max(np.abs(p))),
+                   "stability_limit_L_hat_over_L": limit,
+                   "step_response": pi_loop.step_response(num, den, a.samples).tolist()})
+    if a.pole_map:
+        fig = a.figure or ("2.7" if a.controller == "pi" else None)
+        cases = [dict(c, T_LP=3 * T_s if c.get("T_LP") == "fast" else c.get("T_LP"))
+                 for c in FIGURES[fig]] if fig else [
+            {"q": a.q, "estimator": not a.no_estimator, "T_LP": T_LP}]
+        dl.pole_map_png(a.pole_map, cases, f"Fig. {fig}" if fig else "pole map", T_s=T_s, R=R,
+                        L=L, ratios=np.linspace(0.2, a.max_ratio, 60))
+        report["pole_map"] = a.pole_map
+    print(json.dumps(report, indent=2))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="drive-ros", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -155,6 +230,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True)
     p.add_argument("--title")
     p.set_defaults(func=cmd_plot)
+    w = sub.add_parser("sweep", help="run scenario variants over a grid, in parallel processes")
+    w.add_argument("scenario")
+    w.add_argument("--grid", action="append", required=True, metavar="KEY=V1,V2,...",
+                   help="one axis of the grid, e.g. controller.scale.L_q=1,1.5,2")
+    w.add_argument("--set", action="append", metavar="KEY=VALUE")
+    w.add_argument("--seed", type=int)
+    w.add_argument("--jobs", type=int, default=2, help="parallel processes (default 2)")
+    w.add_argument("--out", help="output directory (default out/sweep_<scenario>)")
+    w.add_argument("--force", action="store_true")
+    w.set_defaults(func=cmd_sweep)
+    an = sub.add_parser("analyze", help="closed-loop transfer functions, poles, stability limit")
+    an.add_argument("controller", choices=("pi", "deadbeat"))
+    an.add_argument("--q", type=float, default=0.5)
+    an.add_argument("--no-estimator", action="store_true")
+    an.add_argument("--T-LP", dest="T_LP", default="fast",
+                    help="estimator low-pass (s), 'fast' = 3 T_s (default), 'none' = α = 1")
+    an.add_argument("--L-ratio", type=float, default=1.0, help="L̂/L")
+    an.add_argument("--R-ratio", type=float, default=1.0, help="R̂/R")
+    an.add_argument("--two-dof", action="store_true")
+    an.add_argument("--T-s", dest="T_s", type=float, default=62.5e-6)
+    an.add_argument("--R", type=float, default=0.92, help="plant resistance (Ω), Table B.1")
+    an.add_argument("--L", type=float, default=7.2e-3, help="plant inductance (H), q axis")
+    an.add_argument("--samples", type=int, default=20, help="step response samples to print")
+    an.add_argument("--pole-map", metavar="PNG", help="write a pole map over L̂/L")
+    an.add_argument("--figure", choices=sorted(FIGURES), help="panels of a seed figure")
+    an.add_argument("--max-ratio", type=float, default=2.5, help="largest L̂/L in the pole map")
+    an.set_defaults(func=cmd_analyze)
     s = sub.add_parser("list", help="list the scenarios in config/scenarios")
     s.set_defaults(func=cmd_list)
     return ap

@@ -91,3 +91,17 @@ def step_metrics(t, y, t_step: float, y_final: float, y_initial: float = 0.0,
         steady_state_error=float(y_final) - mean_tail,
         ripple_rms=rms(tail - mean_tail),
     )
+
+
+def error_growth(t, y, ref, t_step: float) -> float:
+    """Growth of the tracking error after ``t_step``: max |y − ref| over the last quarter of the
+    window divided by the max over its second quarter. < 1: the response settles; ≥ 1: an
+    undamped or growing oscillation (or a permanent offset). NaN if the window is too short."""
+    t = np.asarray(t, dtype=float)
+    e = np.abs(np.asarray(y, dtype=float) - np.asarray(ref, dtype=float))[t >= t_step]
+    n = e.size // 4
+    if n < 2:
+        return float("nan")
+    early = float(e[n:2 * n].max())
+    late = float(e[-n:].max())
+    return late / early if early > 0 else (0.0 if late == 0 else float("inf"))

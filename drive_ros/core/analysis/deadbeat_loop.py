@@ -143,15 +143,18 @@ def _det(M: list[list[np.ndarray]]) -> np.ndarray:
     return _trim(total)
 
 
-def _block_equations(T_s, R, L, R_hat, L_hat, q, estimator, T_LP):
-    """Rows ``(M, N)`` of the block equations: ``M X = N W``, entries ascending in ``d = z⁻¹``."""
+def _block_equations(T_s, R, L, R_hat, L_hat, q, estimator, T_LP, plant="euler"):
+    """Rows ``(M, N)`` of the block equations: ``M X = N W``, entries ascending in ``d = z⁻¹``.
+
+    ``plant``: the plant row (D.1) Euler-discretized as (3.45) (the seed's analysis), or ``"exact"``
+    ZOH (what the bench simulates); the controller's model is always Euler, (4.2)–(4.4)."""
     if not 0.0 <= q <= 1.0:
         raise ValueError("q must be in [0, 1]")
     if T_LP is not None and not estimator:
         raise ValueError("T_LP given but estimator=False")
-    a, b = T_s * R / L, T_s / L                       # (D.2)
+    A, b = pi_loop._plant_coefficients(T_s, R, L, plant)  # (D.2): A = 1 - a for "euler"
     a_h, b_h = T_s * R_hat / L_hat, T_s / L_hat
-    A, P = 1.0 - a, 1.0 - a_h
+    P = 1.0 - a_h
     c = lambda *coef: np.array(coef, dtype=float)     # noqa: E731  polynomial c0 + c1 d + ...
     z0 = c(0.0)
     #            I                  I_pred    I_FB    U_R              E_hat          | I*         E
@@ -169,9 +172,9 @@ def _block_equations(T_s, R, L, R_hat, L_hat, q, estimator, T_LP):
     return M, N
 
 
-def _solve(T_s, R, L, R_hat, L_hat, q, estimator, T_LP, inp: str):
+def _solve(T_s, R, L, R_hat, L_hat, q, estimator, T_LP, inp: str, plant: str = "euler"):
     """``(num, den)`` in ``z`` (descending) of ``I/W_inp``; ``den`` = characteristic polynomial, monic."""
-    M, N = _block_equations(T_s, R, L, R_hat, L_hat, q, estimator, T_LP)
+    M, N = _block_equations(T_s, R, L, R_hat, L_hat, q, estimator, T_LP, plant)
     delta = _det(M)
     j = _INPUTS.index(inp)
     MI = [[N[r][j]] + M[r][1:] for r in range(len(M))]   # column of I replaced by the input column
@@ -194,7 +197,8 @@ def _solve(T_s, R, L, R_hat, L_hat, q, estimator, T_LP, inp: str):
 
 # --------------------------------------------------------------------------- public transfer functions
 def deadbeat_tf(T_s: float, R: float, L: float, R_hat: float, L_hat: float, q: float = 1.0,
-                estimator: bool = False, T_LP: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+                estimator: bool = False, T_LP: float | None = None,
+                plant: str = "euler") -> tuple[np.ndarray, np.ndarray]:
     """``I(z)/I*(z)``: ``G_db`` (3.47)/(D.6) with ``estimator=False``, ``G_i*i`` (3.48)/(D.18) with it.
 
     Parameters
@@ -211,6 +215,8 @@ def deadbeat_tf(T_s: float, R: float, L: float, R_hat: float, L_hat: float, q: f
         Disturbance estimator (3.10)/(D.16) in the loop.
     T_LP : float, optional
         Estimator low-pass time constant; ``None`` (with ``estimator``): no low-pass, ``α = 1``.
+    plant : str
+        ``"euler"`` (3.45), as the seed's Appendix D, or ``"exact"`` ZOH, as the bench simulates.
 
     Returns
     -------
@@ -222,7 +228,7 @@ def deadbeat_tf(T_s: float, R: float, L: float, R_hat: float, L_hat: float, q: f
     ``1/b̂`` where this has ``1/b`` (no plant gain); printed (D.23)–(D.25) drop the constant
     ``-bα(1-â)(1-q)`` of the numerator and the denominator's root ``z = 0`` (correct only for q = 1).
     """
-    return _solve(T_s, R, L, R_hat, L_hat, q, estimator, T_LP, "I_ref")
+    return _solve(T_s, R, L, R_hat, L_hat, q, estimator, T_LP, "I_ref", plant)
 
 
 def disturbance_tf(T_s: float, R: float, L: float, R_hat: float, L_hat: float, q: float = 1.0,

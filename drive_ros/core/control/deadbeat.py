@@ -26,16 +26,16 @@ The seed writes the same loop from the point of view of the voltage being comput
 at instant k" has the newest measurement ``i[k-1]`` and the last voltage ``u[k-1]`` and computes
 ``u[k]``. With seed index ``n`` and ours ``k``: ``n = k + 1``, so
 
-=============================  ===================================================================
-seed                            this module (call at ``t_k``)
-=============================  ===================================================================
-``i[n-1]``, ``i[n-2]``          ``i[k]`` (this call's measurement), ``i[k-1]`` (previous call's)
-``u[n]``, ``u_R[n]``, ``ê[n]``  output of this call, for ``[t_{k+1}, t_{k+2})``
-``u[n-1]``, ``u_R[n-1]``        output of the previous call, applied over ``[t_k, t_{k+1})``
-``u_R[n-2]``                    output of the call before, applied over ``[t_{k-1}, t_k)``
-``i[n|n-1]``                    ``i[k+1|k]``, prediction of the current at ``t_{k+1}``
-``i*[n]``, ``i*[n-1]``          reference given to this call, (governed) reference of the previous
-=============================  ===================================================================
+================================  ===================================================================
+seed                              this module (call at ``t_k``)
+================================  ===================================================================
+``i[n-1]``, ``i[n-2]``            ``i[k]`` (this call's measurement), ``i[k-1]`` (previous call's)
+``u[n]``, ``u_R[n]``, ``ê[n]``    output of this call, for ``[t_{k+1}, t_{k+2})``
+``u[n-1]``, ``u_R[n-1]``          output of the previous call, applied over ``[t_k, t_{k+1})``
+``u_R[n-2]``                      output of the call before, applied over ``[t_{k-1}, t_k)``
+``i[n|n-1]``                      ``i[k+1|k]``, prediction of the current at ``t_{k+1}``
+``i*[n]``, ``i*[n-1]``            reference given to this call, (governed) reference of the previous
+================================  ===================================================================
 
 and the deadbeat condition ``i[n+1] = i*[n]`` (3.2) reads ``i[k+2] = i*[k]``: with correct
 parameters the current reaches a reference step two periods after the sample at which the step is
