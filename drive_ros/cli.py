@@ -84,7 +84,7 @@ def make_summary(sc, bag_dir: Path, mode: str, wall: float, loop_s: float, compu
                  nodes: dict, code: int) -> dict:
     """summary.json: wall time includes start-up and discovery; the loop rate excludes them."""
     from drive_ros.bag.reader import read_signals
-    from drive_ros.core.summary import step_summary, voltage_summary
+    from drive_ros.core.summary import figure_summaries, step_summary, voltage_summary
 
     signals = read_signals(bag_dir)
     sim = n_periods(sc) * sc["T_s"]
@@ -98,6 +98,7 @@ def make_summary(sc, bag_dir: Path, mode: str, wall: float, loop_s: float, compu
         "controller_compute_time": compute,
         "step": step_summary(sc, signals),
         "voltage": voltage_summary(signals),
+        **figure_summaries(sc, signals),
         "bag": str(bag_dir),
     }
 
@@ -146,6 +147,23 @@ def cmd_sweep(a) -> int:
                            print(f"drive-ros: progress {k}/{n} variants", file=sys.stderr))
     print((out / "sweep.md").read_text(), end="")
     return 0 if rows else 1
+
+
+def cmd_regress(a) -> int:
+    """Exit 0: the controller reproduces the recorded commands bit for bit; 1: it differs."""
+    from drive_ros.regress import regress
+
+    bag = Path(a.bag)
+    path = Path(a.scenario) if a.scenario else bag.parent / "scenario.yaml"
+    try:
+        sc = scenario_mod.load(path, a.set or [])
+    except scenario_mod.ScenarioError as exc:
+        _fail(f"scenario {path}: {exc}")
+    if not bag.is_dir():
+        _fail(f"bag {bag} does not exist")
+    report = regress(sc, bag)
+    print(json.dumps(report, indent=2))
+    return 0 if report["identical"] else 1
 
 
 FIGURES = {  # pole-map panels of the seed's figures (drive_ros.core.analysis.deadbeat_loop)
@@ -240,6 +258,13 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--out", help="output directory (default out/sweep_<scenario>)")
     w.add_argument("--force", action="store_true")
     w.set_defaults(func=cmd_sweep)
+    g2 = sub.add_parser("regress", help="replay a bag's measurements into a controller, open "
+                                         "loop, and compare its commands with the recorded ones")
+    g2.add_argument("bag")
+    g2.add_argument("--scenario", help="default: scenario.yaml beside the bag")
+    g2.add_argument("--set", action="append", metavar="KEY=VALUE",
+                    help="change the controller, e.g. controller.scale.L_q=1.1")
+    g2.set_defaults(func=cmd_regress)
     an = sub.add_parser("analyze", help="closed-loop transfer functions, poles, stability limit")
     an.add_argument("controller", choices=("pi", "deadbeat"))
     an.add_argument("--q", type=float, default=0.5)

@@ -61,3 +61,24 @@ def test_openloop_voltage_step_gives_the_rl_step_response():
     np.testing.assert_allclose(sig["i_s_dq"]["y"], expected, atol=1e-9)
     np.testing.assert_allclose(sig["i_s_dq"]["x"], 0.0, atol=1e-12)
     assert math.isclose(sig["u_s_dq_applied"]["y"][-1], 10.0)
+
+
+@pytest.mark.parametrize("name", ["fig2_8a_pi_nominal", "speed_step_pi"])
+def test_regress_reproduces_the_recorded_commands_bit_for_bit(name, tmp_path):
+    out = tmp_path / "rec"
+    run_cli("run", name, "--out", out, "--in-process", "--set", "duration=0.01",
+            "--set", "sensor.noise_std=0.01")
+    report = json.loads(run_cli("regress", out / "bag").stdout)
+    assert report["identical"] and report["max_abs_error"] == 0.0
+    assert report["topics"]["u_s_ab_cmd"]["samples"] == 160
+
+
+def test_regress_reports_where_a_changed_controller_diverges(short_run):
+    proc = run_cli("regress", short_run / "bag", "--set", "controller.scale.L_q=1.1", check=False)
+    assert proc.returncode == 1
+    report = json.loads(proc.stdout)
+    cmd = report["topics"]["u_s_dq_cmd"]
+    # the step at 2 ms is the first period where the gain matters (stamp t_k+1)
+    assert cmd["first_divergence_s"] == pytest.approx(0.002 + 62.5e-6)
+    # at least the first step's difference: 10 % of (9/8) V_R Δi* (backward-Euler PI)
+    assert 0.1 * 2.0 * 7.2e-3 / (4 * 62.5e-6) * 9 / 8 <= cmd["max_abs_error"] < 20.0
