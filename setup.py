@@ -4,7 +4,7 @@ from glob import glob
 from setuptools import find_packages, setup
 
 PACKAGE = "drive_ros"
-NODES = ["plant", "current_sensor", "controller", "speed_pi", "recorder"]
+NODES = ["plant", "current_sensor", "controller", "speed_pi", "recorder", "player"]
 
 setup(
     name=PACKAGE,

@@ -149,6 +149,26 @@ def cmd_sweep(a) -> int:
     return 0 if rows else 1
 
 
+def cmd_play(a) -> int:
+    """Republish a bag with /clock in this process (ROS_DOMAIN_ID as set by the user)."""
+    import os
+
+    if not (Path(a.bag) / "metadata.yaml").exists() and not list(Path(a.bag).glob("*.mcap")):
+        _fail(f"{a.bag} is not a bag directory")
+    if a.rate < 0:
+        _fail("--rate must be >= 0")
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    from drive_ros.nodes.base import spin_nodes
+    from drive_ros.nodes.player import PlayerNode
+
+    args = ["drive-ros-play", "--ros-args", "-p", f"bag_dir:={a.bag}", "-p", f"rate:={a.rate}",
+            "-p", f"loop:={str(a.loop).lower()}", "-p",
+            f"wait_for_subscribers:={a.wait_for_subscribers}"]
+    if a.topics:
+        args += ["-p", f"topics:={json.dumps(a.topics)}"]
+    return spin_nodes([PlayerNode], args)
+
+
 def cmd_regress(a) -> int:
     """Exit 0: the controller reproduces the recorded commands bit for bit; 1: it differs."""
     from drive_ros.regress import regress
@@ -258,6 +278,14 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--out", help="output directory (default out/sweep_<scenario>)")
     w.add_argument("--force", action="store_true")
     w.set_defaults(func=cmd_sweep)
+    pl = sub.add_parser("play", help="republish a bag with /clock (like ros2 bag play --clock)")
+    pl.add_argument("bag")
+    pl.add_argument("--rate", type=float, default=1.0, help="pace vs wall time; 0 = max speed")
+    pl.add_argument("--topics", nargs="+", help="only these topics")
+    pl.add_argument("--loop", action="store_true")
+    pl.add_argument("--wait-for-subscribers", type=int, default=0, metavar="N",
+                    help="start when every topic has N subscribers")
+    pl.set_defaults(func=cmd_play)
     g2 = sub.add_parser("regress", help="replay a bag's measurements into a controller, open "
                                          "loop, and compare its commands with the recorded ones")
     g2.add_argument("bag")
