@@ -156,6 +156,13 @@ SCHEMA: dict[str, Any] = {
     "metrics": {
         "signal": F("choice", "i_q", choices=("i_d", "i_q", "torque", "speed")),
         "t_step": F("float", None, lo=0.0, hi=3600.0, optional=True),
+        # figure metrics added to the summary (drive_ros.core.summary.figure_summaries)
+        "ripple": F("bool", False),       # RMS of i_d, i_q about their means over the tail
+        "oscillation": F("bool", False),  # decay of the tracking error after the step
+        "ping": F("bool", False),         # voltage reaction to sensor.ping / available voltage
+        "estimate": F("bool", False),     # steady-state ê and u_R (deadbeat) over the tail
+        "tail": F("float", 0.005, lo=0.0, hi=3600.0, lo_open=True),    # s, end of the record
+        "window": F("float", 0.001, lo=0.0, hi=3600.0, lo_open=True),  # s, decay / ping window
     },
 }
 

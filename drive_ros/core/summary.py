@@ -58,3 +58,179 @@ def voltage_summary(signals: dict) -> dict:
     u = signals["u_s_ab_applied"]
     mag = np.hypot(u["x"], u["y"])
     return {"u_applied_max_V": float(mag.max()), "u_applied_rms_V": rms(mag)}
+
+
+
+# -- figure metrics (chosen by the scenario's ``metrics`` flags) -----------------------------------
+
+def _tail(sc: dict, signals: dict, topic: str) -> slice:
+    """The last ``metrics.tail`` seconds of ``topic``: its last round(tail / T_s) samples (so a
+    tail of whole harmonic periods holds whole periods)."""
+    n = max(1, int(round(sc["metrics"]["tail"] / sc["T_s"])))
+    return slice(max(0, signals[topic]["t"].size - n), None)
+
+
+def _t_step(sc: dict, signals: dict, ref_topic: str, ref_field: str):
+    """metrics.t_step, else the time of the first change of the reference (None: no step)."""
+    if sc["metrics"]["t_step"] is not None:
+        return float(sc["metrics"]["t_step"])
+    ref = signals[ref_topic][ref_field]
+    change = np.flatnonzero(np.diff(ref) != 0.0)
+    if change.size == 0:
+        return None
+    return float(signals[ref_topic]["t"][change[0] + 1]) / 1e9
+
+
+def ripple_summary(sc: dict, signals: dict) -> dict:
+    """Current ripple over the last ``metrics.tail`` seconds (Fig. 2.8 d, 4.4, 4.7, 4.11, 4.13 c).
+
+    RMS of the true i_d and i_q about their own means (A), the means (A), the frequency of the
+    largest spectral line of the i_q ripple (Hz), and for the deadbeat the RMS of the disturbance
+    estimate ê_q about its mean (V: the voltage that compensates the flux harmonics)."""
+    if "i_s_dq" not in signals:
+        return {"error": "signal not recorded"}
+    tail = _tail(sc, signals, "i_s_dq")
+    d, q = signals["i_s_dq"]["x"][tail], signals["i_s_dq"]["y"][tail]
+    out = {"tail_s": q.size * sc["T_s"]}
+    if q.size < 4:
+        out["error"] = "tail window holds fewer than 4 samples"
+        return out
+    out.update({"i_d_rms_A": rms(d - d.mean()), "i_q_rms_A": rms(q - q.mean()),
+                "i_d_mean_A": float(d.mean()), "i_q_mean_A": float(q.mean())})
+    spec = np.abs(np.fft.rfft(q - q.mean()))
+    out["i_q_ripple_peak_Hz"] = float(np.fft.rfftfreq(q.size, sc["T_s"])[int(np.argmax(spec))])
+    if "e_s_dq_est" in signals:
+        e = signals["e_s_dq_est"]["y"][_tail(sc, signals, "e_s_dq_est")]
+        out["e_q_rms_V"] = rms(e - e.mean())
+    return out
+
+
+def oscillation_summary(sc: dict, signals: dict) -> dict:
+    """Decay of the tracking error of ``metrics.signal`` after its reference step (Fig. 2.5, 4.3,
+    4.6, 4.10).
+
+    With the two-period delay the error is the whole step until ``t_0 = t_step + 2 T_s``. From
+    ``t_0`` on, ``early`` is max |y − y*| over ``[t_0, t_0 + W)`` and ``late`` over
+    ``[t_0 + W, t_0 + 2W)``, ``W = metrics.window``. ``decay = late / early``: ≈ 1 an undamped
+    oscillation (or a permanent offset), > 1 growing, < 1 decaying (the smaller, the better damped).
+    ``sign_changes`` counts the sign changes of y − y* over ``[t_0, t_0 + 2W)``, ignoring samples
+    within 5 % of the step height (0 or 1: no oscillation). ``end`` is max |y − y*| over the last
+    window of the record (units of the signal).
+    """
+    name = sc["metrics"]["signal"]
+    topic, field, ref_topic, ref_field, unit = SIGNALS[name]
+    if topic not in signals or ref_topic not in signals:
+        return {"signal": name, "error": "signal not recorded"}
+    t_step = _t_step(sc, signals, ref_topic, ref_field)
+    if t_step is None:
+        return {"signal": name, "unit": unit, "error": "reference has no step"}
+    W, T = sc["metrics"]["window"], sc["T_s"]
+    t = signals[topic]["t"] / 1e9
+    t_ref = signals[ref_topic]["t"] / 1e9
+    ref = np.interp(t, t_ref, signals[ref_topic][ref_field])   # same stamps: ref itself
+    before = signals[ref_topic][ref_field][t_ref < t_step]
+    height = abs(float(ref[-1]) - (float(before[-1]) if before.size else 0.0))
+    e = signals[topic][field] - ref
+    out = {"signal": name, "unit": unit, "t_step": t_step, "window_s": W}
+    eps = 1e-3 * T
+    t0 = t_step + 2.0 * T
+    early_m = (t >= t0 - eps) & (t < t0 + W - eps)
+    late_m = (t >= t0 + W - eps) & (t < t0 + 2 * W - eps)
+    if not early_m.any() or not late_m.any() or t[-1] < t0 + 2 * W - T - eps:
+        out["error"] = "record shorter than t_step + 2 T_s + 2 windows"
+        return out
+    early, late = float(np.abs(e[early_m]).max()), float(np.abs(e[late_m]).max())
+    signs = np.sign(e[(early_m | late_m) & (np.abs(e) > 0.05 * height)])
+    out.update({"early": early, "late": late,
+                "decay": late / early if early > 0 else (0.0 if late == 0 else None),
+                "sign_changes": int(np.count_nonzero(np.diff(signs) != 0)),
+                "end": float(np.abs(e[t > t[-1] - W + eps]).max())})
+    return out
+
+
+def _available_voltage(sc: dict) -> tuple[float, float]:
+    """(U_d, U_q) the current controller may command: the deadbeat's rectangle, else the circle."""
+    from .bench import deadbeat_limit, voltage_limit
+
+    c = sc["controller"]
+    u_max = c["u_max"] if c["u_max"] is not None else voltage_limit(sc).inscribed_radius
+    if c["type"] == "deadbeat":
+        return deadbeat_limit(sc, u_max)
+    return u_max, u_max
+
+
+def ping_summary(sc: dict, signals: dict) -> dict:
+    """Reaction to the measurement ping of ``sensor.ping`` (Fig. 4.12).
+
+    A ping in sample n (``sensor.ping_start + j·ping_period``, seen ``sensor.extra_delay`` samples
+    later) acts on the commands computed from that sample on. The reaction is the largest
+    |u_cmd − u_cmd,before| of the commands stamped t_{n+1} … t_{n+w}, where u_cmd,before (stamped
+    t_n) was computed from the clean sample n − 1 and w is ``metrics.window`` (at most one ping
+    period). ``u_q_reaction_fraction`` is the largest q reaction over all pings divided by the
+    available voltage U_q (the deadbeat's rectangle, else the voltage circle); likewise d.
+    ``i_q_reaction_A`` is the largest deviation of the *true* i_q from its value at sample n.
+    """
+    s, T = sc["sensor"], sc["T_s"]
+    period = int(round(s["ping_period"] / T))
+    if period == 0 or not any(s["ping"]):
+        return {"error": "no ping configured (sensor.ping, sensor.ping_period)"}
+    if "u_s_dq_cmd" not in signals or "i_s_dq" not in signals:
+        return {"error": "signal not recorded"}
+    T_ns = int(round(T * 1e9))
+    w = max(1, min(period, int(round(sc["metrics"]["window"] / T))))
+    u, i = signals["u_s_dq_cmd"], signals["i_s_dq"]
+    u_at = {int(k): j for j, k in enumerate(u["t"] // T_ns)}
+    i_at = {int(k): j for j, k in enumerate(i["t"] // T_ns)}
+    react = {"u_d": 0.0, "u_q": 0.0, "i_d": 0.0, "i_q": 0.0}
+    pings = 0
+    last = int(i["t"][-1] // T_ns)
+    for n in range(int(round(s["ping_start"] / T)) + s["extra_delay"], last + 1, period):
+        if not all(k in u_at for k in (n, n + w)) or not all(k in i_at for k in (n, n + w)):
+            continue
+        for key, sig, j in (("u_d", u["x"], u_at[n]), ("u_q", u["y"], u_at[n]),
+                            ("i_d", i["x"], i_at[n]), ("i_q", i["y"], i_at[n])):
+            react[key] = max(react[key], float(np.max(np.abs(sig[j + 1:j + 1 + w] - sig[j]))))
+        pings += 1
+    if pings == 0:
+        return {"error": "no complete ping window in the record"}
+    U_d, U_q = _available_voltage(sc)
+    return {"pings": pings, "window_s": w * T, "U_d_V": U_d, "U_q_V": U_q,
+            "u_d_reaction_V": react["u_d"], "u_q_reaction_V": react["u_q"],
+            "u_d_reaction_fraction": react["u_d"] / U_d, "u_q_reaction_fraction": react["u_q"] / U_q,
+            "i_d_reaction_A": react["i_d"], "i_q_reaction_A": react["i_q"]}
+
+
+def estimate_summary(sc: dict, signals: dict) -> dict:
+    """Steady state of the deadbeat's voltage split u = u_R + ê over the last ``metrics.tail``
+    seconds (Fig. 4.1, 4.8): means of ê and u_R per axis (V), and the steady-state error of both
+    current components, reference minus mean true current (A)."""
+    need = ("e_s_dq_est", "u_r_dq_cmd", "i_s_dq", "i_s_dq_ref")
+    if not all(k in signals for k in need[:2]):
+        return {"error": "no disturbance estimate recorded (controller.type: deadbeat)"}
+    if not all(k in signals for k in need[2:]):
+        return {"error": "signal not recorded"}
+    out = {"tail_s": float(len(signals["i_s_dq"]["t"][_tail(sc, signals, "i_s_dq")]) * sc["T_s"])}
+    for topic, key in (("e_s_dq_est", "e_hat"), ("u_r_dq_cmd", "u_R")):
+        tail = _tail(sc, signals, topic)
+        out[f"{key}_d_V"] = float(signals[topic]["x"][tail].mean())
+        out[f"{key}_q_V"] = float(signals[topic]["y"][tail].mean())
+    ti, tr = _tail(sc, signals, "i_s_dq"), _tail(sc, signals, "i_s_dq_ref")
+    for axis, f in (("d", "x"), ("q", "y")):
+        out[f"i_{axis}_steady_state_error_A"] = float(signals["i_s_dq_ref"][f][tr].mean()
+                                                      - signals["i_s_dq"][f][ti].mean())
+    return out
+
+
+FIGURE_SUMMARIES = {"ripple": ripple_summary, "oscillation": oscillation_summary,
+                    "ping": ping_summary, "estimate": estimate_summary}
+
+
+def figure_summaries(sc: dict, signals: dict) -> dict:
+    """The summaries that the scenario's ``metrics`` flags ask for, ``{flag: summary}``
+    (non-finite numbers → null)."""
+    out = {}
+    for key, fn in FIGURE_SUMMARIES.items():
+        if sc["metrics"][key]:
+            out[key] = {k: _finite_or_none(v) if isinstance(v, float) else v
+                        for k, v in fn(sc, signals).items()}
+    return out
