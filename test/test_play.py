@@ -18,7 +18,7 @@ SUBSCRIBER = textwrap.dedent("""
     from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
     from drive_ros.bag.reader import bag_info, _message_class
     from rosgraph_msgs.msg import Clock
-    bag, n_expected, out = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+    bag, n_expected, n_clocks, out = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
     rclpy.init()
     node = rclpy.create_node("checker")
     qos = QoSProfile(depth=100000, reliability=ReliabilityPolicy.RELIABLE,
@@ -32,7 +32,8 @@ SUBSCRIBER = textwrap.dedent("""
     node.create_subscription(Clock, "/clock",
                              lambda m: clocks.append(m.clock.sec * 10**9 + m.clock.nanosec), qos)
     t0 = time.monotonic()
-    while sum(map(len, got.values())) < n_expected and time.monotonic() - t0 < 120:
+    while (sum(map(len, got.values())) < n_expected or len(clocks) < n_clocks) \
+            and time.monotonic() - t0 < 120:
         rclpy.spin_once(node, timeout_sec=0.05)
     json.dump({"got": got, "clocks": clocks}, open(out, "w"))
 """)
@@ -47,8 +48,9 @@ def test_play_republishes_every_message_in_order_with_clock(tmp_path):
     try:
         env = dict(os.environ, ROS_DOMAIN_ID=str(lease.domain),
                    ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+        n_clocks = len({log for _, _, log, _, _, _ in recorded})
         sub = subprocess.Popen([sys.executable, "-c", SUBSCRIBER, str(bag), str(len(recorded)),
-                                str(tmp_path / "got.json")], env=env)
+                                str(n_clocks), str(tmp_path / "got.json")], env=env)
         run_cli("play", bag, "--rate", "0", "--wait-for-subscribers", "1", env=env, timeout=180)
         sub.wait(timeout=180)
     finally:
