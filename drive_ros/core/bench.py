@@ -26,6 +26,7 @@ from dataclasses import replace
 import numpy as np
 
 from .control.deadbeat import DeadbeatController
+from .control.mpc import MPCController
 from .control.openloop import OpenLoopVoltage
 from .control.pi import PICurrentController
 from .control.speed import SpeedPI
@@ -212,6 +213,9 @@ class SpeedStage:
 DEADBEAT_SIGNALS = {"u_r": ("u_r_dq_cmd", 1), "e_hat": ("e_s_dq_est", 1),
                     "i_pred": ("i_s_dq_pred", 1), "i_fb": ("i_s_dq_fb", 1),
                     "i_ref_gov": ("i_s_dq_ref_gov", 0)}
+# MPCController.signals() key -> (topic, stamp offset in periods)
+MPC_SIGNALS = {"i_pred": ("i_s_dq_pred", 1), "e_hat": ("e_s_dq_est", 1),
+               "i_plan_end": ("i_s_dq_plan_end", 1), "solver": ("mpc_solver", 1)}
 
 
 def deadbeat_limit(sc: dict, u_max: float) -> tuple[float, float]:
@@ -247,6 +251,12 @@ class ControllerStage:
                 T_LP=3.0 * self.T_s if db["T_LP"] is None else db["T_LP"],
                 estimator=db["estimator"], delay_compensation=db["delay_compensation"],
                 governor=db["governor"])
+        elif self.type == "mpc":
+            m = c["mpc"]
+            self.law = MPCController(p, self.T_s, u_max, horizon=m["horizon"], n=m["n"],
+                                     w_L=m["w_L"], solver=m["solver"], q=m["q"],
+                                     estimator=m["estimator"], T_LP=m["T_LP"],
+                                     method=m["constraints"])
         else:
             ol = c["openloop"]
             self.law = OpenLoopVoltage(ol["frame"], _profile(ol["u_1"], ol["interp"]),
@@ -308,6 +318,9 @@ class ControllerStage:
         if self.type in ("pi", "deadbeat"):
             u_dq = self.law.step(i_dq, np.array([i_d_ref, i_q_ref]), w_el)
             u_ab = dq_to_ab(u_dq, theta_u)
+        elif self.type == "mpc":
+            u_dq = self.law.step(i_dq, tau, omega_m)
+            u_ab = dq_to_ab(u_dq, theta_u)
         else:
             u = self.law.step(t_ns + self.T_s_ns)
             if self.law.frame == "ab":
@@ -324,10 +337,12 @@ class ControllerStage:
         ]
         if not self.speed_mode:
             out.append(("rotor_ref", t_ns, (0.0, 0.0, float(tau))))
-        if self.type == "deadbeat":
+        signal_topics = {"deadbeat": DEADBEAT_SIGNALS, "mpc": MPC_SIGNALS}.get(self.type)
+        if signal_topics is not None:
             for key, v in self.law.signals().items():
-                topic, offset = DEADBEAT_SIGNALS[key]
-                out.append((topic, t_ns + offset * self.T_s_ns, (float(v[0]), float(v[1]), 0.0)))
+                topic, offset = signal_topics[key]
+                z = float(v[2]) if len(v) > 2 else 0.0
+                out.append((topic, t_ns + offset * self.T_s_ns, (float(v[0]), float(v[1]), z)))
         return out
 
 

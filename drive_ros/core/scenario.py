@@ -11,11 +11,27 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import yaml
+
+
+class _Loader(yaml.SafeLoader):
+    """YAML 1.1 safe loader that also reads ``125e-6`` (no decimal point) as a float, as YAML 1.2
+    and every engineer do."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"))
+
+
+def _yaml(text: str):
+    return yaml.load(text, Loader=_Loader)
 
 
 class ScenarioError(ValueError):
@@ -101,7 +117,7 @@ SCHEMA: dict[str, Any] = {
         "friction": F("float", 0.0, lo=0.0, hi=1e3),
     },
     "controller": {
-        "type": F("choice", "pi", choices=("pi", "deadbeat", "openloop")),
+        "type": F("choice", "pi", choices=("pi", "deadbeat", "mpc", "openloop")),
         "params": {
             # absolute values of the controller's own model copy (default: the machine's)
             "R_s": _pos(None, optional=True),
@@ -131,6 +147,16 @@ SCHEMA: dict[str, Any] = {
             "T_LP": F("float", None, lo=0.0, hi=1.0, optional=True),  # null: 3 T_s; 0: α = 1
             "delay_compensation": F("bool", True),
             "governor": F("bool", True),
+        },
+        "mpc": {  # chapter 5: flatness-based long-horizon MPC (PMSM torque control)
+            "horizon": F("float", 2e-3, lo=0.0, hi=1.0, lo_open=True),  # T (s)
+            "n": F("int", 3, lo=1, hi=12),  # polynomial degree
+            "w_L": F("float", 0.05, lo=0.0, hi=1e6),  # loss weight in (5.10)
+            "solver": F("choice", "daqp", choices=("daqp", "seed_lp", "osqp")),
+            "constraints": F("choice", "interlay", choices=("interlay", "bernstein")),
+            "q": F("float", 1.0, lo=0.0, hi=1.0),  # mixed initial condition (5.2.4)
+            "estimator": F("bool", True),
+            "T_LP": F("float", None, lo=0.0, hi=1.0, optional=True),  # null: 3 T_s; 0: α = 1
         },
         "openloop": {
             "frame": F("choice", "dq", choices=("dq", "ab")),
@@ -310,7 +336,7 @@ def apply_override(raw: dict, assignment: str) -> None:
     if not all(parts):
         raise ScenarioError(key, "empty key in override")
     try:
-        value = yaml.safe_load(text)
+        value = _yaml(text)
     except yaml.YAMLError as exc:
         raise ScenarioError(key, f"value is not valid YAML: {exc}") from None
     node, spec = raw, SCHEMA
@@ -338,7 +364,7 @@ def load(path: str | Path, overrides: list[str] = (), seed: int | None = None) -
     except OSError as exc:
         raise ScenarioError("", f"cannot read scenario {path}: {exc.strerror}") from None
     try:
-        raw = yaml.safe_load(text)
+        raw = _yaml(text)
     except yaml.YAMLError as exc:
         raise ScenarioError("", f"{path} is not valid YAML: {exc}") from None
     if raw is None:

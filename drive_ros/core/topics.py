@@ -45,6 +45,19 @@ DEADBEAT_TOPICS = [
 ]
 
 
+# Internal signals of the MPC (the data behind Fig. 5.9/5.10), all stamped t_k+1.
+MPC_TOPICS = [
+    Topic("i_s_dq_pred", "vec3", "controller", (), "T_s", "A",
+          "delay-compensated prediction i[k+1|k] (2.29), stamped t_k+1"),
+    Topic("e_s_dq_est", "vec3", "controller", (), "T_s", "V",
+          "disturbance observer estimate û (3.10) on the MPC model, stamped t_k+1"),
+    Topic("i_s_dq_plan_end", "vec3", "controller", (), "T_s", "A",
+          "planned current at the end of the horizon, i(T), of the trajectory from t_k+1"),
+    Topic("mpc_solver", "vec3", "controller", (), "T_s", "–",
+          "x = solver iterations, y = active constraints, z = 1 if the fallback was used"),
+]
+
+
 def topic_table(sc: dict) -> list[Topic]:
     """Data topics of the graph described by a validated scenario, in recording order."""
     speed = sc["speed_control"]["enabled"]
@@ -76,7 +89,7 @@ def topic_table(sc: dict) -> list[Topic]:
               "voltage command d, q, stamped t_k+1"),
         Topic("u_s_ab_cmd", "vec3", "controller", ("plant",) if cmd_hold == "ab" else (), "T_s", "V",
               "voltage command α, β (angle at application + advance), stamped t_k+1"),
-        *(DEADBEAT_TOPICS if sc["controller"]["type"] == "deadbeat" else []),
+        *({"deadbeat": DEADBEAT_TOPICS, "mpc": MPC_TOPICS}.get(sc["controller"]["type"], [])),
         Topic("torque_ref", "scalar", "external", ("controller",), "on arrival", "N·m",
               "external torque reference, applied from the next period on", stamped=False),
         Topic("speed_ref", "scalar", "external", ("speed_pi",), "on arrival", "rad/s",
