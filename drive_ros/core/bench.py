@@ -256,7 +256,7 @@ class ControllerStage:
             self.law = MPCController(p, self.T_s, u_max, horizon=m["horizon"], n=m["n"],
                                      w_L=m["w_L"], solver=m["solver"], q=m["q"],
                                      estimator=m["estimator"], T_LP=m["T_LP"],
-                                     method=m["constraints"])
+                                     method=m["constraints"], i_max=m["i_max"])
         else:
             ol = c["openloop"]
             self.law = OpenLoopVoltage(ol["frame"], _profile(ol["u_1"], ol["interp"]),

@@ -152,7 +152,8 @@ SCHEMA: dict[str, Any] = {
             "horizon": F("float", 2e-3, lo=0.0, hi=1.0, lo_open=True),  # T (s)
             "n": F("int", 3, lo=1, hi=12),  # polynomial degree
             "w_L": F("float", 0.05, lo=0.0, hi=1e6),  # loss weight in (5.10)
-            "solver": F("choice", "daqp", choices=("daqp", "seed_lp", "osqp")),
+            "solver": F("choice", "daqp", choices=("daqp", "seed_lp", "osqp", "unconstrained")),
+            "i_max": _pos(None, optional=True),  # A; default the rated current
             "constraints": F("choice", "interlay", choices=("interlay", "bernstein")),
             "q": F("float", 1.0, lo=0.0, hi=1.0),  # mixed initial condition (5.2.4)
             "estimator": F("bool", True),

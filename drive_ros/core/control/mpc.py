@@ -34,7 +34,7 @@ from collections import deque
 import numpy as np
 
 from drive_ros.core.mpc import MPCProblem
-from drive_ros.core.mpc.solvers import make_solver
+from drive_ros.core.mpc.solvers import Solution, make_solver
 
 SOLVER_STATUS = {"optimal": 0.0}  # anything else: 1 (fallback used)
 
@@ -53,7 +53,8 @@ class MPCController:
     horizon, n, w_L : float, int, float
         Horizon T (s), polynomial degree, loss weight of (5.10).
     solver : str
-        ``"daqp"``, ``"seed_lp"`` or ``"osqp"``.
+        ``"daqp"``, ``"seed_lp"``, ``"osqp"``, or ``"unconstrained"`` (constraints ignored, Fig.
+        5.9 a/b; the applied voltage is still clipped to the circle).
     q : float
         Mixed initial condition weight (1 = delay-compensated measurement only).
     estimator : bool
@@ -62,17 +63,21 @@ class MPCController:
         Observer low-pass (s); None or 0: α = 1.
     method : str
         Constraint sampling: ``"interlay"`` (the seed's Δ, default) or ``"bernstein"`` (sound).
+    i_max : float or None
+        Current limit of the i_q box (A); default the rated current (Fig. 5.9: τ ≤ 11 N·m).
     """
 
     SIGNALS = ("i_pred", "e_hat", "i_plan_end", "solver")
 
     def __init__(self, params, T_s: float, u_max: float, horizon: float = 2e-3, n: int = 3,
                  w_L: float = 0.05, solver: str = "daqp", q: float = 1.0,
-                 estimator: bool = True, T_LP: float | None = None, method: str = "interlay"):
+                 estimator: bool = True, T_LP: float | None = None, method: str = "interlay",
+                 i_max: float | None = None):
         if not 0.0 <= q <= 1.0:
             raise ValueError(f"q: must be in [0, 1], got {q!r}")
-        self.problem = MPCProblem(params, T_s, horizon, n, w_L, u_max=u_max, method=method)
-        self.solver = make_solver(solver)
+        self.problem = MPCProblem(params, T_s, horizon, n, w_L, i_max=i_max, u_max=u_max,
+                                  method=method)
+        self.solver = None if solver == "unconstrained" else make_solver(solver)
         self.solver_name = solver
         self.T_s, self.q, self.u_max = float(T_s), float(q), float(u_max)
         self.L = (params.L_d, params.L_q)
@@ -112,7 +117,12 @@ class MPCController:
             planned = P.model.currents(x_prev, i0_prev, np.array([self.T_s]))[0]
             i0 = self.q * i_pred + (1.0 - self.q) * planned
         H, f, A, b = P.qp(i0, tau_ref, omega_m, u_hat)
-        sol = self.solver.solve(H, f, A, b)
+        if self.solver is None:  # Fig. 5.9 (a)/(b): constraints off, x = -H⁻¹ f
+            x = np.linalg.solve(H, -f)
+            sol = Solution(x=x, status="optimal", iterations=0, active=A @ x >= b,
+                           objective=float(0.5 * x @ H @ x + f @ x), solve_time_s=0.0)
+        else:
+            sol = self.solver.solve(H, f, A, b)
         ok = sol.ok and np.all(np.isfinite(sol.x))
         x = sol.x if ok else np.zeros(P.nx)
         u = np.asarray(P.voltage0(x, i0, omega_m, u_hat), dtype=float)
