@@ -35,7 +35,8 @@ def test_readme_topic_table_lists_every_topic():
     from drive_ros.core.topics import topic_table
 
     readme = (REPO / "README.md").read_text()
-    for name, extra in (("speed_step_pi", []), ("fig2_8a_pi_nominal", ["controller.type=deadbeat"])):
+    for name, extra in (("speed_step_pi", []), ("fig2_8a_pi_nominal", ["controller.type=deadbeat"]),
+                        ("fig2_8a_pi_nominal", ["controller.type=mpc"])):
         sc = scenario.load(REPO / "config" / "scenarios" / f"{name}.yaml", extra)
         for t in topic_table(sc):
             assert f"| `{t.name}` |" in readme, t.name
