@@ -180,6 +180,15 @@ SCHEMA: dict[str, Any] = {
         "T_i": _pos(None, optional=True),
         "tau_max": _pos(10.5),
     },
+    # what the seed reports, machine-readable, for the reproduction report: summary.json path ->
+    # number, or {value, rel_tol (default 0.1), note}; e.g. "step.overshoot": 40.4
+    "seed_values": F("seed_values", {}),
+    # bench protection: trips end the run with the inverter in its safe state (issue 7)
+    "protection": {
+        "i_trip": _pos(None, optional=True),  # peak phase current (A)
+        "u_trip": _pos(None, optional=True),  # induced (back-EMF) voltage magnitude (V)
+        "safe_state": F("choice", "short_circuit", choices=("short_circuit", "open_circuit")),
+    },
     "metrics": {
         "signal": F("choice", "i_q", choices=("i_d", "i_q", "torque", "speed")),
         "t_step": F("float", None, lo=0.0, hi=3600.0, optional=True),
@@ -247,6 +256,8 @@ def _check_field(path: str, f: F, v):
         return _check_points(path, v)
     if f.kind == "harmonics":
         return _check_harmonics(path, v)
+    if f.kind == "seed_values":
+        return _check_seed_values(path, v)
     raise AssertionError(f.kind)
 
 
@@ -280,6 +291,27 @@ def _check_harmonics(path: str, v):
     if not isinstance(v, list):
         raise ScenarioError(path, f"expected a list of harmonics, got {v!r}")
     return [_validate(f"{path}[{i}]", HARMONIC_FIELDS, h) for i, h in enumerate(v)]
+
+
+SEED_VALUE_FIELDS = {
+    "value": F("float", None, lo=-1e12, hi=1e12),
+    "rel_tol": F("float", 0.1, lo=0.0, hi=100.0),
+    "note": F("str", ""),
+}
+
+
+def _check_seed_values(path: str, v):
+    if not isinstance(v, dict):
+        raise ScenarioError(path, f"expected a mapping of summary paths to values, got {v!r}")
+    out = {}
+    for key, item in v.items():
+        where = f"{path}.{key}"
+        if not isinstance(key, str) or not key:
+            raise ScenarioError(where, "keys must be summary.json paths like step.overshoot")
+        if not isinstance(item, dict):
+            item = {"value": item}
+        out[key] = _validate(where, SEED_VALUE_FIELDS, item)
+    return out
 
 
 def _validate(path: str, schema: dict, data) -> dict:
