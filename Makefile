@@ -14,7 +14,7 @@ $(STAMP): requirements.txt requirements-test.txt setup.py
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/drive-ros run config/scenarios/demo.yaml --out out/demo
+	$(BIN)/drive-ros run config/scenarios/demo.yaml --out out/demo --force
 	$(BIN)/drive-ros plot out/demo/bag --out out/demo/step.png
 
 test: $(STAMP)

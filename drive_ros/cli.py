@@ -114,7 +114,12 @@ def cmd_plot(a) -> int:
     from drive_ros.bag.reader import read_signals
     from drive_ros.plot import plot_signals
 
-    out = plot_signals(read_signals(a.bag), Path(a.out), title=a.title or str(a.bag))
+    title = a.title
+    resolved = Path(a.bag).parent / "scenario.yaml"
+    if title is None and resolved.exists():
+        sc = scenario_mod.load(resolved)
+        title = f"{sc['name']}: {sc['reproduces']}"
+    out = plot_signals(read_signals(a.bag), Path(a.out), title=title or str(a.bag))
     print(f"drive-ros: wrote {out}", file=sys.stderr)
     return 0
 
