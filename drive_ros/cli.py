@@ -57,12 +57,14 @@ def cmd_run(a) -> int:
         t_loop = time.monotonic()
         bench = launcher.run_in_process(sc, out / "bag", progress=progress)
         loop_s = time.monotonic() - t_loop
-        code = 0
+        code = 1 if bench.plant.fault is not None else 0  # a protection trip is a run fault
+        run_faults = []
         budget = sc["T_s"] - sc["sensor"]["conversion_time"]
         compute = compute_time_stats(bench.controller.compute_ns, budget)
     else:
+        run_faults = []  # process-level faults seen by the launcher (a node killed, ...)
         code = launcher.run_graph(sc, resolved, out, single_process=a.single_process,
-                                  domain_id=a.domain_id)
+                                  domain_id=a.domain_id, faults=run_faults)
         report = out / "nodes.json"
         if report.exists():
             nodes = json.loads(report.read_text())
@@ -72,35 +74,53 @@ def cmd_run(a) -> int:
                    if k.startswith("compute/")}
     wall = time.monotonic() - t0
     if not (out / "bag" / "metadata.yaml").exists():
-        print(f"drive-ros: run failed (exit {code}), no bag written", file=sys.stderr)
+        partial = list((out / "bag").glob("*.mcap")) if (out / "bag").is_dir() else []
+        what = (f"bag {out / 'bag'} not closed (readable up to its last complete chunk)"
+                if partial else "no bag written")
+        print(f"drive-ros: run failed (exit {code}), {what}; {'; '.join(run_faults)}",
+              file=sys.stderr)
         return code or 1
-    summary = make_summary(sc, out / "bag", mode, wall, loop_s, compute, nodes, code)
+    summary = make_summary(sc, out / "bag", mode, wall, loop_s, compute, nodes, code,
+                           run_faults=run_faults)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     print(json.dumps(summary, indent=2))
+    if summary.get("fault") is not None or summary["faults"]:
+        f = summary.get("fault")
+        first = (f"{f['kind']} at t = {f['t_s']:.6g} s (period {f['period']}), safe state "
+                 f"{f['safe_state']}" if f else "; ".join(map(str, summary["faults"].values())))
+        print(f"drive-ros: FAULT: {first}; exit {code or 1}; bag {out / 'bag'} is complete up "
+              f"to the end of the run", file=sys.stderr)
     return code
 
 
 def make_summary(sc, bag_dir: Path, mode: str, wall: float, loop_s: float, compute: dict,
-                 nodes: dict, code: int) -> dict:
-    """summary.json: wall time includes start-up and discovery; the loop rate excludes them."""
+                 nodes: dict, code: int, run_faults: list | None = None) -> dict:
+    """summary.json: wall time includes start-up and discovery; the loop rate excludes them.
+
+    ``fault``: the bag's ``fault`` record (kind, time, period, value, threshold, safe state) or
+    None; ``faults``: the fault text of every node's end marker, and the launcher's
+    (``run_faults``: nodes that died)."""
     from drive_ros.bag.reader import read_signals
-    from drive_ros.core.summary import figure_summaries, step_summary, voltage_summary
+    from drive_ros.core.topics import FAULT_CODES
+    from drive_ros.report import build_summary
 
     signals = read_signals(bag_dir)
-    sim = n_periods(sc) * sc["T_s"]
-    faults = {r: v.get("fault") for r, v in nodes.get("roles", {}).items() if v.get("fault")}
-    return {
-        "scenario": sc["name"], "reproduces": sc["reproduces"], "seed_reports": sc["seed_reports"],
-        "seed": sc["seed"], "mode": mode, "exit_code": code, "faults": faults,
-        "periods": n_periods(sc), "T_s": sc["T_s"], "simulated_time_s": sim,
-        "wall_time_s": wall, "real_time_factor": sim / wall if wall > 0 else None,
-        "loop_periods_per_second": n_periods(sc) / loop_s if loop_s > 0 else None,
-        "controller_compute_time": compute,
-        "step": step_summary(sc, signals),
-        "voltage": voltage_summary(signals),
-        **figure_summaries(sc, signals),
-        "bag": str(bag_dir),
-    }
+    summary = build_summary(sc, signals, mode, wall, loop_s, compute, nodes, code, bag_dir)
+    if run_faults:
+        summary["faults"]["launcher"] = "; ".join(run_faults)
+    fault = None
+    rec = signals.get("fault")
+    if rec is not None and len(rec["t"]):
+        kinds = {v: k for k, v in FAULT_CODES.items()}
+        t_ns = int(rec["t"][0])
+        kind = kinds.get(int(rec["x"][0]), "unknown")
+        unit = {"overcurrent": "A", "overvoltage": "V"}.get(kind)
+        fault = {"kind": kind, "t_s": t_ns * 1e-9, "period": t_ns // round(sc["T_s"] * 1e9),
+                 "value": float(rec["y"][0]) if unit else None,
+                 "threshold": float(rec["z"][0]) if unit else None, "unit": unit,
+                 "safe_state": sc["protection"]["safe_state"]}
+    summary["fault"] = fault
+    return summary
 
 
 def cmd_info(a) -> int:
@@ -152,6 +172,42 @@ def cmd_sweep(a) -> int:
                            print(f"drive-ros: progress {k}/{n} variants", file=sys.stderr))
     print((out / "sweep.md").read_text(), end="")
     return 0 if rows else 1
+
+
+def cmd_report(a) -> int:
+    """Run every scenario (in parallel processes) and write report.md, report.json and PNGs."""
+    from drive_ros import report
+
+    if a.jobs is not None and a.jobs < 1:
+        _fail("--jobs must be >= 1")
+    jobs = a.jobs or report.default_jobs()
+    directory = report.scenario_dir()
+    files = report.select(directory, a.only)
+    if not files:
+        _fail(f"--only {a.only!r} matches no scenario in {directory}")
+    try:
+        report.load_all(files)
+    except scenario_mod.ScenarioError as exc:
+        _fail(str(exc))
+    out = Path(a.out) if a.out else Path("out") / "report"
+    _prepare_out(out, a.force)
+    print(f"drive-ros: report of {len(files)} scenarios, {jobs} processes -> {out}",
+          file=sys.stderr)
+
+    def progress(k, n, res, elapsed):
+        state = "FAILED" if res["error"] else "done"
+        print(f"drive-ros: progress {k}/{n} scenarios: {res['name']} {state} in "
+              f"{res['seconds']:.1f} s ({elapsed:.1f} s elapsed)", file=sys.stderr)
+
+    rep = report.run_report(files, out, jobs, progress=progress)
+    rows = rep["comparisons"]
+    print(f"drive-ros: wrote {out / 'report.md'}: {sum(r['within'] for r in rows)} of "
+          f"{len(rows)} seed values within tolerance, {len(rep['failed'])} failed runs, "
+          f"{rep['wall_time_s']:.1f} s", file=sys.stderr)
+    for s in rep["scenarios"]:
+        if s["error"]:
+            print(f"drive-ros: {s['name']} failed:\n{s['error']}", file=sys.stderr)
+    return 1 if rep["failed"] else 0
 
 
 def cmd_play(a) -> int:
@@ -283,6 +339,14 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--out", help="output directory (default out/sweep_<scenario>)")
     w.add_argument("--force", action="store_true")
     w.set_defaults(func=cmd_sweep)
+    rp = sub.add_parser("report", help="run every scenario and write a Markdown report with "
+                                       "figures and the seed's numbers beside ours")
+    rp.add_argument("--out", help="output directory (default out/report)")
+    rp.add_argument("--jobs", type=int, help="parallel processes (default: the usable CPUs)")
+    rp.add_argument("--only", metavar="PATTERN",
+                    help="only these scenarios: comma-separated globs or substrings of the name")
+    rp.add_argument("--force", action="store_true", help="replace a non-empty output directory")
+    rp.set_defaults(func=cmd_report)
     pl = sub.add_parser("play", help="republish a bag with /clock (like ros2 bag play --clock)")
     pl.add_argument("bag")
     pl.add_argument("--rate", type=float, default=1.0, help="pace vs wall time; 0 = max speed")

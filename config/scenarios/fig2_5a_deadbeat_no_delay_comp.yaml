@@ -14,3 +14,5 @@ controller:
 references:
   i_q: [[0.0, 0.0], [0.002, 1.2]]
 metrics: {signal: i_q, oscillation: true, window: 0.001}
+seed_values:
+  voltage.u_applied_max_V: {value: 140.0, note: "140 V applied after the 1.2 A step (here twice: the feedback shows no change after one step); L_q * 1.2 A / T_s = 138 V"}

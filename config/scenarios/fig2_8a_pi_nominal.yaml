@@ -11,3 +11,5 @@ controller: {type: pi}
 references:
   i_q: [[0.0, 0.0], [0.002, 2.0]]
 metrics: {signal: i_q}
+seed_values:
+  step.overshoot: {value: 40.4, note: "bench measurement; the discrete loop (2.37) gives about 31 %, which is what the emulation reproduces (README, Seed numbers)"}

@@ -19,3 +19,5 @@ controller: {type: pi, pi: {two_dof: true}}
 references:
   i_q: [[0.0, 0.0], [0.005, 1.0]]
 metrics: {signal: i_q}
+seed_values:
+  step.ripple_rms: {value: 0.14, note: "seed: ripple identical to the sole PI, i.e. the 140 mA RMS on q of Fig. 2.8 (d) (from which psi_q6 was identified); i_q RMS about its mean over the last 5 ms"}

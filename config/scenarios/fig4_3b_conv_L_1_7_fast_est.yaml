@@ -15,3 +15,5 @@ controller:
 references:
   i_q: [[0.0, 0.0], [0.002, 1.0]]
 metrics: {signal: i_q, oscillation: true, window: 0.001}
+seed_values:
+  oscillation.decay: {value: 1.0, note: "seed: undamped oscillation at its stated stability limit 1.7 L (decay = late / early error peak, 1 = undamped); the analysis (Appendix D, README) puts the limit at 1.75 L, so at 1.7 L the oscillation decays slowly"}

@@ -15,3 +15,5 @@ controller:
 references:
   i_q: [[0.0, 0.0], [0.002, 1.0]]
 metrics: {signal: i_q, oscillation: true, window: 0.001}
+seed_values:
+  step.overshoot: {value: 70.0, note: "+70 % overshoot, which the two-step delay cannot reduce"}

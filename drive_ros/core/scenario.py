@@ -296,6 +296,7 @@ def _check_harmonics(path: str, v):
 SEED_VALUE_FIELDS = {
     "value": F("float", None, lo=-1e12, hi=1e12),
     "rel_tol": F("float", 0.1, lo=0.0, hi=100.0),
+    "bound": F("choice", "point", choices=("point", "at_least", "at_most")),  # "more than 100 mA"
     "note": F("str", ""),
 }
 
