@@ -1,0 +1,901 @@
+"""Induction machine (squirrel cage): section 2.3 / Appendix C.2 model, optional saturation.
+
+Parameters: Table B.2 (MSF Vathauer, 2.2 kW), the defaults of :class:`IMParams`:
+
+==============  ==========================================  ======  =======================
+field           quantity                                    unit    default (Table B.2)
+==============  ==========================================  ======  =======================
+R_s             stator resistance                           Ω       2.66
+R_r             rotor resistance                            Ω       2.27
+L_s             stator inductance                           H       0.255
+L_r             rotor inductance                            H       0.255
+L_m             mutual inductance, secant at ``psi_rated``  H       0.245
+n_p             pole pairs                                  –       1
+R_fe            iron-loss resistance                        Ω       1400
+tau_rated       rated torque                                N·m     7.4
+i_rated         rated current (peak)                        A       7.0
+omega_rated     rated speed (mechanical)                    rad/s   2840 rpm = 297.40…
+u_rated         rated voltage (peak)                        V       560
+psi_rated       rated rotor flux                            Vs      0.9 (sections 2.6, 6)
+saturation      magnetizing curve                           –       None (linear)
+==============  ==========================================  ======  =======================
+
+Table B.2 also lists the rated power 2200 W and cos φ = 0.85, which are not model parameters.
+
+Model (stator frame αβ, peak-valued space vectors, ``J = [[0, -1], [1, 0]]``,
+``omega_el = n_p omega_M``)::
+
+    dPsi_s/dt = u_s - R_s i_s                                   (2.12)
+    dPsi_r/dt = -R_r i_r + omega_el J Psi_r                     (2.13) in the stator frame
+    Psi_s = L_ss i_s + Psi_m,  Psi_r = L_rs i_r + Psi_m,  i_m = i_s + i_r      (2.14), (2.15)
+    i_m = i_mag(|Psi_m|) Psi_m / |Psi_m|                         (magnetizing curve)
+    tau_M = 3/2 n_p (Psi_s x i_s)                                (C.35)
+
+with the leakage inductances ``L_ss = L_s - L_m`` and ``L_rs = L_r - L_m`` (linear, unsaturated)
+and ``a x b = a_α b_β - a_β b_α``. Only the main (magnetizing) flux saturates, along its own
+direction (no cross-saturation beyond what the vector curve implies). With the linear curve
+``i_mag = |Psi_m| / L_m`` this is exactly the state model (2.16)–(2.19) with torque (2.20).
+
+Note on the seed text: (C.27) as extracted reads
+``dPsi_r/dt = -n_p omega_M (-Psi_rβ, Psi_rα) ...``, the opposite sign of the rotation term of
+(2.18)/(2.19) and of (C.30)/(C.31); the model here follows (2.18)/(2.19) (a flux frozen in the
+rotor turns with the rotor: ``dPsi_r/dt = +omega_el J Psi_r``).
+
+Saturation (section 2.6, Fig. 2.6 right, eqs. (2.33)/(2.34)): :class:`MagnetizingCurve` gives
+
+    i_mag(psi) = psi / L_m * (1 + a (psi / psi_rated)^k) / (1 + a),
+
+scaled by the parameters' ``L_m`` and ``psi_rated``, so that the **secant** inductance at rated
+flux is ``L^S(psi_rated) = psi_rated / i_mag(psi_rated) = L_m`` by construction (the controller's
+``L_m`` is the secant inductance at rated flux, the industrial standard the seed describes), while
+the **tangential** inductance there is ``L^T = L_m (1 + a) / (1 + (k + 1) a)``. Defaults
+``a = 0.25, k = 3``: unsaturated inductance ``L_m (1 + a) = 306.25 mH``, ``L^T(0.9 Vs) = 0.625 L_m =
+153.1 mH``. Fig. 2.6 is a sketch without numbers; these values are our choice (a typical knee at
+rated flux), not identified data.
+
+Iron loss: ``R_fe`` is **not** part of the dynamics (a parallel R_Fe branch across the magnetizing
+inductance adds a state with eigenvalue ≈ R_Fe/(L_ss || L_rs) ≈ 2.8e5 1/s). The plant reports an
+a-posteriori iron loss ``P_Fe = 3/2 |u_m|^2 / R_fe`` with the magnetizing voltage
+``u_m = dPsi_m/dt`` of the model, which is outside the energy balance
+(see :meth:`IMPlant.power_balance`).
+In steady state ``|u_m| = omega_s |Psi_m|`` (stator frequency), whereas (6.7) approximates it by
+``n_p omega_M (L_m/L_r) Psi_rd``.
+
+Integration of one sampling period under a held voltage (:class:`IMPlant`):
+
+- linear magnetics, αβ hold, speed constant on the period: the stator-frame model (2.16)–(2.19)
+  is LTI with a constant input; exact step ``z(T_s) = expm(A T_s) z(0)`` with
+  ``z = (i_s, Psi_r, u_s)``, cached per speed. Energy terms of the period are exact quadratic forms
+  of ``z(0)`` (Van Loan's integral of ``expm(A' t) Q expm(A t)``), computed only when asked for;
+- otherwise (saturation, inertia load, speed ramps, dq hold): classical RK4 on the flux state
+  ``(Psi_s, Psi_r, theta_m, omega_m)`` plus the five energy integrals, split at the profile
+  breakpoints, with ``n`` equal substeps such that ``lambda h <= 0.004`` for ``lambda`` = max(
+  |omega_el| (bounded over the segment), rotation rates of ``Psi_s`` and ``Psi_r``, the leakage
+  eigenvalue estimate ``(R_s + R_r)/(L_ss + L_rs)`` ≈ 247 1/s): 4 substeps of 62.5 µs at standstill,
+  5 at 2840 rpm. Against solve_ivp (DOP853, rtol 1e-13) over 20 ms at 2840 rpm the current error is
+  ≈ 2e-11 A. The magnetizing flux is found from the fluxes by a scalar Newton iteration to full
+  precision (``|Psi_m|`` solves ``m (1/L_ss + 1/L_rs) + i_mag(m) = |Psi_s/L_ss + Psi_r/L_rs|``;
+  the left side is convex and increasing, so Newton converges from any positive start).
+
+Energy account (:meth:`IMPlant.power_balance`): with ``W = 3/2 (L_ss|i_s|²/2 + L_rs|i_r|²/2 +
+∫_0^|Psi_m| i_mag dpsi)`` (the magnetic energy ∫ i dψ, not the co-energy), the model satisfies
+exactly ``3/2 u_s·i_s = 3/2 R_s|i_s|² + 3/2 R_r|i_r|² + tau_M omega_M + dW/dt``.
+"""
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm
+
+from .mechanics import ImposedSpeed, InertiaLoad
+
+HOLDS = ("ab", "dq")
+_RK4_H = 0.004  # max lambda * h of an RK4 substep
+_CACHE_SIZE = 256
+_HALF_SQRT3 = 0.5 * math.sqrt(3.0)
+_F8 = np.dtype(np.float64)
+# Newton stops after a step |dm| <= _NEWTON_TOL m: by quadratic convergence the new iterate's
+# relative error is <= C _NEWTON_TOL^2 with C = g'' m / (2 g') < k/2: below rounding for k < 200.
+_NEWTON_TOL = 1e-9
+_NEWTON_MAX = 60
+RPM = 2.0 * math.pi / 60.0
+
+
+def _require(cond: bool, field: str, msg: str) -> None:
+    if not cond:
+        raise ValueError(f"{field}: {msg}")
+
+
+def _finite(x) -> bool:
+    return isinstance(x, numbers.Real) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _vec2(x, field: str) -> tuple[float, float]:
+    v = np.array(x, dtype=float)
+    _require(v.shape == (2,) and bool(np.all(np.isfinite(v))), field, "must be two finite numbers")
+    return float(v[0]), float(v[1])
+
+
+@dataclass(frozen=True)
+class MagnetizingCurve:
+    """Shape of the magnetizing curve ``i_mag(|Psi_m|)``, scaled by ``L_m`` and ``psi_rated``.
+
+    ``i_mag(psi) = psi / L_m * (1 + a (psi / psi_rated)^k) / (1 + a)``
+
+    so that ``psi_rated / i_mag(psi_rated) = L_m`` (secant inductance at rated flux, section 2.6)
+    for any shape. Unsaturated inductance ``L_m (1 + a)``; tangential inductance at rated flux
+    ``L_m (1 + a) / (1 + (k + 1) a)``.
+
+    Parameters
+    ----------
+    a : float
+        Excess of the unsaturated over the rated secant inductance, ≥ 0 (0: linear).
+    k : float
+        Exponent of the saturation term, > 0.
+    """
+
+    a: float = 0.25
+    k: float = 3.0
+
+    def __post_init__(self):
+        _require(_finite(self.a) and self.a >= 0, "a",
+                 f"must be a finite number >= 0, got {self.a!r}")
+        _require(_finite(self.k) and self.k > 0, "k",
+                 f"must be a finite number > 0, got {self.k!r}")
+        object.__setattr__(self, "a", float(self.a))
+        object.__setattr__(self, "k", float(self.k))
+
+
+TABLE_B2_SATURATION = MagnetizingCurve()
+"""The default saturation shape (a = 0.25, k = 3): L^T(0.9 Vs) = 0.625 L_m."""
+
+
+@dataclass(frozen=True)
+class IMParams:
+    """Induction machine parameters (SI, peak values); defaults are Table B.2 (module docstring).
+
+    ``L_m`` is the secant magnetizing inductance at ``psi_rated``; with ``saturation=None`` the
+    magnetics are linear with ``L_m``. The derived constants (section 2.3) use ``L_m``: they are
+    the controller's linear model.
+    """
+
+    R_s: float = 2.66
+    R_r: float = 2.27
+    L_s: float = 0.255
+    L_r: float = 0.255
+    L_m: float = 0.245
+    n_p: int = 1
+    R_fe: float = 1400.0
+    tau_rated: float = 7.4
+    i_rated: float = 7.0
+    omega_rated: float = 2840.0 * RPM
+    u_rated: float = 560.0
+    psi_rated: float = 0.9
+    saturation: MagnetizingCurve | None = None
+
+    def __post_init__(self):
+        for name in ("R_s", "R_r", "L_s", "L_r", "L_m", "R_fe", "tau_rated", "i_rated",
+                     "omega_rated", "u_rated", "psi_rated"):
+            v = getattr(self, name)
+            _require(_finite(v) and v > 0, name, f"must be a finite number > 0, got {v!r}")
+            object.__setattr__(self, name, float(v))
+        _require(self.L_m < self.L_s, "L_m",
+                 f"must be < L_s (positive stator leakage), got {self.L_m!r}")
+        _require(self.L_m < self.L_r, "L_m",
+                 f"must be < L_r (positive rotor leakage), got {self.L_m!r}")
+        _require(isinstance(self.n_p, numbers.Integral) and not isinstance(self.n_p, bool)
+                 and self.n_p >= 1, "n_p", f"must be an integer >= 1, got {self.n_p!r}")
+        object.__setattr__(self, "n_p", int(self.n_p))
+        _require(self.saturation is None or isinstance(self.saturation, MagnetizingCurve),
+                 "saturation", "must be a MagnetizingCurve or None")
+
+    # --- derived constants (section 2.3) ------------------------------------------------------
+
+    @property
+    def sigma(self) -> float:
+        """Leakage coefficient ``1 - L_m^2 / (L_s L_r)``."""
+        return 1.0 - self.L_m ** 2 / (self.L_s * self.L_r)
+
+    @property
+    def eta(self) -> float:
+        """Inverse rotor time constant ``R_r / L_r`` (1/s)."""
+        return self.R_r / self.L_r
+
+    @property
+    def beta(self) -> float:
+        """Coupling factor ``L_m / (sigma L_s L_r)`` (1/H)."""
+        return self.L_m / (self.sigma * self.L_s * self.L_r)
+
+    @property
+    def gamma(self) -> float:
+        """Inverse stator time constant ``(R_s + L_m^2/L_r^2 R_r) / (sigma L_s)`` (1/s)."""
+        return (self.R_s + self.L_m ** 2 / self.L_r ** 2 * self.R_r) / (self.sigma * self.L_s)
+
+    @property
+    def L_s_sigma(self) -> float:
+        """Stator leakage inductance ``L_s - L_m`` (H)."""
+        return self.L_s - self.L_m
+
+    @property
+    def L_r_sigma(self) -> float:
+        """Rotor leakage inductance ``L_r - L_m`` (H)."""
+        return self.L_r - self.L_m
+
+    @property
+    def linear(self) -> bool:
+        """True if the magnetics are linear (no saturation, or a curve with ``a = 0``)."""
+        return self.saturation is None or self.saturation.a == 0.0
+
+    @property
+    def L_m_unsaturated(self) -> float:
+        """Magnetizing inductance at zero flux (H): ``L_m (1 + a)``, ``L_m`` if linear."""
+        return self.L_m if self.saturation is None else self.L_m * (1.0 + self.saturation.a)
+
+    # --- magnetizing curve ---------------------------------------------------------------------
+
+    def i_m(self, psi_m):
+        """Magnetizing current magnitude (A) for the magnetizing flux magnitude ``|psi_m|`` (Vs).
+
+        Odd in ``psi_m``; works elementwise on numpy arrays.
+        """
+        if self.saturation is None:
+            return psi_m / self.L_m
+        a, k = self.saturation.a, self.saturation.k
+        return psi_m / self.L_m * (1.0 + a * (abs(psi_m) / self.psi_rated) ** k) / (1.0 + a)
+
+    def di_m_dpsi(self, psi_m):
+        """``d i_m / d psi_m`` (1/H): the inverse tangential inductance."""
+        if self.saturation is None:
+            return 0.0 * psi_m + 1.0 / self.L_m
+        a, k = self.saturation.a, self.saturation.k
+        return (1.0 + (k + 1.0) * a * (abs(psi_m) / self.psi_rated) ** k) / (self.L_m * (1.0 + a))
+
+    def L_secant(self, psi_m):
+        """Secant (static) inductance ``psi / i_m(psi)`` (H), (2.34); ``L_m`` at ``psi_rated``."""
+        if self.saturation is None:
+            return 0.0 * psi_m + self.L_m
+        a, k = self.saturation.a, self.saturation.k
+        return self.L_m * (1.0 + a) / (1.0 + a * (abs(psi_m) / self.psi_rated) ** k)
+
+    def L_tangential(self, psi_m):
+        """Tangential (dynamic) inductance ``d psi / d i_m`` (H), (2.33)."""
+        return 1.0 / self.di_m_dpsi(psi_m)
+
+    def magnetizing_energy(self, psi_m):
+        """``∫_0^|psi_m| i_m(p) dp`` (J, without the 3/2 factor: the plant's stored main-field
+        energy is ``1.5 *`` this)."""
+        x = abs(psi_m)
+        if self.saturation is None:
+            return 0.5 * x * x / self.L_m
+        a, k = self.saturation.a, self.saturation.k
+        return 0.5 * x * x / (self.L_m * (1.0 + a)) * (
+            1.0 + 2.0 * a / (k + 2.0) * (x / self.psi_rated) ** k)
+
+    def psi_m_for_i_m(self, i_m: float) -> float:
+        """Inverse of :meth:`i_m`: the magnetizing flux magnitude (Vs) for ``|i_m|`` (A)."""
+        _require(_finite(i_m), "i_m", "must be a finite number")
+        return math.copysign(_solve_m(self, 0.0, abs(float(i_m))), i_m)
+
+    # --- space-vector relations ----------------------------------------------------------------
+
+    def magnetizing_flux(self, i_s_ab, psi_r_ab) -> np.ndarray:
+        """Magnetizing flux ``Psi_m`` (Vs), shape (2,), from stator current and rotor flux."""
+        i_a, i_b = _vec2(i_s_ab, "i_s_ab")
+        p_a, p_b = _vec2(psi_r_ab, "psi_r_ab")
+        return np.array(_psi_m_from_is_psir(self, i_a, i_b, p_a, p_b)[:2])
+
+    def stator_flux(self, i_s_ab, psi_r_ab) -> np.ndarray:
+        """Stator flux ``Psi_s = L_ss i_s + Psi_m`` (Vs), shape (2,); linear: (C.22)."""
+        i_a, i_b = _vec2(i_s_ab, "i_s_ab")
+        p_a, p_b = _vec2(psi_r_ab, "psi_r_ab")
+        m_a, m_b, _ = _psi_m_from_is_psir(self, i_a, i_b, p_a, p_b)
+        return np.array([self.L_s_sigma * i_a + m_a, self.L_s_sigma * i_b + m_b])
+
+    def rotor_current(self, i_s_ab, psi_r_ab) -> np.ndarray:
+        """Rotor current ``i_r = (Psi_r - Psi_m) / L_rs`` (A), shape (2,); linear: (C.21)."""
+        i_a, i_b = _vec2(i_s_ab, "i_s_ab")
+        p_a, p_b = _vec2(psi_r_ab, "psi_r_ab")
+        m_a, m_b, _ = _psi_m_from_is_psir(self, i_a, i_b, p_a, p_b)
+        return np.array([(p_a - m_a) / self.L_r_sigma, (p_b - m_b) / self.L_r_sigma])
+
+    def currents_from_fluxes(self, psi_s_ab, psi_r_ab) -> tuple[np.ndarray, np.ndarray]:
+        """``(i_s, i_r)`` (A) from stator and rotor flux (Vs)."""
+        s_a, s_b = _vec2(psi_s_ab, "psi_s_ab")
+        r_a, r_b = _vec2(psi_r_ab, "psi_r_ab")
+        i_a, i_b, j_a, j_b, *_ = _currents(self, s_a, s_b, r_a, r_b)
+        return np.array([i_a, i_b]), np.array([j_a, j_b])
+
+    def torque(self, i_s_ab, psi_r_ab) -> float:
+        """Air-gap torque (N·m) from stator current and rotor flux (any common frame).
+
+        Linear: (2.20), ``3/2 n_p L_m/L_r (Psi_r x i_s)``. Saturated: the same with ``L_m`` replaced
+        by the secant inductance at the operating point, ``3/2 n_p L^S/(L^S + L_rs) (Psi_r x i_s)``
+        (exactly ``3/2 n_p Psi_s x i_s``).
+        """
+        i_a, i_b = _vec2(i_s_ab, "i_s_ab")
+        p_a, p_b = _vec2(psi_r_ab, "psi_r_ab")
+        m_a, m_b, _ = _psi_m_from_is_psir(self, i_a, i_b, p_a, p_b)
+        return 1.5 * self.n_p * (m_a * i_b - m_b * i_a)
+
+    def torque_from_stator_flux(self, psi_s_ab, i_s_ab) -> float:
+        """``3/2 n_p (Psi_s x i_s)`` (N·m), (C.35)."""
+        s_a, s_b = _vec2(psi_s_ab, "psi_s_ab")
+        i_a, i_b = _vec2(i_s_ab, "i_s_ab")
+        return 1.5 * self.n_p * (s_a * i_b - s_b * i_a)
+
+    def steady_state(self, psi_r: float, i_sq: float, omega_m: float) -> dict:
+        """Steady state in the rotor-flux frame (d on ``Psi_r``) for flux magnitude ``psi_r`` (Vs),
+        torque current ``i_sq`` (A) and speed ``omega_m`` (rad/s).
+
+        Returns ``i_sd``, ``i_sq`` (A), ``omega_slip`` (rad/s, electrical), ``omega_s`` (flux-frame
+        speed ``n_p omega_m + omega_slip``), ``u_sd``, ``u_sq`` (V), ``psi_m_dq`` (Vs, (2,)),
+        ``torque`` (N·m). Linear: ``i_sd = psi_r / L_m`` (6.10),
+        ``omega_slip = eta L_m i_sq / psi_r`` ((2.26)), ``torque`` (2.27).
+        """
+        for name, v in (("psi_r", psi_r), ("i_sq", i_sq), ("omega_m", omega_m)):
+            _require(_finite(v), name, "must be a finite number")
+        _require(psi_r > 0, "psi_r", "must be > 0")
+        L_rs, R_r = self.L_r_sigma, self.R_r
+        # rotor: i_rd = 0, i_rq = -w_slip psi/R_r; Psi_m = (psi, L_rs w_slip psi / R_r);
+        # i_sq = (w_slip psi / R_r) (1 + L_rs / L^S(|Psi_m|))  (fixed point in w_slip, contraction)
+        w = 0.0
+        for _ in range(200):
+            m = psi_r * math.hypot(1.0, L_rs * w / R_r)
+            w_new = R_r * i_sq / (psi_r * (1.0 + L_rs / self.L_secant(m)))
+            done = abs(w_new - w) <= 1e-15 * abs(w_new)
+            w = w_new
+            if done:
+                break
+        else:
+            raise ArithmeticError("steady_state: the slip iteration did not converge")
+        m = psi_r * math.hypot(1.0, L_rs * w / R_r)
+        psi_md, psi_mq = psi_r, L_rs * w * psi_r / R_r
+        g = 1.0 / self.L_secant(m)  # i_m / psi_m
+        i_rq = -w * psi_r / R_r
+        i_sd = g * psi_md
+        i_sq_c = g * psi_mq - i_rq
+        w_s = self.n_p * omega_m + w
+        psi_sd = self.L_s_sigma * i_sd + psi_md
+        psi_sq = self.L_s_sigma * i_sq_c + psi_mq
+        return {
+            "i_sd": i_sd, "i_sq": i_sq_c, "omega_slip": w, "omega_s": w_s,
+            "u_sd": self.R_s * i_sd - w_s * psi_sq, "u_sq": self.R_s * i_sq_c + w_s * psi_sd,
+            "psi_m_dq": np.array([psi_md, psi_mq]),
+            "torque": 1.5 * self.n_p * (psi_md * i_sq_c - psi_mq * i_sd),
+        }
+
+
+TABLE_B2 = IMParams()
+"""Table B.2, linear magnetics (the controllers' model)."""
+
+TABLE_B2_SATURATED = IMParams(saturation=TABLE_B2_SATURATION)
+"""Table B.2 with the default magnetizing curve (the plant's 'true' machine)."""
+
+
+# --- scalar kernels (floats only; shared by IMParams and IMPlant) ---------------------------------
+
+def _solve_m(p: IMParams, c: float, W: float, m0: float | None = None) -> float:
+    """Root ``m >= 0`` of ``c m + i_mag(m) = W`` (``c >= 0``, ``W >= 0``)."""
+    if W == 0.0:
+        return 0.0
+    sat = p.saturation
+    if sat is None or sat.a == 0.0:
+        return W / (c + 1.0 / p.L_m)
+    a, k = sat.a, sat.k
+    L1 = p.L_m * (1.0 + a)
+    inv_psi = 1.0 / p.psi_rated
+    ak1 = a * (k + 1.0)
+    # upper bound (i_mag(m) >= m / L1): Newton on the convex increasing g converges from above
+    m = W / (c + 1.0 / L1) if m0 is None or not m0 > 0.0 else m0
+    for _ in range(_NEWTON_MAX):
+        r = (m * inv_psi) ** k
+        g = c * m + m * (1.0 + a * r) / L1 - W
+        dg = c + (1.0 + ak1 * r) / L1
+        dm = g / dg
+        m -= dm
+        if m <= 0.0:
+            m = 0.5 * (m + dm)  # stay positive (only from a poor warm start)
+        if abs(dm) <= _NEWTON_TOL * m:
+            return m
+    raise ArithmeticError("magnetizing curve: Newton iteration did not converge")
+
+
+def _psi_m_from_is_psir(p: IMParams, i_a, i_b, p_a, p_b):
+    """``Psi_m`` from ``(i_s, Psi_r)``: collinear with ``Psi_r/L_rs + i_s``, magnitude from
+    ``m / L_rs + i_mag(m) = |Psi_r/L_rs + i_s|``. Returns ``(m_a, m_b, m)``."""
+    L_rs = p.L_r_sigma
+    w_a, w_b = p_a / L_rs + i_a, p_b / L_rs + i_b
+    W = math.hypot(w_a, w_b)
+    if W == 0.0:
+        return 0.0, 0.0, 0.0
+    m = _solve_m(p, 1.0 / L_rs, W)
+    s = m / W
+    return s * w_a, s * w_b, m
+
+
+def _currents(p: IMParams, s_a, s_b, r_a, r_b):
+    """Currents from fluxes: ``(i_s_a, i_s_b, i_r_a, i_r_b, m_a, m_b, m)``."""
+    L_ss, L_rs = p.L_s_sigma, p.L_r_sigma
+    w_a, w_b = s_a / L_ss + r_a / L_rs, s_b / L_ss + r_b / L_rs
+    W = math.hypot(w_a, w_b)
+    if W == 0.0:
+        m_a = m_b = m = 0.0
+    else:
+        m = _solve_m(p, 1.0 / L_ss + 1.0 / L_rs, W)
+        s = m / W
+        m_a, m_b = s * w_a, s * w_b
+    return ((s_a - m_a) / L_ss, (s_b - m_b) / L_ss, (r_a - m_a) / L_rs, (r_b - m_b) / L_rs,
+            m_a, m_b, m)
+
+
+def _stored_energy(p: IMParams, i_a, i_b, j_a, j_b, m) -> float:
+    """Magnetic energy ``3/2 (L_ss |i_s|^2/2 + L_rs |i_r|^2/2 + ∫ i_m dpsi_m)`` (J)."""
+    return 1.5 * (0.5 * p.L_s_sigma * (i_a * i_a + i_b * i_b)
+                  + 0.5 * p.L_r_sigma * (j_a * j_a + j_b * j_b) + p.magnetizing_energy(m))
+
+
+# --- the plant ---------------------------------------------------------------------------------
+
+class IMPlant:
+    """Induction machine driven by a held voltage, one sampling period per :meth:`step`.
+
+    Same interface as :class:`~drive_ros.core.pmsm.PMSMPlant` (constructor, ``step``, ``analog``,
+    ``t_ns``, ``theta_m``, ``omega_m``), plus rotor-flux signals and an energy account.
+
+    Parameters
+    ----------
+    params : IMParams
+        Machine parameters (the plant's true values, optionally saturating).
+    T_s : float
+        Sampling period (s); must be a whole number of ns.
+    mechanics : ImposedSpeed or InertiaLoad
+        Load drive in speed mode, or inertia with load torque (2.21).
+    hold : {"ab", "dq"}
+        ``"ab"``: the stator-frame voltage is held over the period (PWM inverter). ``"dq"``: the
+        voltage is held in the **true rotor-flux frame**, which turns with the flux during the
+        period (``u_ab(t) = rot(rho(t)) u_dq``, ``rho`` = angle of ``Psi_r``; for analytical
+        comparisons and exact steady states); needs a nonzero rotor flux; always RK4.
+    i_s0 : array_like, shape (2,)
+        Initial stator current, αβ (A).
+    psi_r0 : array_like, shape (2,)
+        Initial rotor flux, αβ (Vs).
+    theta_m0 : float
+        Initial mechanical angle (rad).
+    omega_m0 : float or None
+        Initial mechanical speed (rad/s); None: the imposed speed at t = 0, or 0 for an inertia.
+
+    Attributes
+    ----------
+    t_ns : int
+        Time of the state (ns), ``k * T_s``.
+    theta_m, omega_m : float
+        Mechanical angle (rad, unwrapped) and speed (rad/s).
+    i_s_ab, psi_s_ab, psi_r_ab : numpy.ndarray, shape (2,)
+        Stator current (A), stator and rotor flux (Vs), stator frame (read-only copies).
+    """
+
+    def __init__(self, params: IMParams, T_s: float, mechanics, hold: str = "ab",
+                 i_s0=(0.0, 0.0), psi_r0=(0.0, 0.0), theta_m0: float = 0.0,
+                 omega_m0: float | None = None):
+        if not isinstance(params, IMParams):
+            raise ValueError("params: must be an IMParams")
+        if not (isinstance(T_s, (int, float)) and math.isfinite(T_s) and T_s > 0):
+            raise ValueError(f"T_s: must be a finite number > 0, got {T_s!r}")
+        T_s_ns = round(T_s * 1e9)
+        if T_s_ns < 1 or abs(T_s * 1e9 - T_s_ns) > 1e-5:
+            raise ValueError(f"T_s: must be a whole number of ns, got {T_s!r} s")
+        if not isinstance(mechanics, (ImposedSpeed, InertiaLoad)):
+            raise ValueError("mechanics: must be an ImposedSpeed or an InertiaLoad")
+        if hold not in HOLDS:
+            raise ValueError(f"hold: must be one of {HOLDS}, got {hold!r}")
+        i_a, i_b = _vec2(i_s0, "i_s0")
+        r_a, r_b = _vec2(psi_r0, "psi_r0")
+        if not _finite(theta_m0):
+            raise ValueError("theta_m0: must be finite")
+        if mechanics.imposed:
+            w0 = mechanics.omega_at(0)
+            if omega_m0 is not None and float(omega_m0) != w0:
+                raise ValueError(f"omega_m0: the speed is imposed ({w0} rad/s at t = 0)")
+        else:
+            w0 = 0.0 if omega_m0 is None else float(omega_m0)
+            if not math.isfinite(w0):
+                raise ValueError("omega_m0: must be finite")
+
+        self.params = params
+        self.mechanics = mechanics
+        self.hold = hold
+        self.T_s_ns = int(T_s_ns)
+        self.T_s = self.T_s_ns * 1e-9
+        self.t_ns = 0
+        self.theta_m = float(theta_m0)
+        self.omega_m = w0
+        self._n_p = params.n_p
+        self._linear = params.linear
+        m_a, m_b, _ = _psi_m_from_is_psir(params, i_a, i_b, r_a, r_b)
+        self._is = (i_a, i_b)
+        self._pr = (r_a, r_b)
+        self._ps = (params.L_s_sigma * i_a + m_a, params.L_s_sigma * i_b + m_b)
+        self._start = (self._is, self._pr)  # state at the start of the last period
+        self._W0 = self._W = None
+        self._last = None  # how to evaluate the energy terms of the last period
+        self.last_path = None  # "exact" or "rk4": how the last period was integrated
+        self._cache: dict[float, tuple] = {}
+        self._qcache: dict[float, np.ndarray] = {}
+        p = params
+        # estimate of the fast (leakage, short-circuit) eigenvalue, 246.5 1/s for Table B.2 (the
+        # eigenvalue is gamma = 242.5 1/s linear, ≈ 240 1/s with the tangential L at 0.9 Vs)
+        self._lam_leak = (p.R_s + p.R_r) / (p.L_s_sigma + p.L_r_sigma)
+
+    # --- state access ------------------------------------------------------------------------
+
+    @property
+    def theta_el(self) -> float:
+        """Electrical rotor angle ``n_p theta_m`` (rad), unwrapped."""
+        return self._n_p * self.theta_m
+
+    @property
+    def i_s_ab(self) -> np.ndarray:
+        return np.array(self._is)
+
+    @property
+    def psi_s_ab(self) -> np.ndarray:
+        return np.array(self._ps)
+
+    @property
+    def psi_r_ab(self) -> np.ndarray:
+        return np.array(self._pr)
+
+    @property
+    def theta_psi(self) -> float:
+        """Angle of the true rotor flux ``atan2(Psi_rβ, Psi_rα)``, in (-π, π] (rad); 0 at zero
+        flux."""
+        r_a, r_b = self._pr
+        if r_a == 0.0 and r_b == 0.0:
+            return 0.0
+        return math.atan2(r_b, r_a)
+
+    @property
+    def i_dq(self) -> np.ndarray:
+        """Stator current in the true rotor-flux frame (A), as ``analog()["i_dq"]``."""
+        return self.analog()["i_dq"]
+
+    def _energy_of(self, i_s: tuple, psi_r: tuple) -> float:
+        p = self.params
+        i_a, i_b = i_s
+        r_a, r_b = psi_r
+        m_a, m_b, m = _psi_m_from_is_psir(p, i_a, i_b, r_a, r_b)
+        j_a, j_b = (r_a - m_a) / p.L_r_sigma, (r_b - m_b) / p.L_r_sigma
+        return _stored_energy(p, i_a, i_b, j_a, j_b, m)
+
+    def analog(self) -> dict:
+        """Analog signals at ``t_ns``.
+
+        ``i_abc`` (3,) A; ``i_dq`` (2,) A: stator current in the **true rotor-flux frame** (d
+        along ``Psi_r``; the αβ current if the flux is exactly zero); ``theta_m`` rad;
+        ``omega_m`` rad/s;
+        ``torque`` N·m (``3/2 n_p Psi_s x i_s``); ``psi_r_ab`` (2,) Vs; ``psi_r`` Vs (magnitude);
+        ``theta_psi`` rad (flux angle in (-π, π], the field-orientation angle).
+        """
+        i_a, i_b = self._is
+        r_a, r_b = self._pr
+        s_a, s_b = self._ps
+        mag = math.hypot(r_a, r_b)
+        if mag > 0.0:
+            c, s = r_a / mag, r_b / mag
+            th = math.atan2(r_b, r_a)
+        else:
+            c, s, th = 1.0, 0.0, 0.0
+        h_a, h_b = -0.5 * i_a, _HALF_SQRT3 * i_b
+        return {
+            "i_abc": np.array([i_a, h_a + h_b, h_a - h_b]),
+            "i_dq": np.array([c * i_a + s * i_b, -s * i_a + c * i_b]),
+            "theta_m": self.theta_m,
+            "omega_m": self.omega_m,
+            "torque": 1.5 * self._n_p * (s_a * i_b - s_b * i_a),
+            "psi_r_ab": np.array([r_a, r_b]),
+            "psi_r": mag,
+            "theta_psi": th,
+        }
+
+    def stored_energy(self) -> float:
+        """Magnetic energy stored at ``t_ns`` (J):
+        ``3/2 (L_ss|i_s|²/2 + L_rs|i_r|²/2 + ∫ i_m dpsi_m)``."""
+        if self._W is None:
+            self._W = self._energy_of(self._is, self._pr)
+        return self._W
+
+    def power_balance(self) -> dict:
+        """Energy terms of the last period ``[t_ns - T_s, t_ns)`` (J).
+
+        ``e_in`` = ∫ 3/2 u_s·i_s dt (electrical input), ``e_cu_s`` = ∫ 3/2 R_s |i_s|² dt,
+        ``e_cu_r`` = ∫ 3/2 R_r |i_r|² dt, ``e_mech`` = ∫ tau_M omega_M dt (air-gap power to the
+        shaft),
+        ``d_w`` = change of the stored magnetic energy (∫ i dpsi, see :meth:`stored_energy`),
+        ``residual`` = e_in - e_cu_s - e_cu_r - e_mech - d_w (zero up to the integration error),
+        and ``e_fe`` = ∫ 3/2 |dPsi_m/dt|² / R_fe dt, the iron loss estimate, which is **not** in
+        the balance (R_fe is not in the dynamics). All zero before the first step.
+        """
+        if self._last is None:
+            e = (0.0, 0.0, 0.0, 0.0, 0.0)
+        elif self._last[0] == "done":
+            e = self._last[1]
+        else:
+            _, omega_m, z = self._last
+            M = self._quadratic_forms(omega_m)
+            zz = np.array(z)
+            e = tuple((M @ zz) @ zz)
+            self._last = ("done", e)  # memoize
+        e_in, e_cs, e_cr, e_me, e_fe = (float(x) for x in e)
+        if self._W0 is None:
+            self._W0 = self._energy_of(*self._start)
+        d_w = self.stored_energy() - self._W0
+        return {"e_in": e_in, "e_cu_s": e_cs, "e_cu_r": e_cr, "e_mech": e_me, "d_w": d_w,
+                "residual": e_in - e_cs - e_cr - e_me - d_w, "e_fe": e_fe}
+
+    # --- stepping ----------------------------------------------------------------------------
+
+    def step(self, u) -> None:
+        """Advance exactly one period ``[t_k, t_k + T_s)`` with ``u`` held.
+
+        Parameters
+        ----------
+        u : array_like, shape (2,)
+            Held voltage (V): αβ for ``hold="ab"``, true rotor-flux dq for ``hold="dq"``.
+        """
+        if not (type(u) is np.ndarray and u.dtype is _F8 and u.shape == (2,)):
+            u = np.array(u, dtype=float)
+            if u.shape != (2,):
+                raise ValueError("u: must be two finite numbers (V)")
+        u0, u1 = u.tolist()
+        if not (math.isfinite(u0) and math.isfinite(u1)):
+            raise ValueError("u: must be two finite numbers (V)")
+        if self.hold == "dq" and self._pr == (0.0, 0.0):
+            raise ValueError("hold='dq': the rotor flux is zero, the flux frame is undefined")
+        t0, t1 = self.t_ns, self.t_ns + self.T_s_ns
+        mech = self.mechanics
+        self._W0 = self._W  # stored energies are evaluated lazily (power_balance, stored_energy)
+        self._W = None
+        self._start = (self._is, self._pr)
+        if self._linear and self.hold == "ab" and mech.speed_constant_on(t0, t1):
+            self._step_exact(u0, u1, mech.omega_at(t0))
+        else:
+            edges = (t0, *mech.breakpoints(t0, t1), t1)
+            acc = [0.0, 0.0, 0.0, 0.0, 0.0]
+            for ta, tb in zip(edges, edges[1:]):
+                self._rk4_segment(u0, u1, ta, tb, acc)
+            if mech.imposed:
+                self.omega_m = mech.omega_at(t1)
+            self._last = ("done", tuple(acc))
+            self.last_path = "rk4"
+        self.t_ns = t1
+
+    # --- exact path (linear, αβ hold, constant speed) -----------------------------------------
+
+    def _system(self, omega_m: float) -> np.ndarray:
+        """A of ``z = (i_sα, i_sβ, Psi_rα, Psi_rβ, u_α, u_β)``: (2.16)–(2.19), ``du/dt = 0``."""
+        p = self.params
+        w = p.n_p * omega_m
+        g, b, e, sLs = p.gamma, p.beta, p.eta, p.sigma * p.L_s
+        A = np.zeros((6, 6))
+        A[0, 0] = A[1, 1] = -g
+        A[0, 2] = A[1, 3] = b * e
+        A[0, 3] = b * w
+        A[1, 2] = -b * w
+        A[0, 4] = A[1, 5] = 1.0 / sLs
+        A[2, 2] = A[3, 3] = -e
+        A[2, 3] = -w
+        A[3, 2] = w
+        A[2, 0] = A[3, 1] = e * p.L_m
+        return A
+
+    def _transition(self, omega_m: float) -> tuple:
+        phi = self._cache.get(omega_m)
+        if phi is None:
+            rows = expm(self._system(omega_m) * self.T_s)[:4].tolist()
+            phi = tuple(tuple(r) for r in rows)
+            if len(self._cache) >= _CACHE_SIZE:
+                self._cache.pop(next(iter(self._cache)))
+            self._cache[omega_m] = phi
+        return phi
+
+    def _quadratic_forms(self, omega_m: float) -> np.ndarray:
+        """M_j with e_j = z0' M_j z0 for the 5 energy terms (Van Loan, exact up to expm)."""
+        M = self._qcache.get(omega_m)
+        if M is not None:
+            return M
+        p = self.params
+        A = self._system(omega_m)
+        n = 6
+        Ci = np.zeros((2, n)); Ci[0, 0] = Ci[1, 1] = 1.0            # i_s
+        Cu = np.zeros((2, n)); Cu[0, 4] = Cu[1, 5] = 1.0            # u_s
+        Cr = np.zeros((2, n))                                       # i_r = Psi_r/L_r - L_m/L_r i_s
+        Cr[0, 2] = Cr[1, 3] = 1.0 / p.L_r
+        Cr[0, 0] = Cr[1, 1] = -p.L_m / p.L_r
+        Cm = p.L_m * (Ci + Cr)                                      # Psi_m = L_m (i_s + i_r)
+        Cdm = Cm @ A                                                # dPsi_m/dt
+        cross = np.zeros((n, n))                                    # Psi_r x i_s
+        cross[2, 1], cross[3, 0] = 1.0, -1.0
+        Qs = [
+            1.5 * Cu.T @ Ci,
+            1.5 * p.R_s * Ci.T @ Ci,
+            1.5 * p.R_r * Cr.T @ Cr,
+            omega_m * 1.5 * p.n_p * p.L_m / p.L_r * cross,
+            1.5 / p.R_fe * Cdm.T @ Cdm,
+        ]
+        Ms = []
+        for Q in Qs:
+            Q = 0.5 * (Q + Q.T)
+            H = np.zeros((2 * n, 2 * n))
+            H[:n, :n] = -A.T
+            H[:n, n:] = Q
+            H[n:, n:] = A
+            F = expm(H * self.T_s)
+            Ms.append(F[n:, n:].T @ F[:n, n:])
+        M = np.array(Ms)
+        M = 0.5 * (M + M.transpose(0, 2, 1))
+        if len(self._qcache) >= _CACHE_SIZE:
+            self._qcache.pop(next(iter(self._qcache)))
+        self._qcache[omega_m] = M
+        return M
+
+    def _step_exact(self, u0: float, u1: float, omega_m: float) -> None:
+        p = self.params
+        i_a, i_b = self._is
+        r_a, r_b = self._pr
+        self._last = ("exact", omega_m, (i_a, i_b, r_a, r_b, u0, u1))
+        self.last_path = "exact"
+        out = [row[0] * i_a + row[1] * i_b + row[2] * r_a + row[3] * r_b + row[4] * u0
+               + row[5] * u1 for row in self._transition(omega_m)]
+        i_a, i_b, r_a, r_b = out
+        self._is = (i_a, i_b)
+        self._pr = (r_a, r_b)
+        sLs, kr = p.sigma * p.L_s, p.L_m / p.L_r
+        self._ps = (sLs * i_a + kr * r_a, sLs * i_b + kr * r_b)
+        self.theta_m += omega_m * self.T_s
+        self.omega_m = omega_m
+
+    # --- RK4 path ----------------------------------------------------------------------------
+
+    def _rk4_segment(self, u0: float, u1: float, ta: int, tb: int, acc: list) -> None:
+        p = self.params
+        n_p, R_s, R_r, R_fe = p.n_p, p.R_s, p.R_r, p.R_fe
+        L_ss, L_rs = p.L_s_sigma, p.L_r_sigma
+        g_s, g_r = 1.0 / L_ss, 1.0 / L_rs
+        c = g_s + g_r
+        sat = p.saturation
+        linear = self._linear
+        if linear:
+            kl = 1.0 / (c + 1.0 / p.L_m)  # Psi_m = kl * w
+        else:
+            a, k = sat.a, sat.k
+            L1 = p.L_m * (1.0 + a)
+            inv_psi = 1.0 / p.psi_rated
+            ak1 = a * (k + 1.0)
+        mech = self.mechanics
+        imposed = mech.imposed
+        hold_dq = self.hold == "dq"
+        v_a, slope = mech.affine(ta, tb)  # imposed: speed; inertia: load torque
+        if not imposed:
+            J, fr = mech.J, mech.friction
+        m_prev = [0.0]
+
+        def f(tau, sa, sb, ra, rb, om):
+            # magnetizing flux from the fluxes
+            wa, wb = sa * g_s + ra * g_r, sb * g_s + rb * g_r
+            if linear:
+                ma, mb = kl * wa, kl * wb
+                q = kl
+                sc = kl
+            else:
+                W = math.sqrt(wa * wa + wb * wb)
+                if W == 0.0:
+                    ma = mb = 0.0
+                    sc = q = 1.0 / (c + 1.0 / L1)
+                else:
+                    m = m_prev[0]
+                    if not m > 0.0:
+                        m = W / (c + 1.0 / L1)
+                    for _ in range(_NEWTON_MAX):
+                        r = (m * inv_psi) ** k
+                        dg = c + (1.0 + ak1 * r) / L1
+                        dm = (c * m + m * (1.0 + a * r) / L1 - W) / dg
+                        m -= dm
+                        if m <= 0.0:
+                            m = 0.5 * (m + dm)
+                        if abs(dm) <= _NEWTON_TOL * m:
+                            break
+                    else:
+                        raise ArithmeticError("magnetizing curve: Newton did not converge")
+                    m_prev[0] = m
+                    sc = m / W                                # Psi_m = sc * w
+                    q = 1.0 / (c + (1.0 + ak1 * r) / L1)      # dm/dW (r of the last iterate)
+                    ma, mb = sc * wa, sc * wb
+            isa, isb = (sa - ma) * g_s, (sb - mb) * g_s
+            ira, irb = (ra - ma) * g_r, (rb - mb) * g_r
+            if hold_dq:
+                rr = math.sqrt(ra * ra + rb * rb)
+                ca, sn = ra / rr, rb / rr
+                ua, ub = ca * u0 - sn * u1, sn * u0 + ca * u1
+            else:
+                ua, ub = u0, u1
+            w_el = n_p * om
+            dsa, dsb = ua - R_s * isa, ub - R_s * isb
+            dra, drb = -R_r * ira - w_el * rb, -R_r * irb + w_el * ra
+            tq = 1.5 * n_p * (sa * isb - sb * isa)
+            if imposed:
+                dom = slope
+            else:
+                dom = (tq - (v_a + slope * tau) - fr * om) / J
+            # dPsi_m/dt = q (ŵ·ẇ) ŵ + sc (ẇ - (ŵ·ẇ) ŵ)
+            dwa, dwb = dsa * g_s + dra * g_r, dsb * g_s + drb * g_r
+            if linear:
+                dma, dmb = kl * dwa, kl * dwb
+            else:
+                if W == 0.0:
+                    dma, dmb = q * dwa, q * dwb
+                else:
+                    ea, eb = wa / W, wb / W
+                    rad = ea * dwa + eb * dwb
+                    dma = sc * dwa + (q - sc) * rad * ea
+                    dmb = sc * dwb + (q - sc) * rad * eb
+            return (dsa, dsb, dra, drb, om, dom,
+                    1.5 * (ua * isa + ub * isb),
+                    1.5 * R_s * (isa * isa + isb * isb),
+                    1.5 * R_r * (ira * ira + irb * irb),
+                    tq * om,
+                    1.5 * (dma * dma + dmb * dmb) / R_fe)
+
+        T = (tb - ta) * 1e-9
+        sa, sb = self._ps
+        ra, rb = self._pr
+        x = [sa, sb, ra, rb, self.theta_m, v_a if imposed else self.omega_m]
+        k1 = f(0.0, *x[:4], x[5])
+        # substep count: rotation rates and the leakage eigenvalue bound
+        w_el = n_p * (abs(x[5]) + abs(k1[5]) * T)
+        r2 = ra * ra + rb * rb
+        rho_dot = abs(ra * k1[3] - rb * k1[2]) / r2 if r2 > 0.0 else 0.0
+        s2 = sa * sa + sb * sb
+        sig_dot = abs(sa * k1[1] - sb * k1[0]) / s2 if s2 > 0.0 else 0.0
+        lam = max(w_el, rho_dot, sig_dot, self._lam_leak)
+        n = max(1, math.ceil(T * lam / _RK4_H))
+        h = T / n
+        hh = 0.5 * h
+        h6 = h / 6.0
+        x0, x1, x2, x3, x4, x5 = x
+        e0 = e1 = e2 = e3 = e4 = 0.0
+        a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10 = k1
+        for j in range(n):
+            tau = j * h
+            if j:
+                a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10 = f(tau, x0, x1, x2, x3, x5)
+            b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10 = f(
+                tau + hh, x0 + hh * a0, x1 + hh * a1, x2 + hh * a2, x3 + hh * a3, x5 + hh * a5)
+            c0, c1, c2, c3, c4, c5, c6, c7, c8, c9, c10 = f(
+                tau + hh, x0 + hh * b0, x1 + hh * b1, x2 + hh * b2, x3 + hh * b3, x5 + hh * b5)
+            d0, d1, d2, d3, d4, d5, d6, d7, d8, d9, d10 = f(
+                tau + h, x0 + h * c0, x1 + h * c1, x2 + h * c2, x3 + h * c3, x5 + h * c5)
+            x0 += h6 * (a0 + 2.0 * (b0 + c0) + d0)
+            x1 += h6 * (a1 + 2.0 * (b1 + c1) + d1)
+            x2 += h6 * (a2 + 2.0 * (b2 + c2) + d2)
+            x3 += h6 * (a3 + 2.0 * (b3 + c3) + d3)
+            x4 += h6 * (a4 + 2.0 * (b4 + c4) + d4)
+            x5 += h6 * (a5 + 2.0 * (b5 + c5) + d5)
+            e0 += h6 * (a6 + 2.0 * (b6 + c6) + d6)
+            e1 += h6 * (a7 + 2.0 * (b7 + c7) + d7)
+            e2 += h6 * (a8 + 2.0 * (b8 + c8) + d8)
+            e3 += h6 * (a9 + 2.0 * (b9 + c9) + d9)
+            e4 += h6 * (a10 + 2.0 * (b10 + c10) + d10)
+        acc[0] += e0
+        acc[1] += e1
+        acc[2] += e2
+        acc[3] += e3
+        acc[4] += e4
+        self._ps = (x0, x1)
+        self._pr = (x2, x3)
+        i_a, i_b, *_ = _currents(p, x0, x1, x2, x3)
+        self._is = (i_a, i_b)
+        self.theta_m = x4
+        self.omega_m = x5
