@@ -55,8 +55,8 @@ class F:
     optional: bool = False  # None allowed
 
 
-def _pos(default, optional=False):
-    return F("float", default, lo=0.0, lo_open=True, optional=optional)
+def _pos(default, optional=False, hi=1e6):
+    return F("float", default, lo=0.0, lo_open=True, optional=optional, hi=hi)
 
 
 SCHEMA: dict[str, Any] = {
