@@ -86,8 +86,11 @@ def cmd_run(a) -> int:
     print(json.dumps(summary, indent=2))
     if summary.get("fault") is not None or summary["faults"]:
         f = summary.get("fault")
-        first = (f"{f['kind']} at t = {f['t_s']:.6g} s (period {f['period']}), safe state "
-                 f"{f['safe_state']}" if f else "; ".join(map(str, summary["faults"].values())))
+        value = (f": {f['value']:.6g} {f['unit']} > {f['threshold']:.6g} {f['unit']}"
+                 if f and f["unit"] else "")
+        first = (f"{f['kind']} at t = {f['t_s']:.6g} s (period {f['period']}){value}, safe "
+                 f"state {f['safe_state']}" if f else
+                 "; ".join(map(str, summary["faults"].values())))
         print(f"drive-ros: FAULT: {first}; exit {code or 1}; bag {out / 'bag'} is complete up "
               f"to the end of the run", file=sys.stderr)
     return code

@@ -4,6 +4,14 @@ Every graph started here keeps DDS discovery on this host (``ROS_AUTOMATIC_DISCO
 = ``LOCALHOST``) and runs in a ``ROS_DOMAIN_ID`` of its own, taken with a lock file so that
 concurrent runs (parallel tests, sweeps) never see each other. Both are left alone when the user
 has set them.
+
+The launcher also supervises the node processes (README, "Faults and protection"): a node that
+dies (SIGKILL, crash) is reported as a run fault (exit code 1). If the plant or the recorder died,
+nothing can complete the run and the others are stopped at once (SIGTERM: the recorder closes its
+bag); otherwise the plant's watchdog and the end handshake get ``command_timeout + end_timeout``
++ 10 s before the others are stopped. Wall-clock timeouts of the nodes can be set with
+``DRIVE_ROS_COMMAND_TIMEOUT`` (plant watchdog, default 10 s) and ``DRIVE_ROS_END_TIMEOUT``
+(recorder, default 10 s without progress).
 """
 from __future__ import annotations
 
@@ -20,6 +28,10 @@ from drive_ros.core.stepper import run as run_stepper
 from drive_ros.core.topics import graph_roles, topic_table
 
 DOMAIN_RANGE = range(1, 101)
+TIMEOUT_ENV = {"command_timeout": "DRIVE_ROS_COMMAND_TIMEOUT",
+               "end_timeout": "DRIVE_ROS_END_TIMEOUT"}
+DEFAULT_TIMEOUTS = {"command_timeout": 10.0, "end_timeout": 10.0}
+STOP_GRACE = 10.0  # s after SIGTERM before a node that does not stop is killed
 
 
 class DomainLease:
@@ -63,9 +75,26 @@ def graph_env(domain_id: int | None = None) -> tuple[dict, DomainLease | None]:
     return env, lease
 
 
+def timeouts(env=None) -> dict[str, float]:
+    """The nodes' wall-clock timeouts: defaults, or the DRIVE_ROS_*_TIMEOUT environment."""
+    env = os.environ if env is None else env
+    out = dict(DEFAULT_TIMEOUTS)
+    for key, var in TIMEOUT_ENV.items():
+        if env.get(var):
+            value = float(env[var])
+            if not value > 0:
+                raise ValueError(f"{var} must be > 0, got {env[var]!r}")
+            out[key] = value
+    return out
+
+
 def ros_args(scenario_file: Path, out_dir: Path) -> list[str]:
-    return ["--ros-args", "-p", f"scenario_file:={scenario_file}", "-p", "use_sim_time:=true",
+    args = ["--ros-args", "-p", f"scenario_file:={scenario_file}", "-p", "use_sim_time:=true",
             "-p", f"bag_dir:={out_dir / 'bag'}", "-p", f"report_file:={out_dir / 'nodes.json'}"]
+    for key, var in TIMEOUT_ENV.items():
+        if os.environ.get(var):
+            args += ["-p", f"{key}:={timeouts()[key]}"]
+    return args
 
 
 def node_commands(sc: dict, scenario_file: Path, out_dir: Path, single_process: bool):
@@ -78,8 +107,13 @@ def node_commands(sc: dict, scenario_file: Path, out_dir: Path, single_process: 
 
 
 def run_graph(sc: dict, scenario_file: Path, out_dir: Path, single_process: bool = False,
-              domain_id: int | None = None, log=sys.stderr) -> int:
-    """Run the node processes to completion; forwards SIGINT/SIGTERM; returns the worst exit code."""
+              domain_id: int | None = None, log=sys.stderr, faults: list | None = None) -> int:
+    """Run the node processes to completion; forwards SIGINT/SIGTERM; returns the exit code.
+
+    0: every node finished cleanly; 128 + n: interrupted by signal n; 2: a node rejected its
+    configuration; otherwise 1 (a node reported a fault, died, or had to be stopped). Process
+    level faults (a node killed, stopped) are logged and appended to ``faults``.
+    """
     env, lease = graph_env(domain_id)
     procs = []
     received = {"signal": None}
@@ -92,22 +126,16 @@ def run_graph(sc: dict, scenario_file: Path, out_dir: Path, single_process: bool
 
     old = {s: signal.signal(s, forward) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        for cmd in node_commands(sc, scenario_file, out_dir, single_process):
+        cmds = node_commands(sc, scenario_file, out_dir, single_process)
+        names = ["graph"] if single_process else list(graph_roles(sc))
+        for cmd in cmds:
             procs.append(subprocess.Popen(cmd, env=env, stdout=log, stderr=log,
                                           start_new_session=True))
-        codes = []
-        for p in procs:
-            while True:
-                try:
-                    codes.append(p.wait(timeout=0.2))
-                    break
-                except subprocess.TimeoutExpired:
-                    if any(q.poll() not in (None, 0) for q in procs) and received["signal"] is None:
-                        # a node died: give the others time to notice (watchdog), then stop them
-                        _stop_after(procs, grace=15.0)
+        codes = supervise(procs, names, received, timeouts(env), log,
+                          faults if faults is not None else [])
         if received["signal"] is not None:
             return 128 + received["signal"]
-        return max(abs(c) for c in codes)
+        return max(_run_code(c) for c in codes)
     finally:
         for s, h in old.items():
             signal.signal(s, h)
@@ -115,17 +143,77 @@ def run_graph(sc: dict, scenario_file: Path, out_dir: Path, single_process: bool
             lease.release()
 
 
-def _stop_after(procs, grace: float) -> None:
-    deadline = time.monotonic() + grace
-    while time.monotonic() < deadline and any(p.poll() is None for p in procs):
+def _run_code(code: int) -> int:
+    """Exit code of the run for one node's: killed (< 0) or stopped (>= 128) is a fault (1)."""
+    return 1 if code < 0 or code >= 128 else code
+
+
+def _describe(code: int) -> str:
+    if code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exited with {code}"
+
+
+def supervise(procs, names, received: dict, limits: dict, log, faults: list) -> list[int]:
+    """Wait for the node processes; handle a node that dies before the end of the run.
+
+    A dead plant or recorder: the others are stopped at once (after 1 s for messages in flight).
+    Another dead node: the plant's watchdog ends the run; the others get ``command_timeout +
+    end_timeout + 10 s`` to finish by themselves. Then SIGTERM, and SIGKILL after STOP_GRACE.
+    Returns the exit codes in the order of ``procs``.
+    """
+    deadline = None
+    terminated_at = None
+    reported = set()
+    while any(p.poll() is None for p in procs):
         time.sleep(0.1)
-    for p in procs:
-        if p.poll() is None:
-            p.send_signal(signal.SIGINT)
+        now = time.monotonic()
+        if received["signal"] is not None:  # the user's signal was forwarded; wait, then force
+            deadline = None
+            if terminated_at is None:
+                terminated_at = now
+        for i, p in enumerate(procs):
+            code = p.poll()
+            if code is None or code == 0 or i in reported:
+                continue
+            reported.add(i)
+            if received["signal"] is not None:
+                continue
+            if code < 0 or (code >= 128 and terminated_at is None):
+                text = f"node {names[i]} {_describe(code)} during the run"
+                faults.append(text)
+                print(f"drive-ros: {text}", file=log, flush=True)
+            if deadline is None and any(q.poll() is None for q in procs):
+                if code < 0 and names[i] in ("plant", "recorder", "graph"):
+                    grace = 1.0
+                else:
+                    grace = limits["command_timeout"] + limits["end_timeout"] + 10.0
+                deadline = now + grace
+        if deadline is not None and now > deadline and terminated_at is None:
+            alive = [names[i] for i, p in enumerate(procs) if p.poll() is None]
+            print(f"drive-ros: stopping {alive} (the run cannot complete)", file=log, flush=True)
+            for p in procs:
+                if p.poll() is None:
+                    p.send_signal(signal.SIGTERM)
+            terminated_at = now
+        if terminated_at is not None and now - terminated_at > STOP_GRACE:
+            for i, p in enumerate(procs):
+                if p.poll() is None:
+                    faults.append(f"node {names[i]} did not stop; killed")
+                    p.kill()
+    return [p.wait() for p in procs]
 
 
 def run_in_process(sc: dict, bag_dir: Path, progress=None):
-    """Run the in-process stepper and write its records to a bag exactly as the recorder would."""
+    """Run the in-process stepper and write its records to a bag exactly as the recorder would.
+
+    With trips configured (``protection``) the stages run with the protection, exactly like the
+    graph: after a trip, ``post_fault_periods`` more periods in the safe state, then the run
+    ends (``bench.plant.fault`` is set).
+    """
     from drive_ros.bag.cdr import encode
     from drive_ros.bag.recording import open_recording
 
@@ -139,7 +227,31 @@ def run_in_process(sc: dict, bag_dir: Path, progress=None):
         recording.advance(min(t for _, t, _ in recs))
 
     try:
-        bench = run_stepper(sc, sink=sink, progress=progress)
+        if sc["protection"]["i_trip"] is None and sc["protection"]["u_trip"] is None:
+            bench = run_stepper(sc, sink=sink, progress=progress)
+        else:
+            bench = _run_protected(sc, sink, progress)
     finally:
         recording.close()
+    return bench
+
+
+def _run_protected(sc: dict, sink, progress):
+    """The stepper's loop with the plant's protection on (the graph's plant node does the same)."""
+    from drive_ros.core.bench import n_periods
+    from drive_ros.core.stepper import Bench
+
+    bench = Bench(sc)
+    bench.plant.set_protection(sc["protection"])
+    K = n_periods(sc)
+    every = max(1, K // 10)
+    tail = None
+    while tail != 0 and (tail is not None or bench.k < K):
+        sink(bench.step())
+        if tail is not None:
+            tail -= 1
+        elif bench.plant.fault is not None:
+            tail = bench.plant.post_fault_periods
+        elif progress is not None and bench.k % every == 0:
+            progress(bench.k, K)
     return bench

@@ -110,10 +110,54 @@ class PlantStage:
     def analog(self) -> dict:
         return self.plant.analog()
 
+    # Protection (README "Faults and protection"). Class-level defaults: no trips until
+    # set_protection(); ``fault`` is (kind, t_ns, value, threshold) once the safe state is on.
+    fault: tuple | None = None
+    trips: tuple | None = None  # (i_trip A or None, u_trip V or None)
+    safe_state = "short_circuit"
+    post_fault_periods = 16  # periods simulated in the safe state after a fault, then the run ends
+
+    def set_protection(self, protection: dict) -> None:
+        """Trip thresholds and safe state from a scenario's ``protection`` section."""
+        self.safe_state = protection["safe_state"]
+        i_trip, u_trip = protection["i_trip"], protection["u_trip"]
+        self.trips = None if i_trip is None and u_trip is None else (i_trip, u_trip)
+
+    def trip_check(self, a: dict) -> tuple[str, float, float] | None:
+        """(kind, value, threshold) if the true analog signals ``a`` of t_k trip the protection.
+
+        Overcurrent: the largest instantaneous phase current max(|i_a|, |i_b|, |i_c|) at t_k
+        above ``i_trip`` (A). Overvoltage: the induced voltage, the amplitude of the PM back-EMF
+        space vector n_p |ω_m| ψ_PM (peak phase value, V; flux harmonics excluded), above
+        ``u_trip``.
+        """
+        i_trip, u_trip = self.trips
+        if i_trip is not None:
+            i_abc = a["i_abc"]
+            i_pk = max(abs(float(i_abc[0])), abs(float(i_abc[1])), abs(float(i_abc[2])))
+            if i_pk > i_trip:
+                return "overcurrent", i_pk, float(i_trip)
+        if u_trip is not None:
+            u_ind = self.params.n_p * abs(float(a["omega_m"])) * self.params.psi_pm
+            if u_ind > u_trip:
+                return "overvoltage", u_ind, float(u_trip)
+        return None
+
+    def trip(self, kind: str, value: float = 0.0, threshold: float = 0.0) -> None:
+        """Enter the safe state from the current instant t on (zero inverter voltage; open
+        circuit also forces the currents to zero from the end of this period on)."""
+        if self.fault is None:
+            self.fault = (kind, self.plant.t_ns, float(value), float(threshold))
+            self.u_held = np.zeros(2)
+
     def outputs(self) -> list[Record]:
         """Analog signals at t_k and the voltage applied over [t_k, t_k+1)."""
         a = self.plant.analog()
         t = self.plant.t_ns
+        if self.trips is not None and self.fault is None:
+            hit = self.trip_check(a)
+            if hit is not None:
+                self.trip(*hit)
         theta_el = self.params.n_p * a["theta_m"]
         w_el = self.params.n_p * a["omega_m"]
         if self.hold == "ab":
@@ -130,11 +174,27 @@ class PlantStage:
             ("rotor_state", t, (float(a["theta_m"]), float(a["omega_m"]), float(a["torque"]))),
             ("u_s_ab_applied", t, (float(u_ab[0]), float(u_ab[1]), 0.0)),
             ("u_s_dq_applied", t, (float(u_dq[0]), float(u_dq[1]), 0.0)),
-        ]
+        ] + (self._fault_record() if self.fault is not None and self.fault[1] == t else [])
+
+    def _fault_record(self) -> list[Record]:
+        from .topics import FAULT_CODES
+
+        kind, t, value, threshold = self.fault
+        return [("fault", t, (float(FAULT_CODES[kind]), value, threshold))]
 
     def command(self, u_cmd) -> None:
-        """Receive u[k+1] (in the hold frame): integrate [t_k, t_k+1) under u[k], then hold u[k+1]."""
+        """Receive u[k+1] (in the hold frame): integrate [t_k, t_k+1) under u[k], then hold u[k+1].
+
+        ``None``: no new command, the held voltage stays. In the safe state every command is
+        ignored: the period is integrated under zero voltage (open circuit: then i = 0).
+        """
         self.plant.step(self.u_held)
+        if self.fault is not None:
+            if self.safe_state == "open_circuit":
+                self.plant.i_dq = np.zeros(2)
+            return
+        if u_cmd is None:
+            return
         u = np.array([float(u_cmd[0]), float(u_cmd[1])])
         if self.hold == "ab":
             self.u_held = self.limit.limit_ab(u)

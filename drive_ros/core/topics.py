@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 # Queue depth of the loop topics (reliable, keep-last): a lagging recorder loses nothing.
 DATA_DEPTH = 1000
+# Codes of the ``fault`` topic (x); y is the value that tripped, z the threshold (README, Faults).
+FAULT_CODES = {"watchdog": 1, "overcurrent": 2, "overvoltage": 3}
 ROLES = ("plant", "current_sensor", "controller", "speed_pi", "recorder")
 
 
@@ -75,6 +77,9 @@ def topic_table(sc: dict) -> list[Topic]:
               "inverter output α, β held over [t_k, t_k+1) (after the voltage limit)"),
         Topic("u_s_dq_applied", "vec3", "plant", (), "T_s", "V",
               "period mean of the applied voltage in dq"),
+        Topic("fault", "vec3", "plant", (), "once, at a fault", "–, A or V",
+              "x = fault code (1 watchdog, 2 overcurrent, 3 overvoltage), y = value, "
+              "z = threshold, stamped at the period the safe state starts; none in a normal run"),
         Topic("i_s_abc_meas", "vec3", "current_sensor", ("controller",), "T_s", "A",
               "sampled phase currents (A/D model) of t_k"),
         Topic("rotor_meas", "joint", "current_sensor",

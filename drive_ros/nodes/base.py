@@ -42,6 +42,11 @@ from .messages import CONTROL_QOS, DATA_QOS, MSG_TYPES, status_msg
 
 EXIT_OK, EXIT_FAULT, EXIT_CONFIG = 0, 1, 2
 END_LINGER = 30.0  # s (wall) a node waits for the recorder's end marker before giving up
+# s (wall) a node waits, after the plant's end marker, for the inputs of the plant's last
+# period (t_last_ns) while none arrive (its upstream died); then it answers anyway
+END_INPUT_QUIET = 1.0
+# after SIGINT/SIGTERM: spin on while a node drains messages in flight (the recorder), at most
+DRAIN_MAX = 2.0  # s (wall); a second signal stops at once
 
 
 class ConfigError(Exception):
@@ -79,6 +84,10 @@ class BenchNode(Node):
         self.create_subscription(MSG_TYPES["status"], "run_end", self._on_run_end, CONTROL_QOS)
         self.ended_roles: dict[str, dict] = {}
         self._ended_at: float | None = None  # wall time this node published its end marker
+        self.done_until = -1  # stamp of the latest period whose inputs this node has processed
+        self._last_input_wall = time.monotonic()
+        self._end_pending: int | None = None  # t_last_ns of the plant's end marker, not answered
+        self.interrupted = False
         self.create_timer(0.02, self._housekeeping, clock=self.steady)
         self._t_start = time.monotonic()
 
@@ -118,6 +127,10 @@ class BenchNode(Node):
                 self.get_logger().warning(f"malformed message on {topic} rejected: {exc}")
                 return
             callback(topic, t_ns, values)
+            joiner = getattr(self, "joiner", None)  # StampJoiner: done once the slot is complete
+            if t_ns > self.done_until and (joiner is None or t_ns not in joiner.pending):
+                self.done_until = t_ns
+            self._last_input_wall = time.monotonic()
 
         self.create_subscription(MSG_TYPES[kind], topic, on_data, DATA_QOS, raw=True)
 
@@ -136,6 +149,8 @@ class BenchNode(Node):
         after ``END_LINGER`` s (it died or was killed): exit with a fault."""
         if not self.is_ready:
             self._check_ready()
+        elif self._end_pending is not None:
+            self._answer_end()
         elif (self._ended_at is not None and not self.done
               and time.monotonic() - self._ended_at > END_LINGER):
             self.fail(f"no end marker from the recorder {END_LINGER} s after the run ended")
@@ -178,11 +193,20 @@ class BenchNode(Node):
             self.on_run_end(s.name)
 
     def on_run_end(self, role: str) -> None:
-        """Default: answer the plant's end marker, then exit when the recorder has closed."""
+        """Default: answer the plant's end marker once the inputs of the plant's last period are
+        processed (after a fault the plant runs ahead of the loop), then exit when the recorder
+        has closed."""
         if role == "plant" and self.role not in self.ended_roles:
-            self.finish_run(self.ended_roles["plant"].get("t_end_ns", "0"))
+            self._end_pending = int(self.ended_roles["plant"].get("t_last_ns", "-1"))
+            self._answer_end()
         if role == "recorder" or ("recorder" not in self.roles and role == "plant"):
             self.done = True
+
+    def _answer_end(self) -> None:
+        if (self.done_until >= self._end_pending
+                or time.monotonic() - self._last_input_wall > END_INPUT_QUIET):
+            self._end_pending = None
+            self.finish_run(self.ended_roles["plant"].get("t_end_ns", "0"))
 
     def finish_run(self, t_end_ns) -> None:
         self.publish_run_end(int(t_end_ns), self.end_values())
@@ -194,6 +218,15 @@ class BenchNode(Node):
 
     def end_values(self) -> dict:
         return {}
+
+    def interrupt(self) -> None:
+        """SIGINT/SIGTERM arrived: stop producing new periods (the plant); the executor goes on
+        spinning while any node is ``draining()``, then ``shutdown`` runs."""
+        self.interrupted = True
+
+    def draining(self) -> bool:
+        """After ``interrupt``: True while this node still takes in messages in flight."""
+        return False
 
     def shutdown(self, interrupted: bool) -> None:
         """Hook run once when the process stops (the recorder closes its bag here)."""
@@ -224,10 +257,11 @@ class StampJoiner:
 def spin_nodes(node_classes, args=None) -> int:
     """Create the nodes (one process), spin until all are done or a signal arrives; exit code."""
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = {"signal": None}
+    stop = {"signal": None, "count": 0}
 
     def on_signal(signum, _frame):
         stop["signal"] = signum
+        stop["count"] += 1
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
@@ -243,6 +277,13 @@ def spin_nodes(node_classes, args=None) -> int:
             executor.add_node(n)
         while not all(n.done for n in nodes) and stop["signal"] is None:
             executor.spin_once(timeout_sec=0.05)
+        if stop["signal"] is not None:  # take in what is in flight, so the bag is complete
+            for n in nodes:
+                n.interrupt()
+            deadline = time.monotonic() + DRAIN_MAX
+            while (any(n.draining() for n in nodes) and stop["count"] == 1
+                   and time.monotonic() < deadline):
+                executor.spin_once(timeout_sec=0.02)
         for n in nodes:
             n.shutdown(interrupted=stop["signal"] is not None)
         if stop["signal"] is not None:

@@ -2,8 +2,14 @@
 
 Period k: publish ``/clock`` = t_k and the analog signals of t_k, wait for the command stamped
 t_k+1, integrate [t_k, t_k+1) under the held voltage, hold the new command (after the inverter
-limit). A command that does not arrive within ``command_timeout`` (wall s) is a fault: the run
-ends with exit code 1 and the fault in the end marker.
+limit).
+
+Faults (README, "Faults and protection"): a command that does not arrive within
+``command_timeout`` (wall s) trips the watchdog; the core stage trips on overcurrent/overvoltage
+(``protection`` in the scenario). Either way the inverter goes to the scenario's safe state, the
+``fault`` topic gets one record, the plant simulates ``PlantStage.post_fault_periods`` more periods
+in the safe state without waiting for commands, and the run ends with the fault in the end marker
+and exit code 1.
 """
 from __future__ import annotations
 
@@ -13,8 +19,21 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 
 from drive_ros.core.bench import PlantStage, n_periods
 
-from .base import BenchNode, spin_nodes
+from .base import EXIT_FAULT, BenchNode, spin_nodes
 from .messages import CONTROL_QOS, DATA_QOS, MSG_TYPES, stamp
+
+
+def fault_text(fault: tuple, safe_state: str, T_s_ns: int) -> str:
+    """One readable line for a PlantStage fault (kind, t_ns, value, threshold)."""
+    kind, t_ns, value, threshold = fault
+    where = f"t = {t_ns / 1e6:.6g} ms (period {t_ns // T_s_ns})"
+    if kind == "overcurrent":
+        what = f"|i_phase| = {value:.6g} A > i_trip = {threshold:.6g} A"
+    elif kind == "overvoltage":
+        what = f"induced voltage = {value:.6g} V > u_trip = {threshold:.6g} V"
+    else:
+        what = "command missing"
+    return f"{kind} at {where}: {what}; safe state {safe_state}"
 
 
 class PlantNode(BenchNode):
@@ -23,6 +42,7 @@ class PlantNode(BenchNode):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.stage = PlantStage(self.sc)
+        self.stage.set_protection(self.sc["protection"])
         self.K = n_periods(self.sc)
         self.k = 0
         self.make_publishers()
@@ -57,6 +77,8 @@ class PlantNode(BenchNode):
         self.clock_pub.publish(ClockMsg(clock=stamp(t)))
         self.publish_records(self.stage.outputs())
         self.last_period_wall = time.monotonic()
+        if self.stage.fault is not None and self.running:
+            self.safe_state_tail()
 
     def on_command(self, _topic: str, t_ns: int, values) -> None:
         if not self.running:
@@ -76,27 +98,52 @@ class PlantNode(BenchNode):
         else:
             self.publish_period()
 
+    def safe_state_tail(self) -> None:
+        """After a fault: log it, simulate the safe state for a few periods (commands ignored, no
+        waiting: the controller may be gone), then end the run with the fault."""
+        self.running = False
+        fault = fault_text(self.stage.fault, self.stage.safe_state, self.T_s_ns)
+        self.get_logger().error(f"FAULT {fault}")
+        for _ in range(self.stage.post_fault_periods):
+            self.stage.command(None)
+            self.k += 1
+            self.publish_period()
+        self.exit_code = EXIT_FAULT
+        self.end(self.stage.t_ns, fault)
+
     def end(self, t_ns: int, fault: str = "") -> None:
         loop_s = time.monotonic() - self.t_first_period
-        self.publish_run_end(t_ns, {"t_end_ns": t_ns, "periods": self.k, "fault": fault,
-                                    "loop_wall_s": loop_s},
-                             level=2 if fault else 0, message=fault)
+        # t_last_ns: the last period the plant published; the other nodes answer the end marker
+        # once they have processed it (base.BenchNode.on_run_end)
+        values = {"t_end_ns": t_ns, "t_last_ns": self.stage.t_ns if fault else t_ns - self.T_s_ns,
+                  "periods": self.k, "fault": fault, "loop_wall_s": loop_s}
+        if self.stage.fault is not None:
+            kind, t_f, value, threshold = self.stage.fault
+            values.update({"fault_kind": kind, "fault_t_ns": t_f, "fault_value": repr(value),
+                           "fault_threshold": repr(threshold),
+                           "safe_state": self.stage.safe_state})
+        self.publish_run_end(t_ns, values, level=2 if fault else 0, message=fault)
         self.mark_ended()
         if "recorder" not in self.roles:
             self.done = True
 
     def watchdog(self) -> None:
         if self.running and time.monotonic() - self.last_period_wall > self.command_timeout:
-            self.running = False
-            fault = (f"command for t={self.stage.t_ns + self.T_s_ns} ns missing after "
-                     f"{self.command_timeout} s")
-            self.get_logger().error(fault)
-            self.exit_code = 1
-            self.end(self.stage.t_ns, fault)
+            # the inverter held u[k] over [t_k, t_k+1); the safe state starts at t_k+1
+            self.get_logger().error(f"command for t={self.stage.t_ns + self.T_s_ns} ns missing "
+                                    f"after {self.command_timeout} s (watchdog)")
+            self.stage.command(None)
+            self.k += 1
+            self.stage.trip("watchdog")
+            self.publish_period()
 
     def on_run_end(self, role: str) -> None:
         if role == "recorder":
             self.done = True
+
+    def interrupt(self) -> None:
+        super().interrupt()
+        self.running = False  # no new period after SIGINT/SIGTERM
 
 
 def main(args=None) -> None:

@@ -3,9 +3,10 @@
 Log time of a stamped message is its header stamp (simulated time); of an unstamped one
 (``torque_ref``/``speed_ref`` from outside) the latest simulated time seen on ``i_s_abc``.
 The bag is closed when every node's end marker says how many messages it published and that many
-have arrived, or after ``end_timeout`` s (then with an error), or on SIGINT/SIGTERM: in every case
-it is a complete, readable bag of what was recorded. Parameter ``bag_dir`` (string): output
-directory (must not exist or be empty).
+have arrived, or when markers or messages are still missing after ``end_timeout`` s without any
+new message (a node died; then with an error naming the missing roles), or on SIGINT/SIGTERM: in
+every case it is a complete, readable bag of what was recorded. Parameter ``bag_dir`` (string):
+output directory (must not exist or be empty).
 """
 from __future__ import annotations
 
@@ -42,7 +43,8 @@ class RecorderNode(BenchNode):
         self.recording = open_recording(self.bag_dir, topics, SORT_MARGIN_PERIODS * self.T_s_ns)
         self.received = Counter()
         self.now_ns = 0
-        self.end_wait_start = None
+        self.end_wait_start = None  # wall time of the last progress while waiting for the end
+        self._progress = 0
         for t in topics:
             qos = DATA_QOS if t.stamped else REF_QOS
             self.create_subscription(MSG_TYPES[t.kind], t.name,
@@ -88,11 +90,19 @@ class RecorderNode(BenchNode):
         want = self.expected()
         if want is not None and all(self.received[k] >= n for k, n in want.items()):
             self.close_and_end(fault="")
+            return
+        progress = sum(self.received.values()) + len(self.ended_roles)
+        if progress != self._progress:  # still arriving: restart the quiet timer
+            self._progress, self.end_wait_start = progress, time.monotonic()
         elif time.monotonic() - self.end_wait_start > self.end_timeout:
-            missing = {k: n - self.received[k] for k, n in (want or {}).items()
-                       if self.received[k] < n}
-            self.close_and_end(fault=f"end markers or messages missing after "
-                                     f"{self.end_timeout} s: {missing or 'markers'}")
+            if want is None:
+                roles = [r for r in self.roles if r != self.role and r not in self.ended_roles]
+                missing = f"end markers of {roles}"
+            else:
+                missing = {k: n - self.received[k] for k, n in want.items()
+                           if self.received[k] < n}
+            self.close_and_end(fault=f"{missing} missing after {self.end_timeout} s without "
+                                     f"progress; bag closed with what arrived")
 
     def close_and_end(self, fault: str) -> None:
         self.recording.close()
@@ -105,6 +115,8 @@ class RecorderNode(BenchNode):
         self.published.update(self.received)
         self.publish_run_end(self.now_ns, {"late": self.recording.late, "fault": fault},
                              level=2 if fault else 0, message=fault)
+        self.ended_roles.setdefault(self.role, {"late": str(self.recording.late), "fault": fault,
+                                                "_level": 2 if fault else 0, "_message": fault})
         self._end_pub.wait_for_all_acked(Duration(seconds=2.0))
         self.write_report()
         self.done = True
@@ -115,6 +127,13 @@ class RecorderNode(BenchNode):
             report = {"roles": self.ended_roles, "received": dict(self.received),
                       "late": self.recording.late}
             Path(self.report_file).write_text(json.dumps(report, indent=1, sort_keys=True))
+
+    def draining(self) -> bool:
+        """After SIGINT/SIGTERM: True until no message has arrived for 0.3 s."""
+        now, total = time.monotonic(), sum(self.received.values())
+        if total != getattr(self, "_drain_total", None):
+            self._drain_total, self._drain_since = total, now
+        return not self.recording.closed and now - self._drain_since < 0.3
 
     def shutdown(self, interrupted: bool) -> None:
         if not self.recording.closed:
