@@ -205,7 +205,7 @@ def test_external_torque_ref_from_a_separate_publisher(tmp_path):
         pub = subprocess.Popen([sys.executable, "-c",
                                 _publisher_script(lease.domain, [4.0, "nan"], 0.2)], env=env)
         out = tmp_path / "ext"
-        proc = run_cli("run", SCENARIOS / "demo.yaml", "--out", out, "--set", "duration=0.5",
+        proc = run_cli("run", SCENARIOS / "demo.yaml", "--out", out, "--set", "duration=0.3",
                        "--set", "references.torque=0", "--set", "load.speed_rpm=0",
                        "--domain-id", lease.domain, env=env, check=False, timeout=600)
         pub.wait(timeout=60)

@@ -14,7 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 # Queue depth of the loop topics (reliable, keep-last): a lagging recorder loses nothing.
-DATA_DEPTH = 1000
+DATA_DEPTH = 10000
 # Codes of the ``fault`` topic (x); y is the value that tripped, z the threshold (README, Faults).
 FAULT_CODES = {"watchdog": 1, "overcurrent": 2, "overvoltage": 3}
 ROLES = ("plant", "current_sensor", "controller", "speed_pi", "recorder")
