@@ -64,7 +64,8 @@ def cmd_run(a) -> int:
     else:
         run_faults = []  # process-level faults seen by the launcher (a node killed, ...)
         code = launcher.run_graph(sc, resolved, out, single_process=a.single_process,
-                                  domain_id=a.domain_id, faults=run_faults)
+                                  domain_id=a.domain_id, faults=run_faults,
+                                  wait_for_publishers=a.wait_for_publishers)
         report = out / "nodes.json"
         if report.exists():
             nodes = json.loads(report.read_text())
@@ -322,6 +323,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="no ROS graph: the core stepper, same numbers and bag")
     r.add_argument("--domain-id", type=int, choices=range(0, 233), metavar="0..232",
                    help="ROS_DOMAIN_ID (default: a free one)")
+    r.add_argument("--wait-for-publishers", type=int, default=0, metavar="N",
+                   help="start when torque_ref/speed_ref (those the graph reads) have N "
+                        "publishers, e.g. a `ros2 topic pub` started first")
     r.add_argument("--force", action="store_true", help="replace a non-empty output directory")
     r.set_defaults(func=cmd_run)
     i = sub.add_parser("info", help="topics, counts and duration of a bag")

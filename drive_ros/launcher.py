@@ -88,18 +88,20 @@ def timeouts(env=None) -> dict[str, float]:
     return out
 
 
-def ros_args(scenario_file: Path, out_dir: Path) -> list[str]:
+def ros_args(scenario_file: Path, out_dir: Path, wait_for_publishers: int = 0) -> list[str]:
     args = ["--ros-args", "-p", f"scenario_file:={scenario_file}", "-p", "use_sim_time:=true",
-            "-p", f"bag_dir:={out_dir / 'bag'}", "-p", f"report_file:={out_dir / 'nodes.json'}"]
+            "-p", f"bag_dir:={out_dir / 'bag'}", "-p", f"report_file:={out_dir / 'nodes.json'}",
+            "-p", f"wait_for_publishers:={wait_for_publishers}"]
     for key, var in TIMEOUT_ENV.items():
         if os.environ.get(var):
             args += ["-p", f"{key}:={timeouts()[key]}"]
     return args
 
 
-def node_commands(sc: dict, scenario_file: Path, out_dir: Path, single_process: bool):
+def node_commands(sc: dict, scenario_file: Path, out_dir: Path, single_process: bool,
+                  wait_for_publishers: int = 0):
     """Command lines of the graph's processes (same interpreter as this one)."""
-    args = ros_args(scenario_file, out_dir)
+    args = ros_args(scenario_file, out_dir, wait_for_publishers)
     roles = list(graph_roles(sc))
     if single_process:
         return [[sys.executable, "-m", "drive_ros.nodes.graph", *roles, *args]]
@@ -107,12 +109,15 @@ def node_commands(sc: dict, scenario_file: Path, out_dir: Path, single_process: 
 
 
 def run_graph(sc: dict, scenario_file: Path, out_dir: Path, single_process: bool = False,
-              domain_id: int | None = None, log=sys.stderr, faults: list | None = None) -> int:
+              domain_id: int | None = None, log=sys.stderr, faults: list | None = None,
+              wait_for_publishers: int = 0) -> int:
     """Run the node processes to completion; forwards SIGINT/SIGTERM; returns the exit code.
 
     0: every node finished cleanly; 128 + n: interrupted by signal n; 2: a node rejected its
     configuration; otherwise 1 (a node reported a fault, died, or had to be stopped). Process
-    level faults (a node killed, stopped) are logged and appended to ``faults``.
+    level faults (a node killed, stopped) are logged and appended to ``faults``. With
+    ``wait_for_publishers`` N the run starts once every external reference topic it reads
+    (``torque_ref``, ``speed_ref``) has N publishers.
     """
     env, lease = graph_env(domain_id)
     procs = []
@@ -126,7 +131,7 @@ def run_graph(sc: dict, scenario_file: Path, out_dir: Path, single_process: bool
 
     old = {s: signal.signal(s, forward) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        cmds = node_commands(sc, scenario_file, out_dir, single_process)
+        cmds = node_commands(sc, scenario_file, out_dir, single_process, wait_for_publishers)
         names = ["graph"] if single_process else list(graph_roles(sc))
         for cmd in cmds:
             procs.append(subprocess.Popen(cmd, env=env, stdout=log, stderr=log,
@@ -210,9 +215,7 @@ def supervise(procs, names, received: dict, limits: dict, log, faults: list) -> 
 def run_in_process(sc: dict, bag_dir: Path, progress=None):
     """Run the in-process stepper and write its records to a bag exactly as the recorder would.
 
-    With trips configured (``protection``) the stages run with the protection, exactly like the
-    graph: after a trip, ``post_fault_periods`` more periods in the safe state, then the run
-    ends (``bench.plant.fault`` is set).
+    A protection trip ends the run as in the graph (``drive_ros.core.stepper.run``).
     """
     from drive_ros.bag.cdr import encode
     from drive_ros.bag.recording import open_recording
@@ -227,31 +230,7 @@ def run_in_process(sc: dict, bag_dir: Path, progress=None):
         recording.advance(min(t for _, t, _ in recs))
 
     try:
-        if sc["protection"]["i_trip"] is None and sc["protection"]["u_trip"] is None:
-            bench = run_stepper(sc, sink=sink, progress=progress)
-        else:
-            bench = _run_protected(sc, sink, progress)
+        bench = run_stepper(sc, sink=sink, progress=progress)
     finally:
         recording.close()
-    return bench
-
-
-def _run_protected(sc: dict, sink, progress):
-    """The stepper's loop with the plant's protection on (the graph's plant node does the same)."""
-    from drive_ros.core.bench import n_periods
-    from drive_ros.core.stepper import Bench
-
-    bench = Bench(sc)
-    bench.plant.set_protection(sc["protection"])
-    K = n_periods(sc)
-    every = max(1, K // 10)
-    tail = None
-    while tail != 0 and (tail is not None or bench.k < K):
-        sink(bench.step())
-        if tail is not None:
-            tail -= 1
-        elif bench.plant.fault is not None:
-            tail = bench.plant.post_fault_periods
-        elif progress is not None and bench.k % every == 0:
-            progress(bench.k, K)
     return bench

@@ -57,9 +57,7 @@ def _summary(out: Path) -> dict:
 
 def _bench(overrides):
     sc = scenario.load(SCENARIOS / "demo.yaml", overrides)
-    b = Bench(sc)
-    b.plant.set_protection(sc["protection"])
-    return sc, b
+    return sc, Bench(sc)
 
 
 def test_stage_short_circuit_and_open_circuit():
@@ -310,6 +308,26 @@ def test_killed_recorder_leaves_a_bag_readable_up_to_the_kill(tmp_path):
     np.testing.assert_array_equal(sig["i_s_abc"]["t"], np.arange(len(sig["i_s_abc"]["t"])) * T)
 
 
+def test_stalled_recorder_and_controller_slow_the_loop_but_lose_nothing(tmp_path):
+    """SIGSTOP of the recorder for 3 s and of the controller for 1 s (under command_timeout): the
+    plant waits for them (back-pressure from the recorder, logged; lockstep with the
+    controller), the run completes, and the bag equals the in-process one."""
+    out = tmp_path / "stall"
+    args = ["--set", "duration=0.15", "--set", "references.torque=[[0,0],[0.05,5.0]]"]
+    run = Run(out, *args)
+    run.wait_for("progress")
+    for role, seconds in (("recorder", 3.0), ("controller", 1.0)):
+        pid = run.node_pid(role)
+        os.kill(pid, signal.SIGSTOP)
+        time.sleep(seconds)
+        os.kill(pid, signal.SIGCONT)
+    code = run.finish()
+    assert code == 0, run.stderr[-3000:]
+    assert "waiting for the recorder" in run.stderr
+    run_cli("run", SCENARIOS / "demo.yaml", "--out", tmp_path / "ip", "--in-process", *args)
+    assert _mcap(out) == _mcap(tmp_path / "ip")
+
+
 def test_sigterm_gives_a_clean_shutdown_and_a_complete_bag(tmp_path):
     out = tmp_path / "term"
     run = Run(out, "--set", "duration=0.5")
@@ -340,7 +358,8 @@ def test_two_concurrent_runs_do_not_see_each_other(tmp_path):
         procs[name] = subprocess.Popen(
             [*CLI, "run", str(SCENARIOS / "demo.yaml"), "--out", str(tmp_path / name),
              "--set", "duration=0.004", "--set", f"references.torque={torque}",
-             "--single-process"], cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+             "--single-process"],
+            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     for name, p in procs.items():
         _, err = p.communicate(timeout=300)
         assert p.returncode == 0, err[-3000:]
@@ -508,11 +527,13 @@ def _fuzz_run(tmp_path, scenario_name, topic, values, overrides):
         fuzz = [subprocess.Popen([sys.executable, "-c", FUZZER, topic, kind, json.dumps(vals)],
                                  env=env, stdout=subprocess.PIPE, text=True)
                 for kind, vals in (("float", values), ("string", ["not a number"] * 6))]
-        for f in fuzz:  # both are up before the graph starts: they cannot miss the run
+        for f in fuzz:
             assert f.stdout.readline().strip() == "ready"
         out = tmp_path / "fuzz"
+        # the graph starts once it sees both publishers on the topic: they cannot miss the run
         proc = run_cli("run", SCENARIOS / f"{scenario_name}.yaml", "--out", out, *overrides,
-                       "--domain-id", lease.domain, env=env, check=False, timeout=600)
+                       "--domain-id", lease.domain, "--wait-for-publishers", 2,
+                       env=env, check=False, timeout=600)
         reports = [json.loads(f.communicate(timeout=180)[0]) for f in fuzz]
     finally:
         lease.release()
@@ -524,7 +545,7 @@ def test_fuzzed_torque_ref_is_rejected_or_clamped_and_the_run_continues(tmp_path
     values = ["nan", "inf", "-inf", 1e308, -1e308, 2.0]
     out, err, (floats, strings) = _fuzz_run(
         tmp_path, "demo", "torque_ref", values,
-        ["--set", "duration=0.1", "--set", "references.torque=0", "--set", "load.speed_rpm=0"])
+        ["--set", "duration=0.2", "--set", "references.torque=0", "--set", "load.speed_rpm=0"])
     assert min(floats["matched"]) >= 2  # controller and recorder
     assert strings["clock_seen"] and max(strings["matched"]) == 0  # a wrong type never matches
     for text in ("torque_ref nan rejected", "torque_ref inf rejected", "torque_ref -inf rejected",
@@ -545,7 +566,7 @@ def test_fuzzed_torque_ref_is_rejected_or_clamped_and_the_run_continues(tmp_path
 def test_fuzzed_speed_ref_is_rejected_or_bounded_and_the_run_continues(tmp_path):
     values = ["nan", "inf", "-inf", 1e308, 50.0]
     out, err, (floats, strings) = _fuzz_run(tmp_path, "speed_step_pi", "speed_ref", values,
-                                            ["--set", "duration=0.1", "--single-process"])
+                                            ["--set", "duration=0.2", "--single-process"])
     assert min(floats["matched"]) >= 2  # speed_pi and recorder
     assert strings["clock_seen"] and max(strings["matched"]) == 0
     for text in ("speed_ref nan rejected", "speed_ref inf rejected", "speed_ref -inf rejected"):

@@ -207,7 +207,8 @@ def test_external_torque_ref_from_a_separate_publisher(tmp_path):
         out = tmp_path / "ext"
         proc = run_cli("run", SCENARIOS / "demo.yaml", "--out", out, "--set", "duration=0.3",
                        "--set", "references.torque=0", "--set", "load.speed_rpm=0",
-                       "--domain-id", lease.domain, env=env, check=False, timeout=600)
+                       "--domain-id", lease.domain, "--wait-for-publishers", 1,
+                       env=env, check=False, timeout=600)
         pub.wait(timeout=60)
     finally:
         lease.release()

@@ -102,6 +102,7 @@ class PlantStage:
         self.limit = voltage_limit(sc)
         self.command_topic = "u_s_ab_cmd" if self.hold == "ab" else "u_s_dq_cmd"
         self.u_held = np.zeros(2)  # voltage held over the current period, in the hold frame (V)
+        self.set_protection(sc["protection"])
 
     @property
     def t_ns(self) -> int:
@@ -110,8 +111,8 @@ class PlantStage:
     def analog(self) -> dict:
         return self.plant.analog()
 
-    # Protection (README "Faults and protection"). Class-level defaults: no trips until
-    # set_protection(); ``fault`` is (kind, t_ns, value, threshold) once the safe state is on.
+    # Protection (README "Faults and protection"), from the scenario; ``fault`` is
+    # (kind, t_ns, value, threshold) once the safe state is on.
     fault: tuple | None = None
     trips: tuple | None = None  # (i_trip A or None, u_trip V or None)
     safe_state = "short_circuit"

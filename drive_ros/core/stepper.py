@@ -55,16 +55,25 @@ class Bench:
 
 def run(sc: dict, sink: Callable[[list[Record]], None] | None = None,
         progress: Callable[[int, int], None] | None = None) -> "Bench":
-    """Run a validated scenario; every period's records go to ``sink``. Returns the bench."""
+    """Run a validated scenario; every period's records go to ``sink``. Returns the bench.
+
+    As in the graph, a protection trip (``protection``) ends the run after
+    ``PlantStage.post_fault_periods`` more periods in the safe state (``bench.plant.fault``).
+    """
     bench = Bench(sc)
     K = n_periods(sc)
     step_progress = max(1, K // 10)
-    for k in range(K):
+    tail = None
+    while tail != 0 and (tail is not None or bench.k < K):
         recs = bench.step()
         if sink is not None:
             sink(recs)
-        if progress is not None and (k + 1) % step_progress == 0:
-            progress(k + 1, K)
+        if tail is not None:
+            tail -= 1
+        elif bench.plant.fault is not None:
+            tail = bench.plant.post_fault_periods
+        elif progress is not None and bench.k % step_progress == 0:
+            progress(bench.k, K)
     return bench
 
 

@@ -9,11 +9,17 @@ Graph protocol (all on relative topics, so a whole drive can live under a namesp
   node answers with its own, carrying how many messages it published per topic (and, for the
   controller, compute-time statistics). The recorder closes the bag when it has received that many
   on every topic, then publishes its own marker; the others exit when they see it.
+* ``recorder_progress`` (rosgraph_msgs/Clock, transient-local, depth 1): every 100 periods, the
+  oldest of the last stamps the recorder received on the topics published every period. The
+  plant does not run more than 500 periods ahead of it (back-pressure), so a slow recorder slows
+  the loop instead of losing data.
 
 Parameters (ROS parameters, e.g. from ``config/bench.params.yaml``): ``scenario_file`` (path of a
 scenario YAML), ``overrides`` (string array of ``key.path=value``), ``seed`` (int, -1 keeps the
 scenario's), ``roles`` (string array; default: the scenario's graph), ``ready_timeout`` and
-``command_timeout`` (wall-clock s), ``use_sim_time`` (standard).
+``command_timeout`` (wall-clock s), ``use_sim_time`` (standard); the plant also reads
+``wait_for_publishers`` (int, default 0: it does not start before the external reference topics
+of the graph, ``torque_ref``/``speed_ref``, have this many publishers in all).
 """
 from __future__ import annotations
 
@@ -26,9 +32,11 @@ from collections.abc import Callable
 import rclpy
 import rclpy.experimental
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 from drive_ros import paths
@@ -47,6 +55,12 @@ END_LINGER = 30.0  # s (wall) a node waits for the recorder's end marker before 
 END_INPUT_QUIET = 1.0
 # after SIGINT/SIGTERM: spin on while a node drains messages in flight (the recorder), at most
 DRAIN_MAX = 2.0  # s (wall); a second signal stops at once
+# The recorder's progress (rosgraph_msgs/Clock: the oldest of the last stamps it received on the
+# per-period topics), read by the plant for back-pressure; graph control, not recorded.
+PROGRESS_TOPIC = "recorder_progress"
+PROGRESS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                          reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class ConfigError(Exception):
@@ -147,6 +161,8 @@ class BenchNode(Node):
     def _housekeeping(self) -> None:
         """Ready handshake until ready; after the end marker, give up waiting for the recorder
         after ``END_LINGER`` s (it died or was killed): exit with a fault."""
+        if self.done:
+            return
         if not self.is_ready:
             self._check_ready()
         elif self._end_pending is not None:
@@ -163,8 +179,12 @@ class BenchNode(Node):
         elif time.monotonic() - self._t_start > self.ready_timeout:
             missing = [n for n, pub in self.pubs.items()
                        if pub.get_subscription_count() < self.expected_readers(n)]
-            self.fail(f"graph not ready after {self.ready_timeout} s; unmatched topics: {missing}"
-                      f"{self.inputs_missing()}")
+            text = (f"graph not ready after {self.ready_timeout} s; unmatched topics: {missing}"
+                    f"{self.inputs_missing()}")
+            # an end marker with the fault, so that the recorder closes its (empty) bag and ends
+            self.publish_run_end(0, level=2, message=text)
+            self._end_pub.wait_for_all_acked(Duration(seconds=1.0))
+            self.fail(text)
 
     def inputs_ready(self) -> bool:
         """Extra readiness condition of a role (the plant waits for the others)."""

@@ -15,15 +15,22 @@ from __future__ import annotations
 
 import time
 
+from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from drive_ros.core.bench import PlantStage, n_periods
 
-from .base import EXIT_FAULT, BenchNode, spin_nodes
+from .base import EXIT_FAULT, PROGRESS_QOS, PROGRESS_TOPIC, BenchNode, spin_nodes
 from .messages import CONTROL_QOS, DATA_QOS, MSG_TYPES, stamp
 
+# Back-pressure: the plant does not start period k while the recorder's progress is more than
+# this many periods behind, so a lagging recorder never loses messages to the keep-last history
+# of the data topics (DATA_DEPTH) and stays within the recorder's sort margin (2000 periods).
+# Pacing only: the records stay the same.
+MAX_RECORDER_LAG = 500
 
-def fault_text(fault: tuple, safe_state: str, T_s_ns: int) -> str:
+
+def fault_text(fault: tuple, safe_state: str, T_s_ns: int, reason: str = "command missing") -> str:
     """One readable line for a PlantStage fault (kind, t_ns, value, threshold)."""
     kind, t_ns, value, threshold = fault
     where = f"t = {t_ns / 1e6:.6g} ms (period {t_ns // T_s_ns})"
@@ -32,7 +39,7 @@ def fault_text(fault: tuple, safe_state: str, T_s_ns: int) -> str:
     elif kind == "overvoltage":
         what = f"induced voltage = {value:.6g} V > u_trip = {threshold:.6g} V"
     else:
-        what = "command missing"
+        what = reason
     return f"{kind} at {where}: {what}; safe state {safe_state}"
 
 
@@ -41,8 +48,8 @@ class PlantNode(BenchNode):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        self.wait_for_publishers = self._param("wait_for_publishers", Parameter.Type.INTEGER, 0)
         self.stage = PlantStage(self.sc)
-        self.stage.set_protection(self.sc["protection"])
         self.K = n_periods(self.sc)
         self.k = 0
         self.make_publishers()
@@ -54,17 +61,33 @@ class PlantNode(BenchNode):
         self.running = False
         self.last_period_wall = time.monotonic()
         self.progress_every = max(1, self.K // 10)
+        self.recorded_ns = -1  # the recorder's progress (stamp of the last i_s_abc it received)
+        self.waiting_since: float | None = None  # wall time the plant began to wait for it
+        self.watchdog_reason = "command missing"
+        if "recorder" in self.roles:
+            self.create_subscription(ClockMsg, PROGRESS_TOPIC, self.on_recorder_progress,
+                                     PROGRESS_QOS)
         self.create_timer(0.1, self.watchdog, clock=self.steady)
 
     def on_ready_marker(self, msg) -> None:
         self.ready_roles.update(s.name for s in msg.status)
 
+    def external_publishers(self) -> int:
+        """Publishers (any type) on the external reference topics this graph reads."""
+        return sum(self.count_publishers(n) for n, t in self.topics.items()
+                   if t.publisher == "external" and set(t.subscribers) & set(self.roles))
+
     def inputs_ready(self) -> bool:
-        return all(r in self.ready_roles for r in self.roles if r != self.role)
+        return (all(r in self.ready_roles for r in self.roles if r != self.role)
+                and self.external_publishers() >= self.wait_for_publishers)
 
     def inputs_missing(self) -> str:
         missing = [r for r in self.roles if r != self.role and r not in self.ready_roles]
-        return f"; roles not ready: {missing}" if missing else ""
+        text = f"; roles not ready: {missing}" if missing else ""
+        n = self.external_publishers()
+        if n < self.wait_for_publishers:
+            text += f"; {n} of {self.wait_for_publishers} reference publishers"
+        return text
 
     def on_ready(self) -> None:
         self.running = True
@@ -79,6 +102,23 @@ class PlantNode(BenchNode):
         self.last_period_wall = time.monotonic()
         if self.stage.fault is not None and self.running:
             self.safe_state_tail()
+
+    def next_period(self) -> None:
+        """Publish the next period, unless the recorder lags too far behind: then wait for its
+        progress (``on_recorder_progress``)."""
+        lag = self.stage.t_ns - self.recorded_ns
+        if "recorder" in self.roles and lag > MAX_RECORDER_LAG * self.T_s_ns:
+            if self.waiting_since is None:
+                self.waiting_since = time.monotonic()
+                self._wait_logged = False
+            return
+        self.waiting_since = None
+        self.publish_period()
+
+    def on_recorder_progress(self, msg) -> None:
+        self.recorded_ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+        if self.waiting_since is not None and self.running:
+            self.next_period()
 
     def on_command(self, _topic: str, t_ns: int, values) -> None:
         if not self.running:
@@ -96,13 +136,14 @@ class PlantNode(BenchNode):
             self.running = False
             self.end(t_ns)
         else:
-            self.publish_period()
+            self.next_period()
 
     def safe_state_tail(self) -> None:
         """After a fault: log it, simulate the safe state for a few periods (commands ignored, no
         waiting: the controller may be gone), then end the run with the fault."""
         self.running = False
-        fault = fault_text(self.stage.fault, self.stage.safe_state, self.T_s_ns)
+        fault = fault_text(self.stage.fault, self.stage.safe_state, self.T_s_ns,
+                           self.watchdog_reason)
         self.get_logger().error(f"FAULT {fault}")
         for _ in range(self.stage.post_fault_periods):
             self.stage.command(None)
@@ -128,6 +169,22 @@ class PlantNode(BenchNode):
             self.done = True
 
     def watchdog(self) -> None:
+        if self.running and self.waiting_since is not None:
+            waited = time.monotonic() - self.waiting_since
+            if waited > 1.0 and not self._wait_logged:
+                self._wait_logged = True
+                self.get_logger().warning(
+                    f"waiting for the recorder: more than {MAX_RECORDER_LAG} periods behind "
+                    f"for {waited:.1f} s (back-pressure)")
+            if waited > self.command_timeout:
+                self.get_logger().error(
+                    f"recorder more than {MAX_RECORDER_LAG} periods behind for "
+                    f"{self.command_timeout} s (watchdog)")
+                self.waiting_since = None
+                self.watchdog_reason = f"recorder more than {MAX_RECORDER_LAG} periods behind"
+                self.stage.trip("watchdog")
+                self.publish_period()
+            return
         if self.running and time.monotonic() - self.last_period_wall > self.command_timeout:
             # the inverter held u[k] over [t_k, t_k+1); the safe state starts at t_k+1
             self.get_logger().error(f"command for t={self.stage.t_ns + self.T_s_ns} ns missing "

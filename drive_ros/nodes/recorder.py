@@ -17,18 +17,23 @@ from pathlib import Path
 
 from rclpy.duration import Duration
 from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock as ClockMsg
 
 from drive_ros.bag.cdr import TYPE_NAMES, stamp_ns
 from drive_ros.bag.recording import open_recording
 
-from .base import BenchNode, spin_nodes
+from .base import PROGRESS_QOS, PROGRESS_TOPIC, BenchNode, spin_nodes
 from drive_ros.core.topics import DATA_DEPTH
 
-from .messages import DATA_QOS, MSG_TYPES, REF_QOS
+from .messages import DATA_QOS, MSG_TYPES, REF_QOS, stamp
 
 # Hold messages this many periods of simulated time before writing, so that the interleaving
 # of topics on arrival never changes the file (see drive_ros.bag.recording).
 SORT_MARGIN_PERIODS = 2000
+# Progress report for the plant's back-pressure (drive_ros.nodes.plant.MAX_RECORDER_LAG) on
+# PROGRESS_TOPIC, every PROGRESS_EVERY periods: the oldest of the last stamps received on the
+# topics published every period.
+PROGRESS_EVERY = 100
 
 
 class RecorderNode(BenchNode):
@@ -49,6 +54,13 @@ class RecorderNode(BenchNode):
             qos = DATA_QOS if t.stamped else REF_QOS
             self.create_subscription(MSG_TYPES[t.kind], t.name,
                                      lambda data, t=t: self.on_message(t, data), qos, raw=True)
+        self.progress_pub = self.create_publisher(ClockMsg, PROGRESS_TOPIC, PROGRESS_QOS)
+        self._progress_step = PROGRESS_EVERY * self.T_s_ns
+        self._next_progress = 0
+        self._progress_sent = -1
+        # last stamp received per topic published every period: the progress is their minimum
+        self.last_stamp = {t.name: -1 for t in topics
+                           if t.stamped and t.rate == "T_s" and t.publisher != "external"}
         self.create_timer(0.05, self.check_complete, clock=self.steady)
 
     def on_message(self, topic, data: bytes) -> None:
@@ -64,9 +76,21 @@ class RecorderNode(BenchNode):
             t_ns = self.now_ns
         self.recording.add(topic.name, data, t_ns)
         self.received[topic.name] += 1
+        if topic.name in self.last_stamp:
+            self.last_stamp[topic.name] = t_ns
         if topic.name == "i_s_abc":
             self.now_ns = t_ns
             self.recording.advance(t_ns)
+            if t_ns >= self._next_progress:
+                self._next_progress = t_ns + self._progress_step
+                self.publish_progress()
+
+    def publish_progress(self) -> None:
+        """The oldest last stamp of the per-period topics, if it moved (back-pressure)."""
+        progress = max(0, min(self.last_stamp.values()))
+        if progress != self._progress_sent:
+            self._progress_sent = progress
+            self.progress_pub.publish(ClockMsg(clock=stamp(progress)))
 
     def on_run_end(self, role: str) -> None:
         if self.end_wait_start is None:
@@ -85,6 +109,8 @@ class RecorderNode(BenchNode):
         return want
 
     def check_complete(self) -> None:
+        if not self.recording.closed:
+            self.publish_progress()  # also when the plant waits and no i_s_abc comes
         if self.recording.closed or self.end_wait_start is None:
             return
         want = self.expected()
