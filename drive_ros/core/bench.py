@@ -32,10 +32,13 @@ from .control.pi import PICurrentController
 from .control.speed import SpeedPI
 from .inverter import VoltageLimit
 from .mechanics import ImposedSpeed, InertiaLoad
+from .control.im_control import IMFieldOrientedController, IMPIController
+from .im import IMParams, IMPlant, MagnetizingCurve
 from .params import FluxHarmonic, PMSMParams
 from .pmsm import PMSMPlant
 from .profiles import Profile
 from .sensor import CurrentSensor, Encoder
+from .synrm import SynRMParams, SynRMPlant
 from .transforms import ab_to_dq, abc_to_ab, dq_to_ab, rot
 
 RPM = 2.0 * math.pi / 60.0
@@ -52,20 +55,54 @@ def n_periods(sc: dict) -> int:
     return max(1, int(round(sc["duration"] / sc["T_s"])))
 
 
-def machine_params(sc: dict) -> PMSMParams:
-    """The true machine (plant) parameters of a scenario."""
-    p = dict(sc["machine"]["params"])
+def _harmonics(sc: dict) -> tuple[FluxHarmonic, ...]:
+    return tuple(FluxHarmonic(**h) for h in sc["machine"]["harmonics"])
+
+
+def _rated(p: dict) -> dict:
+    p = dict(p)
     p["omega_rated"] = p.pop("speed_rated_rpm") * RPM
-    harmonics = tuple(FluxHarmonic(**h) for h in sc["machine"]["harmonics"])
-    return PMSMParams(harmonics=harmonics, **p)
+    return p
 
 
-def controller_params(sc: dict) -> PMSMParams:
-    """The controller's own model copy: machine values, absolute overrides, then scale factors.
+def im_params(sc: dict) -> IMParams:
+    """The true induction machine of a scenario (Table B.2, optional main-flux saturation)."""
+    m = sc["machine"]["im"]
+    sat = m["saturation"]
+    curve = MagnetizingCurve(a=sat["a"], k=sat["k"]) if sat["enabled"] else None
+    return IMParams(saturation=curve, **_rated(m["params"]))
 
-    Harmonics are not part of the controller's model.
+
+def machine_params(sc: dict):
+    """The true machine (plant) parameters of a scenario: PMSMParams, IMParams or SynRMParams."""
+    kind = sc["machine"]["type"]
+    if kind == "im":
+        return im_params(sc)
+    if kind == "synrm":
+        return SynRMParams(harmonics=_harmonics(sc), **_rated(sc["machine"]["synrm"]["params"]))
+    return PMSMParams(harmonics=_harmonics(sc), **_rated(sc["machine"]["params"]))
+
+
+def controller_params(sc: dict):
+    """The controller's own model copy.
+
+    PMSM: the machine values, absolute overrides ``controller.params``, then ``controller.scale``
+    (harmonics are not part of the model). SynRM: the seed's linear model (L_d = 350 mH,
+    L_q = 280 mH, ψ_PM = 0, :meth:`SynRMParams.linear_model`), then the same overrides and scale.
+    IM: Table B.2 with the secant L_m and linear magnetics (section 2.6: the controller's L_m is
+    the secant inductance at rated flux), then ``controller.im.scale`` (``L_sigma`` scales both
+    leakage inductances).
     """
-    p = replace(machine_params(sc), harmonics=())
+    kind = sc["machine"]["type"]
+    if kind == "im":
+        p, f = im_params(sc), sc["controller"]["im"]["scale"]
+        L_m = p.L_m * f["L_m"]
+        return replace(p, saturation=None, R_s=p.R_s * f["R_s"], R_r=p.R_r * f["R_r"], L_m=L_m,
+                       L_s=L_m + p.L_s_sigma * f["L_sigma"], L_r=L_m + p.L_r_sigma * f["L_sigma"])
+    if kind == "synrm":
+        p = machine_params(sc).linear_model()
+    else:
+        p = replace(machine_params(sc), harmonics=())
     c = sc["controller"]
     overrides = {k: v for k, v in c["params"].items() if v is not None}
     p = replace(p, **overrides)
@@ -83,6 +120,16 @@ def _profile(sc_points, interp: str, scale: float = 1.0) -> Profile:
     return Profile.from_points(sc_points, interp=interp, scale=scale)
 
 
+def im_initial_state(params: IMParams, init: dict, omega_m: float):
+    """(i_s0, psi_r0) αβ of the IM at t = 0: demagnetized with ``initial.psi_r = 0`` (then
+    ``initial.i_d``/``i_q`` along α/β), else the steady state of that flux along α at
+    ``initial.i_q`` (flux frame) and the initial speed (:meth:`IMParams.steady_state`)."""
+    if init["psi_r"] == 0.0:
+        return (init["i_d"], init["i_q"]), (0.0, 0.0)
+    ss = params.steady_state(init["psi_r"], init["i_q"], omega_m)
+    return (ss["i_sd"], ss["i_sq"]), (init["psi_r"], 0.0)
+
+
 class PlantStage:
     """Machine + inverter + load drive: the owner of physical time."""
 
@@ -97,8 +144,16 @@ class PlantStage:
                                friction=load["friction"])
         init = sc["machine"]["initial"]
         self.hold = sc["inverter"]["hold"]
-        self.plant = PMSMPlant(self.params, self.T_s, mech, hold=self.hold,
-                               i_dq0=(init["i_d"], init["i_q"]), theta_m0=init["theta_m"])
+        self.kind = sc["machine"]["type"]
+        if self.kind == "im":
+            i_s0, psi_r0 = im_initial_state(self.params, init, mech.omega_at(0) if mech.imposed
+                                            else 0.0)
+            self.plant = IMPlant(self.params, self.T_s, mech, hold=self.hold, i_s0=i_s0,
+                                 psi_r0=psi_r0, theta_m0=init["theta_m"])
+        else:
+            cls = SynRMPlant if self.kind == "synrm" else PMSMPlant
+            self.plant = cls(self.params, self.T_s, mech, hold=self.hold,
+                             i_dq0=(init["i_d"], init["i_q"]), theta_m0=init["theta_m"])
         self.limit = voltage_limit(sc)
         self.command_topic = "u_s_ab_cmd" if self.hold == "ab" else "u_s_dq_cmd"
         self.u_held = np.zeros(2)  # voltage held over the current period, in the hold frame (V)
@@ -139,10 +194,23 @@ class PlantStage:
             if i_pk > i_trip:
                 return "overcurrent", i_pk, float(i_trip)
         if u_trip is not None:
-            u_ind = self.params.n_p * abs(float(a["omega_m"])) * self.params.psi_pm
+            u_ind = self.params.n_p * abs(float(a["omega_m"])) * self._flux(a)
             if u_ind > u_trip:
                 return "overvoltage", u_ind, float(u_trip)
         return None
+
+    def _flux(self, a: dict) -> float:
+        """Flux magnitude behind the induced voltage (Vs): ψ_PM, |Ψ_r| (IM) or |ψ_dq| (SynRM)."""
+        if self.kind == "im":
+            return float(a["psi_r"])
+        if self.kind == "synrm":
+            return math.hypot(*a["psi_dq"])
+        return self.params.psi_pm
+
+    def frame_angle(self, a: dict) -> float:
+        """Angle of the machine's dq frame (rad): the true rotor-flux angle for the IM, else
+        the electrical rotor angle."""
+        return float(a["theta_psi"]) if self.kind == "im" else self.params.n_p * a["theta_m"]
 
     def trip(self, kind: str, value: float = 0.0, threshold: float = 0.0) -> None:
         """Enter the safe state from the current instant t on (zero inverter voltage; open
@@ -159,8 +227,9 @@ class PlantStage:
             hit = self.trip_check(a)
             if hit is not None:
                 self.trip(*hit)
-        theta_el = self.params.n_p * a["theta_m"]
-        w_el = self.params.n_p * a["omega_m"]
+        theta_el = self.frame_angle(a)
+        # IM: the flux frame's speed is not a plant state; the dq voltage is that at t_k
+        w_el = 0.0 if self.kind == "im" else self.params.n_p * a["omega_m"]
         if self.hold == "ab":
             u_ab = self.u_held
             x = 0.5 * w_el * self.T_s  # mean of rot(-θ(t)) over the period: rot(-θ_mid)·sin(x)/x
@@ -175,7 +244,9 @@ class PlantStage:
             ("rotor_state", t, (float(a["theta_m"]), float(a["omega_m"]), float(a["torque"]))),
             ("u_s_ab_applied", t, (float(u_ab[0]), float(u_ab[1]), 0.0)),
             ("u_s_dq_applied", t, (float(u_dq[0]), float(u_dq[1]), 0.0)),
-        ] + (self._fault_record() if self.fault is not None and self.fault[1] == t else [])
+        ] + ([("psi_r_ab", t, (float(a["psi_r_ab"][0]), float(a["psi_r_ab"][1]),
+                               float(a["psi_r"])))] if self.kind == "im" else []) + (
+            self._fault_record() if self.fault is not None and self.fault[1] == t else [])
 
     def _fault_record(self) -> list[Record]:
         from .topics import FAULT_CODES
@@ -200,8 +271,7 @@ class PlantStage:
         if self.hold == "ab":
             self.u_held = self.limit.limit_ab(u)
         else:
-            theta_el = self.params.n_p * self.plant.analog()["theta_m"]
-            self.u_held = self.limit.limit_dq(u, theta_el)
+            self.u_held = self.limit.limit_dq(u, self.frame_angle(self.plant.analog()))
 
 
 class SensorStage:
@@ -274,6 +344,10 @@ class SpeedStage:
 DEADBEAT_SIGNALS = {"u_r": ("u_r_dq_cmd", 1), "e_hat": ("e_s_dq_est", 1),
                     "i_pred": ("i_s_dq_pred", 1), "i_fb": ("i_s_dq_fb", 1),
                     "i_ref_gov": ("i_s_dq_ref_gov", 0)}
+# IMFieldOrientedController.signals() key -> (topic, stamp offset in periods)
+IM_DEADBEAT_SIGNALS = {"u_r": ("u_r_dq_cmd", 1), "e_hat": ("e_s_dq_est", 1),
+                       "i_pred": ("i_s_dq_pred", 1), "i_fb": ("i_s_dq_fb", 1),
+                       "i_s_dq_ref_gov": ("i_s_dq_ref_gov", 0)}
 # MPCController.signals() key -> (topic, stamp offset in periods)
 MPC_SIGNALS = {"i_pred": ("i_s_dq_pred", 1), "e_hat": ("e_s_dq_est", 1),
                "i_plan_end": ("i_s_dq_plan_end", 1), "solver": ("mpc_solver", 1)}
@@ -300,7 +374,10 @@ class ControllerStage:
         self.advance = c["angle_advance"]
         u_max = c["u_max"] if c["u_max"] is not None else voltage_limit(sc).inscribed_radius
         p = self.params
-        if self.type == "pi":
+        self.machine = sc["machine"]["type"]
+        if self.machine == "im":
+            self.law = _im_controller(sc, p, u_max)
+        elif self.type == "pi":
             self.law = PICurrentController(p.L_d, p.L_q, p.R_s, p.psi_pm, self.T_s, u_max,
                                            decoupling=c["pi"]["decoupling"],
                                            two_dof=c["pi"]["two_dof"])
@@ -328,6 +405,7 @@ class ControllerStage:
         self.i_q_ref = None if refs["i_q"] is None else _profile(refs["i_q"], refs["interp"])
         self.torque_ref = _profile(refs["torque"] if refs["torque"] is not None else [[0.0, 0.0]],
                                    refs["interp"])
+        self.psi_r_ref = _profile(refs["psi_r"], refs["interp"])
         self.tau_limit = 3.0 * p.tau_rated
         self.external: float | None = None
         self.pending: float | None = None
@@ -364,6 +442,11 @@ class ControllerStage:
         i_d = self.i_d_ref.value(t_ns)
         if self.i_q_ref is not None and self.external is None and not self.speed_mode:
             i_q = self.i_q_ref.value(t_ns)
+        elif self.machine == "im":
+            i_q = None  # from τ* by (2.27) with the observed flux, in the controller
+        elif self.machine == "synrm":
+            i_d_mtpa, i_q = synrm_current_for_torque(self.params, tau)
+            i_d = max(i_d, i_d_mtpa)  # premagnetization as a floor (Fig. 4.15 c, d)
         else:
             i_q = self.params.i_q_for_torque(tau)
         return tau, i_d, i_q
@@ -375,6 +458,8 @@ class ControllerStage:
         theta_el, w_el = n_p * theta_m, n_p * omega_m
         i_dq = ab_to_dq(abc_to_ab(np.asarray(i_abc_meas, dtype=float)), theta_el)
         tau, i_d_ref, i_q_ref = self._references(t_ns)
+        if self.machine == "im":
+            return self._step_im(t_ns, i_abc_meas, theta_m, omega_m, tau, i_q_ref, start)
         theta_u = theta_el + self.advance * w_el * self.T_s
         if self.type in ("pi", "deadbeat"):
             u_dq = self.law.step(i_dq, np.array([i_d_ref, i_q_ref]), w_el)
@@ -405,6 +490,70 @@ class ControllerStage:
                 z = float(v[2]) if len(v) > 2 else 0.0
                 out.append((topic, t_ns + offset * self.T_s_ns, (float(v[0]), float(v[1]), z)))
         return out
+
+
+    def _step_im(self, t_ns, i_abc_meas, theta_m, omega_m, tau, i_q_ref, start) -> list[Record]:
+        """IM: field orientation from the flux observer (the frame of every dq record here)."""
+        psi_ref = self.psi_r_ref.value(t_ns)
+        i_ab = abc_to_ab(np.asarray(i_abc_meas, dtype=float))
+        refs = {"tau_ref": tau} if i_q_ref is None else {"i_sq_ref": i_q_ref}
+        u_ab = self.law.step(i_ab, theta_m, omega_m, psi_r_ref=psi_ref, **refs)
+        self.compute_ns.append(time.perf_counter_ns() - start)
+        sig = self.law.signals()
+        t1 = t_ns + self.T_s_ns
+
+        flux_loop = getattr(self.law, "flux", None) is not None  # deadbeat flux control on
+        e_flux = float(sig["e_flux_hat"]) if flux_loop else 0.0
+
+        def v3(key, z=0.0):
+            v = sig[key]
+            return (float(v[0]), float(v[1]), float(z))
+
+        out = [("i_s_dq_meas", t_ns, v3("i_s_dq")), ("i_s_dq_ref", t_ns, v3("i_s_dq_ref")),
+               ("u_s_dq_cmd", t1, v3("u_s_dq")),
+               ("u_s_ab_cmd", t1, (float(u_ab[0]), float(u_ab[1]), 0.0)),
+               ("psi_r_ab_est", t1, v3("psi_r_ab_est", sig["psi_rd_est"])),
+               ("psi_r_ref", t_ns, (float(psi_ref), e_flux, 0.0))]
+        if not self.speed_mode:
+            out.append(("rotor_ref", t_ns, (0.0, 0.0, float(tau))))
+        if self.type == "deadbeat":
+            for key, (topic, offset) in IM_DEADBEAT_SIGNALS.items():
+                out.append((topic, t_ns + offset * self.T_s_ns, v3(key)))
+        return out
+
+
+def _im_controller(sc: dict, p: IMParams, u_max: float):
+    """The IM's field-oriented controller: deadbeat (4.9)-(4.14) or the PI baseline."""
+    c = sc["controller"]
+    im = c["im"]
+    psi0 = im["observer_psi_r0"]
+    psi0 = sc["machine"]["initial"]["psi_r"] if psi0 is None else psi0
+    common = {"xi": im["xi"], "angle_advance": c["angle_advance"], "psi_r_ab0": (psi0, 0.0)}
+    if c["type"] == "pi":
+        return IMPIController(p, sc["T_s"], u_max, **common)
+    db = c["deadbeat"]
+    f = im["sigma_Ls_scale"]  # σ'L_s' = f σL_s with L_m, L_r kept: L_s' = L_s + (f - 1) σL_s
+    current = replace(p, L_s=p.L_s + (f - 1.0) * p.sigma * p.L_s) if f != 1.0 else None
+    return IMFieldOrientedController(
+        p, sc["T_s"], deadbeat_limit(sc, u_max),
+        q=tuple(db["q"]) if isinstance(db["q"], list) else db["q"],
+        T_LP=3.0 * sc["T_s"] if db["T_LP"] is None else db["T_LP"],
+        flux_control=im["flux_control"], i_sd_limit=tuple(im["i_sd_limit"]),
+        flux_delay_compensation=im["flux_delay_compensation"], estimator=db["estimator"],
+        delay_compensation=db["delay_compensation"], governor=db["governor"],
+        current_params=current, **common)
+
+
+def synrm_current_for_torque(p: PMSMParams, tau: float,
+                             angle: float = math.radians(60.0)) -> tuple[float, float]:
+    """(i_d, i_q) (A) for torque ``tau`` (N·m) at the current angle ``angle`` from the d axis
+    (seed: 60°, Fig. 4.15) with the controller's linear reluctance model
+    ``τ = 1.5 n_p (L_d - L_q) i_d i_q`` (ψ_PM = 0)."""
+    k = 1.5 * p.n_p * (p.L_d - p.L_q) * math.cos(angle) * math.sin(angle)
+    if not k > 0:
+        raise ValueError("controller L_d must exceed L_q for SynRM torque control")
+    i = math.sqrt(abs(tau) / k)
+    return i * math.cos(angle), math.copysign(i * math.sin(angle), tau)
 
 
 def compute_time_stats(samples_ns, budget_s: float) -> dict:

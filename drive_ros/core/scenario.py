@@ -68,7 +68,8 @@ SCHEMA: dict[str, Any] = {
     "T_s": F("float", 62.5e-6, lo=1e-6, hi=1e-2),
     "duration": F("float", 0.02, lo=0.0, hi=3600.0, lo_open=True),
     "machine": {
-        "type": F("choice", "pmsm", choices=("pmsm",)),
+        # pmsm: params (Table B.1); im: machine.im (Table B.2); synrm: machine.synrm
+        "type": F("choice", "pmsm", choices=("pmsm", "im", "synrm")),
         "params": {
             "R_s": _pos(0.92),
             "L_d": _pos(4.8e-3),
@@ -81,11 +82,55 @@ SCHEMA: dict[str, Any] = {
             "speed_rated_rpm": _pos(3000.0),
             "u_rated": _pos(560.0),
         },
+        "im": {  # induction machine, section 2.3; defaults Table B.2
+            "params": {
+                "R_s": _pos(2.66),
+                "R_r": _pos(2.27),
+                "L_s": _pos(0.255),
+                "L_r": _pos(0.255),
+                "L_m": _pos(0.245),  # secant magnetizing inductance at psi_rated
+                "n_p": F("int", 1, lo=1, hi=100),
+                "R_fe": _pos(1400.0),
+                "i_rated": _pos(7.0),
+                "tau_rated": _pos(7.4),
+                "speed_rated_rpm": _pos(2840.0),
+                "u_rated": _pos(560.0),
+                "psi_rated": _pos(0.9),
+            },
+            # main-flux saturation (2.33)/(2.34): i_mag = psi/L_m (1 + a (psi/psi_rated)^k)/(1 + a)
+            "saturation": {
+                "enabled": F("bool", True),
+                "a": _pos(0.25, hi=100.0),
+                "k": _pos(3.0, hi=20.0),
+            },
+        },
+        "synrm": {  # synchronous reluctance machine, drive_ros.core.synrm (assumed values)
+            "params": {
+                "R_s": _pos(12.0),
+                "n_p": F("int", 2, lo=1, hi=100),
+                "a_d0": _pos(1.43),
+                "a_dd": F("float", 4.25, lo=0.0, hi=1e6),
+                "S": F("float", 4.0, lo=0.0, hi=20.0),
+                "a_q0": _pos(1.79),
+                "a_qq": F("float", 32.2, lo=0.0, hi=1e6),
+                "T": F("float", 2.0, lo=0.0, hi=20.0),
+                "a_dq": F("float", 11.0, lo=0.0, hi=1e6),
+                "U": F("float", 1.0, lo=0.0, hi=20.0),
+                "V": F("float", 0.0, lo=0.0, hi=20.0),
+                "i_rated": _pos(2.0),
+                "tau_rated": _pos(1.67),
+                "speed_rated_rpm": _pos(1500.0),
+                "u_rated": _pos(326.6),
+            },
+        },
         "harmonics": F("harmonics", []),
         "initial": {
             "i_d": F("float", 0.0, lo=-1e4, hi=1e4),
             "i_q": F("float", 0.0, lo=-1e4, hi=1e4),
             "theta_m": F("float", 0.0, lo=-1e6, hi=1e6),
+            # IM: rotor flux magnitude at t = 0 (Vs, along α); with i_d, i_q the machine starts
+            # in the steady state of that flux (i_d, i_q ignored then); 0: demagnetized, i = 0
+            "psi_r": F("float", 0.0, lo=0.0, hi=100.0),
         },
     },
     "inverter": {
@@ -159,6 +204,21 @@ SCHEMA: dict[str, Any] = {
             "estimator": F("bool", True),
             "T_LP": F("float", None, lo=0.0, hi=1.0, optional=True),  # null: 3 T_s; 0: α = 1
         },
+        "im": {  # induction machine field-oriented control (seed 4.2.3)
+            "xi": F("float", 4.0, lo=0.0, hi=1e6),  # observer feedback ξ of (4.5)-(4.8)
+            "flux_control": F("bool", True),  # deadbeat flux control (4.12)-(4.14); deadbeat only
+            "i_sd_limit": F("floats2", [0.0, 7.0], lo=-1e4, hi=1e4),  # A, flux controller
+            "flux_delay_compensation": F("bool", True),  # False: literal (4.13)/(4.14)
+            "observer_psi_r0": F("float", None, lo=0.0, hi=100.0, optional=True),  # Vs, along α;
+            # null: the machine's initial flux (premagnetized machine, known flux)
+            "scale": {  # multiplicative model error of the controller's IM model
+                "R_s": _pos(1.0), "R_r": _pos(1.0), "L_m": _pos(1.0),
+                "L_sigma": _pos(1.0),  # both leakage inductances L_s - L_m, L_r - L_m
+            },
+            # σL_s of the deadbeat current controller's model only (its dynamic gain B (4.11)),
+            # times this factor; observer and flux controller keep the model above (Fig. 4.16)
+            "sigma_Ls_scale": _pos(1.0, hi=100.0),
+        },
         "openloop": {
             "frame": F("choice", "dq", choices=("dq", "ab")),
             "u_1": F("points", [[0.0, 0.0]]),
@@ -171,6 +231,7 @@ SCHEMA: dict[str, Any] = {
         "i_d": F("points", [[0.0, 0.0]]),
         "i_q": F("points", None, optional=True),
         "speed_rpm": F("points", [[0.0, 0.0]]),
+        "psi_r": F("points", [[0.0, 0.9]]),  # IM rotor-flux reference (Vs)
         "interp": F("choice", "step", choices=("step", "linear")),
     },
     "speed_control": {
@@ -190,7 +251,7 @@ SCHEMA: dict[str, Any] = {
         "safe_state": F("choice", "short_circuit", choices=("short_circuit", "open_circuit")),
     },
     "metrics": {
-        "signal": F("choice", "i_q", choices=("i_d", "i_q", "torque", "speed")),
+        "signal": F("choice", "i_q", choices=("i_d", "i_q", "torque", "speed", "psi_r")),
         "t_step": F("float", None, lo=0.0, hi=3600.0, optional=True),
         # figure metrics added to the summary (drive_ros.core.summary.figure_summaries)
         "ripple": F("bool", False),       # RMS of i_d, i_q about their means over the tail
@@ -352,6 +413,36 @@ def _check_consistency(sc: dict) -> None:
         raise ScenarioError("references.i_q", "give either references.torque or references.i_q")
     if sc["speed_control"]["enabled"] and sc["load"]["mode"] != "inertia":
         raise ScenarioError("speed_control.enabled", "speed control needs load.mode: inertia")
+    _check_machine(sc)
+
+
+def _check_machine(sc: dict) -> None:
+    """Combinations the machine types support, and the machine parameters themselves."""
+    from .bench import controller_params, machine_params  # the builders own the validation
+
+    kind = sc["machine"]["type"]
+    if kind != "pmsm":
+        allowed = ("pi", "deadbeat") if kind == "im" else ("pi", "deadbeat", "openloop")
+        if sc["controller"]["type"] not in allowed:
+            raise ScenarioError("machine.type", f"{kind} supports controller.type "
+                                f"{' or '.join(allowed)}, got {sc['controller']['type']!r}")
+        if sc["protection"]["safe_state"] == "open_circuit":
+            raise ScenarioError("protection.safe_state", f"open_circuit is only modelled for "
+                                f"the PMSM (machine.type {kind})")
+    if kind == "im":
+        if sc["inverter"]["hold"] != "ab":
+            raise ScenarioError("inverter.hold", "the induction machine needs hold: ab")
+        if sc["machine"]["harmonics"]:
+            raise ScenarioError("machine.harmonics", "not modelled for the induction machine")
+    for build, where in ((machine_params, "machine.params" if kind == "pmsm"
+                          else f"machine.{kind}.params"),
+                         (controller_params, "controller.im.scale" if kind == "im"
+                          else "controller.params")):
+        try:
+            build(sc)
+        except ValueError as exc:
+            field, _, text = str(exc).partition(": ")
+            raise ScenarioError(f"{where}.{field}" if text else where, text or str(exc)) from None
 
 
 def validate(raw) -> dict:

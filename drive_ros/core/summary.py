@@ -17,6 +17,7 @@ SIGNALS = {
     "i_q": ("i_s_dq", "y", "i_s_dq_ref", "y", "A"),
     "torque": ("rotor_state", "effort", "rotor_ref", "effort", "N·m"),
     "speed": ("rotor_state", "velocity", "rotor_ref", "velocity", "rad/s"),
+    "psi_r": ("psi_r_ab", "z", "psi_r_ref", "x", "Vs"),  # induction machine
 }
 
 

@@ -60,6 +60,19 @@ MPC_TOPICS = [
 ]
 
 
+# Induction machine only: true and observed rotor flux, flux reference.
+IM_PLANT_TOPICS = [
+    Topic("psi_r_ab", "vec3", "plant", (), "T_s", "Vs",
+          "true rotor flux α, β and magnitude (z) at t_k"),
+]
+IM_CONTROLLER_TOPICS = [
+    Topic("psi_r_ab_est", "vec3", "controller", (), "T_s", "Vs",
+          "observer's rotor flux ψ̃[k+1|k] (4.5)-(4.8) α, β and magnitude (z), stamped t_k+1"),
+    Topic("psi_r_ref", "vec3", "controller", (), "T_s", "Vs, A",
+          "rotor-flux reference Ψ*_rd (x) and the flux estimator's ê (4.14) (y, A) at t_k"),
+]
+
+
 def topic_table(sc: dict) -> list[Topic]:
     """Data topics of the graph described by a validated scenario, in recording order."""
     speed = sc["speed_control"]["enabled"]
@@ -67,16 +80,19 @@ def topic_table(sc: dict) -> list[Topic]:
     ref_pub = "speed_pi" if speed else "controller"
     ref_subs = ("controller",) if speed else ()
     dec = f"every {sc['speed_control']['decimation']} T_s" if speed else "T_s"
+    im = sc["machine"]["type"] == "im"
     return [
         Topic("i_s_abc", "vec3", "plant", ("current_sensor",), "T_s", "A",
               "true phase currents a, b, c at t_k"),
-        Topic("i_s_dq", "vec3", "plant", (), "T_s", "A", "true stator current d, q at t_k"),
+        Topic("i_s_dq", "vec3", "plant", (), "T_s", "A",
+              "true stator current d, q at t_k (IM: in the true rotor-flux frame)"),
         Topic("rotor_state", "joint", "plant", ("current_sensor",), "T_s", "rad, rad/s, N·m",
               "true rotor angle (mechanical, unwrapped), speed, air-gap torque at t_k"),
         Topic("u_s_ab_applied", "vec3", "plant", (), "T_s", "V",
               "inverter output α, β held over [t_k, t_k+1) (after the voltage limit)"),
         Topic("u_s_dq_applied", "vec3", "plant", (), "T_s", "V",
               "period mean of the applied voltage in dq"),
+        *(IM_PLANT_TOPICS if im else []),
         Topic("fault", "vec3", "plant", (), "once, at a fault", "–, A or V",
               "x = fault code (1 watchdog, 2 overcurrent, 3 overvoltage), y = value, "
               "z = threshold, stamped at the period the safe state starts; none in a normal run"),
@@ -94,6 +110,7 @@ def topic_table(sc: dict) -> list[Topic]:
               "voltage command d, q, stamped t_k+1"),
         Topic("u_s_ab_cmd", "vec3", "controller", ("plant",) if cmd_hold == "ab" else (), "T_s", "V",
               "voltage command α, β (angle at application + advance), stamped t_k+1"),
+        *(IM_CONTROLLER_TOPICS if im else []),
         *({"deadbeat": DEADBEAT_TOPICS, "mpc": MPC_TOPICS}.get(sc["controller"]["type"], [])),
         Topic("torque_ref", "scalar", "external", ("controller",), "on arrival", "N·m",
               "external torque reference, applied from the next period on", stamped=False),

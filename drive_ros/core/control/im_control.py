@@ -91,10 +91,10 @@ import numpy as np
 
 from .deadbeat import DeadbeatController
 from .flux_observer import RotorFluxObserver, im_constants
-from .pi import PITuning
+from .pi import PICurrentController, PITuning
 
 __all__ = ["IMDeadbeatCurrentController", "IMDeadbeatFluxController", "IMFieldOrientedController",
-           "im_pi_tuning"]
+           "IMPIController", "im_pi_tuning"]
 
 _ndarray = np.ndarray
 
@@ -128,6 +128,36 @@ def _rot(x: tuple[float, float], angle: float) -> tuple[float, float]:
     """``x`` rotated by ``angle`` (rad): dq→αβ with the frame angle, αβ→dq with its negative."""
     c, s = math.cos(angle), math.sin(angle)
     return c * x[0] - s * x[1], s * x[0] + c * x[1]
+
+
+def _observe(observer: RotorFluxObserver, i_s_ab_meas, u_prev, omega_m: float):
+    """Steps 1–2 of a call: ``i[k]`` in the flux frame of ``t_k`` (angle of the previous
+    output ψ̃[k|k-1]), then ψ̃[k+1|k]. Returns ``(i_ab, i_dq, (ψ̃α, ψ̃β), |ψ̃|, ρ[k+1])``."""
+    pa, pb = _pair(observer.psi_r_ab)
+    rho_k = math.atan2(pb, pa) if (pa or pb) else 0.0
+    i_ab = _pair(i_s_ab_meas)
+    psi = observer.update(i_ab, u_prev, omega_m)
+    pa, pb = float(psi[0]), float(psi[1])
+    psi_rd = math.hypot(pa, pb)
+    return i_ab, _rot(i_ab, -rho_k), (pa, pb), psi_rd, (math.atan2(pb, pa) if psi_rd > 0.0
+                                                         else rho_k)
+
+
+def _i_sq_ref(c, tau_ref, i_sq_ref, psi_rd: float) -> float:
+    """i*_sq from ``tau_ref`` by (2.27) with Ψ_rd, or ``i_sq_ref``; neither: 0."""
+    if tau_ref is not None and i_sq_ref is not None:
+        raise ValueError("give tau_ref or i_sq_ref, not both")
+    return (c.i_sq_for_torque(tau_ref, psi_rd) if tau_ref is not None
+            else float(i_sq_ref) if i_sq_ref is not None else 0.0)
+
+
+def _i_sd_ref(c, psi_r_ref, i_sd_ref) -> float:
+    """i*_sd = ``i_sd_ref``, else Ψ*_rd / L_m (steady state of (2.25))."""
+    if i_sd_ref is not None:
+        return float(i_sd_ref)
+    if psi_r_ref is not None:
+        return float(psi_r_ref) / c.L_m
+    raise ValueError("need i_sd_ref or psi_r_ref (Vs)")
 
 
 def im_pi_tuning(params, T_s: float) -> PITuning:
@@ -323,6 +353,9 @@ class IMFieldOrientedController:
         Flux floor (Vs) for the slip terms and the torque→current conversion.
     psi_r_ab0 : array_like
         Initial observer flux (Vs).
+    current_params : params-like or None
+        Model of the current controller only (default ``params``), e.g. with an overestimated
+        σL_s: the dynamic-gain error the seed attributes to saturation (Fig. 4.16).
     """
 
     SIGNALS = ("psi_r_ab_est", "psi_rd_est", "theta_psi", "theta_u", "omega_s", "i_s_dq",
@@ -333,11 +366,13 @@ class IMFieldOrientedController:
                  flux_control: bool = True, i_sd_limit=None, flux_T_LP=_T_LP_DEFAULT,
                  flux_estimator: bool = True, flux_delay_compensation: bool = True,
                  estimator: bool = True, delay_compensation: bool = True, governor: bool = True,
-                 angle_advance: float = 1.5, psi_min: float = 0.05, psi_r_ab0=(0.0, 0.0)):
+                 angle_advance: float = 1.5, psi_min: float = 0.05, psi_r_ab0=(0.0, 0.0),
+                 current_params=None):
         self.consts = c = im_constants(params)
         self.T_s = float(T_s)
         self.observer = RotorFluxObserver(params, T_s, xi=xi, psi_r_ab0=psi_r_ab0)
-        self.current = IMDeadbeatCurrentController(params, T_s, u_limit, q=q, T_LP=T_LP,
+        self.current = IMDeadbeatCurrentController(current_params or params, T_s, u_limit, q=q,
+                                                   T_LP=T_LP,
                                                    estimator=estimator,
                                                    delay_compensation=delay_compensation,
                                                    governor=governor, psi_min=psi_min)
@@ -399,23 +434,11 @@ class IMFieldOrientedController:
         u_prev = self._u_ab
         if self._cc_pending:
             cc.update(_rot(u_prev, -self._theta_u))
-        # 1. measured current in the flux frame of t_k
-        pa, pb = _pair(self.observer.psi_r_ab)
-        rho_k = math.atan2(pb, pa) if (pa or pb) else 0.0
-        i_ab = _pair(i_s_ab_meas)
-        i_dq = _rot(i_ab, -rho_k)
-        # 2. observer: ψ̃[k+1|k]
-        psi = self.observer.update(i_ab, u_prev, w_m)
-        pa, pb = float(psi[0]), float(psi[1])
-        psi_rd = math.hypot(pa, pb)
-        rho_1 = math.atan2(pb, pa) if psi_rd > 0.0 else rho_k
+        # 1.–2. measured current in the flux frame of t_k; observer ψ̃[k+1|k]
+        i_ab, i_dq, (pa, pb), psi_rd, rho_1 = _observe(self.observer, i_s_ab_meas, u_prev, w_m)
         cc.set_flux(psi_rd)
-        psi_f = cc.psi_rd                      # floored
-        # 3. references
-        if tau_ref is not None and i_sq_ref is not None:
-            raise ValueError("give tau_ref or i_sq_ref, not both")
-        r_q = (c.i_sq_for_torque(tau_ref, psi_f) if tau_ref is not None
-               else float(i_sq_ref) if i_sq_ref is not None else 0.0)
+        # 3. references (Ψ_rd floored in the torque conversion)
+        r_q = _i_sq_ref(c, tau_ref, i_sq_ref, cc.psi_rd)
         cc.output(i_dq, (0.0, r_q), w_el)       # state-free; for i[k+1|k] (2.29), step 2 of it
         i_pred = cc.signals()["i_pred"]
         if self.flux_control:
@@ -424,12 +447,8 @@ class IMFieldOrientedController:
             if i_sd_ref is not None:
                 raise ValueError("i_sd_ref is not used with flux_control=True")
             r_d = self.flux.step(psi_rd, psi_r_ref, float(i_pred[0]))
-        elif i_sd_ref is not None:
-            r_d = float(i_sd_ref)
-        elif psi_r_ref is not None:
-            r_d = float(psi_r_ref) / c.L_m
         else:
-            raise ValueError("need i_sd_ref or psi_r_ref (Vs)")
+            r_d = _i_sd_ref(c, psi_r_ref, i_sd_ref)
         # 4. current control in the flux frame
         u_dq = cc.output(i_dq, (r_d, r_q), w_el)
         self._cc_pending = True
@@ -464,4 +483,53 @@ class IMFieldOrientedController:
         ``i_s_ab_est`` the observer's ĩ[k+1|k], ``tau_est`` (2.20) from ψ̃[k|k-1] and i[k] (N·m),
         ``e_flux_hat`` ê of (4.14) (A), ``psi_flux_pred`` the flux (4.13) was applied to (Vs).
         """
+        return {k: (np.array(v) if isinstance(v, tuple) else float(v)) for k, v in self._sig.items()}
+
+
+class IMPIController:
+    """PI baseline in the observed rotor-flux frame (Fig. 4.17 a): the observer and timing of
+    :class:`IMFieldOrientedController`, with :class:`PICurrentController` tuned by
+    :func:`im_pi_tuning` (``V_R = σL_s/(4T_s)``, ``T_n = 8T_s``, plant ``σL_s``, ``R = σL_s γ``, no
+    decoupling) in place of the deadbeat; ``i*_sd = psi_r_ref / L_m`` (steady state of (2.25)) or
+    ``i_sd_ref``, ``i*_sq`` from ``tau_ref`` by (2.27) with Ψ̂_rd or ``i_sq_ref``. Same ``step``
+    and :meth:`signals` keys as the deadbeat's where they exist (``psi_r_ab_est``, ``psi_rd_est``,
+    ``theta_psi``, ``theta_u``, ``i_s_dq``, ``i_s_dq_ref``, ``u_s_dq``, ``u_s_ab``).
+    """
+
+    def __init__(self, params, T_s: float, u_max: float, xi: float = 4.0,
+                 angle_advance: float = 1.5, psi_min: float = 0.05, psi_r_ab0=(0.0, 0.0)):
+        self.consts = c = im_constants(params)
+        self.T_s = float(T_s)
+        self.observer = RotorFluxObserver(params, T_s, xi=xi, psi_r_ab0=psi_r_ab0)
+        self.pi = PICurrentController(c.sigma_Ls, c.sigma_Ls, c.sigma_Ls * c.gamma, 0.0, T_s,
+                                      u_max, tuning=im_pi_tuning(params, T_s))
+        self.angle_advance = float(angle_advance)
+        self.psi_min = float(psi_min)
+        self._u_ab = (0.0, 0.0)
+        self._sig: dict = {}
+
+    def step(self, i_s_ab_meas, theta_m: float, omega_m: float, psi_r_ref: float | None = None,
+             tau_ref: float | None = None, i_sq_ref: float | None = None,
+             i_sd_ref: float | None = None) -> np.ndarray:
+        """One period at ``t_k``: ``u[k+1]`` (V, αβ); arguments as
+        :meth:`IMFieldOrientedController.step` (no flux control)."""
+        c, T = self.consts, self.T_s
+        w_m = float(omega_m)
+        i_ab, i_dq, (pa, pb), psi_rd, rho_1 = _observe(self.observer, i_s_ab_meas, self._u_ab,
+                                                       w_m)
+        psi_f = max(psi_rd, self.psi_min)
+        r_q = _i_sq_ref(c, tau_ref, i_sq_ref, psi_f)
+        r_d = _i_sd_ref(c, psi_r_ref, i_sd_ref)
+        u_dq = tuple(self.pi.step(i_dq, (r_d, r_q), c.n_p * w_m).tolist())
+        w_s = c.n_p * w_m + c.eta * c.L_m * r_q / psi_f  # (2.26) with the reference i_sq
+        theta_u = rho_1 + (self.angle_advance - 1.0) * w_s * T
+        u_ab = _rot(u_dq, theta_u)
+        self._u_ab = u_ab
+        self._sig = {"psi_r_ab_est": (pa, pb), "psi_rd_est": psi_rd, "theta_psi": rho_1,
+                     "theta_u": theta_u, "i_s_dq": i_dq, "i_s_dq_ref": (r_d, r_q),
+                     "u_s_dq": u_dq, "u_s_ab": u_ab}
+        return np.array(u_ab)
+
+    def signals(self) -> dict[str, np.ndarray | float]:
+        """Signals of the last :meth:`step` (see the class docstring)."""
         return {k: (np.array(v) if isinstance(v, tuple) else float(v)) for k, v in self._sig.items()}
