@@ -354,6 +354,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="only these scenarios: comma-separated globs or substrings of the name")
     rp.add_argument("--force", action="store_true", help="replace a non-empty output directory")
     rp.set_defaults(func=cmd_report)
+    from drive_ros import efficiency_figures
+
+    efficiency_figures.add_parser(sub)
     pl = sub.add_parser("play", help="republish a bag with /clock (like ros2 bag play --clock)")
     pl.add_argument("bag")
     pl.add_argument("--rate", type=float, default=1.0, help="pace vs wall time; 0 = max speed")

@@ -37,7 +37,9 @@ def test_readme_topic_table_lists_every_topic():
     readme = (REPO / "README.md").read_text()
     for name, extra in (("speed_step_pi", []), ("fig2_8a_pi_nominal", ["controller.type=deadbeat"]),
                         ("fig2_8a_pi_nominal", ["controller.type=mpc"]),
-                        ("fig4_16a_im_conv_torque_step_0rpm", [])):
+                        ("fig4_16a_im_conv_torque_step_0rpm", []),
+                        ("fig6_5a_im_dynamic_torque_step_1_0Nm", []),
+                        ("figE_1_fcs_runup_10A_q1_0", [])):
         sc = scenario.load(REPO / "config" / "scenarios" / f"{name}.yaml", extra)
         for t in topic_table(sc):
             assert f"| `{t.name}` |" in readme, t.name

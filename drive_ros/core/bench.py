@@ -30,13 +30,15 @@ from .control.mpc import MPCController
 from .control.openloop import OpenLoopVoltage
 from .control.pi import PICurrentController
 from .control.speed import SpeedPI
+from .efficiency import EfficiencyOptimizer
+from .fcs import FCSController, QAxisSaturation, SaturatedPMSMPlant
 from .inverter import VoltageLimit
 from .mechanics import ImposedSpeed, InertiaLoad
 from .control.im_control import IMFieldOrientedController, IMPIController
 from .im import IMParams, IMPlant, MagnetizingCurve
 from .params import FluxHarmonic, PMSMParams
 from .pmsm import PMSMPlant
-from .profiles import Profile
+from .profiles import Profile, positioning_points
 from .sensor import CurrentSensor, Encoder
 from .synrm import SynRMParams, SynRMPlant
 from .transforms import ab_to_dq, abc_to_ab, dq_to_ab, rot
@@ -150,6 +152,12 @@ class PlantStage:
                                             else 0.0)
             self.plant = IMPlant(self.params, self.T_s, mech, hold=self.hold, i_s0=i_s0,
                                  psi_r0=psi_r0, theta_m0=init["theta_m"])
+        elif sc["machine"]["saturation_q"]["enabled"]:
+            sat = sc["machine"]["saturation_q"]
+            self.plant = SaturatedPMSMPlant(self.params, self.T_s, mech,
+                                            QAxisSaturation(sat["psi_knee"], sat["order"]),
+                                            i_dq0=(init["i_d"], init["i_q"]),
+                                            theta_m0=init["theta_m"])
         else:
             cls = SynRMPlant if self.kind == "synrm" else PMSMPlant
             self.plant = cls(self.params, self.T_s, mech, hold=self.hold,
@@ -158,6 +166,7 @@ class PlantStage:
         self.command_topic = "u_s_ab_cmd" if self.hold == "ab" else "u_s_dq_cmd"
         self.u_held = np.zeros(2)  # voltage held over the current period, in the hold frame (V)
         self.set_protection(sc["protection"])
+        self.energy = [0.0] * 5  # IM: e_in, e_cu_s, e_cu_r, e_mech, e_fe since t = 0 (J)
 
     @property
     def t_ns(self) -> int:
@@ -244,9 +253,18 @@ class PlantStage:
             ("rotor_state", t, (float(a["theta_m"]), float(a["omega_m"]), float(a["torque"]))),
             ("u_s_ab_applied", t, (float(u_ab[0]), float(u_ab[1]), 0.0)),
             ("u_s_dq_applied", t, (float(u_dq[0]), float(u_dq[1]), 0.0)),
-        ] + ([("psi_r_ab", t, (float(a["psi_r_ab"][0]), float(a["psi_r_ab"][1]),
-                               float(a["psi_r"])))] if self.kind == "im" else []) + (
+        ] + (self._im_records(t, a) if self.kind == "im" else []) + (
             self._fault_record() if self.fault is not None and self.fault[1] == t else [])
+
+    def _im_records(self, t: int, a: dict) -> list[Record]:
+        """True rotor flux and the energy account over [0, t_k) (J): ``energy_in`` = (electrical
+        input ∫3/2 u·i, air-gap power to the shaft ∫τω, stored magnetic energy at t_k),
+        ``energy_loss`` = (stator copper, rotor copper, iron loss estimate with R_Fe)."""
+        e = self.energy
+        return [("psi_r_ab", t, (float(a["psi_r_ab"][0]), float(a["psi_r_ab"][1]),
+                                 float(a["psi_r"]))),
+                ("energy_in", t, (e[0], e[3], float(self.plant.stored_energy()))),
+                ("energy_loss", t, (e[1], e[2], e[4]))]
 
     def _fault_record(self) -> list[Record]:
         from .topics import FAULT_CODES
@@ -261,6 +279,10 @@ class PlantStage:
         ignored: the period is integrated under zero voltage (open circuit: then i = 0).
         """
         self.plant.step(self.u_held)
+        if self.kind == "im":
+            b = self.plant.power_balance()
+            for j, key in enumerate(("e_in", "e_cu_s", "e_cu_r", "e_mech", "e_fe")):
+                self.energy[j] += b[key]
         if self.fault is not None:
             if self.safe_state == "open_circuit":
                 self.plant.i_dq = np.zeros(2)
@@ -317,7 +339,13 @@ class SpeedStage:
         else:
             K_p, T_i = c["K_p"], c["T_i"]
         self.pi = SpeedPI(K_p, T_i, T_s_speed, c["tau_max"])
-        self.profile = _profile(sc["references"]["speed_rpm"], sc["references"]["interp"], RPM)
+        refs = sc["references"]
+        pos = refs["positioning"]
+        self.profile = (_profile(refs["speed_rpm"], refs["interp"], RPM)
+                        if pos["revolutions"] is None else
+                        Profile.from_points(positioning_points(pos["revolutions"], pos["time"],
+                                                               pos["d"], pos["t0"]),
+                                            "linear", RPM))
         self.external: float | None = None
         self.pending: float | None = None
         self.k = 0
@@ -375,8 +403,13 @@ class ControllerStage:
         u_max = c["u_max"] if c["u_max"] is not None else voltage_limit(sc).inscribed_radius
         p = self.params
         self.machine = sc["machine"]["type"]
+        self.optimizer = None
         if self.machine == "im":
             self.law = _im_controller(sc, p, u_max)
+            opt = c["im"]["optimizer"]
+            if opt["mode"] != "off":
+                self.optimizer = EfficiencyOptimizer(p, self.T_s, opt["mode"], lam=opt["lam"],
+                                                     psi_min=opt["psi_min"], i_max=opt["i_max"])
         elif self.type == "pi":
             self.law = PICurrentController(p.L_d, p.L_q, p.R_s, p.psi_pm, self.T_s, u_max,
                                            decoupling=c["pi"]["decoupling"],
@@ -389,6 +422,9 @@ class ControllerStage:
                 T_LP=3.0 * self.T_s if db["T_LP"] is None else db["T_LP"],
                 estimator=db["estimator"], delay_compensation=db["delay_compensation"],
                 governor=db["governor"])
+        elif self.type == "fcs":
+            self.law = FCSController(p, self.T_s, sc["inverter"]["u_dc"], q=c["fcs"]["q"],
+                                     governor=c["fcs"]["governor"])
         elif self.type == "mpc":
             m = c["mpc"]
             self.law = MPCController(p, self.T_s, u_max, horizon=m["horizon"], n=m["n"],
@@ -467,6 +503,9 @@ class ControllerStage:
         elif self.type == "mpc":
             u_dq = self.law.step(i_dq, tau, omega_m)
             u_ab = dq_to_ab(u_dq, theta_u)
+        elif self.type == "fcs":
+            state, u_ab = self.law.step(i_dq, theta_el, w_el, i_q_ref, i_d_ref)
+            u_dq = ab_to_dq(u_ab, theta_u)
         else:
             u = self.law.step(t_ns + self.T_s_ns)
             if self.law.frame == "ab":
@@ -483,6 +522,14 @@ class ControllerStage:
         ]
         if not self.speed_mode:
             out.append(("rotor_ref", t_ns, (0.0, 0.0, float(tau))))
+        if self.type == "fcs":
+            sig = self.law.signals()
+            out += [("switch_state", t_next, (float(sig["state"]), float(sig["cost"]), 0.0)),
+                    ("i_s_dq_pred", t_next, (float(sig["i_pred"][0]), float(sig["i_pred"][1]),
+                                             0.0)),
+                    ("i_s_dq_fb", t_next, (float(sig["i_fb"][0]), float(sig["i_fb"][1]), 0.0)),
+                    ("i_s_dq_ref_gov", t_ns, (float(sig["i_ref_gov"][0]),
+                                              float(sig["i_ref_gov"][1]), 0.0))]
         signal_topics = {"deadbeat": DEADBEAT_SIGNALS, "mpc": MPC_SIGNALS}.get(self.type)
         if signal_topics is not None:
             for key, v in self.law.signals().items():
@@ -493,8 +540,20 @@ class ControllerStage:
 
 
     def _step_im(self, t_ns, i_abc_meas, theta_m, omega_m, tau, i_q_ref, start) -> list[Record]:
-        """IM: field orientation from the flux observer (the frame of every dq record here)."""
-        psi_ref = self.psi_r_ref.value(t_ns)
+        """IM: field orientation from the flux observer (the frame of every dq record here).
+
+        With the efficiency optimizer (chapter 6, Fig. 6.4) the torque request τ* becomes the
+        transient (6.23) and the flux reference its (near-)optimal trajectory, from the
+        observer's flux ψ̃[k|k-1]; both go to the deadbeat flux and current controllers (the
+        torque → i_sq conversion (2.27) with the observed flux raises i_sq while the flux lags,
+        the saturation law of 6.3.1)."""
+        if self.optimizer is not None:
+            psi_obs = float(np.hypot(*self.law.observer.psi_r_ab))
+            psi_ref, tau, info = self.optimizer.step(psi_obs, tau, omega_m)
+            opt_rec = [("psi_r_opt", t_ns, (info["mu"], float(info["n_iter"]),
+                                             info["psi_end"]))]
+        else:
+            psi_ref, opt_rec = self.psi_r_ref.value(t_ns), []
         i_ab = abc_to_ab(np.asarray(i_abc_meas, dtype=float))
         refs = {"tau_ref": tau} if i_q_ref is None else {"i_sq_ref": i_q_ref}
         u_ab = self.law.step(i_ab, theta_m, omega_m, psi_r_ref=psi_ref, **refs)
@@ -519,7 +578,7 @@ class ControllerStage:
         if self.type == "deadbeat":
             for key, (topic, offset) in IM_DEADBEAT_SIGNALS.items():
                 out.append((topic, t_ns + offset * self.T_s_ns, v3(key)))
-        return out
+        return out + opt_rec
 
 
 def _im_controller(sc: dict, p: IMParams, u_max: float):

@@ -76,3 +76,18 @@ class Profile:
         if self.interp != "step" and self.value(t1_ns) != v0:
             return False
         return not inside or all(self.value(t) == v0 for t in inside)
+
+
+def positioning_points(revolutions: float, time: float, d: float, t0: float = 0.0):
+    """Speed reference ``[[t_s, rpm], ...]`` (linear interpolation) of a fixed-distance,
+    fixed-time point-to-point move (seed Fig. 6.9): ``revolutions`` in ``time`` (s) starting at
+    ``t0``, trapezoidal speed with constant acceleration over ``t_a = (1 - d) time / 2`` at each
+    end. The duty cycle ``d`` in [0, 1) is the share of the cycle at constant speed: ``d = 0``
+    is the triangle (continuous low torque; 41.6 revolutions in 2.5 s peak at 2000 rpm), a high
+    ``d`` a high torque at the beginning and the end and almost none in the middle. The seed
+    gives no formula for its ``d``; this is our reading of its text."""
+    if not (0.0 <= d < 1.0 and time > 0.0 and revolutions > 0.0):
+        raise ValueError("need 0 <= d < 1, time > 0 and revolutions > 0")
+    t_a = 0.5 * (1.0 - d) * time
+    rpm = 60.0 * revolutions / (time - t_a)
+    return [[t0, 0.0], [t0 + t_a, rpm], [t0 + time - t_a, rpm], [t0 + time, 0.0]]

@@ -123,6 +123,12 @@ SCHEMA: dict[str, Any] = {
                 "u_rated": _pos(326.6),
             },
         },
+        # PMSM only: q-axis saturation i_q = psi_q/L_q (1 + (|psi_q|/psi_knee)^order) (Appendix E)
+        "saturation_q": {
+            "enabled": F("bool", False),
+            "psi_knee": _pos(0.35, hi=100.0),  # Vs
+            "order": _pos(4.0, hi=20.0),
+        },
         "harmonics": F("harmonics", []),
         "initial": {
             "i_d": F("float", 0.0, lo=-1e4, hi=1e4),
@@ -162,7 +168,7 @@ SCHEMA: dict[str, Any] = {
         "friction": F("float", 0.0, lo=0.0, hi=1e3),
     },
     "controller": {
-        "type": F("choice", "pi", choices=("pi", "deadbeat", "mpc", "openloop")),
+        "type": F("choice", "pi", choices=("pi", "deadbeat", "mpc", "openloop", "fcs")),
         "params": {
             # absolute values of the controller's own model copy (default: the machine's)
             "R_s": _pos(None, optional=True),
@@ -218,6 +224,18 @@ SCHEMA: dict[str, Any] = {
             # σL_s of the deadbeat current controller's model only (its dynamic gain B (4.11)),
             # times this factor; observer and flux controller keep the model above (Fig. 4.16)
             "sigma_Ls_scale": _pos(1.0, hi=100.0),
+            # efficiency optimizer (chapter 6): flux and torque references from the torque
+            # request; off, rated flux, steady-state optimal (6.12) or dynamic optimal (6.28)
+            "optimizer": {
+                "mode": F("choice", "off", choices=("off", "rated", "steady_state", "dynamic")),
+                "lam": _pos(200.0),  # eigenvalue λ of the torque transient (6.23) (1/s)
+                "psi_min": _pos(0.2, hi=10.0),  # lower flux limit (6.13) (Vs)
+                "i_max": _pos(None, optional=True),  # A, current saturation 6.3.1; null: rated
+            },
+        },
+        "fcs": {  # finite-control-set predictive control (Appendix E), two-level inverter
+            "q": F("float", 1.0, lo=0.0, hi=1.0),  # mixed initial condition, 1 conventional
+            "governor": F("bool", True),
         },
         "openloop": {
             "frame": F("choice", "dq", choices=("dq", "ab")),
@@ -232,6 +250,14 @@ SCHEMA: dict[str, Any] = {
         "i_q": F("points", None, optional=True),
         "speed_rpm": F("points", [[0.0, 0.0]]),
         "psi_r": F("points", [[0.0, 0.9]]),  # IM rotor-flux reference (Vs)
+        # point-to-point move (Fig. 6.9) replacing speed_rpm: revolutions in time (s) from t0,
+        # duty cycle d = share at constant speed (drive_ros.core.profiles.positioning_points)
+        "positioning": {
+            "revolutions": _pos(None, optional=True),
+            "time": _pos(2.5, hi=3600.0),
+            "t0": F("float", 0.0, lo=0.0, hi=3600.0),
+            "d": F("float", 0.5, lo=0.0, hi=0.99),
+        },
         "interp": F("choice", "step", choices=("step", "linear")),
     },
     "speed_control": {
@@ -258,6 +284,9 @@ SCHEMA: dict[str, Any] = {
         "oscillation": F("bool", False),  # decay of the tracking error after the step
         "ping": F("bool", False),         # voltage reaction to sensor.ping / available voltage
         "estimate": F("bool", False),     # steady-state ê and u_R (deadbeat) over the tail
+        "energy": F("bool", False),       # IM energy account (input, losses, mechanical)
+        "spectrum": F("bool", False),     # i_q spectrum at the current limit, switching freq.
+        "band": F("floats2", [2000.0, 16000.0], lo=0.0, hi=1e7),  # Hz, spectrum peak search
         "tail": F("float", 0.005, lo=0.0, hi=3600.0, lo_open=True),    # s, end of the record
         "window": F("float", 0.001, lo=0.0, hi=3600.0, lo_open=True),  # s, decay / ping window
     },
@@ -429,7 +458,26 @@ def _check_machine(sc: dict) -> None:
         if sc["protection"]["safe_state"] == "open_circuit":
             raise ScenarioError("protection.safe_state", f"open_circuit is only modelled for "
                                 f"the PMSM (machine.type {kind})")
+    if sc["controller"]["type"] == "fcs":
+        if sc["inverter"]["limit"] != "hexagon" or sc["inverter"]["hold"] != "ab":
+            raise ScenarioError("controller.type", "fcs switches a two-level inverter: needs "
+                                "inverter.limit hexagon (u_dc) and hold ab")
+    if sc["machine"]["saturation_q"]["enabled"]:
+        if kind != "pmsm":
+            raise ScenarioError("machine.saturation_q.enabled", "only for machine.type pmsm")
+        if sc["machine"]["harmonics"]:
+            raise ScenarioError("machine.harmonics", "not modelled with machine.saturation_q")
+        if sc["inverter"]["hold"] != "ab":
+            raise ScenarioError("inverter.hold", "machine.saturation_q needs hold: ab")
+        if sc["protection"]["safe_state"] == "open_circuit":
+            raise ScenarioError("protection.safe_state", "open_circuit is not modelled with "
+                                "machine.saturation_q")
     if kind == "im":
+        im = sc["controller"]["im"]
+        if im["optimizer"]["mode"] != "off" and not (sc["controller"]["type"] == "deadbeat"
+                                                     and im["flux_control"]):
+            raise ScenarioError("controller.im.optimizer.mode", "the efficiency optimizer needs "
+                                "controller.type deadbeat with controller.im.flux_control")
         if sc["inverter"]["hold"] != "ab":
             raise ScenarioError("inverter.hold", "the induction machine needs hold: ab")
         if sc["machine"]["harmonics"]:

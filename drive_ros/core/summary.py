@@ -222,8 +222,72 @@ def estimate_summary(sc: dict, signals: dict) -> dict:
     return out
 
 
+def energy_summary(sc: dict, signals: dict) -> dict:
+    """Energy account of an induction-machine run (J) over the whole record (chapter 6):
+    electrical input, shaft (air-gap) energy, stator/rotor copper and iron losses, the
+    controllable losses (their sum, the quantity of (6.8)), the change of stored magnetic energy,
+    the kinetic energy at the end (½Jω², inertia load) and the balance residual
+    input − losses(copper) − shaft − Δ magnetic (iron loss is an estimate outside the dynamics)."""
+    if "energy_in" not in signals:
+        return {"error": "no energy account recorded (machine.type: im)"}
+    e_in, e_loss = signals["energy_in"], signals["energy_loss"]
+    cu_s, cu_r, fe = (float(e_loss[f][-1]) for f in ("x", "y", "z"))
+    inp, shaft = float(e_in["x"][-1]), float(e_in["y"][-1])
+    d_mag = float(e_in["z"][-1] - e_in["z"][0])
+    out = {"input_J": inp, "shaft_J": shaft, "copper_stator_J": cu_s, "copper_rotor_J": cu_r,
+           "iron_J": fe, "controllable_losses_J": cu_s + cu_r + fe, "magnetic_change_J": d_mag,
+           "residual_J": inp - cu_s - cu_r - shaft - d_mag}
+    if sc["load"]["mode"] == "inertia" and "rotor_state" in signals:
+        w = signals["rotor_state"]["velocity"]
+        out["kinetic_end_J"] = 0.5 * sc["load"]["J"] * float(w[-1]) ** 2
+    return out
+
+
+def spectrum_summary(sc: dict, signals: dict) -> dict:
+    """i_q ripple spectrum while the q reference is at its limit (Appendix E, Fig. E.1–E.3).
+
+    The samples are the first run of periods with ``|i_q*| ≥ 0.999 max |i_q*|``, without its first
+    ``metrics.window`` seconds (the rise); ``peak_A``/``peak_Hz``: the largest line of the
+    :func:`~drive_ros.core.fcs.iq_spectrum` of the true i_q within ``metrics.band`` (Hz);
+    ``band_sum_A`` the sum of the lines in the band; ``switching_frequency_Hz`` over the whole
+    run (from ``switch_state``, FCS only); ``rise_90_s`` the time from the first period at the
+    limit until i_q reaches 90 % of it."""
+    from .fcs import iq_spectrum, switching_frequency
+
+    if "i_s_dq" not in signals or "i_s_dq_ref" not in signals:
+        return {"error": "signal not recorded"}
+    T = sc["T_s"]
+    ref, i_q = signals["i_s_dq_ref"]["y"], signals["i_s_dq"]["y"]
+    lim = float(np.max(np.abs(ref)))
+    at = np.flatnonzero(np.abs(ref) >= 0.999 * lim) if lim > 0 else np.array([], dtype=int)
+    if at.size == 0:
+        return {"error": "reference is zero"}
+    start = int(at[0])
+    gaps = np.flatnonzero(np.diff(at) > 1)
+    end = int(at[gaps[0]]) + 1 if gaps.size else int(at[-1]) + 1
+    first = start + int(round(sc["metrics"]["window"] / T))
+    out = {"limit_A": lim, "window_s": [first * T, end * T]}
+    reach = np.flatnonzero(np.abs(i_q[start:end]) >= 0.9 * lim)
+    out["rise_90_s"] = float(reach[0] * T) if reach.size else None
+    if end - first < 64:
+        out["error"] = "fewer than 64 samples at the limit after metrics.window"
+        return out
+    f, mag = iq_spectrum(i_q[first:end], T)
+    lo, hi = sc["metrics"]["band"]
+    band = (f >= lo) & (f <= hi)
+    j = int(np.argmax(np.where(band, mag, -1.0)))
+    out.update({"peak_A": float(mag[j]), "peak_Hz": float(f[j]),
+                "band_sum_A": float(mag[band].sum()),
+                "i_q_mean_A": float(i_q[first:end].mean())})
+    if "switch_state" in signals:
+        out["switching_frequency_Hz"] = switching_frequency(
+            signals["switch_state"]["x"].astype(int), T)
+    return out
+
+
 FIGURE_SUMMARIES = {"ripple": ripple_summary, "oscillation": oscillation_summary,
-                    "ping": ping_summary, "estimate": estimate_summary}
+                    "ping": ping_summary, "estimate": estimate_summary, "energy": energy_summary,
+                    "spectrum": spectrum_summary}
 
 
 def figure_summaries(sc: dict, signals: dict) -> dict:

@@ -64,12 +64,29 @@ MPC_TOPICS = [
 IM_PLANT_TOPICS = [
     Topic("psi_r_ab", "vec3", "plant", (), "T_s", "Vs",
           "true rotor flux α, β and magnitude (z) at t_k"),
+    Topic("energy_in", "vec3", "plant", (), "T_s", "J",
+          "energy since t = 0: electrical input (x), to the shaft (y), stored magnetic at t_k (z)"),
+    Topic("energy_loss", "vec3", "plant", (), "T_s", "J",
+          "losses since t = 0: stator copper (x), rotor copper (y), iron with R_Fe (z)"),
+]
+IM_OPTIMIZER_TOPICS = [
+    Topic("psi_r_opt", "vec3", "controller", (), "T_s", "1/s, –, Vs",
+          "efficiency optimizer: flux eigenvalue μ (x, NaN unless dynamic), Newton–Raphson "
+          "iterations (y), end flux ψ_sat(τ*) (z), at t_k"),
 ]
 IM_CONTROLLER_TOPICS = [
     Topic("psi_r_ab_est", "vec3", "controller", (), "T_s", "Vs",
           "observer's rotor flux ψ̃[k+1|k] (4.5)-(4.8) α, β and magnitude (z), stamped t_k+1"),
     Topic("psi_r_ref", "vec3", "controller", (), "T_s", "Vs, A",
           "rotor-flux reference Ψ*_rd (x) and the flux estimator's ê (4.14) (y, A) at t_k"),
+]
+
+
+# Finite-control-set predictive control (Appendix E).
+FCS_TOPICS = [
+    Topic("switch_state", "vec3", "controller", (), "T_s", "–, A²",
+          "two-level inverter switching state 0..7 (x) and its cost J (y), stamped t_k+1"),
+    DEADBEAT_TOPICS[2], DEADBEAT_TOPICS[3], DEADBEAT_TOPICS[4],
 ]
 
 
@@ -111,7 +128,10 @@ def topic_table(sc: dict) -> list[Topic]:
         Topic("u_s_ab_cmd", "vec3", "controller", ("plant",) if cmd_hold == "ab" else (), "T_s", "V",
               "voltage command α, β (angle at application + advance), stamped t_k+1"),
         *(IM_CONTROLLER_TOPICS if im else []),
-        *({"deadbeat": DEADBEAT_TOPICS, "mpc": MPC_TOPICS}.get(sc["controller"]["type"], [])),
+        *(IM_OPTIMIZER_TOPICS if im and sc["controller"]["im"]["optimizer"]["mode"] != "off"
+          else []),
+        *({"deadbeat": DEADBEAT_TOPICS, "mpc": MPC_TOPICS, "fcs": FCS_TOPICS}.get(
+            sc["controller"]["type"], [])),
         Topic("torque_ref", "scalar", "external", ("controller",), "on arrival", "N·m",
               "external torque reference, applied from the next period on", stamped=False),
         Topic("speed_ref", "scalar", "external", ("speed_pi",), "on arrival", "rad/s",
