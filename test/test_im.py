@@ -8,9 +8,14 @@ The references are written here from the seed's equations, not from the plant's 
   flux linkages (2.14)/(2.15) with the magnetizing curve written here in its unscaled form
   ``i_m = psi / L_u (1 + (psi / psi_x)^k)`` (``L_u``, ``psi_x`` calibrated here from ``L_m`` at
   0.9 Vs),
-  the magnetizing flux found by bracketing root search (``brentq``), torque (C.35).
+  the magnetizing flux found by bracketing root search (``brentq``), torque (C.35);
+- flux harmonics: ``psi_h = rot(rho) Σ [a cos(h rho + phi), b sin(h rho + phi)]``, ``rho = ∠Psi_r``,
+  in the stator flux ``Psi_s = L_ss i_s + Psi_m + psi_h``; torque ``3/2 n_p (Psi_s - psi_h) x i_s``,
+  harmonic power ``3/2 i_s·dpsi_h/dt`` by central differences along the trajectory.
 """
+import hashlib
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -21,7 +26,7 @@ from drive_ros.core.im import (TABLE_B2, TABLE_B2_SATURATED, IMParams, IMPlant,
                                MagnetizingCurve)
 from drive_ros.core.mechanics import ImposedSpeed, InertiaLoad
 from drive_ros.core.pmsm import PMSMPlant
-from drive_ros.core.params import TABLE_B1
+from drive_ros.core.params import TABLE_B1, FluxHarmonic
 from drive_ros.core.profiles import Profile
 from drive_ros.core.transforms import ab_to_abc, rot
 
@@ -69,7 +74,19 @@ class Ref:
             return 0.0
         return brentq(lambda m: c * m + self.i_mag(m) - W, 0.0, W / c, xtol=1e-300, rtol=1e-15)
 
+    def psi_h(self, psi_r):
+        """Harmonic stator flux (stator frame) at the rotor-flux angle; zero without harmonics."""
+        if not self.p.harmonics:
+            return np.zeros(2)
+        rho = math.atan2(psi_r[1], psi_r[0])
+        args = [h.order * rho + h.phase for h in self.p.harmonics]
+        h_dq = [sum(h.psi_d * math.cos(a) for h, a in zip(self.p.harmonics, args)),
+                sum(h.psi_q * math.sin(a) for h, a in zip(self.p.harmonics, args))]
+        return rot(rho) @ np.array(h_dq)
+
     def psi_m(self, psi_s, psi_r):
+        """Magnetizing flux from the total stator flux (harmonics included) and the rotor flux."""
+        psi_s = psi_s - self.psi_h(psi_r)
         w = psi_s / self.Lss + psi_r / self.Lrs
         W = float(np.hypot(*w))
         if W == 0.0:
@@ -78,7 +95,7 @@ class Ref:
 
     def currents(self, psi_s, psi_r):
         pm = self.psi_m(psi_s, psi_r)
-        return (psi_s - pm) / self.Lss, (psi_r - pm) / self.Lrs, pm
+        return (psi_s - self.psi_h(psi_r) - pm) / self.Lss, (psi_r - pm) / self.Lrs, pm
 
     def psi_s_from(self, i_s, psi_r):
         """Stator flux from (i_s, Psi_r): Psi_r = L_rs (i_m - i_s) + Psi_m."""
@@ -86,7 +103,7 @@ class Ref:
         V = float(np.hypot(*v))
         # |Psi_m| = m solves m + L_rs i_mag(m) = V, i.e. m / L_rs + i_mag(m) = V / L_rs
         pm = self._root(1 / self.Lrs, V / self.Lrs) * v / V if V else np.zeros(2)
-        return self.Lss * i_s + pm
+        return self.Lss * i_s + pm + self.psi_h(psi_r)
 
     def energy(self, psi_s, psi_r):
         """3/2 (L_ss|i_s|²/2 + L_rs|i_r|²/2 + ∫ i_m dpsi)."""
@@ -118,7 +135,7 @@ class Ref:
 
     def rhs_flux(self, u, hold, omega_of_t=None, inertia=None, omega0=0.0, energies=False):
         """(2.12)/(2.13) in flux states;
-        x = (Psi_s, Psi_r[, theta_m, omega_m - omega0][, energies])."""
+        x = (Psi_s, Psi_r[, theta_m, omega_m - omega0][, energies (+ harmonic power)])."""
         p = self.p
 
         def f(t, x):
@@ -131,7 +148,7 @@ class Ref:
             ua = self.u_ab(u, hold, pr)
             dps = ua - p.R_s * i_s
             dpr = -p.R_r * i_r + p.n_p * om * (J2 @ pr)
-            tau = 1.5 * p.n_p * cross(ps, i_s)
+            tau = 1.5 * p.n_p * cross(ps - self.psi_h(pr), i_s)
             out = list(dps) + list(dpr)
             if inertia is not None:
                 J, fr, tau_L = inertia
@@ -143,6 +160,11 @@ class Ref:
                        - self.psi_m(ps - eps * dx[:2], pr - eps * dx[2:])) / (2 * eps)
                 out += [1.5 * ua @ i_s, 1.5 * p.R_s * i_s @ i_s, 1.5 * p.R_r * i_r @ i_r,
                         tau * om, 1.5 * dpm @ dpm / p.R_fe]
+                if p.harmonics:  # psi_h turns up to 13 times faster than Psi_r: a smaller step
+                    e_h = 1e-8
+                    dph = (self.psi_h(pr + e_h * dx[2:])
+                           - self.psi_h(pr - e_h * dx[2:])) / (2 * e_h)
+                    out.append(1.5 * i_s @ dph)
             return out
         return f
 
@@ -624,3 +646,172 @@ def test_bad_inputs_fail_naming_the_field():
         plant.step((1.0, 0.0))
     with pytest.raises(ValueError, match="u"):
         IMPlant(TABLE_B2, T_S, mech).step((float("nan"), 0.0))
+
+
+# --- flux harmonics (seed Fig. 4.17: 150 Hz at 25 Hz excitation, 1500 rpm) --------------------
+
+W_1500 = 1500 * RPM
+HARMONICS = (FluxHarmonic(6, 0.004, 0.006, 0.3), FluxHarmonic(12, 0.0015, -0.001, -1.2))
+
+
+@pytest.mark.parametrize("magnetics", ["linear", "saturated"])
+def test_open_loop_with_harmonics_matches_solve_ivp(magnetics):
+    """1500 rpm, 10 ms, αβ hold: currents, fluxes and the energy terms (incl. the harmonic power)
+    against the reference; the harmonics matter, and the linear machine is not on the exact path."""
+    p = replace(PARAMS[magnetics], harmonics=HARMONICS)
+    ref = Ref(p)
+    i0, pr0 = rated_flux_state(p)
+    i0 = 1.25 * i0
+    mech = ImposedSpeed(Profile.constant(W_1500))
+    plant = IMPlant(p, T_S, mech, i_s0=i0, psi_r0=pr0)
+    plain = IMPlant(PARAMS[magnetics], T_S, mech, i_s0=i0, psi_r0=pr0)
+    assert np.allclose(plant.psi_s_ab, ref.psi_s_from(i0, pr0), rtol=0, atol=1e-14)
+    x = np.concatenate([ref.psi_s_from(i0, pr0), pr0, np.zeros(6)])
+    w = p.n_p * W_1500
+    rng = np.random.default_rng(17)
+    err = diff = 0.0
+    tot = np.zeros(6)
+    for k in range(N_PERIODS // 2):
+        t0 = k * T_S
+        u = voltage(p, w * t0, w, i0[0], rng)
+        x = solve_ivp(ref.rhs_flux(u, "ab", lambda t: W_1500, energies=True), (t0, t0 + T_S), x,
+                      **TOL).y[:, -1]
+        plant.step(u)
+        plain.step(u)
+        assert plant.last_path == "rk4"
+        i_ref = ref.currents(x[:2], x[2:4])[0]
+        err = max(err, float(np.max(np.abs(plant.i_s_ab - i_ref))),
+                  float(np.max(np.abs(plant.psi_r_ab - x[2:4]))))
+        diff = max(diff, float(np.max(np.abs(plant.i_s_ab - plain.i_s_ab))))
+        pb = plant.power_balance()
+        tot += [pb[k] for k in ("e_in", "e_cu_s", "e_cu_r", "e_mech", "e_fe", "e_harm")]
+    assert err <= 1e-8, err
+    assert diff > 0.1  # the harmonic currents (≈ psi_h / sigma L_s) are there
+    for j, name in enumerate(("e_in", "e_cu_s", "e_cu_r", "e_mech", "e_fe", "e_harm")):
+        assert tot[j] == pytest.approx(x[4 + j], rel=1e-7), name
+    # torque: the current-dependent stator flux; the harmonic flux adds none of its own
+    i_s, ps, pr = plant.i_s_ab, plant.psi_s_ab, plant.psi_r_ab
+    tau = 1.5 * p.n_p * cross(ps - ref.psi_h(pr), i_s)
+    assert plant.analog()["torque"] == pytest.approx(tau, rel=1e-12)
+    assert p.torque(i_s, pr) == pytest.approx(tau, rel=1e-10)
+    assert abs(tau - 1.5 * p.n_p * cross(ps, i_s)) > 1e-3
+    # the parameter-level flux relations include psi_h
+    assert np.allclose(p.harmonic_flux_ab(pr), ref.psi_h(pr), rtol=0, atol=1e-16)
+    assert np.allclose(p.stator_flux(i_s, pr), ps, rtol=0, atol=1e-12)
+    assert np.allclose(p.currents_from_fluxes(ps, pr)[0], i_s, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("case", ["saturated-inertia", "linear-1500rpm"])
+def test_power_balance_with_harmonics(case):
+    """e_in = e_cu_s + e_cu_r + e_mech + ΔW + e_harm per period and over a transient; without the
+    harmonic term it would not close."""
+    if case == "saturated-inertia":
+        p = replace(TABLE_B2_SATURATED, harmonics=HARMONICS)
+        mech = InertiaLoad(3e-3, Profile.from_points([(0.0, 0.0), (4.02e-3, 6.0)]), friction=1e-3)
+    else:
+        p = replace(TABLE_B2, harmonics=HARMONICS)
+        mech = ImposedSpeed(Profile.constant(W_1500))
+    plant = IMPlant(p, T_S, mech, i_s0=(1.0, 0.5), psi_r0=(0.6, 0.1), omega_m0=W_1500)
+    w_start = plant.stored_energy()
+    rng = np.random.default_rng(19)
+    keys = ("e_in", "e_cu_s", "e_cu_r", "e_mech", "d_w", "e_harm", "residual")
+    tot = dict.fromkeys(keys, 0.0)
+    worst = 0.0
+    for _ in range(N_PERIODS):
+        a = plant.analog()
+        w = p.n_p * a["omega_m"]
+        u = rot(a["theta_psi"]) @ np.array([40.0, w * 0.255 * 4.5 + 30.0]) + rng.uniform(-40, 40, 2)
+        plant.step(u)
+        assert plant.last_path == "rk4"
+        pb = plant.power_balance()
+        scale = sum(abs(pb[k]) for k in keys[:-1])
+        worst = max(worst, abs(pb["residual"]) / scale)
+        for key in tot:
+            tot[key] += pb[key]
+    assert worst <= 1e-9
+    assert abs(tot["residual"]) <= 1e-9 * abs(tot["e_in"])
+    assert abs(tot["e_harm"]) > 1e4 * abs(tot["residual"])
+    assert tot["d_w"] == pytest.approx(plant.stored_energy() - w_start, rel=1e-12)
+    assert tot["d_w"] > 1.0 and tot["e_mech"] != 0.0
+
+
+def no_harmonic_trajectory_digest(params=None):
+    """sha256 of the float64 state, torque, stored energy and energy terms over four short runs
+    (exact path, saturated RK4, dq hold, inertia with a load step) without harmonics."""
+    lin = IMParams() if params is None else params
+    sat = IMParams(saturation=MagnetizingCurve()) if params is None else \
+        IMParams(saturation=MagnetizingCurve(), harmonics=params.harmonics)
+    runs = [
+        (lin, ImposedSpeed(Profile.constant(W_1500)), "ab", {}),
+        (sat, ImposedSpeed(Profile.constant(W_1500)), "ab", {}),
+        (sat, ImposedSpeed(Profile.constant(W_1500)), "dq", {}),
+        (lin, InertiaLoad(2e-3, Profile.from_points([(0.0, 0.0), (1.01e-3, 5.0)]), friction=1e-3),
+         "ab", {"omega_m0": 100.0}),
+    ]
+    h = hashlib.sha256()
+    for p, mech, hold, kw in runs:
+        plant = IMPlant(p, T_S, mech, hold=hold, i_s0=(3.7, 1.0), psi_r0=(0.9, 0.05), **kw)
+        rng = np.random.default_rng(21)
+        for _ in range(40):
+            plant.step(rng.uniform(-150.0, 150.0, 2))
+            a = plant.analog()
+            pb = plant.power_balance()
+            vals = [*plant.i_s_ab, *plant.psi_s_ab, *plant.psi_r_ab, plant.theta_m, plant.omega_m,
+                    a["torque"], plant.stored_energy()]
+            vals += [pb[k] for k in ("e_in", "e_cu_s", "e_cu_r", "e_mech", "d_w", "residual",
+                                     "e_fe")]
+            h.update(np.array(vals, dtype=np.float64).tobytes())
+    return h.hexdigest()
+
+
+# recorded with the plant before flux harmonics were added (this machine's numpy/scipy/libm)
+DIGEST_BEFORE_HARMONICS = "3943cfbf400b4f940f6ccd30df481abfb19388b223f01882c06fc72067a9e4c9"
+
+
+def test_without_harmonics_bit_identical_to_before():
+    assert no_harmonic_trajectory_digest() == DIGEST_BEFORE_HARMONICS
+    assert no_harmonic_trajectory_digest(IMParams(harmonics=())) == DIGEST_BEFORE_HARMONICS
+    assert IMParams(harmonics=[]).harmonics == ()
+    assert set(IMPlant(TABLE_B2, T_S, ImposedSpeed(Profile.constant(0.0))).power_balance()) == {
+        "e_in", "e_cu_s", "e_cu_r", "e_mech", "d_w", "e_harm", "residual", "e_fe"}
+
+
+@pytest.mark.parametrize("magnetics", ["linear", "saturated"])
+def test_sixth_harmonic_gives_150_hz_line_in_flux_frame_current(magnetics):
+    """No load, 1500 rpm (25 Hz), the fundamental's steady-state voltage held in αβ (no voltage
+    ripple): i_sq in the true flux frame shows one line at 150 Hz of amplitude ≈ psi_q / sigma L_s
+    (the harmonic flux is not opposed by any voltage, only the leakage inductance limits it), i_sd
+    one of ≈ psi_d / sigma L_s; nothing of it without harmonics."""
+    psi_d, psi_q = 0.002, 0.004
+    lines = {}
+    for harmonics in ((FluxHarmonic(6, psi_d, psi_q, 0.5),), ()):
+        p = replace(PARAMS[magnetics], harmonics=harmonics)
+        ss = p.steady_state(PSI_N, 0.0, W_1500)
+        assert ss["omega_s"] == W_1500
+        plant = IMPlant(p, T_S, ImposedSpeed(Profile.constant(W_1500)),
+                        i_s0=(ss["i_sd"], ss["i_sq"]), psi_r0=(PSI_N, 0.0))
+        u_dq = np.array([ss["u_sd"], ss["u_sq"]])
+        i_dq = []
+        for k in range(2560):  # 160 ms; the last 40 ms: one 25 Hz and six 150 Hz periods
+            plant.step(rot(ss["omega_s"] * (k + 0.5) * T_S) @ u_dq)
+            i_dq.append(plant.analog()["i_dq"])
+        spectrum = np.abs(np.fft.rfft(np.array(i_dq[-640:]), axis=0)) / 320  # amplitudes (A)
+        assert np.fft.rfftfreq(640, T_S)[6] == pytest.approx(150.0)
+        lines[bool(harmonics)] = spectrum
+    sLs = TABLE_B2.sigma * TABLE_B2.L_s
+    s = lines[True]
+    assert s[6, 1] == pytest.approx(psi_q / sLs, rel=0.1)
+    assert s[6, 0] == pytest.approx(psi_d / sLs, rel=0.1)
+    others = np.delete(s[1:], 5, axis=0)  # all lines but DC and 150 Hz
+    assert np.max(others) < 0.01 * s[6, 1]
+    assert np.max(lines[False][6]) < 1e-6
+
+
+def test_harmonics_bad_inputs():
+    with pytest.raises(ValueError, match="harmonics"):
+        IMParams(harmonics=((6, 0.01, 0.01, 0.0),))
+    p = IMParams(harmonics=HARMONICS)
+    with pytest.raises(ValueError, match="psi_r0"):
+        IMPlant(p, T_S, ImposedSpeed(Profile.constant(0.0)), i_s0=(1.0, 0.0))
+    with pytest.raises(ValueError, match="psi_r_ab"):
+        p.stator_flux((1.0, 0.0), (0.0, 0.0))

@@ -159,7 +159,6 @@ def test_graph_run_equals_in_process_run(tmp_path, name, mode):
     ("inverter.hold=dq", "inverter.hold"),
     ("protection.safe_state=open_circuit", "protection.safe_state"),
     ("machine.im.params.L_m=0.3", "machine.im.params.L_m"),
-    ("machine.harmonics=[{order: 6, psi_d: 0.001}]", "machine.harmonics"),
 ])
 def test_im_scenario_errors_name_the_field(override, field):
     with pytest.raises(ScenarioError) as err:
@@ -167,8 +166,32 @@ def test_im_scenario_errors_name_the_field(override, field):
     assert err.value.field == field, str(err.value)
 
 
+def test_im_harmonics_need_an_initial_flux():
+    with pytest.raises(ScenarioError) as err:
+        scenario.load(SCENARIOS / "fig4_17a_im_pi_1500rpm_harmonics.yaml",
+                      ["machine.initial.psi_r=0"])
+    assert err.value.field == "machine.initial.psi_r"
+
+
 def test_cli_rejects_a_bad_machine_combination_before_starting(tmp_path):
     proc = run_cli("run", SCENARIOS / "fig4_15c_synrm_mtpa_0rpm.yaml", "--out", tmp_path / "x",
                    "--set", "controller.type=mpc", check=False)
     assert proc.returncode == 2 and "machine.type" in proc.stderr
     assert not (tmp_path / "x" / "bag").exists()
+
+
+# -- Fig. 4.17: flux harmonics at 1500 rpm, PI vs deadbeat ------------------------------------------
+
+def test_fig4_17_deadbeat_halves_the_harmonic_ripple_of_the_pi():
+    """The 6th harmonic (150 Hz at 25 Hz) calibrated to the seed's 0.2 A with the PI; the
+    deadbeat's ripple is then below the seed's 0.1 A."""
+    from drive_ros.core.summary import ripple_summary
+
+    r = {}
+    for sub, kind in (("a", "pi"), ("b", "deadbeat")):
+        sc, sig, _ = _sim(f"fig4_17{sub}_im_{kind}_1500rpm_harmonics")
+        r[kind] = ripple_summary(sc, sig)
+    assert 0.15 < r["pi"]["i_q_p2p_A"] < 0.3
+    assert r["deadbeat"]["i_q_p2p_A"] < 0.1
+    assert r["deadbeat"]["i_q_p2p_A"] < 0.5 * r["pi"]["i_q_p2p_A"]
+    assert r["pi"]["i_q_ripple_peak_Hz"] == pytest.approx(150.0, abs=1.0)

@@ -292,7 +292,8 @@ METRIC = {"fig2_5": ("oscillation", "decay"), "fig4_1": ("estimate", "e_hat_q_V"
           "fig4_8": ("estimate", "e_hat_q_V"), "fig4_10": ("oscillation", "decay"),
           "fig4_11": ("ripple", "i_q_rms_A"), "fig4_12": ("ping", "u_q_reaction_fraction"),
           "fig4_13": ("step", "rise_time"), "fig4_15": ("oscillation", "late"),
-          "fig4_16": ("oscillation", "late"), "fig4_18": ("oscillation", "end")}
+          "fig4_16": ("oscillation", "late"), "fig4_17": ("ripple", "i_q_p2p_A"),
+          "fig4_18": ("oscillation", "end")}
 DEADBEAT_FILES = sorted(p.stem for p in SCENARIOS.glob("fig*.yaml")
                         if p.stem.startswith(("fig2_5", "fig4_")))
 
@@ -303,7 +304,7 @@ def _prefix(name: str) -> str:
 
 def test_all_deadbeat_figures_have_a_scenario():
     assert {_prefix(n) for n in DEADBEAT_FILES} == set(METRIC)
-    assert len(DEADBEAT_FILES) == 40
+    assert len(DEADBEAT_FILES) == 42
 
 
 @pytest.mark.parametrize("name", DEADBEAT_FILES)

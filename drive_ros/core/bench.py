@@ -72,7 +72,7 @@ def im_params(sc: dict) -> IMParams:
     m = sc["machine"]["im"]
     sat = m["saturation"]
     curve = MagnetizingCurve(a=sat["a"], k=sat["k"]) if sat["enabled"] else None
-    return IMParams(saturation=curve, **_rated(m["params"]))
+    return IMParams(saturation=curve, harmonics=_harmonics(sc), **_rated(m["params"]))
 
 
 def machine_params(sc: dict):
@@ -99,7 +99,8 @@ def controller_params(sc: dict):
     if kind == "im":
         p, f = im_params(sc), sc["controller"]["im"]["scale"]
         L_m = p.L_m * f["L_m"]
-        return replace(p, saturation=None, R_s=p.R_s * f["R_s"], R_r=p.R_r * f["R_r"], L_m=L_m,
+        return replace(p, saturation=None, harmonics=(), R_s=p.R_s * f["R_s"],
+                       R_r=p.R_r * f["R_r"], L_m=L_m,
                        L_s=L_m + p.L_s_sigma * f["L_sigma"], L_r=L_m + p.L_r_sigma * f["L_sigma"])
     if kind == "synrm":
         p = machine_params(sc).linear_model()

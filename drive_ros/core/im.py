@@ -18,6 +18,7 @@ omega_rated     rated speed (mechanical)                    rad/s   2840 rpm = 2
 u_rated         rated voltage (peak)                        V       560
 psi_rated       rated rotor flux                            Vs      0.9 (sections 2.6, 6)
 saturation      magnetizing curve                           –       None (linear)
+harmonics       flux harmonics in the rotor-flux frame      –       () (none)
 ==============  ==========================================  ======  =======================
 
 Table B.2 also lists the rated power 2200 W and cos φ = 0.85, which are not model parameters.
@@ -63,12 +64,12 @@ In steady state ``|u_m| = omega_s |Psi_m|`` (stator frequency), whereas (6.7) ap
 
 Integration of one sampling period under a held voltage (:class:`IMPlant`):
 
-- linear magnetics, αβ hold, speed constant on the period: the stator-frame model (2.16)–(2.19)
-  is LTI with a constant input; exact step ``z(T_s) = expm(A T_s) z(0)`` with
+- linear magnetics, no flux harmonics, αβ hold, speed constant on the period: the stator-frame
+  model (2.16)–(2.19) is LTI with a constant input; exact step ``z(T_s) = expm(A T_s) z(0)`` with
   ``z = (i_s, Psi_r, u_s)``, cached per speed. Energy terms of the period are exact quadratic forms
   of ``z(0)`` (Van Loan's integral of ``expm(A' t) Q expm(A t)``), computed only when asked for;
-- otherwise (saturation, inertia load, speed ramps, dq hold): classical RK4 on the flux state
-  ``(Psi_s, Psi_r, theta_m, omega_m)`` plus the five energy integrals, split at the profile
+- otherwise (saturation, harmonics, inertia load, speed ramps, dq hold): classical RK4 on the flux
+  state ``(Psi_s, Psi_r, theta_m, omega_m)`` plus the energy integrals, split at the profile
   breakpoints, with ``n`` equal substeps such that ``lambda h <= 0.004`` for ``lambda`` = max(
   |omega_el| (bounded over the segment), rotation rates of ``Psi_s`` and ``Psi_r``, the leakage
   eigenvalue estimate ``(R_s + R_r)/(L_ss + L_rs)`` ≈ 247 1/s): 4 substeps of 62.5 µs at standstill,
@@ -79,7 +80,41 @@ Integration of one sampling period under a held voltage (:class:`IMPlant`):
 
 Energy account (:meth:`IMPlant.power_balance`): with ``W = 3/2 (L_ss|i_s|²/2 + L_rs|i_r|²/2 +
 ∫_0^|Psi_m| i_mag dpsi)`` (the magnetic energy ∫ i dψ, not the co-energy), the model satisfies
-exactly ``3/2 u_s·i_s = 3/2 R_s|i_s|² + 3/2 R_r|i_r|² + tau_M omega_M + dW/dt``.
+exactly ``3/2 u_s·i_s = 3/2 R_s|i_s|² + 3/2 R_r|i_r|² + tau_M omega_M + dW/dt (+ P_h, below)``.
+
+Flux harmonics (seed Fig. 4.17: 150 Hz at 25 Hz excitation, i.e. order 6 in the flux frame)
+------------------------------------------------------------------------------------------------
+The winding and slot harmonics of the air-gap field are set up by the fundamental field, so they
+are fixed to the **stator-field frame**, not to the rotor: a
+:class:`~drive_ros.core.params.FluxHarmonic` ``(order h, psi_d a, psi_q b, phase phi)`` is the
+PMSM's definition with the rotor angle replaced by the rotor-flux angle ``rho = ∠Psi_r`` (at small
+slip ``rho ≈ theta_el + const``, so the ripple frequency is ``h`` times the excitation frequency)::
+
+    psi_h,dq(rho) = Σ [a cos(h rho + phi), b sin(h rho + phi)]      (rotor-flux frame)
+    psi_h(Psi_r)  = rot(rho) psi_h,dq(rho)                          (stator frame)
+    Psi_s = L_ss i_s + Psi_m + psi_h(Psi_r),   Psi_r = L_rs i_r + Psi_m
+
+The amplitudes are constant (they do not scale with ``|Psi_r|``); the flux frame must exist, so the
+initial rotor flux must be nonzero. The state stays ``(Psi_s, Psi_r, theta_m, omega_m)``; the
+currents come from ``(Psi_s - psi_h(Psi_r), Psi_r)`` (explicit: ``psi_h`` depends on the state
+only). The harmonic flux links the stator winding only, and the rotor equation (2.13) is unchanged,
+so the mechanical power is still what the rotor converts, ``tau_M omega_M = -3/2 omega_el
+Psi_r x i_r``: the torque is
+
+    tau_M = 3/2 n_p Psi_m x i_s = 3/2 n_p (Psi_s - psi_h) x i_s
+
+(C.35) with the current-dependent stator flux; ``psi_h`` adds no torque of its own (it does not
+depend on ``theta_m``), its effect on the torque is through the current ripple. Its power
+``P_h = 3/2 i_s · dpsi_h/dt`` (stator frame, ``dpsi_h/dt = rho' rot(rho) (dpsi_h,dq/drho +
+J psi_h,dq)``, ``rho' = (Psi_r x dPsi_r/dt) / |Psi_r|²``) is neither stored nor mechanical: the
+coupling is not reciprocal (the rotor sees no counterpart of ``psi_h``); it stands for what the
+real machine's harmonic fields do and this model does not resolve (parasitic harmonic torques,
+additional losses). It averages to almost zero in steady state. It is booked as ``e_harm`` in
+:meth:`IMPlant.power_balance` (as the ``harmonic`` term of
+:class:`~drive_ros.core.synrm.SynRMPlant`), and the balance closes with it. With harmonics the
+model is not LTI any more: the exact path is not used (RK4 only, with ``(order + 1) rho' h <=
+0.02`` for the highest order, the stator-frame rotation of the harmonic vector).
+:meth:`IMParams.steady_state` is the fundamental steady state (harmonics excluded).
 """
 from __future__ import annotations
 
@@ -91,9 +126,11 @@ import numpy as np
 from scipy.linalg import expm
 
 from .mechanics import ImposedSpeed, InertiaLoad
+from .params import FluxHarmonic
 
 HOLDS = ("ab", "dq")
 _RK4_H = 0.004  # max lambda * h of an RK4 substep
+_RK4_H_HARM = 0.02  # max (order + 1) * rho' * h (the harmonic flux is small), as in pmsm.py
 _CACHE_SIZE = 256
 _HALF_SQRT3 = 0.5 * math.sqrt(3.0)
 _F8 = np.dtype(np.float64)
@@ -159,7 +196,8 @@ class IMParams:
 
     ``L_m`` is the secant magnetizing inductance at ``psi_rated``; with ``saturation=None`` the
     magnetics are linear with ``L_m``. The derived constants (section 2.3) use ``L_m``: they are
-    the controller's linear model.
+    the controller's linear model. ``harmonics``: stator flux harmonics in the rotor-flux frame
+    (module docstring, "Flux harmonics").
     """
 
     R_s: float = 2.66
@@ -175,6 +213,7 @@ class IMParams:
     u_rated: float = 560.0
     psi_rated: float = 0.9
     saturation: MagnetizingCurve | None = None
+    harmonics: tuple[FluxHarmonic, ...] = ()
 
     def __post_init__(self):
         for name in ("R_s", "R_r", "L_s", "L_r", "L_m", "R_fe", "tau_rated", "i_rated",
@@ -191,6 +230,10 @@ class IMParams:
         object.__setattr__(self, "n_p", int(self.n_p))
         _require(self.saturation is None or isinstance(self.saturation, MagnetizingCurve),
                  "saturation", "must be a MagnetizingCurve or None")
+        harmonics = tuple(self.harmonics)
+        _require(all(isinstance(h, FluxHarmonic) for h in harmonics), "harmonics",
+                 "must be a sequence of FluxHarmonic")
+        object.__setattr__(self, "harmonics", harmonics)
 
     # --- derived constants (section 2.3) ------------------------------------------------------
 
@@ -281,6 +324,22 @@ class IMParams:
 
     # --- space-vector relations ----------------------------------------------------------------
 
+    def harmonic_flux(self, rho: float) -> tuple[float, float]:
+        """Flux harmonics ``psi_h,dq(rho)`` (Vs) in the rotor-flux frame at the flux angle ``rho``
+        (rad): ``Σ [psi_d cos(order rho + phase), psi_q sin(order rho + phase)]``."""
+        h_d = h_q = 0.0
+        for h in self.harmonics:
+            arg = h.order * rho + h.phase
+            h_d += h.psi_d * math.cos(arg)
+            h_q += h.psi_q * math.sin(arg)
+        return h_d, h_q
+
+    def harmonic_flux_ab(self, psi_r_ab) -> np.ndarray:
+        """Flux harmonics ``psi_h = rot(rho) psi_h,dq(rho)`` (Vs), stator frame, shape (2,), for the
+        rotor flux ``psi_r_ab`` (Vs; ``rho`` its angle; nonzero if there are harmonics)."""
+        p_a, p_b = _vec2(psi_r_ab, "psi_r_ab")
+        return np.array(_harmonic_ab(self, p_a, p_b))
+
     def magnetizing_flux(self, i_s_ab, psi_r_ab) -> np.ndarray:
         """Magnetizing flux ``Psi_m`` (Vs), shape (2,), from stator current and rotor flux."""
         i_a, i_b = _vec2(i_s_ab, "i_s_ab")
@@ -288,11 +347,13 @@ class IMParams:
         return np.array(_psi_m_from_is_psir(self, i_a, i_b, p_a, p_b)[:2])
 
     def stator_flux(self, i_s_ab, psi_r_ab) -> np.ndarray:
-        """Stator flux ``Psi_s = L_ss i_s + Psi_m`` (Vs), shape (2,); linear: (C.22)."""
+        """Stator flux ``Psi_s = L_ss i_s + Psi_m + psi_h`` (Vs), shape (2,); linear without
+        harmonics: (C.22)."""
         i_a, i_b = _vec2(i_s_ab, "i_s_ab")
         p_a, p_b = _vec2(psi_r_ab, "psi_r_ab")
         m_a, m_b, _ = _psi_m_from_is_psir(self, i_a, i_b, p_a, p_b)
-        return np.array([self.L_s_sigma * i_a + m_a, self.L_s_sigma * i_b + m_b])
+        h_a, h_b = _harmonic_ab(self, p_a, p_b)
+        return np.array([self.L_s_sigma * i_a + m_a + h_a, self.L_s_sigma * i_b + m_b + h_b])
 
     def rotor_current(self, i_s_ab, psi_r_ab) -> np.ndarray:
         """Rotor current ``i_r = (Psi_r - Psi_m) / L_rs`` (A), shape (2,); linear: (C.21)."""
@@ -302,10 +363,12 @@ class IMParams:
         return np.array([(p_a - m_a) / self.L_r_sigma, (p_b - m_b) / self.L_r_sigma])
 
     def currents_from_fluxes(self, psi_s_ab, psi_r_ab) -> tuple[np.ndarray, np.ndarray]:
-        """``(i_s, i_r)`` (A) from stator and rotor flux (Vs)."""
+        """``(i_s, i_r)`` (A) from stator and rotor flux (Vs): the currents of
+        ``(Psi_s - psi_h, Psi_r)``."""
         s_a, s_b = _vec2(psi_s_ab, "psi_s_ab")
         r_a, r_b = _vec2(psi_r_ab, "psi_r_ab")
-        i_a, i_b, j_a, j_b, *_ = _currents(self, s_a, s_b, r_a, r_b)
+        h_a, h_b = _harmonic_ab(self, r_a, r_b)
+        i_a, i_b, j_a, j_b, *_ = _currents(self, s_a - h_a, s_b - h_b, r_a, r_b)
         return np.array([i_a, i_b]), np.array([j_a, j_b])
 
     def torque(self, i_s_ab, psi_r_ab) -> float:
@@ -313,7 +376,8 @@ class IMParams:
 
         Linear: (2.20), ``3/2 n_p L_m/L_r (Psi_r x i_s)``. Saturated: the same with ``L_m`` replaced
         by the secant inductance at the operating point, ``3/2 n_p L^S/(L^S + L_rs) (Psi_r x i_s)``
-        (exactly ``3/2 n_p Psi_s x i_s``).
+        (exactly ``3/2 n_p Psi_m x i_s = 3/2 n_p (Psi_s - psi_h) x i_s``; the flux harmonics add
+        no torque, module docstring).
         """
         i_a, i_b = _vec2(i_s_ab, "i_s_ab")
         p_a, p_b = _vec2(psi_r_ab, "psi_r_ab")
@@ -321,7 +385,8 @@ class IMParams:
         return 1.5 * self.n_p * (m_a * i_b - m_b * i_a)
 
     def torque_from_stator_flux(self, psi_s_ab, i_s_ab) -> float:
-        """``3/2 n_p (Psi_s x i_s)`` (N·m), (C.35)."""
+        """``3/2 n_p (Psi_s x i_s)`` (N·m), (C.35): the air-gap torque if ``psi_s_ab`` is the
+        current-dependent stator flux ``Psi_s - psi_h`` (equal to ``Psi_s`` without harmonics)."""
         s_a, s_b = _vec2(psi_s_ab, "psi_s_ab")
         i_a, i_b = _vec2(i_s_ab, "i_s_ab")
         return 1.5 * self.n_p * (s_a * i_b - s_b * i_a)
@@ -333,7 +398,8 @@ class IMParams:
         Returns ``i_sd``, ``i_sq`` (A), ``omega_slip`` (rad/s, electrical), ``omega_s`` (flux-frame
         speed ``n_p omega_m + omega_slip``), ``u_sd``, ``u_sq`` (V), ``psi_m_dq`` (Vs, (2,)),
         ``torque`` (N·m). Linear: ``i_sd = psi_r / L_m`` (6.10),
-        ``omega_slip = eta L_m i_sq / psi_r`` ((2.26)), ``torque`` (2.27).
+        ``omega_slip = eta L_m i_sq / psi_r`` ((2.26)), ``torque`` (2.27). The fundamental only:
+        ``harmonics`` are ignored.
         """
         for name, v in (("psi_r", psi_r), ("i_sq", i_sq), ("omega_m", omega_m)):
             _require(_finite(v), name, "must be a finite number")
@@ -431,6 +497,18 @@ def _currents(p: IMParams, s_a, s_b, r_a, r_b):
             m_a, m_b, m)
 
 
+def _harmonic_ab(p: IMParams, r_a, r_b):
+    """``psi_h = rot(rho) psi_h,dq(rho)`` (stator frame), ``rho = ∠Psi_r``; ``(0, 0)`` without
+    harmonics."""
+    if not p.harmonics:
+        return 0.0, 0.0
+    r = math.hypot(r_a, r_b)
+    _require(r > 0.0, "psi_r_ab", "must be nonzero with harmonics (the flux frame is undefined)")
+    c, s = r_a / r, r_b / r
+    h_d, h_q = p.harmonic_flux(math.atan2(r_b, r_a))
+    return c * h_d - s * h_q, s * h_d + c * h_q
+
+
 def _stored_energy(p: IMParams, i_a, i_b, j_a, j_b, m) -> float:
     """Magnetic energy ``3/2 (L_ss |i_s|^2/2 + L_rs |i_r|^2/2 + ∫ i_m dpsi_m)`` (J)."""
     return 1.5 * (0.5 * p.L_s_sigma * (i_a * i_a + i_b * i_b)
@@ -461,7 +539,8 @@ class IMPlant:
     i_s0 : array_like, shape (2,)
         Initial stator current, αβ (A).
     psi_r0 : array_like, shape (2,)
-        Initial rotor flux, αβ (Vs).
+        Initial rotor flux, αβ (Vs); nonzero if ``params.harmonics`` (the initial stator flux is
+        ``params.stator_flux(i_s0, psi_r0)``, harmonics included).
     theta_m0 : float
         Initial mechanical angle (rad).
     omega_m0 : float or None
@@ -474,7 +553,8 @@ class IMPlant:
     theta_m, omega_m : float
         Mechanical angle (rad, unwrapped) and speed (rad/s).
     i_s_ab, psi_s_ab, psi_r_ab : numpy.ndarray, shape (2,)
-        Stator current (A), stator and rotor flux (Vs), stator frame (read-only copies).
+        Stator current (A), stator and rotor flux (Vs), stator frame (read-only copies);
+        ``psi_s_ab`` is the total stator flux, harmonics included.
     """
 
     def __init__(self, params: IMParams, T_s: float, mechanics, hold: str = "ab",
@@ -493,6 +573,8 @@ class IMPlant:
             raise ValueError(f"hold: must be one of {HOLDS}, got {hold!r}")
         i_a, i_b = _vec2(i_s0, "i_s0")
         r_a, r_b = _vec2(psi_r0, "psi_r0")
+        if params.harmonics and r_a == 0.0 and r_b == 0.0:
+            raise ValueError("psi_r0: must be nonzero with harmonics (the flux frame is undefined)")
         if not _finite(theta_m0):
             raise ValueError("theta_m0: must be finite")
         if mechanics.imposed:
@@ -515,9 +597,13 @@ class IMPlant:
         self._n_p = params.n_p
         self._linear = params.linear
         m_a, m_b, _ = _psi_m_from_is_psir(params, i_a, i_b, r_a, r_b)
+        h_a, h_b = _harmonic_ab(params, r_a, r_b)
         self._is = (i_a, i_b)
         self._pr = (r_a, r_b)
-        self._ps = (params.L_s_sigma * i_a + m_a, params.L_s_sigma * i_b + m_b)
+        self._ps = (params.L_s_sigma * i_a + m_a + h_a, params.L_s_sigma * i_b + m_b + h_b)
+        self._harm = tuple((h.order, h.psi_d, h.psi_q, h.phase) for h in params.harmonics)
+        # stator-frame rotation rate of the fastest harmonic vector per unit rho' (0: none)
+        self._harm_rate = max([0] + [h.order + 1 for h in params.harmonics])
         self._start = (self._is, self._pr)  # state at the start of the last period
         self._W0 = self._W = None
         self._last = None  # how to evaluate the energy terms of the last period
@@ -576,12 +662,14 @@ class IMPlant:
         ``i_abc`` (3,) A; ``i_dq`` (2,) A: stator current in the **true rotor-flux frame** (d
         along ``Psi_r``; the αβ current if the flux is exactly zero); ``theta_m`` rad;
         ``omega_m`` rad/s;
-        ``torque`` N·m (``3/2 n_p Psi_s x i_s``); ``psi_r_ab`` (2,) Vs; ``psi_r`` Vs (magnitude);
+        ``torque`` N·m (``3/2 n_p (Psi_s - psi_h) x i_s``, ``Psi_s x i_s`` without harmonics);
+        ``psi_r_ab`` (2,) Vs; ``psi_r`` Vs (magnitude);
         ``theta_psi`` rad (flux angle in (-π, π], the field-orientation angle).
         """
         i_a, i_b = self._is
         r_a, r_b = self._pr
-        s_a, s_b = self._ps
+        h_a, h_b = _harmonic_ab(self.params, r_a, r_b)
+        s_a, s_b = self._ps[0] - h_a, self._ps[1] - h_b  # current-dependent stator flux
         mag = math.hypot(r_a, r_b)
         if mag > 0.0:
             c, s = r_a / mag, r_b / mag
@@ -614,26 +702,28 @@ class IMPlant:
         ``e_cu_r`` = ∫ 3/2 R_r |i_r|² dt, ``e_mech`` = ∫ tau_M omega_M dt (air-gap power to the
         shaft),
         ``d_w`` = change of the stored magnetic energy (∫ i dpsi, see :meth:`stored_energy`),
-        ``residual`` = e_in - e_cu_s - e_cu_r - e_mech - d_w (zero up to the integration error),
-        and ``e_fe`` = ∫ 3/2 |dPsi_m/dt|² / R_fe dt, the iron loss estimate, which is **not** in
-        the balance (R_fe is not in the dynamics). All zero before the first step.
+        ``e_harm`` = ∫ 3/2 i_s·dpsi_h/dt dt, the power taken by the flux harmonics (module
+        docstring; 0 without harmonics),
+        ``residual`` = e_in - e_cu_s - e_cu_r - e_mech - d_w - e_harm (zero up to the integration
+        error), and ``e_fe`` = ∫ 3/2 |dPsi_m/dt|² / R_fe dt, the iron loss estimate, which is
+        **not** in the balance (R_fe is not in the dynamics). All zero before the first step.
         """
         if self._last is None:
-            e = (0.0, 0.0, 0.0, 0.0, 0.0)
+            e = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         elif self._last[0] == "done":
             e = self._last[1]
         else:
             _, omega_m, z = self._last
             M = self._quadratic_forms(omega_m)
             zz = np.array(z)
-            e = tuple((M @ zz) @ zz)
+            e = (*((M @ zz) @ zz), 0.0)  # the exact path has no harmonics
             self._last = ("done", e)  # memoize
-        e_in, e_cs, e_cr, e_me, e_fe = (float(x) for x in e)
+        e_in, e_cs, e_cr, e_me, e_fe, e_h = (float(x) for x in e)
         if self._W0 is None:
             self._W0 = self._energy_of(*self._start)
         d_w = self.stored_energy() - self._W0
         return {"e_in": e_in, "e_cu_s": e_cs, "e_cu_r": e_cr, "e_mech": e_me, "d_w": d_w,
-                "residual": e_in - e_cs - e_cr - e_me - d_w, "e_fe": e_fe}
+                "e_harm": e_h, "residual": e_in - e_cs - e_cr - e_me - d_w - e_h, "e_fe": e_fe}
 
     # --- stepping ----------------------------------------------------------------------------
 
@@ -659,11 +749,12 @@ class IMPlant:
         self._W0 = self._W  # stored energies are evaluated lazily (power_balance, stored_energy)
         self._W = None
         self._start = (self._is, self._pr)
-        if self._linear and self.hold == "ab" and mech.speed_constant_on(t0, t1):
+        if (self._linear and not self._harm and self.hold == "ab"
+                and mech.speed_constant_on(t0, t1)):
             self._step_exact(u0, u1, mech.omega_at(t0))
         else:
             edges = (t0, *mech.breakpoints(t0, t1), t1)
-            acc = [0.0, 0.0, 0.0, 0.0, 0.0]
+            acc = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
             for ta, tb in zip(edges, edges[1:]):
                 self._rk4_segment(u0, u1, ta, tb, acc)
             if mech.imposed:
@@ -672,7 +763,7 @@ class IMPlant:
             self.last_path = "rk4"
         self.t_ns = t1
 
-    # --- exact path (linear, αβ hold, constant speed) -----------------------------------------
+    # --- exact path (linear, no harmonics, αβ hold, constant speed) ---------------------------
 
     def _system(self, omega_m: float) -> np.ndarray:
         """A of ``z = (i_sα, i_sβ, Psi_rα, Psi_rβ, u_α, u_β)``: (2.16)–(2.19), ``du/dt = 0``."""
@@ -702,7 +793,8 @@ class IMPlant:
         return phi
 
     def _quadratic_forms(self, omega_m: float) -> np.ndarray:
-        """M_j with e_j = z0' M_j z0 for the 5 energy terms (Van Loan, exact up to expm)."""
+        """M_j with e_j = z0' M_j z0 for the 5 energy terms e_in, e_cu_s, e_cu_r, e_mech, e_fe
+        (Van Loan, exact up to expm)."""
         M = self._qcache.get(omega_m)
         if M is not None:
             return M
@@ -777,14 +869,34 @@ class IMPlant:
         mech = self.mechanics
         imposed = mech.imposed
         hold_dq = self.hold == "dq"
+        harm = self._harm
         v_a, slope = mech.affine(ta, tb)  # imposed: speed; inertia: load torque
         if not imposed:
             J, fr = mech.J, mech.friction
         m_prev = [0.0]
 
         def f(tau, sa, sb, ra, rb, om):
+            if harm or hold_dq:  # unit vector of the rotor flux (the flux frame)
+                rr2 = ra * ra + rb * rb
+                rr = math.sqrt(rr2)
+                ca, sn = ra / rr, rb / rr
+            if harm:
+                # psi_h,dq(rho) = (hd, hq); (gd, gq) = d psi_h,dq / d rho + J psi_h,dq
+                rho = math.atan2(rb, ra)
+                hd = hq = gd = gq = 0.0
+                for order, h_a, h_b, phase in harm:
+                    arg = order * rho + phase
+                    c_h, s_h = math.cos(arg), math.sin(arg)
+                    hd += h_a * c_h
+                    hq += h_b * s_h
+                    gd -= order * h_a * s_h
+                    gq += order * h_b * c_h
+                gd, gq = gd - hq, gq + hd
+                sa_i, sb_i = sa - (ca * hd - sn * hq), sb - (sn * hd + ca * hq)  # Psi_s - psi_h
+            else:
+                sa_i, sb_i = sa, sb
             # magnetizing flux from the fluxes
-            wa, wb = sa * g_s + ra * g_r, sb * g_s + rb * g_r
+            wa, wb = sa_i * g_s + ra * g_r, sb_i * g_s + rb * g_r
             if linear:
                 ma, mb = kl * wa, kl * wb
                 q = kl
@@ -813,24 +925,29 @@ class IMPlant:
                     sc = m / W                                # Psi_m = sc * w
                     q = 1.0 / (c + (1.0 + ak1 * r) / L1)      # dm/dW (r of the last iterate)
                     ma, mb = sc * wa, sc * wb
-            isa, isb = (sa - ma) * g_s, (sb - mb) * g_s
+            isa, isb = (sa_i - ma) * g_s, (sb_i - mb) * g_s
             ira, irb = (ra - ma) * g_r, (rb - mb) * g_r
             if hold_dq:
-                rr = math.sqrt(ra * ra + rb * rb)
-                ca, sn = ra / rr, rb / rr
                 ua, ub = ca * u0 - sn * u1, sn * u0 + ca * u1
             else:
                 ua, ub = u0, u1
             w_el = n_p * om
             dsa, dsb = ua - R_s * isa, ub - R_s * isb
             dra, drb = -R_r * ira - w_el * rb, -R_r * irb + w_el * ra
-            tq = 1.5 * n_p * (sa * isb - sb * isa)
+            tq = 1.5 * n_p * (sa_i * isb - sb_i * isa)
             if imposed:
                 dom = slope
             else:
                 dom = (tq - (v_a + slope * tau) - fr * om) / J
+            if harm:  # dpsi_h/dt = rho' rot(rho) (gd, gq)
+                rho_dot = (ra * drb - rb * dra) / rr2
+                dha, dhb = rho_dot * (ca * gd - sn * gq), rho_dot * (sn * gd + ca * gq)
+                dsa_i, dsb_i = dsa - dha, dsb - dhb
+                p_h = 1.5 * (isa * dha + isb * dhb)
+            else:
+                dsa_i, dsb_i, p_h = dsa, dsb, 0.0
             # dPsi_m/dt = q (ŵ·ẇ) ŵ + sc (ẇ - (ŵ·ẇ) ŵ)
-            dwa, dwb = dsa * g_s + dra * g_r, dsb * g_s + drb * g_r
+            dwa, dwb = dsa_i * g_s + dra * g_r, dsb_i * g_s + drb * g_r
             if linear:
                 dma, dmb = kl * dwa, kl * dwb
             else:
@@ -846,7 +963,8 @@ class IMPlant:
                     1.5 * R_s * (isa * isa + isb * isb),
                     1.5 * R_r * (ira * ira + irb * irb),
                     tq * om,
-                    1.5 * (dma * dma + dmb * dmb) / R_fe)
+                    1.5 * (dma * dma + dmb * dmb) / R_fe,
+                    p_h)
 
         T = (tb - ta) * 1e-9
         sa, sb = self._ps
@@ -860,22 +978,23 @@ class IMPlant:
         s2 = sa * sa + sb * sb
         sig_dot = abs(sa * k1[1] - sb * k1[0]) / s2 if s2 > 0.0 else 0.0
         lam = max(w_el, rho_dot, sig_dot, self._lam_leak)
-        n = max(1, math.ceil(T * lam / _RK4_H))
+        n = max(1, math.ceil(T * lam / _RK4_H),
+                math.ceil(T * self._harm_rate * rho_dot / _RK4_H_HARM))
         h = T / n
         hh = 0.5 * h
         h6 = h / 6.0
         x0, x1, x2, x3, x4, x5 = x
-        e0 = e1 = e2 = e3 = e4 = 0.0
-        a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10 = k1
+        e0 = e1 = e2 = e3 = e4 = e5 = 0.0
+        a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11 = k1
         for j in range(n):
             tau = j * h
             if j:
-                a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10 = f(tau, x0, x1, x2, x3, x5)
-            b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10 = f(
+                a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11 = f(tau, x0, x1, x2, x3, x5)
+            b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10, b11 = f(
                 tau + hh, x0 + hh * a0, x1 + hh * a1, x2 + hh * a2, x3 + hh * a3, x5 + hh * a5)
-            c0, c1, c2, c3, c4, c5, c6, c7, c8, c9, c10 = f(
+            c0, c1, c2, c3, c4, c5, c6, c7, c8, c9, c10, c11 = f(
                 tau + hh, x0 + hh * b0, x1 + hh * b1, x2 + hh * b2, x3 + hh * b3, x5 + hh * b5)
-            d0, d1, d2, d3, d4, d5, d6, d7, d8, d9, d10 = f(
+            d0, d1, d2, d3, d4, d5, d6, d7, d8, d9, d10, d11 = f(
                 tau + h, x0 + h * c0, x1 + h * c1, x2 + h * c2, x3 + h * c3, x5 + h * c5)
             x0 += h6 * (a0 + 2.0 * (b0 + c0) + d0)
             x1 += h6 * (a1 + 2.0 * (b1 + c1) + d1)
@@ -888,14 +1007,17 @@ class IMPlant:
             e2 += h6 * (a8 + 2.0 * (b8 + c8) + d8)
             e3 += h6 * (a9 + 2.0 * (b9 + c9) + d9)
             e4 += h6 * (a10 + 2.0 * (b10 + c10) + d10)
+            e5 += h6 * (a11 + 2.0 * (b11 + c11) + d11)
         acc[0] += e0
         acc[1] += e1
         acc[2] += e2
         acc[3] += e3
         acc[4] += e4
+        acc[5] += e5
         self._ps = (x0, x1)
         self._pr = (x2, x3)
-        i_a, i_b, *_ = _currents(p, x0, x1, x2, x3)
+        h_a, h_b = _harmonic_ab(p, x2, x3)
+        i_a, i_b, *_ = _currents(p, x0 - h_a, x1 - h_b, x2, x3)
         self._is = (i_a, i_b)
         self.theta_m = x4
         self.omega_m = x5

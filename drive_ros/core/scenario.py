@@ -351,10 +351,13 @@ def _check_field(path: str, f: F, v):
     raise AssertionError(f.kind)
 
 
+_POINT_VALUE = F("float", lo=-1e6, hi=1e6)  # profile values (A, V, N·m, rpm, Vs)
+
+
 def _check_points(path: str, v):
     """A profile: a number (constant) or a list of ``[t, value]`` with non-decreasing t >= 0."""
     if isinstance(v, (int, float)) and not isinstance(v, bool):
-        return [[0.0, _check_number(path, F("float"), v)]]
+        return [[0.0, _check_number(path, _POINT_VALUE, v)]]
     if not isinstance(v, list) or not v:
         raise ScenarioError(path, f"expected a number or a list of [t, value] points, got {v!r}")
     out, t_prev = [], 0.0
@@ -365,7 +368,7 @@ def _check_points(path: str, v):
         if t < t_prev:
             raise ScenarioError(f"{path}[{i}][0]", f"times must not decrease ({t} < {t_prev})")
         t_prev = t
-        out.append([t, _check_number(f"{path}[{i}][1]", F("float", lo=-1e6, hi=1e6), p[1])])
+        out.append([t, _check_number(f"{path}[{i}][1]", _POINT_VALUE, p[1])])
     return out
 
 
@@ -480,8 +483,9 @@ def _check_machine(sc: dict) -> None:
                                 "controller.type deadbeat with controller.im.flux_control")
         if sc["inverter"]["hold"] != "ab":
             raise ScenarioError("inverter.hold", "the induction machine needs hold: ab")
-        if sc["machine"]["harmonics"]:
-            raise ScenarioError("machine.harmonics", "not modelled for the induction machine")
+        if sc["machine"]["harmonics"] and sc["machine"]["initial"]["psi_r"] == 0.0:
+            raise ScenarioError("machine.initial.psi_r", "must be > 0 with machine.harmonics "
+                                "(the IM's harmonic flux is fixed to the rotor-flux angle)")
     for build, where in ((machine_params, "machine.params" if kind == "pmsm"
                           else f"machine.{kind}.params"),
                          (controller_params, "controller.im.scale" if kind == "im"

@@ -85,7 +85,8 @@ def _t_step(sc: dict, signals: dict, ref_topic: str, ref_field: str):
 def ripple_summary(sc: dict, signals: dict) -> dict:
     """Current ripple over the last ``metrics.tail`` seconds (Fig. 2.8 d, 4.4, 4.7, 4.11, 4.13 c).
 
-    RMS of the true i_d and i_q about their own means (A), the means (A), the frequency of the
+    RMS of the true i_d and i_q about their own means and their peak-to-peak values (A), the
+    means (A), the frequency of the
     largest spectral line of the i_q ripple (Hz), and for the deadbeat the RMS of the disturbance
     estimate ê_q about its mean (V: the voltage that compensates the flux harmonics)."""
     if "i_s_dq" not in signals:
@@ -97,6 +98,7 @@ def ripple_summary(sc: dict, signals: dict) -> dict:
         out["error"] = "tail window holds fewer than 4 samples"
         return out
     out.update({"i_d_rms_A": rms(d - d.mean()), "i_q_rms_A": rms(q - q.mean()),
+                "i_d_p2p_A": float(np.ptp(d)), "i_q_p2p_A": float(np.ptp(q)),
                 "i_d_mean_A": float(d.mean()), "i_q_mean_A": float(q.mean())})
     spec = np.abs(np.fft.rfft(q - q.mean()))
     out["i_q_ripple_peak_Hz"] = float(np.fft.rfftfreq(q.size, sc["T_s"])[int(np.argmax(spec))])
