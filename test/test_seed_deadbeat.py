@@ -310,7 +310,8 @@ def test_all_deadbeat_figures_have_a_scenario():
 @pytest.mark.parametrize("name", DEADBEAT_FILES)
 def test_scenario_runs_and_its_summary_carries_its_figure_metric(name):
     sc, sig = simulate(name)
-    assert sc["name"] == name and sc["controller"]["type"] == "deadbeat"
+    assert sc["name"] == name
+    assert sc["controller"]["type"] == ("pi" if "_pi_" in name else "deadbeat")
     fig = _prefix(name)[3:].replace("_", ".")
     assert sc["reproduces"].startswith(f"Fig. {fig} ") and sc["seed_reports"] and sc["description"]
     key, field = METRIC[_prefix(name)]
