@@ -21,7 +21,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q test
 
 bench: $(STAMP)
-	$(BIN)/python -m drive_ros.bench
+	$(BIN)/python -m drive_ros.bench --controllers
 
 clean:
 	rm -rf $(VENV) out build install log

@@ -23,6 +23,11 @@ from drive_ros import paths
 
 MODES = {"in-process": ["--in-process"], "single-process": ["--single-process"],
          "multi-process": []}
+# Controller compute time per machine and law (in-process runs, short durations): scenario names
+CONTROLLER_CASES = ("demo", "fig4_10a_mixed_L_nominal", "fig5_9d_mpc_daqp_n3",
+                    "fig5_9f_mpc_seed_lp_n3", "fig4_15c_synrm_mtpa_0rpm",
+                    "fig4_16c_im_mixed_torque_step_0rpm", "fig4_17a_im_pi_1500rpm_harmonics",
+                    "fig6_5a_im_dynamic_torque_step_1_0Nm", "figE_2_fcs_runup_24A_q1_0")
 
 
 def machine() -> dict:
@@ -39,10 +44,10 @@ def machine() -> dict:
             "platform": platform.platform()}
 
 
-def run_once(mode: str, scenario: Path, duration: float, work: Path) -> dict:
+def run_once(mode: str, scenario: Path, duration: float | None, work: Path) -> dict:
     out = work / f"{mode}-{len(list(work.iterdir()))}"
     cmd = [sys.executable, "-m", "drive_ros.cli", "run", str(scenario), "--out", str(out),
-           "--set", f"duration={duration}", *MODES[mode]]
+           *(["--set", f"duration={duration}"] if duration else []), *MODES[mode]]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=3600)
     if proc.returncode != 0:
         raise RuntimeError(f"{mode} run failed:\n{proc.stderr[-2000:]}")
@@ -58,9 +63,26 @@ def main(argv=None) -> None:
     ap.add_argument("--duration", type=float, default=0.1, help="simulated s per run")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--out", default="out/bench")
+    ap.add_argument("--controllers", action="store_true",
+                    help="also: controller compute time of each machine/law (in-process, "
+                         "CONTROLLER_CASES, 0.05 s simulated each)")
     a = ap.parse_args(argv)
     results = {}
+    controllers = {}
     with tempfile.TemporaryDirectory() as tmp:
+        if a.controllers:
+            for name in CONTROLLER_CASES:
+                runs = [run_once("in-process", paths.scenario(name), 0.05, Path(tmp))
+                        for _ in range(a.repeat)]
+                controllers[name] = {
+                    "median_controller_us": statistics.median(r["controller_median_us"]
+                                                              for r in runs),
+                    "median_periods_per_second": statistics.median(
+                        r["loop_periods_per_second"] for r in runs)}
+                print(f"{name:40s} controller median "
+                      f"{controllers[name]['median_controller_us']:8.1f} µs, "
+                      f"{controllers[name]['median_periods_per_second']:7.0f} periods/s",
+                      file=sys.stderr)
         for mode in MODES:
             runs = [run_once(mode, Path(a.scenario), a.duration, Path(tmp))
                     for _ in range(a.repeat)]
@@ -79,7 +101,8 @@ def main(argv=None) -> None:
     report = {"scenario": a.scenario, "simulated_s_per_run": a.duration, "repeat": a.repeat,
               "T_s": T_s, "machine": machine(), "results": results,
               "real_time_factor_median": {m: r["median_periods_per_second"] * T_s
-                                          for m, r in results.items()}}
+                                          for m, r in results.items()},
+              "controllers_in_process": controllers}
     Path(a.out).mkdir(parents=True, exist_ok=True)
     (Path(a.out) / "bench.json").write_text(json.dumps(report, indent=2))
     print(json.dumps(report, indent=2))

@@ -183,7 +183,8 @@ def key_metrics(summary: dict | None) -> str:
     parts = []
     step = summary.get("step", {})
     if "error" in step:
-        parts.append(f"step: {step['error']}")
+        if not any(k in summary for k in ("energy", "spectrum")):  # those figures have no step
+            parts.append(f"step: {step['error']}")
     else:
         unit = step.get("unit", "")
         parts.append(f"{step['signal']} overshoot {fmt(step.get('overshoot'))} %")
@@ -210,6 +211,17 @@ def key_metrics(summary: dict | None) -> str:
         e = summary["estimate"]
         parts.append(e["error"] if "error" in e else
                      f"ê_q {fmt(e['e_hat_q_V'])} V, u_Rq {fmt(e['u_R_q_V'])} V")
+    if "energy" in summary:
+        e = summary["energy"]
+        parts.append(e["error"] if "error" in e else
+                     f"energy: input {fmt(e['input_J'])} J, controllable losses "
+                     f"{fmt(e['controllable_losses_J'])} J")
+    if "spectrum" in summary:
+        sp = summary["spectrum"]
+        parts.append(sp["error"] if "error" in sp else
+                     f"i_q ripple peak {fmt(sp['peak_A'])} A at {fmt(sp['peak_Hz'] / 1e3)} kHz, "
+                     f"f_sw {fmt(sp.get('switching_frequency_Hz', float('nan')) / 1e3)} kHz, "
+                     f"rise {fmt(sp['rise_90_s'] * 1e3)} ms")
     u = summary.get("voltage", {}).get("u_applied_max_V")
     if u is not None:
         parts.append(f"|u| max {fmt(u)} V")

@@ -1,0 +1,122 @@
+"""The IM efficiency optimizer on the bench (issue 6): Fig. 6.5/6.6 torque steps at standstill in
+the three flux modes, the plant's energy account, the optimizer's outputs on the topics."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from drive_ros.bag.reader import read_signals
+from drive_ros.core import efficiency as ef
+from drive_ros.core import scenario
+from drive_ros.core.bench import controller_params
+from drive_ros.core.stepper import SignalCollector, run
+from drive_ros.core.summary import energy_summary
+
+from conftest import SCENARIOS, run_cli
+
+MODES = (("a", "dynamic"), ("b", "steady_state"), ("c", "rated"))
+
+
+def _energy(fig: str, tau: str, sub: str, mode: str, overrides=()):
+    sc = scenario.load(SCENARIOS / f"fig{fig}{sub}_im_{mode}_torque_step_{tau}Nm.yaml",
+                       list(overrides))
+    col = SignalCollector(sc)
+    run(sc, sink=col)
+    sig = col.signals()
+    return sc, sig, energy_summary(sc, sig)
+
+
+def test_fig6_5_small_step_dynamic_beats_steady_state_beats_rated_flux():
+    """0 -> 1 N·m at standstill: the seed's ordering 9 < 12 < 17 J (ours within 0.3 s)."""
+    loss = {mode: _energy("6_5", "1_0", sub, mode)[2]["controllable_losses_J"]
+            for sub, mode in MODES}
+    assert loss["dynamic"] < loss["steady_state"] < loss["rated"], loss
+    assert loss["rated"] == pytest.approx(17.0, rel=0.1)  # steady rated-flux loss x 0.3 s
+
+
+def test_fig6_6_large_step_rated_flux_is_best():
+    """0 -> 3.7 N·m: the optimum is the rated flux, so norm operation loses least (seed: 27.5 J
+    vs 37 / 39 J). Our closed loop ranks the steady-state criterion (its flux rise limited by
+    i_sd ≤ 7 A) before the dynamic one (README: not reproduced)."""
+    loss = {mode: _energy("6_6", "3_7", sub, mode)[2]["controllable_losses_J"]
+            for sub, mode in MODES}
+    assert loss["rated"] < loss["steady_state"] and loss["rated"] < loss["dynamic"], loss
+
+
+def test_energy_account_closes_and_torque_follows_6_23():
+    sc, sig, e = _energy("6_5", "1_0", "a", "dynamic")
+    # input = copper + shaft + Δ magnetic (iron loss is an estimate outside the dynamics)
+    assert abs(e["residual_J"]) < 1e-6 * e["input_J"]
+    assert e["shaft_J"] == pytest.approx(0.0, abs=1e-9)  # standstill: no mechanical work
+    # the torque reference is the transient (6.23), λ = 200 1/s, from the step at 50 ms
+    t = sig["rotor_ref"]["t"] * 1e-9
+    tau = sig["rotor_ref"]["effort"]
+    k0 = int(np.flatnonzero(tau > 0)[0])
+    expected = 1.0 * (1.0 - np.exp(-200.0 * (t[k0:] - t[k0] + sc["T_s"])))
+    np.testing.assert_allclose(tau[k0:], expected, rtol=1e-9, atol=1e-12)
+    assert t[k0] == pytest.approx(0.05, abs=1e-9)
+    # the true torque follows it (observer error from saturation: seed "slightly larger")
+    assert sig["rotor_state"]["effort"][-1] == pytest.approx(1.0, rel=0.1)
+
+
+def test_dynamic_mode_publishes_its_plan_and_ends_at_the_optimal_flux():
+    sc, sig, _ = _energy("6_5", "1_0", "a", "dynamic")
+    opt = sig["psi_r_opt"]
+    psi_opt = ef.psi_opt(controller_params(sc), 1.0, 0.0)
+    assert opt["z"][-1] == pytest.approx(psi_opt, rel=1e-12)  # ψ_sat(τ*) (6.12)/(6.13)
+    assert psi_opt == pytest.approx(0.477, abs=0.002)  # seed: 0.47 Vs
+    k = controller_params(sc)
+    mu = opt["x"][opt["x"] == opt["x"]]  # not NaN
+    eta = k.R_r / k.L_r
+    assert mu.size and np.all((mu >= eta - 1e-12) & (mu <= 200.0 + 1e-12))  # (6.33)
+    assert np.max(opt["y"]) <= 10
+    # flux rises slowly from 0.2 Vs toward the optimum, with little i_sd (seed Fig. 6.5 a)
+    psi = sig["psi_r_ab"]["z"]
+    assert psi[0] == pytest.approx(0.2, abs=1e-9) and 0.3 < psi[-1] < 0.52
+    assert np.max(sig["i_s_dq"]["x"]) < 3.0
+
+
+def test_steady_state_mode_hits_the_current_limit():
+    """Seed Fig. 6.5 b: the flux follows the torque with 5 ms, so i_sd runs into its limit."""
+    _, sig, _ = _energy("6_5", "1_0", "b", "steady_state")
+    assert np.max(sig["i_s_dq"]["x"]) > 6.9
+
+
+def test_graph_run_records_the_energy_account(tmp_path):
+    name = SCENARIOS / "fig6_5a_im_dynamic_torque_step_1_0Nm.yaml"
+    args = ["--set", "duration=0.06"]
+    run_cli("run", name, "--out", tmp_path / "g", *args, "--single-process")
+    run_cli("run", name, "--out", tmp_path / "p", *args, "--in-process")
+    a, b = read_signals(tmp_path / "g" / "bag"), read_signals(tmp_path / "p" / "bag")
+    assert {"energy_in", "energy_loss", "psi_r_opt"} <= a.keys() and a.keys() == b.keys()
+    for topic in a:
+        for field in a[topic]:
+            np.testing.assert_array_equal(a[topic][field], b[topic][field])
+    import json
+    summary = json.loads((tmp_path / "g" / "summary.json").read_text())
+    assert math.isfinite(summary["energy"]["controllable_losses_J"])
+
+
+def test_fig6_9_flywheel_cycle_positions_and_dynamic_beats_steady_state():
+    """41.6 revolutions in 2.5 s (d = 0.6): the move ends at the target at rest; the shaft
+    energy is the bearing friction ∫bω²dt; the dynamic optimizer needs less input energy than
+    the steady-state criterion (seed Fig. 6.9 b)."""
+    inp = {}
+    for sub, mode in (("a", "dynamic"), ("b", "steady_state")):
+        sc = scenario.load(SCENARIOS / f"fig6_9{sub}_flywheel_{mode}.yaml",
+                           ["references.positioning.d=0.6"])
+        col = SignalCollector(sc)
+        run(sc, sink=col)
+        sig = col.signals()
+        e = energy_summary(sc, sig)
+        rs = sig["rotor_state"]
+        assert rs["position"][-1] / (2 * math.pi) == pytest.approx(41.6, abs=0.05)
+        assert abs(rs["velocity"][-1]) < 2.0
+        friction = sc["load"]["friction"] * np.trapezoid(rs["velocity"] ** 2, rs["t"] * 1e-9)
+        kinetic = 0.5 * sc["load"]["J"] * rs["velocity"][-1] ** 2
+        assert e["shaft_J"] == pytest.approx(friction + kinetic, rel=0.01)
+        assert abs(e["residual_J"]) < 1e-6 * e["input_J"]
+        inp[mode] = e["input_J"]
+    assert inp["dynamic"] < inp["steady_state"], inp
