@@ -68,7 +68,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .control.speed import SpeedPI
-from .mechanics import ImposedSpeed, InertiaLoad
+from .mechanics import InertiaLoad, held_voltage, initial_speed, plant_period_ns
 from .params import PMSMParams
 from .pmsm import PMSMPlant
 from .profiles import Profile
@@ -89,7 +89,6 @@ the module docstring)."""
 
 _SQRT3 = math.sqrt(3.0)
 _HALF_SQRT3 = 0.5 * _SQRT3
-_F8 = np.dtype(np.float64)
 
 
 # --- inverter -------------------------------------------------------------------------------------
@@ -435,17 +434,8 @@ class SaturatedPMSMPlant:
             raise ValueError("params: flux harmonics are not supported by this plant")
         if not isinstance(saturation, QAxisSaturation):
             raise ValueError("saturation: must be a QAxisSaturation")
-        T_s_ns = round(T_s * 1e9)
-        if not (math.isfinite(T_s) and T_s_ns >= 1 and abs(T_s * 1e9 - T_s_ns) <= 1e-5):
-            raise ValueError(f"T_s: must be a whole number of ns, got {T_s!r} s")
-        if not isinstance(mechanics, (ImposedSpeed, InertiaLoad)):
-            raise ValueError("mechanics: must be an ImposedSpeed or an InertiaLoad")
-        if mechanics.imposed:
-            w0 = mechanics.omega_at(0)
-            if omega_m0 is not None and float(omega_m0) != w0:
-                raise ValueError(f"omega_m0: the speed is imposed ({w0} rad/s at t = 0)")
-        else:
-            w0 = 0.0 if omega_m0 is None else float(omega_m0)
+        T_s_ns = plant_period_ns(T_s)
+        w0 = initial_speed(mechanics, omega_m0)
         self.params = params
         self.saturation = saturation
         self.mechanics = mechanics
@@ -474,13 +464,7 @@ class SaturatedPMSMPlant:
 
     def step(self, u_ab) -> None:
         """Advance one period ``[t_k, t_k + T_s)`` with the αβ voltage ``u_ab`` (V) held."""
-        if not (type(u_ab) is np.ndarray and u_ab.dtype is _F8 and u_ab.shape == (2,)):
-            u_ab = np.array(u_ab, dtype=float)
-            if u_ab.shape != (2,):
-                raise ValueError("u_ab: must be two finite numbers (V)")
-        u = tuple(u_ab.tolist())
-        if not (math.isfinite(u[0]) and math.isfinite(u[1])):
-            raise ValueError("u_ab: must be two finite numbers (V)")
+        u = held_voltage(u_ab, "u_ab")
         t0, t1 = self.t_ns, self.t_ns + self.T_s_ns
         mech = self.mechanics
         edges = (t0, *mech.breakpoints(t0, t1), t1)

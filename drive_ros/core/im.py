@@ -125,7 +125,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
-from .mechanics import ImposedSpeed, InertiaLoad
+from .mechanics import held_voltage, initial_speed, plant_period_ns
 from .params import FluxHarmonic
 
 HOLDS = ("ab", "dq")
@@ -133,7 +133,6 @@ _RK4_H = 0.004  # max lambda * h of an RK4 substep
 _RK4_H_HARM = 0.02  # max (order + 1) * rho' * h (the harmonic flux is small), as in pmsm.py
 _CACHE_SIZE = 256
 _HALF_SQRT3 = 0.5 * math.sqrt(3.0)
-_F8 = np.dtype(np.float64)
 # Newton stops after a step |dm| <= _NEWTON_TOL m: by quadratic convergence the new iterate's
 # relative error is <= C _NEWTON_TOL^2 with C = g'' m / (2 g') < k/2: below rounding for k < 200.
 _NEWTON_TOL = 1e-9
@@ -562,13 +561,8 @@ class IMPlant:
                  omega_m0: float | None = None):
         if not isinstance(params, IMParams):
             raise ValueError("params: must be an IMParams")
-        if not (isinstance(T_s, (int, float)) and math.isfinite(T_s) and T_s > 0):
-            raise ValueError(f"T_s: must be a finite number > 0, got {T_s!r}")
-        T_s_ns = round(T_s * 1e9)
-        if T_s_ns < 1 or abs(T_s * 1e9 - T_s_ns) > 1e-5:
-            raise ValueError(f"T_s: must be a whole number of ns, got {T_s!r} s")
-        if not isinstance(mechanics, (ImposedSpeed, InertiaLoad)):
-            raise ValueError("mechanics: must be an ImposedSpeed or an InertiaLoad")
+        T_s_ns = plant_period_ns(T_s)
+        w0 = initial_speed(mechanics, omega_m0)
         if hold not in HOLDS:
             raise ValueError(f"hold: must be one of {HOLDS}, got {hold!r}")
         i_a, i_b = _vec2(i_s0, "i_s0")
@@ -577,14 +571,6 @@ class IMPlant:
             raise ValueError("psi_r0: must be nonzero with harmonics (the flux frame is undefined)")
         if not _finite(theta_m0):
             raise ValueError("theta_m0: must be finite")
-        if mechanics.imposed:
-            w0 = mechanics.omega_at(0)
-            if omega_m0 is not None and float(omega_m0) != w0:
-                raise ValueError(f"omega_m0: the speed is imposed ({w0} rad/s at t = 0)")
-        else:
-            w0 = 0.0 if omega_m0 is None else float(omega_m0)
-            if not math.isfinite(w0):
-                raise ValueError("omega_m0: must be finite")
 
         self.params = params
         self.mechanics = mechanics
@@ -735,13 +721,7 @@ class IMPlant:
         u : array_like, shape (2,)
             Held voltage (V): αβ for ``hold="ab"``, true rotor-flux dq for ``hold="dq"``.
         """
-        if not (type(u) is np.ndarray and u.dtype is _F8 and u.shape == (2,)):
-            u = np.array(u, dtype=float)
-            if u.shape != (2,):
-                raise ValueError("u: must be two finite numbers (V)")
-        u0, u1 = u.tolist()
-        if not (math.isfinite(u0) and math.isfinite(u1)):
-            raise ValueError("u: must be two finite numbers (V)")
+        u0, u1 = held_voltage(u)
         if self.hold == "dq" and self._pr == (0.0, 0.0):
             raise ValueError("hold='dq': the rotor flux is zero, the flux frame is undefined")
         t0, t1 = self.t_ns, self.t_ns + self.T_s_ns

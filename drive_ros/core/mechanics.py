@@ -17,6 +17,8 @@ from __future__ import annotations
 import math
 import numbers
 
+import numpy as np
+
 from .profiles import Profile
 
 
@@ -114,3 +116,46 @@ class InertiaLoad:
     def omega_dot(self, tau_m: float, tau_l: float, omega_m: float) -> float:
         """Mechanical acceleration (rad/s²) from (2.11) with viscous friction."""
         return (tau_m - tau_l - self.friction * omega_m) / self.J
+
+
+# -- argument checks shared by the plants (drive_ros.core.pmsm, im, synrm, fcs) ----------------
+
+_F8 = np.dtype(np.float64)
+
+
+def plant_period_ns(T_s) -> int:
+    """The sampling period ``T_s`` (s) as a whole number of ns; ValueError naming ``T_s``."""
+    if not (isinstance(T_s, (int, float)) and math.isfinite(T_s) and T_s > 0):
+        raise ValueError(f"T_s: must be a finite number > 0, got {T_s!r}")
+    T_s_ns = round(T_s * 1e9)
+    if T_s_ns < 1 or abs(T_s * 1e9 - T_s_ns) > 1e-5:
+        raise ValueError(f"T_s: must be a whole number of ns, got {T_s!r} s")
+    return int(T_s_ns)
+
+
+def initial_speed(mechanics, omega_m0) -> float:
+    """Initial mechanical speed (rad/s) of a plant on ``mechanics``: the imposed speed at t = 0
+    (``omega_m0`` must be None or equal), else ``omega_m0`` or 0; ValueError naming the field."""
+    if not isinstance(mechanics, (ImposedSpeed, InertiaLoad)):
+        raise ValueError("mechanics: must be an ImposedSpeed or an InertiaLoad")
+    if mechanics.imposed:
+        w0 = mechanics.omega_at(0)
+        if omega_m0 is not None and float(omega_m0) != w0:
+            raise ValueError(f"omega_m0: the speed is imposed ({w0} rad/s at t = 0)")
+        return w0
+    w0 = 0.0 if omega_m0 is None else float(omega_m0)
+    if not math.isfinite(w0):
+        raise ValueError("omega_m0: must be finite")
+    return w0
+
+
+def held_voltage(u, name: str = "u") -> tuple[float, float]:
+    """A plant's held voltage as two finite floats (V); ValueError naming ``name``."""
+    if not (type(u) is np.ndarray and u.dtype is _F8 and u.shape == (2,)):
+        u = np.array(u, dtype=float)
+        if u.shape != (2,):
+            raise ValueError(f"{name}: must be two finite numbers (V)")
+    u0, u1 = u.tolist()
+    if not (math.isfinite(u0) and math.isfinite(u1)):
+        raise ValueError(f"{name}: must be two finite numbers (V)")
+    return u0, u1

@@ -31,7 +31,7 @@ import math
 import numpy as np
 from scipy.linalg import expm
 
-from .mechanics import ImposedSpeed, InertiaLoad
+from .mechanics import held_voltage, initial_speed, plant_period_ns
 from .params import PMSMParams
 
 HOLDS = ("ab", "dq")
@@ -39,7 +39,6 @@ _RK4_H_FUND = 0.005  # max omega_el * h and R/L * h of an RK4 substep
 _RK4_H_HARM = 0.02  # max order * omega_el * h (harmonic back-EMF terms are small)
 _CACHE_SIZE = 256
 _HALF_SQRT3 = 0.5 * math.sqrt(3.0)
-_F8 = np.dtype(np.float64)
 
 
 class PMSMPlant:
@@ -81,13 +80,8 @@ class PMSMPlant:
                  i_dq0=(0.0, 0.0), theta_m0: float = 0.0, omega_m0: float | None = None):
         if not isinstance(params, PMSMParams):
             raise ValueError("params: must be a PMSMParams")
-        if not (isinstance(T_s, (int, float)) and math.isfinite(T_s) and T_s > 0):
-            raise ValueError(f"T_s: must be a finite number > 0, got {T_s!r}")
-        T_s_ns = round(T_s * 1e9)
-        if T_s_ns < 1 or abs(T_s * 1e9 - T_s_ns) > 1e-5:
-            raise ValueError(f"T_s: must be a whole number of ns, got {T_s!r} s")
-        if not isinstance(mechanics, (ImposedSpeed, InertiaLoad)):
-            raise ValueError("mechanics: must be an ImposedSpeed or an InertiaLoad")
+        T_s_ns = plant_period_ns(T_s)
+        w0 = initial_speed(mechanics, omega_m0)
         if hold not in HOLDS:
             raise ValueError(f"hold: must be one of {HOLDS}, got {hold!r}")
         i0 = np.array(i_dq0, dtype=float)
@@ -95,14 +89,6 @@ class PMSMPlant:
             raise ValueError("i_dq0: must be two finite numbers (A)")
         if not math.isfinite(theta_m0):
             raise ValueError("theta_m0: must be finite")
-        if mechanics.imposed:
-            w0 = mechanics.omega_at(0)
-            if omega_m0 is not None and float(omega_m0) != w0:
-                raise ValueError(f"omega_m0: the speed is imposed ({w0} rad/s at t = 0)")
-        else:
-            w0 = 0.0 if omega_m0 is None else float(omega_m0)
-            if not math.isfinite(w0):
-                raise ValueError("omega_m0: must be finite")
 
         self.params = params
         self.mechanics = mechanics
@@ -141,13 +127,7 @@ class PMSMPlant:
         u : array_like, shape (2,)
             Held voltage (V): αβ for ``hold="ab"``, dq for ``hold="dq"``.
         """
-        if not (type(u) is np.ndarray and u.dtype is _F8 and u.shape == (2,)):
-            u = np.array(u, dtype=float)
-            if u.shape != (2,):
-                raise ValueError("u: must be two finite numbers (V)")
-        u = tuple(u.tolist())
-        if not (math.isfinite(u[0]) and math.isfinite(u[1])):
-            raise ValueError("u: must be two finite numbers (V)")
+        u = held_voltage(u)
         t0, t1 = self.t_ns, self.t_ns + self.T_s_ns
         mech = self.mechanics
         if mech.speed_constant_on(t0, t1):
