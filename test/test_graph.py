@@ -170,18 +170,23 @@ def test_summary_json(demo_runs):
 
 
 def _publisher_script(domain: int, values: list, delay: float) -> str:
-    """A separate rclpy process publishing std_msgs/Float64 as `ros2 topic pub` does."""
+    """A separate rclpy process publishing std_msgs/Float64 as `ros2 topic pub` does, once the
+    run has started (it has seen /clock) and both readers (controller, recorder) are matched."""
     return textwrap.dedent(f"""
         import os, time, rclpy
         from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy, HistoryPolicy
+        from rosgraph_msgs.msg import Clock
         from std_msgs.msg import Float64
         rclpy.init()
         node = rclpy.create_node("topic_pub")
         qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
         pub = node.create_publisher(Float64, "torque_ref", qos)
+        clock = []
+        node.create_subscription(Clock, "/clock", lambda m: clock.append(1), QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
         t0 = time.monotonic()
-        while pub.get_subscription_count() < 2 and time.monotonic() - t0 < 60:
+        while (pub.get_subscription_count() < 2 or not clock) and time.monotonic() - t0 < 120:
             rclpy.spin_once(node, timeout_sec=0.05)
         time.sleep({delay})
         for v in {values!r}:
