@@ -195,3 +195,9 @@ def test_fig4_17_deadbeat_halves_the_harmonic_ripple_of_the_pi():
     assert r["deadbeat"]["i_q_p2p_A"] < 0.1
     assert r["deadbeat"]["i_q_p2p_A"] < 0.5 * r["pi"]["i_q_p2p_A"]
     assert r["pi"]["i_q_ripple_peak_Hz"] == pytest.approx(150.0, abs=1.0)
+
+
+def test_synrm_controller_model_needs_L_d_above_L_q():
+    with pytest.raises(ScenarioError) as err:
+        scenario.load(SCENARIOS / "fig4_15c_synrm_mtpa_0rpm.yaml", ["controller.params.L_q=0.4"])
+    assert err.value.field == "controller.params.L_d"

@@ -495,6 +495,11 @@ def _check_machine(sc: dict) -> None:
         except ValueError as exc:
             field, _, text = str(exc).partition(": ")
             raise ScenarioError(f"{where}.{field}" if text else where, text or str(exc)) from None
+    if kind == "synrm":
+        c = controller_params(sc)
+        if not c.L_d > c.L_q:
+            raise ScenarioError("controller.params.L_d", f"the SynRM controller model needs "
+                                f"L_d > L_q (reluctance torque), got {c.L_d} <= {c.L_q}")
 
 
 def validate(raw) -> dict:
