@@ -20,6 +20,7 @@ from drive_ros.core import scenario as scenario_mod
 from drive_ros.core.metrics import error_growth
 from drive_ros.core.stepper import SignalCollector, run
 from drive_ros.core.summary import SIGNALS, step_summary, voltage_summary
+from drive_ros.report import fmt
 
 METRICS = ("overshoot", "rise_time", "settling_time", "steady_state_error", "ripple_rms",
            "growth", "stable", "u_applied_max_V")
@@ -93,20 +94,10 @@ def run_sweep(path, grid, out: Path, overrides=(), seed=None, jobs: int = 2,
     return rows
 
 
-def _fmt(v) -> str:
-    if v is None:
-        return "–"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, float):
-        return f"{v:.4g}"
-    return str(v)
-
-
 def markdown_table(rows: list[dict], keys: list[str]) -> str:
     cols = [*keys, *METRICS]
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    lines += ["| " + " | ".join(_fmt(r.get(c)) for c in cols) + " |" for r in rows]
+    lines += ["| " + " | ".join(fmt(r.get(c)) for c in cols) + " |" for r in rows]
     return "\n".join(lines) + "\n"
 
 

@@ -126,7 +126,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from .mechanics import held_voltage, initial_speed, plant_period_ns
-from .params import FluxHarmonic
+from .params import FluxHarmonic, _finite, _require
 
 HOLDS = ("ab", "dq")
 _RK4_H = 0.004  # max lambda * h of an RK4 substep
@@ -138,15 +138,6 @@ _HALF_SQRT3 = 0.5 * math.sqrt(3.0)
 _NEWTON_TOL = 1e-9
 _NEWTON_MAX = 60
 RPM = 2.0 * math.pi / 60.0
-
-
-def _require(cond: bool, field: str, msg: str) -> None:
-    if not cond:
-        raise ValueError(f"{field}: {msg}")
-
-
-def _finite(x) -> bool:
-    return isinstance(x, numbers.Real) and not isinstance(x, bool) and math.isfinite(x)
 
 
 def _vec2(x, field: str) -> tuple[float, float]:

@@ -115,7 +115,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .mechanics import held_voltage, initial_speed, plant_period_ns
-from .params import FluxHarmonic, PMSMParams
+from .params import FluxHarmonic, PMSMParams, _finite, _require
 
 SEED_LINEAR_L_D = 0.350  # H, the seed's controller model of the SynRM (section 4.2.2)
 SEED_LINEAR_L_Q = 0.280  # H
@@ -127,15 +127,6 @@ _RK4_H_HARM = 0.04  # max order * omega_el * h (harmonic terms are small)
 _RK4_DPSI = 4e-3  # max flux change (Vs) per substep: keeps the polynomial i(psi) resolved
 _MARGIN = 1.25  # on the start-of-segment bounds (the state moves during the segment)
 _HALF_SQRT3 = 0.5 * math.sqrt(3.0)
-
-
-def _require(cond: bool, field: str, msg: str) -> None:
-    if not cond:
-        raise ValueError(f"{field}: {msg}")
-
-
-def _finite(x) -> bool:
-    return isinstance(x, numbers.Real) and not isinstance(x, bool) and math.isfinite(x)
 
 
 @dataclass(frozen=True)
