@@ -68,7 +68,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .control.speed import SpeedPI
-from .mechanics import InertiaLoad, held_voltage, initial_speed, plant_period_ns
+from .mechanics import InertiaLoad, finite_pair, held_voltage, initial_speed, plant_period_ns
 from .params import PMSMParams
 from .pmsm import PMSMPlant
 from .profiles import Profile
@@ -444,7 +444,7 @@ class SaturatedPMSMPlant:
         self.t_ns = 0
         self.theta_m = float(theta_m0)
         self.omega_m = w0
-        i_d, i_q = float(i_dq0[0]), float(i_dq0[1])
+        i_d, i_q = finite_pair(i_dq0, "i_dq0", "A")
         self.psi_dq = np.array([params.L_d * i_d + params.psi_pm,
                                 saturation.flux(i_q, params.L_q)])
 

@@ -125,7 +125,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
-from .mechanics import held_voltage, initial_speed, plant_period_ns
+from .mechanics import finite_pair, held_voltage, initial_speed, plant_period_ns
 from .params import FluxHarmonic, _finite, _require
 
 HOLDS = ("ab", "dq")
@@ -138,12 +138,6 @@ _HALF_SQRT3 = 0.5 * math.sqrt(3.0)
 _NEWTON_TOL = 1e-9
 _NEWTON_MAX = 60
 RPM = 2.0 * math.pi / 60.0
-
-
-def _vec2(x, field: str) -> tuple[float, float]:
-    v = np.array(x, dtype=float)
-    _require(v.shape == (2,) and bool(np.all(np.isfinite(v))), field, "must be two finite numbers")
-    return float(v[0]), float(v[1])
 
 
 @dataclass(frozen=True)
@@ -327,36 +321,36 @@ class IMParams:
     def harmonic_flux_ab(self, psi_r_ab) -> np.ndarray:
         """Flux harmonics ``psi_h = rot(rho) psi_h,dq(rho)`` (Vs), stator frame, shape (2,), for the
         rotor flux ``psi_r_ab`` (Vs; ``rho`` its angle; nonzero if there are harmonics)."""
-        p_a, p_b = _vec2(psi_r_ab, "psi_r_ab")
+        p_a, p_b = finite_pair(psi_r_ab, "psi_r_ab")
         return np.array(_harmonic_ab(self, p_a, p_b))
 
     def magnetizing_flux(self, i_s_ab, psi_r_ab) -> np.ndarray:
         """Magnetizing flux ``Psi_m`` (Vs), shape (2,), from stator current and rotor flux."""
-        i_a, i_b = _vec2(i_s_ab, "i_s_ab")
-        p_a, p_b = _vec2(psi_r_ab, "psi_r_ab")
+        i_a, i_b = finite_pair(i_s_ab, "i_s_ab")
+        p_a, p_b = finite_pair(psi_r_ab, "psi_r_ab")
         return np.array(_psi_m_from_is_psir(self, i_a, i_b, p_a, p_b)[:2])
 
     def stator_flux(self, i_s_ab, psi_r_ab) -> np.ndarray:
         """Stator flux ``Psi_s = L_ss i_s + Psi_m + psi_h`` (Vs), shape (2,); linear without
         harmonics: (C.22)."""
-        i_a, i_b = _vec2(i_s_ab, "i_s_ab")
-        p_a, p_b = _vec2(psi_r_ab, "psi_r_ab")
+        i_a, i_b = finite_pair(i_s_ab, "i_s_ab")
+        p_a, p_b = finite_pair(psi_r_ab, "psi_r_ab")
         m_a, m_b, _ = _psi_m_from_is_psir(self, i_a, i_b, p_a, p_b)
         h_a, h_b = _harmonic_ab(self, p_a, p_b)
         return np.array([self.L_s_sigma * i_a + m_a + h_a, self.L_s_sigma * i_b + m_b + h_b])
 
     def rotor_current(self, i_s_ab, psi_r_ab) -> np.ndarray:
         """Rotor current ``i_r = (Psi_r - Psi_m) / L_rs`` (A), shape (2,); linear: (C.21)."""
-        i_a, i_b = _vec2(i_s_ab, "i_s_ab")
-        p_a, p_b = _vec2(psi_r_ab, "psi_r_ab")
+        i_a, i_b = finite_pair(i_s_ab, "i_s_ab")
+        p_a, p_b = finite_pair(psi_r_ab, "psi_r_ab")
         m_a, m_b, _ = _psi_m_from_is_psir(self, i_a, i_b, p_a, p_b)
         return np.array([(p_a - m_a) / self.L_r_sigma, (p_b - m_b) / self.L_r_sigma])
 
     def currents_from_fluxes(self, psi_s_ab, psi_r_ab) -> tuple[np.ndarray, np.ndarray]:
         """``(i_s, i_r)`` (A) from stator and rotor flux (Vs): the currents of
         ``(Psi_s - psi_h, Psi_r)``."""
-        s_a, s_b = _vec2(psi_s_ab, "psi_s_ab")
-        r_a, r_b = _vec2(psi_r_ab, "psi_r_ab")
+        s_a, s_b = finite_pair(psi_s_ab, "psi_s_ab")
+        r_a, r_b = finite_pair(psi_r_ab, "psi_r_ab")
         h_a, h_b = _harmonic_ab(self, r_a, r_b)
         i_a, i_b, j_a, j_b, *_ = _currents(self, s_a - h_a, s_b - h_b, r_a, r_b)
         return np.array([i_a, i_b]), np.array([j_a, j_b])
@@ -369,16 +363,16 @@ class IMParams:
         (exactly ``3/2 n_p Psi_m x i_s = 3/2 n_p (Psi_s - psi_h) x i_s``; the flux harmonics add
         no torque, module docstring).
         """
-        i_a, i_b = _vec2(i_s_ab, "i_s_ab")
-        p_a, p_b = _vec2(psi_r_ab, "psi_r_ab")
+        i_a, i_b = finite_pair(i_s_ab, "i_s_ab")
+        p_a, p_b = finite_pair(psi_r_ab, "psi_r_ab")
         m_a, m_b, _ = _psi_m_from_is_psir(self, i_a, i_b, p_a, p_b)
         return 1.5 * self.n_p * (m_a * i_b - m_b * i_a)
 
     def torque_from_stator_flux(self, psi_s_ab, i_s_ab) -> float:
         """``3/2 n_p (Psi_s x i_s)`` (N·m), (C.35): the air-gap torque if ``psi_s_ab`` is the
         current-dependent stator flux ``Psi_s - psi_h`` (equal to ``Psi_s`` without harmonics)."""
-        s_a, s_b = _vec2(psi_s_ab, "psi_s_ab")
-        i_a, i_b = _vec2(i_s_ab, "i_s_ab")
+        s_a, s_b = finite_pair(psi_s_ab, "psi_s_ab")
+        i_a, i_b = finite_pair(i_s_ab, "i_s_ab")
         return 1.5 * self.n_p * (s_a * i_b - s_b * i_a)
 
     def steady_state(self, psi_r: float, i_sq: float, omega_m: float) -> dict:
@@ -556,8 +550,8 @@ class IMPlant:
         w0 = initial_speed(mechanics, omega_m0)
         if hold not in HOLDS:
             raise ValueError(f"hold: must be one of {HOLDS}, got {hold!r}")
-        i_a, i_b = _vec2(i_s0, "i_s0")
-        r_a, r_b = _vec2(psi_r0, "psi_r0")
+        i_a, i_b = finite_pair(i_s0, "i_s0")
+        r_a, r_b = finite_pair(psi_r0, "psi_r0")
         if params.harmonics and r_a == 0.0 and r_b == 0.0:
             raise ValueError("psi_r0: must be nonzero with harmonics (the flux frame is undefined)")
         if not _finite(theta_m0):

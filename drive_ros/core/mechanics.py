@@ -149,13 +149,19 @@ def initial_speed(mechanics, omega_m0) -> float:
     return w0
 
 
+def finite_pair(x, field: str, unit: str = "") -> tuple[float, float]:
+    """Two finite floats from ``x`` (a float64 array of shape (2,) takes the fast path);
+    ValueError ``"<field>: must be two finite numbers (<unit>)"`` otherwise."""
+    if not (type(x) is np.ndarray and x.dtype is _F8 and x.shape == (2,)):
+        x = np.array(x, dtype=float)
+        if x.shape != (2,):
+            raise ValueError(f"{field}: must be two finite numbers{f' ({unit})' if unit else ''}")
+    a, b = x.tolist()
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise ValueError(f"{field}: must be two finite numbers{f' ({unit})' if unit else ''}")
+    return a, b
+
+
 def held_voltage(u, name: str = "u") -> tuple[float, float]:
     """A plant's held voltage as two finite floats (V); ValueError naming ``name``."""
-    if not (type(u) is np.ndarray and u.dtype is _F8 and u.shape == (2,)):
-        u = np.array(u, dtype=float)
-        if u.shape != (2,):
-            raise ValueError(f"{name}: must be two finite numbers (V)")
-    u0, u1 = u.tolist()
-    if not (math.isfinite(u0) and math.isfinite(u1)):
-        raise ValueError(f"{name}: must be two finite numbers (V)")
-    return u0, u1
+    return finite_pair(u, name, "V")

@@ -31,7 +31,7 @@ import math
 import numpy as np
 from scipy.linalg import expm
 
-from .mechanics import held_voltage, initial_speed, plant_period_ns
+from .mechanics import finite_pair, held_voltage, initial_speed, plant_period_ns
 from .params import PMSMParams
 
 HOLDS = ("ab", "dq")
@@ -84,9 +84,7 @@ class PMSMPlant:
         w0 = initial_speed(mechanics, omega_m0)
         if hold not in HOLDS:
             raise ValueError(f"hold: must be one of {HOLDS}, got {hold!r}")
-        i0 = np.array(i_dq0, dtype=float)
-        if i0.shape != (2,) or not np.all(np.isfinite(i0)):
-            raise ValueError("i_dq0: must be two finite numbers (A)")
+        i0 = np.array(finite_pair(i_dq0, "i_dq0", "A"))
         if not math.isfinite(theta_m0):
             raise ValueError("theta_m0: must be finite")
 

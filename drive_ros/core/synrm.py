@@ -114,7 +114,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .mechanics import held_voltage, initial_speed, plant_period_ns
+from .mechanics import finite_pair, held_voltage, initial_speed, plant_period_ns
 from .params import FluxHarmonic, PMSMParams, _finite, _require
 
 SEED_LINEAR_L_D = 0.350  # H, the seed's controller model of the SynRM (section 4.2.2)
@@ -425,9 +425,7 @@ class SynRMPlant:
         w0 = initial_speed(mechanics, omega_m0)
         if hold not in HOLDS:
             raise ValueError(f"hold: must be one of {HOLDS}, got {hold!r}")
-        i0 = np.array(i_dq0, dtype=float)
-        if i0.shape != (2,) or not np.all(np.isfinite(i0)):
-            raise ValueError("i_dq0: must be two finite numbers (A)")
+        i0 = np.array(finite_pair(i_dq0, "i_dq0", "A"))
         if not (isinstance(theta_m0, numbers.Real) and math.isfinite(theta_m0)):
             raise ValueError("theta_m0: must be finite")
 
