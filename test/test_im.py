@@ -13,7 +13,6 @@ The references are written here from the seed's equations, not from the plant's 
   in the stator flux ``Psi_s = L_ss i_s + Psi_m + psi_h``; torque ``3/2 n_p (Psi_s - psi_h) x i_s``,
   harmonic power ``3/2 i_s·dpsi_h/dt`` by central differences along the trajectory.
 """
-import hashlib
 import math
 from dataclasses import replace
 
@@ -735,9 +734,9 @@ def test_power_balance_with_harmonics(case):
     assert tot["d_w"] > 1.0 and tot["e_mech"] != 0.0
 
 
-def no_harmonic_trajectory_digest(params=None):
-    """sha256 of the float64 state, torque, stored energy and energy terms over four short runs
-    (exact path, saturated RK4, dq hold, inertia with a load step) without harmonics."""
+def no_harmonic_trajectory(params=None) -> np.ndarray:
+    """Float64 state, torque, stored energy and energy terms over four short runs (exact path,
+    saturated RK4, dq hold, inertia with a load step) without harmonics."""
     lin = IMParams() if params is None else params
     sat = IMParams(saturation=MagnetizingCurve()) if params is None else \
         IMParams(saturation=MagnetizingCurve(), harmonics=params.harmonics)
@@ -748,7 +747,7 @@ def no_harmonic_trajectory_digest(params=None):
         (lin, InertiaLoad(2e-3, Profile.from_points([(0.0, 0.0), (1.01e-3, 5.0)]), friction=1e-3),
          "ab", {"omega_m0": 100.0}),
     ]
-    h = hashlib.sha256()
+    rows = []
     for p, mech, hold, kw in runs:
         plant = IMPlant(p, T_S, mech, hold=hold, i_s0=(3.7, 1.0), psi_r0=(0.9, 0.05), **kw)
         rng = np.random.default_rng(21)
@@ -760,18 +759,21 @@ def no_harmonic_trajectory_digest(params=None):
                     a["torque"], plant.stored_energy()]
             vals += [pb[k] for k in ("e_in", "e_cu_s", "e_cu_r", "e_mech", "d_w", "residual",
                                      "e_fe")]
-            h.update(np.array(vals, dtype=np.float64).tobytes())
-    return h.hexdigest()
+            rows.append(vals)
+    return np.array(rows, dtype=np.float64)
 
 
-# recorded with the plant before flux harmonics were added (this machine's numpy/scipy/libm)
-DIGEST_BEFORE_HARMONICS = "3943cfbf400b4f940f6ccd30df481abfb19388b223f01882c06fc72067a9e4c9"
-
-
-def test_without_harmonics_bit_identical_to_before():
-    assert no_harmonic_trajectory_digest() == DIGEST_BEFORE_HARMONICS
-    assert no_harmonic_trajectory_digest(IMParams(harmonics=())) == DIGEST_BEFORE_HARMONICS
+def test_without_harmonics_the_harmonic_free_path_is_taken():
+    """No harmonics, given any way, is bit-identical to the default plant in this process (the
+    trajectories themselves are checked against solve_ivp above: open loop αβ/dq hold, saturated,
+    inertia load). No digest: the last bits depend on the host's BLAS and libm."""
+    ref = no_harmonic_trajectory()
+    assert np.isfinite(ref).all()
+    np.testing.assert_array_equal(no_harmonic_trajectory(IMParams(harmonics=())), ref)
+    np.testing.assert_array_equal(no_harmonic_trajectory(IMParams(harmonics=[])), ref)
     assert IMParams(harmonics=[]).harmonics == ()
+    with_h = IMParams(harmonics=(FluxHarmonic(order=6, psi_d=0.0, psi_q=0.01),))
+    assert not np.array_equal(no_harmonic_trajectory(with_h), ref)  # the comparison can fail
     assert set(IMPlant(TABLE_B2, T_S, ImposedSpeed(Profile.constant(0.0))).power_balance()) == {
         "e_in", "e_cu_s", "e_cu_r", "e_mech", "d_w", "e_harm", "residual", "e_fe"}
 
