@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -34,3 +35,28 @@ def scenario_file(tmp_path):
         return p
 
     return make
+
+
+@pytest.fixture(scope="session")
+def colcon_install(tmp_path_factory):
+    """The package built by `colcon build` in a workspace holding a clean copy of the checkout."""
+    from ros2cli import BIN, colcon_build
+
+    if shutil.which("colcon", path=str(BIN)) is None:
+        pytest.fail("colcon is not installed in the test venv (requirements-test.txt)")
+    return colcon_build(tmp_path_factory.mktemp("ws"))
+
+
+@pytest.fixture(scope="session")
+def ros2_shell(colcon_install):
+    """The real `ros2` command line over the colcon install (skipped, with the reason, when
+    neither a ROS 2 install nor the venv's ros2cli wheels provide `ros2`)."""
+    from ros2cli import Ros2Shell, find_ros2
+
+    ros2 = find_ros2()
+    if ros2 is None:
+        pytest.skip("no `ros2` command: neither on PATH (a ROS 2 install) nor in this venv "
+                    "(make test installs it from tools/ros2cli when that folder exists)")
+    shell = Ros2Shell(ros2, colcon_install)
+    yield shell
+    shell.stop_daemons()

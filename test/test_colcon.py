@@ -3,39 +3,13 @@ as `ros2 run drive_ros <node>` would start them on a ROS 2 install."""
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
-import pytest
 
 from drive_ros.bag.reader import read_signals
 from drive_ros.launcher import DomainLease
-
-from conftest import REPO
-
-BIN = Path(sys.executable).parent
-
-
-@pytest.fixture(scope="module")
-def colcon_install(tmp_path_factory):
-    if shutil.which("colcon", path=str(BIN)) is None:
-        pytest.fail("colcon is not installed in the test venv (requirements-test.txt)")
-    ws = tmp_path_factory.mktemp("ws")
-    files = subprocess.run(["git", "ls-files"], cwd=REPO, capture_output=True, text=True,
-                           check=True).stdout.split()
-    for f in files:
-        dst = ws / "src" / "drive_ros" / f
-        dst.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(REPO / f, dst)
-    env = dict(os.environ, PATH=f"{BIN}{os.pathsep}{os.environ['PATH']}")
-    proc = subprocess.run(["colcon", "build"], cwd=ws, env=env, capture_output=True, text=True,
-                          timeout=600)
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    return ws / "install"
-
 
 def test_colcon_installs_one_executable_per_node_and_the_data(colcon_install):
     lib = colcon_install / "drive_ros" / "lib" / "drive_ros"

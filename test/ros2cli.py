@@ -1,0 +1,104 @@
+"""The real ROS 2 command line for the tests, and the package built with colcon.
+
+A ``ros2`` on PATH (a sourced ROS 2 install) is used first; otherwise the upstream ros2cli,
+launch and launch_ros wheels that ``make test`` installs into this venv from the workplace's
+``tools/ros2cli`` (see the Makefile). When neither exists the tests that need them are skipped,
+with that reason. Commands run as a user types them, in a shell that sources the colcon install.
+"""
+from __future__ import annotations
+
+import os
+import shlex
+import shutil
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+
+
+def find_ros2() -> Path | None:
+    """The ``ros2`` executable: PATH first (a ROS 2 install), then this venv's."""
+    on_path = shutil.which("ros2")
+    if on_path:
+        return Path(on_path)
+    venv = BIN / "ros2"
+    return venv if venv.exists() else None
+
+
+def colcon_build(ws: Path) -> Path:
+    """``colcon build`` of a clean copy of the tracked files in ``ws``; the install prefix."""
+    files = subprocess.run(["git", "ls-files"], cwd=REPO, capture_output=True, text=True,
+                           check=True).stdout.split()
+    for f in files:
+        dst = ws / f
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(REPO / f, dst)
+    env = dict(os.environ, PATH=f"{BIN}{os.pathsep}{os.environ['PATH']}")
+    proc = subprocess.run(["colcon", "build"], cwd=ws, env=env, capture_output=True, text=True,
+                          timeout=600)
+    if proc.returncode != 0:
+        raise AssertionError(proc.stdout[-3000:] + proc.stderr[-3000:])
+    return ws / "install"
+
+
+class Ros2Shell:
+    """Runs command lines as a ROS 2 user does: in bash, with the colcon install sourced and,
+    without a ROS 2 install, the wheels' prefix on ``AMENT_PREFIX_PATH`` (README)."""
+
+    def __init__(self, ros2: Path, install: Path):
+        self.ros2 = ros2
+        self.install = install
+        self.domains: set[int] = set()
+
+    def env(self, domain: int, **extra) -> dict:
+        env = dict(os.environ)
+        env.update({"ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+                    "PATH": f"{self.ros2.parent}{os.pathsep}{env['PATH']}"})
+        env.update({k: str(v) for k, v in extra.items()})
+        self.domains.add(domain)
+        return env
+
+    def script(self, command: str) -> list[str]:
+        """bash -c: source the install (as the README says), then the command as typed."""
+        prefix = "" if shutil.which("ros2") else f'export AMENT_PREFIX_PATH="{BIN.parent}"\n'
+        setup = f'set +u\n{prefix}source "{self.install / "setup.bash"}"\n'
+        return ["bash", "-c", setup + "exec " + command]
+
+    def popen(self, command: str, domain: int, cwd: Path, **extra) -> subprocess.Popen:
+        return subprocess.Popen(self.script(command), cwd=cwd, env=self.env(domain, **extra),
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                start_new_session=True)
+
+    def run(self, command: str, domain: int, cwd: Path, timeout: float = 120,
+            **extra) -> subprocess.CompletedProcess:
+        p = self.popen(command, domain, cwd, **extra)
+        try:
+            out, _ = p.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            stop(p)
+            out, _ = p.communicate()
+            raise AssertionError(f"`{command}` did not finish in {timeout} s:\n{out[-3000:]}")
+        return subprocess.CompletedProcess(shlex.split(command), p.returncode, out, "")
+
+    def stop_daemons(self) -> None:
+        """`ros2 node list` and friends start a per-domain daemon; stop each one."""
+        for d in sorted(self.domains):
+            subprocess.run(self.script(f"{self.ros2} daemon stop"), env=self.env(d),
+                           capture_output=True, timeout=60)
+
+
+def stop(p: subprocess.Popen, sig=signal.SIGINT, timeout: float = 30) -> int:
+    """Send ``sig`` to the process group of ``p`` (as Ctrl-C does), then wait; kill if stuck."""
+    if p.poll() is None:
+        try:
+            os.killpg(p.pid, sig)
+        except ProcessLookupError:
+            pass
+    try:
+        return p.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(p.pid, signal.SIGKILL)
+        return p.wait()
