@@ -6,8 +6,10 @@ override, arguments) — in that case nothing was started and nothing was writte
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import shutil
+import signal
 import sys
 import time
 from pathlib import Path
@@ -34,10 +36,13 @@ def _prepare_out(out: Path, force: bool) -> None:
 
 def cmd_run(a) -> int:
     path = paths.scenario(a.scenario)
+    overrides = (a.set or []) + (["duration=null"] if a.until_stopped else [])
     try:
-        sc = scenario_mod.load(path, a.set or [], a.seed)
+        sc = scenario_mod.load(path, overrides, a.seed)
     except scenario_mod.ScenarioError as exc:
         _fail(f"scenario {path}: {exc}")
+    if a.in_process and sc["duration"] is None:
+        _fail("duration: null (--until-stopped) needs a graph run, not --in-process")
     out = Path(a.out) if a.out else Path("out") / sc["name"]
     _prepare_out(out, a.force)
     resolved = out / "scenario.yaml"
@@ -45,34 +50,47 @@ def cmd_run(a) -> int:
     mode = "in-process" if a.in_process else "single-process" if a.single_process else \
         "multi-process"
     K = n_periods(sc)
-    print(f"drive-ros: {sc['name']}: {K} periods of {sc['T_s'] * 1e6:g} µs "
-          f"({sc['duration'] * 1e3:g} ms simulated), {mode} graph -> {out}", file=sys.stderr)
+    length = (f"{K} periods of {sc['T_s'] * 1e6:g} µs ({sc['duration'] * 1e3:g} ms simulated)"
+              if K is not None else f"periods of {sc['T_s'] * 1e6:g} µs until stopped (Ctrl-C)")
+    print(f"drive-ros: {sc['name']}: {length}, {mode} graph -> {out}", file=sys.stderr)
+    _warn_disk_space(sc, out)
     from drive_ros import launcher
 
     t0 = time.monotonic()
     nodes = {}
+    run_faults = []  # process-level faults seen by the launcher (a node killed, ...)
     if a.in_process:
         def progress(k, n):
             print(f"drive-ros: progress {k}/{n} periods", file=sys.stderr)
         t_loop = time.monotonic()
-        bench = launcher.run_in_process(sc, out / "bag", progress=progress)
+        try:
+            bench = launcher.run_in_process(sc, out / "bag", progress=progress)
+        except OSError as exc:
+            cause = "disk full" if exc.errno == errno.ENOSPC else f"cannot write the bag: {exc}"
+            print(f"drive-ros: run failed (exit 1): {cause}; bag {out / 'bag'} readable up to "
+                  f"its last complete chunk", file=sys.stderr)
+            return 1
         loop_s = time.monotonic() - t_loop
         code = 1 if bench.plant.fault is not None else 0  # a protection trip is a run fault
-        run_faults = []
         budget = sc["T_s"] - sc["sensor"]["conversion_time"]
         compute = compute_time_stats(bench.controller.compute_ns, budget)
+        ended_by = "fault" if bench.plant.fault is not None else "duration"
     else:
-        run_faults = []  # process-level faults seen by the launcher (a node killed, ...)
         code = launcher.run_graph(sc, resolved, out, single_process=a.single_process,
                                   domain_id=a.domain_id, faults=run_faults,
-                                  wait_for_publishers=a.wait_for_publishers)
-        report = out / "nodes.json"
-        if report.exists():
-            nodes = json.loads(report.read_text())
-        loop_s = float(nodes.get("roles", {}).get("plant", {}).get("loop_wall_s", "nan"))
+                                  wait_for_publishers=a.wait_for_publishers,
+                                  namespace=a.namespace, network=a.network)
+        try:
+            nodes = json.loads((out / "nodes.json").read_text())
+        except (OSError, ValueError):  # not written: the recorder died or the disk is full
+            nodes = {}
+        plant = nodes.get("roles", {}).get("plant", {})
+        loop_s = float(plant.get("loop_wall_s", "nan"))
         ctrl = nodes.get("roles", {}).get("controller", {})
         compute = {k.split("/", 1)[1]: float(v) for k, v in ctrl.items()
                    if k.startswith("compute/")}
+        ended_by = plant.get("ended_by") or (
+            f"signal {signal.Signals(code - 128).name}" if code > 128 else "unknown")
     wall = time.monotonic() - t0
     if not (out / "bag" / "metadata.yaml").exists():
         partial = list((out / "bag").glob("*.mcap")) if (out / "bag").is_dir() else []
@@ -82,36 +100,79 @@ def cmd_run(a) -> int:
               file=sys.stderr)
         return code or 1
     summary = make_summary(sc, out / "bag", mode, wall, loop_s, compute, nodes, code,
-                           run_faults=run_faults)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+                           run_faults=run_faults, ended_by=ended_by)
+    try:
+        (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    except OSError as exc:
+        print(f"drive-ros: cannot write {out / 'summary.json'}: {exc}", file=sys.stderr)
+        code = code or 1
     print(json.dumps(summary, indent=2))
     if summary.get("fault") is not None or summary["faults"]:
         f = summary.get("fault")
-        value = (f": {f['value']:.6g} {f['unit']} > {f['threshold']:.6g} {f['unit']}"
-                 if f and f["unit"] else "")
-        first = (f"{f['kind']} at t = {f['t_s']:.6g} s (period {f['period']}){value}, safe "
-                 f"state {f['safe_state']}" if f else
-                 "; ".join(map(str, summary["faults"].values())))
+        if f and f.get("unit"):
+            first = (f"{f['kind']} at t = {f['t_s']:.6g} s (period {f['period']}): "
+                     f"{f['value']:.6g} {f['unit']} > {f['threshold']:.6g} {f['unit']}, safe "
+                     f"state {f['safe_state']}")
+        elif f and f["kind"] != "handshake":
+            first = f"{f['kind']} at t = {f['t_s']:.6g} s (period {f['period']}), safe state " \
+                    f"{f['safe_state']}"
+        else:
+            first = "; ".join(map(str, summary["faults"].values()))
         print(f"drive-ros: FAULT: {first}; exit {code or 1}; bag {out / 'bag'} is complete up "
               f"to the end of the run", file=sys.stderr)
     return code
 
 
+def _warn_disk_space(sc, out: Path) -> None:
+    """Say so up front when the bag will not fit on the disk of ``out``."""
+    from drive_ros.bag.recording import estimated_bag_bytes
+    from drive_ros.core.topics import topic_table
+
+    free = shutil.disk_usage(out).free
+    K = n_periods(sc)
+    per_s = estimated_bag_bytes(topic_table(sc), round(1.0 / sc["T_s"]))
+    need = per_s * K * sc["T_s"] if K is not None else None
+    if need is not None and need > free:
+        print(f"drive-ros: warning: {free / 1e6:.3g} MB free at {out}, the bag needs about "
+              f"{need / 1e6:.3g} MB: the run will stop with a full disk", file=sys.stderr)
+    elif need is None and free < 60 * per_s:
+        print(f"drive-ros: warning: {free / 1e6:.3g} MB free at {out}: a bag of "
+              f"{per_s / 1e6:.3g} MB per simulated second fills it in "
+              f"{free / per_s:.3g} s", file=sys.stderr)
+
+
 def make_summary(sc, bag_dir: Path, mode: str, wall: float, loop_s: float, compute: dict,
-                 nodes: dict, code: int, run_faults: list | None = None) -> dict:
+                 nodes: dict, code: int, run_faults: list | None = None,
+                 ended_by: str = "duration") -> dict:
     """summary.json: wall time includes start-up and discovery; the loop rate excludes them.
 
-    ``fault``: the bag's ``fault`` record (kind, time, period, value, threshold, safe state) or
-    None; ``faults``: the fault text of every node's end marker, and the launcher's
-    (``run_faults``: nodes that died)."""
+    ``periods``, ``simulated_time_s`` and the rates come from what was recorded; ``ended_by``
+    says what ended the run (``duration``, ``fault``, a signal or stop request, ``handshake``).
+    ``fault``: the bag's ``fault`` record (kind, time, period, value, threshold, safe state), a
+    failed handshake (kind ``handshake``), or None; ``faults``: the fault text of every node's
+    end marker, and the launcher's (``run_faults``: nodes that died). ``foreign_messages``:
+    messages from outside the run, dropped, per topic; ``references``: the external references
+    received, applied, rejected, dropped (``drive_ros.nodes.references``)."""
     from drive_ros.bag.reader import read_signals
     from drive_ros.core.topics import FAULT_CODES
     from drive_ros.report import build_summary
 
     signals = read_signals(bag_dir)
     summary = build_summary(sc, signals, mode, wall, loop_s, compute, nodes, code, bag_dir)
+    roles = nodes.get("roles", {})
+    summary["ended_by"] = ended_by
     if run_faults:
         summary["faults"]["launcher"] = "; ".join(run_faults)
+    foreign: dict[str, int] = {}
+    for values in roles.values():
+        for key, n in values.items():
+            if key.startswith("foreign/"):
+                foreign[key[len("foreign/"):]] = foreign.get(key[len("foreign/"):], 0) + int(n)
+    summary["foreign_messages"] = foreign
+    refs = next(({k[len("refs/"):]: int(v) for k, v in r.items() if k.startswith("refs/")}
+                 for r in roles.values() if any(k.startswith("refs/") for k in r)), None)
+    if refs is not None:
+        summary["references"] = refs
     fault = None
     rec = signals.get("fault")
     if rec is not None and len(rec["t"]):
@@ -123,6 +184,12 @@ def make_summary(sc, bag_dir: Path, mode: str, wall: float, loop_s: float, compu
                  "value": float(rec["y"][0]) if unit else None,
                  "threshold": float(rec["z"][0]) if unit else None, "unit": unit,
                  "safe_state": sc["protection"]["safe_state"]}
+    else:
+        failed = [(r, v) for r, v in roles.items() if v.get("ended_by") == "handshake"]
+        if failed:
+            role, v = failed[0]
+            fault = {"kind": "handshake", "role": role, "message": v.get("fault", "")}
+            summary["ended_by"] = "handshake"
     summary["fault"] = fault
     return summary
 
@@ -324,8 +391,17 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--domain-id", type=int, choices=range(0, 233), metavar="0..232",
                    help="ROS_DOMAIN_ID (default: a free one)")
     r.add_argument("--wait-for-publishers", type=int, default=0, metavar="N",
-                   help="start when torque_ref/speed_ref (those the graph reads) have N "
-                        "publishers, e.g. a `ros2 topic pub` started first")
+                   help="start when N publishers of the reference the graph reads (torque_ref, "
+                        "or speed_ref in speed control) have matched, e.g. a `ros2 topic pub` "
+                        "started first")
+    r.add_argument("--until-stopped", action="store_true",
+                   help="run until Ctrl-C/SIGTERM (duration: null); send references with "
+                        "`ros2 topic pub` meanwhile")
+    r.add_argument("--namespace", metavar="NS",
+                   help="run the drive under this ROS namespace (topics, /clock as NS/clock)")
+    r.add_argument("--network", choices=("host", "any"), default="host",
+                   help="host (default): DDS stays on this host (shared memory and loopback "
+                        "only); any: the ROS 2 defaults, for a graph spread over hosts")
     r.add_argument("--force", action="store_true", help="replace a non-empty output directory")
     r.set_defaults(func=cmd_run)
     i = sub.add_parser("info", help="topics, counts and duration of a bag")

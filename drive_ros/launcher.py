@@ -15,6 +15,7 @@ bag); otherwise the plant's watchdog and the end handshake get ``command_timeout
 """
 from __future__ import annotations
 
+import ctypes
 import fcntl
 import os
 import signal
@@ -24,6 +25,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from drive_ros import paths
+from drive_ros.core.bench import period_ns
 from drive_ros.core.stepper import run as run_stepper
 from drive_ros.core.topics import graph_roles, topic_table
 
@@ -32,6 +35,8 @@ TIMEOUT_ENV = {"command_timeout": "DRIVE_ROS_COMMAND_TIMEOUT",
                "end_timeout": "DRIVE_ROS_END_TIMEOUT"}
 DEFAULT_TIMEOUTS = {"command_timeout": 10.0, "end_timeout": 10.0}
 STOP_GRACE = 10.0  # s after SIGTERM before a node that does not stop is killed
+STOP_REPEAT = 3.0  # s after the launcher's own SIGTERM before the second one (stop at once)
+PR_SET_PDEATHSIG = 1  # prctl(2)
 
 
 class DomainLease:
@@ -61,10 +66,25 @@ class DomainLease:
             self.fd = None
 
 
-def graph_env(domain_id: int | None = None) -> tuple[dict, DomainLease | None]:
-    """Environment for the node processes and the lease that keeps its domain id."""
+NETWORKS = ("host", "any")
+HOST_PROFILE = "fastdds_host.xml"
+
+
+def graph_env(domain_id: int | None = None, network: str = "host"
+              ) -> tuple[dict, DomainLease | None]:
+    """Environment for the node processes and the lease that keeps its domain id.
+
+    ``network`` ``host`` (default): DDS stays on this host — the Fast DDS profile
+    ``config/fastdds_host.xml`` (shared memory and loopback UDP only) with discovery on the
+    subnet, which then is the loopback interface. ``any``: the ROS 2 defaults (or what the
+    environment says), for a graph spread over hosts. A ``FASTDDS_DEFAULT_PROFILES_FILE`` set by
+    the user is respected in both cases.
+    """
     env = dict(os.environ)
-    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if network == "host" and "FASTDDS_DEFAULT_PROFILES_FILE" not in env:
+        env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(paths.config_dir() / HOST_PROFILE)
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET"
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST" if network == "host" else "SUBNET")
     env.setdefault("RCUTILS_CONSOLE_OUTPUT_FORMAT", "[{severity}] [{name}]: {message}")
     lease = None
     if domain_id is not None:
@@ -73,6 +93,13 @@ def graph_env(domain_id: int | None = None) -> tuple[dict, DomainLease | None]:
         lease = DomainLease()
         env["ROS_DOMAIN_ID"] = str(lease.domain)
     return env, lease
+
+
+def connect_hint(env: dict, network: str) -> str:
+    """What a user exports to talk to the run (``ros2 topic pub``, ``ros2 topic echo``)."""
+    reach = "this host only" if network == "host" else "as configured"
+    return (f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} (DDS: {reach}); to talk to the run: "
+            f"export ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST")
 
 
 def timeouts(env=None) -> dict[str, float]:
@@ -88,10 +115,14 @@ def timeouts(env=None) -> dict[str, float]:
     return out
 
 
-def ros_args(scenario_file: Path, out_dir: Path, wait_for_publishers: int = 0) -> list[str]:
+def ros_args(scenario_file: Path, out_dir: Path, wait_for_publishers: int = 0,
+             namespace: str | None = None) -> list[str]:
     args = ["--ros-args", "-p", f"scenario_file:={scenario_file}", "-p", "use_sim_time:=true",
-            "-p", f"bag_dir:={out_dir / 'bag'}", "-p", f"report_file:={out_dir / 'nodes.json'}",
+            "-p", f"bag_dir:={out_dir.resolve() / 'bag'}",
+            "-p", f"report_file:={out_dir.resolve() / 'nodes.json'}",
             "-p", f"wait_for_publishers:={wait_for_publishers}"]
+    if namespace:
+        args += ["-r", f"__ns:=/{namespace.strip('/')}"]
     for key, var in TIMEOUT_ENV.items():
         if os.environ.get(var):
             args += ["-p", f"{key}:={timeouts()[key]}"]
@@ -99,27 +130,44 @@ def ros_args(scenario_file: Path, out_dir: Path, wait_for_publishers: int = 0) -
 
 
 def node_commands(sc: dict, scenario_file: Path, out_dir: Path, single_process: bool,
-                  wait_for_publishers: int = 0):
+                  wait_for_publishers: int = 0, namespace: str | None = None):
     """Command lines of the graph's processes (same interpreter as this one)."""
-    args = ros_args(scenario_file, out_dir, wait_for_publishers)
+    args = ros_args(scenario_file, out_dir, wait_for_publishers, namespace)
     roles = list(graph_roles(sc))
     if single_process:
         return [[sys.executable, "-m", "drive_ros.nodes.graph", *roles, *args]]
     return [[sys.executable, "-m", f"drive_ros.nodes.{role}", *args] for role in roles]
 
 
+def _child_setup(parent: int):
+    """Run in each node process before exec: it gets SIGHUP when the launcher dies, even by
+    SIGKILL (Linux parent-death signal), and then ends within ``base.PARENT_DEATH_DRAIN``."""
+    def setup():
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGHUP)
+        if os.getppid() != parent:  # the launcher died before prctl took effect
+            os._exit(1)
+    return setup
+
+
 def run_graph(sc: dict, scenario_file: Path, out_dir: Path, single_process: bool = False,
               domain_id: int | None = None, log=sys.stderr, faults: list | None = None,
-              wait_for_publishers: int = 0) -> int:
+              wait_for_publishers: int = 0, namespace: str | None = None,
+              network: str = "host") -> int:
     """Run the node processes to completion; forwards SIGINT/SIGTERM; returns the exit code.
 
     0: every node finished cleanly; 128 + n: interrupted by signal n; 2: a node rejected its
     configuration; otherwise 1 (a node reported a fault, died, or had to be stopped). Process
     level faults (a node killed, stopped) are logged and appended to ``faults``. With
-    ``wait_for_publishers`` N the run starts once every external reference topic it reads
-    (``torque_ref``, ``speed_ref``) has N publishers.
+    ``wait_for_publishers`` N the run starts once N publishers of the external reference it
+    reads (``torque_ref``, or ``speed_ref`` in speed control) have matched.
+
+    The nodes hold the domain lease themselves (the lock file descriptor is inherited), so the
+    domain stays taken until the last of them is gone, and they end when the launcher dies.
+    Afterwards the Fast DDS shared-memory files that no live process holds are removed.
     """
-    env, lease = graph_env(domain_id)
+    env, lease = graph_env(domain_id, network)
+    print(f"drive-ros: {connect_hint(env, network)}", file=log, flush=True)
     procs = []
     received = {"signal": None}
 
@@ -131,11 +179,16 @@ def run_graph(sc: dict, scenario_file: Path, out_dir: Path, single_process: bool
 
     old = {s: signal.signal(s, forward) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        cmds = node_commands(sc, scenario_file, out_dir, single_process, wait_for_publishers)
+        cmds = node_commands(sc, scenario_file, out_dir, single_process, wait_for_publishers,
+                             namespace)
         names = ["graph"] if single_process else list(graph_roles(sc))
+        keep = (lease.fd,) if lease is not None else ()
         for cmd in cmds:
             procs.append(subprocess.Popen(cmd, env=env, stdout=log, stderr=log,
-                                          start_new_session=True))
+                                          start_new_session=True, pass_fds=keep,
+                                          preexec_fn=_child_setup(os.getpid())))
+        if lease is not None:
+            lease.release()  # the nodes hold it now
         codes = supervise(procs, names, received, timeouts(env), log,
                           faults if faults is not None else [])
         if received["signal"] is not None:
@@ -146,6 +199,36 @@ def run_graph(sc: dict, scenario_file: Path, out_dir: Path, single_process: bool
             signal.signal(s, h)
         if lease is not None:
             lease.release()
+        clean_shared_memory()
+
+
+def clean_shared_memory(min_age: float = 10.0, shm: Path = Path("/dev/shm")) -> list[str]:
+    """Remove Fast DDS shared-memory segments whose owner is gone (its ``_el`` lock file is
+    not locked by any process), as ``fastdds shm clean`` does; only entries older than
+    ``min_age`` s, so a participant that is just starting is never touched. Returns the names."""
+    removed = []
+    now = time.time()
+    for lock in sorted(shm.glob("fastdds_*_el")):
+        try:
+            if now - lock.stat().st_mtime < min_age:
+                continue
+            fd = os.open(lock, os.O_RDWR)
+        except OSError:
+            continue
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            continue  # held: a live participant
+        finally:
+            os.close(fd)
+        segment = lock.with_name(lock.name[:-len("_el")])
+        for f in (segment, lock):
+            try:
+                f.unlink()
+                removed.append(f.name)
+            except FileNotFoundError:
+                pass
+    return removed
 
 
 def _run_code(code: int) -> int:
@@ -167,11 +250,14 @@ def supervise(procs, names, received: dict, limits: dict, log, faults: list) -> 
 
     A dead plant or recorder: the others are stopped at once (after 1 s for messages in flight).
     Another dead node: the plant's watchdog ends the run; the others get ``command_timeout +
-    end_timeout + 10 s`` to finish by themselves. Then SIGTERM, and SIGKILL after STOP_GRACE.
-    Returns the exit codes in the order of ``procs``.
+    end_timeout + 10 s`` to finish by themselves. Stopping is SIGTERM (the nodes end the run
+    through the end handshake), a second SIGTERM ``STOP_REPEAT`` s later when the handshake
+    cannot complete (a node that waits for a dead recorder then stops at once), and SIGKILL
+    after ``STOP_GRACE``. Returns the exit codes in the order of ``procs``.
     """
     deadline = None
     terminated_at = None
+    repeated = False
     reported = set()
     while any(p.poll() is None for p in procs):
         time.sleep(0.1)
@@ -179,15 +265,15 @@ def supervise(procs, names, received: dict, limits: dict, log, faults: list) -> 
         if received["signal"] is not None:  # the user's signal was forwarded; wait, then force
             deadline = None
             if terminated_at is None:
-                terminated_at = now
+                terminated_at, repeated = now, True  # a user's second Ctrl-C forces the stop
         for i, p in enumerate(procs):
             code = p.poll()
             if code is None or code == 0 or i in reported:
                 continue
             reported.add(i)
-            if received["signal"] is not None:
-                continue
-            if code < 0 or (code >= 128 and terminated_at is None):
+            if received["signal"] is not None or terminated_at is not None:
+                continue  # stopped by us or by the user's signal
+            if code < 0 or code >= 128:
                 text = f"node {names[i]} {_describe(code)} during the run"
                 faults.append(text)
                 print(f"drive-ros: {text}", file=log, flush=True)
@@ -200,16 +286,23 @@ def supervise(procs, names, received: dict, limits: dict, log, faults: list) -> 
         if deadline is not None and now > deadline and terminated_at is None:
             alive = [names[i] for i, p in enumerate(procs) if p.poll() is None]
             print(f"drive-ros: stopping {alive} (the run cannot complete)", file=log, flush=True)
-            for p in procs:
-                if p.poll() is None:
-                    p.send_signal(signal.SIGTERM)
+            _signal_alive(procs, signal.SIGTERM)
             terminated_at = now
+        if terminated_at is not None and not repeated and now - terminated_at > STOP_REPEAT:
+            _signal_alive(procs, signal.SIGTERM)
+            repeated = True
         if terminated_at is not None and now - terminated_at > STOP_GRACE:
             for i, p in enumerate(procs):
                 if p.poll() is None:
                     faults.append(f"node {names[i]} did not stop; killed")
                     p.kill()
     return [p.wait() for p in procs]
+
+
+def _signal_alive(procs, sig) -> None:
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(sig)
 
 
 def run_in_process(sc: dict, bag_dir: Path, progress=None):
@@ -220,13 +313,14 @@ def run_in_process(sc: dict, bag_dir: Path, progress=None):
     from drive_ros.bag.cdr import encode
     from drive_ros.bag.recording import open_recording
 
-    topics = topic_table(sc)
-    kinds = {t.name: t.kind for t in topics}
-    recording = open_recording(bag_dir, topics, margin_ns=0)
+    topics = [t for t in topic_table(sc) if not t.relay_of]
+    table = {t.name: t for t in topics}
+    recording = open_recording(bag_dir, topics, 0, period_ns(sc))
 
     def sink(recs):
         for topic, t_ns, values in recs:
-            recording.add(topic, encode(kinds[topic], t_ns, values), t_ns)
+            t = table[topic]
+            recording.add(topic, encode(t.kind, t_ns, values, t.frame), t_ns)
         recording.advance(min(t for _, t, _ in recs))
 
     try:

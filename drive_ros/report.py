@@ -38,17 +38,19 @@ def build_summary(sc: dict, signals: dict, mode: str, wall: float, loop_s: float
                   nodes: dict, code: int, bag) -> dict:
     """summary.json of a run from its signals (``read_signals`` layout, or a SignalCollector's).
 
-    Wall time includes start-up and discovery; the loop rate excludes them."""
+    Wall time includes start-up and discovery; the loop rate excludes them. The period count is
+    what was recorded (the plant's ``i_s_abc``), not what the scenario planned."""
     from drive_ros.core.summary import figure_summaries, step_summary, voltage_summary
 
-    sim = n_periods(sc) * sc["T_s"]
+    periods = len(signals.get("i_s_abc", {}).get("t", ()))
+    sim = periods * sc["T_s"]
     faults = {r: v.get("fault") for r, v in nodes.get("roles", {}).items() if v.get("fault")}
     return {
         "scenario": sc["name"], "reproduces": sc["reproduces"], "seed_reports": sc["seed_reports"],
         "seed": sc["seed"], "mode": mode, "exit_code": code, "faults": faults,
-        "periods": n_periods(sc), "T_s": sc["T_s"], "simulated_time_s": sim,
+        "periods": periods, "T_s": sc["T_s"], "simulated_time_s": sim,
         "wall_time_s": wall, "real_time_factor": sim / wall if wall > 0 else None,
-        "loop_periods_per_second": n_periods(sc) / loop_s if loop_s > 0 else None,
+        "loop_periods_per_second": periods / loop_s if loop_s > 0 else None,
         "controller_compute_time": compute,
         "step": step_summary(sc, signals),
         "voltage": voltage_summary(signals),

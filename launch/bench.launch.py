@@ -1,32 +1,86 @@
-"""Launch the bench graph on a ROS 2 install: ``ros2 launch drive_ros bench.launch.py scenario:=...``.
+"""Launch the bench graph on a ROS 2 install: ``ros2 launch drive_ros bench.launch.py ...``.
 
-Starts plant, current_sensor, controller and recorder (and speed_pi when the scenario enables
-speed control: pass ``speed_pi:=true``) with config/bench.params.yaml.
+Starts plant, current_sensor, controller and recorder, and speed_pi when the scenario has speed
+control (inferred from the scenario), with config/bench.params.yaml. ``ros2 launch drive_ros
+bench.launch.py --show-args`` lists the arguments. The launch ends when the run ends; it exits
+non-zero when a node failed (a fault, a bad parameter, a failed handshake).
 """
 import os
+import signal
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
-from launch.conditions import IfCondition
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, RegisterEventHandler
+from launch.event_handlers import OnProcessExit
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+ARGUMENTS = {
+    "scenario": ("demo", "scenario file, or the name of one in the package's config/scenarios "
+                         "(`drive-ros list` shows them)"),
+    "overrides": ("", "scenario overrides key.path=value, separated by ';', e.g. "
+                      "'duration=0.1;controller.scale.L_q=2'"),
+    "seed": ("-1", "random seed; -1 keeps the scenario's"),
+    "until_stopped": ("false", "true: run until Ctrl-C (duration: null); send references with "
+                               "`ros2 topic pub` meanwhile"),
+    "namespace": ("", "ROS namespace of the drive: its topics, its clock (<ns>/clock) and its "
+                      "bag directory (<ns>/<bag_dir>); several drives share a domain this way"),
+    "bag_dir": ("drive_ros_bag", "bag directory to create (must not exist); relative to the "
+                                 "working directory, below the namespace"),
+    "wait_for_publishers": ("0", "start when this many publishers of the reference the graph "
+                                 "reads (torque_ref, or speed_ref in speed control) have matched"),
+    "network": ("host", "host: DDS stays on this host (shared memory and loopback only); any: "
+                        "the ROS 2 defaults, for a graph spread over hosts"),
+}
+
+
+# exit codes of a node that a signal stopped cleanly (Ctrl-C, SIGTERM): the end of the run
+STOPPED = {0, 128 + signal.SIGINT, 128 + signal.SIGTERM, -signal.SIGINT, -signal.SIGTERM}
+
+
+class RunFailed(RuntimeError):
+    """A bench node exited with an error: the launch exits with 1."""
+
+
+def _fail_on_error(event, _context):
+    if event.returncode not in STOPPED:
+        raise RunFailed(f"{event.action.node_name} exited with {event.returncode}")
+
+
+def _nodes(context):
+    from drive_ros.core import scenario as scenario_mod
+    from drive_ros.core.topics import graph_roles
+    from drive_ros.launcher import HOST_PROFILE
+    from drive_ros.paths import scenario as scenario_path
+
+    arg = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
+    overrides = [o for o in arg["overrides"].split(";") if o.strip()]
+    if arg["until_stopped"].lower() == "true":
+        overrides.append("duration=null")
+    path = str(scenario_path(arg["scenario"]))
+    sc = scenario_mod.load(path, overrides)  # a bad scenario fails here, naming the field
+    share = get_package_share_directory("drive_ros")
+    params = [os.path.join(share, "config", "bench.params.yaml"),
+              {"scenario_file": path, "seed": int(arg["seed"]),
+               "wait_for_publishers": int(arg["wait_for_publishers"]),
+               "bag_dir": arg["bag_dir"]}]
+    if overrides:
+        params.append({"overrides": overrides})
+    env = {}
+    if arg["network"] == "host" and "FASTDDS_DEFAULT_PROFILES_FILE" not in os.environ:
+        env = {"FASTDDS_DEFAULT_PROFILES_FILE": os.path.join(share, "config", HOST_PROFILE),
+               "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}
+    nodes = [Node(package="drive_ros", executable=role, name=role, output="screen",
+                  namespace=arg["namespace"], parameters=params, additional_env=env)
+             for role in graph_roles(sc)]
+    return [*nodes, *[RegisterEventHandler(OnProcessExit(target_action=n,
+                                                         on_exit=_fail_on_error))
+                      for n in nodes]]
+
 
 def generate_launch_description():
-    share = get_package_share_directory("drive_ros")
-    params = os.path.join(share, "config", "bench.params.yaml")
-    scenario = LaunchConfiguration("scenario")
-    overrides = {"scenario_file": scenario}
-    nodes = [Node(package="drive_ros", executable=name, name=name, output="screen",
-                  parameters=[params, overrides])
-             for name in ("plant", "current_sensor", "controller", "recorder")]
-    nodes.append(Node(package="drive_ros", executable="speed_pi", name="speed_pi", output="screen",
-                      parameters=[params, overrides],
-                      condition=IfCondition(LaunchConfiguration("speed_pi"))))
     return LaunchDescription([
-        DeclareLaunchArgument("scenario", default_value=os.path.join(
-            share, "config", "scenarios", "demo.yaml")),
-        DeclareLaunchArgument("speed_pi", default_value="false"),
-        *nodes,
+        *[DeclareLaunchArgument(name, default_value=default, description=text)
+          for name, (default, text) in ARGUMENTS.items()],
+        OpaqueFunction(function=_nodes),
     ])

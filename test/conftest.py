@@ -1,6 +1,7 @@
 """Shared helpers: run the CLI as a user would, in an isolated DDS domain."""
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -60,3 +61,49 @@ def ros2_shell(colcon_install):
     shell = Ros2Shell(ros2, colcon_install)
     yield shell
     shell.stop_daemons()
+
+
+def _netns_unavailable() -> str | None:
+    if shutil.which("ip") is None:
+        return "no `ip` command (apt-get install -y iproute2)"
+    if os.geteuid() != 0:
+        return "creating network namespaces needs root"
+    return None
+
+
+@pytest.fixture
+def two_hosts():
+    """Two network namespaces joined by a veth pair (10.200.0.1/24 <-> 10.200.0.2/24)."""
+    reason = _netns_unavailable()
+    if reason:
+        pytest.skip(reason)
+    tag = f"{os.getpid() % 100000}"
+    ns = (f"drA{tag}", f"drB{tag}")
+    dev = (f"vdrA{tag}", f"vdrB{tag}")
+    addr = ("10.200.0.1", "10.200.0.2")
+
+    def ip(*args, check=True):
+        return subprocess.run(["ip", *args], check=check, capture_output=True, text=True)
+
+    try:
+        try:
+            ip("netns", "add", ns[0])
+        except subprocess.CalledProcessError as exc:
+            pytest.skip(f"cannot create a network namespace: {exc.stderr.strip()}")
+        ip("netns", "add", ns[1])
+        ip("link", "add", dev[0], "type", "veth", "peer", "name", dev[1])
+        for n, d, a in zip(ns, dev, addr):
+            ip("link", "set", d, "netns", n)
+            ip("-n", n, "addr", "add", f"{a}/24", "dev", d)
+            ip("-n", n, "link", "set", "lo", "up")
+            ip("-n", n, "link", "set", d, "up")
+
+        def link_bytes(i: int) -> int:
+            text = (ip("-n", ns[i], "-j", "-s", "link", "show", dev[i]).stdout)
+            stats = json.loads(text)[0]["stats64"]
+            return stats["rx"]["bytes"] + stats["tx"]["bytes"]
+
+        yield {"ns": ns, "addr": addr, "link_bytes": link_bytes}
+    finally:
+        for n in ns:
+            ip("netns", "del", n, check=False)  # deletes the veth pair with it

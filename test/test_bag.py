@@ -186,7 +186,9 @@ def test_read_raw_bytes_times_and_sequence_numbers(bag, records):
 
 def test_read_signals(bag, records):
     sig = read_signals(bag)
-    assert set(sig) == set(TYPES)
+    # names relative to the namespace all topics share (here the root: /clock is among them)
+    assert set(sig) == {t[1:] for t in TYPES}
+    sig = {"/" + k: v for k, v in sig.items()}
 
     cur = [(m, log) for t, m, log, _ in records if t == CURRENT]
     assert sig[CURRENT]["t"].dtype == np.int64
@@ -338,7 +340,7 @@ def test_truncated_bag_reads_up_to_last_complete_chunk(tmp_path, bag, records):
     assert got == [(t, log, plain(msg)) for t, msg, log, _ in records[:expected]]
     info = bag_info(trunc)
     assert not info["complete"] and info["message_count"] == expected
-    assert len(read_signals(trunc)[CURRENT]["t"]) == sum(1 for r in records[:expected]
+    assert len(read_signals(trunc)[CURRENT[1:]]["t"]) == sum(1 for r in records[:expected]
                                                          if r[0] == CURRENT)
     (trunc / "bag_0.mcap").write_bytes(data[:100])  # cut inside the first chunk
     assert list(read_messages(trunc)) == []
@@ -395,3 +397,23 @@ def test_writer_guards(tmp_path):
     assert info["rosbag2_bagfile_information"]["message_count"] == 0
     with Reader(tmp_path / "bag") as reader:  # an empty bag is still a valid bag
         assert reader.message_count == 0 and [c.topic for c in reader.connections] == ["/a"]
+
+
+def test_read_signals_names_topics_relative_to_the_drive_namespace(tmp_path):
+    """A namespaced drive's bag (/drive0/...) gives the same keys as a drive in the root."""
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Float64
+
+    from drive_ros.bag.reader import drive_namespace
+
+    for ns in ("/drive0/", "/"):
+        bag = tmp_path / ns.strip("/") / "bag" if ns != "/" else tmp_path / "root"
+        with BagWriter(bag) as w:
+            for name in ("torque_ref", "speed_ref"):
+                w.add_topic(ns + name, "std_msgs/msg/Float64", qos_profile_yaml())
+                w.write(ns + name, serialize_message(Float64(data=1.5)), 10, 10)
+        assert drive_namespace(bag) == ns
+        sig = read_signals(bag)
+        assert set(sig) == {"torque_ref", "speed_ref"} and sig["torque_ref"]["data"][0] == 1.5
+        assert set(read_signals(bag, topics=["torque_ref"])) == {"torque_ref"}
+        assert set(read_signals(bag, topics=[ns + "speed_ref"])) == {"speed_ref"}

@@ -22,8 +22,8 @@ def short_run(tmp_path_factory):
 
 def test_info_reports_topics_and_counts(short_run):
     info = json.loads(run_cli("info", short_run / "bag").stdout)
-    assert info["topics"]["i_s_dq"]["message_count"] == 128
-    assert info["topics"]["i_s_dq"]["type"] == "geometry_msgs/msg/Vector3Stamped"
+    assert info["topics"]["/i_s_dq"]["message_count"] == 128  # fully qualified, as ROS 2 names
+    assert info["topics"]["/i_s_dq"]["type"] == "geometry_msgs/msg/Vector3Stamped"
     assert info["duration_ns"] == 128 * 62_500
 
 

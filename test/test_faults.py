@@ -9,7 +9,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -157,7 +156,7 @@ def test_normal_run_has_an_empty_fault_topic(tmp_path):
     out = tmp_path / "ok"
     run_cli("run", SCENARIOS / "demo.yaml", "--out", out, *STEP, "--in-process")
     msgs = list(read_messages(out / "bag"))
-    assert msgs and not [m for m in msgs if m[0] == "fault"]
+    assert msgs and not [m for m in msgs if m[0] == "/fault"]
     s = _summary(out)
     assert s["fault"] is None and s["faults"] == {} and s["exit_code"] == 0
 
@@ -329,10 +328,13 @@ def test_stalled_recorder_and_controller_slow_the_loop_but_lose_nothing(tmp_path
 
 
 def test_sigterm_gives_a_clean_shutdown_and_a_complete_bag(tmp_path):
+    """SIGTERM ends the run at the current period through the end handshake: every message the
+    nodes published is in the bag (no loss, whatever the load), and summary.json tells the
+    truth: the periods that ran, the signal that ended it, the real-time factor of what ran."""
     out = tmp_path / "term"
-    run = Run(out, "--set", "duration=0.5")
-    run.wait_for("progress")
-    time.sleep(0.5)
+    run = Run(out, "--set", "duration=5.0")
+    run.wait_for("graph armed")
+    time.sleep(1.0)  # some moment of the run
     run.proc.send_signal(signal.SIGTERM)
     code = run.finish()
     assert code == 143, run.stderr[-3000:]
@@ -341,9 +343,17 @@ def test_sigterm_gives_a_clean_shutdown_and_a_complete_bag(tmp_path):
     sig = read_signals(out / "bag")
     loop = ("i_s_abc_meas", "rotor_meas", "i_s_dq_ref", "u_s_ab_cmd")
     n = _contiguous_from_zero(sig, PLANT_TOPICS + loop)
-    assert n > 100
-    # only what was in flight at the stop is missing (a few periods; more on a loaded machine)
-    assert all(len(sig[t]["t"]) >= n - 50 for t in loop)
+    assert 0 < n < 80_000
+    assert all(len(sig[t]["t"]) == n for t in PLANT_TOPICS + loop)  # nothing lost
+    nodes = json.loads((out / "nodes.json").read_text())
+    for role, values in nodes["roles"].items():
+        for key, count in values.items():
+            if key.startswith("count/"):
+                assert len(sig[key[len("count/"):]]["t"]) == int(count), (role, key)
+    s = _summary(out)
+    assert s["periods"] == n and s["simulated_time_s"] == pytest.approx(n * 62.5e-6)
+    assert "SIGTERM" in s["ended_by"]
+    assert s["real_time_factor"] == pytest.approx(n * 62.5e-6 / s["wall_time_s"])
     assert _rosbags_count(out / "bag") == len(list(read_messages(out / "bag")))
 
 
@@ -396,52 +406,6 @@ FASTDDS_PEERS_XML = """<?xml version="1.0" encoding="UTF-8" ?>
 """
 
 
-def _netns_unavailable() -> str | None:
-    if shutil.which("ip") is None:
-        return "no `ip` command (apt-get install -y iproute2)"
-    if os.geteuid() != 0:
-        return "creating network namespaces needs root"
-    return None
-
-
-@pytest.fixture
-def two_hosts():
-    """Two network namespaces joined by a veth pair (10.200.0.1/24 <-> 10.200.0.2/24)."""
-    reason = _netns_unavailable()
-    if reason:
-        pytest.skip(reason)
-    tag = f"{os.getpid() % 100000}"
-    ns = (f"drA{tag}", f"drB{tag}")
-    dev = (f"vdrA{tag}", f"vdrB{tag}")
-    addr = ("10.200.0.1", "10.200.0.2")
-
-    def ip(*args, check=True):
-        return subprocess.run(["ip", *args], check=check, capture_output=True, text=True)
-
-    try:
-        try:
-            ip("netns", "add", ns[0])
-        except subprocess.CalledProcessError as exc:
-            pytest.skip(f"cannot create a network namespace: {exc.stderr.strip()}")
-        ip("netns", "add", ns[1])
-        ip("link", "add", dev[0], "type", "veth", "peer", "name", dev[1])
-        for n, d, a in zip(ns, dev, addr):
-            ip("link", "set", d, "netns", n)
-            ip("-n", n, "addr", "add", f"{a}/24", "dev", d)
-            ip("-n", n, "link", "set", "lo", "up")
-            ip("-n", n, "link", "set", d, "up")
-
-        def link_bytes(i: int) -> int:
-            text = (ip("-n", ns[i], "-j", "-s", "link", "show", dev[i]).stdout)
-            stats = json.loads(text)[0]["stats64"]
-            return stats["rx"]["bytes"] + stats["tx"]["bytes"]
-
-        yield {"ns": ns, "addr": addr, "link_bytes": link_bytes}
-    finally:
-        for n in ns:
-            ip("netns", "del", n, check=False)  # deletes the veth pair with it
-
-
 def test_plant_and_controller_on_two_hosts_give_the_single_host_bag(tmp_path, two_hosts):
     """Plant in one network namespace; current sensor, controller and recorder in another. DDS
     goes over the veth link (UDPv4 only, peers configured explicitly); the bag equals the
@@ -476,7 +440,7 @@ def test_plant_and_controller_on_two_hosts_give_the_single_host_bag(tmp_path, tw
     assert _mcap(out) == _mcap(single)
     # the loop went over the link: at least the payload of every plant message and command
     crossing = sum(len(data) for topic, *_, data in read_raw(out / "bag")
-                   if topic in PLANT_TOPICS + ("u_s_ab_cmd",))
+                   if topic[1:] in PLANT_TOPICS + ("u_s_ab_cmd",))
     assert two_hosts["link_bytes"](0) - before > crossing > 10_000
 
 
@@ -500,7 +464,7 @@ FUZZER = textwrap.dedent("""
         depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
     print("ready", flush=True)
     t0 = time.monotonic()
-    while (clock[-1] < 0 or (kind == "float" and pub.get_subscription_count() < 2)) \\
+    while (clock[-1] < 0 or (kind == "float" and pub.get_subscription_count() < 1)) \\
             and time.monotonic() - t0 < 120:
         rclpy.spin_once(node, timeout_sec=0.02)
     matched, t_next = [], clock[-1]
@@ -530,9 +494,10 @@ def _fuzz_run(tmp_path, scenario_name, topic, values, overrides):
         for f in fuzz:
             assert f.stdout.readline().strip() == "ready"
         out = tmp_path / "fuzz"
-        # the graph starts once it sees both publishers on the topic: they cannot miss the run
+        # the graph starts once the Float64 publisher has matched (the String one never does:
+        # a publisher of the wrong type does not count), so it cannot miss the run
         proc = run_cli("run", SCENARIOS / f"{scenario_name}.yaml", "--out", out, *overrides,
-                       "--domain-id", lease.domain, "--wait-for-publishers", 2,
+                       "--domain-id", lease.domain, "--wait-for-publishers", 1,
                        env=env, check=False, timeout=600)
         reports = [json.loads(f.communicate(timeout=180)[0]) for f in fuzz]
     finally:
@@ -546,7 +511,7 @@ def test_fuzzed_torque_ref_is_rejected_or_clamped_and_the_run_continues(tmp_path
     out, err, (floats, strings) = _fuzz_run(
         tmp_path, "demo", "torque_ref", values,
         ["--set", "duration=0.2", "--set", "references.torque=0", "--set", "load.speed_rpm=0"])
-    assert min(floats["matched"]) >= 2  # controller and recorder
+    assert min(floats["matched"]) == 1  # the controller, the one subscriber of the run
     assert strings["clock_seen"] and max(strings["matched"]) == 0  # a wrong type never matches
     for text in ("torque_ref nan rejected", "torque_ref inf rejected", "torque_ref -inf rejected",
                  "clamped to 31.5", "clamped to -31.5"):
@@ -567,7 +532,7 @@ def test_fuzzed_speed_ref_is_rejected_or_bounded_and_the_run_continues(tmp_path)
     values = ["nan", "inf", "-inf", 1e308, 50.0]
     out, err, (floats, strings) = _fuzz_run(tmp_path, "speed_step_pi", "speed_ref", values,
                                             ["--set", "duration=0.2", "--single-process"])
-    assert min(floats["matched"]) >= 2  # speed_pi and recorder
+    assert min(floats["matched"]) == 1  # speed_pi, the one subscriber of the run
     assert strings["clock_seen"] and max(strings["matched"]) == 0
     for text in ("speed_ref nan rejected", "speed_ref inf rejected", "speed_ref -inf rejected"):
         assert text in err, text

@@ -21,6 +21,7 @@ from drive_ros.bag.reader import read_messages, read_signals
 from drive_ros.core import scenario
 from drive_ros.core.bench import controller_params
 from drive_ros.core.stepper import SignalCollector, run
+from drive_ros.core.topics import topic_table
 from drive_ros.launcher import DomainLease
 
 from conftest import CLI, REPO, SCENARIOS, run_cli
@@ -74,7 +75,8 @@ def test_graph_equals_in_process_stepper(demo_runs):
 
 def test_independent_readers_see_exactly_what_the_bench_published(demo_runs):
     """rosbags and mcap + mcap-ros2-support decode every message of the graph's bag to the values
-    the core stages produced (the stepper's records)."""
+    the core stages produced (the stepper's records), under fully qualified topic names, with the
+    frame of each space vector in header.frame_id."""
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
     from rosbags.rosbag2 import Reader
@@ -83,7 +85,10 @@ def test_independent_readers_see_exactly_what_the_bench_published(demo_runs):
     sc = scenario.load(demo_runs["mp1"] / "scenario.yaml")
     collect = SignalCollector(sc)
     run(sc, sink=collect)
-    expected = {(topic, t): v for topic, rows in collect.rows.items() for t, *v in rows}
+    expected = {("/" + topic, t): v for topic, rows in collect.rows.items() for t, *v in rows}
+    frames = {"/" + t.name: t.frame for t in topic_table(sc) if t.kind == "vec3"}
+    assert frames["/i_s_abc"] == "abc" and frames["/u_s_ab_cmd"] == "alpha_beta"
+    assert frames["/i_s_dq_ref"] == "dq"
 
     def values(msg):
         if hasattr(msg, "vector"):
@@ -100,6 +105,8 @@ def test_independent_readers_see_exactly_what_the_bench_published(demo_runs):
         for conn, t, raw in reader.messages():
             msg = store.deserialize_cdr(raw, conn.msgtype)
             assert t == stamp(msg)
+            if conn.topic in frames:
+                assert msg.header.frame_id == frames[conn.topic], conn.topic
             got_rosbags[(conn.topic, t)] = values(msg)
     got_mcap = {}
     with open(next(bag.glob("*.mcap")), "rb") as f:
@@ -186,7 +193,7 @@ def _publisher_script(domain: int, values: list, delay: float) -> str:
         node.create_subscription(Clock, "/clock", lambda m: clock.append(1), QoSProfile(
             depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
         t0 = time.monotonic()
-        while (pub.get_subscription_count() < 2 or not clock) and time.monotonic() - t0 < 120:
+        while (pub.get_subscription_count() < 1 or not clock) and time.monotonic() - t0 < 120:
             rclpy.spin_once(node, timeout_sec=0.05)
         time.sleep({delay})
         for v in {values!r}:
@@ -201,8 +208,9 @@ def _publisher_script(domain: int, values: list, delay: float) -> str:
 
 
 def test_external_torque_ref_from_a_separate_publisher(tmp_path):
-    """/torque_ref from another process is applied from the next period on and recorded;
-    a NaN is rejected and the last valid value kept."""
+    """/torque_ref from another process (waiting for one subscriber, as `ros2 topic pub` does) is
+    applied from one period on and recorded with that period as its log time; a NaN is
+    rejected (recorded, logged) and the last valid value kept."""
     lease = DomainLease()
     try:
         env = dict(os.environ, ROS_DOMAIN_ID=str(lease.domain),
@@ -226,12 +234,13 @@ def test_external_torque_ref_from_a_separate_publisher(tmp_path):
     k = int(np.flatnonzero(tau != 0.0)[0])
     assert 0 < k < len(tau) - 1
     np.testing.assert_array_equal(tau[k:], 4.0)  # applied from then on, NaN did not replace it
-    # applied from the period after its arrival: the recorder logs it at the sim time it saw
-    t_arrival = sig["torque_ref"]["t"][0]
-    assert sig["rotor_ref"]["t"][k] >= t_arrival
+    # recorded with the period it applies from as its log time
+    assert sig["torque_ref"]["t"][0] == sig["rotor_ref"]["t"][k]
     sc = scenario.load(out / "scenario.yaml")
     iq = controller_params(sc).i_q_for_torque(4.0)
     np.testing.assert_array_equal(sig["i_s_dq_ref"]["y"][k:], iq)
+    refs = json.loads((out / "summary.json").read_text())["references"]
+    assert refs == {"received": 2, "applied": 1, "rejected": 1, "dropped": 0, "not_applied": 0}
 
 
 def test_sigint_leaves_a_readable_bag(tmp_path):

@@ -12,6 +12,7 @@ effort. ``std_msgs/Float64``: one float64.
 """
 from __future__ import annotations
 
+import functools
 import struct
 
 ENCAPSULATION_LE = b"\x00\x01\x00\x00"
@@ -48,31 +49,36 @@ class _Out:
         return ENCAPSULATION_LE + bytes(self.body)
 
 
-# Precompiled layouts of the bench's own messages (empty frame_id, one joint "rotor"); the
-# general encoder below gives the same bytes (tested) and serves other frame ids / joint names.
-_VEC3 = struct.Struct("<4siII4s3d")
+# Precompiled layouts of the bench's own messages (one joint "rotor"); the general encoder below
+# gives the same bytes (tested) and serves other joint names.
 _JOINT = struct.Struct("<4siII4sII6s2xI4xdI4xdI4xd")
 _SCALAR = struct.Struct("<4sd")
 _NUL4 = b"\x00\x00\x00\x00"
 
 
+@functools.cache
+def _vec3_layout(frame_id: str) -> tuple[struct.Struct, bytes]:
+    """Vector3Stamped with this frame id: Header (sec, nanosec, string), pad to 8, 3 float64."""
+    raw = frame_id.encode() + b"\x00"
+    pad = -(12 + len(raw)) % 8
+    return struct.Struct(f"<4siII{len(raw)}s{pad}x3d"), raw
+
+
 def encode(kind: str, t_ns: int, values, frame_id: str = "", joint: str = "rotor") -> bytes:
     """CDR bytes of a record ``(t_ns, values)`` of kind ``vec3``, ``joint`` or ``scalar``."""
+    if kind == "vec3":
+        layout, raw = _vec3_layout(frame_id)
+        sec, nsec = divmod(t_ns, 1_000_000_000)
+        return layout.pack(ENCAPSULATION_LE, sec, nsec, len(raw), raw, *values)
     if not frame_id and joint == "rotor":
         sec, nsec = divmod(t_ns, 1_000_000_000)
-        if kind == "vec3":
-            return _VEC3.pack(ENCAPSULATION_LE, sec, nsec, 1, _NUL4, *values)
         if kind == "joint":
             return _JOINT.pack(ENCAPSULATION_LE, sec, nsec, 1, _NUL4, 1, 6, b"rotor\x00",
                                1, values[0], 1, values[1], 1, values[2])
         if kind == "scalar":
             return _SCALAR.pack(ENCAPSULATION_LE, values[0])
     o = _Out()
-    if kind == "vec3":
-        o.header(t_ns, frame_id)
-        o.align(8)
-        o.body += struct.pack("<3d", *values)
-    elif kind == "joint":
+    if kind == "joint":
         o.header(t_ns, frame_id)
         o.pack("<I", 1)
         o.string(joint)
@@ -124,9 +130,11 @@ def decode(kind: str, data: bytes) -> tuple[int, tuple[float, ...]]:
     """``(stamp_ns, values)`` of a CDR message of kind ``vec3``, ``joint`` (first joint; effort 0
     when absent) or ``scalar`` (stamp 0). Raises ValueError on malformed data."""
     if data[:4] == ENCAPSULATION_LE:  # fast path: the bench's own layouts
-        if kind == "vec3" and len(data) == _VEC3.size and data[12:16] == b"\x01\x00\x00\x00":
-            _, sec, nsec, _, _, x, y, z = _VEC3.unpack(data)
-            return sec * 1_000_000_000 + nsec, (x, y, z)
+        if kind == "vec3" and len(data) >= 44:
+            sec, nsec, n = _HEAD.unpack_from(data, 4)
+            end = 16 + n + (-(12 + n) % 8)
+            if len(data) == end + 24 and data[15 + n] == 0:
+                return sec * 1_000_000_000 + nsec, _XYZ.unpack_from(data, end)
         if kind == "joint" and len(data) == _JOINT.size and data[12:16] == b"\x01\x00\x00\x00":
             f = _JOINT.unpack(data)
             if f[5] == 1 and f[8] == f[10] == f[12] == 1:
@@ -151,12 +159,18 @@ def decode(kind: str, data: bytes) -> tuple[int, tuple[float, ...]]:
     raise ValueError(f"no canonical CDR for kind {kind!r}")
 
 
+_HEAD = struct.Struct("<iII")
+_XYZ = struct.Struct("<3d")
+
+
 def stamp_ns(data: bytes) -> int:
-    """Header stamp (ns) of a CDR message that starts with std_msgs/Header."""
-    try:
-        return _In(data).header_ns()
-    except struct.error as exc:
-        raise ValueError(f"truncated message: {exc}") from None
+    """Header stamp (ns) of a little-endian CDR message that starts with std_msgs/Header."""
+    if len(data) < 16 or data[:4] != ENCAPSULATION_LE:
+        raise ValueError("not a little-endian CDR message with a header")
+    sec, nsec, _ = _HEAD.unpack_from(data, 4)
+    if nsec >= 1_000_000_000:
+        raise ValueError(f"bad header stamp: nanosec {nsec}")
+    return sec * 1_000_000_000 + nsec
 
 
 TYPE_NAMES = {"vec3": "geometry_msgs/msg/Vector3Stamped", "joint": "sensor_msgs/msg/JointState",

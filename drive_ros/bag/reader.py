@@ -9,6 +9,7 @@ from __future__ import annotations
 import functools
 import importlib
 import math
+import posixpath
 import re
 from collections.abc import Iterable, Iterator
 from pathlib import Path, PurePath
@@ -190,7 +191,9 @@ def read_signals(bag_dir: str | Path, topics: Iterable[str] | None = None
     Returns
     -------
     dict
-        ``{topic: {'t': int64 ns, field: float64 array, ...}}``. ``t`` is the header stamp for
+        ``{topic: {'t': int64 ns, field: float64 array, ...}}``, topics named relative to the
+        drive's namespace (``i_s_abc`` for ``/drive0/i_s_abc``: the namespace all of the bag's
+        topics share; ``topics`` may be given either way). ``t`` is the header stamp for
         types with a ``std_msgs/Header``, else the log time. Fields: Vector3Stamped ``x, y, z``;
         JointState ``position, velocity, effort`` (first joint, NaN if empty); Float64 ``data``;
         DiagnosticArray ``<status.name>/<key>`` for each value that parses as float (NaN in
@@ -198,7 +201,11 @@ def read_signals(bag_dir: str | Path, topics: Iterable[str] | None = None
     """
     times: dict[str, list[int]] = {}
     rows: dict[str, list[dict[str, float]]] = {}
-    for topic, type_name, log_time, msg in read_messages(bag_dir, topics):
+    ns = drive_namespace(bag_dir)
+    wanted = None if topics is None else [t if t.startswith("/") else ns + t
+                                          for t in _topic_set(topics)]
+    for topic, type_name, log_time, msg in read_messages(bag_dir, wanted):
+        topic = topic[len(ns):] if topic.startswith(ns) else topic
         times.setdefault(topic, []).append(_stamp_ns(msg) if hasattr(msg, "header") else log_time)
         extract = _FIELDS.get(type_name)
         rows.setdefault(topic, []).append(extract(msg) if extract else {})
@@ -211,6 +218,16 @@ def read_signals(bag_dir: str | Path, topics: Iterable[str] | None = None
                                     dtype=np.float64)
         signals[topic] = arrays
     return signals
+
+
+def drive_namespace(bag_dir: str | Path) -> str:
+    """The namespace (with a trailing ``/``) that every topic of the bag lies in: ``/drive0/``
+    for a drive under ``/drive0``, ``/`` for the root; ``''`` for relative names."""
+    names = [t for t in bag_info(bag_dir)["topics"]]
+    if not names or not all(n.startswith("/") for n in names):
+        return ""
+    common = posixpath.commonpath([posixpath.dirname(n) for n in names])
+    return common.rstrip("/") + "/"
 
 
 def bag_info(bag_dir: str | Path) -> dict:

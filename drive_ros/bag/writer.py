@@ -10,9 +10,11 @@ time, no random ids, fixed library string), so equal call sequences give byte-id
 Messages are stored in canonical CDR (``schemas.canonical_cdr``: zeroed padding, exact length),
 so equal messages give equal bytes even though Fast CDR leaves padding bytes uninitialized.
 
-Crash tolerance: chunks are small (256 KiB) and the file is flushed whenever a chunk is
-completed, so a killed process leaves every completed chunk on disk; ``reader.read_messages``
-reads such a file (no summary, no footer, maybe no ``metadata.yaml``) up to its last full chunk.
+Crash tolerance: a chunk is completed and handed to the OS when it exceeds ``chunk_size`` or
+when the caller says so (``end_chunk``: the recorder does it every few periods of simulated time,
+``drive_ros.bag.recording``), so a killed process leaves every completed chunk on disk;
+``reader.read_messages`` reads such a file (no summary, no footer, maybe no ``metadata.yaml``) up
+to its last full chunk.
 """
 from __future__ import annotations
 
@@ -29,7 +31,7 @@ __all__ = ["BagWriter", "LIBRARY", "CHUNK_SIZE"]
 LIBRARY = "drive_ros"
 """MCAP header library string (fixed, so output is deterministic)."""
 CHUNK_SIZE = 256 * 1024
-"""Uncompressed chunk size (bytes) after which a chunk is completed and flushed."""
+"""Default uncompressed chunk size (bytes) after which a chunk is completed and flushed."""
 _EMPTY_START_NS = 2**63 - 1  # rosbag2's starting_time of a bag without messages (time_point max)
 
 
@@ -54,6 +56,8 @@ class BagWriter:
         Bag directory to create; it may exist only if it is empty.
     custom_data : dict of str to str, optional
         rosbag2 ``custom_data`` entries for ``metadata.yaml`` (e.g. scenario name and seed).
+    chunk_size : int
+        Uncompressed chunk size (bytes) after which a chunk is completed.
 
     Notes
     -----
@@ -61,7 +65,8 @@ class BagWriter:
     "not set"; rosbag2 kilted itself still writes 0 everywhere).
     """
 
-    def __init__(self, bag_dir: str | Path, *, custom_data: dict[str, str] | None = None):
+    def __init__(self, bag_dir: str | Path, *, custom_data: dict[str, str] | None = None,
+                 chunk_size: int = CHUNK_SIZE):
         self.path = Path(bag_dir)
         if self.path.exists() and (not self.path.is_dir() or any(self.path.iterdir())):
             raise FileExistsError(f"bag directory {str(self.path)!r} exists and is not empty")
@@ -69,10 +74,9 @@ class BagWriter:
         self.file_name = f"{self.path.resolve().name}_0.mcap"
         self._custom_data = {str(k): str(v) for k, v in (custom_data or {}).items()}
         self._file = open(self.path / self.file_name, "wb")
-        self._mcap = Writer(self._file, chunk_size=CHUNK_SIZE, compression=CompressionType.NONE)
+        self._mcap = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.NONE)
         self._mcap.start(profile="ros2", library=LIBRARY)
         self._file.flush()
-        self._file_pos = self._file.tell()
         self._schemas: dict[str, int] = {}
         self._topics: dict[str, dict] = {}
         self._start_ns: int | None = None
@@ -149,9 +153,12 @@ class BagWriter:
         self._count += 1
         self._start_ns = log_time_ns if self._start_ns is None else min(self._start_ns, log_time_ns)
         self._end_ns = max(self._end_ns, log_time_ns)
-        if self._file.tell() != self._file_pos:  # a chunk was completed: get it to the OS now
-            self._file.flush()
-            self._file_pos = self._file.tell()
+
+    def end_chunk(self) -> None:
+        """Complete the chunk in progress (if any) and hand the file to the OS (a killed
+        process keeps it)."""
+        self._check_open()
+        self._mcap.flush()
 
     def metadata(self) -> dict:
         """The ``rosbag2_bagfile_information`` mapping for what was written so far."""
@@ -206,6 +213,15 @@ class BagWriter:
         tmp = self.path / "metadata.yaml.tmp"
         tmp.write_text(_dump({"rosbag2_bagfile_information": info}), encoding="utf-8")
         os.replace(tmp, self.path / "metadata.yaml")
+
+    def abandon(self) -> None:
+        """Stop writing without finishing the file (it could not be written: disk full); what
+        was flushed stays readable up to its last complete chunk."""
+        self._closed = True
+        try:
+            self._file.close()
+        except OSError:
+            pass
 
     def _check_open(self) -> None:
         if self._closed:

@@ -52,8 +52,10 @@ def period_ns(sc: dict) -> int:
     return int(round(sc["T_s"] * 1e9))
 
 
-def n_periods(sc: dict) -> int:
-    """Number of lockstep periods of a run (duration / T_s, rounded)."""
+def n_periods(sc: dict) -> int | None:
+    """Number of lockstep periods of a run (duration / T_s, rounded); None: until stopped."""
+    if sc["duration"] is None:
+        return None
     return max(1, int(round(sc["duration"] / sc["T_s"])))
 
 
@@ -351,12 +353,13 @@ class SpeedStage:
         self.pending: float | None = None
         self.k = 0
 
-    def external_speed(self, value) -> str | None:
-        """Queue an external speed reference (rad/s); returns an error text if rejected."""
+    def external_speed(self, value) -> tuple[float | None, str | None]:
+        """Queue an external speed reference (rad/s) for the next update: ``(value in effect or
+        None if rejected, a note for the log or None)``."""
         if not _finite(value):
-            return f"speed_ref {value!r} rejected: not a finite number"
+            return None, f"speed_ref {value!r} rejected: not a finite number"
         self.pending = value
-        return None
+        return value, None
 
     def due(self, k: int) -> bool:
         return k % self.decimation == 0
@@ -449,18 +452,19 @@ class ControllerStage:
         self.tau_from_speed = 0.0
         self.compute_ns = array("q")
 
-    def external_torque(self, value) -> str | None:
-        """Queue an external torque reference (N·m) for the next period; error text if rejected.
+    def external_torque(self, value) -> tuple[float | None, str | None]:
+        """Queue an external torque reference (N·m) for the next period: ``(value in effect or
+        None if rejected, a note for the log or None)``.
 
         Non-finite values are rejected; values beyond ±3 τ_rated are clamped (and reported).
         """
         if not _finite(value):
-            return f"torque_ref {value!r} rejected: not a finite number"
+            return None, f"torque_ref {value!r} rejected: not a finite number"
         clamped = min(max(value, -self.tau_limit), self.tau_limit)
         self.pending = clamped
         if clamped != value:
-            return f"torque_ref {value} clamped to {clamped} (limit ±3 τ_rated)"
-        return None
+            return clamped, f"clamped to {clamped} (limit ±3 τ_rated)"
+        return clamped, None
 
     def speed_reference(self, omega_ref: float, tau_ref: float) -> None:
         """Torque reference from the speed PI (rotor_ref), held until its next update."""

@@ -66,7 +66,8 @@ SCHEMA: dict[str, Any] = {
     "seed_reports": F("str", ""),
     "seed": F("int", 0, lo=0, hi=2**63 - 1),
     "T_s": F("float", 62.5e-6, lo=1e-6, hi=1e-2),
-    "duration": F("float", 0.02, lo=0.0, hi=3600.0, lo_open=True),
+    # s; null: a graph run that goes on until stopped (Ctrl-C, SIGTERM)
+    "duration": F("float", 0.02, lo=0.0, hi=3600.0, lo_open=True, optional=True),
     "machine": {
         # pmsm: params (Table B.1); im: machine.im (Table B.2); synrm: machine.synrm
         "type": F("choice", "pmsm", choices=("pmsm", "im", "synrm")),

@@ -60,8 +60,10 @@ def run(sc: dict, sink: Callable[[list[Record]], None] | None = None,
     As in the graph, a protection trip (``protection``) ends the run after
     ``PlantStage.post_fault_periods`` more periods in the safe state (``bench.plant.fault``).
     """
-    bench = Bench(sc)
     K = n_periods(sc)
+    if K is None:
+        raise ValueError("duration: null (until stopped) needs a graph run")
+    bench = Bench(sc)
     step_progress = max(1, K // 10)
     tail = None
     while tail != 0 and (tail is not None or bench.k < K):

@@ -11,7 +11,7 @@ the inverter starts to apply it.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 # Queue depth of the loop topics (reliable, keep-last): a lagging recorder loses nothing.
 DATA_DEPTH = 10000
@@ -20,8 +20,16 @@ FAULT_CODES = {"watchdog": 1, "overcurrent": 2, "overvoltage": 3}
 ROLES = ("plant", "current_sensor", "controller", "speed_pi", "recorder")
 
 
+# header.frame_id of a space vector, from the frame token of its topic name
+FRAMES = {"abc": "abc", "ab": "alpha_beta", "dq": "dq"}
+
+
 @dataclass(frozen=True)
 class Topic:
+    """One topic of the graph. ``publisher`` is a role or ``external`` (anyone: a user's
+    ``ros2 topic pub``); an external topic is recorded through its ``relay`` topic, on which the
+    role that consumes it republishes each message stamped with the period it applies from."""
+
     name: str
     kind: str
     publisher: str  # role, or "external"
@@ -30,6 +38,18 @@ class Topic:
     units: str
     description: str
     stamped: bool = True
+    relay_of: str = ""  # this topic carries the external topic of that name to the recorder
+    frame: str = field(init=False, default="")  # header.frame_id: dq, alpha_beta, abc or ''
+
+    def __post_init__(self):
+        if self.kind == "vec3":
+            token = next((t for t in self.name.split("_")[2:3] if t in FRAMES), "")
+            object.__setattr__(self, "frame", FRAMES.get(token, ""))
+
+    @property
+    def relay(self) -> str:
+        """Name of the relay topic of an external topic."""
+        return f"_relay/{self.name}"
 
 
 # Internal signals of the deadbeat controller (Fig. 3.1–3.4), all in dq (x = d, y = q).
@@ -132,11 +152,24 @@ def topic_table(sc: dict) -> list[Topic]:
           else []),
         *({"deadbeat": DEADBEAT_TOPICS, "mpc": MPC_TOPICS, "fcs": FCS_TOPICS}.get(
             sc["controller"]["type"], [])),
-        Topic("torque_ref", "scalar", "external", ("controller",), "on arrival", "N·m",
-              "external torque reference, applied from the next period on", stamped=False),
-        Topic("speed_ref", "scalar", "external", ("speed_pi",), "on arrival", "rad/s",
-              "external speed reference, applied from the next period on", stamped=False),
+        *external_topics(speed),
     ]
+
+
+def external_topics(speed: bool) -> list[Topic]:
+    """The reference the graph reads from outside (speed control: ``speed_ref``, else
+    ``torque_ref``), and its relay from the consuming role to the recorder."""
+    if speed:
+        ext = Topic("speed_ref", "scalar", "external", ("speed_pi",), "on arrival", "rad/s",
+                    "external speed reference, applied from the speed PI's next update on",
+                    stamped=False)
+    else:
+        ext = Topic("torque_ref", "scalar", "external", ("controller",), "on arrival", "N·m",
+                    "external torque reference, applied from the next period on", stamped=False)
+    relay = Topic(ext.relay, "vec3", ext.subscribers[0], (), "on arrival", ext.units,
+                  f"each {ext.name} message as received (x), stamped with the period it applies "
+                  f"from; recorded as {ext.name} (not a bag topic itself)", relay_of=ext.name)
+    return [ext, relay]
 
 
 def graph_roles(sc: dict) -> tuple[str, ...]:

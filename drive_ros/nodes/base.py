@@ -1,25 +1,35 @@
-"""What every bench node shares: parameters, the scenario, publishers, the ready and end handshakes.
+"""What every bench node shares: parameters, the scenario, identities, the ready and end handshakes.
 
-Graph protocol (all on relative topics, so a whole drive can live under a namespace):
+Graph protocol (all on relative topics, so a whole drive can live under a namespace; README,
+"Graph protocol", is the reference for a node of your own that takes part):
 
-* ``graph_ready`` (DiagnosticArray, transient-local): a node publishes it once every one of its
-  publishers has matched the subscribers the topic table expects. The plant starts period 0 only
-  when every other role of the graph is ready, so no message of the run can be lost to discovery.
-* ``run_end`` (DiagnosticArray, transient-local): the plant publishes it after the last period; every
-  node answers with its own, carrying how many messages it published per topic (and, for the
-  controller, compute-time statistics). The recorder closes the bag when it has received that many
-  on every topic, then publishes its own marker; the others exit when they see it.
-* ``recorder_progress`` (rosgraph_msgs/Clock, transient-local, depth 1): every 100 periods, the
-  oldest of the last stamps the recorder received on the topics published every period. The
-  plant does not run more than 500 periods ahead of it (back-pressure), so a slow recorder slows
-  the loop instead of losing data.
+* ``graph_ready`` (DiagnosticArray, reliable, transient-local): one status per message, its name
+  the role. Phase ``ready``: all of the node's publishers have matched the subscribers the topic
+  table expects. Phase ``armed``: the node has received ``ready`` of every role of the run, each
+  from exactly one DDS participant; that is the run's *roster* (role -> participant). The plant
+  publishes period 0 once every role is armed, so no message of the run is lost to discovery and
+  every node knows who may send what before the first message of the run. Two participants that
+  claim one role end the run before it starts (a fault naming them).
+* Every loop, control and end message is accepted only from the participant that the roster has
+  for its publishing role (the publisher's GID from the message info). Anything else is foreign:
+  dropped, counted per topic, logged once per sender, reported in the node's end marker and in
+  summary.json (``foreign_messages``); the run goes on unaffected.
+* ``run_end`` (DiagnosticArray, reliable, transient-local), ``kind`` value:
+  ``stop`` — a node asks the plant to end the run at the current period (it got SIGINT/SIGTERM);
+  ``end`` — the plant's end marker after its last period (``periods``, ``t_end_ns``,
+  ``t_last_ns``, ``ended_by``, ``fault``); every node answers once it has processed the plant's
+  last period, with how many messages it published per topic; the recorder closes the bag when
+  that many have arrived, then publishes its own ``end``, and the others exit;
+  ``config_error`` — a node could not start (bad parameter, bag directory exists): the others end
+  at once instead of waiting for the ready timeout.
+* ``recorder_progress`` (rosgraph_msgs/Clock, transient-local, depth 1): the newest stamp up to
+  which the recorder has every message of every per-period topic. The plant does not run more
+  than ``recording_bounds(T_s).max_lag`` periods ahead of it (back-pressure), so a slow recorder
+  slows the loop instead of losing data, and a killed recorder loses little.
 
-Parameters (ROS parameters, e.g. from ``config/bench.params.yaml``): ``scenario_file`` (path of a
-scenario YAML), ``overrides`` (string array of ``key.path=value``), ``seed`` (int, -1 keeps the
-scenario's), ``roles`` (string array; default: the scenario's graph), ``ready_timeout`` and
-``command_timeout`` (wall-clock s), ``use_sim_time`` (standard); the plant also reads
-``wait_for_publishers`` (int, default 0: it does not start before the external reference topics
-of the graph, ``torque_ref``/``speed_ref``, have this many publishers in all).
+Parameters (``PARAMS`` below and each node's own; ``ros2 param describe`` shows description,
+unit and range): those that take effect only at start are read-only; ``command_timeout`` (plant)
+and ``end_timeout`` (recorder) can be changed while a run goes on.
 """
 from __future__ import annotations
 
@@ -28,16 +38,21 @@ import sys
 import time
 from collections import Counter
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import rclpy
 import rclpy.experimental
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
-from rclpy.exceptions import ParameterUninitializedException
+from rclpy.exceptions import (InvalidParameterValueException, ParameterUninitializedException)
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from rclpy.subscription import Subscription
 
 from drive_ros import paths
 from drive_ros.core import scenario as scenario_mod
@@ -53,10 +68,18 @@ END_LINGER = 30.0  # s (wall) a node waits for the recorder's end marker before 
 # s (wall) a node waits, after the plant's end marker, for the inputs of the plant's last
 # period (t_last_ns) while none arrive (its upstream died); then it answers anyway
 END_INPUT_QUIET = 1.0
-# after SIGINT/SIGTERM: spin on while a node drains messages in flight (the recorder), at most
-DRAIN_MAX = 2.0  # s (wall); a second signal stops at once
-# The recorder's progress (rosgraph_msgs/Clock: the oldest of the last stamps it received on the
-# per-period topics), read by the plant for back-pressure; graph control, not recorded.
+# after SIGINT/SIGTERM: the end handshake runs as after the last period, at most this long;
+# a second signal stops at once
+STOP_DRAIN_MAX = 60.0  # s (wall)
+# SIGHUP: the launcher died (the parent-death signal drive_ros.launcher sets) or the terminal
+# closed: the same end, but within this bound
+PARENT_DEATH_DRAIN = 1.5  # s (wall)
+# A repeated signal within this time is the same stop (a terminal's Ctrl-C reaches every process
+# of the group, and ros2 launch forwards it once more); a later one stops at once.
+SIGNAL_REPEAT = 1.0  # s (wall)
+RCLError = _rclpy.RCLError
+CONFIG_ERROR_LINGER = 2.0  # s (wall) a node that cannot start waits to tell the others
+# The recorder's progress, read by the plant for back-pressure; graph control, not recorded.
 PROGRESS_TOPIC = "recorder_progress"
 PROGRESS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                           reliability=ReliabilityPolicy.RELIABLE,
@@ -67,51 +90,196 @@ class ConfigError(Exception):
     """The node's parameters or scenario are invalid (exit code 2)."""
 
 
+@dataclass(frozen=True)
+class Param:
+    """A node parameter: default, meaning, unit, range; read-only unless it applies live."""
+
+    name: str
+    default: object
+    description: str
+    unit: str = ""
+    range: tuple[float, float] | None = None
+    read_only: bool = True
+
+    def descriptor(self) -> ParameterDescriptor:
+        d = ParameterDescriptor(description=self.description, read_only=self.read_only,
+                                additional_constraints=f"unit: {self.unit}" if self.unit else "")
+        if self.range is not None and isinstance(self.default, float):
+            d.floating_point_range = [FloatingPointRange(from_value=float(self.range[0]),
+                                                         to_value=float(self.range[1]))]
+        elif self.range is not None and isinstance(self.default, int):
+            d.integer_range = [IntegerRange(from_value=int(self.range[0]),
+                                            to_value=int(self.range[1]), step=1)]
+        return d
+
+
+STRING_ARRAY = Parameter.Type.STRING_ARRAY  # an array parameter's default is "not set"
+PARAMS = (
+    Param("scenario_file", "", "scenario: a YAML file, or a name in the package's "
+          "config/scenarios (e.g. speed_step_pi); empty: demo"),
+    Param("overrides", STRING_ARRAY, "scenario overrides key.path=value, as drive-ros run --set"),
+    Param("seed", -1, "random seed; -1 keeps the scenario's", range=(-1, 2**31 - 1)),
+    Param("ready_timeout", 60.0, "wall-clock time to wait for the graph to connect", "s",
+          (0.1, 3600.0)),
+    Param("command_timeout", 10.0, "watchdog: wall-clock time the plant waits for a period's "
+          "command (applies live)", "s", (0.1, 3600.0), read_only=False),
+)
+
+
+def participant(info: dict) -> bytes:
+    """The sender's DDS participant: the GUID prefix (12 bytes) of the publisher's GID, shared
+    by every entity of one process."""
+    return bytes(info["publisher_gid"]["data"][:12])
+
+
+def subscribe_with_info(node: Node, msg_type, topic: str, callback, qos, raw: bool = False,
+                        **kwargs) -> Subscription:
+    """``node.create_subscription`` whose callback gets ``(msg, info)`` (rclpy's message info:
+    ``publisher_gid``, ``publication_sequence_number``, ...).
+
+    rclpy 9.1.2's EventsExecutor fails on a two-parameter callback (ROS_NOTES) but passes
+    ``(msg, info)`` as one tuple to a callback registered ``WithMessageInfo``;
+    SingleThreadedExecutor passes two arguments. The wrapper takes both.
+    """
+    def cb(*args):
+        callback(*(args[0] if len(args) == 1 else args))
+
+    sub = node.create_subscription(msg_type, topic, cb, qos, raw=raw, **kwargs)
+    sub._callback_type = Subscription.CallbackType.WithMessageInfo  # cb binds one argument too
+    return sub
+
+
+def subscribe_with_sender(node: Node, msg_type, topic: str, callback, qos, raw: bool = False,
+                          **kwargs) -> Subscription:
+    """``node.create_subscription`` whose callback gets ``(msg, participant)``."""
+    return subscribe_with_info(node, msg_type, topic,
+                               lambda msg, info: callback(msg, participant(info)), qos, raw=raw,
+                               **kwargs)
+
+
+class Roster:
+    """Which DDS participant plays which role of the run, from the ``ready`` markers."""
+
+    def __init__(self, roles):
+        self.roles = tuple(roles)
+        self.of: dict[str, bytes] = {}
+        self.locked = False  # after this node armed: no new claims
+
+    def claim(self, role: str, participant: bytes) -> str | None:
+        """Record a claim; the reason if it conflicts with an earlier one, or comes too late."""
+        if role not in self.roles:
+            return f"role {role!r} is not part of this run ({', '.join(self.roles)})"
+        known = self.of.get(role)
+        if known is None and not self.locked:
+            self.of[role] = participant
+            return None
+        if known == participant:
+            return None
+        return (f"role {role!r} claimed by two participants ({known.hex() if known else '-'} and "
+                f"{participant.hex()})")
+
+    def complete(self) -> bool:
+        return all(r in self.of for r in self.roles)
+
+    def missing(self) -> list[str]:
+        return [r for r in self.roles if r not in self.of]
+
+
 class BenchNode(Node):
-    """Base class of the bench nodes; subclasses set ``role``."""
+    """Base class of the bench nodes; subclasses set ``role`` and may add ``NODE_PARAMS``."""
 
     role = ""
+    NODE_PARAMS: tuple[Param, ...] = ()
 
     def __init__(self, **kwargs):
         super().__init__(self.role, **kwargs)
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
-        p = self._param
-        path = p("scenario_file", Parameter.Type.STRING, "") or str(paths.scenario("demo"))
-        overrides = list(p("overrides", Parameter.Type.STRING_ARRAY, []))
-        seed = p("seed", Parameter.Type.INTEGER, -1)
-        try:
-            self.sc = scenario_mod.load(path, overrides, None if seed < 0 else seed)
-        except scenario_mod.ScenarioError as exc:
-            raise ConfigError(str(exc)) from None
-        self.roles = tuple(p("roles", Parameter.Type.STRING_ARRAY, [])) or graph_roles(self.sc)
-        self.ready_timeout = p("ready_timeout", Parameter.Type.DOUBLE, 60.0)
-        self.command_timeout = p("command_timeout", Parameter.Type.DOUBLE, 10.0)
-        self.T_s_ns = period_ns(self.sc)
-        self.topics = {t.name: t for t in topic_table(self.sc)}
-        self.pubs = {}
         self.published = Counter()
+        self.foreign = Counter()
+        self._foreign_logged: set[tuple[str, bytes]] = set()
         self.done = False
         self.exit_code = EXIT_OK
         self.is_ready = False
+        self.is_armed = False
+        self.interrupted = False
+        self.roster = Roster(())
+        self.armed_roles: set[str] = set()
         self._ready_pub = self.create_publisher(MSG_TYPES["status"], "graph_ready", CONTROL_QOS)
         self._end_pub = self.create_publisher(MSG_TYPES["status"], "run_end", CONTROL_QOS)
-        self.create_subscription(MSG_TYPES["status"], "run_end", self._on_run_end, CONTROL_QOS)
+        try:
+            self.params = self._declare(PARAMS + self.NODE_PARAMS)
+            self.configure()
+        except ConfigError as exc:
+            self._tell_config_error(str(exc))
+            raise
+        subscribe_with_sender(self, MSG_TYPES["status"], "graph_ready", self._on_ready_marker,
+                              CONTROL_QOS)
+        subscribe_with_sender(self, MSG_TYPES["status"], "run_end", self._on_run_end,
+                              CONTROL_QOS)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.ended_roles: dict[str, dict] = {}
+        self.stop_requests: dict[str, str] = {}
         self._ended_at: float | None = None  # wall time this node published its end marker
         self.done_until = -1  # stamp of the latest period whose inputs this node has processed
         self._last_input_wall = time.monotonic()
         self._end_pending: int | None = None  # t_last_ns of the plant's end marker, not answered
-        self.interrupted = False
         self.create_timer(0.02, self._housekeeping, clock=self.steady)
         self._t_start = time.monotonic()
 
-    # -- parameters ---------------------------------------------------------------------------
-    def _param(self, name: str, ptype: Parameter.Type, default):
-        self.declare_parameter(name, ptype)
+    # -- parameters and scenario --------------------------------------------------------------
+    def _declare(self, specs) -> dict:
+        values = {}
+        for spec in specs:
+            try:
+                if spec.default is STRING_ARRAY:
+                    self.declare_parameter(spec.name, STRING_ARRAY, spec.descriptor())
+                    try:
+                        values[spec.name] = list(self.get_parameter(spec.name).value)
+                    except ParameterUninitializedException:
+                        values[spec.name] = []
+                else:
+                    values[spec.name] = self.declare_parameter(
+                        spec.name, spec.default, spec.descriptor()).value
+            except (InvalidParameterValueException, TypeError) as exc:
+                raise ConfigError(f"parameter {spec.name}: {exc}") from None
+        return values
+
+    def configure(self) -> None:
+        """Load the scenario (file or name, as the CLI resolves it) and the graph it implies."""
+        p = self.params
+        path = paths.scenario(p["scenario_file"] or "demo")
         try:
-            return self.get_parameter(name).value
-        except ParameterUninitializedException:
-            return default
+            self.sc = scenario_mod.load(path, p["overrides"], None if p["seed"] < 0 else p["seed"])
+        except scenario_mod.ScenarioError as exc:
+            raise ConfigError(f"scenario {path}: {exc}") from None
+        self.roles = graph_roles(self.sc)
+        if self.role not in self.roles:
+            raise ConfigError(
+                f"{self.role} is not part of the graph of scenario {self.sc['name']!r} "
+                f"(its roles: {', '.join(self.roles)}; speed_pi runs only when "
+                f"speed_control.enabled is true)")
+        self.roster = Roster(self.roles)
+        self.ready_timeout = p["ready_timeout"]
+        self.command_timeout = p["command_timeout"]
+        self.T_s_ns = period_ns(self.sc)
+        self.topics = {t.name: t for t in topic_table(self.sc)}
+        self.pubs = {}
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        """Live parameters take effect at once (ranges and read-only are checked by rclpy)."""
+        for prm in params:
+            if prm.name in ("command_timeout", "end_timeout"):
+                setattr(self, prm.name, float(prm.value))
+        return SetParametersResult(successful=True)
+
+    def _tell_config_error(self, text: str) -> None:
+        """Publish a ``config_error`` marker so the rest of the graph ends at once; wait up to
+        CONFIG_ERROR_LINGER s for the others to match and acknowledge it."""
+        self._end_pub.publish(status_msg(0, self.role, {"kind": "config_error"}, 2, text))
+        deadline = time.monotonic() + CONFIG_ERROR_LINGER
+        while self._end_pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        self._end_pub.wait_for_all_acked(Duration(seconds=max(0.0, deadline - time.monotonic())))
 
     # -- publishing ---------------------------------------------------------------------------
     def make_publishers(self) -> None:
@@ -124,19 +292,21 @@ class BenchNode(Node):
         for topic, t_ns, values in recs:
             pub = self.pubs.get(topic)
             if pub is not None:
-                pub.publish(encode(self.topics[topic].kind, t_ns, values))
+                t = self.topics[topic]
+                pub.publish(encode(t.kind, t_ns, values, t.frame))
                 self.published[topic] += 1
 
     def subscribe_data(self, topic: str, callback) -> None:
-        """Raw subscription to a loop topic; ``callback(topic, t_ns, values)``.
+        """Raw subscription to a loop topic; ``callback(topic, t_ns, values)`` for messages from
+        the participant the roster has for the topic's publisher. A malformed message is logged
+        and dropped; the run goes on."""
+        t = self.topics[topic]
 
-        A malformed message is logged and dropped; the run goes on.
-        """
-        kind = self.topics[topic].kind
-
-        def on_data(data: bytes) -> None:
+        def on_data(data: bytes, sender: bytes) -> None:
+            if not self.accept(topic, t.publisher, sender):
+                return
             try:
-                t_ns, values = decode(kind, data)
+                t_ns, values = decode(t.kind, data)
             except ValueError as exc:
                 self.get_logger().warning(f"malformed message on {topic} rejected: {exc}")
                 return
@@ -146,7 +316,19 @@ class BenchNode(Node):
                 self.done_until = t_ns
             self._last_input_wall = time.monotonic()
 
-        self.create_subscription(MSG_TYPES[kind], topic, on_data, DATA_QOS, raw=True)
+        subscribe_with_sender(self, MSG_TYPES[t.kind], topic, on_data, DATA_QOS, raw=True)
+
+    def accept(self, topic: str, role: str, sender: bytes) -> bool:
+        """True if ``sender`` is the run's participant for ``role``; else count and log it."""
+        if self.roster.of.get(role) == sender:
+            return True
+        self.foreign[topic] += 1
+        if (topic, sender) not in self._foreign_logged:
+            self._foreign_logged.add((topic, sender))
+            self.get_logger().warning(
+                f"foreign message on {topic} from participant {sender.hex()} dropped (only "
+                f"{role} of this run may publish it); further ones are counted")
+        return False
 
     def expected_readers(self, topic: str) -> int:
         t = self.topics[topic]
@@ -158,12 +340,25 @@ class BenchNode(Node):
         return all(pub.get_subscription_count() >= self.expected_readers(name)
                    for name, pub in self.pubs.items())
 
+    def _on_ready_marker(self, msg, sender: bytes) -> None:
+        for s in msg.status:
+            values = {kv.key: kv.value for kv in s.values}
+            problem = self.roster.claim(s.name, sender)
+            if problem is not None:
+                if self.roster.locked:
+                    self.accept("graph_ready", s.name, sender)
+                elif not self.done:
+                    self.fail_before_start(f"graph handshake: {problem}")
+                continue
+            if values.get("phase") == "armed":
+                self.armed_roles.add(s.name)
+
     def _housekeeping(self) -> None:
-        """Ready handshake until ready; after the end marker, give up waiting for the recorder
+        """Ready handshake until armed; after the end marker, give up waiting for the recorder
         after ``END_LINGER`` s (it died or was killed): exit with a fault."""
         if self.done:
             return
-        if not self.is_ready:
+        if not self.is_armed and self._ended_at is None:
             self._check_ready()
         elif self._end_pending is not None:
             self._answer_end()
@@ -172,55 +367,93 @@ class BenchNode(Node):
             self.fail(f"no end marker from the recorder {END_LINGER} s after the run ended")
 
     def _check_ready(self) -> None:
-        if self.publishers_matched() and self.inputs_ready():
+        if not self.is_ready and self.publishers_matched():
             self.is_ready = True
-            self._ready_pub.publish(status_msg(0, self.role, {"ready": "true"}))
-            self.on_ready()
+            self._ready_pub.publish(status_msg(0, self.role, {"phase": "ready"}))
+        if self.is_ready and self.roster.complete() and self.inputs_ready():
+            self.is_armed = self.roster.locked = True
+            self._ready_pub.publish(status_msg(0, self.role, {"phase": "armed"}))
+            self.on_armed()
         elif time.monotonic() - self._t_start > self.ready_timeout:
             missing = [n for n, pub in self.pubs.items()
                        if pub.get_subscription_count() < self.expected_readers(n)]
-            text = (f"graph not ready after {self.ready_timeout} s; unmatched topics: {missing}"
-                    f"{self.inputs_missing()}")
-            # an end marker with the fault, so that the recorder closes its (empty) bag and ends
-            self.publish_run_end(0, level=2, message=text)
-            self._end_pub.wait_for_all_acked(Duration(seconds=1.0))
-            self.fail(text)
+            text = f"graph not ready after {self.ready_timeout} s"
+            if missing:
+                text += f"; unmatched topics: {missing}"
+            if self.roster.missing():
+                text += f"; roles not ready: {self.roster.missing()}"
+            self.fail_before_start(text + self.inputs_missing())
+
+    def fail_before_start(self, text: str) -> None:
+        """The run cannot start: an end marker with the fault (the recorder closes its empty bag
+        and ends), then exit 1."""
+        self.publish_run_end(0, {"kind": "end", "ended_by": "handshake", "fault": text},
+                             level=2, message=text)
+        self._end_pub.wait_for_all_acked(Duration(seconds=1.0))
+        self.fail(text)
 
     def inputs_ready(self) -> bool:
-        """Extra readiness condition of a role (the plant waits for the others)."""
+        """Extra condition of a role before it arms (e.g. the plant waits for the others)."""
         return True
 
     def inputs_missing(self) -> str:
         return ""
 
-    def on_ready(self) -> None:
-        """Called once when this node is ready."""
+    def on_armed(self) -> None:
+        """Called once when this node is armed."""
 
     # -- end handshake ------------------------------------------------------------------------
     def publish_run_end(self, t_ns: int, extra: dict | None = None, level: int = 0,
                         message: str = "") -> None:
-        values = {f"count/{k}": v for k, v in sorted(self.published.items())}
+        values = {"kind": "end", **{f"count/{k}": v for k, v in sorted(self.published.items())},
+                  **{f"foreign/{k}": v for k, v in sorted(self.foreign.items())}}
         values.update(extra or {})
         self._end_pub.publish(status_msg(t_ns, self.role, values, level, message))
 
-    def _on_run_end(self, msg) -> None:
+    def _on_run_end(self, msg, sender: bytes) -> None:
         for s in msg.status:
+            values = {kv.key: kv.value for kv in s.values}
+            kind = values.get("kind", "end")
+            if kind == "config_error":  # from a node that never joined: trusted before start
+                if not self.is_armed and not self.done:
+                    self.fail(f"{s.name} could not start: {s.message}")
+                continue
+            if not self.accept("run_end", s.name, sender):
+                continue
+            if kind == "stop":
+                if s.name not in self.stop_requests:
+                    self.stop_requests[s.name] = values.get("reason", "")
+                    self.on_stop_request(s.name)
+                continue
             if s.name in self.ended_roles:
                 continue
-            self.ended_roles[s.name] = {kv.key: kv.value for kv in s.values}
-            self.ended_roles[s.name]["_level"] = s.level[0] if s.level else 0
-            self.ended_roles[s.name]["_message"] = s.message
+            values["_level"] = s.level[0] if s.level else 0
+            values["_message"] = s.message
+            self.ended_roles[s.name] = values
             self.on_run_end(s.name)
+
+    def on_stop_request(self, role: str) -> None:
+        """A node asked to end the run (the plant acts on it)."""
 
     def on_run_end(self, role: str) -> None:
         """Default: answer the plant's end marker once the inputs of the plant's last period are
         processed (after a fault the plant runs ahead of the loop), then exit when the recorder
         has closed."""
+        if self.handshake_failed(role):
+            return
         if role == "plant" and self.role not in self.ended_roles:
             self._end_pending = int(self.ended_roles["plant"].get("t_last_ns", "-1"))
             self._answer_end()
         if role == "recorder" or ("recorder" not in self.roles and role == "plant"):
             self.done = True
+
+    def handshake_failed(self, role: str) -> bool:
+        """A node's end marker says the handshake failed before this node armed: fail too."""
+        info = self.ended_roles[role]
+        if info.get("ended_by") == "handshake" and not self.is_armed:
+            self.fail(f"{role}: {info.get('_message', '')}")
+            return True
+        return False
 
     def _answer_end(self) -> None:
         if (self.done_until >= self._end_pending
@@ -239,14 +472,18 @@ class BenchNode(Node):
     def end_values(self) -> dict:
         return {}
 
-    def interrupt(self) -> None:
-        """SIGINT/SIGTERM arrived: stop producing new periods (the plant); the executor goes on
-        spinning while any node is ``draining()``, then ``shutdown`` runs."""
+    def request_stop(self, reason: str) -> None:
+        """SIGINT/SIGTERM arrived: ask the plant to end the run at the current period; the end
+        handshake then runs as after the last period (the plant overrides this). Before the
+        run is armed there is nothing to finish: the node ends at once."""
         self.interrupted = True
-
-    def draining(self) -> bool:
-        """After ``interrupt``: True while this node still takes in messages in flight."""
-        return False
+        if self.done:
+            return
+        if not self.is_armed:
+            self.done = True
+            self.exit_code = EXIT_FAULT
+            return
+        self._end_pub.publish(status_msg(0, self.role, {"kind": "stop", "reason": reason}))
 
     def shutdown(self, interrupted: bool) -> None:
         """Hook run once when the process stops (the recorder closes its bag here)."""
@@ -274,17 +511,49 @@ class StampJoiner:
             self.callback(t_ns, slot)
 
 
+def clock_remap(args: list[str]) -> list[str]:
+    """ROS arguments with ``/clock`` remapped into the drive's namespace.
+
+    A drive started under a namespace (``-r __ns:=/drive0``) keeps its simulated time on
+    ``/drive0/clock``, so drives sharing a ROS domain do not see each other's time: rclpy's time
+    source subscribes to the absolute ``/clock``. An explicit ``/clock`` remap is left alone.
+    """
+    ns = None
+    for i, a in enumerate(args[:-1]):
+        if a in ("-r", "--remap") and args[i + 1].startswith("__ns:="):
+            ns = args[i + 1][len("__ns:="):]
+        if a in ("-r", "--remap") and args[i + 1].startswith("/clock:="):
+            return args
+    if not ns or ns == "/":
+        return args
+    return [*args, "--ros-args", "-r", f"/clock:=/{ns.strip('/')}/clock"]
+
+
 def spin_nodes(node_classes, args=None) -> int:
-    """Create the nodes (one process), spin until all are done or a signal arrives; exit code."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = {"signal": None, "count": 0}
+    """Create the nodes (one process), spin until all are done; exit code.
+
+    The first SIGINT/SIGTERM ends the run at the current period through the end handshake (so
+    the bag gets every message that was published), at most ``STOP_DRAIN_MAX`` s (SIGHUP:
+    ``PARENT_DEATH_DRAIN``); a second one, ``SIGNAL_REPEAT`` s later or more, stops at once.
+    Exit code 128 + signal after a signal.
+    """
+    args = clock_remap(list(sys.argv if args is None else args))
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except RCLError as exc:  # e.g. a --params-file that does not exist or does not parse
+        print(f"drive_ros: bad ROS arguments: {str(exc).split(', at ')[0]}", file=sys.stderr)
+        return EXIT_CONFIG
+    stop = {"signal": None, "count": 0, "at": 0.0}
 
     def on_signal(signum, _frame):
-        stop["signal"] = signum
-        stop["count"] += 1
+        now = time.monotonic()
+        if stop["signal"] is None or now - stop["at"] > SIGNAL_REPEAT:
+            stop["count"] += 1
+        if stop["signal"] is None:
+            stop["signal"], stop["at"] = signum, now
 
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, on_signal)
     nodes = []
     try:
         try:
@@ -295,15 +564,19 @@ def spin_nodes(node_classes, args=None) -> int:
         executor = rclpy.experimental.EventsExecutor()
         for n in nodes:
             executor.add_node(n)
-        while not all(n.done for n in nodes) and stop["signal"] is None:
+        deadline = None
+        while not all(n.done for n in nodes) and stop["count"] < 2:
+            if stop["signal"] is not None and deadline is None:
+                name = signal.Signals(stop["signal"]).name
+                for n in nodes:
+                    n.request_stop(name)
+                drain = PARENT_DEATH_DRAIN if stop["signal"] == signal.SIGHUP else STOP_DRAIN_MAX
+                deadline = time.monotonic() + drain
+            if deadline is not None and time.monotonic() > deadline:
+                print(f"drive_ros: end handshake not complete {drain} s after {name}; "
+                      f"stopping", file=sys.stderr)
+                break
             executor.spin_once(timeout_sec=0.05)
-        if stop["signal"] is not None:  # take in what is in flight, so the bag is complete
-            for n in nodes:
-                n.interrupt()
-            deadline = time.monotonic() + DRAIN_MAX
-            while (any(n.draining() for n in nodes) and stop["count"] == 1
-                   and time.monotonic() < deadline):
-                executor.spin_once(timeout_sec=0.02)
         for n in nodes:
             n.shutdown(interrupted=stop["signal"] is not None)
         if stop["signal"] is not None:
@@ -313,4 +586,3 @@ def spin_nodes(node_classes, args=None) -> int:
         for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown()
-

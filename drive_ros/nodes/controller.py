@@ -1,7 +1,8 @@
 """Controller node: current control law chosen by the scenario (``controller.type``).
 
 Subscribes the measurement of t_k (and, in speed control, the speed PI's ``rotor_ref``), publishes
-u[k+1] stamped t_k+1. ``torque_ref`` (std_msgs/Float64, N·m) from any publisher is applied from the
+u[k+1] stamped t_k+1. In torque control it is the one subscriber of ``torque_ref``
+(std_msgs/Float64, N·m, from any publisher; :mod:`drive_ros.nodes.references`): applied from the
 next period on; non-finite values are rejected and logged, the last valid value is kept.
 """
 from __future__ import annotations
@@ -9,11 +10,12 @@ from __future__ import annotations
 from drive_ros.core.bench import ControllerStage, compute_time_stats
 
 from .base import BenchNode, StampJoiner, spin_nodes
-from .messages import MSG_TYPES, REF_QOS
+from .references import WAIT_FOR_PUBLISHERS, ReferenceInput
 
 
 class ControllerNode(BenchNode):
     role = "controller"
+    NODE_PARAMS = (WAIT_FOR_PUBLISHERS,)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -30,26 +32,33 @@ class ControllerNode(BenchNode):
         self.joiner = StampJoiner(required, self.on_period)
         for topic in inputs:
             self.subscribe_data(topic, self.joiner.add)
-        self.create_subscription(MSG_TYPES["scalar"], "torque_ref", self.on_torque_ref, REF_QOS)
+        self.refs = (None if self.stage.speed_mode
+                     else ReferenceInput(self, self.stage.external_torque))
 
-    def on_torque_ref(self, msg) -> None:
-        problem = self.stage.external_torque(msg.data)
-        if problem:
-            self.get_logger().warning(problem)
-        else:
-            self.get_logger().info(f"torque_ref {msg.data} N·m applied from the next period on")
+    def inputs_ready(self) -> bool:
+        return self.refs is None or self.refs.ready()
+
+    def inputs_missing(self) -> str:
+        return "" if self.refs is None else self.refs.missing()
 
     def on_period(self, t_ns: int, inputs: dict) -> None:
         if "rotor_ref" in inputs:
             _, w_ref, tau_ref = inputs["rotor_ref"]
             self.stage.speed_reference(w_ref, tau_ref)
+        relays = self.refs.take(t_ns) if self.refs is not None else []
         i_meas, rotor = inputs["i_s_abc_meas"], inputs["rotor_meas"]
-        self.publish_records(self.stage.step(t_ns, i_meas, rotor[0], rotor[1]))
+        self.publish_records(relays + self.stage.step(t_ns, i_meas, rotor[0], rotor[1]))
+
+    def finish_run(self, t_end_ns) -> None:
+        if self.refs is not None:
+            self.publish_records(self.refs.leftover(int(t_end_ns)))
+        super().finish_run(t_end_ns)
 
     def end_values(self) -> dict:
         budget = self.sc["T_s"] - self.sc["sensor"]["conversion_time"]
         stats = compute_time_stats(self.stage.compute_ns, budget)
-        return {f"compute/{k}": v for k, v in stats.items()}
+        values = {f"compute/{k}": v for k, v in stats.items()}
+        return values | (self.refs.end_values() if self.refs is not None else {})
 
 
 def main(args=None) -> None:

@@ -20,8 +20,9 @@ MSG_TYPES = {"vec3": Vector3Stamped, "joint": JointState, "scalar": Float64,
 # Loop data: reliable, keep-last deep enough that a lagging recorder loses nothing.
 DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DATA_DEPTH,
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-# External references, as `ros2 topic pub` offers them (reliable, volatile, depth 10).
-REF_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+# External references, compatible with what `ros2 topic pub` offers (reliable, volatile); deep,
+# so that a burst is taken in whole (beyond the depth the newest are kept, the others counted).
+REF_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 # Graph control (ready / end markers): late joiners still see them.
 CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,

@@ -15,19 +15,14 @@ from __future__ import annotations
 
 import time
 
-from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 
+from drive_ros.bag.recording import recording_bounds
 from drive_ros.core.bench import PlantStage, n_periods
 
-from .base import EXIT_FAULT, PROGRESS_QOS, PROGRESS_TOPIC, BenchNode, spin_nodes
-from .messages import CONTROL_QOS, DATA_QOS, MSG_TYPES, stamp
-
-# Back-pressure: the plant does not start period k while the recorder's progress is more than
-# this many periods behind, so a lagging recorder never loses messages to the keep-last history
-# of the data topics (DATA_DEPTH) and stays within the recorder's sort margin (2000 periods).
-# Pacing only: the records stay the same.
-MAX_RECORDER_LAG = 500
+from .base import (EXIT_FAULT, PROGRESS_QOS, PROGRESS_TOPIC, BenchNode, spin_nodes,
+                   subscribe_with_sender)
+from .messages import DATA_QOS, stamp
 
 
 def fault_text(fault: tuple, safe_state: str, T_s_ns: int, reason: str = "command missing") -> str:
@@ -48,51 +43,44 @@ class PlantNode(BenchNode):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.wait_for_publishers = self._param("wait_for_publishers", Parameter.Type.INTEGER, 0)
         self.stage = PlantStage(self.sc)
-        self.K = n_periods(self.sc)
+        self.K = n_periods(self.sc)  # None: until stopped
         self.k = 0
         self.make_publishers()
         self.clock_pub = self.create_publisher(ClockMsg, "/clock", DATA_QOS)
         self.subscribe_data(self.stage.command_topic, self.on_command)
-        self.create_subscription(MSG_TYPES["status"], "graph_ready", self.on_ready_marker,
-                                 CONTROL_QOS)
-        self.ready_roles: set[str] = set()
         self.running = False
+        self.started = False
         self.last_period_wall = time.monotonic()
-        self.progress_every = max(1, self.K // 10)
-        self.recorded_ns = -1  # the recorder's progress (stamp of the last i_s_abc it received)
+        self.progress_every = max(1, (self.K or 160_000) // 10)
+        # back-pressure: the plant does not start period k while the recorder's progress is more
+        # than this many periods behind (pacing only: the records stay the same), so a lagging
+        # recorder loses nothing to the keep-last history of the data topics and a killed one
+        # little (drive_ros.bag.recording.recording_bounds)
+        self.max_lag = recording_bounds(self.T_s_ns).max_lag
+        self.recorded_ns = -1  # the recorder's progress: it has everything up to this stamp
         self.waiting_since: float | None = None  # wall time the plant began to wait for it
         self.watchdog_reason = "command missing"
         if "recorder" in self.roles:
-            self.create_subscription(ClockMsg, PROGRESS_TOPIC, self.on_recorder_progress,
-                                     PROGRESS_QOS)
+            subscribe_with_sender(self, ClockMsg, PROGRESS_TOPIC, self.on_recorder_progress,
+                                  PROGRESS_QOS)
         self.create_timer(0.1, self.watchdog, clock=self.steady)
 
-    def on_ready_marker(self, msg) -> None:
-        self.ready_roles.update(s.name for s in msg.status)
-
-    def external_publishers(self) -> int:
-        """Publishers (any type) on the external reference topics this graph reads."""
-        return sum(self.count_publishers(n) for n, t in self.topics.items()
-                   if t.publisher == "external" and set(t.subscribers) & set(self.roles))
-
     def inputs_ready(self) -> bool:
-        return (all(r in self.ready_roles for r in self.roles if r != self.role)
-                and self.external_publishers() >= self.wait_for_publishers)
+        """The plant arms (and starts period 0) once every other role is armed."""
+        return all(r in self.armed_roles for r in self.roles if r != self.role)
 
     def inputs_missing(self) -> str:
-        missing = [r for r in self.roles if r != self.role and r not in self.ready_roles]
-        text = f"; roles not ready: {missing}" if missing else ""
-        n = self.external_publishers()
-        if n < self.wait_for_publishers:
-            text += f"; {n} of {self.wait_for_publishers} reference publishers"
-        return text
+        missing = [r for r in self.roles if r != self.role and r not in self.armed_roles]
+        return f"; roles not armed: {missing}" if missing else ""
 
-    def on_ready(self) -> None:
-        self.running = True
+    def on_armed(self) -> None:
+        if self._ended_at is not None:  # stopped during the handshake
+            return
+        self.running = self.started = True
         self.t_first_period = time.monotonic()
-        self.get_logger().info(f"graph ready ({', '.join(self.roles)}); running {self.K} periods")
+        todo = f"{self.K} periods" if self.K is not None else "until stopped"
+        self.get_logger().info(f"graph armed ({', '.join(self.roles)}); running {todo}")
         self.publish_period()
 
     def publish_period(self) -> None:
@@ -107,7 +95,7 @@ class PlantNode(BenchNode):
         """Publish the next period, unless the recorder lags too far behind: then wait for its
         progress (``on_recorder_progress``)."""
         lag = self.stage.t_ns - self.recorded_ns
-        if "recorder" in self.roles and lag > MAX_RECORDER_LAG * self.T_s_ns:
+        if "recorder" in self.roles and lag > self.max_lag * self.T_s_ns:
             if self.waiting_since is None:
                 self.waiting_since = time.monotonic()
                 self._wait_logged = False
@@ -115,7 +103,9 @@ class PlantNode(BenchNode):
         self.waiting_since = None
         self.publish_period()
 
-    def on_recorder_progress(self, msg) -> None:
+    def on_recorder_progress(self, msg, sender: bytes) -> None:
+        if not self.accept(PROGRESS_TOPIC, "recorder", sender):
+            return
         self.recorded_ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
         if self.waiting_since is not None and self.running:
             self.next_period()
@@ -130,13 +120,36 @@ class PlantNode(BenchNode):
         self.stage.command(values)
         self.k += 1
         if self.k % self.progress_every == 0:
-            self.get_logger().info(f"progress {self.k}/{self.K} periods "
-                                   f"({100 * self.k // self.K} %)")
-        if self.k >= self.K:
+            done = f"{self.k}/{self.K} periods ({100 * self.k // self.K} %)" if self.K else \
+                f"{self.k} periods ({self.stage.t_ns * 1e-9:.6g} s simulated)"
+            self.get_logger().info(f"progress {done}")
+        if self.stop_requests or self.interrupted:
             self.running = False
-            self.end(t_ns)
+            self.end(t_ns, ended_by=self._stop_reason())
+        elif self.K is not None and self.k >= self.K:
+            self.running = False
+            self.end(t_ns, ended_by="duration")
         else:
             self.next_period()
+
+    def _stop_reason(self) -> str:
+        return "; ".join(f"{reason or 'stop'} ({role})"
+                         for role, reason in sorted(self.stop_requests.items())) or "stop"
+
+    def on_stop_request(self, role: str) -> None:
+        """End the run at the current period: now if the plant waits for nothing, else when the
+        command of the period in progress arrives (``on_command``)."""
+        self.get_logger().info(f"stop requested by {role} ({self.stop_requests[role]})")
+        if self._ended_at is not None:
+            return
+        if not self.started or (self.running and self.waiting_since is not None):
+            self.running = False
+            self.end(self.stage.t_ns, ended_by=self._stop_reason())
+
+    def request_stop(self, reason: str) -> None:
+        self.interrupted = True
+        self.stop_requests.setdefault(self.role, reason)
+        self.on_stop_request(self.role)
 
     def safe_state_tail(self) -> None:
         """After a fault: log it, simulate the safe state for a few periods (commands ignored, no
@@ -150,20 +163,24 @@ class PlantNode(BenchNode):
             self.k += 1
             self.publish_period()
         self.exit_code = EXIT_FAULT
-        self.end(self.stage.t_ns, fault)
+        self.end(self.stage.t_ns, "fault", fault)
 
-    def end(self, t_ns: int, fault: str = "") -> None:
-        loop_s = time.monotonic() - self.t_first_period
+    def end(self, t_ns: int, ended_by: str, fault: str = "") -> None:
+        """The plant's end marker: the periods that ran and what ended the run."""
+        loop_s = time.monotonic() - self.t_first_period if self.started else 0.0
         # t_last_ns: the last period the plant published; the other nodes answer the end marker
         # once they have processed it (base.BenchNode.on_run_end)
-        values = {"t_end_ns": t_ns, "t_last_ns": self.stage.t_ns if fault else t_ns - self.T_s_ns,
-                  "periods": self.k, "fault": fault, "loop_wall_s": loop_s}
+        t_last = self.stage.t_ns if fault else t_ns - self.T_s_ns
+        values = {"t_end_ns": t_ns, "t_last_ns": t_last if self.started else -1,
+                  "periods": self.k, "ended_by": ended_by, "fault": fault, "loop_wall_s": loop_s}
         if self.stage.fault is not None:
             kind, t_f, value, threshold = self.stage.fault
             values.update({"fault_kind": kind, "fault_t_ns": t_f, "fault_value": repr(value),
                            "fault_threshold": repr(threshold),
                            "safe_state": self.stage.safe_state})
         self.publish_run_end(t_ns, values, level=2 if fault else 0, message=fault)
+        self.get_logger().info(f"run ended ({ended_by}) after {self.k} periods, "
+                               f"t = {t_ns * 1e-9:.6g} s simulated")
         self.mark_ended()
         if "recorder" not in self.roles:
             self.done = True
@@ -174,14 +191,14 @@ class PlantNode(BenchNode):
             if waited > 1.0 and not self._wait_logged:
                 self._wait_logged = True
                 self.get_logger().warning(
-                    f"waiting for the recorder: more than {MAX_RECORDER_LAG} periods behind "
+                    f"waiting for the recorder: more than {self.max_lag} periods behind "
                     f"for {waited:.1f} s (back-pressure)")
             if waited > self.command_timeout:
                 self.get_logger().error(
-                    f"recorder more than {MAX_RECORDER_LAG} periods behind for "
+                    f"recorder more than {self.max_lag} periods behind for "
                     f"{self.command_timeout} s (watchdog)")
                 self.waiting_since = None
-                self.watchdog_reason = f"recorder more than {MAX_RECORDER_LAG} periods behind"
+                self.watchdog_reason = f"recorder more than {self.max_lag} periods behind"
                 self.stage.trip("watchdog")
                 self.publish_period()
             return
@@ -197,10 +214,8 @@ class PlantNode(BenchNode):
     def on_run_end(self, role: str) -> None:
         if role == "recorder":
             self.done = True
-
-    def interrupt(self) -> None:
-        super().interrupt()
-        self.running = False  # no new period after SIGINT/SIGTERM
+        else:
+            self.handshake_failed(role)
 
 
 def main(args=None) -> None:

@@ -86,6 +86,10 @@ class PlayerNode(Node):
             self.pubs[topic].publish(data)
             self.published += 1
 
+    def request_stop(self, reason: str) -> None:
+        """SIGINT/SIGTERM: stop playing (spin_nodes calls this on every node)."""
+        self.done = True
+
     def shutdown(self, interrupted: bool) -> None:
         """Nothing to close (spin_nodes calls this on every node)."""
 

@@ -1,98 +1,146 @@
 """Recorder node: raw subscriptions to every topic of the graph, written to a rosbag2 MCAP bag.
 
-Log time of a stamped message is its header stamp (simulated time); of an unstamped one
-(``torque_ref``/``speed_ref`` from outside) the latest simulated time seen on ``i_s_abc``.
-The bag is closed when every node's end marker says how many messages it published and that many
-have arrived, or when markers or messages are still missing after ``end_timeout`` s without any
-new message (a node died; then with an error naming the missing roles), or on SIGINT/SIGTERM: in
-every case it is a complete, readable bag of what was recorded. Parameter ``bag_dir`` (string):
-output directory (must not exist or be empty).
+Topic names in the bag are fully qualified (``/drive0/i_s_abc`` under a namespace). Log time is
+the header stamp (simulated time). An external reference (``torque_ref``/``speed_ref``) is not
+subscribed here: the role that applies it republishes each message on its relay topic, stamped
+with the period it applies from, and the bag gets it under its own name with that log time —
+so a ``ros2 topic pub --once``, which waits for one subscriber only, is applied and recorded.
+
+Writing is incremental (README, "Crash-safe recording"): a message is written once every
+per-period topic has arrived up to ``HOLD`` periods past its stamp (the watermark), in (stamp,
+topic) order whatever the arrival order, and chunks are completed every ``CHUNK`` periods, so a
+killed recorder leaves all but the last moments of the run readable. The bag is closed when
+every node's end marker says how many messages it published and that many have arrived, or
+when markers or messages are still missing after ``end_timeout`` s without any new message (a
+node died; then with an error naming what is missing), or after a second signal. Parameter
+``bag_dir`` (string): output directory (must not exist or be empty); a relative one lies below
+the node's namespace (``drive0/<bag_dir>`` for ``/drive0``).
 """
 from __future__ import annotations
 
+import errno
 import json
 import time
 from collections import Counter
 from pathlib import Path
 
 from rclpy.duration import Duration
-from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from drive_ros.bag.cdr import TYPE_NAMES, stamp_ns
-from drive_ros.bag.recording import open_recording
+from drive_ros.bag.cdr import decode, encode, stamp_ns
+from drive_ros.bag.recording import open_recording, recording_bounds
 
-from .base import PROGRESS_QOS, PROGRESS_TOPIC, BenchNode, spin_nodes
-from drive_ros.core.topics import DATA_DEPTH
-
-from .messages import DATA_QOS, MSG_TYPES, REF_QOS, stamp
-
-# Hold messages this many periods of simulated time before writing, so that the interleaving
-# of topics on arrival never changes the file (see drive_ros.bag.recording).
-SORT_MARGIN_PERIODS = 2000
-# Progress report for the plant's back-pressure (drive_ros.nodes.plant.MAX_RECORDER_LAG) on
-# PROGRESS_TOPIC, every PROGRESS_EVERY periods: the oldest of the last stamps received on the
-# topics published every period.
-PROGRESS_EVERY = 100
+from .base import (PROGRESS_QOS, PROGRESS_TOPIC, BenchNode, ConfigError, Param, spin_nodes,
+                   subscribe_with_sender)
+from .messages import DATA_QOS, MSG_TYPES, stamp
 
 
 class RecorderNode(BenchNode):
     role = "recorder"
+    NODE_PARAMS = (
+        Param("bag_dir", "bag", "bag directory to create (must not exist or be empty); a "
+              "relative path lies below the namespace"),
+        Param("end_timeout", 10.0, "wall-clock time without progress after which the recorder "
+              "closes the bag with what arrived (applies live)", "s", (0.1, 3600.0),
+              read_only=False),
+        Param("report_file", "", "JSON file for the end markers of all roles (empty: none)"),
+    )
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.bag_dir = self._param("bag_dir", Parameter.Type.STRING, "bag")
-        self.end_timeout = self._param("end_timeout", Parameter.Type.DOUBLE, 10.0)
-        self.report_file = self._param("report_file", Parameter.Type.STRING, "")
-        topics = list(self.topics.values())
-        self.recording = open_recording(self.bag_dir, topics, SORT_MARGIN_PERIODS * self.T_s_ns)
+        self.end_timeout = self.params["end_timeout"]
+        self.report_file = self.params["report_file"]
+        ns = self.get_namespace().strip("/")
+        bag = Path(self.params["bag_dir"])
+        self.bag_dir = bag if bag.is_absolute() or not ns else Path(ns) / bag
+        self.bounds = recording_bounds(self.T_s_ns)
+        topics = [t for t in self.topics.values() if not t.relay_of]
+        self.fq = {t.name: self.resolve_topic_name(t.name) for t in self.topics.values()}
+        try:
+            self.recording = open_recording(self.bag_dir, topics, self.bounds.hold * self.T_s_ns,
+                                            self.T_s_ns, names=self.fq)
+        except FileExistsError as exc:
+            self._tell_config_error(str(exc))
+            raise ConfigError(str(exc)) from None
         self.received = Counter()
-        self.now_ns = 0
+        self.disk_error = ""
         self.end_wait_start = None  # wall time of the last progress while waiting for the end
         self._progress = 0
-        for t in topics:
-            qos = DATA_QOS if t.stamped else REF_QOS
-            self.create_subscription(MSG_TYPES[t.kind], t.name,
-                                     lambda data, t=t: self.on_message(t, data), qos, raw=True)
+        for t in self.topics.values():
+            if t.publisher != "external":
+                subscribe_with_sender(self, MSG_TYPES[t.kind], t.name,
+                                      lambda data, sender, t=t: self.on_message(t, data, sender),
+                                      DATA_QOS, raw=True)
         self.progress_pub = self.create_publisher(ClockMsg, PROGRESS_TOPIC, PROGRESS_QOS)
-        self._progress_step = PROGRESS_EVERY * self.T_s_ns
-        self._next_progress = 0
         self._progress_sent = -1
-        # last stamp received per topic published every period: the progress is their minimum
-        self.last_stamp = {t.name: -1 for t in topics
-                           if t.stamped and t.rate == "T_s" and t.publisher != "external"}
+        # per-period topics: (their next stamp - 1 after the last one received) is how far
+        # they are complete; the watermark is the least of them
+        self.complete_to = {t.name: -1 for t in self.topics.values()
+                            if t.publisher != "external" and t.rate == "T_s"}
+        self.watermark = -1
+        self._last_data_wall = time.monotonic()
         self.create_timer(0.05, self.check_complete, clock=self.steady)
 
-    def on_message(self, topic, data: bytes) -> None:
-        if self.recording.closed:
+    def on_message(self, topic, data: bytes, sender: bytes) -> None:
+        if self.recording.closed or not self.accept(topic.name, topic.publisher, sender):
             return
-        if topic.stamped:
-            try:
-                t_ns = stamp_ns(data)
-            except ValueError as exc:
-                self.get_logger().warning(f"malformed message on {topic.name} not recorded: {exc}")
-                return
-        else:
-            t_ns = self.now_ns
-        self.recording.add(topic.name, data, t_ns)
+        try:
+            if topic.relay_of:  # an external reference as applied: recorded under its name
+                t_ns, (value, _, _) = decode("vec3", data)
+                name, data = topic.relay_of, encode("scalar", 0, (value,))
+            else:
+                t_ns, name = stamp_ns(data), topic.name
+        except ValueError as exc:
+            self.get_logger().warning(f"malformed message on {topic.name} not recorded: {exc}")
+            return
         self.received[topic.name] += 1
-        if topic.name in self.last_stamp:
-            self.last_stamp[topic.name] = t_ns
-        if topic.name == "i_s_abc":
-            self.now_ns = t_ns
-            self.recording.advance(t_ns)
-            if t_ns >= self._next_progress:
-                self._next_progress = t_ns + self._progress_step
-                self.publish_progress()
+        self._last_data_wall = time.monotonic()
+        try:
+            self.recording.add(name, data, t_ns)
+            if topic.name in self.complete_to and t_ns > self.complete_to[topic.name]:
+                self.complete_to[topic.name] = t_ns
+                mark = min(self.complete_to.values())
+                if mark >= self.watermark + self.bounds.progress_every * self.T_s_ns:
+                    self.watermark = mark
+                    self.recording.advance(mark)
+                    self.publish_progress()
+        except OSError as exc:
+            self.on_disk_error(exc)
+
+    def check_liveness(self) -> None:
+        """A wall-clock check outside the plant's own loop: while the run goes on, no period for
+        longer than the plant's watchdog could take (2 command_timeout + 1 s) means the plant
+        stopped making progress (stuck, stopped, or computing without end): a fault."""
+        limit = 2.0 * self.command_timeout + 1.0
+        idle = time.monotonic() - self._last_data_wall
+        if self.is_armed and self.end_wait_start is None and idle > limit:
+            text = (f"plant made no progress for {idle:.3g} s (last period t = "
+                    f"{max(0, self.watermark) * 1e-9:.6g} s): liveness fault; bag closed with "
+                    f"what arrived")
+            self.request_stop("plant made no progress")
+            self.close_and_end(text)
+
+    def on_disk_error(self, exc: OSError) -> None:
+        """The bag cannot be written (disk full, I/O error): stop the run, report how far the
+        bag is readable, exit 1."""
+        cause = "disk full" if exc.errno == errno.ENOSPC else f"cannot write the bag: {exc}"
+        upto = self.recording.flushed_until
+        self.disk_error = (f"{cause}; bag {self.bag_dir} readable up to t = {upto * 1e-9:.6g} s "
+                           f"(its last complete chunk)")
+        self.get_logger().error(self.disk_error)
+        self.recording.abandon()
+        self.request_stop("disk full" if exc.errno == errno.ENOSPC else "bag write error")
+        self.close_and_end(self.disk_error)
 
     def publish_progress(self) -> None:
-        """The oldest last stamp of the per-period topics, if it moved (back-pressure)."""
-        progress = max(0, min(self.last_stamp.values()))
-        if progress != self._progress_sent:
-            self._progress_sent = progress
-            self.progress_pub.publish(ClockMsg(clock=stamp(progress)))
+        """The watermark, if it moved (back-pressure for the plant)."""
+        if self.watermark != self._progress_sent:
+            self._progress_sent = self.watermark
+            self.progress_pub.publish(ClockMsg(clock=stamp(max(0, self.watermark))))
 
     def on_run_end(self, role: str) -> None:
+        if self.handshake_failed(role):  # shutdown closes the (empty) bag
+            return
         if self.end_wait_start is None:
             self.end_wait_start = time.monotonic()
         self.check_complete()
@@ -108,9 +156,13 @@ class RecorderNode(BenchNode):
                     want[key[len("count/"):]] += int(value)
         return want
 
+    def on_armed(self) -> None:
+        self._last_data_wall = time.monotonic()
+
     def check_complete(self) -> None:
         if not self.recording.closed:
-            self.publish_progress()  # also when the plant waits and no i_s_abc comes
+            self.publish_progress()
+            self.check_liveness()
         if self.recording.closed or self.end_wait_start is None:
             return
         want = self.expected()
@@ -131,7 +183,10 @@ class RecorderNode(BenchNode):
                                      f"progress; bag closed with what arrived")
 
     def close_and_end(self, fault: str) -> None:
-        self.recording.close()
+        try:
+            self.recording.close()
+        except OSError as exc:
+            fault = fault or f"cannot close the bag: {exc}"
         if fault:
             self.get_logger().error(fault)
             self.exit_code = 1
@@ -139,9 +194,9 @@ class RecorderNode(BenchNode):
             self.get_logger().warning(f"{self.recording.late} messages arrived later than the "
                                       f"sort margin; bag order not deterministic")
         self.published.update(self.received)
-        self.publish_run_end(self.now_ns, {"late": self.recording.late, "fault": fault},
-                             level=2 if fault else 0, message=fault)
-        self.ended_roles.setdefault(self.role, {"late": str(self.recording.late), "fault": fault,
+        values = {"late": self.recording.late, "fault": fault}
+        self.publish_run_end(self.watermark, values, level=2 if fault else 0, message=fault)
+        self.ended_roles.setdefault(self.role, {**{k: str(v) for k, v in values.items()},
                                                 "_level": 2 if fault else 0, "_message": fault})
         self._end_pub.wait_for_all_acked(Duration(seconds=2.0))
         self.write_report()
@@ -151,21 +206,25 @@ class RecorderNode(BenchNode):
         """End markers of all roles (counts, faults, compute-time statistics) as JSON."""
         if self.report_file:
             report = {"roles": self.ended_roles, "received": dict(self.received),
-                      "late": self.recording.late}
-            Path(self.report_file).write_text(json.dumps(report, indent=1, sort_keys=True))
+                      "late": self.recording.late, "foreign": dict(self.foreign)}
+            try:
+                Path(self.report_file).write_text(json.dumps(report, indent=1, sort_keys=True))
+            except OSError as exc:
+                self.get_logger().error(f"cannot write {self.report_file}: {exc}")
 
-    def draining(self) -> bool:
-        """After SIGINT/SIGTERM: True until no message has arrived for 0.3 s."""
-        now, total = time.monotonic(), sum(self.received.values())
-        if total != getattr(self, "_drain_total", None):
-            self._drain_total, self._drain_since = total, now
-        return not self.recording.closed and now - self._drain_since < 0.3
+    def request_stop(self, reason: str) -> None:
+        super().request_stop(reason)
+        if self.end_wait_start is None:
+            self.end_wait_start = time.monotonic()  # the quiet timer runs from the signal on
 
     def shutdown(self, interrupted: bool) -> None:
         if not self.recording.closed:
-            self.recording.close()
+            try:
+                self.recording.close()
+            except OSError as exc:
+                self.get_logger().error(f"cannot close the bag: {exc}")
             self.write_report()
-            self.get_logger().warning(f"interrupted: bag {self.bag_dir} closed with "
+            self.get_logger().warning(f"stopped: bag {self.bag_dir} closed with "
                                       f"{sum(self.received.values())} messages")
 
 

@@ -1,0 +1,311 @@
+"""The README's ROS 2 section, run as a ROS 2 user types it, with the real `ros2` command line.
+
+Every command of the README's blocks runs here verbatim (a test checks that the README lists
+exactly these), in a bash that first runs the README's set-up lines, from a colcon workspace
+holding a clean copy of the checkout. Runs stay in a ROS domain of their own.
+"""
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drive_ros.bag.reader import read_raw, read_signals
+from drive_ros.launcher import DomainLease
+
+from conftest import REPO, run_cli
+from ros2cli import BIN, stop
+
+SETUP = [
+    "source .venv/bin/activate",
+    "colcon build",
+    "source install/setup.bash",
+    "export AMENT_PREFIX_PATH=$AMENT_PREFIX_PATH:$VIRTUAL_ENV",
+]
+LAUNCH_SPEED = "ros2 launch drive_ros bench.launch.py scenario:=speed_step_pi"
+SHOW_ARGS = "ros2 launch drive_ros bench.launch.py --show-args"
+UNTIL_STOPPED = "ros2 launch drive_ros bench.launch.py until_stopped:=true"
+PUB = 'ros2 topic pub --once /torque_ref std_msgs/msg/Float64 "{data: 5.0}"'
+ECHO = "ros2 topic echo --once /rotor_state"
+NODE_LIST = "ros2 node list"
+DESCRIBE = "ros2 param describe /plant command_timeout"
+SET = "ros2 param set /plant command_timeout 2.0"
+NAMESPACED = "ros2 launch drive_ros bench.launch.py namespace:=drive0 bag_dir:=bag"
+RUN_PLANT = ("ros2 run drive_ros plant --ros-args --params-file "
+             "install/drive_ros/share/drive_ros/config/bench.params.yaml")
+COMMANDS = [LAUNCH_SPEED, SHOW_ARGS, UNTIL_STOPPED, PUB, ECHO, NODE_LIST, DESCRIBE, SET,
+            NAMESPACED, RUN_PLANT]
+
+
+def _readme_block(marker: str) -> list[str]:
+    text = (REPO / "README.md").read_text()
+    block = re.search(re.escape(f"<!-- {marker} -->") + r"\s*```sh\n(.*?)```", text, re.S)
+    assert block, f"README has no {marker} block"
+    return [line for line in block.group(1).splitlines() if line.strip()]
+
+
+def test_the_readme_lists_exactly_the_commands_tested_here():
+    assert _readme_block("ros2-setup") == SETUP
+    assert _readme_block("ros2-commands") == COMMANDS
+
+
+@pytest.fixture(scope="session")
+def ws(colcon_install):
+    """The workspace of the colcon install, prepared as the README's set-up lines expect."""
+    root = colcon_install.parent
+    venv = root / ".venv"
+    if not venv.exists():
+        venv.symlink_to(BIN.parent)
+    return root
+
+
+class Shell:
+    """The README's set-up lines, then a command, in bash, in the workspace (or ``cwd``)."""
+
+    def __init__(self, ros2_shell, ws: Path, domain: int):
+        self.ros2, self.ws, self.domain = ros2_shell, ws, domain
+
+    def script(self, command: str, cwd: Path | None) -> list[str]:
+        setup = [line for line in SETUP if line != "colcon build"]  # built once (fixture)
+        if self.ros2.ros2.parent != BIN:  # a ROS 2 install on PATH: no venv, no wheels' prefix
+            setup = ["source install/setup.bash"]
+        body = "\n".join(["set +u", f'cd "{self.ws}"', *setup,
+                          f'cd "{cwd or self.ws}"', "exec " + command])
+        return ["bash", "-c", body]
+
+    def popen(self, command: str, cwd: Path | None = None) -> subprocess.Popen:
+        return subprocess.Popen(self.script(command, cwd), env=self.ros2.env(self.domain),
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                start_new_session=True)
+
+    def run(self, command: str, cwd: Path | None = None, timeout: float = 180
+            ) -> subprocess.CompletedProcess:
+        p = self.popen(command, cwd)
+        try:
+            out, _ = p.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            stop(p)
+            raise AssertionError(f"`{command}` did not end in {timeout} s:\n"
+                                 f"{p.communicate()[0][-3000:]}")
+        return subprocess.CompletedProcess(command, p.returncode, out, "")
+
+
+@pytest.fixture
+def shell(ros2_shell, ws):
+    lease = DomainLease()
+    yield Shell(ros2_shell, ws, lease.domain)
+    lease.release()
+
+
+class Background:
+    """A long-running command; its output lines are collected."""
+
+    def __init__(self, proc: subprocess.Popen):
+        self.proc = proc
+        self.lines: list[str] = []
+        import threading
+        threading.Thread(target=lambda: self.lines.extend(proc.stdout), daemon=True).start()
+
+    def wait_for(self, text: str, timeout: float = 180) -> None:
+        deadline = time.monotonic() + timeout
+        while not any(text in line for line in list(self.lines)):
+            assert self.proc.poll() is None, self.text[-3000:]
+            assert time.monotonic() < deadline, f"{text!r} not seen:\n{self.text[-3000:]}"
+            time.sleep(0.05)
+
+    def stop(self) -> int:
+        code = stop(self.proc)  # SIGINT to the group, as Ctrl-C in its terminal
+        time.sleep(0.2)  # let the reader thread take the last lines
+        return code
+
+    @property
+    def text(self) -> str:
+        return "".join(self.lines)
+
+
+def test_launch_resolves_a_scenario_name_and_starts_speed_pi_when_it_has_speed_control(
+        shell, tmp_path):
+    proc = shell.run(LAUNCH_SPEED, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stdout[-3000:]
+    assert "[speed_pi-" in proc.stdout  # started, without an argument saying so
+    sig = read_signals(tmp_path / "drive_ros_bag")
+    assert len(sig["rotor_ref"]["t"]) > 0 and sig["rotor_ref"]["velocity"].max() > 0
+    ref = run_cli("run", "speed_step_pi", "--in-process", "--out", tmp_path / "ip")
+    assert ref.returncode == 0
+    _assert_same_messages(tmp_path / "drive_ros_bag", tmp_path / "ip" / "bag")
+
+
+def test_show_args_describes_every_argument(shell):
+    out = shell.run(SHOW_ARGS).stdout
+    for arg in ("scenario", "overrides", "seed", "until_stopped", "namespace", "bag_dir",
+                "wait_for_publishers", "network"):
+        assert f"'{arg}':" in out, arg
+    assert "no description given" not in out
+
+
+def test_launch_exits_nonzero_when_a_node_cannot_start(shell, tmp_path):
+    (tmp_path / "drive_ros_bag").mkdir()
+    (tmp_path / "drive_ros_bag" / "keep").write_text("not a bag")
+    proc = shell.run("ros2 launch drive_ros bench.launch.py", cwd=tmp_path)
+    assert proc.returncode != 0, proc.stdout[-3000:]
+    assert "exists and is not empty" in proc.stdout
+    assert "recorder could not start" in proc.stdout  # the others learnt of it and ended
+    assert (tmp_path / "drive_ros_bag" / "keep").read_text() == "not a bag"
+
+
+def test_ros2_run_of_each_node_with_the_params_file(shell, tmp_path):
+    (tmp_path / "install").symlink_to(shell.ws / "install")  # the README's relative path
+    procs = [shell.popen(RUN_PLANT.replace(" plant ", f" {role} "), cwd=tmp_path)
+             for role in ("plant", "current_sensor", "controller", "recorder")]
+    outs = [p.communicate(timeout=180)[0] for p in procs]
+    assert [p.returncode for p in procs] == [0, 0, 0, 0], "\n".join(outs)[-4000:]
+    ref = run_cli("run", "demo", "--in-process", "--out", tmp_path / "ip")
+    assert ref.returncode == 0
+    _assert_same_messages(tmp_path / "drive_ros_bag", tmp_path / "ip" / "bag")
+
+
+def test_ros2_run_of_a_role_the_scenario_lacks_exits_2_at_once(shell, tmp_path):
+    (tmp_path / "install").symlink_to(shell.ws / "install")
+    proc = shell.run(RUN_PLANT.replace(" plant ", " speed_pi "), cwd=tmp_path, timeout=60)
+    assert proc.returncode == 2 and "speed_pi is not part of the graph" in proc.stdout
+    assert "Traceback" not in proc.stdout
+    bad = shell.run(RUN_PLANT.replace("bench.params.yaml", "missing.yaml"), cwd=tmp_path)
+    assert bad.returncode == 2 and "missing.yaml" in bad.stdout and "Traceback" not in bad.stdout
+
+
+ONE_SHOT = textwrap.dedent("""
+    import sys, time, rclpy
+    from rclpy.duration import Duration
+    from std_msgs.msg import Float64
+    rclpy.init()
+    node = rclpy.create_node("one_shot")
+    pub = node.create_publisher(Float64, "/torque_ref", 10)
+    while pub.get_subscription_count() < 1:
+        time.sleep(0.01)
+    pub.publish(Float64(data=float(sys.argv[1])))
+    if sys.argv[2] == "acked":
+        pub.wait_for_all_acked(Duration(seconds=30))
+    node.destroy_node()
+    rclpy.shutdown()
+""")
+
+
+def test_topic_pub_once_is_applied_and_recorded_every_time(shell, tmp_path):
+    """Ten `ros2 topic pub --once` and ten plain rclpy publishers that publish once, wait for
+    the acknowledgment and exit, each at another moment of an until-stopped run: every one is
+    applied from one period on (the torque reference changes exactly there) and recorded with
+    that period as log time. Ten more that exit right after publishing: each is applied and
+    recorded as well, or, when DDS lost it with its publisher, counted and logged."""
+    bench = Background(shell.popen(UNTIL_STOPPED, cwd=tmp_path))
+    values, hasty = [], []
+    try:
+        bench.wait_for("graph armed")
+        for i in range(10):
+            value = float(i + 1)
+            proc = shell.run(PUB.replace("5.0", f"{value}"))
+            assert proc.returncode == 0, proc.stdout
+            values.append(value)
+        for i in range(20):
+            value = -float(i + 1)
+            acked = i < 10
+            subprocess.run([sys.executable, "-c", ONE_SHOT, str(value),
+                            "acked" if acked else "at_once"],
+                           check=True, env=shell.ros2.env(shell.domain), timeout=120)
+            (values if acked else hasty).append(value)
+    finally:
+        code = bench.stop()
+    assert code == 0, bench.text[-3000:]
+    sig = read_signals(tmp_path / "drive_ros_bag")
+    got = list(sig["torque_ref"]["data"])
+    assert got[:len(values)] == values  # every acknowledged one, in order
+    arrived = got[len(values):]
+    assert arrived == [v for v in hasty if v in arrived]
+    lost = len(hasty) - len(arrived)
+    if lost:
+        counted = [int(m) for m in re.findall(r"(\d+) torque_ref publisher\(s\) matched and left "
+                                              r"without any message", bench.text)]
+        assert sum(counted) == lost, bench.text[-3000:]
+    # the reference in effect changes exactly at the recorded periods, to the last value
+    # recorded there (two that arrive while one period is waited for apply together)
+    last = dict(zip(sig["torque_ref"]["t"], sig["torque_ref"]["data"]))
+    t_ref, tau = sig["rotor_ref"]["t"], sig["rotor_ref"]["effort"]
+    first = int(np.searchsorted(t_ref, min(last)))
+    in_effect = [tau[first - 1]]  # the scenario's profile until the first external reference
+    for t, value in sorted(last.items()):
+        k = int(np.searchsorted(t_ref, t))
+        assert t_ref[k] == t and tau[k] == value and tau[k - 1] == in_effect[-1], (t, value)
+        in_effect.append(value)
+    assert np.count_nonzero(np.diff(tau[first - 1:])) == len(last)
+
+
+def test_echo_node_list_and_parameters_of_a_running_bench(shell, tmp_path):
+    bench = Background(shell.popen(UNTIL_STOPPED, cwd=tmp_path))
+    try:
+        bench.wait_for("graph armed")
+        echo = shell.run(ECHO)
+        assert echo.returncode == 0 and "name:" in echo.stdout and "- rotor" in echo.stdout
+        assert "frame_id: ''" in echo.stdout  # a joint state; vectors carry their frame
+        roles = {"/plant", "/current_sensor", "/controller", "/recorder"}
+        deadline = time.monotonic() + 120
+        while not roles <= set(shell.run(NODE_LIST).stdout.split()):  # the daemon discovers
+            assert time.monotonic() < deadline, shell.run(NODE_LIST).stdout
+            time.sleep(0.5)
+        described = shell.run(DESCRIBE).stdout
+        assert "watchdog" in described and "unit: s" in described and "Min value: 0.1" in \
+            described and "Read only" not in described  # it applies live
+        assert "Read only: true" in shell.run("ros2 param describe /plant scenario_file").stdout
+        assert "Set parameter successful" in shell.run(SET).stdout
+        assert "2.0" in shell.run("ros2 param get /plant command_timeout").stdout
+        refused = shell.run("ros2 param set /plant scenario_file other.yaml").stdout
+        assert "read-only" in refused.lower() and "successful" not in refused.lower()
+        vector = shell.run("ros2 topic echo --once /i_s_dq").stdout
+        assert "frame_id: dq" in vector
+    finally:
+        code = bench.stop()
+    assert code == 0, bench.text[-3000:]
+    assert "drive_ros_bag" in os.listdir(tmp_path)
+
+
+def test_two_namespaced_drives_in_one_domain_do_not_see_each_other(shell, tmp_path):
+    """`namespace:=drive0` and a second drive at the same time, in the same domain, with
+    different torque steps: each bag (fully qualified names, below its namespace) has the
+    messages of a single in-process run of its own scenario, and each drive has its own clock."""
+    steps = {"drive0": "[[0,0],[0.002,5.0]]", "drive1": "[[0,0],[0.002,-3.0]]"}
+    procs = {}
+    for ns, torque in steps.items():
+        cmd = NAMESPACED.replace("drive0", ns) + f" overrides:='references.torque={torque}'"
+        procs[ns] = Background(shell.popen(cmd, cwd=tmp_path))
+    for ns, bench in procs.items():
+        assert bench.proc.wait(timeout=300) == 0, bench.text[-3000:]
+    for ns, torque in steps.items():
+        bag = tmp_path / ns / "bag"
+        topics = {t for t, *_ in read_raw(bag)}
+        assert topics and all(t.startswith(f"/{ns}/") for t in topics)
+        ref = tmp_path / f"ip_{ns}"
+        run_cli("run", "demo", "--in-process", "--out", ref, "--set",
+                f"references.torque={torque}")
+        _assert_same_messages(bag, ref / "bag")
+
+
+def _assert_same_messages(bag, reference) -> None:
+    """The same messages per topic (relative to each bag's namespace), bytes and log times."""
+    def messages(b):
+        from drive_ros.bag.reader import drive_namespace
+        ns = drive_namespace(b)
+        out = {}
+        for topic, _, log, _, _, data in read_raw(b):
+            out.setdefault(topic[len(ns):], []).append((log, bytes(data)))
+        return out
+
+    got, want = messages(bag), messages(reference)
+    assert set(got) == set(want)
+    for topic in want:
+        assert got[topic] == want[topic], topic
+
