@@ -218,15 +218,21 @@ def flux_prototype(t, f0: float, f1: float, mu: float):
 def remainder(k: LossCoefficients, mu: float, t: float, f0: float, f1: float, m0: float,
               m1: float, lam: float = LAMBDA_DEFAULT) -> tuple[float, float]:
     """Remainder ``e(μ, t)`` (6.29)/(F.30) of (6.27) for the prototype (W·V²s²), and ∂e/∂μ."""
-    x = math.exp(-mu * t)
-    d = (f0 - f1) * x
-    psi, ddpsi = f1 + d, mu * mu * d
     tau = m1 + (m0 - m1) * math.exp(-lam * t)
+    return _remainder(mu, t, f0 - f1, f1, k.k1, k.k3, k.k4 * tau * tau)
+
+
+def _remainder(mu: float, t: float, f01: float, f1: float, k1: float, k3: float,
+               k4_tau2: float) -> tuple[float, float]:
+    """:func:`remainder` from the parts that do not depend on μ (the NR loop's function):
+    ``f01 = f0 - f1`` and ``k4_tau2 = k4 τ(t)²`` with the torque (6.23) at ``t``."""
+    d = f01 * math.exp(-mu * t)
+    psi, ddpsi = f1 + d, mu * mu * d
     psi3 = psi ** 3
-    e = k.k1 * psi3 * psi - k.k3 * psi3 * ddpsi - k.k4 * tau * tau
+    e = k1 * psi3 * psi - k3 * psi3 * ddpsi - k4_tau2
     dpsi_dmu, dddpsi_dmu = -t * d, (2.0 * mu - mu * mu * t) * d
-    de = (4.0 * k.k1 * psi3 * dpsi_dmu
-          - k.k3 * (3.0 * psi * psi * dpsi_dmu * ddpsi + psi3 * dddpsi_dmu))
+    de = (4.0 * k1 * psi3 * dpsi_dmu
+          - k3 * (3.0 * psi * psi * dpsi_dmu * ddpsi + psi3 * dddpsi_dmu))
     return e, de
 
 
@@ -244,22 +250,30 @@ def solve_mu(k: LossCoefficients, f0: float, f1: float, m0: float, m1: float,
     mu = lo
     if f0 == f1:
         return mu, 0
+    tau = m1 + (m0 - m1) * math.exp(-lam * t_s)
+    f01, k1, k3, k4_tau2 = f0 - f1, k.k1, k.k3, k.k4 * tau * tau
     for n in range(1, max_iter + 1):
-        e, de = remainder(k, mu, t_s, f0, f1, m0, m1, lam)
+        e, de = _remainder(mu, t_s, f01, f1, k1, k3, k4_tau2)
         if de == 0.0:
             return mu, n
-        mu_new = min(max(mu - max(-step_max, min(step_max, e / de)), lo), hi)
+        # μ - clip(e/de, ±λ/10), then clipped to [lo, hi] (as min/max, NaN included, but faster)
+        dmu = e / de
+        dmu = dmu if dmu < step_max else step_max
+        dmu = dmu if dmu > -step_max else -step_max
+        mu_new = mu - dmu
+        mu_new = mu_new if mu_new > lo else lo
+        mu_new = mu_new if mu_new < hi else hi
         step, mu = abs(mu_new - mu), mu_new
         if step <= tol:
             return mu, n
     return mu, max_iter
 
 
-@dataclass(frozen=True)
-class FluxPlan:
+class FluxPlan(NamedTuple):
     """Approximate optimal flux trajectory (:func:`plan_flux`): prototype (6.28) toward
     ``f1`` = ψ_opt(m1) (6.12) with eigenvalue ``mu`` (1/s), applied flux limited to
-    ``[psi_lo, psi_hi]`` (6.13) (Vs); ``n_iter`` Newton–Raphson steps."""
+    ``[psi_lo, psi_hi]`` (6.13) (Vs); ``n_iter`` Newton–Raphson steps. (A NamedTuple: one is
+    made every period.)"""
 
     f0: float
     f1: float
@@ -447,6 +461,7 @@ class EfficiencyOptimizer:
         self.i_max = float(params.i_rated if i_max is None else i_max)
         self.t_s = t_s
         self._x_lam = math.exp(-self.lam * self.T_s)
+        self._omega = None  # speed of _at_speed: (k1..k4, ψ_max, t_s)
         self.reset(tau0)
 
     def reset(self, tau0: float = 0.0) -> None:
@@ -466,12 +481,14 @@ class EfficiencyOptimizer:
         p, T_s = self.params, self.T_s
         m0 = self._tau if tau_now is None else float(tau_now)
         m1 = float(tau_ref)
-        k = loss_coefficients(p, omega_m)
-        psi_hi = float(psi_max(p, omega_m))
+        if omega_m != self._omega:  # k1..k4, ψ_max(ω) and t_s (6.30) depend on the speed only
+            self._omega, k = omega_m, loss_coefficients(p, omega_m)
+            self._at_speed = (k, float(psi_max(p, omega_m)), k.t_s if self.t_s is None else self.t_s)
+        k, psi_hi, t_s = self._at_speed
         tau_next = m1 + (m0 - m1) * self._x_lam
         mu, n_iter = math.nan, 0
         if self.mode == "dynamic":
-            plan = plan_flux(k, float(psi_obs), m0, m1, psi_hi, self.lam, self.psi_min, self.t_s)
+            plan = plan_flux(k, float(psi_obs), m0, m1, psi_hi, self.lam, self.psi_min, t_s)
             mu, n_iter, psi_end = plan.mu, plan.n_iter, plan.psi_end
             psi_next = min(max(plan.f1 + (plan.f0 - plan.f1) * math.exp(-mu * T_s), self.psi_min),
                            psi_hi)                                   # plan(T_s), scalar
@@ -481,5 +498,7 @@ class EfficiencyOptimizer:
                         if self.mode == "steady_state" else psi_hi)
         cur = current_refs(p, float(psi_obs), psi_next, tau_next, T_s, self.i_max)
         self._tau = tau_next
-        info = {"mu": mu, "n_iter": n_iter, "psi_end": psi_end, "psi_max": psi_hi, **cur._asdict()}
+        info = {"mu": mu, "n_iter": n_iter, "psi_end": psi_end, "psi_max": psi_hi,
+                "i_sd": cur.i_sd, "i_sq": cur.i_sq, "psi_rd_next": cur.psi_rd_next,
+                "d_limited": cur.d_limited, "q_limited": cur.q_limited}
         return psi_next, tau_next, info

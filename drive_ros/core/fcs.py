@@ -72,6 +72,7 @@ from .mechanics import InertiaLoad, finite_pair, held_voltage, initial_speed, pl
 from .params import PMSMParams
 from .pmsm import PMSMPlant
 from .profiles import Profile
+from .zoh import rotating_input
 
 __all__ = ["TwoLevelInverter", "FCSController", "QAxisSaturation", "SaturatedPMSMPlant",
            "MT4_0530", "MT4_Q_SATURATION", "U_DC", "T_S", "J_RUNUP", "simulate_runup",
@@ -143,29 +144,14 @@ class TwoLevelInverter:
 
 # --- controller -----------------------------------------------------------------------------------
 
-def _expm(m: np.ndarray) -> np.ndarray:
-    """Matrix exponential by Taylor series (18 terms) with scaling and squaring; the truncation
-    error is below 1e-17 relative for ``‖m‖₁ / 2^s ≤ 0.5``."""
-    norm = float(np.abs(m).sum(axis=0).max())
-    s = max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0.5 else 0
-    x = m / 2.0 ** s
-    term = np.eye(m.shape[0])
-    e = term.copy()
-    for n in range(1, 19):
-        term = term @ x / n
-        e += term
-    for _ in range(s):
-        e = e @ e
-    return e
-
-
 class FCSController:
     """One-step finite-control-set predictive current (torque) controller, seed Appendix E.
 
     Model: the linear PMSM (2.8)/(2.9) with the controller's parameters, discretized exactly for an
     αβ voltage held over a period at constant speed (the augmented system of
     :class:`~drive_ros.core.pmsm.PMSMPlant`: ``i_dq``, the dq image of the held vector, a constant
-    for the back-EMF ``ω_el ψ_PM``)::
+    for the back-EMF ``ω_el ψ_PM``), in closed form (:func:`drive_ros.core.zoh.rotating_input`,
+    recomputed when the speed changes)::
 
         i[k+1] = Φ_i(ω_el) i[k] + Φ_u(ω_el) rot(-θ_el[k]) u_ab[k] + φ_e(ω_el)
 
@@ -232,20 +218,13 @@ class FCSController:
         return np.array(self._model(float(omega_el)))
 
     def _model(self, w: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
-        if w != self._model_w:
+        if w != self._model_w:  # closed form of the augmented exponential, drive_ros.core.zoh
             p = self.params
-            a = np.zeros((5, 5))
-            a[0, 0] = -p.R_s / p.L_d
-            a[0, 1] = w * p.L_q / p.L_d
-            a[1, 0] = -w * p.L_d / p.L_q
-            a[1, 1] = -p.R_s / p.L_q
-            a[0, 2] = 1.0 / p.L_d
-            a[1, 3] = 1.0 / p.L_q
-            a[2, 3] = w  # dq image of a fixed αβ vector: dw/dt = -ω_el J w
-            a[3, 2] = -w
-            a[1, 4] = -w * p.psi_pm / p.L_q
-            r0, r1 = _expm(a * self.T_s)[:2].tolist()
-            self._model_w, self._rows = w, (tuple(r0), tuple(r1))
+            phi, X, gam = rotating_input(p.R_s, p.L_d, p.L_q, w, self.T_s)
+            e_q = -w * p.psi_pm / p.L_q  # back-EMF, the input of the constant fifth state
+            self._model_w = w
+            self._rows = ((phi[0], phi[1], X[0], X[1], gam[1] * e_q),
+                          (phi[2], phi[3], X[2], X[3], gam[3] * e_q))
         return self._rows
 
     def step(self, i_dq_meas, theta_el: float, omega_el: float, i_q_ref: float,

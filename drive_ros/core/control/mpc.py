@@ -29,8 +29,6 @@ Speeds: ``omega_m`` is mechanical (rad/s).
 from __future__ import annotations
 
 import math
-from collections import deque
-
 import numpy as np
 
 from drive_ros.core.mpc import MPCProblem
@@ -84,38 +82,44 @@ class MPCController:
         T_LP = 3.0 * T_s if T_LP is None else float(T_LP)
         self.alpha = (T_s / (T_s + T_LP)) if estimator else 0.0
         self.U = tuple(float(v) for v in self.problem.u_limit)
+        self._s_next = [(T_s / self.problem.T) ** k for k in range(1, self.problem.n + 1)]
         self.reset()
 
     def reset(self) -> None:
-        self.u_out = deque([np.zeros(2), np.zeros(2)], maxlen=2)  # u[k-1], u[k]
-        self.u_hat = deque([np.zeros(2), np.zeros(2)], maxlen=2)  # û parts of them
+        self.u_out = ((0.0, 0.0), (0.0, 0.0))   # u[k-1], u[k] (V)
+        self.u_hat = ((0.0, 0.0), (0.0, 0.0))   # û parts of them (V)
         self.i_prev = None
         self.plan = None  # (x, i0) of the previous period
-        self._signals = {k: np.zeros(2) for k in ("i_pred", "e_hat", "i_plan_end")}
-        self._signals["solver"] = np.zeros(3)
+        self._signals = {"i_pred": (0.0, 0.0), "e_hat": (0.0, 0.0), "i_plan_end": (0.0, 0.0),
+                         "solver": (0.0, 0.0, 0.0)}
         self.last_solution = None
 
-    def _observer(self, i: np.ndarray, omega_m: float) -> np.ndarray:
+    def _observer(self, i: tuple[float, float], omega_m: float) -> tuple[float, float]:
         """(3.10) on the MPC model; returns û for the new command."""
         if self.alpha == 0.0 or self.i_prev is None:
-            return self.u_hat[1].copy()
-        P, (L_d, L_q) = self.problem, self.L
-        f = P.predict(self.i_prev, (0.0, 0.0), omega_m, method="euler")
-        d = self.u_out[0] - np.array(((i[0] - f[0]) * L_d, (i[1] - f[1]) * L_q)) / self.T_s
-        u_hat = self.u_hat[1] + self.alpha * (d - self.u_hat[0])
-        return np.clip(u_hat, (-self.U[0], -self.U[1]), self.U)
+            return self.u_hat[1]
+        f_d, f_q = self.problem.predict(self.i_prev, (0.0, 0.0), omega_m, method="euler")
+        (u_d, u_q), (h0_d, h0_q), (h1_d, h1_q) = self.u_out[0], self.u_hat[0], self.u_hat[1]
+        d_d = u_d - (i[0] - f_d) * self.L[0] / self.T_s
+        d_q = u_q - (i[1] - f_q) * self.L[1] / self.T_s
+        U_d, U_q = self.U
+        return (min(max(h1_d + self.alpha * (d_d - h0_d), -U_d), U_d),
+                min(max(h1_q + self.alpha * (d_q - h0_q), -U_q), U_q))
 
     def step(self, i_dq_meas, tau_ref: float, omega_m: float) -> np.ndarray:
         """u[k+1] (V, dq) from the sample i[k] (A), the torque reference (N·m) and speed."""
-        P = self.problem
-        i = np.array((float(i_dq_meas[0]), float(i_dq_meas[1])))
+        P, n = self.problem, self.problem.n
+        i = (float(i_dq_meas[0]), float(i_dq_meas[1]))
         u_hat = self._observer(i, omega_m)
         i_pred = P.predict(i, self.u_out[1], omega_m, u_dist=self.u_hat[1])
         i0 = i_pred
         if self.q < 1.0 and self.plan is not None:
+            # planned current at t_k+1 = T_s into the previous plan: (5.15) at s = T_s/T
             x_prev, i0_prev = self.plan
-            planned = P.model.currents(x_prev, i0_prev, np.array([self.T_s]))[0]
-            i0 = self.q * i_pred + (1.0 - self.q) * planned
+            planned = (i0_prev[0] + sum(a * s for a, s in zip(x_prev[:n], self._s_next)),
+                       i0_prev[1] + sum(a * s for a, s in zip(x_prev[n:], self._s_next)))
+            i0 = (self.q * i_pred[0] + (1.0 - self.q) * planned[0],
+                  self.q * i_pred[1] + (1.0 - self.q) * planned[1])
         H, f, A, b = P.qp(i0, tau_ref, omega_m, u_hat)
         if self.solver is None:  # Fig. 5.9 (a)/(b): constraints off, x = -H⁻¹ f
             x = np.linalg.solve(H, -f)
@@ -123,23 +127,26 @@ class MPCController:
                            objective=float(0.5 * x @ H @ x + f @ x), solve_time_s=0.0)
         else:
             sol = self.solver.solve(H, f, A, b)
-        ok = sol.ok and np.all(np.isfinite(sol.x))
-        x = sol.x if ok else np.zeros(P.nx)
-        u = np.asarray(P.voltage0(x, i0, omega_m, u_hat), dtype=float)
-        mag = math.hypot(u[0], u[1])
+        xl = sol.x.tolist()
+        ok = sol.ok and all(map(math.isfinite, xl))
+        if not ok:
+            xl = [0.0] * P.nx
+        u_d, u_q = P.voltage0(xl, i0, omega_m, u_hat).tolist()
+        mag = math.hypot(u_d, u_q)
         if mag > self.u_max:
-            u = u * (self.u_max / mag)
-        i_end = P.model.currents(x, i0, np.array([P.T]))[0]
-        self._signals = {"i_pred": i_pred, "e_hat": u_hat, "i_plan_end": i_end,
-                         "solver": np.array((float(sol.iterations), float(np.count_nonzero(
-                             sol.active)) if ok else 0.0, 0.0 if ok else 1.0))}
+            u_d, u_q = u_d * (self.u_max / mag), u_q * (self.u_max / mag)
+        self._signals = {"i_pred": i_pred, "e_hat": u_hat,     # (5.15) at s = 1: i0 + Σ α_k
+                         "i_plan_end": (i0[0] + sum(xl[:n]), i0[1] + sum(xl[n:])),
+                         "solver": (float(sol.iterations),
+                                    float(np.count_nonzero(sol.active)) if ok else 0.0,
+                                    0.0 if ok else 1.0)}
         self.last_solution = sol
-        self.plan = (x, i0)
+        self.plan = (xl, i0)
         self.i_prev = i
-        self.u_out.append(u)
-        self.u_hat.append(u_hat)
-        return u
+        self.u_out = (self.u_out[1], (u_d, u_q))
+        self.u_hat = (self.u_hat[1], u_hat)
+        return np.array((u_d, u_q))
 
     def signals(self) -> dict[str, np.ndarray]:
         """i[k+1|k], û, planned i(T), and (iterations, active constraints, fallback flag)."""
-        return {k: v.copy() for k, v in self._signals.items()}
+        return {k: np.array(v, dtype=float) for k, v in self._signals.items()}

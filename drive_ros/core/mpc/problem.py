@@ -52,8 +52,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.linalg import expm
 
+from ..zoh import rl_step
 from .losses import W_L_DEFAULT, i_d_min as _i_d_min, iron_conductance, loss_power
 from .ritz import METHODS, RitzModel, interlay_delta, sampling_matrix
 
@@ -169,6 +169,7 @@ class MPCProblem:
         self._build_cost()
         self._build_constraints()
         self._build_affine_map()
+        self._zoh_key = None                            # (ω_el, dt) of the cached (Φ, Γ) of predict
 
     # -- precomputation ---------------------------------------------------------------------------
     def _build_cost(self) -> None:
@@ -380,25 +381,25 @@ class MPCProblem:
         return np.array(self.model.voltage_constant(i_dq, omega_m, u_dist))
 
     def predict(self, i_dq, u_dq, omega_m: float, dt: float | None = None,
-                u_dist=(0.0, 0.0), method: str = "exact") -> np.ndarray:
-        """Current (A) after ``dt`` (default T_s) from ``i_dq`` with the constant voltage ``u_dq``
-        (V) in the controller's model (5.7)/(5.8), plant disturbance ``u_dist``: the delay
-        compensation ``i[k+1|k]`` (2.29). ``method="exact"``: zero-order hold (matrix exponential),
-        ``"euler"``: one Euler-forward step."""
+                u_dist=(0.0, 0.0), method: str = "exact") -> tuple[float, float]:
+        """Current ``(i_d, i_q)`` (A) after ``dt`` (default T_s) from ``i_dq`` with the constant
+        voltage ``u_dq`` (V) in the controller's model (5.7)/(5.8), plant disturbance ``u_dist``:
+        the delay compensation ``i[k+1|k]`` (2.29). ``method="exact"``: zero-order hold,
+        ``i(dt) = Φ i + Γ g`` in closed form (:func:`drive_ros.core.zoh.rl_step`, kept for the last
+        speed and ``dt``); ``"euler"``: one Euler-forward step ``i + dt (A i + g)``."""
         dt = self.T_s if dt is None else float(dt)
         mdl = self.model
         w = mdl.n_p * float(omega_m)
-        i = np.array((float(i_dq[0]), float(i_dq[1])))
-        g = np.array((float(u_dq[0]) - float(u_dist[0]),
-                      float(u_dq[1]) - float(u_dist[1]) - w * mdl.psi_pm)) / (mdl.L_d, mdl.L_q)
-        Ac = np.array(((-mdl.R_s / mdl.L_d, w * mdl.L_q / mdl.L_d),
-                       (-w * mdl.L_d / mdl.L_q, -mdl.R_s / mdl.L_q)))
+        i_d, i_q = float(i_dq[0]), float(i_dq[1])
+        g_d = (float(u_dq[0]) - float(u_dist[0])) / mdl.L_d
+        g_q = (float(u_dq[1]) - float(u_dist[1]) - w * mdl.psi_pm) / mdl.L_q
         if method == "euler":
-            return i + dt * (Ac @ i + g)
+            return (i_d + dt * ((-mdl.R_s * i_d + w * mdl.L_q * i_q) / mdl.L_d + g_d),
+                    i_q + dt * ((-mdl.R_s * i_q - w * mdl.L_d * i_d) / mdl.L_q + g_q))
         if method != "exact":
             raise ValueError(f"method: must be 'exact' or 'euler', got {method!r}")
-        Maug = np.zeros((3, 3))
-        Maug[:2, :2] = Ac
-        Maug[:2, 2] = g
-        Phi = expm(Maug * dt)
-        return Phi[:2, :2] @ i + Phi[:2, 2]
+        if self._zoh_key != (w, dt):
+            self._zoh_key, self._zoh = (w, dt), rl_step(mdl.R_s, mdl.L_d, mdl.L_q, w, dt)
+        (p00, p01, p10, p11), (g00, g01, g10, g11) = self._zoh
+        return (p00 * i_d + p01 * i_q + g00 * g_d + g01 * g_q,
+                p10 * i_d + p11 * i_q + g10 * g_d + g11 * g_q)

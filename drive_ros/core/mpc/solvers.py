@@ -188,6 +188,7 @@ class QPSolver:
         pass
 
     def _solve(self, H, f, A, b) -> tuple[np.ndarray, str, int, dict]:
+        """``(x, status, iterations, info)``; ``x`` a fresh array (the Solution keeps it)."""
         raise NotImplementedError
 
     def solve(self, H, f, A, b) -> Solution:
@@ -203,7 +204,7 @@ class QPSolver:
             x, status, iters, info = self._solve(H, f, A, b)
         except (np.linalg.LinAlgError, ValueError, ArithmeticError) as exc:  # never raise on data
             x, status, iters, info = np.full(n, np.nan), ERROR, 0, {"error": repr(exc)}
-        x = np.array(x, dtype=float, copy=True)
+        x = np.asarray(x, dtype=float)
         if np.isfinite(x).all():
             active = np.abs(A.dot(x) - b) <= self.active_tol * (1.0 + np.abs(b))
             obj = float(x.dot(0.5 * H.dot(x) + f))
@@ -392,6 +393,7 @@ class DaqpSolver(QPSolver):
         self._model = None
         self._shape = None
         self._last_ok = False
+        self._cold = None  # sense flags of an empty working set (daqp copies, never writes them)
 
     def _setup(self, H, f, A, b) -> int:
         import daqp
@@ -404,6 +406,7 @@ class DaqpSolver(QPSolver):
             self._model.settings = s
         self._shape = (H.shape[0], A.shape[0])
         self._last_ok = False
+        self._cold = np.zeros(A.shape[0], dtype=np.int32)
         if flag < 0:
             self.reset()
         return int(flag)
@@ -418,11 +421,10 @@ class DaqpSolver(QPSolver):
             flag = self._setup(H, f, A, b)
             if flag < 0:
                 return np.full(n, np.nan), _DAQP_STATUS.get(flag, ERROR), 0, {"raw_status": flag}
-        else:
-            kw = {}
-            if not (self.warm_start and self._last_ok):
-                kw["sense"] = np.zeros(m, dtype=np.int32)  # cold: empty working set
-            self._model.update(H=H, f=f, A=A, bupper=b, **kw)
+        elif self.warm_start and self._last_ok:
+            self._model.update(H=H, f=f, A=A, bupper=b)
+        else:  # cold: empty working set
+            self._model.update(H=H, f=f, A=A, bupper=b, sense=self._cold)
         x, _fval, flag, info = self._model.solve()
         if not fresh and int(flag) in (-2, -4):
             # daqp's update(H=...) does not re-check definiteness: an indefinite H shows up as
@@ -433,12 +435,12 @@ class DaqpSolver(QPSolver):
             x, _fval, flag, info = self._model.solve()
         st = _DAQP_STATUS.get(int(flag), ERROR)
         self._last_ok = st == OPTIMAL
-        out = {"raw_status": int(flag), "lam": np.array(info["lam"], copy=True)}
+        out = {"raw_status": int(flag), "lam": info["lam"]}  # daqp returns fresh arrays
         if st != OPTIMAL:
             if st == NONCONVEX:
                 self.reset()
             return np.full(n, np.nan), st, int(info["iterations"]), out
-        return np.array(x, copy=True), st, int(info["iterations"]), out
+        return x, st, int(info["iterations"]), out
 
 
 # ---------------------------------------------------------------------------------------------
