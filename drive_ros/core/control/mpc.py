@@ -124,7 +124,7 @@ class MPCController:
         if self.solver is None:  # Fig. 5.9 (a)/(b): constraints off, x = -H⁻¹ f
             x = np.linalg.solve(H, -f)
             sol = Solution(x=x, status="optimal", iterations=0, active=A @ x >= b,
-                           objective=float(0.5 * x @ H @ x + f @ x), solve_time_s=0.0)
+                           solve_time_s=0.0, qp=(H, f))
         else:
             sol = self.solver.solve(H, f, A, b)
         xl = sol.x.tolist()

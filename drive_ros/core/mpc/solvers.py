@@ -86,7 +86,8 @@ Common conventions
       last iterate. No solver raises on an infeasible or non-convex problem.
     * ``Solution.active`` is the mask ``|A x − b| ≤ active_tol · (1 + |b|)`` evaluated on the
       returned x (for OSQP the default ``active_tol`` is its ``eps_abs``).
-    * ``Solution.objective`` is ½ xᵀHx + fᵀx at the returned x (``NaN`` if there is none).
+    * ``Solution.objective`` is ½ xᵀHx + fᵀx at the returned x (``NaN`` if there is none),
+      computed on first access.
     * ``Solution.solve_time_s`` is the wall time of the whole ``solve`` call (``time.perf_counter``),
       Python overhead and data copies included — what a Python controller would pay per sample.
 
@@ -96,6 +97,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -133,15 +135,25 @@ class Solution:
     optimum was feasible; active-set iterations for daqp; ADMM iterations for OSQP).
     ``info``: solver-specific extras (e.g. ``lam`` multipliers for daqp, ``y`` for OSQP,
     ``lp_backend``/``lp_objective`` for the seed LP, ``raw_status``).
+    ``qp``: the ``(H, f)`` given to ``solve``, not copied: :attr:`objective` is computed from them
+    on first access (a controller that never reads it does not pay for it).
     """
 
     x: np.ndarray
     status: str
     iterations: int
     active: np.ndarray
-    objective: float
     solve_time_s: float
     info: dict = field(default_factory=dict)
+    qp: tuple | None = field(default=None, repr=False)
+
+    @cached_property
+    def objective(self) -> float:
+        """½ xᵀHx + fᵀx at ``x`` (``NaN`` if there is no point)."""
+        if self.qp is None or not np.isfinite(self.x).all():
+            return float("nan")
+        H, f = self.qp
+        return float(self.x.dot(0.5 * H.dot(self.x) + f))
 
     @property
     def ok(self) -> bool:
@@ -207,12 +219,10 @@ class QPSolver:
         x = np.asarray(x, dtype=float)
         if np.isfinite(x).all():
             active = np.abs(A.dot(x) - b) <= self.active_tol * (1.0 + np.abs(b))
-            obj = float(x.dot(0.5 * H.dot(x) + f))
         else:
             active = np.zeros(A.shape[0], dtype=bool)
-            obj = float("nan")
-        return Solution(x=x, status=status, iterations=int(iters), active=active, objective=obj,
-                        solve_time_s=time.perf_counter() - t0, info=info)
+        return Solution(x=x, status=status, iterations=int(iters), active=active,
+                        solve_time_s=time.perf_counter() - t0, info=info, qp=(H, f))
 
 
 # ---------------------------------------------------------------------------------------------
