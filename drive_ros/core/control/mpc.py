@@ -29,6 +29,7 @@ Speeds: ``omega_m`` is mechanical (rad/s).
 from __future__ import annotations
 
 import math
+
 import numpy as np
 
 from drive_ros.core.mpc import MPCProblem

@@ -475,7 +475,14 @@ class OsqpSolver(QPSolver):
                  polish: bool = False, max_iter: int = 4000, active_tol: float | None = None,
                  **settings):
         super().__init__(eps_abs if active_tol is None else active_tol)
-        import osqp  # noqa: F401
+        from osqp import SolverStatus as S
+
+        self._status = {S.OSQP_SOLVED: OPTIMAL, S.OSQP_SOLVED_INACCURATE: INACCURATE,
+                        S.OSQP_PRIMAL_INFEASIBLE: INFEASIBLE,
+                        S.OSQP_PRIMAL_INFEASIBLE_INACCURATE: INFEASIBLE,
+                        S.OSQP_MAX_ITER_REACHED: MAX_ITER, S.OSQP_TIME_LIMIT_REACHED: MAX_ITER,
+                        S.OSQP_NON_CVX: NONCONVEX, S.OSQP_DUAL_INFEASIBLE: NONCONVEX,
+                        S.OSQP_DUAL_INFEASIBLE_INACCURATE: NONCONVEX}
 
         self.osqp_settings: dict[str, Any] = dict(
             eps_abs=float(eps_abs), eps_rel=float(eps_rel), warm_starting=bool(warm_start),
@@ -484,7 +491,7 @@ class OsqpSolver(QPSolver):
         self.reset()
 
     def reset(self) -> None:
-        self._solver = None
+        self._solver = self._ext = None
         self._shape = None
         self._H = None
         self._A = None
@@ -502,14 +509,17 @@ class OsqpSolver(QPSolver):
                             shape=(m, n))
         s = osqp.OSQP()
         s.setup(P, f, Asp, np.full(m, -np.inf), b, **self.osqp_settings)
-        self._solver = s
+        # The solves and updates go to the extension's solver object behind osqp.OSQP (osqp
+        # 1.1.3, pinned): OSQP.update/.solve add per-call work this class does not need (a copy
+        # of every info field into a namespace, a derivative cache), about half the Python time
+        # of a solve. The bound clipping of OSQP.update is kept (self._infty).
+        self._solver, self._ext = s, s._solver
+        self._infty = s.constant("OSQP_INFTY")
         self._shape = (n, m)
         self._H = H.copy()
         self._A = A.copy()
 
     def _solve(self, H, f, A, b):
-        from osqp import SolverStatus as S
-
         n, m = f.shape[0], A.shape[0]
         if m == 0:
             x = np.linalg.solve(H, -f)
@@ -524,34 +534,25 @@ class OsqpSolver(QPSolver):
                 st = NONCONVEX if np.linalg.eigvalsh(0.5 * (H + H.T)).min() <= 0.0 else ERROR
                 return np.full(n, np.nan), st, 0, {"raw_status": f"setup failed: {exc!r}"}
         else:
-            kw: dict[str, Any] = {"q": f, "u": b}
+            self._ext.update_data_vec(q=f, l=None, u=np.minimum(b, self._infty))
+            P_x = A_x = None
             if not np.array_equal(H, self._H):
-                kw["Px"] = H[self._P_rows, self._P_cols]
+                P_x = H[self._P_rows, self._P_cols]
                 self._H = H.copy()
             if not np.array_equal(A, self._A):
-                kw["Ax"] = A.ravel(order="F")
+                A_x = A.ravel(order="F")
                 self._A = A.copy()
-            self._solver.update(**kw)
-        res = self._solver.solve(raise_error=False)
-        sv = res.info.status_val
-        if sv == S.OSQP_SOLVED:
-            st = OPTIMAL
-        elif sv == S.OSQP_SOLVED_INACCURATE:
-            st = INACCURATE
-        elif sv in (S.OSQP_PRIMAL_INFEASIBLE, S.OSQP_PRIMAL_INFEASIBLE_INACCURATE):
-            st = INFEASIBLE
-        elif sv in (S.OSQP_MAX_ITER_REACHED, S.OSQP_TIME_LIMIT_REACHED):
-            st = MAX_ITER
-        elif sv in (S.OSQP_NON_CVX, S.OSQP_DUAL_INFEASIBLE, S.OSQP_DUAL_INFEASIBLE_INACCURATE):
-            st = NONCONVEX
-        else:
-            st = ERROR
-        info = {"raw_status": res.info.status, "y": np.array(res.y, copy=True)}
-        iters = int(res.info.iter)
+            if P_x is not None or A_x is not None:
+                self._ext.update_data_mat(P_x=P_x, P_i=None, A_x=A_x, A_i=None)
+        ext = self._ext
+        ext.solve()
+        st = self._status.get(ext.info.status_val, ERROR)
+        info = {"raw_status": ext.info.status, "y": np.array(ext.solution.y, copy=True)}
+        iters = int(ext.info.iter)
         if st in (OPTIMAL, INACCURATE, MAX_ITER):
-            return np.array(res.x, copy=True), st, iters, info
+            return np.array(ext.solution.x, copy=True), st, iters, info
         # no usable iterate: do not warm-start the next problem from it
-        self._solver.warm_start(x=np.zeros(n), y=np.zeros(m))
+        ext.warm_start(np.zeros(n), np.zeros(m))
         if st == NONCONVEX:
             self.reset()
         return np.full(n, np.nan), st, iters, info
