@@ -119,7 +119,7 @@ def test_bad_thread_count_is_a_one_line_error(tmp_path):
                                    "got 'zero'")
 
 
-# --- closed-form discretizations (drive_ros.core.zoh) against scipy's expm ------------------------
+# --- closed-form discretizations (drive_ros.core.zoh) against scipy's expm -----------------------
 
 # (R, L_d, L_q): Table B.1, the FCS machine (L_d < L_q), a SynRM-like one (L_d > L_q, slow),
 # R = 0 with equal and unequal inductances

@@ -483,7 +483,8 @@ class EfficiencyOptimizer:
         m1 = float(tau_ref)
         if omega_m != self._omega:  # k1..k4, ψ_max(ω) and t_s (6.30) depend on the speed only
             self._omega, k = omega_m, loss_coefficients(p, omega_m)
-            self._at_speed = (k, float(psi_max(p, omega_m)), k.t_s if self.t_s is None else self.t_s)
+            t_s = k.t_s if self.t_s is None else self.t_s
+            self._at_speed = (k, float(psi_max(p, omega_m)), t_s)
         k, psi_hi, t_s = self._at_speed
         tau_next = m1 + (m0 - m1) * self._x_lam
         mu, n_iter = math.nan, 0

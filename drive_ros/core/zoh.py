@@ -2,9 +2,10 @@
 in closed form: what the controllers' predictions need every period, without a matrix
 exponential.
 
-Model (2.8)/(2.9) in rotor coordinates, electrical speed ω (rad/s) constant over the step::
+Model (2.8)/(2.9) in rotor coordinates (the MPC's (5.7)/(5.8)), electrical speed ω (rad/s)
+constant over the step::
 
-    di/dt = A i + g,    A = [[-R/L_d, ω L_q/L_d], [-ω L_d/L_q, -R/L_q]],
+    di/dt = A i + g,    A = [[a, b], [c, d]] = [[-R/L_d, ω L_q/L_d], [-ω L_d/L_q, -R/L_q]],
     g = ((u_d - û_d)/L_d, (u_q - û_q - ω ψ_PM)/L_q)          (held voltage, constant back-EMF)
 
 so that ``i(h) = Φ i(0) + Γ g`` with ``Φ = e^(Ah)`` and ``Γ = ∫_0^h e^(Aσ) dσ`` (:func:`rl_step`).
@@ -59,7 +60,7 @@ def _phi(a: float, b: float, c: float, d: float, h: float):
 def _gamma(a: float, b: float, c: float, d: float, h: float, dm):
     """``Γ = A⁻¹ (Φ - I)`` from ``dm = Φ - I``."""
     if max(abs(a), abs(b), abs(c), abs(d)) * h < 1e-10:
-        # ‖A h‖ ≤ 1e-10 (R = ω = 0): Γ = h (I + A h/2), the next term is below 1e-21 relative
+        # ‖A h‖ < 1e-10 (R and ω ≈ 0, det A may underflow): Γ = h (I + A h/2), exact to rounding
         hh = 0.5 * h * h
         return h + a * hh, b * hh, c * hh, h + d * hh
     det = a * d - b * c                          # R²/(L_d L_q) + ω²: a sum of two squares
@@ -91,5 +92,5 @@ def rotating_input(R: float, L_d: float, L_q: float, w: float, h: float):
     aj, dj = a - 1j * w, d - 1j * w
     det = aj * dj - b * c                        # R²/(L_d L_q) + jωR(1/L_d + 1/L_q)
     x0, x1 = (dj * z0 - b * z1) / det, (aj * z1 - c * z0) / det
-    return phi, (x0.real, x0.imag, x1.real, x1.imag), _gamma(a, b, c, d, h,
-                                                            (p00, p01, p10, p11))
+    gamma = _gamma(a, b, c, d, h, (p00, p01, p10, p11))
+    return phi, (x0.real, x0.imag, x1.real, x1.imag), gamma

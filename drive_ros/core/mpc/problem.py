@@ -169,7 +169,7 @@ class MPCProblem:
         self._build_cost()
         self._build_constraints()
         self._build_affine_map()
-        self._zoh_key = None                            # (ω_el, dt) of the cached (Φ, Γ) of predict
+        self._zoh_key = None                    # (ω_el, dt) of the cached (Φ, Γ) of predict
 
     # -- precomputation ---------------------------------------------------------------------------
     def _build_cost(self) -> None:
