@@ -78,8 +78,9 @@ the recomputed and the open-loop trajectories coincide. It returns the flux and 
 one period ahead (t = T_s) and ``info`` (μ, NR iterations, end flux, and the current references
 i_sd, i_sq with the saturation law of 6.3.1, :func:`current_refs`). Modes: ``"dynamic"`` (the
 approximation), ``"steady_state"`` (ψ_ref = ψ_sat(τ_ref_next)) and ``"rated"`` (ψ_ref = ψ_max(ω),
-norm operation); the torque trajectory is (6.23) in all modes. One ``step`` takes ≈ 20–30 µs in
-CPython here (dynamic; ≈ 8 µs for the other modes); the seed's DSP used ≈ 10 % of 125 µs.
+norm operation); the torque trajectory is (6.23) in all modes. One ``step`` takes ≈ 10–20 µs in
+CPython here (dynamic, 5–10 NR steps; ≈ 8 µs for the other modes; BENCHMARKS.md); the seed's DSP
+used ≈ 10 % of 125 µs.
 """
 from __future__ import annotations
 
