@@ -11,7 +11,7 @@ default pool (BENCHMARKS.md). Every process of the bench imports the ``drive_ros
   are set with ``setdefault``; the libraries read them when they load, and child processes
   inherit them;
 - numpy already imported (an API user who imported it before ``drive_ros``): the loaded pools are
-  limited with threadpoolctl.
+  limited with threadpoolctl (a warning, and no limit, if it is not installed).
 
 The thread count is 1, or ``DRIVE_ROS_BLAS_THREADS`` (an integer >= 1). A variable the user set
 is kept: an ``OPENBLAS_NUM_THREADS`` (or ``MKL_NUM_THREADS``) of the user's leaves the BLAS pools
@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import os
 import sys
+import warnings
 
 ENV = "DRIVE_ROS_BLAS_THREADS"
 POOL_VARS = {"blas": ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"), "openmp": ("OMP_NUM_THREADS",)}
@@ -48,8 +49,12 @@ def limit_threads() -> None:
             for name in names:
                 os.environ.setdefault(name, str(n))
         return
-    import threadpoolctl
-
+    try:
+        import threadpoolctl
+    except ImportError:  # requirements.txt has it; a ROS distro install may not
+        warnings.warn("drive_ros: numpy was imported before drive_ros and threadpoolctl is not "
+                      "installed; the BLAS/OpenMP pools keep their thread count", stacklevel=3)
+        return
     for api, names in POOL_VARS.items():
         if not any(name in os.environ for name in names):
             threadpoolctl.threadpool_limits(n, user_api=api)

@@ -111,6 +111,20 @@ def test_numpy_imported_first_is_limited_and_the_users_choice_is_kept(tmp_path):
         assert _api_pools(user, "import drive_ros\n" + plain) == [2]
 
 
+def test_without_threadpoolctl_numpy_first_warns_and_keeps_the_pool(tmp_path):
+    env, _ = _pool_env(tmp_path)
+    code = ("import sys; sys.modules['threadpoolctl'] = None  # not installed\n"
+            "import numpy, warnings\n"
+            "with warnings.catch_warnings(record=True) as w:\n"
+            "    warnings.simplefilter('always')\n"
+            "    import drive_ros\n"
+            "print(len(w), w[0].message if w else '')")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("1 drive_ros: numpy was imported before drive_ros"), proc.stdout
+
+
 def test_bad_thread_count_is_a_one_line_error(tmp_path):
     env, _ = _pool_env(tmp_path, DRIVE_ROS_BLAS_THREADS="zero")
     proc = run_cli("list", env=env, check=False)
