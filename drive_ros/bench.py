@@ -11,9 +11,11 @@ Controller step (``--controllers``): each case of :data:`CONTROLLER_CASES` runs 
 periods in a fresh process (the in-process stepper, no bag), which returns the wall time of every
 controller-stage call (``ControllerStage.compute_ns``: transforms, references and the law) and, for
 the IM efficiency optimizer, of every ``EfficiencyOptimizer.step`` call; p50 and p99 per run,
-medians over the repeats. ``--baseline DIR`` runs every case also with the code of another
-checkout (``PYTHONPATH=DIR``, e.g. the main branch), interleaved run by run, so that old and new
-share the machine's state; the ratios new/old are what to compare on a shared machine.
+medians over the repeats. A step during which the process was preempted (an involuntary context
+switch) is flagged: the report also gives the p99 of the other steps and the preempted share.
+``--baseline DIR`` runs every case also with the code of another checkout (``PYTHONPATH=DIR``,
+e.g. the main branch), interleaved run by run, so that old and new meet the same load: on a
+shared machine, compare the two columns of one run rather than runs of different times.
 """
 from __future__ import annotations
 

@@ -95,6 +95,7 @@ No rclpy here (drive_ros/core is ROS-free).
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -217,7 +218,7 @@ class QPSolver:
         except (np.linalg.LinAlgError, ValueError, ArithmeticError) as exc:  # never raise on data
             x, status, iters, info = np.full(n, np.nan), ERROR, 0, {"error": repr(exc)}
         x = np.asarray(x, dtype=float)
-        if np.isfinite(x).all():
+        if all(map(math.isfinite, x.tolist())):  # cheaper than a ufunc for n ≈ 6
             active = np.abs(A.dot(x) - b) <= self.active_tol * (1.0 + np.abs(b))
         else:
             active = np.zeros(A.shape[0], dtype=bool)
