@@ -86,7 +86,8 @@ Common conventions
       last iterate. No solver raises on an infeasible or non-convex problem.
     * ``Solution.active`` is the mask ``|A x − b| ≤ active_tol · (1 + |b|)`` evaluated on the
       returned x (for OSQP the default ``active_tol`` is its ``eps_abs``).
-    * ``Solution.objective`` is ½ xᵀHx + fᵀx at the returned x (``NaN`` if there is none).
+    * ``Solution.objective`` is ½ xᵀHx + fᵀx at the returned x (``NaN`` if there is none),
+      computed on first access.
     * ``Solution.solve_time_s`` is the wall time of the whole ``solve`` call (``time.perf_counter``),
       Python overhead and data copies included — what a Python controller would pay per sample.
 
@@ -94,8 +95,10 @@ No rclpy here (drive_ros/core is ROS-free).
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -133,15 +136,25 @@ class Solution:
     optimum was feasible; active-set iterations for daqp; ADMM iterations for OSQP).
     ``info``: solver-specific extras (e.g. ``lam`` multipliers for daqp, ``y`` for OSQP,
     ``lp_backend``/``lp_objective`` for the seed LP, ``raw_status``).
+    ``qp``: the ``(H, f)`` given to ``solve``, not copied: :attr:`objective` is computed from them
+    on first access (a controller that never reads it does not pay for it).
     """
 
     x: np.ndarray
     status: str
     iterations: int
     active: np.ndarray
-    objective: float
     solve_time_s: float
     info: dict = field(default_factory=dict)
+    qp: tuple | None = field(default=None, repr=False)
+
+    @cached_property
+    def objective(self) -> float:
+        """½ xᵀHx + fᵀx at ``x`` (``NaN`` if there is no point)."""
+        if self.qp is None or not np.isfinite(self.x).all():
+            return float("nan")
+        H, f = self.qp
+        return float(self.x.dot(0.5 * H.dot(self.x) + f))
 
     @property
     def ok(self) -> bool:
@@ -188,6 +201,7 @@ class QPSolver:
         pass
 
     def _solve(self, H, f, A, b) -> tuple[np.ndarray, str, int, dict]:
+        """``(x, status, iterations, info)``; ``x`` a fresh array (the Solution keeps it)."""
         raise NotImplementedError
 
     def solve(self, H, f, A, b) -> Solution:
@@ -203,15 +217,13 @@ class QPSolver:
             x, status, iters, info = self._solve(H, f, A, b)
         except (np.linalg.LinAlgError, ValueError, ArithmeticError) as exc:  # never raise on data
             x, status, iters, info = np.full(n, np.nan), ERROR, 0, {"error": repr(exc)}
-        x = np.array(x, dtype=float, copy=True)
-        if np.isfinite(x).all():
+        x = np.asarray(x, dtype=float)
+        if all(map(math.isfinite, x.tolist())):  # cheaper than a ufunc for n ≈ 6
             active = np.abs(A.dot(x) - b) <= self.active_tol * (1.0 + np.abs(b))
-            obj = float(x.dot(0.5 * H.dot(x) + f))
         else:
             active = np.zeros(A.shape[0], dtype=bool)
-            obj = float("nan")
-        return Solution(x=x, status=status, iterations=int(iters), active=active, objective=obj,
-                        solve_time_s=time.perf_counter() - t0, info=info)
+        return Solution(x=x, status=status, iterations=int(iters), active=active,
+                        solve_time_s=time.perf_counter() - t0, info=info, qp=(H, f))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -392,6 +404,7 @@ class DaqpSolver(QPSolver):
         self._model = None
         self._shape = None
         self._last_ok = False
+        self._cold = None  # sense flags of an empty working set (daqp copies, never writes them)
 
     def _setup(self, H, f, A, b) -> int:
         import daqp
@@ -404,6 +417,7 @@ class DaqpSolver(QPSolver):
             self._model.settings = s
         self._shape = (H.shape[0], A.shape[0])
         self._last_ok = False
+        self._cold = np.zeros(A.shape[0], dtype=np.int32)
         if flag < 0:
             self.reset()
         return int(flag)
@@ -418,11 +432,10 @@ class DaqpSolver(QPSolver):
             flag = self._setup(H, f, A, b)
             if flag < 0:
                 return np.full(n, np.nan), _DAQP_STATUS.get(flag, ERROR), 0, {"raw_status": flag}
-        else:
-            kw = {}
-            if not (self.warm_start and self._last_ok):
-                kw["sense"] = np.zeros(m, dtype=np.int32)  # cold: empty working set
-            self._model.update(H=H, f=f, A=A, bupper=b, **kw)
+        elif self.warm_start and self._last_ok:
+            self._model.update(H=H, f=f, A=A, bupper=b)
+        else:  # cold: empty working set
+            self._model.update(H=H, f=f, A=A, bupper=b, sense=self._cold)
         x, _fval, flag, info = self._model.solve()
         if not fresh and int(flag) in (-2, -4):
             # daqp's update(H=...) does not re-check definiteness: an indefinite H shows up as
@@ -433,12 +446,12 @@ class DaqpSolver(QPSolver):
             x, _fval, flag, info = self._model.solve()
         st = _DAQP_STATUS.get(int(flag), ERROR)
         self._last_ok = st == OPTIMAL
-        out = {"raw_status": int(flag), "lam": np.array(info["lam"], copy=True)}
+        out = {"raw_status": int(flag), "lam": info["lam"]}  # daqp returns fresh arrays
         if st != OPTIMAL:
             if st == NONCONVEX:
                 self.reset()
             return np.full(n, np.nan), st, int(info["iterations"]), out
-        return np.array(x, copy=True), st, int(info["iterations"]), out
+        return x, st, int(info["iterations"]), out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -463,7 +476,14 @@ class OsqpSolver(QPSolver):
                  polish: bool = False, max_iter: int = 4000, active_tol: float | None = None,
                  **settings):
         super().__init__(eps_abs if active_tol is None else active_tol)
-        import osqp  # noqa: F401
+        from osqp import SolverStatus as S
+
+        self._status = {S.OSQP_SOLVED: OPTIMAL, S.OSQP_SOLVED_INACCURATE: INACCURATE,
+                        S.OSQP_PRIMAL_INFEASIBLE: INFEASIBLE,
+                        S.OSQP_PRIMAL_INFEASIBLE_INACCURATE: INFEASIBLE,
+                        S.OSQP_MAX_ITER_REACHED: MAX_ITER, S.OSQP_TIME_LIMIT_REACHED: MAX_ITER,
+                        S.OSQP_NON_CVX: NONCONVEX, S.OSQP_DUAL_INFEASIBLE: NONCONVEX,
+                        S.OSQP_DUAL_INFEASIBLE_INACCURATE: NONCONVEX}
 
         self.osqp_settings: dict[str, Any] = dict(
             eps_abs=float(eps_abs), eps_rel=float(eps_rel), warm_starting=bool(warm_start),
@@ -472,7 +492,7 @@ class OsqpSolver(QPSolver):
         self.reset()
 
     def reset(self) -> None:
-        self._solver = None
+        self._solver = self._ext = None
         self._shape = None
         self._H = None
         self._A = None
@@ -490,14 +510,17 @@ class OsqpSolver(QPSolver):
                             shape=(m, n))
         s = osqp.OSQP()
         s.setup(P, f, Asp, np.full(m, -np.inf), b, **self.osqp_settings)
-        self._solver = s
+        # The solves and updates go to the extension's solver object behind osqp.OSQP (osqp
+        # 1.1.3, pinned): OSQP.update/.solve add per-call work this class does not need (a copy
+        # of every info field into a namespace, a derivative cache), about half the Python time
+        # of a solve. The bound clipping of OSQP.update is kept (self._infty).
+        self._solver, self._ext = s, s._solver
+        self._infty = s.constant("OSQP_INFTY")
         self._shape = (n, m)
         self._H = H.copy()
         self._A = A.copy()
 
     def _solve(self, H, f, A, b):
-        from osqp import SolverStatus as S
-
         n, m = f.shape[0], A.shape[0]
         if m == 0:
             x = np.linalg.solve(H, -f)
@@ -512,34 +535,25 @@ class OsqpSolver(QPSolver):
                 st = NONCONVEX if np.linalg.eigvalsh(0.5 * (H + H.T)).min() <= 0.0 else ERROR
                 return np.full(n, np.nan), st, 0, {"raw_status": f"setup failed: {exc!r}"}
         else:
-            kw: dict[str, Any] = {"q": f, "u": b}
+            self._ext.update_data_vec(q=f, l=None, u=np.minimum(b, self._infty))
+            P_x = A_x = None
             if not np.array_equal(H, self._H):
-                kw["Px"] = H[self._P_rows, self._P_cols]
+                P_x = H[self._P_rows, self._P_cols]
                 self._H = H.copy()
             if not np.array_equal(A, self._A):
-                kw["Ax"] = A.ravel(order="F")
+                A_x = A.ravel(order="F")
                 self._A = A.copy()
-            self._solver.update(**kw)
-        res = self._solver.solve(raise_error=False)
-        sv = res.info.status_val
-        if sv == S.OSQP_SOLVED:
-            st = OPTIMAL
-        elif sv == S.OSQP_SOLVED_INACCURATE:
-            st = INACCURATE
-        elif sv in (S.OSQP_PRIMAL_INFEASIBLE, S.OSQP_PRIMAL_INFEASIBLE_INACCURATE):
-            st = INFEASIBLE
-        elif sv in (S.OSQP_MAX_ITER_REACHED, S.OSQP_TIME_LIMIT_REACHED):
-            st = MAX_ITER
-        elif sv in (S.OSQP_NON_CVX, S.OSQP_DUAL_INFEASIBLE, S.OSQP_DUAL_INFEASIBLE_INACCURATE):
-            st = NONCONVEX
-        else:
-            st = ERROR
-        info = {"raw_status": res.info.status, "y": np.array(res.y, copy=True)}
-        iters = int(res.info.iter)
+            if P_x is not None or A_x is not None:
+                self._ext.update_data_mat(P_x=P_x, P_i=None, A_x=A_x, A_i=None)
+        ext = self._ext
+        ext.solve()
+        st = self._status.get(ext.info.status_val, ERROR)
+        info = {"raw_status": ext.info.status, "y": np.array(ext.solution.y, copy=True)}
+        iters = int(ext.info.iter)
         if st in (OPTIMAL, INACCURATE, MAX_ITER):
-            return np.array(res.x, copy=True), st, iters, info
+            return np.array(ext.solution.x, copy=True), st, iters, info
         # no usable iterate: do not warm-start the next problem from it
-        self._solver.warm_start(x=np.zeros(n), y=np.zeros(m))
+        ext.warm_start(np.zeros(n), np.zeros(m))
         if st == NONCONVEX:
             self.reset()
         return np.full(n, np.nan), st, iters, info
