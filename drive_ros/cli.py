@@ -205,9 +205,8 @@ def cmd_report(a) -> int:
 
     rep = report.run_report(files, out, jobs, progress=progress)
     rows = rep["comparisons"]
-    print(f"drive-ros: wrote {out / 'report.md'}: {sum(r['within'] for r in rows)} of "
-          f"{len(rows)} seed values within tolerance, {len(rep['failed'])} failed runs, "
-          f"{rep['wall_time_s']:.1f} s", file=sys.stderr)
+    print(f"drive-ros: wrote {out / 'report.md'}: {rep['headline']}; {len(rows)} rows, "
+          f"{len(rep['failed'])} failed runs, {rep['wall_time_s']:.1f} s", file=sys.stderr)
     for s in rep["scenarios"]:
         if s["error"]:
             print(f"drive-ros: {s['name']} failed:\n{s['error']}", file=sys.stderr)
@@ -265,25 +264,30 @@ FIGURES = {  # pole-map panels of the seed's figures (drive_ros.core.analysis.de
 
 
 def cmd_analyze(a) -> int:
-    """Closed-loop analysis of one axis (RL plant, two-step delay): poles, limits, pole maps."""
+    """Closed-loop analysis of one axis (RL plant, two-step delay): poles, limits, pole maps.
+
+    One discretization for both laws: the plant is the exact zero-order hold (what the bench
+    simulates); the limit with the seed's Euler plant is given beside it."""
     import numpy as np
 
     from drive_ros.core.analysis import deadbeat_loop as dl
     from drive_ros.core.analysis import pi_loop
+    from drive_ros.core.analysis.closed_form import PLANT
 
     T_s, R, L = a.T_s, a.R, a.L
     T_LP = None if a.T_LP in ("none", "0") else 3 * T_s if a.T_LP == "fast" else float(a.T_LP)
     L_hat, R_hat = a.L_ratio * L, a.R_ratio * R
     if a.controller == "pi":
-        num, den = pi_loop.pi_closed_loop(T_s, R, L, L_hat, R_hat, a.two_dof, plant="exact")
-        limit = pi_loop.stability_limit(T_s, R, L, plant="exact")
+        num, den = pi_loop.pi_closed_loop(T_s, R, L, L_hat, R_hat, a.two_dof, plant=PLANT)
+        limit, limit_euler = (pi_loop.stability_limit(T_s, R, L, plant=p) for p in (PLANT, "euler"))
         report = {"controller": "pi (symmetric optimum)", "two_dof": a.two_dof}
     else:
         est = not a.no_estimator
         T_LP = T_LP if est else None
         args = (T_s, R, L, R_hat, L_hat, a.q, est, T_LP)
-        num, den = dl.deadbeat_tf(*args)
-        limit = dl.stability_limit("L_hat_over_L", T_s, R, L, R_hat, L, a.q, est, T_LP)
+        num, den = dl.deadbeat_tf(*args, plant=PLANT)
+        limit, limit_euler = (dl.stability_limit("L_hat_over_L", T_s, R, L, R_hat, L, a.q, est,
+                                                 T_LP, plant=p) for p in (PLANT, "euler"))
         report = {"controller": "deadbeat", "q": a.q, "estimator": est, "T_LP_s": T_LP,
                   "steady_state_ratio": dl.steady_state_ratio(*args)}
         if est:
@@ -291,15 +295,20 @@ def cmd_analyze(a) -> int:
             report["estimator_poles_real"] = bool(dl.estimator_poles_real(T_s, T_LP))
     p = np.roots(den)
     report.update({"T_s": T_s, "R": R, "L": L, "L_hat_over_L": a.L_ratio,
-                   "R_hat_over_R": a.R_ratio, "poles": [str(complex(z)) for z in p],
+                   "R_hat_over_R": a.R_ratio,
+                   "plant_discretization": f"{PLANT} zero-order hold (as the bench simulates) "
+                                           "for poles, limit and step response; "
+                                           "stability_limit_euler: the seed's Euler plant",
+                   "poles": [str(complex(z)) for z in p],
                    "max_pole_radius": float(np.max(np.abs(p))),
                    "stability_limit_L_hat_over_L": limit,
+                   "stability_limit_euler": limit_euler,
                    "step_response": pi_loop.step_response(num, den, a.samples).tolist()})
     if a.pole_map:
         fig = a.figure or ("2.7" if a.controller == "pi" else None)
-        cases = [dict(c, T_LP=3 * T_s if c.get("T_LP") == "fast" else c.get("T_LP"))
+        cases = [dict(c, T_LP=3 * T_s if c.get("T_LP") == "fast" else c.get("T_LP"), plant=PLANT)
                  for c in FIGURES[fig]] if fig else [
-            {"q": a.q, "estimator": not a.no_estimator, "T_LP": T_LP}]
+            {"q": a.q, "estimator": not a.no_estimator, "T_LP": T_LP, "plant": PLANT}]
         dl.pole_map_png(a.pole_map, cases, f"Fig. {fig}" if fig else "pole map", T_s=T_s, R=R,
                         L=L, ratios=np.linspace(0.2, a.max_ratio, 60))
         report["pole_map"] = a.pole_map

@@ -3,14 +3,26 @@
 ``drive-ros report`` is the front end. Each scenario runs in the in-process stepper (the graph gives
 the same numbers bit for bit, see the README) in a pool of spawned processes; each worker writes
 its scenario's PNG and returns the summary, which has the layout of summary.json
-(:func:`build_summary`, shared with ``drive-ros run``). The comparison table looks every
+(:func:`build_summary`, shared with ``drive-ros run``). The comparison tables look every
 ``seed_values`` entry of a scenario up in that summary by its dotted path: nothing in the report
-is typed in, every number on the "ours" side comes from the run.
+is typed in, every number on the "ours" side comes from the run (``analysis.*``: closed forms of
+the seed's equations for the scenario's parameters).
 
-Marks: ✔ when ``|ours − seed| <= rel_tol·|seed|`` (for a seed value of 0: ``|ours| <= rel_tol``;
-for ``bound: at_least`` / ``at_most`` when ours is on the stated side of the seed's bound),
-else ✘; a metric that is null (the data did not determine it), missing from the summary or not a
-number is a ✘ as well, and the "ours" column says which.
+Each entry has a class (:data:`CLASSES`), and the report counts them apart: ``prediction``
+(nothing tuned to this figure), ``bound`` (the seed states a side only), ``misprint`` (the seed's
+number does not follow from its own equations; ``model`` is the summary path of what they give)
+and ``calibrated`` (a parameter identified from this figure or chosen to meet it, never counted
+as reproduced). The check follows from the entry:
+
+- point: ✔ when ``|ours − seed| <= rel_tol·|seed|`` (seed 0: ``|ours| <= rel_tol``);
+- ``bound: at_least`` / ``at_most``: ✔ when ours is on the stated side of the seed's bound;
+- ``relative_to: OTHER``: the ratio ours/ours(OTHER) against the seed's value/value(OTHER), as a
+  point check (where only a ratio is comparable);
+- ``order: GROUP``: one row per group, ✔ when ours ranks the members as the seed's values (or
+  ranks, ``ordinal``) do.
+
+A metric that is null (the data did not determine it), missing from the summary or not a number
+is a ✘, and the "ours" column says which.
 """
 from __future__ import annotations
 
@@ -24,6 +36,8 @@ import time
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
+
+import yaml
 
 from drive_ros import paths
 from drive_ros.core import scenario as scenario_mod
@@ -93,6 +107,7 @@ def _worker(task: tuple[str, dict, str]) -> dict:
 # -- looking up and comparing ------------------------------------------------------------------------
 
 _MISSING = object()
+CLASSES = ("prediction", "bound", "misprint", "calibrated")
 
 
 def lookup(summary: dict, path: str):
@@ -113,50 +128,220 @@ def _is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
-def compare(name: str, reproduces: str, quantity: str, entry: dict, summary: dict | None) -> dict:
-    """One comparison row: the seed's value against ours (looked up in ``summary``)."""
-    seed, tol = float(entry["value"]), float(entry["rel_tol"])
-    row = {"scenario": name, "reproduces": reproduces, "quantity": quantity, "seed": seed,
-           "rel_tol": tol, "note": entry["note"], "ours": None, "ours_text": None,
-           "deviation_pct": None, "within": False, "mark": FAIL}
-    ours = _MISSING if summary is None else lookup(summary, quantity)
-    if ours is _MISSING:
-        row["ours_text"] = "run failed" if summary is None else "missing from the summary"
-    elif ours is None:
-        row["ours_text"] = "null (not determined by the data)"
-    elif isinstance(ours, list):
-        row["ours"] = ours
-        row["ours_text"] = f"a list of {len(ours)}: give an index ({quantity}.0)"
-    elif not _is_number(ours):
-        row["ours"] = ours
-        row["ours_text"] = f"not a number: {ours!r}"
-    else:
-        ours = float(ours)
-        row["ours"] = ours
-        bound = entry.get("bound", "point")
-        if seed != 0.0:
-            row["deviation_pct"] = (ours - seed) / abs(seed) * 100.0
-        if bound == "at_least":  # the seed states a bound ("more than 100 mA")
-            row["within"] = ours >= seed
-        elif bound == "at_most":  # ("less than 100 mA")
-            row["within"] = ours <= seed
-        elif seed != 0.0:
-            row["within"] = abs(ours - seed) <= tol * abs(seed)
-        else:
-            row["within"] = abs(ours) <= tol
-        row["mark"] = PASS if row["within"] else FAIL
+def entry_path(key: str, entry: dict) -> str:
+    """The summary path of a ``seed_values`` entry: its ``path``, else its key."""
+    return entry.get("path") or key
+
+
+def _number(summary: dict | None, path: str) -> tuple[float | None, str | None]:
+    """``(value, None)`` for a finite number at ``path``, else ``(None, why not)``."""
+    v = _MISSING if summary is None else lookup(summary, path)
+    if v is _MISSING:
+        return None, "run failed" if summary is None else "missing from the summary"
+    if v is None:
+        return None, "null (not determined by the data)"
+    if isinstance(v, list):
+        return None, f"a list of {len(v)}: give an index ({path}.0)"
+    if not _is_number(v):
+        return None, f"not a number: {v!r}"
+    return float(v), None
+
+
+def within(ours: float, ref: float, tol: float, bound: str = "point") -> bool:
+    """The mark's rule: ``at_least``/``at_most`` ``ref`` (the seed's bound), else
+    ``|ours − ref| <= tol·|ref|`` (for ``ref = 0``: ``|ours| <= tol``)."""
+    if bound == "at_least":
+        return ours >= ref
+    if bound == "at_most":
+        return ours <= ref
+    return abs(ours - ref) <= (tol * abs(ref) if ref != 0.0 else tol)
+
+
+def _row(name, reproduces, key: str, entry: dict, check: str) -> dict:
+    return {"scenario": name, "reproduces": entry.get("figure") or reproduces, "key": key,
+            "quantity": entry_path(key, entry), "class": entry["class"], "check": check,
+            "seed": float(entry["value"]), "rel_tol": float(entry["rel_tol"]),
+            "note": entry["note"], "calibrated": entry.get("calibrated", ""),
+            "ours": None, "ours_text": None, "deviation_pct": None,
+            "model": None, "model_path": entry.get("model"), "model_text": None,
+            "model_within": None, "seed_vs_model_pct": None, "within": False, "mark": FAIL}
+
+
+def compare(name: str, reproduces: str, key: str, entry: dict, summary: dict | None) -> dict:
+    """One row of a single scenario: the seed's value (or bound) against ours at the entry's path.
+
+    Class ``misprint`` with ``model``: also what the seed's own equations give (the summary at
+    ``model``) and whether ours agrees with that (``model_within``, same tolerance)."""
+    bound = entry.get("bound", "point")
+    row = _row(name, reproduces, key, entry, bound)
+    ours, why = _number(summary, row["quantity"])
+    if ours is None:
+        row["ours_text"] = why
+        return row
+    row["ours"] = ours
+    if row["seed"] != 0.0:
+        row["deviation_pct"] = (ours - row["seed"]) / abs(row["seed"]) * 100.0
+    row["within"] = within(ours, row["seed"], row["rel_tol"], bound)
+    row["mark"] = PASS if row["within"] else FAIL
+    if row["model_path"]:
+        model, why = _number(summary, row["model_path"])
+        row["model"], row["model_text"] = model, why
+        if model is not None:
+            row["model_within"] = within(ours, model, row["rel_tol"])
+            if model != 0.0:
+                row["seed_vs_model_pct"] = (row["seed"] - model) / abs(model) * 100.0
     return row
 
 
-def comparisons(scenarios: list[dict], results: dict[str, dict]) -> list[dict]:
-    """Every ``seed_values`` entry of every scenario, in scenario order."""
-    rows = []
+def compare_ratio(name: str, reproduces: str, key: str, entry: dict, summary: dict | None,
+                  other: str, other_entry: dict, other_summary: dict | None) -> dict:
+    """Ours(this)/ours(other) against the seed's value/value of ``other``'s entry of the same key
+    (``relative_to``: e.g. Fig. 4.12 (b)/(a), whose ping amplitude the seed does not give)."""
+    row = _row(name, reproduces, key, entry, "ratio")
+    row["relative_to"] = other
+    row["seed"] = float(entry["value"]) / float(other_entry["value"])
+    a, why_a = _number(summary, row["quantity"])
+    b, why_b = _number(other_summary, entry_path(key, other_entry))
+    if a is None or b is None:
+        row["ours_text"] = why_a if a is None else f"{other}: {why_b}"
+        return row
+    if b == 0.0:
+        row["ours_text"] = f"{other}: 0, no ratio"
+        return row
+    row["ours"] = a / b
+    row["deviation_pct"] = (row["ours"] - row["seed"]) / abs(row["seed"]) * 100.0
+    row["within"] = within(row["ours"], row["seed"], row["rel_tol"])
+    row["mark"] = PASS if row["within"] else FAIL
+    return row
+
+
+def compare_order(group: str, members: list[tuple[str, str, str, dict, dict | None]]) -> dict:
+    """One row for an ordering group: ✔ if ours ranks the members as the seed's values do.
+
+    ``members``: ``(scenario, reproduces, key, entry, summary)``; the seed's ``value`` is its
+    number, or only its rank (``ordinal``)."""
+    name, reproduces, key, entry, _ = members[0]
+    row = _row([m[0] for m in members], [m[1] for m in members], key, entry, "order")
+    row["group"] = group
+    row["note"] = "; ".join(dict.fromkeys(m[3]["note"] for m in members if m[3]["note"]))
+    row["seed"] = [float(m[3]["value"]) for m in members]
+    row["ordinal"] = [bool(m[3]["ordinal"]) for m in members]
+    ours = []
+    for m in members:
+        v, why = _number(m[4], entry_path(m[2], m[3]))
+        if v is None:
+            row["ours_text"] = f"{m[0]}: {why}"
+            return row
+        ours.append(v)
+    row["ours"] = ours
+    seed_rank = sorted(range(len(members)), key=lambda j: row["seed"][j])
+    our_rank = sorted(range(len(members)), key=lambda j: ours[j])
+    row["within"] = seed_rank == our_rank and len(set(ours)) == len(ours)
+    row["mark"] = PASS if row["within"] else FAIL
+    return row
+
+
+def _entries(scenarios: list[dict]):
     for sc in scenarios:
-        res = results.get(sc["name"], {})
-        for quantity, entry in sc["seed_values"].items():
-            rows.append(compare(sc["name"], sc["reproduces"], quantity, entry,
-                                res.get("summary")))
+        for key, entry in sc["seed_values"].items():
+            yield sc, key, entry
+
+
+def check_seed_values(scenarios: list[dict]) -> None:
+    """What the schema cannot check alone: each class has what it needs, references name
+    scenarios of the selection and groups hold two members or more (ScenarioError otherwise)."""
+    by_name = {sc["name"]: sc for sc in scenarios}
+    groups: dict[str, list] = {}
+    for sc, key, e in _entries(scenarios):
+        where = f"scenario {sc['name']}: seed_values.{key}"
+
+        def bad(field, text):
+            raise scenario_mod.ScenarioError(f"{where}.{field}", text)
+
+        cls, bound = e["class"], e["bound"]
+        if (cls == "bound") != (bound != "point") and not (cls == "calibrated"):
+            bad("class", "class bound goes with bound at_least/at_most (and only it, or "
+                         f"calibrated), got class {cls} with bound {bound}")
+        if (cls == "calibrated") != bool(e["calibrated"]):
+            bad("calibrated", "class calibrated must name the calibrated parameter here (and "
+                              "only it)")
+        if e["model"] is not None and cls != "misprint":
+            bad("model", "only for class misprint")
+        if e["ordinal"] and e["order"] is None:
+            bad("ordinal", "a rank needs an order group")
+        if e["relative_to"] is not None:
+            other = by_name.get(e["relative_to"])
+            if other is None:
+                bad("relative_to", f"no scenario named {e['relative_to']!r}")
+            oe = other["seed_values"].get(key)
+            if oe is None or oe["order"] is not None or oe["relative_to"] is not None:
+                bad("relative_to", f"{e['relative_to']} needs a plain seed_values.{key}")
+            if bound != "point" or e["order"] is not None or oe["value"] == 0.0:
+                bad("relative_to", "a ratio needs point values, no order, a non-zero other value")
+        if e["order"] is not None:
+            if bound != "point":
+                bad("order", "an ordering compares point values")
+            groups.setdefault(e["order"], []).append((sc, key, e))
+    for group, members in groups.items():
+        where = f"seed_values order group {group!r}"
+        if len(members) < 2:
+            raise scenario_mod.ScenarioError(where, f"has only {members[0][0]['name']}")
+        if len({m[2]["class"] for m in members}) != 1 or len({m[1] for m in members}) != 1:
+            raise scenario_mod.ScenarioError(where, "members need the same key and class")
+        if len({m[2]["value"] for m in members}) != len(members):
+            raise scenario_mod.ScenarioError(where, "the seed's values (ranks) must differ")
+
+
+def comparisons(scenarios: list[dict], results: dict[str, dict]) -> list[dict]:
+    """Every ``seed_values`` row of every scenario, in scenario order (an ordering group at its
+    first member; its members in the order of the seed's values)."""
+    by_name = {sc["name"]: sc for sc in scenarios}
+
+    def summary(name):
+        return results.get(name, {}).get("summary")
+
+    rows, done = [], set()
+    for sc, key, entry in _entries(scenarios):
+        name = sc["name"]
+        if entry["order"] is not None:
+            if entry["order"] in done:
+                continue
+            done.add(entry["order"])
+            members = sorted(((s["name"], s["reproduces"], k, e, summary(s["name"]))
+                              for s, k, e in _entries(scenarios) if e["order"] == entry["order"]),
+                             key=lambda m: m[3]["value"])
+            row = compare_order(entry["order"], members)
+        elif entry["relative_to"] is not None:
+            other = by_name[entry["relative_to"]]
+            row = compare_ratio(name, sc["reproduces"], key, entry, summary(name), other["name"],
+                                other["seed_values"][key], summary(other["name"]))
+        else:
+            row = compare(name, sc["reproduces"], key, entry, summary(name))
+        row["variant_of"] = sc["variant_of"]
+        rows.append(row)
     return rows
+
+
+def headline(rows: list[dict]) -> dict:
+    """Counts per class over the rows of the scenarios that are not variants."""
+    base = [r for r in rows if not r["variant_of"]]
+    out = {}
+    for cls in CLASSES:
+        rs = [r for r in base if r["class"] == cls]
+        out[cls] = {"total": len(rs), "within": sum(r["within"] for r in rs)}
+    mis = [r for r in base if r["class"] == "misprint" and r["model_within"] is not None]
+    out["misprint"]["with_model"] = len(mis)
+    out["misprint"]["ours_as_model"] = sum(r["model_within"] for r in mis)
+    return out
+
+
+def headline_text(h: dict) -> str:
+    """One line of the counts (the CLI prints it)."""
+    p, b, m, c = (h[k] for k in CLASSES)
+    return (f"predictions reproduced {p['within']} of {p['total']}, bounds met {b['within']} of "
+            f"{b['total']}, seed numbers that do not follow from its own equations "
+            f"{m['total']} (ours agrees with the equations in {m['ours_as_model']} of "
+            f"{m['with_model']}), calibrated {c['total']} (not counted)")
 
 
 # -- Markdown ------------------------------------------------------------------------------------
@@ -232,15 +417,151 @@ def _signed_pct(v) -> str:
     return "–" if v is None else f"{v:+.1f} %"
 
 
+def _names(r: dict) -> str:
+    return ", ".join(r["scenario"]) if isinstance(r["scenario"], list) else r["scenario"]
+
+
+def _figures(r: dict) -> str:
+    refs = r["reproduces"] if isinstance(r["reproduces"], list) else [r["reproduces"]]
+    return "; ".join(dict.fromkeys(refs))
+
+
+def _ours(r: dict) -> str:
+    return fmt(r["ours"]) if r["ours_text"] is None else r["ours_text"]
+
+
+def _seed(r: dict) -> str:
+    """The seed's side as the report prints it: a value, a bound, a ratio or an ordering."""
+    if r["check"] == "at_least":
+        return f"≥ {fmt(r['seed'])}"
+    if r["check"] == "at_most":
+        return f"≤ {fmt(r['seed'])}"
+    if r["check"] == "ratio":
+        return f"{fmt(r['seed'])} (ratio to {r['relative_to']})"
+    if r["check"] == "order":
+        return " < ".join(f"{n} (rank {j + 1})" if o else f"{n} {fmt(v)}"
+                          for j, (n, v, o) in enumerate(zip(r["scenario"], r["seed"],
+                                                            r["ordinal"])))
+    return fmt(r["seed"])
+
+
+def _ours_side(r: dict) -> str:
+    if r["check"] != "order" or r["ours_text"] is not None:
+        return _ours(r)
+    pairs = sorted(zip(r["ours"], r["scenario"]))
+    return " < ".join(f"{n} {fmt(v)}" for v, n in pairs)
+
+
+def _tol(r: dict) -> str:
+    if r["check"] in ("at_least", "at_most"):
+        return "bound"
+    if r["check"] == "order":
+        return "ranking"
+    return f"±{r['rel_tol'] * 100:g} %"
+
+
+TABLES = {
+    "prediction": (
+        "Predictions", "Nothing in the model or the scenario was tuned to these figures. Point "
+        "values within ±tolerance of the seed's (10 % unless the figure's question needs less), "
+        "ratios between two scenarios where only the ratio is comparable, and orderings where "
+        "the figure is about an ordering (the ranking must agree)."),
+    "bound": (
+        "Bounds", "The seed states only a side (\"more than\", \"less than\", \"stable\", "
+        "\"undamped\"): ✔ when ours is on that side of the bound shown. A deviation in per cent "
+        "means nothing here. Stability bounds (\"no sustained oscillation\") are met by any "
+        "stable loop; they show stability, not accuracy."),
+    "misprint": (
+        "The seed's numbers that do not follow from its own equations", "The seed's value, "
+        "what its own equations give (computed here, column \"its equations\"), and ours. "
+        "The first mark compares ours with the seed's number (so ✘ is expected), the second ours "
+        "with its equations, within the same tolerance."),
+    "calibrated": (
+        "Calibrated (not counted as reproduced)", "A parameter was identified from this very "
+        "figure, or chosen to meet it (named in the column \"calibrated\"), so agreement here "
+        "confirms the calibration only."),
+}
+
+
+def _table(rows: list[dict], cls: str) -> list[str]:
+    title, text = TABLES[cls]
+    rs = [r for r in rows if r["class"] == cls and not r["variant_of"]]
+    lines = [f"### {title}", "", text, ""]
+    if cls == "misprint":
+        lines += ["| scenario | figure ref | quantity | seed value | its equations | ours | "
+                  "deviation % | tol | ours vs seed | ours vs its equations | note |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+    elif cls == "calibrated":
+        lines += ["| scenario | figure ref | quantity | seed value | ours | deviation % | tol | "
+                  "mark | calibrated | note |", "|---|---|---|---|---|---|---|---|---|---|"]
+    else:
+        lines += ["| scenario | figure ref | quantity | seed value | ours | deviation % | tol | "
+                  "mark | note |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in rs:
+        head = f"| {_names(r)} | {_cell(_figures(r))} | `{r['quantity']}` | {_cell(_seed(r))} | "
+        if cls == "misprint":
+            model = "ours is its equation" if r["model_path"] is None else (
+                fmt(r["model"]) if r["model_text"] is None else r["model_text"])
+            m2 = "–" if r["model_within"] is None else (PASS if r["model_within"] else FAIL)
+            lines.append(head + f"{_cell(model)} | {_cell(_ours_side(r))} | "
+                         f"{_signed_pct(r['deviation_pct'])} | {_tol(r)} | {r['mark']} | {m2} | "
+                         f"{_cell(r['note'])} |")
+        elif cls == "calibrated":
+            lines.append(head + f"{_cell(_ours_side(r))} | {_signed_pct(r['deviation_pct'])} | "
+                         f"{_tol(r)} | {r['mark']} | {_cell(r['calibrated'])} | "
+                         f"{_cell(r['note'])} |")
+        else:
+            dev = "–" if r["check"] in ("at_least", "at_most") else _signed_pct(r["deviation_pct"])
+            lines.append(head + f"{_cell(_ours_side(r))} | {dev} | {_tol(r)} | {r['mark']} | "
+                         f"{_cell(r['note'])} |")
+    if not rs:
+        lines.append("| – |" + " – |" * (10 if cls == "misprint" else 8))
+    return lines + [""]
+
+
+def _variant_table(scenarios: list[dict], rows: list[dict]) -> list[str]:
+    """Each variant's rows next to the same rows of its base scenario."""
+    variants = [sc for sc in scenarios if sc["variant_of"]]
+    if not variants:
+        return []
+    base_rows = {(r["scenario"], r["key"]): r for r in rows if isinstance(r["scenario"], str)}
+    lines = ["### With and without bench mechanisms", "",
+             "Variants switch on one mechanism the seed's bench had and the emulation leaves out "
+             "by default (the variant's description names it). Their rows are not counted above.",
+             "", "| base scenario | variant | quantity | seed value | ours, base | mark | "
+             "ours, variant | mark | mechanism |", "|---|---|---|---|---|---|---|---|---|"]
+    for sc in variants:
+        for r in rows:
+            if r["variant_of"] != sc["variant_of"] or r["scenario"] != sc["name"]:
+                continue
+            b = base_rows.get((sc["variant_of"], r["key"]))
+            lines.append(f"| {sc['variant_of']} | {sc['name']} | `{r['quantity']}` | "
+                         f"{_cell(_seed(r))} | {_cell(_ours(b)) if b else 'no such row'} | "
+                         f"{b['mark'] if b else '–'} | {_cell(_ours(r))} | {r['mark']} | "
+                         f"{_cell(sc['description'])} |")
+    return lines + [""]
+
+
 def markdown(scenarios: list[dict], results: dict[str, dict], rows: list[dict],
              meta: dict) -> str:
-    n_pass = sum(r["within"] for r in rows)
+    h = headline(rows)
+    p, b, m, c = (h[k] for k in CLASSES)
     lines = [
         "# drive_ros reproduction report", "",
         f"{len(scenarios)} scenarios of `config/scenarios/`, each run in the in-process stepper "
         f"(bit-identical to the ROS graph), {meta['jobs']} parallel processes, "
         f"{meta['wall_time_s']:.1f} s. Every number in the \"ours\" columns is read from that run's "
-        "summary (`report.json` holds them all, in the layout of `summary.json`).", "",
+        "summary (`report.json` holds them all, in the layout of `summary.json`); the `analysis.*` "
+        "numbers there are closed forms of the seed's equations for the scenario's parameters "
+        "(exact zero-order-hold plant, as the bench simulates; `*_euler`: the seed's Euler "
+        "discretization), not simulations.", "",
+        f"- **Predictions reproduced: {p['within']} of {p['total']}** (nothing tuned to the "
+        "figure).",
+        f"- Bounds met: {b['within']} of {b['total']} (the seed states only a side).",
+        f"- Seed numbers that do not follow from its own equations: {m['total']}; ours agrees with "
+        f"what the equations give in {m['ours_as_model']} of {m['with_model']}.",
+        f"- Calibrated: {c['total']} rows, {c['within']} within tolerance; not counted as "
+        "reproduced.", "",
         "## Scenarios", "",
         "| scenario | reproduces | seed reports | our key metrics |", "|---|---|---|---|",
     ]
@@ -248,22 +569,12 @@ def markdown(scenarios: list[dict], results: dict[str, dict], rows: list[dict],
         res = results.get(sc["name"], {})
         lines.append(f"| [{sc['name']}](#{sc['name']}) | {_cell(sc['reproduces'])} | "
                      f"{_cell(sc['seed_reports'])} | {_cell(key_metrics(res.get('summary')))} |")
-    lines += [
-        "", "## Seed values side by side", "",
-        f"Each scenario's `seed_values`: the value the seed reports, ours from the run's summary at "
-        f"that path, deviation = (ours − seed) / |seed|. {PASS}: within the entry's relative "
-        f"tolerance, {FAIL}: deviation. {n_pass} of {len(rows)} within tolerance.", "",
-        "| scenario | figure ref | quantity | seed value | ours | deviation % | tol % | mark | note |",
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        ours = fmt(r["ours"]) if r["ours_text"] is None else r["ours_text"]
-        lines.append(f"| {r['scenario']} | {_cell(r['reproduces'])} | `{r['quantity']}` | "
-                     f"{fmt(r['seed'])} | {_cell(ours)} | {_signed_pct(r['deviation_pct'])} | "
-                     f"{r['rel_tol'] * 100:g} | {r['mark']} | {_cell(r['note'])} |")
-    if not rows:
-        lines.append("| – | – | – | – | – | – | – | – | no seed_values in these scenarios |")
-    lines += ["", "## Figures", ""]
+    lines += ["", "## Seed values side by side", "",
+              "Each scenario's `seed_values`, by class. Deviation = (ours − seed) / |seed|.", ""]
+    for cls in CLASSES:
+        lines += _table(rows, cls)
+    lines += _variant_table(scenarios, rows)
+    lines += ["## Figures", ""]
     for sc in scenarios:
         res = results.get(sc["name"], {})
         lines += [f"### {sc['name']}", "", f"{_cell(sc['reproduces'])}. Seed: "
@@ -282,16 +593,55 @@ def scenario_dir() -> Path:
     return paths.config_dir() / "scenarios"
 
 
+def _natural(files) -> list[Path]:
+    return sorted(files, key=lambda f: [
+        (0, int(x), "") if x.isdigit() else (1, 0, x) for x in re.split(r"(\d+)", f.stem)])
+
+
+def _references(raw: dict) -> tuple[set[str], set[str]]:
+    """(scenario names, order groups) a raw scenario mapping's seed rows need besides itself."""
+    names, groups = set(), set()
+    if isinstance(raw.get("variant_of"), str) and raw["variant_of"]:
+        names.add(raw["variant_of"])
+    values = raw.get("seed_values")
+    for e in (values.values() if isinstance(values, dict) else ()):
+        if isinstance(e, dict):
+            if isinstance(e.get("relative_to"), str):
+                names.add(e["relative_to"])
+            if isinstance(e.get("order"), str):
+                groups.add(e["order"])
+    return names, groups
+
+
 def select(directory: Path, only: str | None = None) -> list[Path]:
     """The scenario files of ``directory`` in natural order (fig4_3 before fig4_11), filtered by
     ``only``: comma-separated patterns, each a glob on the file stem (``fig4_1?_*``) or a
-    substring of it."""
-    files = sorted(directory.glob("*.yaml"), key=lambda f: [
-        (0, int(x), "") if x.isdigit() else (1, 0, x) for x in re.split(r"(\d+)", f.stem)])
+    substring of it. A selection also gets the scenarios its seed rows need: the other side of a
+    ratio, the other members of an ordering group, the base of a variant."""
+    files = _natural(directory.glob("*.yaml"))
     if not only:
         return files
     pats = [p.strip() for p in only.split(",") if p.strip()]
-    return [f for f in files if any(fnmatch.fnmatchcase(f.stem, p) or p in f.stem for p in pats)]
+    chosen = {f for f in files if any(fnmatch.fnmatchcase(f.stem, p) or p in f.stem for p in pats)}
+    if not chosen:
+        return []
+    raw = {}
+    for f in files:  # unreadable files are left to load_all, if they are selected
+        try:
+            r = yaml.safe_load(f.read_text())
+        except (OSError, ValueError, yaml.YAMLError):
+            continue
+        if isinstance(r, dict):
+            raw[f] = r
+    by_name = {r.get("name"): f for f, r in raw.items()}
+    todo = list(chosen)
+    while todo:
+        names, groups = _references(raw.get(todo.pop(), {}))
+        need = {by_name[n] for n in names if n in by_name}
+        need |= {f for f, r in raw.items() if _references(r)[1] & groups}
+        todo += list(need - chosen)
+        chosen |= need
+    return _natural(chosen)
 
 
 def default_jobs() -> int:
@@ -315,6 +665,7 @@ def load_all(files: list[Path]) -> list[dict]:
                                                      f"{sc['name']!r}")
         seen[sc["name"]] = f
         out.append(sc)
+    check_seed_values(out)
     return out
 
 
@@ -355,6 +706,7 @@ def run_report(files: list[Path], out: Path, jobs: int, progress=None) -> dict:
                        "error": results[sc["name"]]["error"],
                        "seed_values": sc["seed_values"],
                        "summary": results[sc["name"]]["summary"]} for sc in scenarios],
+        "headline": headline_text(headline(rows)), "counts": headline(rows),
         "comparisons": rows,
     }
     (out / "report.md").write_text(markdown(scenarios, results, rows, meta))

@@ -14,7 +14,8 @@ from drive_ros.core.summary import figure_summaries, step_summary, voltage_summa
 
 from conftest import SCENARIOS, run_cli
 
-# a deviation (PI overshoot 31 % vs the bench's 40.4 %), an agreement (+70 % vs 69 %), the pings
+# a seed number its own equations do not give (PI overshoot 40.4 % vs 31 %), an agreement (+70 %
+# vs 69 %), the pings (a calibrated, b a ratio to a)
 SUBSET = "fig2_8a_pi_nominal,fig4_6b_ff_L_1_7_fast_est,fig4_12?_*"
 NAMES = ["fig2_8a_pi_nominal", "fig4_6b_ff_L_1_7_fast_est", "fig4_12a_conv_ping",
          "fig4_12b_mixed_ping"]  # natural order of the file names
@@ -37,16 +38,23 @@ def _independent_summary(name: str) -> dict:
             **figure_summaries(sc, sig)}
 
 
-def _table(md: str, header_start: str) -> list[list[str]]:
-    """The rows (cells) of the Markdown table whose header starts with ``header_start``."""
+def _table(md: str, header_start: str, after: str = "") -> list[list[str]]:
+    """The rows (cells) of the Markdown table whose header starts with ``header_start`` (the
+    first such table after the line ``after``)."""
     lines = md.splitlines()
-    i = next(j for j, line in enumerate(lines) if line.startswith(header_start))
+    i0 = lines.index(after) if after else 0
+    i = next(j for j, line in enumerate(lines) if j >= i0 and line.startswith(header_start))
     rows = []
     for line in lines[i + 2:]:
         if not line.startswith("|"):
             break
         rows.append([c.strip() for c in line.strip("|").split(" | ")])
     return rows
+
+
+def _entry(**kw) -> dict:
+    """A validated seed_values entry (schema defaults filled in)."""
+    return scenario._check_seed_values("seed_values", {"k": kw})["k"]
 
 
 def test_report_runs_the_subset_with_progress_and_figures(subset):
@@ -59,6 +67,7 @@ def test_report_runs_the_subset_with_progress_and_figures(subset):
     assert "progress 4/4 scenarios" in proc.stderr
     rep = json.loads((out / "report.json").read_text())
     assert [s["name"] for s in rep["scenarios"]] == NAMES and rep["failed"] == []
+    assert rep["headline"] in proc.stderr
     md = (out / "report.md").read_text()
     index = _table(md, "| scenario | reproduces | seed reports | our key metrics |")
     assert [r[0] for r in index] == [f"[{n}](#{n})" for n in NAMES]
@@ -66,46 +75,74 @@ def test_report_runs_the_subset_with_progress_and_figures(subset):
         assert f"![{name}]({name}.png)" in md
 
 
+def _independent(name: str, path: str) -> float:
+    v = _independent_summary(name)
+    for part in path.split("."):
+        v = v[part]
+    assert isinstance(v, float) and math.isfinite(v)
+    return v
+
+
 def test_each_ours_is_the_number_of_an_independent_run(subset):
     out, _ = subset
     rep = json.loads((out / "report.json").read_text())
-    md = (out / "report.md").read_text()
-    rows = _table(md, "| scenario | figure ref | quantity | seed value | ours |")
-    expected = [(s["name"], q, e) for s in rep["scenarios"] for q, e in s["seed_values"].items()]
-    assert len(expected) >= 4 and len(rows) == len(expected) == len(rep["comparisons"])
-    for (name, quantity, entry), row, cmp in zip(expected, rows, rep["comparisons"]):
+    expected = [(s["name"], k, e) for s in rep["scenarios"] for k, e in s["seed_values"].items()]
+    assert len(expected) >= 5 and len(rep["comparisons"]) == len(expected)
+    checks = set()
+    for (name, key, entry), cmp in zip(expected, rep["comparisons"]):
         sc = scenario.load(SCENARIOS / f"{name}.yaml")
-        assert entry == sc["seed_values"][quantity]
-        v = _independent_summary(name)
-        for part in quantity.split("."):
-            v = v[part]
-        assert isinstance(v, float) and math.isfinite(v)
-        assert cmp["ours"] == v, (name, quantity)           # bit for bit
-        assert row[0] == name and row[1] == sc["reproduces"] and row[2] == f"`{quantity}`"
-        assert row[3] == report.fmt(entry["value"]) and row[4] == report.fmt(v)
-        dev = (v - entry["value"]) / abs(entry["value"]) * 100
-        assert row[5] == f"{dev:+.1f} %"
-        within = abs(v - entry["value"]) <= entry["rel_tol"] * abs(entry["value"])
-        assert row[7] == ("✔" if within else "✘") and cmp["within"] is within
+        assert entry == sc["seed_values"][key] and cmp["key"] == key
+        path = report.entry_path(key, entry)
+        v = _independent(name, path)
+        checks.add(cmp["check"])
+        if cmp["check"] == "ratio":                          # ours(this) / ours(other)
+            assert cmp["ours"] == v / _independent(entry["relative_to"], path)
+            other = scenario.load(SCENARIOS / f"{entry['relative_to']}.yaml")
+            assert cmp["seed"] == entry["value"] / other["seed_values"][key]["value"]
+        else:
+            assert cmp["ours"] == v, (name, key)            # bit for bit
+            assert cmp["seed"] == entry["value"]
+        if cmp["model_path"]:
+            assert cmp["model"] == _independent(name, cmp["model_path"])
+        ref = cmp["seed"]
+        within = abs(cmp["ours"] - ref) <= entry["rel_tol"] * abs(ref)
+        assert cmp["mark"] == ("✔" if within else "✘") and cmp["within"] is within
+    assert checks == {"point", "ratio"}
 
 
-def test_marks_of_a_deviation_and_an_agreement(subset):
+def test_rows_sit_in_the_table_of_their_class(subset):
     out, _ = subset
-    rows = {(r[0], r[2]): r for r in
-            _table((out / "report.md").read_text(), "| scenario | figure ref | quantity |")}
-    pi = rows[("fig2_8a_pi_nominal", "`step.overshoot`")]
-    assert pi[3] == "40.4" and pi[7] == "✘" and pi[5].startswith("-2")     # 31 % vs 40.4 %
+    md = (out / "report.md").read_text()
+    mis = _table(md, "| scenario | figure ref | quantity | seed value | its equations |",
+                 "### The seed's numbers that do not follow from its own equations")
+    pi = {(r[0], r[2]): r for r in mis}[("fig2_8a_pi_nominal", "`step.overshoot`")]
+    assert pi[3] == "40.4" and pi[4].startswith("31.") and pi[5].startswith("31.")
+    assert pi[8] == "✘" and pi[9] == "✔"      # 31 % is not the seed's 40.4 %, but its (2.37)'s
+    pred = _table(md, "| scenario | figure ref | quantity |", "### Predictions")
+    rows = {(r[0], r[2]): r for r in pred}
     ff = rows[("fig4_6b_ff_L_1_7_fast_est", "`step.overshoot`")]
     assert ff[3] == "70" and ff[7] == "✔"                                  # 69 % vs 70 %
+    ping = rows[("fig4_12b_mixed_ping", "`ping.u_q_reaction_fraction`")]
+    assert ping[3] == "0.375 (ratio to fig4_12a_conv_ping)" and ping[7] == "✘"
+    cal = _table(md, "| scenario | figure ref | quantity |",
+                 "### Calibrated (not counted as reproduced)")
+    assert [r[0] for r in cal] == ["fig4_12a_conv_ping"] and "sensor.ping" in cal[0][8]
+    assert not any(r[0] == "fig4_12a_conv_ping" for r in pred + mis)
+    rep = json.loads((out / "report.json").read_text())
+    n = {c: sum(r["class"] == c for r in rep["comparisons"]) for c in report.CLASSES}
+    ok = sum(r["within"] for r in rep["comparisons"] if r["class"] == "prediction")
+    assert f"**Predictions reproduced: {ok} of {n['prediction']}**" in md
+    assert f"Calibrated: {n['calibrated']} rows" in md
 
 
 def test_compare_handles_null_lists_missing_and_zero():
-    entry = {"value": 2.0, "rel_tol": 0.1, "note": "n"}
+    entry = _entry(value=2.0, rel_tol=0.1, note="n", **{"class": "prediction"})
     summary = {"a": {"x": 2.1, "none": None, "list": [1.0, 3.0], "s": "text", "flag": True}}
     row = report.compare("s", "Fig. 1", "a.x", entry, summary)
     assert row["mark"] == "✔" and math.isclose(row["deviation_pct"], 5.0)
     assert report.compare("s", "Fig. 1", "a.x", {**entry, "rel_tol": 0.01}, summary)["mark"] == "✘"
     assert report.compare("s", "Fig. 1", "a.list.1", entry, summary)["ours"] == 3.0
+    assert report.compare("s", "Fig. 1", "label", {**entry, "path": "a.x"}, summary)["ours"] == 2.1
     for path, text in (("a.none", "null"), ("a.list", "a list of 2"), ("a.nope", "missing"),
                        ("a.list.5", "missing"), ("a.s", "not a number"), ("a.flag", "not a number"),
                        ("a.x.y", "missing")):
@@ -113,7 +150,7 @@ def test_compare_handles_null_lists_missing_and_zero():
         assert row["mark"] == "✘" and row["ours_text"].startswith(text), path
         assert row["deviation_pct"] is None and row["within"] is False
     assert report.compare("s", "F", "a.x", entry, None)["ours_text"] == "run failed"
-    zero = {"value": 0.0, "rel_tol": 0.1, "note": ""}
+    zero = {**entry, "value": 0.0}
     assert report.compare("s", "F", "z", zero, {"z": 0.05})["mark"] == "✔"
     assert report.compare("s", "F", "z", zero, {"z": 0.5})["mark"] == "✘"
 
@@ -140,10 +177,11 @@ def test_every_seed_value_names_a_summary_the_scenario_produces():
     n = 0
     for p in sorted(SCENARIOS.glob("*.yaml")):
         sc = scenario.load(p)
-        for quantity in sc["seed_values"]:
-            section = quantity.split(".")[0]
-            assert section in ("step", "voltage") or sc["metrics"].get(section) is True, \
-                (p.stem, quantity)
+        for key, entry in sc["seed_values"].items():
+            for path in filter(None, (report.entry_path(key, entry), entry["model"])):
+                section = path.split(".")[0]
+                assert section in ("step", "voltage") or sc["metrics"].get(section) is True, \
+                    (p.stem, key, path)
             n += 1
     assert n >= 10
 
@@ -169,9 +207,9 @@ def test_a_non_empty_output_directory_needs_force(tmp_path):
 
 
 def test_bounds_are_marked_by_their_side():
-    from drive_ros.report import compare
     summary = {"ripple": {"i_q_rms_A": 0.116}}
-    at_least = {"value": 0.1, "rel_tol": 0.1, "bound": "at_least", "note": ""}
-    at_most = dict(at_least, bound="at_most")
-    assert compare("s", "Fig", "ripple.i_q_rms_A", at_least, summary)["within"]
-    assert not compare("s", "Fig", "ripple.i_q_rms_A", at_most, summary)["within"]
+    at_least = _entry(value=0.1, bound="at_least", **{"class": "bound"})
+    at_most = {**at_least, "bound": "at_most"}
+    row = report.compare("s", "Fig", "ripple.i_q_rms_A", at_least, summary)
+    assert row["within"] and report._seed(row) == "≥ 0.1"
+    assert not report.compare("s", "Fig", "ripple.i_q_rms_A", at_most, summary)["within"]

@@ -15,4 +15,5 @@ references:
   i_q: [[0.0, 0.0], [0.002, 1.2]]
 metrics: {signal: i_q, oscillation: true, window: 0.001}
 seed_values:
-  voltage.u_applied_max_V: {value: 140.0, note: "140 V applied after the 1.2 A step (here twice: the feedback shows no change after one step); L_q * 1.2 A / T_s = 138 V"}
+  voltage.u_applied_max_V: {value: 140.0, class: calibrated, calibrated: "references.i_q: the step height 1.2 A was chosen so that L_q·1.2 A/T_s = 138 V comes near the seed's 140 V (the seed gives no step height)", note: "applied twice: the feedback shows no change after one step"}
+  oscillation.sign_changes: {value: 2, class: bound, bound: at_least, note: "seed: an oscillation although the controller is correctly tuned (at least two sign changes of the error)"}

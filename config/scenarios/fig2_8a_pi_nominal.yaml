@@ -10,6 +10,6 @@ load: {mode: speed, speed_rpm: 0}
 controller: {type: pi}
 references:
   i_q: [[0.0, 0.0], [0.002, 2.0]]
-metrics: {signal: i_q}
+metrics: {signal: i_q, analysis: true}
 seed_values:
-  step.overshoot: {value: 40.4, note: "bench measurement; the discrete loop (2.37) gives about 31 %, which is what the emulation reproduces (README, Seed numbers)"}
+  step.overshoot: {value: 40.4, class: misprint, model: analysis.pi_overshoot_euler_pct, note: "a bench measurement; the seed's own loop (2.36)/(2.37) (Euler plant, as printed) gives the column 'its equations', ours is the bench run (exact plant)"}

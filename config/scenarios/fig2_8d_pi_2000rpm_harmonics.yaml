@@ -20,4 +20,4 @@ references:
   i_q: [[0.0, 0.0], [0.005, 2.0]]
 metrics: {signal: i_q}
 seed_values:
-  step.ripple_rms: {value: 0.14, note: "140 mA RMS on q; a calibration, not a prediction: psi_q6 was identified from this figure. step.ripple_rms is the i_q RMS about its mean over the last 20 % after the step (5 ms); the 50 mA on d needs the ripple summary, which this scenario does not switch on"}
+  step.ripple_rms: {value: 0.14, class: calibrated, calibrated: "machine.harmonics: ψ_q6 = 1.33 mVs, ψ_q12 = 0.1 mVs identified from this figure's 140 mA (the seed gives no harmonic amplitudes)", note: "140 mA RMS on q: the i_q RMS about its mean over the last 20 % after the step"}

@@ -20,4 +20,4 @@ references:
   i_q: [[0.0, 0.0], [0.005, 1.0]]
 metrics: {signal: i_q}
 seed_values:
-  step.ripple_rms: {value: 0.14, note: "seed: ripple identical to the sole PI, i.e. the 140 mA RMS on q of Fig. 2.8 (d) (from which psi_q6 was identified); i_q RMS about its mean over the last 5 ms"}
+  step.ripple_rms: {value: 0.14, class: prediction, relative_to: fig2_8d_pi_2000rpm_harmonics, rel_tol: 0.05, note: "seed: ripple identical to the sole PI of Fig. 2.8 (d): the ratio 1 (the harmonics are calibrated there, the ratio is a prediction)"}

@@ -14,4 +14,7 @@ controller:
   scale: {L_d: 1.7, L_q: 1.7}
 references:
   i_q: [[0.0, 0.0], [0.002, 1.0]]
-metrics: {signal: i_q, oscillation: true, window: 0.001}
+metrics: {signal: i_q, oscillation: true, window: 0.001, analysis: true}
+seed_values:
+  analysis.deadbeat_stability_limit: {value: 3.0, class: misprint, model: analysis.deadbeat_stability_limit_euler, note: "seed: '(1 + 1/q) L = 3 L' for q = 0.5 with T_LP = 3 T_s; its own Appendix D equations give 2.08 L with that estimator and 3 L only without it (analysis.deadbeat_stability_limit_no_estimator)"}
+  decay_vs_mixed: {path: oscillation.decay, value: 1, ordinal: true, order: "Fig. 4.3 (b) vs 4.10 (b): oscillation at 1.7 L", class: prediction, note: "seed: nearly no oscillation (rank 1 of 2)"}

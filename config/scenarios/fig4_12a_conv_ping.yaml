@@ -16,4 +16,4 @@ references:
   i_q: [[0.0, 0.0], [0.002, 1.0]]
 metrics: {signal: i_q, ping: true, window: 0.001}
 seed_values:
-  ping.u_q_reaction_fraction: {value: 0.4, note: "about 40 % of the available voltage; the seed gives no ping amplitude (ours 0.5 A on phases b/c is an assumption and the fraction scales with it), so only the ratio (b)/(a) is comparable: seed 0.15/0.40 = 0.38"}
+  ping.u_q_reaction_fraction: {value: 0.4, class: calibrated, calibrated: "sensor.ping: 0.5 A on phases b/c, assumed (the seed gives no amplitude) and the reaction scales with it; only the ratio (b)/(a) is a prediction (fig4_12b)", note: "about 40 % of the available voltage"}

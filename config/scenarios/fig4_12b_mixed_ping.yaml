@@ -16,4 +16,4 @@ references:
   i_q: [[0.0, 0.0], [0.002, 1.0]]
 metrics: {signal: i_q, ping: true, window: 0.001}
 seed_values:
-  ping.u_q_reaction_fraction: {value: 0.15, note: "about 15 % of the available voltage; the first reaction scales as (q + alpha)/(1 + alpha) = 0.6 of the conventional one (seed ratio 0.38), and the ping amplitude is an assumption (see fig4_12a)"}
+  ping.u_q_reaction_fraction: {value: 0.15, class: prediction, relative_to: fig4_12a_conv_ping, note: "seed: about 15 % vs 40 % of the available voltage, ratio 0.375, independent of the ping amplitude; the first reaction of the loop scales as (q + α)/(1 + α) = 0.6"}

@@ -23,4 +23,4 @@ references:
   i_q: [[0.0, 0.0], [0.01, 0.5]]
 metrics: {signal: i_q, oscillation: true, window: 0.02}
 seed_values:
-  oscillation.late: {value: 0.01, bound: at_most, note: "seed: reliable, no sustained oscillation (bound: 0.01 A late error)"}
+  oscillation.late: {value: 0.01, class: bound, bound: at_most, note: "seed: very fast and reliable, no sustained oscillation (late error at most 0.01 A; any stable loop meets this bound, the seed gives no number for 'very fast')"}

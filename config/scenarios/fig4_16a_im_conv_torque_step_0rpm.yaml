@@ -27,4 +27,4 @@ references:
   psi_r: 0.9
 metrics: {signal: i_q, oscillation: true, window: 0.02}
 seed_values:
-  oscillation.late: {value: 0.3, bound: at_least, note: "seed: undamped torque oscillation (late error peak of i_q, A)"}
+  oscillation.late: {value: 0.3, class: calibrated, bound: at_least, calibrated: "controller.im.sigma_Ls_scale: 2 imposed, a model error chosen to produce the seed's oscillation (main-flux saturation alone leaves q = 1 stable, README)", note: "seed: undamped torque oscillation (late error peak of i_q, A)"}

@@ -27,4 +27,4 @@ references:
   psi_r: 0.9
 metrics: {signal: i_q, oscillation: true, window: 0.02}
 seed_values:
-  oscillation.late: {value: 0.05, bound: at_most, note: "seed: the instability does not appear at all"}
+  oscillation.late: {value: 0.05, class: bound, bound: at_most, note: "seed: the instability does not appear at all (with the imposed σ̂L_s = 2σL_s of fig4_16a)"}

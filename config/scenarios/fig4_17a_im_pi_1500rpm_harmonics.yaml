@@ -1,7 +1,7 @@
 name: fig4_17a_im_pi_1500rpm_harmonics
 description: >
   Induction machine at 1500 rpm (25 Hz) with a 6th flux harmonic in the stator-field frame
-  (150 Hz in dq; psi_q = 16.5 mVs, about 1.8 % of rated flux: the amplitude that gives 0.2 A
+  (150 Hz in dq; psi_q = 14.1 mVs, about 1.6 % of rated flux: the amplitude that gives 0.200 A
   peak-to-peak with the PI, a calibration to the seed's PI number, the deadbeat number is then a
   prediction). PI baseline (symmetric optimum V_R = σL_s/(4T_s), T_n = 8T_s) in the observed flux frame. Premagnetized at 0.9 Vs, torque step 0 -> 7.4 N·m at 5 ms; ripple over the last 20 ms (three 150 Hz periods). Saturating Table B.2, DC link 560 V (assumed).
 reproduces: "Fig. 4.17 (a): IM harmonic effects at 1500 rpm, PI"
@@ -12,7 +12,7 @@ duration: 0.06
 machine:
   type: im
   initial: {psi_r: 0.9}
-  harmonics: [{order: 6, psi_d: 0.0, psi_q: 0.0165, phase: 0.0}]
+  harmonics: [{order: 6, psi_d: 0.0, psi_q: 0.0141, phase: 0.0}]
 inverter: {limit: hexagon, u_dc: 560.0, hold: ab}
 load: {mode: speed, speed_rpm: 1500}
 controller:
@@ -23,4 +23,4 @@ references:
   psi_r: 0.9
 metrics: {signal: i_q, ripple: true, tail: 0.02}
 seed_values:
-  ripple.i_q_p2p_A: {value: 0.2, rel_tol: 0.25, note: "seed: current ripple 0.2 A with the PI controller (peak-to-peak read; the harmonic amplitude was calibrated to it, see the description)"}
+  ripple.i_q_p2p_A: {value: 0.2, class: calibrated, calibrated: "machine.harmonics: the 6th harmonic's ψ_q identified from this figure's 0.2 A (the seed gives no amplitude)", note: "seed: current ripple 0.2 A with the PI controller (read as peak-to-peak)"}

@@ -23,4 +23,4 @@ references:
   psi_r: [[0.0, 0.2], [0.01, 0.45]]
 metrics: {signal: i_d, oscillation: true, window: 0.1}
 seed_values:
-  oscillation.end: {value: 0.05, bound: at_most, note: "seed: stable"}
+  oscillation.end: {value: 0.05, class: bound, bound: at_most, note: "seed: stable (any stable loop meets this bound)"}

@@ -23,4 +23,4 @@ references:
   psi_r: [[0.0, 0.45], [0.01, 0.9]]
 metrics: {signal: i_d, oscillation: true, window: 0.1}
 seed_values:
-  oscillation.end: {value: 0.05, bound: at_least, note: "seed: undamped current and voltage oscillation at 0.9 Vs with q = 1; our plant stays stable (README: not reproduced)"}
+  oscillation.end: {value: 0.05, class: bound, bound: at_least, note: "seed: undamped current and voltage oscillation at 0.9 Vs with q = 1 (saturation); our plant stays stable (README: not reproduced)"}

@@ -15,3 +15,5 @@ controller:
 references:
   i_q: [[0.0, 0.0], [0.002, 1.0]]
 metrics: {signal: i_q, estimate: true, tail: 0.004}
+seed_values:
+  estimate.e_hat_q_V: {value: 3, ordinal: true, order: "Fig. 4.1: steady-state ê_q over R̂", class: prediction, note: "seed: a higher ê with R̂ = R/10 (rank)"}

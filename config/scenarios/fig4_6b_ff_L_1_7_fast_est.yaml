@@ -14,6 +14,7 @@ controller:
   scale: {L_d: 1.7, L_q: 1.7}
 references:
   i_q: [[0.0, 0.0], [0.002, 1.0]]
-metrics: {signal: i_q, oscillation: true, window: 0.001}
+metrics: {signal: i_q, oscillation: true, window: 0.001, analysis: true}
 seed_values:
-  step.overshoot: {value: 70.0, note: "+70 % overshoot, which the two-step delay cannot reduce"}
+  step.overshoot: {value: 70.0, class: prediction, note: "+70 % overshoot, which the two-step delay cannot reduce"}
+  analysis.deadbeat_stability_limit: {value: 4.0, class: prediction, note: "seed: stable up to 4 L for the feedforward linearization (q = 0) with T_LP = 3 T_s"}

@@ -19,4 +19,4 @@ references:
   i_q: [[0.0, 0.0], [0.03, 2.0]]
 metrics: {signal: i_q, ripple: true, tail: 0.01}
 seed_values:
-  ripple.i_q_rms_A: {value: 0.1, bound: at_least, note: "seed: more than 100 mA RMS (a lower bound)"}
+  ripple.i_q_rms_A: {value: 0.1, class: bound, bound: at_least, note: "seed: more than 100 mA RMS"}

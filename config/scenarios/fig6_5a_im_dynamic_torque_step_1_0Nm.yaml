@@ -5,7 +5,7 @@ description: >
   dynamic optimization (real-time approximation (6.28)-(6.33)),
   tracked by the deadbeat flux and current controllers (q = 0.5), i_sd* limited to
   ±7 A, 8 kHz. Start at 0.2 Vs (the lower flux limit, optimal at zero torque).
-  Saturating Table B.2 machine. Energies over the 0.3 s record (the rated-flux case then matches the seed's 17 J) (the seed does not state its
+  Saturating Table B.2 machine. Energies over the 0.3 s record, a window chosen so that the rated-flux case of Fig. 6.5 (c) gives the seed's 17 J (the seed does not state its
   window; its joules are bench measurements, so compare the ordering).
 reproduces: "Fig. 6.5 (a): IM torque step 0 -> 1.0 N·m at 0 rpm, dynamic flux"
 seed_reports: "energy loss 9 J (dynamic 9 J, steady-state 12 J, rated 17 J)"
@@ -26,6 +26,11 @@ controller:
     optimizer: {mode: dynamic, lam: 200.0}
 references:
   torque: [[0.0, 0.0], [0.05, 1.0]]
-metrics: {signal: torque, energy: true}
+metrics: {signal: torque, energy: true, analysis: true}
 seed_values:
-  energy.controllable_losses_J: {value: 9, rel_tol: 0.5, note: "seed: bench measurement on the saturating machine over an unstated window; compare the ordering"}
+  energy.controllable_losses_J: {value: 9, order: "Fig. 6.5: controllable losses, 0 → 1.0 N·m", class: prediction, note: "seed: bench measurement on the saturating machine; the figure is about this ordering"}
+  losses_J: {path: energy.controllable_losses_J, value: 9, rel_tol: 0.1, class: prediction, note: "seed: 9 J measured; the tolerance keeps the bands of the compared cases apart (a wider band would pass a wrong ordering); duration 0.3 s (the energy window; the seed does not state its own) calibrated on fig6_5c"}
+  analysis.im_psi_opt_Vs: {value: 0.47, class: prediction, figure: "(6.12), 1 N·m at 0 rpm", note: "seed: optimal steady-state flux 0.47 Vs at this torque and speed"}
+  analysis.im_efficiency_10pct_rated_flux_pct: {value: 60.0, class: prediction, figure: "Fig. 6.1 (10 % rated torque, 2840 rpm, rated flux)", note: "seed: about 60 % from the controllable losses"}
+  analysis.im_efficiency_10pct_opt_flux_pct: {value: 90.0, class: prediction, figure: "Fig. 6.1 (10 % rated torque, 2840 rpm, optimal flux)", note: "seed: about 90 %"}
+  analysis.im_t_s_rated_s: {value: 0.052, class: misprint, figure: "(6.30) at rated speed", note: "seed: strategic instant t_s = 0.052 s next to √(k3/k1) = 0.103 s; (6.30) as printed is √(k3/k1), so 0.052 s is half of it (the seed's rated speed is not stated precisely; ours at 2840 rpm)"}

@@ -5,7 +5,7 @@ description: >
   steady-state criterion (6.12)/(6.13),
   tracked by the deadbeat flux and current controllers (q = 0.5), i_sd* limited to
   ±7 A, 8 kHz. Start at 0.2 Vs (the lower flux limit, optimal at zero torque).
-  Saturating Table B.2 machine. Energies over the 0.3 s record (the rated-flux case then matches the seed's 17 J) (the seed does not state its
+  Saturating Table B.2 machine. Energies over the 0.3 s record, a window chosen so that the rated-flux case of Fig. 6.5 (c) gives the seed's 17 J (the seed does not state its
   window; its joules are bench measurements, so compare the ordering).
 reproduces: "Fig. 6.5 (b): IM torque step 0 -> 1.0 N·m at 0 rpm, steady-state flux"
 seed_reports: "energy loss 12 J (dynamic 9 J, steady-state 12 J, rated 17 J)"
@@ -28,4 +28,5 @@ references:
   torque: [[0.0, 0.0], [0.05, 1.0]]
 metrics: {signal: torque, energy: true}
 seed_values:
-  energy.controllable_losses_J: {value: 12, rel_tol: 0.5, note: "seed: bench measurement on the saturating machine over an unstated window; compare the ordering"}
+  energy.controllable_losses_J: {value: 12, order: "Fig. 6.5: controllable losses, 0 → 1.0 N·m", class: prediction, note: "seed: bench measurement on the saturating machine; the figure is about this ordering"}
+  losses_J: {path: energy.controllable_losses_J, value: 12, rel_tol: 0.1, class: prediction, note: "seed: 12 J measured; the tolerance keeps the bands of the compared cases apart (a wider band would pass a wrong ordering); duration 0.3 s (the energy window; the seed does not state its own) calibrated on fig6_5c"}

@@ -5,7 +5,7 @@ description: >
   rated flux 0.9 Vs (norm operation),
   tracked by the deadbeat flux and current controllers (q = 0.5), i_sd* limited to
   ±7 A, 8 kHz. Start at 0.9 Vs (the rated flux).
-  Saturating Table B.2 machine. Energies over the 0.3 s record (the rated-flux case then matches the seed's 17 J) (the seed does not state its
+  Saturating Table B.2 machine. Energies over the 0.3 s record, a window chosen so that the rated-flux case of Fig. 6.5 (c) gives the seed's 17 J (the seed does not state its
   window; its joules are bench measurements, so compare the ordering).
 reproduces: "Fig. 6.6 (c): IM torque step 0 -> 3.7 N·m at 0 rpm, rated flux"
 seed_reports: "energy loss 27.5 J (dynamic 37 J, steady-state 39 J, rated 27.5 J)"
@@ -28,4 +28,5 @@ references:
   torque: [[0.0, 0.0], [0.05, 3.7]]
 metrics: {signal: torque, energy: true}
 seed_values:
-  energy.controllable_losses_J: {value: 27.5, rel_tol: 0.5, note: "seed: bench measurement on the saturating machine over an unstated window; compare the ordering"}
+  energy.controllable_losses_J: {value: 27.5, order: "Fig. 6.6: controllable losses, 0 → 3.7 N·m", class: prediction, note: "seed: bench measurement on the saturating machine; the figure is about this ordering"}
+  losses_J: {path: energy.controllable_losses_J, value: 27.5, rel_tol: 0.025, class: prediction, note: "seed: 27.5 J measured; the tolerance keeps the bands of the compared cases apart (a wider band would pass a wrong ordering); duration 0.3 s (the energy window; the seed does not state its own) calibrated on fig6_5c"}

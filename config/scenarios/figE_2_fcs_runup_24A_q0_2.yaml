@@ -26,4 +26,4 @@ references:
 speed_control: {enabled: true, decimation: 10, K_p: 1.9118, T_i: 2.0923e-3, tau_max: 24.0}
 metrics: {signal: speed, spectrum: true, window: 0.003, band: [2000.0, 16000.0]}
 seed_values:
-  spectrum.peak_A: {value: 0.1, bound: at_most, note: "seed: the 6-7 kHz peak disappears at q = 0.2 (bound: 0.1 A, a quarter of the q = 1 peak)"}
+  spectrum.peak_A: {value: 0.1, class: bound, bound: at_most, note: "seed: the 6-7 kHz peak disappears at q = 0.2 (bound: 0.1 A, a quarter of the q = 1 peak)"}

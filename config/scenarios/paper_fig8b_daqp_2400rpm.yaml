@@ -12,4 +12,7 @@ load: {mode: speed, speed_rpm: 2400}
 controller: {type: mpc, mpc: {solver: daqp}}
 references:
   torque: [[0.0, 0.0], [0.005, 10.0]]
-metrics: {signal: torque}
+metrics: {signal: torque, field_weakening: true}
+seed_values:
+  field_weakening.depth_A: {value: 2, ordinal: true, order: "paper Fig. 8 (b): depth of the transient field weakening, QP vs LP", class: prediction, note: "paper: with QP the dynamic field weakening is much more intense (rank 2 of 2)"}
+  field_weakening.duration_s: {value: 2, ordinal: true, order: "paper Fig. 8 (b): duration of the transient field weakening, QP vs LP", class: prediction, note: "paper: and of longer duration (rank 2 of 2)"}

@@ -267,9 +267,11 @@ SCHEMA: dict[str, Any] = {
         "T_i": _pos(None, optional=True),
         "tau_max": _pos(10.5),
     },
-    # what the seed reports, machine-readable, for the reproduction report: summary.json path ->
-    # number, or {value, rel_tol (default 0.1), note}; e.g. "step.overshoot": 40.4
+    # what the seed reports, machine-readable, for the reproduction report: label (by default
+    # the summary.json path) -> {value, class, ...} (SEED_VALUE_FIELDS, drive_ros.report)
     "seed_values": F("seed_values", {}),
+    # a variant of another scenario with one bench mechanism switched on (the report shows both)
+    "variant_of": F("str", ""),
     # bench protection: trips end the run with the inverter in its safe state (issue 7)
     "protection": {
         "i_trip": _pos(None, optional=True),  # peak phase current (A)
@@ -286,6 +288,11 @@ SCHEMA: dict[str, Any] = {
         "estimate": F("bool", False),     # steady-state ê and u_R (deadbeat) over the tail
         "energy": F("bool", False),       # IM energy account (input, losses, mechanical)
         "spectrum": F("bool", False),     # i_q spectrum at the current limit, switching freq.
+        "field_weakening": F("bool", False),  # transient i_d dip below its final value (MPC)
+        "cruise": F("bool", False),       # torque ripple at constant speed reference (Fig. 6.9)
+        # closed-form values of the seed's equations for this scenario's parameters (no run):
+        # stability limits, step overshoot, rated-point losses (drive_ros.core.analysis.closed_form)
+        "analysis": F("bool", False),
         "band": F("floats2", [2000.0, 16000.0], lo=0.0, hi=1e7),  # Hz, spectrum peak search
         "tail": F("float", 0.005, lo=0.0, hi=3600.0, lo_open=True),    # s, end of the record
         "window": F("float", 0.001, lo=0.0, hi=3600.0, lo_open=True),  # s, decay / ping window
@@ -388,8 +395,21 @@ def _check_harmonics(path: str, v):
 
 SEED_VALUE_FIELDS = {
     "value": F("float", None, lo=-1e12, hi=1e12),
+    # the kind of comparison (drive_ros.report): "prediction" (nothing tuned to this figure),
+    # "calibrated" (a parameter was identified from this figure or chosen to meet it; named in
+    # `calibrated`), "bound" (the seed states at_least/at_most), "misprint" (the seed's number
+    # does not follow from its own equations; `model` is where the summary has what they give)
+    "class": F("choice", None, choices=("prediction", "calibrated", "bound", "misprint")),
+    "path": F("str", None, optional=True),  # summary.json path; null: the entry's key
     "rel_tol": F("float", 0.1, lo=0.0, hi=100.0),
     "bound": F("choice", "point", choices=("point", "at_least", "at_most")),  # "more than 100 mA"
+    "calibrated": F("str", ""),  # class calibrated: the parameter and what it was chosen to meet
+    "model": F("str", None, optional=True),  # class misprint: summary path of its equations' value
+    # the ratio to the entry of the same key in that scenario (ours and the seed's)
+    "relative_to": F("str", None, optional=True),
+    "order": F("str", None, optional=True),  # ordering group: the ranking within it is compared
+    "ordinal": F("bool", False),  # value is only the seed's rank in its order group (no number)
+    "figure": F("str", ""),  # the seed's figure/equation of this row if not the scenario's
     "note": F("str", ""),
 }
 

@@ -287,9 +287,67 @@ def spectrum_summary(sc: dict, signals: dict) -> dict:
     return out
 
 
+FW_THRESHOLD_A = 0.1  # i_d counts as field-weakened this far below its final value (A)
+
+
+def field_weakening_summary(sc: dict, signals: dict) -> dict:
+    """Transient field weakening after the reference step (Fig. 5.11 d, EPE paper Fig. 8): how
+    far the true i_d goes below its final (last-sample) value, ``depth_A``, and for how long it
+    stays more than ``FW_THRESHOLD_A`` below it, ``duration_s`` (sum of those periods)."""
+    if "i_s_dq" not in signals:
+        return {"error": "signal not recorded"}
+    i_d = signals["i_s_dq"]["x"]
+    final = float(i_d[-1])
+    return {"i_d_final_A": final, "depth_A": final - float(i_d.min()),
+            "duration_s": float(np.count_nonzero(i_d < final - FW_THRESHOLD_A)) * sc["T_s"]}
+
+
+def cruise_summary(sc: dict, signals: dict) -> dict:
+    """Air-gap torque while the speed reference is constant and nonzero (Fig. 6.9 cruise): the
+    longest such stretch of ``rotor_ref``, without its first ``metrics.window`` seconds. Mean,
+    RMS about the mean and peak-to-peak (N·m), their ratio ``ripple_to_mean`` (RMS/|mean|), the
+    largest |τ*| of the speed controller there (N·m) and the frequency of the largest line of
+    the torque ripple (Hz)."""
+    if "rotor_ref" not in signals or "rotor_state" not in signals:
+        return {"error": "signal not recorded"}
+    ref = signals["rotor_ref"]
+    w = ref["velocity"]
+    flat = np.concatenate([[False], (np.diff(w) == 0.0) & (w[1:] != 0.0), [False]])
+    edges = np.flatnonzero(np.diff(flat.astype(int)))
+    if edges.size < 2:
+        return {"error": "no stretch of constant nonzero speed reference"}
+    j = int(np.argmax(edges[1::2] - edges[::2]))
+    t_ref = ref["t"] / 1e9
+    t0 = float(t_ref[edges[2 * j]]) + sc["metrics"]["window"]  # the stretch's first sample
+    t1 = float(t_ref[edges[2 * j + 1]])                          # and its last
+    t = signals["rotor_state"]["t"] / 1e9
+    m = (t >= t0) & (t <= t1)
+    if np.count_nonzero(m) < 16:
+        return {"error": "constant-speed stretch shorter than metrics.window + 16 periods"}
+    tau = signals["rotor_state"]["effort"][m]
+    mean = float(tau.mean())
+    ripple = rms(tau - mean)
+    spec = np.abs(np.fft.rfft(tau - mean))
+    mr = (t_ref >= t0) & (t_ref <= t1)
+    return {"window_s": [t0, t1], "torque_mean_Nm": mean, "torque_rms_Nm": ripple,
+            "torque_p2p_Nm": float(np.ptp(tau)),
+            "ripple_to_mean": ripple / abs(mean) if mean != 0.0 else None,
+            "torque_ref_max_Nm": float(np.abs(ref["effort"][mr]).max()),
+            "ripple_peak_Hz": float(np.fft.rfftfreq(tau.size, sc["T_s"])[int(np.argmax(spec))])}
+
+
+def analysis_summary(sc: dict, signals: dict) -> dict:
+    """Closed forms of the seed's equations for the scenario (no signal is used):
+    :func:`drive_ros.core.analysis.closed_form.analysis_summary`."""
+    from .analysis.closed_form import analysis_summary as closed_form
+
+    return closed_form(sc)
+
+
 FIGURE_SUMMARIES = {"ripple": ripple_summary, "oscillation": oscillation_summary,
                     "ping": ping_summary, "estimate": estimate_summary, "energy": energy_summary,
-                    "spectrum": spectrum_summary}
+                    "spectrum": spectrum_summary, "field_weakening": field_weakening_summary,
+                    "cruise": cruise_summary, "analysis": analysis_summary}
 
 
 def figure_summaries(sc: dict, signals: dict) -> dict:

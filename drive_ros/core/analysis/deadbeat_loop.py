@@ -232,7 +232,8 @@ def deadbeat_tf(T_s: float, R: float, L: float, R_hat: float, L_hat: float, q: f
 
 
 def disturbance_tf(T_s: float, R: float, L: float, R_hat: float, L_hat: float, q: float = 1.0,
-                   estimator: bool = True, T_LP: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+                   estimator: bool = True, T_LP: float | None = None,
+                   plant: str = "euler") -> tuple[np.ndarray, np.ndarray]:
     """``G_ei = I(z)/E(z)`` (3.48)/(D.31), ``i* = 0``, disturbance entering the plant as ``-b e[k]``.
 
     Same arguments and conventions as :func:`deadbeat_tf` (``estimator`` defaults to True here, as
@@ -242,41 +243,44 @@ def disturbance_tf(T_s: float, R: float, L: float, R_hat: float, L_hat: float, q
     error. Printed (D.32)–(D.38): denominator ``-D(z)/z`` (correct), but the numerator has the opposite
     overall sign and (D.37)/(D.38) read ``b̂b̂`` where the derivation has ``b̂b``.
     """
-    return _solve(T_s, R, L, R_hat, L_hat, q, estimator, T_LP, "E")
+    return _solve(T_s, R, L, R_hat, L_hat, q, estimator, T_LP, "E", plant)
 
 
 def characteristic_polynomial(T_s: float, R: float, L: float, R_hat: float, L_hat: float,
                               q: float = 1.0, estimator: bool = False,
-                              T_LP: float | None = None) -> np.ndarray:
+                              T_LP: float | None = None, plant: str = "euler") -> np.ndarray:
     """Monic characteristic polynomial (descending ``z``) shared by ``G_db``/``G_i*i`` and ``G_ei``."""
-    return _solve(T_s, R, L, R_hat, L_hat, q, estimator, T_LP, "I_ref")[1]
+    return _solve(T_s, R, L, R_hat, L_hat, q, estimator, T_LP, "I_ref", plant)[1]
 
 
 def poles(T_s: float, R: float, L: float, R_hat: float, L_hat: float, q: float = 1.0,
-          estimator: bool = False, T_LP: float | None = None) -> np.ndarray:
+          estimator: bool = False, T_LP: float | None = None, plant: str = "euler") -> np.ndarray:
     """Closed-loop poles: roots of :func:`characteristic_polynomial` (same for reference and disturbance).
 
     Without estimator (``R = 0``) the polynomial is ``z² - (1-q)z + q(L̂/L - 1)``: for ``q = 1``,
     ``|z|² = L̂/L - 1``, unstable from ``L̂ = 2L``; for ``0 < q < 1`` from ``L̂/L = 1 + 1/q``
     (section 4.1.3, "Δ = 1/q"); for ``q = 0`` the poles ``0, 1-a`` do not depend on L̂.
     """
-    return np.roots(characteristic_polynomial(T_s, R, L, R_hat, L_hat, q, estimator, T_LP))
+    return np.roots(characteristic_polynomial(T_s, R, L, R_hat, L_hat, q, estimator, T_LP, plant))
 
 
-def _radius(T_s, R, L, R_hat, L_hat, q, estimator, T_LP) -> float:
-    return float(np.max(np.abs(poles(T_s, R, L, R_hat, L_hat, q, estimator, T_LP))))
+def _radius(T_s, R, L, R_hat, L_hat, q, estimator, T_LP, plant="euler") -> float:
+    return float(np.max(np.abs(poles(T_s, R, L, R_hat, L_hat, q, estimator, T_LP, plant))))
 
 
 def stability_limit(param: str = "L_hat_over_L", T_s: float = T_S_B1, R: float = R_Q_B1,
                     L: float = L_Q_B1, R_hat: float | None = None, L_hat: float | None = None,
                     q: float = 1.0, estimator: bool = False, T_LP: float | None = None,
                     direction: str = "up", start: float = 1.0, hi: float = 20.0,
-                    step: float = 0.01, tol: float = 1e-9) -> float:
+                    step: float = 0.01, tol: float = 1e-9, plant: str = "euler") -> float:
     """Ratio ``L̂/L`` (or ``R̂/R``) where the largest pole magnitude first crosses 1.
 
     Starting at the ratio ``start`` (default: nominal, 1; the other ratio at its nominal ``R̂ = R`` /
     ``L̂ = L`` unless given), the ratio is stepped by ``step`` up to ``hi`` (``direction="up"``) or
     down towards 0 (``"down"``) until the largest pole magnitude reaches 1, then bisected to ``tol``.
+
+    ``plant``: the plant row Euler (3.45), as the seed's Appendix D, or ``"exact"`` ZOH, as the
+    bench simulates (the limits differ by up to 0.4 %).
 
     Returns ``math.inf`` (up) or ``0.0`` (down) if no crossing is found. Raises ``ValueError`` if
     the loop at ``start`` is not strictly stable: e.g. the estimator without low-pass (``α = 1``),
@@ -290,8 +294,8 @@ def stability_limit(param: str = "L_hat_over_L", T_s: float = T_S_B1, R: float =
 
     def radius(r: float) -> float:
         if param == "L_hat_over_L":
-            return _radius(T_s, R, L, R_hat, r * L, q, estimator, T_LP)
-        return _radius(T_s, R, L, r * R, L_hat, q, estimator, T_LP)
+            return _radius(T_s, R, L, R_hat, r * L, q, estimator, T_LP, plant)
+        return _radius(T_s, R, L, r * R, L_hat, q, estimator, T_LP, plant)
 
     if radius(start) >= 1.0 - 1e-12:
         raise ValueError(f"the loop is not strictly stable at ratio {start}; no stability limit to find")
@@ -379,9 +383,10 @@ def _case_tf(case: dict, T_s, R, L, ratio: float):
         raise ValueError(f"unknown case kind {kind!r}")
     args = (T_s, R, L, R_hat, ratio * L, case.get("q", 1.0), case.get("estimator", False),
             case.get("T_LP"))
+    plant = case.get("plant", "euler")
     if case.get("response", "reference") == "disturbance":
-        return disturbance_tf(*args)
-    return deadbeat_tf(*args)
+        return disturbance_tf(*args, plant=plant)
+    return deadbeat_tf(*args, plant=plant)
 
 
 def pole_map_png(path, cases: list[dict], title: str, *, T_s: float = T_S_B1, R: float = R_Q_B1,
@@ -390,8 +395,8 @@ def pole_map_png(path, cases: list[dict], title: str, *, T_s: float = T_S_B1, R:
 
     Each case is a dict: ``kind`` (``"deadbeat"``, default, or ``"pi"`` — symmetric-optimum PI of
     :mod:`~drive_ros.core.analysis.pi_loop`), for deadbeat ``q``, ``estimator``, ``T_LP``,
-    ``response`` (``"reference"`` or ``"disturbance"``), optional ``R_hat_over_R``, ``ratios`` and
-    ``label``. Poles are colored by ``L̂/L``; the nominal poles (``L̂ = L``) are marked ``×``, the
+    ``response`` (``"reference"`` or ``"disturbance"``), optional ``R_hat_over_R``, ``ratios``,
+    ``label`` and ``plant`` (``"euler"``, default, as the seed's figures, or ``"exact"``). Poles are colored by ``L̂/L``; the nominal poles (``L̂ = L``) are marked ``×``, the
     nominal zeros ``○``. The unit circle is drawn.
 
     Returns ``{"path", "panels": [{"label", "ratios", "max_radius"}]}``.

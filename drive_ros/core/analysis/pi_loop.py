@@ -29,7 +29,7 @@ from scipy.signal import lfilter
 from drive_ros.core.control.pi import PITuning
 
 __all__ = ["pi_closed_loop", "step_response", "closed_loop_poles", "stability_limit",
-           "characteristic_polynomial_2_37", "PLANTS"]
+           "characteristic_polynomial_2_37", "stability_limit_2_37", "PLANTS"]
 
 PLANTS = ("euler", "exact")
 
@@ -156,9 +156,13 @@ def stability_limit(T_s: float, R: float, L: float, lo: float = 0.1, hi: float =
     Valid for the PI and the 2DoF loop alike (same poles apart from ``z = 0``). Raises ``ValueError``
     if ``lo`` is not stable or ``hi`` not unstable.
     """
-    def radius(r: float) -> float:
-        return float(np.max(np.abs(closed_loop_poles(T_s, R, L, r * L, plant=plant))))
+    return _bisect_limit(
+        lambda r: float(np.max(np.abs(closed_loop_poles(T_s, R, L, r * L, plant=plant)))),
+        lo, hi, tol)
 
+
+def _bisect_limit(radius, lo: float, hi: float, tol: float) -> float:
+    """The ratio in ``[lo, hi]`` where ``radius(ratio)`` (largest pole magnitude) crosses 1."""
     if not (radius(lo) < 1.0 <= radius(hi)):
         raise ValueError("the stability limit is not bracketed by [lo, hi]")
     while hi - lo > tol:
@@ -176,3 +180,13 @@ def characteristic_polynomial_2_37(L_hat_over_L: float, T_s: float = 62.5e-6, R:
     """
     r, g = L_hat_over_L, T_s * R / L_hat
     return np.array([32.0, -64.0 + 32.0 * g, -32.0 * g + 9.0 * r + 32.0, -8.0 * r])
+
+
+def stability_limit_2_37(T_s: float, R: float, L: float, lo: float = 0.1, hi: float = 10.0,
+                         tol: float = 1e-9) -> float:
+    """``L̂/L`` where the largest root of the printed (2.37) denominator
+    (:func:`characteristic_polynomial_2_37`, with ``L̂ = (L̂/L)·L``) crosses 1: what the seed's own
+    equation gives for its stability limit (exactly 7/2 for ``R = 0``; the seed states Δ = 1.7)."""
+    return _bisect_limit(
+        lambda r: float(np.max(np.abs(np.roots(characteristic_polynomial_2_37(r, T_s, R, r * L))))),
+        lo, hi, tol)

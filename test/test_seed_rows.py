@@ -1,0 +1,217 @@
+"""The rows of the reproduction report (every ``seed_values`` entry of config/scenarios): each
+row's check can fail, tolerances follow the figure's question, classes carry what they need,
+and every disagreement the README admits has a row."""
+from __future__ import annotations
+
+import copy
+import itertools
+
+import pytest
+import yaml
+
+from drive_ros import report
+from drive_ros.core import scenario
+
+from conftest import SCENARIOS
+
+ALL = report.load_all(report.select(SCENARIOS))
+BY_NAME = {sc["name"]: sc for sc in ALL}
+EPS = 1e-9
+
+
+def _summary_with(path: str, value: float, summary: dict | None = None) -> dict:
+    """``summary`` (default a new one) with ``value`` at the dotted ``path``."""
+    out = {} if summary is None else summary
+    node = out
+    parts = path.split(".")
+    for p in parts[:-1]:
+        node = node.setdefault(p, {})
+    node[parts[-1]] = value
+    return out
+
+
+def _outside(ref: float, tol: float, check: str) -> float:
+    """A value just outside the accepted range of a check against ``ref``."""
+    if check == "at_least":
+        return ref - EPS * max(1.0, abs(ref))
+    if check == "at_most":
+        return ref + EPS * max(1.0, abs(ref))
+    return ref + (tol * abs(ref) if ref != 0.0 else tol) + EPS * max(1.0, abs(ref))
+
+
+def _single_rows():
+    for sc, key, e in report._entries(ALL):
+        if e["order"] is None and e["relative_to"] is None:
+            yield pytest.param(sc, key, e, id=f"{sc['name']}:{key}")
+
+
+@pytest.mark.parametrize("sc, key, e", list(_single_rows()))
+def test_a_value_just_outside_the_tolerance_is_marked_a_failure(sc, key, e):
+    path, ref, tol = report.entry_path(key, e), float(e["value"]), e["rel_tol"]
+    inside = report.compare(sc["name"], "", key, e, _summary_with(path, ref))
+    assert inside["mark"] == "✔"
+    row = report.compare(sc["name"], "", key, e, _summary_with(path, _outside(ref, tol,
+                                                                           e["bound"])))
+    assert row["mark"] == "✘" and row["within"] is False
+    if e["model"]:  # the second mark, ours against the seed's own equations, can fail as well
+        model = 2.0 * ref + 1.0
+        summary = _summary_with(e["model"], model, _summary_with(path, model))
+        assert report.compare(sc["name"], "", key, e, summary)["model_within"] is True
+        _summary_with(path, _outside(model, tol, "point"), summary)
+        assert report.compare(sc["name"], "", key, e, summary)["model_within"] is False
+
+
+def _ratio_rows():
+    for sc, key, e in report._entries(ALL):
+        if e["relative_to"] is not None:
+            yield pytest.param(sc, key, e, id=f"{sc['name']}:{key}")
+
+
+@pytest.mark.parametrize("sc, key, e", list(_ratio_rows()))
+def test_a_ratio_just_outside_its_tolerance_fails(sc, key, e):
+    other = BY_NAME[e["relative_to"]]
+    oe = other["seed_values"][key]
+    path = report.entry_path(key, e)
+    seed_ratio = e["value"] / oe["value"]
+    for ours, mark in ((seed_ratio, "✔"), (_outside(seed_ratio, e["rel_tol"], "point"), "✘")):
+        row = report.compare_ratio(sc["name"], "", key, e, _summary_with(path, ours * 3.0),
+                                   other["name"], oe, _summary_with(report.entry_path(key, oe),
+                                                                    3.0))
+        assert row["mark"] == mark
+
+
+def _groups():
+    groups: dict = {}
+    for sc, key, e in report._entries(ALL):
+        if e["order"] is not None:
+            groups.setdefault(e["order"], []).append((sc["name"], "", key, e))
+    return groups
+
+
+@pytest.mark.parametrize("group", sorted(_groups()))
+def test_an_ordering_fails_for_every_other_ranking(group):
+    members = _groups()[group]
+    ranked = sorted(members, key=lambda m: m[3]["value"])
+    for perm in itertools.permutations(range(len(ranked))):
+        rows = [(*m, _summary_with(report.entry_path(m[2], m[3]), float(perm[j])))
+                for j, m in enumerate(ranked)]
+        row = report.compare_order(group, rows)
+        assert row["mark"] == ("✔" if list(perm) == sorted(perm) else "✘"), perm
+    tie = [(*m, _summary_with(report.entry_path(m[2], m[3]), 1.0)) for m in ranked]
+    assert report.compare_order(group, tie)["mark"] == "✘"     # a tie is no ordering
+
+
+def test_tolerances_follow_the_figures_question():
+    """Point tolerances at most 10 % (the seed's figures are read to about that); and where a
+    figure is about an ordering, its point rows' bands must not overlap, so that no band can
+    pass a value on the wrong side of a compared case (the old ±50 % for 9/12/17 J could)."""
+    for sc, key, e in report._entries(ALL):
+        if e["order"] is None and e["bound"] == "point":
+            assert e["rel_tol"] <= 0.1, (sc["name"], key)
+    for group, members in _groups().items():
+        paths = {report.entry_path(m[2], m[3]) for m in members}
+        bands = []
+        for name, _, _, _ in members:
+            for key, e in BY_NAME[name]["seed_values"].items():
+                if e["order"] is None and e["bound"] == "point" and \
+                        report.entry_path(key, e) in paths:
+                    bands.append((e["value"] * (1 - e["rel_tol"]), e["value"] * (1 + e["rel_tol"])))
+        bands.sort()
+        for (lo1, hi1), (lo2, hi2) in zip(bands, bands[1:]):
+            assert hi1 < lo2, (group, bands)
+
+
+def test_classes_carry_what_they_need():
+    n = {c: 0 for c in report.CLASSES}
+    for sc, key, e in report._entries(ALL):
+        n[e["class"]] += 1
+        if e["class"] == "calibrated":
+            assert len(e["calibrated"]) > 20, (sc["name"], key)   # names the parameter
+        if e["class"] == "bound":
+            assert e["bound"] in ("at_least", "at_most")
+        if e["class"] == "prediction":
+            assert e["bound"] == "point" and not e["calibrated"]
+    assert all(v >= 3 for v in n.values()), n
+
+
+def _with_seed_values(values: dict, name="x") -> dict:
+    raw = yaml.safe_load((SCENARIOS / "fig2_8a_pi_nominal.yaml").read_text())
+    raw["name"], raw["seed_values"] = name, values
+    return scenario.validate(raw)
+
+
+@pytest.mark.parametrize("entry, field", [
+    ({"value": 1, "class": "prediction", "bound": "at_least"}, "class"),
+    ({"value": 1, "class": "bound"}, "class"),
+    ({"value": 1, "class": "calibrated"}, "calibrated"),
+    ({"value": 1, "class": "prediction", "calibrated": "L_q"}, "calibrated"),
+    ({"value": 1, "class": "prediction", "model": "step.overshoot"}, "model"),
+    ({"value": 1, "class": "prediction", "relative_to": "nobody"}, "relative_to"),
+    ({"value": 1, "class": "prediction", "ordinal": True}, "ordinal"),
+    ({"value": 1, "class": "prediction", "order": "alone"}, "alone"),
+])
+def test_inconsistent_rows_are_rejected_naming_the_field(entry, field):
+    with pytest.raises(scenario.ScenarioError) as err:
+        report.check_seed_values([_with_seed_values({"step.overshoot": entry})])
+    assert field in str(err.value)
+
+
+def test_an_entry_without_a_class_is_rejected():
+    with pytest.raises(scenario.ScenarioError, match="class: is required"):
+        _with_seed_values({"step.overshoot": {"value": 1}})
+
+
+def test_an_ordering_needs_distinct_seed_values():
+    a = _with_seed_values({"step.overshoot": {"value": 1, "class": "prediction", "order": "g"}})
+    b = _with_seed_values({"step.overshoot": {"value": 1, "class": "prediction", "order": "g"}},
+                          "y")
+    with pytest.raises(scenario.ScenarioError, match="must differ"):
+        report.check_seed_values([a, b])
+
+
+# what the README's "Seed numbers side by side" admits as a disagreement, and the row showing it
+README_DISAGREEMENTS = [
+    ("fig2_8a_pi_nominal", "step.overshoot"),                        # 40.4 % vs 31 %
+    ("fig2_8b_pi_L_double", "analysis.pi_stability_limit"),          # 2.7 L vs 3.52 L
+    ("fig4_3b_conv_L_1_7_fast_est", "oscillation.decay"),            # undamped vs decaying
+    ("fig4_10b_mixed_L_1_7_fast_est", "analysis.deadbeat_stability_limit"),  # 3 L vs 2.08 L
+    ("fig4_4_conv_2000rpm_harmonics", "ripple.i_q_rms_A"),           # 50 vs 66 mA
+    ("fig4_11a_mixed_2000rpm_fast_est", "ripple.i_q_rms_A"),         # 50 vs 85 mA
+    ("fig4_12b_mixed_ping", "ping.u_q_reaction_fraction"),           # ratio 0.38 vs 0.60
+    ("fig4_18b_im_conv_flux_step_0_9Vs", "oscillation.end"),         # undamped vs stable
+    ("fig5_11c_mpc_torque_step_2000rpm", "analysis.rated_copper_loss_W"),   # 47 vs 67 W
+    ("fig5_11c_mpc_torque_step_2000rpm", "analysis.loss_reduction_pct"),    # 2.5 vs 1.3 %
+    ("paper_fig8a_daqp_2000rpm", "analysis.loss_reduction_pct"),     # 4 vs 1.3 %
+    ("paper_fig8b_daqp_2400rpm", "field_weakening.depth_A"),         # QP vs LP opposite
+    ("fig6_5a_im_dynamic_torque_step_1_0Nm", "analysis.im_t_s_rated_s"),     # 0.052 vs 0.099 s
+    ("fig6_6a_im_dynamic_torque_step_3_7Nm", "energy.controllable_losses_J"),  # ordering
+    ("fig6_9a_flywheel_dynamic", "energy.input_J"),                  # ranking
+    ("figE_2_fcs_runup_24A_q0_2", "spectrum.peak_A"),                # does not disappear
+]
+
+
+@pytest.mark.parametrize("name, key", README_DISAGREEMENTS)
+def test_every_disagreement_of_the_readme_has_a_row(name, key):
+    e = BY_NAME[name]["seed_values"][key]
+    assert e["class"] in ("prediction", "bound", "misprint"), "a disagreement is no calibration"
+
+
+def test_a_selection_gets_the_scenarios_its_rows_need():
+    names = [f.stem for f in report.select(SCENARIOS, "fig4_12b")]
+    assert names == ["fig4_12a_conv_ping", "fig4_12b_mixed_ping"]
+    names = {f.stem for f in report.select(SCENARIOS, "fig6_9a")}
+    assert names == {"fig6_9a_flywheel_dynamic", "fig6_9b_flywheel_steady_state",
+                     "fig6_9c_flywheel_rated"}
+    assert [f.stem for f in report.select(SCENARIOS, "fig2_8a")] == ["fig2_8a_pi_nominal"]
+
+
+def test_headline_counts_predictions_and_never_calibrated_rows():
+    rows = [{"class": c, "within": w, "variant_of": v, "model_within": m}
+            for c, w, v, m in (("prediction", True, "", None), ("prediction", False, "", None),
+                               ("prediction", True, "base", None), ("calibrated", True, "", None),
+                               ("bound", True, "", None), ("misprint", False, "", True))]
+    h = report.headline(copy.deepcopy(rows))
+    assert h["prediction"] == {"total": 2, "within": 1}          # the variant is not counted
+    assert h["calibrated"]["total"] == 1 and h["bound"]["total"] == 1
+    assert h["misprint"]["with_model"] == 1 and h["misprint"]["ours_as_model"] == 1
+    assert "predictions reproduced 1 of 2" in report.headline_text(h)
