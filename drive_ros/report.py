@@ -269,6 +269,9 @@ def check_seed_values(scenarios: list[dict]) -> None:
             bad("model", "only for class misprint")
         if e["ordinal"] and e["order"] is None:
             bad("ordinal", "a rank needs an order group")
+        if sc["variant_of"] and (e["relative_to"] is not None or e["order"] is not None):
+            bad("order" if e["order"] is not None else "relative_to",
+                "a variant's rows compare with its base scenario's, not in groups or ratios")
         if e["relative_to"] is not None:
             other = by_name.get(e["relative_to"])
             if other is None:
@@ -527,7 +530,8 @@ def _variant_table(scenarios: list[dict], rows: list[dict]) -> list[str]:
     base_rows = {(r["scenario"], r["key"]): r for r in rows if isinstance(r["scenario"], str)}
     lines = ["### With and without bench mechanisms", "",
              "Variants switch on one mechanism the seed's bench had and the emulation leaves out "
-             "by default (the variant's description names it). Their rows are not counted above.",
+             "by default (the variant's description names it, before \"Base:\"). Their rows are "
+             "not counted above.",
              "", "| base scenario | variant | quantity | seed value | ours, base | mark | "
              "ours, variant | mark | mechanism |", "|---|---|---|---|---|---|---|---|---|"]
     for sc in variants:
@@ -538,7 +542,7 @@ def _variant_table(scenarios: list[dict], rows: list[dict]) -> list[str]:
             lines.append(f"| {sc['variant_of']} | {sc['name']} | `{r['quantity']}` | "
                          f"{_cell(_seed(r))} | {_cell(_ours(b)) if b else 'no such row'} | "
                          f"{b['mark'] if b else '–'} | {_cell(_ours(r))} | {r['mark']} | "
-                         f"{_cell(sc['description'])} |")
+                         f"{_cell(sc['description'].split(' Base: ')[0])} |")
     return lines + [""]
 
 

@@ -213,3 +213,22 @@ def test_bounds_are_marked_by_their_side():
     row = report.compare("s", "Fig", "ripple.i_q_rms_A", at_least, summary)
     assert row["within"] and report._seed(row) == "≥ 0.1"
     assert not report.compare("s", "Fig", "ripple.i_q_rms_A", at_most, summary)["within"]
+
+
+def test_a_variant_is_shown_beside_its_base_and_not_counted():
+    base = scenario.load(SCENARIOS / "fig2_8a_pi_nominal.yaml")
+    var = scenario.load(SCENARIOS / "fig2_8a_pi_nominal_dead_time.yaml")
+    assert var["variant_of"] == base["name"] and var["inverter"]["dead_time"] > 0
+    results = {sc["name"]: {"name": sc["name"], "figure": "x.png", "error": None, "seconds": 0,
+                            "summary": {"step": {"signal": "i_q", "overshoot": v},
+                                        "analysis": {"pi_overshoot_euler_pct": 31.0}}}
+               for sc, v in ((base, 31.0), (var, 40.0))}
+    rows = report.comparisons([base, var], results)
+    md = report.markdown([base, var], results, rows, {"jobs": 1, "wall_time_s": 0.1})
+    table = _table(md, "| base scenario | variant |", "### With and without bench mechanisms")
+    assert len(table) == 1
+    b, v, q, seed, ours_b, mark_b, ours_v, mark_v, mech = table[0]
+    assert (b, v, q, seed, ours_b, ours_v) == (base["name"], var["name"], "`step.overshoot`",
+                                               "40.4", "31", "40")
+    assert (mark_b, mark_v) == ("✘", "✔") and "interlocking time" in mech
+    assert report.headline(rows)["misprint"]["total"] == 1   # the variant's row is not counted

@@ -304,7 +304,8 @@ def _prefix(name: str) -> str:
 
 def test_all_deadbeat_figures_have_a_scenario():
     assert {_prefix(n) for n in DEADBEAT_FILES} == set(METRIC)
-    assert len(DEADBEAT_FILES) == 42
+    bases = [n for n in DEADBEAT_FILES if not scenario.load(SCENARIOS / f"{n}.yaml")["variant_of"]]
+    assert len(bases) == 42   # and variants with one bench mechanism on (report, README)
 
 
 @pytest.mark.parametrize("name", DEADBEAT_FILES)

@@ -32,7 +32,7 @@ from .control.pi import PICurrentController
 from .control.speed import SpeedPI
 from .efficiency import EfficiencyOptimizer
 from .fcs import FCSController, QAxisSaturation, SaturatedPMSMPlant
-from .inverter import VoltageLimit
+from .inverter import DeadTime, VoltageLimit
 from .mechanics import ImposedSpeed, InertiaLoad
 from .control.im_control import IMFieldOrientedController, IMPIController
 from .im import IMParams, IMPlant, MagnetizingCurve
@@ -123,6 +123,17 @@ def _profile(sc_points, interp: str, scale: float = 1.0) -> Profile:
     return Profile.from_points(sc_points, interp=interp, scale=scale)
 
 
+def _dead_time(sc: dict) -> DeadTime | None:
+    """The inverter's interlocking-time model (``inverter.dead_time`` > 0), else None."""
+    inv = sc["inverter"]
+    if inv["dead_time"] == 0.0:
+        return None
+    if inv["u_dc"] is None:
+        raise ValueError("inverter.u_dc: is required with inverter.dead_time")
+    T_sw = sc["T_s"] if inv["switching_period"] is None else inv["switching_period"]
+    return DeadTime(inv["dead_time"], T_sw, inv["u_dc"], inv["dead_time_compensation"])
+
+
 def im_initial_state(params: IMParams, init: dict, omega_m: float):
     """(i_s0, psi_r0) αβ of the IM at t = 0: demagnetized with ``initial.psi_r = 0`` (then
     ``initial.i_d``/``i_q`` along α/β), else the steady state of that flux along α at
@@ -164,6 +175,8 @@ class PlantStage:
             self.plant = cls(self.params, self.T_s, mech, hold=self.hold,
                              i_dq0=(init["i_d"], init["i_q"]), theta_m0=init["theta_m"])
         self.limit = voltage_limit(sc)
+        self.dead_time = _dead_time(sc)
+        self._i_abc_prev = None  # phase currents at t_k-1 (A): what a dead-time compensation knew
         self.command_topic = "u_s_ab_cmd" if self.hold == "ab" else "u_s_dq_cmd"
         self.u_held = np.zeros(2)  # voltage held over the current period, in the hold frame (V)
         self.set_protection(sc["protection"])
@@ -241,11 +254,11 @@ class PlantStage:
         # IM: the flux frame's speed is not a plant state; the dq voltage is that at t_k
         w_el = 0.0 if self.kind == "im" else self.params.n_p * a["omega_m"]
         if self.hold == "ab":
-            u_ab = self.u_held
+            u_ab = self._applied(a)
             x = 0.5 * w_el * self.T_s  # mean of rot(-θ(t)) over the period: rot(-θ_mid)·sin(x)/x
             u_dq = (rot(-(theta_el + x)) @ u_ab) * (math.sin(x) / x if x != 0.0 else 1.0)
         else:
-            u_dq = self.u_held
+            u_dq = self._applied(a)
             u_ab = dq_to_ab(u_dq, theta_el)
         i_abc, i_dq = a["i_abc"], a["i_dq"]
         return [
@@ -256,6 +269,17 @@ class PlantStage:
             ("u_s_dq_applied", t, (float(u_dq[0]), float(u_dq[1]), 0.0)),
         ] + (self._im_records(t, a) if self.kind == "im" else []) + (
             self._fault_record() if self.fault is not None and self.fault[1] == t else [])
+
+    def _applied(self, a: dict) -> np.ndarray:
+        """The voltage the inverter applies over [t_k, t_k+1) in the hold frame (V): the held
+        command, plus the dead-time error for the phase currents ``a`` of t_k (none in the safe
+        state, where no leg switches)."""
+        if self.dead_time is None or self.fault is not None:
+            return self.u_held
+        e_ab = self.dead_time.error_ab(a["i_abc"], self._i_abc_prev)
+        if self.hold == "ab":
+            return self.u_held + e_ab
+        return self.u_held + rot(-self.frame_angle(a)) @ e_ab
 
     def _im_records(self, t: int, a: dict) -> list[Record]:
         """True rotor flux and the energy account over [0, t_k) (J): ``energy_in`` = (electrical
@@ -279,7 +303,12 @@ class PlantStage:
         ``None``: no new command, the held voltage stays. In the safe state every command is
         ignored: the period is integrated under zero voltage (open circuit: then i = 0).
         """
-        self.plant.step(self.u_held)
+        if self.dead_time is None:
+            self.plant.step(self.u_held)
+        else:
+            a = self.plant.analog()
+            self.plant.step(self._applied(a))
+            self._i_abc_prev = a["i_abc"]
         if self.kind == "im":
             b = self.plant.power_balance()
             for j, key in enumerate(("e_in", "e_cu_s", "e_cu_r", "e_mech", "e_fe")):

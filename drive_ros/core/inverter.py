@@ -9,6 +9,10 @@ Two shapes of the set of applicable (peak, amplitude-invariant) phase-voltage ve
 
 A vector outside is scaled back along its own direction onto the boundary (direction-preserving
 limit). Vectors within a relative 1e-12 of the boundary count as on it.
+
+:class:`DeadTime` is the averaged voltage error of the interlocking (dead) time of a two-level
+inverter, optional on the bench (``inverter.dead_time``, default 0: the ideal inverter the seed's
+models assume, chapter 2: "without switching nonlinearities").
 """
 from __future__ import annotations
 
@@ -17,7 +21,7 @@ import numbers
 
 import numpy as np
 
-from .transforms import dq_to_ab
+from .transforms import abc_to_ab, dq_to_ab
 
 KINDS = ("circle", "hexagon")
 _TOL = 1e-12
@@ -108,3 +112,56 @@ class VoltageLimit:
         """True if ``u`` lies outside the limit; ``u`` is αβ, or dq when ``theta_el`` is given."""
         u = np.array(u, dtype=float) if theta_el is None else dq_to_ab(u, theta_el)
         return self._ratio(u) > 1.0 + _TOL
+
+
+class DeadTime:
+    """Averaged output-voltage error of the interlocking (dead) time of a two-level inverter.
+
+    During the interlocking time ``t_d`` after each turn-off both switches of a leg are off and
+    the phase current flows through a free-wheeling diode, so the leg's output follows the
+    current's sign instead of the command: per switching period ``T_sw`` each leg loses
+    ``(t_d / T_sw) u_dc`` against the current, ``δ_x = -sign(i_x) (t_d/T_sw) u_dc`` (V, leg
+    voltage against the DC midpoint, x = a, b, c; a zero current gives no error). In the
+    amplitude-invariant space vector this is ``(2/3)(δ_a + δ_b e^{j2π/3} + δ_c e^{j4π/3})``,
+    of magnitude ``(4/3)(t_d/T_sw) u_dc`` with the direction of the current's sector (the zero
+    sequence drops out).
+
+    ``compensated``: the modulator adds ``+sign(i_x) (t_d/T_sw) u_dc`` with the current it knew
+    when it computed the command, one period earlier (the standard compensation the seed
+    assumes, end of section 4.1.4); what remains is the error of the periods after a current
+    zero crossing (the "zero-current" effect).
+
+    Parameters
+    ----------
+    t_d : float
+        Interlocking time (s), ``0 <= t_d < T_sw``.
+    T_sw : float
+        Switching (carrier) period (s).
+    u_dc : float
+        DC-link voltage (V).
+    compensated : bool
+        Dead-time compensation with the previous period's current sign.
+    """
+
+    def __init__(self, t_d: float, T_sw: float, u_dc: float, compensated: bool = False):
+        if not (_positive(T_sw) and _positive(u_dc)):
+            raise ValueError(f"T_sw, u_dc: need finite numbers > 0, got {T_sw!r}, {u_dc!r}")
+        if not (isinstance(t_d, numbers.Real) and 0.0 <= t_d < T_sw):
+            raise ValueError(f"t_d: need 0 <= t_d < T_sw = {T_sw}, got {t_d!r}")
+        self.t_d, self.T_sw, self.u_dc = float(t_d), float(T_sw), float(u_dc)
+        self.compensated = bool(compensated)
+        self.k = self.t_d / self.T_sw * self.u_dc  # V lost per leg at a nonzero current
+
+    def leg_errors(self, i_abc, i_abc_comp=None) -> np.ndarray:
+        """Mean leg-voltage errors (V), shape (3,), for phase currents ``i_abc`` (A) during the
+        period; with compensation ``i_abc_comp`` is the current the modulator compensated for
+        (default: ``i_abc`` itself, a perfect compensation)."""
+        err = -self.k * np.sign(np.asarray(i_abc, dtype=float))
+        if self.compensated:
+            comp = i_abc if i_abc_comp is None else i_abc_comp
+            err += self.k * np.sign(np.asarray(comp, dtype=float))
+        return err
+
+    def error_ab(self, i_abc, i_abc_comp=None) -> np.ndarray:
+        """The stationary-frame voltage error (V), shape (2,): Clarke of :meth:`leg_errors`."""
+        return abc_to_ab(self.leg_errors(i_abc, i_abc_comp))

@@ -144,6 +144,11 @@ SCHEMA: dict[str, Any] = {
         "u_max": _pos(220.0, optional=True),
         "u_dc": _pos(None, optional=True),
         "hold": F("choice", "ab", choices=("ab", "dq")),
+        # interlocking (dead) time of the two-level inverter (s), averaged voltage error
+        # -sign(i_x) t_d/T_sw u_dc per leg (drive_ros.core.inverter.DeadTime); needs u_dc
+        "dead_time": F("float", 0.0, lo=0.0, hi=1e-3),
+        "dead_time_compensation": F("bool", False),  # with the previous period's current sign
+        "switching_period": _pos(None, optional=True, hi=1.0),  # T_sw (s); null: T_s
     },
     "sensor": {
         "conversion_time": F("float", 0.0, lo=0.0, hi=1e-2),
