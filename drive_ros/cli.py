@@ -277,10 +277,16 @@ def cmd_analyze(a) -> int:
     T_s, R, L = a.T_s, a.R, a.L
     T_LP = None if a.T_LP in ("none", "0") else 3 * T_s if a.T_LP == "fast" else float(a.T_LP)
     L_hat, R_hat = a.L_ratio * L, a.R_ratio * R
+    if a.T_f != 0.0 and (a.controller != "pi" or not a.T_f > 0.0):
+        _fail(f"--T-f: a measurement filter > 0 s, for pi only, got {a.T_f} ({a.controller})")
     if a.controller == "pi":
-        num, den = pi_loop.pi_closed_loop(T_s, R, L, L_hat, R_hat, a.two_dof, plant=PLANT)
-        limit, limit_euler = (pi_loop.stability_limit(T_s, R, L, plant=p) for p in (PLANT, "euler"))
-        report = {"controller": "pi (symmetric optimum)", "two_dof": a.two_dof}
+        num, den = pi_loop.pi_closed_loop(T_s, R, L, L_hat, R_hat, a.two_dof, plant=PLANT,
+                                          T_f=a.T_f)
+        limit = pi_loop.stability_limit(T_s, R, L, plant=PLANT, T_f=a.T_f)
+        limit_euler = pi_loop.stability_limit(T_s, R, L, plant="euler")
+        overshoot = 100.0 * (float(np.max(pi_loop.step_response(num, den, 4000))) - 1.0)
+        report = {"controller": "pi (symmetric optimum)", "two_dof": a.two_dof,
+                  "measurement_filter_s": a.T_f, "step_overshoot_pct": max(0.0, overshoot)}
     else:
         est = not a.no_estimator
         T_LP = T_LP if est else None
@@ -298,7 +304,7 @@ def cmd_analyze(a) -> int:
                    "R_hat_over_R": a.R_ratio,
                    "plant_discretization": f"{PLANT} zero-order hold (as the bench simulates) "
                                            "for poles, limit and step response; "
-                                           "stability_limit_euler: the seed's Euler plant",
+                                           "stability_limit_euler: the seed's Euler plant (no filter)",
                    "poles": [str(complex(z)) for z in p],
                    "max_pole_radius": float(np.max(np.abs(p))),
                    "stability_limit_L_hat_over_L": limit,
@@ -390,6 +396,8 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--L-ratio", type=float, default=1.0, help="L̂/L")
     an.add_argument("--R-ratio", type=float, default=1.0, help="R̂/R")
     an.add_argument("--two-dof", action="store_true")
+    an.add_argument("--T-f", dest="T_f", type=float, default=0.0,
+                    help="pi: first-order current-measurement filter (s); output = measured current")
     an.add_argument("--T-s", dest="T_s", type=float, default=62.5e-6)
     an.add_argument("--R", type=float, default=0.92, help="plant resistance (Ω), Table B.1")
     an.add_argument("--L", type=float, default=7.2e-3, help="plant inductance (H), q axis")

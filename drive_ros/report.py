@@ -220,7 +220,7 @@ def compare_order(group: str, members: list[tuple[str, str, str, dict, dict | No
 
     ``members``: ``(scenario, reproduces, key, entry, summary)``; the seed's ``value`` is its
     number, or only its rank (``ordinal``)."""
-    name, reproduces, key, entry, _ = members[0]
+    _, _, key, entry, _ = members[0]
     row = _row([m[0] for m in members], [m[1] for m in members], key, entry, "order")
     row["group"] = group
     row["note"] = "; ".join(dict.fromkeys(m[3]["note"] for m in members if m[3]["note"]))
@@ -502,6 +502,7 @@ def _table(rows: list[dict], cls: str) -> list[str]:
                   "mark | note |", "|---|---|---|---|---|---|---|---|---|"]
     for r in rs:
         head = f"| {_names(r)} | {_cell(_figures(r))} | `{r['quantity']}` | {_cell(_seed(r))} | "
+        dev = "–" if r["check"] in ("at_least", "at_most") else _signed_pct(r["deviation_pct"])
         if cls == "misprint":
             model = "ours is its equation" if r["model_path"] is None else (
                 fmt(r["model"]) if r["model_text"] is None else r["model_text"])
@@ -510,11 +511,10 @@ def _table(rows: list[dict], cls: str) -> list[str]:
                          f"{_signed_pct(r['deviation_pct'])} | {_tol(r)} | {r['mark']} | {m2} | "
                          f"{_cell(r['note'])} |")
         elif cls == "calibrated":
-            lines.append(head + f"{_cell(_ours_side(r))} | {_signed_pct(r['deviation_pct'])} | "
+            lines.append(head + f"{_cell(_ours_side(r))} | {dev} | "
                          f"{_tol(r)} | {r['mark']} | {_cell(r['calibrated'])} | "
                          f"{_cell(r['note'])} |")
         else:
-            dev = "–" if r["check"] in ("at_least", "at_most") else _signed_pct(r["deviation_pct"])
             lines.append(head + f"{_cell(_ours_side(r))} | {dev} | {_tol(r)} | {r['mark']} | "
                          f"{_cell(r['note'])} |")
     if not rs:
@@ -530,8 +530,8 @@ def _variant_table(scenarios: list[dict], rows: list[dict]) -> list[str]:
     base_rows = {(r["scenario"], r["key"]): r for r in rows if isinstance(r["scenario"], str)}
     lines = ["### With and without bench mechanisms", "",
              "Variants switch on one mechanism the seed's bench had and the emulation leaves out "
-             "by default (the variant's description names it, before \"Base:\"). Their rows are "
-             "not counted above.",
+             "by default, or leave out one calibration (the variant's description names it, "
+             "before \"Base:\"). Their rows are not counted above.",
              "", "| base scenario | variant | quantity | seed value | ours, base | mark | "
              "ours, variant | mark | mechanism |", "|---|---|---|---|---|---|---|---|---|"]
     for sc in variants:

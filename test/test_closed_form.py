@@ -97,3 +97,33 @@ def test_analyze_uses_the_exact_plant_for_both_laws_and_says_so():
     num, den = dl.deadbeat_tf(T_S, R, L, R, L, 1.0, True, 3 * T_S, plant="exact")
     assert db["step_response"][:20] == pytest.approx(
         pi_loop.step_response(num, den, 20).tolist(), abs=1e-12)
+
+
+def test_pi_loop_with_a_measurement_filter_is_an_independent_simulation():
+    """PI (symmetric optimum, backward-Euler integrator) on the RL plant seen through a
+    first-order filter T_f: the transfer function's step response equals a direct simulation of
+    the continuous plant + filter (matrix exponential of the augmented system) with the
+    controller's difference equations and the two-step delay."""
+    from scipy.linalg import expm
+
+    from drive_ros.core.control.pi import PITuning
+
+    T_f = 23e-6
+    num, den = pi_loop.pi_closed_loop(T_S, R, L, L, plant="exact", T_f=T_f)
+    y_tf = pi_loop.step_response(num, den, 200)
+    A = np.array([[-R / L, 0.0, 1.0 / L], [1.0 / T_f, -1.0 / T_f, 0.0], [0.0, 0.0, 0.0]])
+    Phi = expm(A * T_S)                      # states i, i_f and the held voltage
+    tun = PITuning.symmetric_optimum(L, L, T_S)
+    V_R, T_n = tun.V_R[0], tun.T_n
+    x, integ, y = np.zeros(3), 0.0, []
+    for _ in range(200):
+        y.append(x[1])                       # the sample of the filtered current at t_k
+        e = 1.0 - x[1]
+        integ += T_S / T_n * e
+        u_next = V_R * (e + integ)           # u[k+1], computed from the sample of t_k
+        x = Phi @ x                          # [t_k, t_k+1) under u[k], computed at t_k-1
+        x[2] = u_next
+    np.testing.assert_allclose(y_tf, y, atol=1e-9)
+    assert 100 * (y_tf.max() - 1) > 35.0 > 31.1    # the filter's lag raises the overshoot
+    with pytest.raises(ValueError, match="T_f"):
+        pi_loop.pi_closed_loop(T_S, R, L, L, plant="euler", T_f=T_f)

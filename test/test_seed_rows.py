@@ -202,7 +202,9 @@ def test_a_selection_gets_the_scenarios_its_rows_need():
     names = {f.stem for f in report.select(SCENARIOS, "fig6_9a")}
     assert names == {"fig6_9a_flywheel_dynamic", "fig6_9b_flywheel_steady_state",
                      "fig6_9c_flywheel_rated"}
-    assert [f.stem for f in report.select(SCENARIOS, "fig2_8a")] == ["fig2_8a_pi_nominal"]
+    assert [f.stem for f in report.select(SCENARIOS, "fig4_4_conv_2000rpm_harmonics_dead_time")] \
+        == ["fig4_4_conv_2000rpm_harmonics", "fig4_4_conv_2000rpm_harmonics_dead_time"]
+    assert [f.stem for f in report.select(SCENARIOS, "fig2_8b")] == ["fig2_8b_pi_L_double"]
 
 
 def test_headline_counts_predictions_and_never_calibrated_rows():

@@ -9,7 +9,9 @@ monic ``den``. The loop is assembled from its blocks by polynomial algebra (no t
 - computational delay ``z⁻¹`` (``u[k+1]`` is computed from ``i[k]``, Fig. 2.4);
 - plant ``P(z) = b/(z - a)`` (one-step plant delay): Euler (2.32) ``a = 1 - T_s R/L``, ``b = T_s/L``,
   or exact zero-order hold ``a = e^{-R T_s/L}``, ``b = (1 - a)/R``;
-- 2DoF: feedforward ``F(z) = (1 - â z⁻¹)/b̂`` (Euler model with L̂, R̂) on ``i*``, PI on ``z⁻² i* - i``.
+- 2DoF: feedforward ``F(z) = (1 - â z⁻¹)/b̂`` (Euler model with L̂, R̂) on ``i*``, PI on ``z⁻² i* - i``;
+- optionally a first-order measurement filter ``T_f`` (not in the seed's analysis): the exact
+  plant then becomes the ZOH discretization of ``1/((L s + R)(T_f s + 1))``.
 
 PI loop: ``I/I* = G C/(1 + G C)`` with ``G = z⁻¹ P``; 2DoF: ``I/I* = G (F + z⁻² C)/(1 + G C)``, so the
 2DoF loop has the same closed-loop poles as the PI loop plus poles at ``z = 0`` (the reference delay).
@@ -24,7 +26,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import lfilter
+from scipy.signal import cont2discrete, lfilter
 
 from drive_ros.core.control.pi import PITuning
 
@@ -70,6 +72,19 @@ def _plant_coefficients(T_s: float, R: float, L: float, plant: str) -> tuple[flo
     raise ValueError(f"plant must be one of {PLANTS}, got {plant!r}")
 
 
+def _plant(T_s: float, R: float, L: float, plant: str, T_f: float = 0.0) -> _Rational:
+    """``P(z)`` from the held voltage to the sampled current: ``b/(z - a)``
+    (:func:`_plant_coefficients`), or with a first-order measurement filter ``T_f`` (s) the exact
+    zero-order-hold discretization of ``1/((L s + R)(T_f s + 1))`` (``plant="exact"`` only)."""
+    if T_f == 0.0:
+        a, b = _plant_coefficients(T_s, R, L, plant)
+        return _Rational.of(b, [1.0, -a])
+    if not (T_f > 0.0 and np.isfinite(T_f)) or plant != "exact":
+        raise ValueError(f"T_f: a filter needs T_f > 0 and plant 'exact', got {T_f!r}, {plant!r}")
+    num, den, _ = cont2discrete(([1.0], np.polymul([L, R], [T_f, 1.0])), T_s, method="zoh")
+    return _Rational.of(np.trim_zeros(np.ravel(num), "f"), den)
+
+
 def _normalize(tf: _Rational, tol: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
     """Minimal form: cancel common factors, make ``den`` monic.
 
@@ -94,7 +109,8 @@ def _normalize(tf: _Rational, tol: float = 1e-6) -> tuple[np.ndarray, np.ndarray
 
 
 def pi_closed_loop(T_s: float, R: float, L: float, L_hat: float, R_hat: float | None = None,
-                   two_dof: bool = False, plant: str = "euler") -> tuple[np.ndarray, np.ndarray]:
+                   two_dof: bool = False, plant: str = "euler",
+                   T_f: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """``I(z)/I*(z)`` of the symmetric-optimum PI loop (or 2DoF loop) with the two-step delay.
 
     Parameters
@@ -111,6 +127,10 @@ def pi_closed_loop(T_s: float, R: float, L: float, L_hat: float, R_hat: float | 
         2DoF structure of :class:`~drive_ros.core.control.pi.PICurrentController`.
     plant : {"euler", "exact"}
         Plant discretization: Euler (2.32) or exact zero-order hold.
+    T_f : float
+        Time constant (s) of a first-order filter in the current measurement (an analog
+        anti-aliasing filter; the seed's analysis has none, 0). With ``T_f > 0`` (exact plant
+        only) the loop's output, and so this transfer function, is the *measured* current.
 
     Returns
     -------
@@ -124,8 +144,7 @@ def pi_closed_loop(T_s: float, R: float, L: float, L_hat: float, R_hat: float | 
     delay = _Rational.of(1.0, [1.0, 0.0])                        # z⁻¹
     integrator = _Rational.of([T_s, 0.0], [1.0, -1.0])           # backward Euler, T_s z/(z-1)
     C = _Rational.of(V_R) * (one + _Rational.of(1.0 / T_n) * integrator)
-    a, b = _plant_coefficients(T_s, R, L, plant)
-    G = delay * _Rational.of(b, [1.0, -a])
+    G = delay * _plant(T_s, R, L, plant, T_f)
     if not two_dof:
         return _normalize((G * C).over_one_plus(G * C))
     a_hat, b_hat = _plant_coefficients(T_s, R_hat, L_hat, "euler")
@@ -144,20 +163,21 @@ def step_response(num, den, n: int) -> np.ndarray:
 
 
 def closed_loop_poles(T_s: float, R: float, L: float, L_hat: float, R_hat: float | None = None,
-                      two_dof: bool = False, plant: str = "euler") -> np.ndarray:
+                      two_dof: bool = False, plant: str = "euler", T_f: float = 0.0) -> np.ndarray:
     """Poles of :func:`pi_closed_loop` (same arguments)."""
-    return np.roots(pi_closed_loop(T_s, R, L, L_hat, R_hat, two_dof, plant)[1])
+    return np.roots(pi_closed_loop(T_s, R, L, L_hat, R_hat, two_dof, plant, T_f)[1])
 
 
 def stability_limit(T_s: float, R: float, L: float, lo: float = 0.1, hi: float = 10.0,
-                    plant: str = "euler", tol: float = 1e-9) -> float:
+                    plant: str = "euler", tol: float = 1e-9, T_f: float = 0.0) -> float:
     """Ratio ``L̂/L`` where the largest closed-loop pole magnitude crosses 1 (bisection on ``[lo, hi]``).
 
     Valid for the PI and the 2DoF loop alike (same poles apart from ``z = 0``). Raises ``ValueError``
     if ``lo`` is not stable or ``hi`` not unstable.
     """
     return _bisect_limit(
-        lambda r: float(np.max(np.abs(closed_loop_poles(T_s, R, L, r * L, plant=plant)))),
+        lambda r: float(np.max(np.abs(closed_loop_poles(T_s, R, L, r * L, plant=plant,
+                                                         T_f=T_f)))),
         lo, hi, tol)
 
 
