@@ -68,7 +68,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .control.speed import SpeedPI
-from .mechanics import InertiaLoad, finite_pair, held_voltage, initial_speed, plant_period_ns
+from .mechanics import (InertiaLoad, finite_pair, held_voltage, initial_speed, plant_period_ns,
+                        rk4_substeps)
 from .params import PMSMParams
 from .pmsm import PMSMPlant
 from .profiles import Profile
@@ -390,6 +391,25 @@ _RK4_DPSI = 4e-3  # max flux change (Vs) per substep
 _MARGIN = 1.25
 
 
+def period_substeps(params: PMSMParams, saturation: QAxisSaturation, T_s: float, w_el: float,
+                    u_max: float) -> dict[str, float]:
+    """RK4 sub-steps the step rule of :class:`SaturatedPMSMPlant` needs over one period ``T_s``
+    (s) at the electrical speed ``w_el`` (rad/s) and a voltage of ``u_max`` (V), per term:
+    ``"electrical"`` (R_s max(di/dpsi) at the q flux of rated current), ``"rotation"``
+    (omega_el) and ``"flux"`` (|dpsi/dt| = u_max at zero current)."""
+    k = _MARGIN * T_s
+    psi_q = abs(saturation.flux(params.i_rated, params.L_q))
+    return {"electrical": k * params.R_s * _g_max(params, saturation, psi_q) / _RK4_H,
+            "rotation": k * w_el / _RK4_H,
+            "flux": k * u_max / _RK4_DPSI}
+
+
+def _g_max(params: PMSMParams, saturation: QAxisSaturation, psi_q: float) -> float:
+    """Largest incremental inverse inductance di/dpsi (1/H) at the q flux ``|psi_q|`` (Vs)."""
+    x = (psi_q * (1.0 / saturation.psi_knee)) ** saturation.order  # as in the step
+    return max(1.0 / params.L_d, (1.0 + (saturation.order + 1.0) * x) / params.L_q)
+
+
 class SaturatedPMSMPlant:
     """PMSM with a saturating q axis, flux state, αβ voltage held per :meth:`step`.
 
@@ -524,10 +544,9 @@ class SaturatedPMSMPlant:
         th_m, om_m = self.theta_m, (v_a if imposed else self.omega_m)
         k1 = f(0.0, p_d, p_q, th_m, om_m)
         w_el = n_p * (abs(om_m) + abs(k1[3]) * T)
-        g_max = max(1.0 / L_d, (1.0 + (order + 1.0) * (abs(p_q) * k_sat) ** order) / L_q0)
+        g_max = _g_max(p, sat, abs(p_q))
         dpsi = math.hypot(k1[0], k1[1])
-        n = max(1, math.ceil(_MARGIN * T * max(w_el / _RK4_H, R * g_max / _RK4_H,
-                                               dpsi / _RK4_DPSI)))
+        n = rk4_substeps(_MARGIN * T * max(w_el / _RK4_H, R * g_max / _RK4_H, dpsi / _RK4_DPSI))
         h = T / n
         h2, h6 = 0.5 * h, h / 6.0
         for k in range(n):

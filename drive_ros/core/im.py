@@ -125,7 +125,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
-from .mechanics import finite_pair, held_voltage, initial_speed, plant_period_ns
+from .mechanics import finite_pair, held_voltage, initial_speed, plant_period_ns, rk4_substeps
 from .params import FluxHarmonic, _finite, _require
 
 HOLDS = ("ab", "dq")
@@ -501,6 +501,24 @@ def _stored_energy(p: IMParams, i_a, i_b, j_a, j_b, m) -> float:
 
 # --- the plant ---------------------------------------------------------------------------------
 
+def _leakage_rate(p: IMParams) -> float:
+    """Estimate of the fast (leakage, short-circuit) eigenvalue (1/s), 246.5 1/s for Table B.2
+    (the eigenvalue is gamma = 242.5 1/s linear, ≈ 240 1/s with the tangential L at 0.9 Vs)."""
+    return (p.R_s + p.R_r) / (p.L_s_sigma + p.L_r_sigma)
+
+
+def period_substeps(params: IMParams, T_s: float, w_el: float) -> dict[str, float]:
+    """RK4 sub-steps the step rule of :class:`IMPlant` needs over one period ``T_s`` (s) at the
+    electrical speed ``w_el`` (rad/s), per term: ``"electrical"`` (the leakage eigenvalue
+    (R_s + R_r) / (L_s - L_m + L_r - L_m)), ``"rotation"`` (omega_el) and ``"harmonics"``
+    ((highest order + 1) times omega_el, for the rotor-flux rotation rho' near omega_el). The
+    rotation rates of the fluxes beyond omega_el (the slip) depend on the state."""
+    harm_rate = max([0] + [h.order + 1 for h in params.harmonics])
+    return {"electrical": T_s * _leakage_rate(params) / _RK4_H,
+            "rotation": T_s * w_el / _RK4_H,
+            "harmonics": T_s * w_el * harm_rate / _RK4_H_HARM}
+
+
 class IMPlant:
     """Induction machine driven by a held voltage, one sampling period per :meth:`step`.
 
@@ -581,10 +599,7 @@ class IMPlant:
         self.last_path = None  # "exact" or "rk4": how the last period was integrated
         self._cache: dict[float, tuple] = {}
         self._qcache: dict[float, np.ndarray] = {}
-        p = params
-        # estimate of the fast (leakage, short-circuit) eigenvalue, 246.5 1/s for Table B.2 (the
-        # eigenvalue is gamma = 242.5 1/s linear, ≈ 240 1/s with the tangential L at 0.9 Vs)
-        self._lam_leak = (p.R_s + p.R_r) / (p.L_s_sigma + p.L_r_sigma)
+        self._lam_leak = _leakage_rate(params)
 
     # --- state access ------------------------------------------------------------------------
 
@@ -943,8 +958,7 @@ class IMPlant:
         s2 = sa * sa + sb * sb
         sig_dot = abs(sa * k1[1] - sb * k1[0]) / s2 if s2 > 0.0 else 0.0
         lam = max(w_el, rho_dot, sig_dot, self._lam_leak)
-        n = max(1, math.ceil(T * lam / _RK4_H),
-                math.ceil(T * self._harm_rate * rho_dot / _RK4_H_HARM))
+        n = rk4_substeps(max(T * lam / _RK4_H, T * self._harm_rate * rho_dot / _RK4_H_HARM))
         h = T / n
         hh = 0.5 * h
         h6 = h / 6.0

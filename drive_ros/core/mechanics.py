@@ -122,6 +122,22 @@ class InertiaLoad:
 
 _F8 = np.dtype(np.float64)
 
+MAX_SUBSTEPS = 10_000
+"""Most RK4 sub-steps a plant takes for one segment of a period (bounded work per period).
+
+Scenario validation rejects parameters whose step rule needs more in some period (each plant's
+``period_substeps``); :func:`rk4_substeps` stops a state that needs more at run time."""
+
+
+def rk4_substeps(x: float) -> int:
+    """Sub-step count ``max(1, ceil(x))`` of an RK4 segment, ``x`` the segment length over the
+    step length the plant's rule allows; ArithmeticError if ``x`` exceeds MAX_SUBSTEPS (or is
+    not a number): the state moves too fast to integrate in bounded work."""
+    if not x <= MAX_SUBSTEPS:
+        raise ArithmeticError(f"the plant state needs {x:.3g} RK4 sub-steps in one period (at "
+                              f"most {MAX_SUBSTEPS}): it moves too fast to integrate")
+    return max(1, math.ceil(x))
+
 
 def plant_period_ns(T_s) -> int:
     """The sampling period ``T_s`` (s) as a whole number of ns; ValueError naming ``T_s``."""

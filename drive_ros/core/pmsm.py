@@ -31,7 +31,7 @@ import math
 import numpy as np
 from scipy.linalg import expm
 
-from .mechanics import finite_pair, held_voltage, initial_speed, plant_period_ns
+from .mechanics import finite_pair, held_voltage, initial_speed, plant_period_ns, rk4_substeps
 from .params import PMSMParams
 
 HOLDS = ("ab", "dq")
@@ -39,6 +39,17 @@ _RK4_H_FUND = 0.005  # max omega_el * h and R/L * h of an RK4 substep
 _RK4_H_HARM = 0.02  # max order * omega_el * h (harmonic back-EMF terms are small)
 _CACHE_SIZE = 256
 _HALF_SQRT3 = 0.5 * math.sqrt(3.0)
+
+
+def period_substeps(params: PMSMParams, T_s: float, w_el: float) -> dict[str, float]:
+    """RK4 sub-steps the step rule of :class:`PMSMPlant` needs over one period ``T_s`` (s) at the
+    electrical speed ``w_el`` (rad/s), per term: ``"electrical"`` (R_s / min(L_d, L_q)),
+    ``"rotation"`` (omega_el) and ``"harmonics"`` (highest order times omega_el). Only periods
+    on the RK4 path count (speed not constant on the period)."""
+    max_order = max([1] + [h.order for h in params.harmonics])
+    return {"electrical": T_s * params.R_s / min(params.L_d, params.L_q) / _RK4_H_FUND,
+            "rotation": T_s * w_el / _RK4_H_FUND,
+            "harmonics": T_s * w_el * max_order / _RK4_H_HARM}
 
 
 class PMSMPlant:
@@ -258,8 +269,8 @@ class PMSMPlant:
              v_a if imposed else self.omega_m]
         k1 = f(0.0, *x)
         w_el = n_p * (abs(x[3]) + abs(k1[3]) * T)  # bound on omega_el over the segment
-        n = max(1, math.ceil(T * max(w_el / _RK4_H_FUND, w_el * self._max_order / _RK4_H_HARM,
-                                     R / min(L_d, L_q) / _RK4_H_FUND)))
+        n = rk4_substeps(T * max(w_el / _RK4_H_FUND, w_el * self._max_order / _RK4_H_HARM,
+                                 R / min(L_d, L_q) / _RK4_H_FUND))
         h = T / n
         for k in range(n):
             tau = k * h

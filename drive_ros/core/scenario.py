@@ -6,22 +6,134 @@ dotted path (``controller.scale.L_q``) and raises :class:`ScenarioError`. The va
 plain nested dict with every default filled in, so it can be written back out and reloaded unchanged.
 
 Units are SI except where the key says otherwise (``*_rpm``).
+
+Hostile input is bounded before it costs anything (README, "Reliability: hostile input"): a
+scenario file is read only if it is a regular file of at most :data:`MAX_BYTES` of UTF-8 text;
+the file and its overrides together may hold at most :data:`MAX_NODES` YAML nodes, counted with
+every alias expanded, nested at most :data:`MAX_DEPTH` deep; a key given twice in one mapping is
+an error; messages quote at most :data:`QUOTE` characters of a value. Reading and parsing import
+nothing beyond PyYAML, so a rejected file costs a few MB and milliseconds. Parameter combinations
+that a plant cannot integrate in bounded work are rejected as well (:func:`_check_work`).
 """
 from __future__ import annotations
 
 import copy
 import math
+import os
 import re
+import reprlib
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import yaml
 
+MAX_BYTES = 256 * 1024  # a scenario file, and all override values of one scenario together
+MAX_NODES = 10_000  # YAML nodes (scalars, lists, mappings) of a scenario, aliases expanded
+MAX_DEPTH = 32  # nesting of YAML nodes
+QUOTE = 100  # characters of a value quoted in an error message
+
+_repr = reprlib.Repr()
+_repr.maxstring = _repr.maxother = _repr.maxlong = QUOTE
+_repr.maxlist = _repr.maxdict = _repr.maxtuple = 8
+_repr.maxlevel = 4
+
+
+def quote(value) -> str:
+    """``repr(value)`` cut to about :data:`QUOTE` characters, for error messages."""
+    text = _repr.repr(value)
+    return text if len(text) <= QUOTE else text[:QUOTE - 3] + "..."
+
+
+def _key(key) -> str:
+    """A mapping key as a path component: the key itself if short, else cut (``...``)."""
+    text = key if isinstance(key, str) else quote(key)
+    return text if len(text) <= QUOTE else text[:QUOTE - 3] + "..."
+
+
+class _Budget:
+    """What one scenario (its file and its overrides together) may still use of MAX_BYTES of
+    text and MAX_NODES YAML nodes."""
+
+    def __init__(self):
+        self.bytes = MAX_BYTES
+        self.nodes = MAX_NODES
+
 
 class _Loader(yaml.SafeLoader):
-    """YAML 1.1 safe loader that also reads ``125e-6`` (no decimal point) as a float, as YAML 1.2
-    and every engineer do."""
+    """YAML 1.1 safe loader, bounded and strict.
+
+    It also reads ``125e-6`` (no decimal point) as a float, as YAML 1.2 and every engineer do.
+    Every node is counted against the budget as it is composed, an alias with the full size of
+    the node it names (a "billion laughs" stops after MAX_NODES, before anything is expanded); an
+    alias inside its own anchor (a recursive structure) and nesting deeper than MAX_DEPTH are
+    errors, and so is a key given twice in one mapping (merge keys ``<<`` excepted: their keys may
+    be overridden, as YAML defines). Errors are ScenarioError naming the dotted path.
+    """
+
+    def __init__(self, text: str, budget: _Budget, root: str = ""):
+        super().__init__(text)
+        self._budget = budget
+        self._path = [root] if root else []
+        self._sizes: dict[str, int] = {}  # anchor -> nodes of its node, aliases expanded
+
+    def _where(self) -> str:
+        out = ""
+        for part in filter(None, self._path):
+            out += part if part.startswith("[") or not out else f".{part}"
+        return out
+
+    def _fail(self, message: str, mark) -> None:
+        at = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
+        raise ScenarioError(self._where(), message + at)
+
+    def _spend(self, nodes: int, mark) -> None:
+        self._budget.nodes -= nodes
+        if self._budget.nodes < 0:
+            self._fail(f"more than {MAX_NODES} YAML nodes (aliases expanded)", mark)
+
+    def compose_node(self, parent, index):
+        event = self.peek_event()
+        if isinstance(index, yaml.ScalarNode):
+            self._path.append(_key(index.value))
+        elif isinstance(index, int):
+            self._path.append(f"[{index}]")
+        else:  # a mapping key
+            self._path.append("")
+        try:
+            if isinstance(event, yaml.AliasEvent):
+                node = super().compose_node(parent, index)  # undefined alias: ComposerError
+                size = self._sizes.get(event.anchor)
+                if size is None:
+                    self._fail(f"alias *{_key(event.anchor)} inside its own anchor (a "
+                               f"recursive structure)", event.start_mark)
+                self._spend(size, event.start_mark)
+                return node
+            if len(self._path) > MAX_DEPTH:
+                self._fail(f"nested deeper than {MAX_DEPTH} levels", event.start_mark)
+            left = self._budget.nodes
+            self._spend(1, event.start_mark)
+            node = super().compose_node(parent, index)
+            if event.anchor is not None:
+                self._sizes[event.anchor] = left - self._budget.nodes
+            if isinstance(node, yaml.MappingNode):
+                self._check_keys(node)
+            return node
+        finally:
+            self._path.pop()
+
+    def _check_keys(self, node: yaml.MappingNode) -> None:
+        seen = {}
+        for key, _ in node.value:
+            if not isinstance(key, yaml.ScalarNode) or key.tag == "tag:yaml.org,2002:merge":
+                continue
+            first = seen.setdefault((key.tag, key.value), key)
+            if first is not key:
+                self._path.append(_key(key.value))
+                raise ScenarioError(self._where(), f"duplicate key on line "
+                                    f"{key.start_mark.line + 1} (first on line "
+                                    f"{first.start_mark.line + 1})")
 
 
 _Loader.add_implicit_resolver(
@@ -30,14 +142,105 @@ _Loader.add_implicit_resolver(
     list("-+0123456789"))
 
 
-def _yaml(text: str):
-    return yaml.load(text, Loader=_Loader)
+def _yaml_problem(exc: yaml.YAMLError) -> str:
+    """One line for a PyYAML error: what and where."""
+    if isinstance(exc, yaml.MarkedYAMLError):
+        mark = exc.problem_mark or exc.context_mark
+        what = exc.problem or exc.context or "invalid YAML"
+        if exc.problem and exc.context:
+            what = f"{exc.context}: {what}"
+        at = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
+        return f"{_shorten(what)}{at}"
+    return _shorten(str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
+
+
+def _shorten(text: str, n: int = 2 * QUOTE) -> str:
+    text = " ".join(text.split())
+    return text if len(text) <= n else text[:n - 3] + "..."
+
+
+def parse_yaml(text: str, budget: _Budget | None = None, where: str = ""):
+    """Parse YAML text with the bounded loader; ScenarioError naming ``where`` otherwise.
+
+    ``budget`` is shared by the file and the overrides of one scenario (a new one if None).
+    """
+    budget = _Budget() if budget is None else budget
+    try:
+        size = len(text.encode("utf-8"))
+    except UnicodeEncodeError as exc:
+        raise ScenarioError(where, f"is not UTF-8 text (character {exc.object[exc.start]!a} "
+                            f"at {exc.start})") from None
+    budget.bytes -= size
+    if budget.bytes < 0:
+        raise ScenarioError(where, f"more than {MAX_BYTES} bytes of YAML text")
+    loader = _Loader(text, budget, where)
+    try:
+        return loader.get_single_data()
+    except ScenarioError:
+        raise
+    except yaml.YAMLError as exc:
+        raise ScenarioError(where, f"not valid YAML: {_yaml_problem(exc)}") from None
+    except (ValueError, OverflowError) as exc:  # int('1' * 5000), a date like 2001-02-30, ...
+        raise ScenarioError(where, f"not valid YAML: {_shorten(str(exc))}") from None
+    finally:
+        loader.dispose()
+
+
+_FILE_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO"),
+               (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+               (stat.S_ISSOCK, "a socket"))
+
+
+def _file_kind(mode: int) -> str:
+    return next((name for test, name in _FILE_KINDS if test(mode)), "not a regular file")
+
+
+def read_text(path: str | Path) -> str:
+    """The text of a scenario file: a regular file of at most MAX_BYTES of UTF-8.
+
+    A FIFO, a device, a directory or a socket is refused from its ``stat`` alone, before it is
+    opened (opening can block or have side effects); ScenarioError (field ``""``) otherwise. The
+    messages do not repeat the path: the caller names the file.
+    """
+    try:
+        st = os.stat(path)
+        if not stat.S_ISREG(st.st_mode):
+            raise ScenarioError("", f"is {_file_kind(st.st_mode)}, not a regular file")
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOCTTY | os.O_CLOEXEC)
+    except OSError as exc:
+        raise ScenarioError("", f"cannot read it: {exc.strerror}") from None
+    try:
+        st = os.fstat(fd)  # the file opened is the file checked
+        if not stat.S_ISREG(st.st_mode):
+            raise ScenarioError("", f"is {_file_kind(st.st_mode)}, not a regular file")
+        chunks, size = [], 0
+        while size <= MAX_BYTES:  # st_size may be 0 (/proc) or grow: read at most MAX_BYTES + 1
+            chunk = os.read(fd, MAX_BYTES + 1 - size)
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+    except OSError as exc:
+        raise ScenarioError("", f"cannot read it: {exc.strerror}") from None
+    finally:
+        os.close(fd)
+    if max(size, st.st_size) > MAX_BYTES:
+        raise ScenarioError("", f"is larger than {MAX_BYTES} bytes")
+    data = b"".join(chunks)
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError("", f"is not UTF-8 text (byte 0x{data[exc.start]:02x} at "
+                            f"offset {exc.start})") from None
 
 
 class ScenarioError(ValueError):
-    """A scenario or override is invalid; ``field`` is the dotted path of the culprit."""
+    """A scenario or override is invalid; ``field`` is the dotted path of the culprit (cut to
+    2 QUOTE characters: a path can be made of hostile keys)."""
 
     def __init__(self, field: str, message: str):
+        if len(field) > 2 * QUOTE:
+            field = field[:2 * QUOTE - 3] + "..."
         super().__init__(f"{field}: {message}" if field else message)
         self.field = field
 
@@ -46,7 +249,8 @@ class ScenarioError(ValueError):
 class F:
     """One scalar/list field of the schema."""
 
-    kind: str  # "float", "int", "bool", "str", "choice", "points", "floats3", "floats2", "harmonics"
+    kind: str  # "float", "int", "bool", "str", "name", "choice", "points", "floats3", "floats2",
+    # "q", "harmonics", "seed_values"
     default: Any = None
     lo: float | None = None
     hi: float | None = None
@@ -55,12 +259,28 @@ class F:
     optional: bool = False  # None allowed
 
 
-def _pos(default, optional=False, hi=1e6):
-    return F("float", default, lo=0.0, lo_open=True, optional=optional, hi=hi)
+def _pos(default, optional=False, hi=1e6, lo=0.0):
+    """A positive quantity: > 0, or >= ``lo`` (a floor) if given."""
+    return F("float", default, lo=lo, lo_open=lo == 0.0, optional=optional, hi=hi)
 
+
+# Floors of the physical parameters: far below any real machine (a 1 MW machine has R_s ≈ 1 mΩ
+# and L ≈ 100 µH), far above where the models' float arithmetic under- or overflows (an
+# inductance of 1e-300 H gives currents of 1e300 A within one period); scales of the
+# controller's model error within 1e-3..1e3
+OHM, HENRY, VOLTSEC, VOLT, AMP = 1e-6, 1e-7, 1e-4, 1e-3, 1e-3
+
+
+def _scale(default=1.0, hi=1e3):
+    return _pos(default, hi=hi, lo=1e-3)
+
+
+# a scenario's name names its output directory (out/<name>) and its report figure: one plain
+# path component, never a path
+NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}")
 
 SCHEMA: dict[str, Any] = {
-    "name": F("str", "unnamed"),
+    "name": F("name", "unnamed"),
     "description": F("str", ""),
     "reproduces": F("str", ""),
     "seed_reports": F("str", ""),
@@ -71,31 +291,31 @@ SCHEMA: dict[str, Any] = {
         # pmsm: params (Table B.1); im: machine.im (Table B.2); synrm: machine.synrm
         "type": F("choice", "pmsm", choices=("pmsm", "im", "synrm")),
         "params": {
-            "R_s": _pos(0.92),
-            "L_d": _pos(4.8e-3),
-            "L_q": _pos(7.2e-3),
-            "psi_pm": F("float", 0.334, lo=0.0, hi=100.0, lo_open=True),
+            "R_s": _pos(0.92, lo=OHM),
+            "L_d": _pos(4.8e-3, lo=HENRY),
+            "L_q": _pos(7.2e-3, lo=HENRY),
+            "psi_pm": _pos(0.334, hi=100.0, lo=VOLTSEC),
             "n_p": F("int", 3, lo=1, hi=100),
             "k_fe": F("float", 1.27, lo=0.0, hi=1e3),
-            "i_rated": _pos(8.0),
+            "i_rated": _pos(8.0, lo=AMP),
             "tau_rated": _pos(10.5),
             "speed_rated_rpm": _pos(3000.0),
-            "u_rated": _pos(560.0),
+            "u_rated": _pos(560.0, lo=VOLT),
         },
         "im": {  # induction machine, section 2.3; defaults Table B.2
             "params": {
-                "R_s": _pos(2.66),
-                "R_r": _pos(2.27),
-                "L_s": _pos(0.255),
-                "L_r": _pos(0.255),
-                "L_m": _pos(0.245),  # secant magnetizing inductance at psi_rated
+                "R_s": _pos(2.66, lo=OHM),
+                "R_r": _pos(2.27, lo=OHM),
+                "L_s": _pos(0.255, lo=HENRY),
+                "L_r": _pos(0.255, lo=HENRY),
+                "L_m": _pos(0.245, lo=HENRY),  # secant magnetizing inductance at psi_rated
                 "n_p": F("int", 1, lo=1, hi=100),
-                "R_fe": _pos(1400.0),
-                "i_rated": _pos(7.0),
+                "R_fe": _pos(1400.0, lo=1e-3),
+                "i_rated": _pos(7.0, lo=AMP),
                 "tau_rated": _pos(7.4),
                 "speed_rated_rpm": _pos(2840.0),
-                "u_rated": _pos(560.0),
-                "psi_rated": _pos(0.9),
+                "u_rated": _pos(560.0, lo=VOLT),
+                "psi_rated": _pos(0.9, lo=1e-3),
             },
             # main-flux saturation (2.33)/(2.34): i_mag = psi/L_m (1 + a (psi/psi_rated)^k)/(1 + a)
             "saturation": {
@@ -106,27 +326,27 @@ SCHEMA: dict[str, Any] = {
         },
         "synrm": {  # synchronous reluctance machine, drive_ros.core.synrm (assumed values)
             "params": {
-                "R_s": _pos(12.0),
+                "R_s": _pos(12.0, lo=OHM),
                 "n_p": F("int", 2, lo=1, hi=100),
-                "a_d0": _pos(1.43),
+                "a_d0": _pos(1.43, lo=1e-3),
                 "a_dd": F("float", 4.25, lo=0.0, hi=1e6),
                 "S": F("float", 4.0, lo=0.0, hi=20.0),
-                "a_q0": _pos(1.79),
+                "a_q0": _pos(1.79, lo=1e-3),
                 "a_qq": F("float", 32.2, lo=0.0, hi=1e6),
                 "T": F("float", 2.0, lo=0.0, hi=20.0),
                 "a_dq": F("float", 11.0, lo=0.0, hi=1e6),
                 "U": F("float", 1.0, lo=0.0, hi=20.0),
                 "V": F("float", 0.0, lo=0.0, hi=20.0),
-                "i_rated": _pos(2.0),
+                "i_rated": _pos(2.0, lo=AMP),
                 "tau_rated": _pos(1.67),
                 "speed_rated_rpm": _pos(1500.0),
-                "u_rated": _pos(326.6),
+                "u_rated": _pos(326.6, lo=VOLT),
             },
         },
         # PMSM only: q-axis saturation i_q = psi_q/L_q (1 + (|psi_q|/psi_knee)^order) (Appendix E)
         "saturation_q": {
             "enabled": F("bool", False),
-            "psi_knee": _pos(0.35, hi=100.0),  # Vs
+            "psi_knee": _pos(0.35, hi=100.0, lo=1e-3),  # Vs
             "order": _pos(4.0, hi=20.0),
         },
         "harmonics": F("harmonics", []),
@@ -141,8 +361,8 @@ SCHEMA: dict[str, Any] = {
     },
     "inverter": {
         "limit": F("choice", "circle", choices=("circle", "hexagon")),
-        "u_max": _pos(220.0, optional=True),
-        "u_dc": _pos(None, optional=True),
+        "u_max": _pos(220.0, optional=True, lo=VOLT),
+        "u_dc": _pos(None, optional=True, lo=VOLT),
         "hold": F("choice", "ab", choices=("ab", "dq")),
     },
     "sensor": {
@@ -163,7 +383,7 @@ SCHEMA: dict[str, Any] = {
         "mode": F("choice", "speed", choices=("speed", "inertia")),
         "speed_rpm": F("points", [[0.0, 0.0]]),
         "interp": F("choice", "step", choices=("step", "linear")),
-        "J": _pos(1e-2),
+        "J": _pos(1e-2, lo=1e-7),
         "load_torque": F("points", [[0.0, 0.0]]),
         "friction": F("float", 0.0, lo=0.0, hi=1e3),
     },
@@ -171,22 +391,22 @@ SCHEMA: dict[str, Any] = {
         "type": F("choice", "pi", choices=("pi", "deadbeat", "mpc", "openloop", "fcs")),
         "params": {
             # absolute values of the controller's own model copy (default: the machine's)
-            "R_s": _pos(None, optional=True),
-            "L_d": _pos(None, optional=True),
-            "L_q": _pos(None, optional=True),
-            "psi_pm": F("float", None, lo=0.0, hi=100.0, lo_open=True, optional=True),
+            "R_s": _pos(None, optional=True, lo=OHM),
+            "L_d": _pos(None, optional=True, lo=HENRY),
+            "L_q": _pos(None, optional=True, lo=HENRY),
+            "psi_pm": _pos(None, optional=True, hi=100.0, lo=VOLTSEC),
         },
         "scale": {
             # multiplicative model error: L_q: 2.0 means L̂_q = 2 L_q (Fig. 2.8 b)
-            "R_s": _pos(1.0),
-            "L_d": _pos(1.0),
-            "L_q": _pos(1.0),
-            "psi_pm": F("float", 1.0, lo=0.0, hi=100.0, lo_open=True),
+            "R_s": _scale(),
+            "L_d": _scale(),
+            "L_q": _scale(),
+            "psi_pm": _scale(hi=100.0),
         },
-        "u_max": _pos(None, optional=True),
+        "u_max": _pos(None, optional=True, lo=VOLT),
         # deadbeat's rectangular limit (3.11)/(3.12) [U_d, U_q] (V); default: the rectangle with
         # U_d = 0.2 u_max whose corners touch the controller's voltage circle
-        "u_limit": F("floats2", None, lo=0.0, lo_open=True, optional=True),
+        "u_limit": F("floats2", None, lo=VOLT, optional=True),
         "angle_advance": F("float", 1.5, lo=-10.0, hi=10.0),
         "pi": {
             "decoupling": F("bool", False),
@@ -204,7 +424,7 @@ SCHEMA: dict[str, Any] = {
             "n": F("int", 3, lo=1, hi=12),  # polynomial degree
             "w_L": F("float", 0.05, lo=0.0, hi=1e6),  # loss weight in (5.10)
             "solver": F("choice", "daqp", choices=("daqp", "seed_lp", "osqp", "unconstrained")),
-            "i_max": _pos(None, optional=True),  # A; default the rated current
+            "i_max": _pos(None, optional=True, lo=AMP),  # A; default the rated current
             "constraints": F("choice", "interlay", choices=("interlay", "bernstein")),
             "q": F("float", 1.0, lo=0.0, hi=1.0),  # mixed initial condition (5.2.4)
             "estimator": F("bool", True),
@@ -218,19 +438,20 @@ SCHEMA: dict[str, Any] = {
             "observer_psi_r0": F("float", None, lo=0.0, hi=100.0, optional=True),  # Vs, along α;
             # null: the machine's initial flux (premagnetized machine, known flux)
             "scale": {  # multiplicative model error of the controller's IM model
-                "R_s": _pos(1.0), "R_r": _pos(1.0), "L_m": _pos(1.0),
-                "L_sigma": _pos(1.0),  # both leakage inductances L_s - L_m, L_r - L_m
+                "R_s": _scale(), "R_r": _scale(), "L_m": _scale(),
+                "L_sigma": _scale(),  # both leakage inductances L_s - L_m, L_r - L_m
             },
             # σL_s of the deadbeat current controller's model only (its dynamic gain B (4.11)),
             # times this factor; observer and flux controller keep the model above (Fig. 4.16)
-            "sigma_Ls_scale": _pos(1.0, hi=100.0),
+            "sigma_Ls_scale": _scale(hi=100.0),
             # efficiency optimizer (chapter 6): flux and torque references from the torque
             # request; off, rated flux, steady-state optimal (6.12) or dynamic optimal (6.28)
             "optimizer": {
                 "mode": F("choice", "off", choices=("off", "rated", "steady_state", "dynamic")),
                 "lam": _pos(200.0),  # eigenvalue λ of the torque transient (6.23) (1/s)
-                "psi_min": _pos(0.2, hi=10.0),  # lower flux limit (6.13) (Vs)
-                "i_max": _pos(None, optional=True),  # A, current saturation 6.3.1; null: rated
+                "psi_min": _pos(0.2, hi=10.0, lo=1e-3),  # lower flux limit (6.13) (Vs)
+                # A, current saturation 6.3.1; null: rated
+                "i_max": _pos(None, optional=True, lo=AMP),
             },
         },
         "fcs": {  # finite-control-set predictive control (Appendix E), two-level inverter
@@ -264,7 +485,7 @@ SCHEMA: dict[str, Any] = {
         "enabled": F("bool", False),
         "decimation": F("int", 16, lo=1, hi=100000),
         "K_p": _pos(None, optional=True),
-        "T_i": _pos(None, optional=True),
+        "T_i": _pos(None, optional=True, lo=1e-6),
         "tau_max": _pos(10.5),
     },
     # what the seed reports, machine-readable, for the reproduction report: summary.json path ->
@@ -295,8 +516,11 @@ SCHEMA: dict[str, Any] = {
 
 def _check_number(path: str, f: F, v):
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ScenarioError(path, f"expected a number, got {type(v).__name__} {v!r}")
-    v = float(v)
+        raise ScenarioError(path, f"expected a number, got {type(v).__name__} {quote(v)}")
+    try:
+        v = float(v)
+    except OverflowError:  # an integer beyond the float range
+        raise ScenarioError(path, f"out of range, got {quote(v)}") from None
     if not math.isfinite(v):
         raise ScenarioError(path, f"must be finite, got {v}")
     if f.lo is not None and (v < f.lo or (f.lo_open and v == f.lo)):
@@ -313,33 +537,40 @@ def _check_field(path: str, f: F, v):
         raise ScenarioError(path, "must not be null")
     if f.kind == "float":
         return _check_number(path, f, v)
-    if f.kind == "int":
+    if f.kind == "int":  # compared as an integer: no rounding through float
         if isinstance(v, bool) or not isinstance(v, int):
-            raise ScenarioError(path, f"expected an integer, got {type(v).__name__} {v!r}")
-        return int(_check_number(path, f, v))
+            raise ScenarioError(path, f"expected an integer, got {type(v).__name__} {quote(v)}")
+        if f.lo is not None and v < f.lo:
+            raise ScenarioError(path, f"must be >= {f.lo}, got {quote(v)}")
+        if f.hi is not None and v > f.hi:
+            raise ScenarioError(path, f"must be <= {f.hi}, got {quote(v)}")
+        return v
     if f.kind == "bool":
         if not isinstance(v, bool):
-            raise ScenarioError(path, f"expected true/false, got {v!r}")
+            raise ScenarioError(path, f"expected true/false, got {quote(v)}")
         return v
-    if f.kind == "str":
+    if f.kind in ("str", "name"):
         if not isinstance(v, str):
             raise ScenarioError(path, f"expected a string, got {type(v).__name__}")
+        if f.kind == "name" and not (NAME.fullmatch(v) and ".." not in v):
+            raise ScenarioError(path, f"must be a plain name (letters, digits, _ . -; no path "
+                                f"separator, no '..', at most 100 characters), got {quote(v)}")
         return v
     if f.kind == "choice":
         if v not in f.choices:
-            raise ScenarioError(path, f"must be one of {list(f.choices)}, got {v!r}")
+            raise ScenarioError(path, f"must be one of {list(f.choices)}, got {quote(v)}")
         return v
     if f.kind in ("floats3", "floats2"):
         n = 3 if f.kind == "floats3" else 2
         if not isinstance(v, list) or len(v) != n:
-            raise ScenarioError(path, f"expected a list of {n} numbers, got {v!r}")
+            raise ScenarioError(path, f"expected a list of {n} numbers, got {quote(v)}")
         item = F("float", lo=f.lo, hi=f.hi, lo_open=f.lo_open)
         return [_check_number(f"{path}[{i}]", item, x) for i, x in enumerate(v)]
     if f.kind == "q":  # one value, or [q_d, q_q], each in [0, 1]
         item = F("float", lo=0.0, hi=1.0)
         if isinstance(v, list):
             if len(v) != 2:
-                raise ScenarioError(path, f"expected a number or [q_d, q_q], got {v!r}")
+                raise ScenarioError(path, f"expected a number or [q_d, q_q], got {quote(v)}")
             return [_check_number(f"{path}[{i}]", item, x) for i, x in enumerate(v)]
         return _check_number(path, item, v)
     if f.kind == "points":
@@ -359,11 +590,12 @@ def _check_points(path: str, v):
     if isinstance(v, (int, float)) and not isinstance(v, bool):
         return [[0.0, _check_number(path, _POINT_VALUE, v)]]
     if not isinstance(v, list) or not v:
-        raise ScenarioError(path, f"expected a number or a list of [t, value] points, got {v!r}")
+        raise ScenarioError(path, "expected a number or a list of [t, value] points, got "
+                                  f"{quote(v)}")
     out, t_prev = [], 0.0
     for i, p in enumerate(v):
         if not isinstance(p, list) or len(p) != 2:
-            raise ScenarioError(f"{path}[{i}]", f"expected [t, value], got {p!r}")
+            raise ScenarioError(f"{path}[{i}]", f"expected [t, value], got {quote(p)}")
         t = _check_number(f"{path}[{i}][0]", F("float", lo=0.0, hi=3600.0), p[0])
         if t < t_prev:
             raise ScenarioError(f"{path}[{i}][0]", f"times must not decrease ({t} < {t_prev})")
@@ -380,9 +612,14 @@ HARMONIC_FIELDS = {
 }
 
 
+MAX_HARMONICS = 16  # flux harmonics of a machine (each adds two states to the plant's model)
+
+
 def _check_harmonics(path: str, v):
     if not isinstance(v, list):
-        raise ScenarioError(path, f"expected a list of harmonics, got {v!r}")
+        raise ScenarioError(path, f"expected a list of harmonics, got {quote(v)}")
+    if len(v) > MAX_HARMONICS:
+        raise ScenarioError(path, f"at most {MAX_HARMONICS} harmonics, got {len(v)}")
     return [_validate(f"{path}[{i}]", HARMONIC_FIELDS, h) for i, h in enumerate(v)]
 
 
@@ -396,10 +633,11 @@ SEED_VALUE_FIELDS = {
 
 def _check_seed_values(path: str, v):
     if not isinstance(v, dict):
-        raise ScenarioError(path, f"expected a mapping of summary paths to values, got {v!r}")
+        raise ScenarioError(path, "expected a mapping of summary paths to values, got "
+                                  f"{quote(v)}")
     out = {}
     for key, item in v.items():
-        where = f"{path}.{key}"
+        where = f"{path}.{_key(key)}"
         if not isinstance(key, str) or not key:
             raise ScenarioError(where, "keys must be summary.json paths like step.overshoot")
         if not isinstance(item, dict):
@@ -415,7 +653,7 @@ def _validate(path: str, schema: dict, data) -> dict:
         raise ScenarioError(path, f"expected a mapping, got {type(data).__name__}")
     for key in data:
         if key not in schema:
-            where = f"{path}.{key}" if path else str(key)
+            where = f"{path}.{_key(key)}" if path else _key(key)
             raise ScenarioError(where, f"unknown key (allowed: {', '.join(schema)})")
     out = {}
     for key, spec in schema.items():
@@ -445,6 +683,12 @@ def _check_consistency(sc: dict) -> None:
         raise ScenarioError("references.i_q", "give either references.torque or references.i_q")
     if sc["speed_control"]["enabled"] and sc["load"]["mode"] != "inertia":
         raise ScenarioError("speed_control.enabled", "speed control needs load.mode: inertia")
+    if not sc["sensor"]["conversion_time"] < sc["T_s"]:
+        raise ScenarioError("sensor.conversion_time", f"must be < T_s = {sc['T_s']:g} s, got "
+                                                      f"{sc['sensor']['conversion_time']:g}")
+    if sc["controller"]["type"] == "mpc" and sc["machine"]["params"]["k_fe"] == 0.0:
+        raise ScenarioError("machine.params.k_fe", "must be > 0 for controller.type mpc (its "
+                                                   "i_d bound (5.12) comes from the iron loss)")
     _check_machine(sc)
 
 
@@ -500,6 +744,96 @@ def _check_machine(sc: dict) -> None:
         if not c.L_d > c.L_q:
             raise ScenarioError("controller.params.L_d", f"the SynRM controller model needs "
                                 f"L_d > L_q (reluctance torque), got {c.L_d} <= {c.L_q}")
+    _check_work(sc)
+    _check_stages(sc)
+
+
+def _check_stages(sc: dict) -> None:
+    """The bench's stages can be built (plant with its initial state, sensor, controller, speed
+    PI): what their constructors reject is an error of that scenario section."""
+    from .bench import ControllerStage, PlantStage, SensorStage, SpeedStage
+    from .stepper import sensor_rng
+
+    for section, build in (("machine", PlantStage), ("sensor", lambda s: SensorStage(
+            s, sensor_rng(s["seed"]))), ("controller", ControllerStage),
+            ("speed_control", SpeedStage)):
+        if section == "speed_control" and not sc["speed_control"]["enabled"]:
+            continue
+        try:
+            build(sc)
+        except (ValueError, ArithmeticError) as exc:  # ZeroDivision-, OverflowError included
+            raise ScenarioError(section, _shorten(str(exc) or type(exc).__name__)) from None
+
+
+def _speed_bound(points: list, interp: str, T_s: float) -> float:
+    """Largest |omega_M(t_a)| + |d omega_M/dt| T_seg of an imposed speed profile (rpm), the speed
+    bound the plants' step rules take at the start of a segment of at most T_s."""
+    bound = max(abs(v) for _, v in points)
+    if interp == "linear":
+        for (t0, v0), (t1, v1) in zip(points, points[1:]):
+            if t1 > t0:
+                bound = max(bound, max(abs(v0), abs(v1)) + abs(v1 - v0) * min(1.0, T_s / (t1 - t0)))
+    return bound
+
+
+def _check_work(sc: dict) -> None:
+    """Bounded work: reject parameters for which the plant's RK4 step rule needs more than
+    MAX_SUBSTEPS sub-steps in some period (the state-independent part of the rule, each plant's
+    ``period_substeps``; a state that needs more stops the run,
+    :func:`drive_ros.core.mechanics.rk4_substeps`). The speed is the imposed profile's bound, or
+    for an inertia the speed change over one period at rated plus the largest load torque."""
+    from . import fcs, im, pmsm, synrm
+    from .bench import RPM, machine_params
+    from .fcs import QAxisSaturation
+    from .mechanics import MAX_SUBSTEPS
+
+    T_s, kind, load, inv = sc["T_s"], sc["machine"]["type"], sc["load"], sc["inverter"]
+    p = machine_params(sc)
+    if load["mode"] == "speed":
+        w_el = p.n_p * RPM * _speed_bound(load["speed_rpm"], load["interp"], T_s)
+        rotation = ("load.speed_rpm", f"the imposed speed (electrical {w_el:.3g} rad/s)")
+    else:
+        tau = p.tau_rated + max(abs(v) for _, v in load["load_torque"])
+        w_el = p.n_p * tau * T_s / load["J"]
+        rotation = ("load.J", f"the speed change in one period at rated plus load torque "
+                              f"(electrical {w_el:.3g} rad/s)")
+    u_field = "inverter.u_max" if inv["limit"] == "circle" else "inverter.u_dc"
+    u = inv["u_max"] if inv["limit"] == "circle" else 2.0 / 3.0 * inv["u_dc"]
+    where = "machine.params"
+    if kind == "im":
+        need = im.period_substeps(p, T_s, w_el)
+        where = "machine.im.params"
+        tau_el = ("the leakage time constant (L_s + L_r - 2 L_m)/(R_s + R_r) = "
+                  f"{(p.L_s_sigma + p.L_r_sigma) / (p.R_s + p.R_r):.3g} s")
+    elif kind == "synrm":
+        try:
+            need = synrm.period_substeps(p, T_s, w_el, u)
+        except ValueError as exc:
+            raise ScenarioError("machine.synrm.params",
+                                f"no flux for rated current: {exc}") from None
+        where = "machine.synrm.params"
+        tau_el = "R_s times the inverse inductance di/dpsi (up to rated current)"
+    else:
+        sat = sc["machine"]["saturation_q"]
+        need = (fcs.period_substeps(p, QAxisSaturation(sat["psi_knee"], sat["order"]), T_s, w_el, u)
+                if sat["enabled"] else pmsm.period_substeps(p, T_s, w_el))
+        where += ".L_d" if p.L_d <= p.L_q else ".L_q"
+        tau_el = ("the electrical time constant min(L_d, L_q)/R_s = "
+                  f"{min(p.L_d, p.L_q) / p.R_s:.3g} s" + (" (L_q at rated current)"
+                                                          if sat["enabled"] else ""))
+    term, n = max(need.items(), key=lambda item: item[1])
+    if not n > MAX_SUBSTEPS:
+        return
+    orders = [h["order"] for h in sc["machine"]["harmonics"]]
+    field, what = {
+        "electrical": (where, tau_el),
+        "rotation": rotation,
+        "harmonics": ("machine.harmonics", f"harmonic order {max(orders, default=1)} at "
+                                           f"{w_el:.3g} rad/s electrical"),
+        "flux": (u_field, f"a voltage of {u:.3g} V"),
+    }[term]
+    raise ScenarioError(field, f"{what} needs {n:.3g} RK4 sub-steps per period T_s = {T_s:g} s "
+                               f"(at most {MAX_SUBSTEPS})")
 
 
 def validate(raw) -> dict:
@@ -509,26 +843,22 @@ def validate(raw) -> dict:
     return sc
 
 
-def apply_override(raw: dict, assignment: str) -> None:
+def apply_override(raw: dict, assignment: str, budget: _Budget | None = None) -> None:
     """Apply one ``--set key.path=value`` (value parsed as YAML) to a raw scenario mapping."""
-    if "=" not in assignment:
-        raise ScenarioError(assignment, "an override must look like key.path=value")
+    if not isinstance(assignment, str) or "=" not in assignment:
+        raise ScenarioError(_key(assignment), "an override must look like key.path=value")
     key, text = assignment.split("=", 1)
     parts = key.strip().split(".")
     if not all(parts):
-        raise ScenarioError(key, "empty key in override")
-    try:
-        value = _yaml(text)
-    except yaml.YAMLError as exc:
-        raise ScenarioError(key, f"value is not valid YAML: {exc}") from None
+        raise ScenarioError(_key(key), "empty key in override")
     node, spec = raw, SCHEMA
     for i, part in enumerate(parts):
-        where = ".".join(parts[: i + 1])
+        where = ".".join(map(_key, parts[: i + 1]))
         if not isinstance(spec, dict) or part not in spec:
             raise ScenarioError(where, "unknown key")
         spec = spec[part]
         if i == len(parts) - 1:
-            node[part] = value
+            node[part] = parse_yaml(text, budget, where)
         else:
             child = node.get(part)
             if child is None:
@@ -539,22 +869,16 @@ def apply_override(raw: dict, assignment: str) -> None:
 
 
 def load(path: str | Path, overrides: list[str] = (), seed: int | None = None) -> dict:
-    """Read, override and validate a scenario file."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ScenarioError("", f"cannot read scenario {path}: {exc.strerror}") from None
-    try:
-        raw = _yaml(text)
-    except yaml.YAMLError as exc:
-        raise ScenarioError("", f"{path} is not valid YAML: {exc}") from None
+    """Read, override and validate a scenario file (bounded: see the module docstring)."""
+    budget = _Budget()
+    text = read_text(path)
+    raw = parse_yaml(text, budget)
     if raw is None:
         raw = {}
     if not isinstance(raw, dict):
-        raise ScenarioError("", f"{path}: a scenario must be a mapping")
+        raise ScenarioError("", f"a scenario must be a mapping, got {type(raw).__name__}")
     for assignment in overrides:
-        apply_override(raw, assignment)
+        apply_override(raw, assignment, budget)
     if seed is not None:
         raw["seed"] = seed
     return validate(raw)

@@ -114,7 +114,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .mechanics import finite_pair, held_voltage, initial_speed, plant_period_ns
+from .mechanics import finite_pair, held_voltage, initial_speed, plant_period_ns, rk4_substeps
 from .params import FluxHarmonic, PMSMParams, _finite, _require
 
 SEED_LINEAR_L_D = 0.350  # H, the seed's controller model of the SynRM (section 4.2.2)
@@ -379,6 +379,33 @@ def _axis_flux(i: float, a0: float, a: float, e: float) -> float:
 SEED_SYNRM = SynRMParams()
 
 
+def _lambda_max(g_dd: float, g_dq: float, g_qq: float) -> float:
+    """Largest eigenvalue of the symmetric 2x2 matrix [[g_dd, g_dq], [g_dq, g_qq]]."""
+    return 0.5 * (g_dd + g_qq) + math.hypot(0.5 * (g_dd - g_qq), g_dq)
+
+
+def period_substeps(params: SynRMParams, T_s: float, w_el: float,
+                    u_max: float) -> dict[str, float]:
+    """RK4 sub-steps the step rule of :class:`SynRMPlant` needs over one period ``T_s`` (s) at the
+    electrical speed ``w_el`` (rad/s) and a voltage of ``u_max`` (V), per term:
+    ``"electrical"`` (R_s lambda_max(di/dpsi), the largest at zero flux and at rated current 0°,
+    45°, 60° and 90° from the d axis), ``"rotation"`` (omega_el), ``"harmonics"`` (highest order
+    times omega_el) and ``"flux"`` (|dpsi/dt| = u_max at zero current and flux).
+
+    Raises ValueError if the flux of rated current cannot be found (:meth:`SynRMParams.flux`)."""
+    lam = max(params.a_d0, params.a_q0)  # at zero flux
+    for angle in (0.0, 0.25 * math.pi, math.pi / 3.0, 0.5 * math.pi):
+        i = params.i_rated
+        x, y = params.flux((i * math.cos(angle), i * math.sin(angle))).tolist()
+        lam = max(lam, _lambda_max(*params._jacobian(x, y)))
+    max_order = max([1] + [h.order for h in params.harmonics])
+    k = _MARGIN * T_s
+    return {"electrical": k * params.R_s * lam / _RK4_H_FUND,
+            "rotation": k * w_el / _RK4_H_FUND,
+            "harmonics": k * w_el * max_order / _RK4_H_HARM,
+            "flux": k * u_max / _RK4_DPSI}
+
+
 class SynRMPlant:
     """SynRM driven by a held voltage, one sampling period per :meth:`step` (the interface of
     :class:`~drive_ros.core.pmsm.PMSMPlant`).
@@ -561,11 +588,11 @@ class SynRMPlant:
         # substep bounds from the segment start, with margin
         w_el = n_p * (abs(om_m) + abs(k1[3]) * T_seg)
         g_dd, g_dq, g_qq = p._jacobian(*self._psi_i())
-        lam = 0.5 * (g_dd + g_qq) + math.hypot(0.5 * (g_dd - g_qq), g_dq)  # lambda_max(di/dpsi)
+        lam = _lambda_max(g_dd, g_dq, g_qq)  # lambda_max(di/dpsi)
         dpsi = math.hypot(k1[0], k1[1]) + w_el * sum(h * (abs(a) + abs(b)) for h, a, b, _ in harm)
-        n = max(1, math.ceil(_MARGIN * T_seg * max(w_el / _RK4_H_FUND,
-                                                   w_el * self._max_order / _RK4_H_HARM,
-                                                   R * lam / _RK4_H_FUND, dpsi / _RK4_DPSI)))
+        n = rk4_substeps(_MARGIN * T_seg * max(w_el / _RK4_H_FUND,
+                                               w_el * self._max_order / _RK4_H_HARM,
+                                               R * lam / _RK4_H_FUND, dpsi / _RK4_DPSI))
         h = T_seg / n
         h2, h6 = 0.5 * h, h / 6.0
         e_in, e_cu, e_me, e_h = e["input"], e["copper"], e["mechanical"], e["harmonic"]
