@@ -1,12 +1,17 @@
 """``drive-ros``: run scenarios, inspect and plot bags.
 
 Exit codes: 0 success, 1 run fault (timeout, lost messages, node error), 2 bad input (scenario,
-override, arguments) — in that case nothing was started and nothing was written.
+override, arguments, environment) — in that case nothing was started and nothing was written.
+Every option is checked by its argparse type, and the scenario is read and checked before numpy
+or scipy are imported, so bad input costs milliseconds (README, "Reliability: hostile input").
 """
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
+import re
 import shutil
 import sys
 import time
@@ -14,9 +19,12 @@ from pathlib import Path
 
 from drive_ros import paths
 from drive_ros.core import scenario as scenario_mod
-from drive_ros.core.bench import compute_time_stats, n_periods
 
 EXIT_BAD_INPUT = 2
+OUTPUT_MARKER = ".drive-ros-output"  # in every output directory drive-ros made (see --force)
+MAX_JOBS = 64  # parallel processes of report and sweep
+MAX_VARIANTS = 1000  # grid points of one sweep
+MAX_WAIT = 1000  # publishers/subscribers to wait for
 
 
 def _fail(msg: str, code: int = EXIT_BAD_INPUT):
@@ -24,21 +32,170 @@ def _fail(msg: str, code: int = EXIT_BAD_INPUT):
     raise SystemExit(code)
 
 
+def _scenario_fail(path, exc: scenario_mod.ScenarioError):
+    _fail(f"scenario {scenario_mod.quote(str(path))[1:-1]}: {exc}")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error (exit 2) that quotes at most ~100 characters of a value."""
+
+    def error(self, message):
+        # "argument --jobs: must be ..." -> "--jobs must be ...": the option leads the line
+        message = re.sub(r"^argument ([^:]+): (must )", r"\1 \2", message)
+        message = re.sub(r"'([^']{%d})[^']+'" % scenario_mod.QUOTE, r"'\1...'", message)
+        command = self.prog.removeprefix("drive-ros").strip()
+        _fail(f"{command + ': ' if command else ''}{' '.join(message.split())[:300]}")
+
+
+def _number(kind, lo=None, hi=None, lo_open=False, special=()):
+    """An argparse type: a finite int or float within [lo, hi] (``(lo`` if ``lo_open``), or one
+    of the words ``special`` (kept as text, and so is a valid number then)."""
+    def parse(text: str):
+        if text in special:
+            return text
+        try:
+            value = kind(text)
+        except (ValueError, OverflowError):
+            words = f" or one of {', '.join(special)}" if special else ""
+            raise argparse.ArgumentTypeError(f"invalid {kind.__name__} value{words}: "
+                                             f"{scenario_mod.quote(text)}") from None
+        below = lo is not None and (value <= lo if lo_open else value < lo)
+        if not math.isfinite(value) or below or (hi is not None and value > hi):
+            bounds = ["finite"] if lo is None and hi is None else []
+            bounds += [f"{'>' if lo_open else '>='} {lo}"] if lo is not None else []
+            bounds += [f"<= {hi}"] if hi is not None else []
+            raise argparse.ArgumentTypeError(f"must be {' and '.join(bounds)}, got "
+                                             f"{scenario_mod.quote(text)}")
+        return text if special else value
+    return parse
+
+
+_TOPIC = re.compile(r"~?/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*")
+
+
+def _topic(text: str) -> str:
+    """An argparse type: a ROS topic name (letters, digits, _ and /)."""
+    if len(text) > 255 or not _TOPIC.fullmatch(text):
+        raise argparse.ArgumentTypeError(f"not a ROS topic name: {scenario_mod.quote(text)}")
+    return text
+
+
+def _assignment(text: str) -> str:
+    """An argparse type: ``key.path=value`` (the value is checked with the scenario)."""
+    if "=" not in text or not text.split("=", 1)[0].strip():
+        raise argparse.ArgumentTypeError(f"expected key.path=value, got "
+                                         f"{scenario_mod.quote(text)}")
+    return text
+
+
+def _grid_axis(text: str) -> str:
+    """An argparse type: ``key.path=v1,v2,...`` with at least one value."""
+    key, _, values = text.partition("=")
+    if not key.strip() or not any(v.strip() for v in values.split(",")):
+        raise argparse.ArgumentTypeError(f"expected key.path=v1,v2,..., got "
+                                         f"{scenario_mod.quote(text)}")
+    return text
+
+
+def _patterns(text: str) -> str:
+    """An argparse type: comma-separated name patterns, at least one."""
+    if not any(p.strip() for p in text.split(",")):
+        raise argparse.ArgumentTypeError(f"expected comma-separated patterns, got "
+                                         f"{scenario_mod.quote(text)}")
+    return text
+
+
+def _directory(text: str) -> str:
+    """An argparse type: an existing directory (a bag)."""
+    if not os.path.isdir(text):
+        raise argparse.ArgumentTypeError(f"not a directory: {scenario_mod.quote(text)}")
+    return text
+
+
+def _dir_out(text: str) -> str:
+    """An argparse type: a directory to write into: an existing directory (not a symbolic link),
+    or a path whose nearest existing ancestor is a writable directory (nothing is created)."""
+    path, shown = Path(text), scenario_mod.quote(text)
+    existing = next((p for p in (path, *path.parents) if os.path.lexists(p)), Path("."))
+    if text and existing == path and (path.is_symlink() or not path.is_dir()):
+        what = "a symbolic link" if path.is_symlink() else "not a directory"
+        raise argparse.ArgumentTypeError(f"{shown} exists and is {what}")
+    if not text or not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK):
+        raise argparse.ArgumentTypeError(f"{shown} cannot be written: "
+                                         f"{scenario_mod.quote(str(existing))} is not a "
+                                         f"writable directory")
+    return text
+
+
+def _file_out(text: str) -> str:
+    """An argparse type: a file to write (not an existing directory)."""
+    if not text or os.path.isdir(text):
+        raise argparse.ArgumentTypeError(f"is a directory, not a file: "
+                                         f"{scenario_mod.quote(text)}")
+    return text
+
+
+def _env_domain_id() -> None:
+    """ROS_DOMAIN_ID, if set, is an integer 0..232 (the graph and play use it as it is)."""
+    text = os.environ.get("ROS_DOMAIN_ID")
+    if text is not None and not (text.strip().isdigit() and int(text) <= 232):
+        _fail(f"ROS_DOMAIN_ID must be an integer 0..232, got {scenario_mod.quote(text)}")
+
+
+def _check_out(out: Path, force: bool) -> None:
+    """Refuse an output directory that may not be written or replaced; nothing is touched.
+
+    ``--force`` replaces only a directory that drive-ros made (it holds OUTPUT_MARKER), never
+    a symbolic link, and never the current directory or one that contains it."""
+    shown = scenario_mod.quote(str(out))[1:-1]
+    try:
+        if out.is_symlink() or (out.exists() and not out.is_dir()):
+            _fail(f"output {shown} exists and is not a directory (or is a symbolic link)")
+        if not (out.is_dir() and any(out.iterdir())):
+            return
+    except OSError as exc:
+        _fail(f"output directory {shown}: {exc.strerror}")
+    if not force:
+        _fail(f"output directory {shown} exists and is not empty (use --force to replace it)")
+    if not (out / OUTPUT_MARKER).is_file():
+        _fail(f"output directory {shown} was not made by drive-ros (no {OUTPUT_MARKER} in it): "
+              f"--force replaces only drive-ros output directories")
+    cwd = Path.cwd().resolve()
+    if out.resolve() in (cwd, *cwd.parents):
+        _fail(f"output directory {shown} contains the current directory: not replaced")
+
+
 def _prepare_out(out: Path, force: bool) -> None:
-    if out.exists() and any(out.iterdir()):
-        if not force:
-            _fail(f"output directory {out} exists and is not empty (use --force to replace it)")
-        shutil.rmtree(out)
-    out.mkdir(parents=True, exist_ok=True)
+    """An empty output directory with OUTPUT_MARKER; with ``force`` a drive-ros output directory
+    is replaced (checked by :func:`_check_out`)."""
+    _check_out(out, force)
+    try:
+        if out.is_dir() and any(out.iterdir()):
+            shutil.rmtree(out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / OUTPUT_MARKER).write_text("made by drive-ros; drive-ros --force may replace it\n")
+    except OSError as exc:
+        _fail(f"output directory {scenario_mod.quote(str(out))[1:-1]}: {exc.strerror}")
 
 
 def cmd_run(a) -> int:
+    if a.in_process and (a.domain_id is not None or a.wait_for_publishers):
+        _fail("run: --domain-id and --wait-for-publishers need a ROS graph (not --in-process)")
     path = paths.scenario(a.scenario)
     try:
         sc = scenario_mod.load(path, a.set or [], a.seed)
     except scenario_mod.ScenarioError as exc:
-        _fail(f"scenario {path}: {exc}")
-    out = Path(a.out) if a.out else Path("out") / sc["name"]
+        _scenario_fail(path, exc)
+    from drive_ros import launcher
+    from drive_ros.core.bench import compute_time_stats, n_periods
+
+    try:
+        launcher.timeouts()
+    except ValueError as exc:
+        _fail(str(exc))
+    if not a.in_process and a.domain_id is None:
+        _env_domain_id()
+    out = Path(a.out) if a.out else Path("out") / sc["name"]  # the name is one path component
     _prepare_out(out, a.force)
     resolved = out / "scenario.yaml"
     resolved.write_text(scenario_mod.dump(sc))
@@ -47,7 +204,6 @@ def cmd_run(a) -> int:
     K = n_periods(sc)
     print(f"drive-ros: {sc['name']}: {K} periods of {sc['T_s'] * 1e6:g} µs "
           f"({sc['duration'] * 1e3:g} ms simulated), {mode} graph -> {out}", file=sys.stderr)
-    from drive_ros import launcher
 
     t0 = time.monotonic()
     nodes = {}
@@ -55,7 +211,12 @@ def cmd_run(a) -> int:
         def progress(k, n):
             print(f"drive-ros: progress {k}/{n} periods", file=sys.stderr)
         t_loop = time.monotonic()
-        bench = launcher.run_in_process(sc, out / "bag", progress=progress)
+        try:
+            bench = launcher.run_in_process(sc, out / "bag", progress=progress)
+        except ArithmeticError as exc:  # a state the plant cannot integrate (rk4_substeps)
+            print(f"drive-ros: run failed (exit 1): {exc}; bag {out / 'bag'} is complete up to "
+                  f"the failed period", file=sys.stderr)
+            return 1
         loop_s = time.monotonic() - t_loop
         code = 1 if bench.plant.fault is not None else 0  # a protection trip is a run fault
         run_faults = []
@@ -165,9 +326,11 @@ def cmd_sweep(a) -> int:
     path = paths.scenario(a.scenario)
     try:
         grid = sweep.parse_grid(a.grid)
+        if math.prod(len(values) for _, values in grid) > MAX_VARIANTS:
+            _fail(f"sweep: --grid: more than {MAX_VARIANTS} variants")
         n = len(sweep.variants(path, grid, a.set or [], a.seed))
     except scenario_mod.ScenarioError as exc:
-        _fail(f"scenario {path}: {exc}")
+        _scenario_fail(path, exc)
     out = Path(a.out) if a.out else Path("out") / f"sweep_{Path(path).stem}"
     _prepare_out(out, a.force)
     print(f"drive-ros: sweep of {path.stem}: {n} variants, {a.jobs} processes -> {out}",
@@ -182,9 +345,7 @@ def cmd_report(a) -> int:
     """Run every scenario (in parallel processes) and write report.md, report.json and PNGs."""
     from drive_ros import report
 
-    if a.jobs is not None and a.jobs < 1:
-        _fail("--jobs must be >= 1")
-    jobs = a.jobs or report.default_jobs()
+    jobs = a.jobs or min(report.default_jobs(), MAX_JOBS)
     directory = report.scenario_dir()
     files = report.select(directory, a.only)
     if not files:
@@ -220,8 +381,7 @@ def cmd_play(a) -> int:
 
     if not (Path(a.bag) / "metadata.yaml").exists() and not list(Path(a.bag).glob("*.mcap")):
         _fail(f"{a.bag} is not a bag directory")
-    if a.rate < 0:
-        _fail("--rate must be >= 0")
+    _env_domain_id()
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     from drive_ros.nodes.base import spin_nodes
     from drive_ros.nodes.player import PlayerNode
@@ -243,7 +403,7 @@ def cmd_regress(a) -> int:
     try:
         sc = scenario_mod.load(path, a.set or [])
     except scenario_mod.ScenarioError as exc:
-        _fail(f"scenario {path}: {exc}")
+        _scenario_fail(path, exc)
     if not bag.is_dir():
         _fail(f"bag {bag} does not exist")
     report = regress(sc, bag)
@@ -307,87 +467,113 @@ def cmd_analyze(a) -> int:
     return 0
 
 
+def cmd_efficiency(a) -> int:
+    """Fig. 6.1-6.3 (drive_ros.efficiency_figures, imported here: it loads numpy and scipy)."""
+    from drive_ros import efficiency_figures
+
+    return efficiency_figures.cmd_efficiency(a)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="drive-ros", description=__doc__.splitlines()[0])
+    """The command line; every option is checked by its type (exit 2, one line, nothing
+    written)."""
+    seed = _number(int, 0, 2**63 - 1)
+    jobs = _number(int, 1, MAX_JOBS)
+    wait = _number(int, 0, MAX_WAIT)
+    ap = _Parser(prog="drive-ros", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="run a scenario, record a bag, print the summary")
     r.add_argument("scenario", help="scenario file, or a name in config/scenarios")
-    r.add_argument("--out", help="output directory (default out/<scenario name>)")
-    r.add_argument("--set", action="append", metavar="KEY=VALUE",
+    r.add_argument("--out", type=_dir_out, help="output directory (default out/<scenario name>)")
+    r.add_argument("--set", action="append", metavar="KEY=VALUE", type=_assignment,
                    help="override a scenario field, e.g. controller.scale.L_q=2")
-    r.add_argument("--seed", type=int, help="random seed (overrides the scenario's)")
+    r.add_argument("--seed", type=seed, help="random seed (overrides the scenario's)")
     g = r.add_mutually_exclusive_group()
     g.add_argument("--single-process", action="store_true",
                    help="all nodes in one process (one executor)")
     g.add_argument("--in-process", action="store_true",
                    help="no ROS graph: the core stepper, same numbers and bag")
-    r.add_argument("--domain-id", type=int, choices=range(0, 233), metavar="0..232",
+    r.add_argument("--domain-id", type=_number(int, 0, 232), metavar="0..232",
                    help="ROS_DOMAIN_ID (default: a free one)")
-    r.add_argument("--wait-for-publishers", type=int, default=0, metavar="N",
+    r.add_argument("--wait-for-publishers", type=wait, default=0, metavar="N",
                    help="start when torque_ref/speed_ref (those the graph reads) have N "
                         "publishers, e.g. a `ros2 topic pub` started first")
-    r.add_argument("--force", action="store_true", help="replace a non-empty output directory")
+    r.add_argument("--force", action="store_true",
+                   help="replace a non-empty output directory that drive-ros made")
     r.set_defaults(func=cmd_run)
     i = sub.add_parser("info", help="topics, counts and duration of a bag")
-    i.add_argument("bag")
+    i.add_argument("bag", type=_directory)
     i.set_defaults(func=cmd_info)
     p = sub.add_parser("plot", help="plot a bag to PNG")
-    p.add_argument("bag")
-    p.add_argument("--out", required=True)
+    p.add_argument("bag", type=_directory)
+    p.add_argument("--out", required=True, type=_file_out)
     p.add_argument("--title")
     p.set_defaults(func=cmd_plot)
     w = sub.add_parser("sweep", help="run scenario variants over a grid, in parallel processes")
     w.add_argument("scenario")
     w.add_argument("--grid", action="append", required=True, metavar="KEY=V1,V2,...",
+                   type=_grid_axis,
                    help="one axis of the grid, e.g. controller.scale.L_q=1,1.5,2")
-    w.add_argument("--set", action="append", metavar="KEY=VALUE")
-    w.add_argument("--seed", type=int)
-    w.add_argument("--jobs", type=int, default=2, help="parallel processes (default 2)")
-    w.add_argument("--out", help="output directory (default out/sweep_<scenario>)")
-    w.add_argument("--force", action="store_true")
+    w.add_argument("--set", action="append", metavar="KEY=VALUE", type=_assignment)
+    w.add_argument("--seed", type=seed)
+    w.add_argument("--jobs", type=jobs, default=2, help="parallel processes (default 2)")
+    w.add_argument("--out", type=_dir_out, help="output directory (default out/sweep_<scenario>)")
+    w.add_argument("--force", action="store_true",
+                   help="replace a non-empty output directory that drive-ros made")
     w.set_defaults(func=cmd_sweep)
     rp = sub.add_parser("report", help="run every scenario and write a Markdown report with "
                                        "figures and the seed's numbers beside ours")
-    rp.add_argument("--out", help="output directory (default out/report)")
-    rp.add_argument("--jobs", type=int, help="parallel processes (default: the usable CPUs)")
-    rp.add_argument("--only", metavar="PATTERN",
+    rp.add_argument("--out", type=_dir_out, help="output directory (default out/report)")
+    rp.add_argument("--jobs", type=jobs, help="parallel processes (default: the usable CPUs)")
+    rp.add_argument("--only", metavar="PATTERN", type=_patterns,
                     help="only these scenarios: comma-separated globs or substrings of the name")
-    rp.add_argument("--force", action="store_true", help="replace a non-empty output directory")
+    rp.add_argument("--force", action="store_true",
+                    help="replace a non-empty output directory that drive-ros made")
     rp.set_defaults(func=cmd_report)
-    from drive_ros import efficiency_figures
-
-    efficiency_figures.add_parser(sub)
+    e = sub.add_parser("efficiency", help="analysis figures of chapter 6 (Fig. 6.1-6.3): "
+                                          "losses vs flux, optimal flux trajectories")
+    e.add_argument("--out", required=True, metavar="DIR", type=_dir_out,
+                   help="output directory for fig6_1.png, fig6_2.png, fig6_3.png, efficiency.json")
+    e.set_defaults(func=cmd_efficiency)
     pl = sub.add_parser("play", help="republish a bag with /clock (like ros2 bag play --clock)")
-    pl.add_argument("bag")
-    pl.add_argument("--rate", type=float, default=1.0, help="pace vs wall time; 0 = max speed")
-    pl.add_argument("--topics", nargs="+", help="only these topics")
+    pl.add_argument("bag", type=_directory)
+    pl.add_argument("--rate", type=_number(float, 0.0), default=1.0,
+                    help="pace vs wall time; 0 = max speed")
+    pl.add_argument("--topics", nargs="+", type=_topic, help="only these topics")
     pl.add_argument("--loop", action="store_true")
-    pl.add_argument("--wait-for-subscribers", type=int, default=0, metavar="N",
+    pl.add_argument("--wait-for-subscribers", type=wait, default=0, metavar="N",
                     help="start when every topic has N subscribers")
     pl.set_defaults(func=cmd_play)
     g2 = sub.add_parser("regress", help="replay a bag's measurements into a controller, open "
                                          "loop, and compare its commands with the recorded ones")
     g2.add_argument("bag")
     g2.add_argument("--scenario", help="default: scenario.yaml beside the bag")
-    g2.add_argument("--set", action="append", metavar="KEY=VALUE",
+    g2.add_argument("--set", action="append", metavar="KEY=VALUE", type=_assignment,
                     help="change the controller, e.g. controller.scale.L_q=1.1")
     g2.set_defaults(func=cmd_regress)
     an = sub.add_parser("analyze", help="closed-loop transfer functions, poles, stability limit")
+    ratio = _number(float, 0.0, 1e3, lo_open=True)
     an.add_argument("controller", choices=("pi", "deadbeat"))
-    an.add_argument("--q", type=float, default=0.5)
+    an.add_argument("--q", type=_number(float, 0.0, 1.0), default=0.5)
     an.add_argument("--no-estimator", action="store_true")
     an.add_argument("--T-LP", dest="T_LP", default="fast",
+                    type=_number(float, 0.0, 1.0, special=("fast", "none")),
                     help="estimator low-pass (s), 'fast' = 3 T_s (default), 'none' = α = 1")
-    an.add_argument("--L-ratio", type=float, default=1.0, help="L̂/L")
-    an.add_argument("--R-ratio", type=float, default=1.0, help="R̂/R")
+    an.add_argument("--L-ratio", type=ratio, default=1.0, help="L̂/L")
+    an.add_argument("--R-ratio", type=ratio, default=1.0, help="R̂/R")
     an.add_argument("--two-dof", action="store_true")
-    an.add_argument("--T-s", dest="T_s", type=float, default=62.5e-6)
-    an.add_argument("--R", type=float, default=0.92, help="plant resistance (Ω), Table B.1")
-    an.add_argument("--L", type=float, default=7.2e-3, help="plant inductance (H), q axis")
-    an.add_argument("--samples", type=int, default=20, help="step response samples to print")
-    an.add_argument("--pole-map", metavar="PNG", help="write a pole map over L̂/L")
+    an.add_argument("--T-s", dest="T_s", type=_number(float, 1e-6, 1e-2), default=62.5e-6)
+    an.add_argument("--R", type=_number(float, 0.0, 1e6), default=0.92,
+                    help="plant resistance (Ω), Table B.1")
+    an.add_argument("--L", type=_number(float, scenario_mod.HENRY, 1e6), default=7.2e-3,
+                    help="plant inductance (H), q axis")
+    an.add_argument("--samples", type=_number(int, 1, 100_000), default=20,
+                    help="step response samples to print")
+    an.add_argument("--pole-map", metavar="PNG", type=_file_out,
+                    help="write a pole map over L̂/L")
     an.add_argument("--figure", choices=sorted(FIGURES), help="panels of a seed figure")
-    an.add_argument("--max-ratio", type=float, default=2.5, help="largest L̂/L in the pole map")
+    an.add_argument("--max-ratio", type=_number(float, 0.2, 1e3, lo_open=True), default=2.5,
+                    help="largest L̂/L in the pole map")
     an.set_defaults(func=cmd_analyze)
     s = sub.add_parser("list", help="list the scenarios in config/scenarios")
     s.set_defaults(func=cmd_list)

@@ -31,7 +31,7 @@ from drive_ros.core import efficiency as E
 from drive_ros.core.im import RPM, TABLE_B2
 
 __all__ = ["LOADS", "CASES", "N_GRID", "fig6_1", "fig6_2", "fig6_3", "compute_all",
-           "cmd_efficiency", "add_parser", "main"]
+           "cmd_efficiency", "main"]
 
 LOADS = (0.10, 0.25, 0.50, 1.00)
 """Loads of Fig. 6.1, fractions of the rated torque."""
@@ -230,15 +230,6 @@ def cmd_efficiency(a) -> int:
     """Subcommand ``efficiency``: write the figures and the JSON to ``a.out``, print the JSON."""
     print(json.dumps(compute_all(a.out), indent=2, ensure_ascii=False))
     return 0
-
-
-def add_parser(subparsers) -> argparse.ArgumentParser:
-    """Register the subcommand ``efficiency`` (func: :func:`cmd_efficiency`) on ``subparsers``."""
-    p = subparsers.add_parser("efficiency", help="analysis figures of chapter 6 (Fig. 6.1-6.3): "
-                                                 "losses vs flux, optimal flux trajectories")
-    _add_arguments(p)
-    p.set_defaults(func=cmd_efficiency)
-    return p
 
 
 def main(argv=None) -> int:

@@ -16,6 +16,7 @@ bag); otherwise the plant's watchdog and the end handshake get ``command_timeout
 from __future__ import annotations
 
 import fcntl
+import math
 import os
 import signal
 import subprocess
@@ -24,6 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from drive_ros.core.scenario import quote
 from drive_ros.core.stepper import run as run_stepper
 from drive_ros.core.topics import graph_roles, topic_table
 
@@ -75,15 +77,26 @@ def graph_env(domain_id: int | None = None) -> tuple[dict, DomainLease | None]:
     return env, lease
 
 
+MAX_TIMEOUT = 3600.0  # s, the largest DRIVE_ROS_*_TIMEOUT
+
+
 def timeouts(env=None) -> dict[str, float]:
-    """The nodes' wall-clock timeouts: defaults, or the DRIVE_ROS_*_TIMEOUT environment."""
+    """The nodes' wall-clock timeouts (s): defaults, or the DRIVE_ROS_*_TIMEOUT environment.
+
+    ValueError naming the variable unless its value is a number in (0, MAX_TIMEOUT] (the CLI
+    checks this before it writes anything)."""
     env = os.environ if env is None else env
     out = dict(DEFAULT_TIMEOUTS)
     for key, var in TIMEOUT_ENV.items():
-        if env.get(var):
-            value = float(env[var])
-            if not value > 0:
-                raise ValueError(f"{var} must be > 0, got {env[var]!r}")
+        text = env.get(var)
+        if text:
+            try:
+                value = float(text)
+            except ValueError:
+                value = math.nan
+            if not 0.0 < value <= MAX_TIMEOUT:
+                raise ValueError(f"{var} must be a number of seconds > 0 and <= {MAX_TIMEOUT:g}, "
+                                 f"got {quote(text)}")
             out[key] = value
     return out
 

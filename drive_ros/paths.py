@@ -5,6 +5,8 @@ import os
 import sys
 from pathlib import Path
 
+from drive_ros.core.scenario import NAME
+
 PACKAGE = "drive_ros"
 
 
@@ -23,8 +25,12 @@ def config_dir() -> Path:
 
 
 def scenario(name_or_path: str) -> Path:
-    """A scenario by path, or by name in ``config/scenarios`` (``demo`` -> ``demo.yaml``)."""
+    """A scenario by path, or by name in ``config/scenarios`` (``demo`` -> ``demo.yaml``).
+
+    Only a plain name (:data:`drive_ros.core.scenario.NAME`: no path separator, no ``..``) that
+    is not a file here is looked up by name; anything else is a path as given."""
     p = Path(name_or_path)
-    if p.suffix in (".yaml", ".yml") or p.exists():
+    if (p.suffix in (".yaml", ".yml") or os.path.lexists(name_or_path)
+            or not NAME.fullmatch(name_or_path) or ".." in name_or_path):
         return p
     return config_dir() / "scenarios" / f"{name_or_path}.yaml"

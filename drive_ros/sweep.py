@@ -14,7 +14,6 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from drive_ros.core import scenario as scenario_mod
 from drive_ros.core.metrics import error_growth
@@ -33,7 +32,8 @@ def parse_grid(items: list[str]) -> list[tuple[str, list]]:
         if "=" not in item:
             raise scenario_mod.ScenarioError(item, "a grid axis must look like key.path=v1,v2,...")
         key, text = item.split("=", 1)
-        values = [yaml.safe_load(v) for v in text.split(",") if v.strip()]
+        values = [scenario_mod.parse_yaml(v, where=key.strip()) for v in text.split(",")
+                  if v.strip()]
         if not values:
             raise scenario_mod.ScenarioError(key, "a grid axis needs at least one value")
         grid.append((key.strip(), values))

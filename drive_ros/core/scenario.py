@@ -61,8 +61,8 @@ class _Budget:
         self.nodes = MAX_NODES
 
 
-class _Loader(yaml.SafeLoader):
-    """YAML 1.1 safe loader, bounded and strict.
+class _Bounded(yaml.composer.Composer, yaml.constructor.SafeConstructor, yaml.resolver.Resolver):
+    """YAML 1.1 safe loading, bounded and strict (the events come from a parser class beside it).
 
     It also reads ``125e-6`` (no decimal point) as a float, as YAML 1.2 and every engineer do.
     Every node is counted against the budget as it is composed, an alias with the full size of
@@ -72,8 +72,10 @@ class _Loader(yaml.SafeLoader):
     be overridden, as YAML defines). Errors are ScenarioError naming the dotted path.
     """
 
-    def __init__(self, text: str, budget: _Budget, root: str = ""):
-        super().__init__(text)
+    def __init__(self, budget: _Budget, root: str = ""):
+        yaml.composer.Composer.__init__(self)
+        yaml.constructor.SafeConstructor.__init__(self)
+        yaml.resolver.Resolver.__init__(self)
         self._budget = budget
         self._path = [root] if root else []
         self._sizes: dict[str, int] = {}  # anchor -> nodes of its node, aliases expanded
@@ -136,10 +138,41 @@ class _Loader(yaml.SafeLoader):
                                     f"{first.start_mark.line + 1})")
 
 
-_Loader.add_implicit_resolver(
+_Bounded.add_implicit_resolver(
     "tag:yaml.org,2002:float",
     re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
     list("-+0123456789"))
+
+
+class _PyLoader(_Bounded, yaml.reader.Reader, yaml.scanner.Scanner, yaml.parser.Parser):
+    """The bounded loader on PyYAML's pure-Python parser (no libyaml)."""
+
+    def __init__(self, text: str, budget: _Budget, root: str = ""):
+        yaml.reader.Reader.__init__(self, text)
+        yaml.scanner.Scanner.__init__(self)
+        yaml.parser.Parser.__init__(self)
+        _Bounded.__init__(self, budget, root)
+
+    def fetch_flow_collection_start(self, TokenClass):
+        # the scanner's cost per token grows with the open flow collections: bound them here
+        if self.flow_level >= MAX_DEPTH:
+            self._fail(f"nested deeper than {MAX_DEPTH} levels", self.get_mark())
+        super().fetch_flow_collection_start(TokenClass)
+
+
+if yaml.__with_libyaml__:
+    from yaml.cyaml import CParser
+
+    class _CLoader(_Bounded, CParser):
+        """The bounded loader on libyaml's parser (the events 5x faster)."""
+
+        def __init__(self, text: str, budget: _Budget, root: str = ""):
+            CParser.__init__(self, text)
+            _Bounded.__init__(self, budget, root)
+
+    _Loader = _CLoader
+else:
+    _Loader = _PyLoader
 
 
 def _yaml_problem(exc: yaml.YAMLError) -> str:
