@@ -125,6 +125,13 @@ class _Bounded(yaml.composer.Composer, yaml.constructor.SafeConstructor, yaml.re
         finally:
             self._path.pop()
 
+    def construct_object(self, node, deep=False):
+        try:
+            return super().construct_object(node, deep)
+        except (ValueError, OverflowError) as exc:  # int("1" * 5000), a date 2001-02-30, ...
+            raise yaml.constructor.ConstructorError(None, None, _shorten(str(exc)),
+                                                    node.start_mark) from None
+
     def _check_keys(self, node: yaml.MappingNode) -> None:
         seen = {}
         for key, _ in node.value:
@@ -209,12 +216,8 @@ def parse_yaml(text: str, budget: _Budget | None = None, where: str = ""):
     loader = _Loader(text, budget, where)
     try:
         return loader.get_single_data()
-    except ScenarioError:
-        raise
     except yaml.YAMLError as exc:
         raise ScenarioError(where, f"not valid YAML: {_yaml_problem(exc)}") from None
-    except (ValueError, OverflowError) as exc:  # int('1' * 5000), a date like 2001-02-30, ...
-        raise ScenarioError(where, f"not valid YAML: {_shorten(str(exc))}") from None
     finally:
         loader.dispose()
 
@@ -719,6 +722,9 @@ def _check_consistency(sc: dict) -> None:
     if not sc["sensor"]["conversion_time"] < sc["T_s"]:
         raise ScenarioError("sensor.conversion_time", f"must be < T_s = {sc['T_s']:g} s, got "
                                                       f"{sc['sensor']['conversion_time']:g}")
+    if sc["controller"]["type"] == "mpc" and not sc["controller"]["mpc"]["horizon"] >= sc["T_s"]:
+        raise ScenarioError("controller.mpc.horizon", f"must be >= T_s = {sc['T_s']:g} s, got "
+                                                      f"{sc['controller']['mpc']['horizon']:g}")
     if sc["controller"]["type"] == "mpc" and sc["machine"]["params"]["k_fe"] == 0.0:
         raise ScenarioError("machine.params.k_fe", "must be > 0 for controller.type mpc (its "
                                                    "i_d bound (5.12) comes from the iron loss)")
@@ -781,31 +787,47 @@ def _check_machine(sc: dict) -> None:
     _check_stages(sc)
 
 
+def _first_period(sc: dict) -> None:
+    """The plant with its initial state integrates one period at zero voltage (a state that needs
+    unbounded work from t = 0, say a large initial current on a small inertia, fails here)."""
+    from .bench import PlantStage
+
+    PlantStage(sc).plant.step((0.0, 0.0))
+
+
 def _check_stages(sc: dict) -> None:
     """The bench's stages can be built (plant with its initial state, sensor, controller, speed
-    PI): what their constructors reject is an error of that scenario section."""
-    from .bench import ControllerStage, PlantStage, SensorStage, SpeedStage
+    PI), and the plant integrates its first period: what they reject is an error of that
+    scenario section."""
+    from .bench import ControllerStage, SensorStage, SpeedStage
     from .stepper import sensor_rng
 
-    for section, build in (("machine", PlantStage), ("sensor", lambda s: SensorStage(
-            s, sensor_rng(s["seed"]))), ("controller", ControllerStage),
-            ("speed_control", SpeedStage)):
+    for section, what, build in (
+            ("machine", "the initial state: ", _first_period),
+            ("sensor", "", lambda s: SensorStage(s, sensor_rng(s["seed"]))),
+            ("controller", "", ControllerStage), ("speed_control", "", SpeedStage)):
         if section == "speed_control" and not sc["speed_control"]["enabled"]:
             continue
         try:
             build(sc)
         except (ValueError, ArithmeticError) as exc:  # ZeroDivision-, OverflowError included
-            raise ScenarioError(section, _shorten(str(exc) or type(exc).__name__)) from None
+            raise ScenarioError(section, what + _shorten(str(exc) or type(exc).__name__)) from None
 
 
-def _speed_bound(points: list, interp: str, T_s: float) -> float:
-    """Largest |omega_M(t_a)| + |d omega_M/dt| T_seg of an imposed speed profile (rpm), the speed
-    bound the plants' step rules take at the start of a segment of at most T_s."""
-    bound = max(abs(v) for _, v in points)
-    if interp == "linear":
-        for (t0, v0), (t1, v1) in zip(points, points[1:]):
-            if t1 > t0:
-                bound = max(bound, max(abs(v0), abs(v1)) + abs(v1 - v0) * min(1.0, T_s / (t1 - t0)))
+def _speed_bound(points: list, interp: str, T_s: float, varying_only: bool = False) -> float:
+    """Largest |omega_M(t_a)| + |d omega_M/dt| T_seg (rpm) at the start of an RK4 segment (of at
+    most T_s) of an imposed speed profile: the speed bound the plants' step rules take.
+    ``varying_only``: over the periods in which the speed changes only (a plant that integrates
+    a period of constant speed exactly)."""
+    T_ns = round(T_s * 1e9)
+    bound = 0.0 if varying_only else max(abs(v) for _, v in points)
+    for (t0, v0), (t1, v1) in zip(points, points[1:]):
+        if v1 == v0:
+            continue
+        if interp == "linear" and t1 > t0:
+            bound = max(bound, max(abs(v0), abs(v1)) + abs(v1 - v0) * min(1.0, T_s / (t1 - t0)))
+        elif round(t1 * 1e9) % T_ns:  # a step inside a period
+            bound = max(bound, abs(v0), abs(v1))
     return bound
 
 
@@ -813,7 +835,8 @@ def _check_work(sc: dict) -> None:
     """Bounded work: reject parameters for which the plant's RK4 step rule needs more than
     MAX_SUBSTEPS sub-steps in some period (the state-independent part of the rule, each plant's
     ``period_substeps``; a state that needs more stops the run,
-    :func:`drive_ros.core.mechanics.rk4_substeps`). The speed is the imposed profile's bound, or
+    :func:`drive_ros.core.mechanics.rk4_substeps`). The speed is the imposed profile's bound (for
+    a plant with an exact path for constant speed, over the periods where the speed changes), or
     for an inertia the speed change over one period at rated plus the largest load torque."""
     from . import fcs, im, pmsm, synrm
     from .bench import RPM, machine_params
@@ -822,8 +845,13 @@ def _check_work(sc: dict) -> None:
 
     T_s, kind, load, inv = sc["T_s"], sc["machine"]["type"], sc["load"], sc["inverter"]
     p = machine_params(sc)
+    m = sc["machine"]  # exact: the plant integrates a period of constant speed without RK4
+    if kind == "im":
+        exact = not (m["harmonics"] or m["im"]["saturation"]["enabled"]) and inv["hold"] == "ab"
+    else:
+        exact = kind == "pmsm" and not m["saturation_q"]["enabled"]
     if load["mode"] == "speed":
-        w_el = p.n_p * RPM * _speed_bound(load["speed_rpm"], load["interp"], T_s)
+        w_el = p.n_p * RPM * _speed_bound(load["speed_rpm"], load["interp"], T_s, exact)
         rotation = ("load.speed_rpm", f"the imposed speed (electrical {w_el:.3g} rad/s)")
     else:
         tau = p.tau_rated + max(abs(v) for _, v in load["load_torque"])
@@ -833,7 +861,9 @@ def _check_work(sc: dict) -> None:
     u_field = "inverter.u_max" if inv["limit"] == "circle" else "inverter.u_dc"
     u = inv["u_max"] if inv["limit"] == "circle" else 2.0 / 3.0 * inv["u_dc"]
     where = "machine.params"
-    if kind == "im":
+    if exact and load["mode"] == "speed" and w_el == 0.0:
+        need = {}  # the speed is constant on every period: no period needs RK4
+    elif kind == "im":
         need = im.period_substeps(p, T_s, w_el)
         where = "machine.im.params"
         tau_el = ("the leakage time constant (L_s + L_r - 2 L_m)/(R_s + R_r) = "
@@ -847,17 +877,20 @@ def _check_work(sc: dict) -> None:
         where = "machine.synrm.params"
         tau_el = "R_s times the inverse inductance di/dpsi (up to rated current)"
     else:
-        sat = sc["machine"]["saturation_q"]
-        need = (fcs.period_substeps(p, QAxisSaturation(sat["psi_knee"], sat["order"]), T_s, w_el, u)
-                if sat["enabled"] else pmsm.period_substeps(p, T_s, w_el))
+        need = pmsm.period_substeps(p, T_s, w_el)
         where += ".L_d" if p.L_d <= p.L_q else ".L_q"
         tau_el = ("the electrical time constant min(L_d, L_q)/R_s = "
-                  f"{min(p.L_d, p.L_q) / p.R_s:.3g} s" + (" (L_q at rated current)"
-                                                          if sat["enabled"] else ""))
-    term, n = max(need.items(), key=lambda item: item[1])
+                  f"{min(p.L_d, p.L_q) / p.R_s:.3g} s")
+        sat = m["saturation_q"]
+        if sat["enabled"]:
+            need = fcs.period_substeps(p, QAxisSaturation(sat["psi_knee"], sat["order"]), T_s,
+                                       w_el, u)
+            where, tau_el = "machine.saturation_q", ("R_s times the inverse inductance di/dpsi "
+                                                     "(at rated current)")
+    term, n = max(need.items(), key=lambda item: item[1], default=(None, 0.0))
     if not n > MAX_SUBSTEPS:
         return
-    orders = [h["order"] for h in sc["machine"]["harmonics"]]
+    orders = [h["order"] for h in m["harmonics"]]
     field, what = {
         "electrical": (where, tau_el),
         "rotation": rotation,
