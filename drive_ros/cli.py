@@ -128,10 +128,12 @@ def _dir_out(text: str) -> str:
 
 
 def _file_out(text: str) -> str:
-    """An argparse type: a file to write (not an existing directory)."""
+    """An argparse type: a file to write: not an existing directory, in a directory that exists
+    or can be made (:func:`_dir_out`)."""
     if not text or os.path.isdir(text):
         raise argparse.ArgumentTypeError(f"is a directory, not a file: "
                                          f"{scenario_mod.quote(text)}")
+    _dir_out(os.path.dirname(text) or ".")
     return text
 
 

@@ -787,31 +787,47 @@ def _check_machine(sc: dict) -> None:
     _check_stages(sc)
 
 
-def _first_period(sc: dict) -> None:
-    """The plant with its initial state integrates one period at zero voltage (a state that needs
-    unbounded work from t = 0, say a large initial current on a small inertia, fails here)."""
-    from .bench import PlantStage
+MAX_FLUX = 100.0  # Vs, the largest initial stator flux linkage (the bound of psi_pm)
 
-    PlantStage(sc).plant.step((0.0, 0.0))
+
+def _first_period(sc: dict) -> None:
+    """The plant's initial stator flux is at most MAX_FLUX (L_d = 5 H with i_d = -2300 A gives
+    1e4 Vs: the first torque then overflows within one RK4 step), and the plant integrates one
+    period from its initial state at zero voltage (a state that needs unbounded work from t = 0,
+    say a large initial current on a small inertia, fails here)."""
+    from .bench import PlantStage
+    from .im import IMPlant
+    from .pmsm import PMSMPlant
+
+    plant = PlantStage(sc).plant
+    if isinstance(plant, IMPlant):
+        psi = plant.psi_s_ab
+    elif isinstance(plant, PMSMPlant):
+        psi = plant.params.flux(plant.i_dq, plant.theta_el)
+    else:  # SynRM, saturated PMSM: the flux is their state
+        psi = plant.psi_dq
+    if not max(abs(float(x)) for x in psi) <= MAX_FLUX:
+        raise ValueError(f"the stator flux {quote(tuple(float(x) for x in psi))} Vs is beyond "
+                         f"{MAX_FLUX:g} Vs")
+    plant.step((0.0, 0.0))
 
 
 def _check_stages(sc: dict) -> None:
     """The bench's stages can be built (plant with its initial state, sensor, controller, speed
     PI), and the plant integrates its first period: what they reject is an error of that
-    scenario section."""
+    scenario section (the plant's: of its initial state, the parameters are checked before)."""
     from .bench import ControllerStage, SensorStage, SpeedStage
     from .stepper import sensor_rng
 
-    for section, what, build in (
-            ("machine", "the initial state: ", _first_period),
-            ("sensor", "", lambda s: SensorStage(s, sensor_rng(s["seed"]))),
-            ("controller", "", ControllerStage), ("speed_control", "", SpeedStage)):
+    for section, build in (("machine.initial", _first_period),
+                           ("sensor", lambda s: SensorStage(s, sensor_rng(s["seed"]))),
+                           ("controller", ControllerStage), ("speed_control", SpeedStage)):
         if section == "speed_control" and not sc["speed_control"]["enabled"]:
             continue
         try:
             build(sc)
         except (ValueError, ArithmeticError) as exc:  # ZeroDivision-, OverflowError included
-            raise ScenarioError(section, what + _shorten(str(exc) or type(exc).__name__)) from None
+            raise ScenarioError(section, _shorten(str(exc) or type(exc).__name__)) from None
 
 
 def _speed_bound(points: list, interp: str, T_s: float, varying_only: bool = False) -> float:
