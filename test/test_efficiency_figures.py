@@ -6,7 +6,6 @@ less than the steady-state criterion in every case and stays near the exact BVP 
 """
 from __future__ import annotations
 
-import argparse
 import contextlib
 import io
 import json
@@ -71,13 +70,13 @@ def test_fig_6_2_6_3_approximation_vs_bvp_and_steady_state(run, fig):
             assert c["max_flux_error"] < 0.1, name
 
 
-def test_add_parser_registers_efficiency_subcommand(tmp_path, monkeypatch):
-    ap = argparse.ArgumentParser()
-    sub = ap.add_subparsers(dest="cmd", required=True)
-    F.add_parser(sub)
+def test_cli_registers_efficiency_subcommand(tmp_path, monkeypatch):
+    from drive_ros import cli
+
+    ap = cli.build_parser()
     assert "analysis figures of chapter 6 (Fig. 6.1-6.3)" in ap.format_help()
     a = ap.parse_args(["efficiency", "--out", str(tmp_path)])
-    assert a.func is F.cmd_efficiency and a.out == str(tmp_path)
+    assert a.func is cli.cmd_efficiency and a.out == str(tmp_path)
     with pytest.raises(SystemExit):
         with contextlib.redirect_stderr(io.StringIO()):
             ap.parse_args(["efficiency"])                          # --out is required

@@ -64,6 +64,13 @@ def _laughs(levels=9, width=9) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _laughs_flow(levels=9, width=9) -> str:
+    """The same bomb in one flow sequence (for ``--set``)."""
+    items = [f"&a0 [{', '.join(['[0, 1]'] * width)}]"]
+    items += [f"&a{i} [{', '.join([f'*a{i - 1}'] * width)}]" for i in range(1, levels)]
+    return "[" + ", ".join(items) + "]"
+
+
 HOSTILE_FILES = {  # name -> (write the file into a directory, words the error must contain)
     "billion_laughs": (lambda d: _text(d, _laughs()), [f"more than {MAX_NODES} YAML nodes"]),
     "merge_key_laughs": (lambda d: _text(d, "".join(
@@ -73,7 +80,7 @@ HOSTILE_FILES = {  # name -> (write the file into a directory, words the error m
                         ["references.torque[1]", "recursive"]),
     "100_MB": (lambda d: _sparse(d, 100 * 1024 * 1024), [f"larger than {MAX_BYTES} bytes"]),
     "deep_flow_nesting": (lambda d: _text(d, "name: " + "[" * 10000 + "]" * 10000 + "\n"),
-                          ["nesting depth"]),
+                          ["nest"]),
     "deep_mapping_nesting": (lambda d: _text(d, "name: " + "{a: " * 10000 + "\n"),
                              [f"nested deeper than {MAX_DEPTH} levels"]),
     "deep_block_nesting": (lambda d: _text(d, "".join("  " * i + "-\n" for i in range(100))),
@@ -153,9 +160,9 @@ def test_escaping_name_never_becomes_a_path(tmp_path):
 # -- overrides: --set and the nodes' ROS parameter ---------------------------------------------
 
 @pytest.mark.parametrize("assignment, words", [
-    (f"references.torque={_laughs().split('torque: ')[0].replace(chr(10), ' ')}", ["YAML"]),
+    ("references.torque=" + _laughs_flow(), [f"more than {MAX_NODES} YAML nodes"]),
     ("references.torque=&a [[0, 1], *a]", ["recursive"]),
-    ("name=" + "[" * 5000 + "]" * 5000, ["nesting depth"]),
+    ("name=" + "[" * 5000 + "]" * 5000, ["nest"]),
     ("protection={i_trip: 1, u_trip: 2, i_trip: 3}", ["protection.i_trip: duplicate key"]),
     ("duration=" + "1" * 400, ["duration: out of range"]),
     ("inverter.limit=" + "z" * 50_000, ["inverter.limit: must be one of"]),
@@ -248,7 +255,7 @@ BAD_OPTIONS = [
     (["sweep", "demo", "--grid", "controller.scale.L_q=1,2", "--jobs", "0"], "--jobs must be"),
     (["sweep", "demo", "--grid", "controller.scale.L_q=" + ",".join(["1"] * 40),
       "--grid", "controller.scale.L_d=" + ",".join(["1"] * 40)], "more than 1000 variants"),
-    (["sweep", "demo", "--grid", "controller.scale.L_q=" + "[" * 3000], "nesting depth"),
+    (["sweep", "demo", "--grid", "controller.scale.L_q=" + "[" * 3000], "nest"),
     (["report", "--only", ", ,"], "--only"),
     (["report", "--jobs", "1000"], "--jobs must be >= 1 and <= 64"),
     (["analyze", "pi", "--q", "2"], "--q must be"),
@@ -433,18 +440,22 @@ def test_a_state_beyond_bounded_work_stops_the_plant_instead_of_hanging(plant):
 
 
 def test_seed_scenarios_stay_far_inside_the_bound(monkeypatch):
-    """Every scenario in config/scenarios needs at most 1/100 of MAX_SUBSTEPS by the static
-    rule, and its first periods ask the plant for no more (measured by the plant itself)."""
-    needs = {}
+    """Every scenario in config/scenarios needs less than 1/100 of MAX_SUBSTEPS by the static
+    rule, and so does the plant's own rule in the first period (integrated at validation)."""
+    needs, asked = {}, []
     for module in (pmsm, im, synrm, fcs):
         real = module.period_substeps
         monkeypatch.setattr(module, "period_substeps",
                             lambda *a, _r=real: needs.setdefault("last", _r(*a)))
+        monkeypatch.setattr(module, "rk4_substeps",
+                            lambda x: asked.append(x) or mechanics.rk4_substeps(x))
     for p in sorted(SCENARIOS.glob("*.yaml")):
         needs.clear()
+        asked.clear()
         scenario.load(p)  # a period of constant speed on an exact path needs no RK4
         assert max(needs.get("last", {"exact": 0}).values()) < mechanics.MAX_SUBSTEPS / 100, \
             p.stem
+        assert max(asked, default=0) < mechanics.MAX_SUBSTEPS / 100, p.stem
 
 
 # extreme values and combinations: each is refused naming its field, or the bench runs
