@@ -719,6 +719,9 @@ def _check_consistency(sc: dict) -> None:
         raise ScenarioError("references.i_q", "give either references.torque or references.i_q")
     if sc["speed_control"]["enabled"] and sc["load"]["mode"] != "inertia":
         raise ScenarioError("speed_control.enabled", "speed control needs load.mode: inertia")
+    if 0.0 < sc["sensor"]["lsb"] < 1e-9:  # i/lsb would overflow for lsb near 1e-308
+        raise ScenarioError("sensor.lsb", f"must be 0 (no quantization) or >= 1e-09 A, got "
+                                          f"{sc['sensor']['lsb']:g}")
     if not sc["sensor"]["conversion_time"] < sc["T_s"]:
         raise ScenarioError("sensor.conversion_time", f"must be < T_s = {sc['T_s']:g} s, got "
                                                       f"{sc['sensor']['conversion_time']:g}")
