@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import ctypes
 import fcntl
+import math
 import os
 import signal
 import subprocess
@@ -27,6 +28,7 @@ from pathlib import Path
 
 from drive_ros import paths
 from drive_ros.core.bench import period_ns
+from drive_ros.core.scenario import quote
 from drive_ros.core.stepper import run as run_stepper
 from drive_ros.core.topics import graph_roles, topic_table
 
@@ -100,17 +102,26 @@ def connect_hint(env: dict, network: str) -> str:
     reach = "this host only" if network == "host" else "as configured"
     return (f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} (DDS: {reach}); to talk to the run: "
             f"export ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST")
+MAX_TIMEOUT = 3600.0  # s, the largest DRIVE_ROS_*_TIMEOUT
 
 
 def timeouts(env=None) -> dict[str, float]:
-    """The nodes' wall-clock timeouts: defaults, or the DRIVE_ROS_*_TIMEOUT environment."""
+    """The nodes' wall-clock timeouts (s): defaults, or the DRIVE_ROS_*_TIMEOUT environment.
+
+    ValueError naming the variable unless its value is a number in (0, MAX_TIMEOUT] (the CLI
+    checks this before it writes anything)."""
     env = os.environ if env is None else env
     out = dict(DEFAULT_TIMEOUTS)
     for key, var in TIMEOUT_ENV.items():
-        if env.get(var):
-            value = float(env[var])
-            if not value > 0:
-                raise ValueError(f"{var} must be > 0, got {env[var]!r}")
+        text = env.get(var)
+        if text:
+            try:
+                value = float(text)
+            except ValueError:
+                value = math.nan
+            if not 0.0 < value <= MAX_TIMEOUT:
+                raise ValueError(f"{var} must be a number of seconds > 0 and <= {MAX_TIMEOUT:g}, "
+                                 f"got {quote(text)}")
             out[key] = value
     return out
 
