@@ -14,7 +14,7 @@ from pathlib import Path
 
 from drive_ros import paths
 from drive_ros.core import scenario as scenario_mod
-from drive_ros.core.bench import compute_time_stats, n_periods
+from drive_ros.core.bench import ControllerError, compute_time_stats, n_periods
 
 EXIT_BAD_INPUT = 2
 
@@ -55,12 +55,16 @@ def cmd_run(a) -> int:
         def progress(k, n):
             print(f"drive-ros: progress {k}/{n} periods", file=sys.stderr)
         t_loop = time.monotonic()
-        bench = launcher.run_in_process(sc, out / "bag", progress=progress)
+        try:
+            bench = launcher.run_in_process(sc, out / "bag", progress=progress)
+        except ControllerError as exc:  # a plug-in failed: the bag is closed before its period
+            bench, nodes = None, {"roles": {"controller": {"fault": str(exc)}}}
         loop_s = time.monotonic() - t_loop
-        code = 1 if bench.plant.fault is not None else 0  # a protection trip is a run fault
+        # a protection trip or a failed controller is a run fault
+        code = 1 if bench is None or bench.plant.fault is not None else 0
         run_faults = []
         budget = sc["T_s"] - sc["sensor"]["conversion_time"]
-        compute = compute_time_stats(bench.controller.compute_ns, budget)
+        compute = compute_time_stats(bench.controller.compute_ns, budget) if bench else {}
     else:
         run_faults = []  # process-level faults seen by the launcher (a node killed, ...)
         code = launcher.run_graph(sc, resolved, out, single_process=a.single_process,
@@ -92,6 +96,8 @@ def cmd_run(a) -> int:
         first = (f"{f['kind']} at t = {f['t_s']:.6g} s (period {f['period']}){value}, safe "
                  f"state {f['safe_state']}" if f else
                  "; ".join(map(str, summary["faults"].values())))
+        if f and "controller" in summary["faults"]:  # the watchdog after a failed controller
+            first += f"; controller: {summary['faults']['controller']}"
         print(f"drive-ros: FAULT: {first}; exit {code or 1}; bag {out / 'bag'} is complete up "
               f"to the end of the run", file=sys.stderr)
     return code

@@ -18,6 +18,7 @@ the computational plus plant delay of two periods (section 2.5).
 """
 from __future__ import annotations
 
+import copy
 import math
 import time
 from array import array
@@ -25,13 +26,11 @@ from dataclasses import replace
 
 import numpy as np
 
-from .control.deadbeat import DeadbeatController
-from .control.mpc import MPCController
-from .control.openloop import OpenLoopVoltage
-from .control.pi import PICurrentController
+from .control.contract import ControllerError, Period, Setup  # noqa: F401  (ControllerError: nodes)
+from .control.registry import DEADBEAT_SIGNALS, MPC_SIGNALS, build_law, deadbeat_limit  # noqa: F401
 from .control.speed import SpeedPI
 from .efficiency import EfficiencyOptimizer
-from .fcs import FCSController, QAxisSaturation, SaturatedPMSMPlant
+from .fcs import QAxisSaturation, SaturatedPMSMPlant
 from .inverter import VoltageLimit
 from .mechanics import ImposedSpeed, InertiaLoad
 from .control.im_control import IMFieldOrientedController, IMPIController
@@ -369,30 +368,20 @@ class SpeedStage:
         return [("rotor_ref", t_ns, (0.0, float(w_ref), float(tau)))]
 
 
-# DeadbeatController.signals() key -> (topic, stamp offset in periods)
-DEADBEAT_SIGNALS = {"u_r": ("u_r_dq_cmd", 1), "e_hat": ("e_s_dq_est", 1),
-                    "i_pred": ("i_s_dq_pred", 1), "i_fb": ("i_s_dq_fb", 1),
-                    "i_ref_gov": ("i_s_dq_ref_gov", 0)}
 # IMFieldOrientedController.signals() key -> (topic, stamp offset in periods)
 IM_DEADBEAT_SIGNALS = {"u_r": ("u_r_dq_cmd", 1), "e_hat": ("e_s_dq_est", 1),
                        "i_pred": ("i_s_dq_pred", 1), "i_fb": ("i_s_dq_fb", 1),
                        "i_s_dq_ref_gov": ("i_s_dq_ref_gov", 0)}
-# MPCController.signals() key -> (topic, stamp offset in periods)
-MPC_SIGNALS = {"i_pred": ("i_s_dq_pred", 1), "e_hat": ("e_s_dq_est", 1),
-               "i_plan_end": ("i_s_dq_plan_end", 1), "solver": ("mpc_solver", 1)}
-
-
-def deadbeat_limit(sc: dict, u_max: float) -> tuple[float, float]:
-    """(U_d, U_q) of the deadbeat's rectangle: configured, or U_d = 0.2 u_max with the corners on
-    the controller's voltage circle (so the rectangle never asks the inverter for more)."""
-    if sc["controller"]["u_limit"] is not None:
-        return tuple(sc["controller"]["u_limit"])
-    U_d = 0.2 * u_max
-    return U_d, math.sqrt(u_max * u_max - U_d * U_d)
 
 
 class ControllerStage:
-    """Current controller with reference handling and the controller's frame transforms."""
+    """Current controller with reference handling and the controller's frame transforms.
+
+    PMSM/SynRM: the law of ``controller.type`` (:data:`drive_ros.core.control.registry.LAWS`,
+    a user's plug-in among them) gets the period's inputs as a
+    :class:`~drive_ros.core.control.contract.Period` and returns ``u[k+1]`` in its frame; the
+    stage turns it into the other frame and adds the common records. IM: field orientation.
+    """
 
     def __init__(self, sc: dict):
         self.params = controller_params(sc)
@@ -411,31 +400,10 @@ class ControllerStage:
             if opt["mode"] != "off":
                 self.optimizer = EfficiencyOptimizer(p, self.T_s, opt["mode"], lam=opt["lam"],
                                                      psi_min=opt["psi_min"], i_max=opt["i_max"])
-        elif self.type == "pi":
-            self.law = PICurrentController(p.L_d, p.L_q, p.R_s, p.psi_pm, self.T_s, u_max,
-                                           decoupling=c["pi"]["decoupling"],
-                                           two_dof=c["pi"]["two_dof"])
-        elif self.type == "deadbeat":
-            db = c["deadbeat"]
-            q = tuple(db["q"]) if isinstance(db["q"], list) else db["q"]
-            self.law = DeadbeatController(
-                p.L_d, p.L_q, p.R_s, self.T_s, deadbeat_limit(sc, u_max), q=q,
-                T_LP=3.0 * self.T_s if db["T_LP"] is None else db["T_LP"],
-                estimator=db["estimator"], delay_compensation=db["delay_compensation"],
-                governor=db["governor"])
-        elif self.type == "fcs":
-            self.law = FCSController(p, self.T_s, sc["inverter"]["u_dc"], q=c["fcs"]["q"],
-                                     governor=c["fcs"]["governor"])
-        elif self.type == "mpc":
-            m = c["mpc"]
-            self.law = MPCController(p, self.T_s, u_max, horizon=m["horizon"], n=m["n"],
-                                     w_L=m["w_L"], solver=m["solver"], q=m["q"],
-                                     estimator=m["estimator"], T_LP=m["T_LP"],
-                                     method=m["constraints"], i_max=m["i_max"])
-        else:
-            ol = c["openloop"]
-            self.law = OpenLoopVoltage(ol["frame"], _profile(ol["u_1"], ol["interp"]),
-                                       _profile(ol["u_2"], ol["interp"]))
+        else:  # the law of controller.type, from drive_ros.core.control.registry.LAWS
+            self.law = build_law(sc, Setup(T_s=self.T_s, params=p, machine=self.machine,
+                                           u_max=u_max, angle_advance=self.advance,
+                                           scenario=copy.deepcopy(sc)))
         refs = sc["references"]
         self.speed_mode = sc["speed_control"]["enabled"]
         self.i_d_ref = _profile(refs["i_d"], refs["interp"])
@@ -489,30 +457,26 @@ class ControllerStage:
         return tau, i_d, i_q
 
     def step(self, t_ns: int, i_abc_meas, theta_m: float, omega_m: float) -> list[Record]:
-        """u[k+1] from the sample of t_k; records stamped t_k, commands stamped t_k+1."""
+        """u[k+1] from the sample of t_k; records stamped t_k, commands stamped t_k+1.
+
+        Raises :class:`ControllerError` if a plug-in (``controller.type: custom``) fails."""
         start = time.perf_counter_ns()
         n_p = self.params.n_p
         theta_el, w_el = n_p * theta_m, n_p * omega_m
-        i_dq = ab_to_dq(abc_to_ab(np.asarray(i_abc_meas, dtype=float)), theta_el)
+        i_abc = np.asarray(i_abc_meas, dtype=float)
+        i_ab = abc_to_ab(i_abc)
+        i_dq = ab_to_dq(i_ab, theta_el)
         tau, i_d_ref, i_q_ref = self._references(t_ns)
         if self.machine == "im":
             return self._step_im(t_ns, i_abc_meas, theta_m, omega_m, tau, i_q_ref, start)
         theta_u = theta_el + self.advance * w_el * self.T_s
-        if self.type in ("pi", "deadbeat"):
-            u_dq = self.law.step(i_dq, np.array([i_d_ref, i_q_ref]), w_el)
-            u_ab = dq_to_ab(u_dq, theta_u)
-        elif self.type == "mpc":
-            u_dq = self.law.step(i_dq, tau, omega_m)
-            u_ab = dq_to_ab(u_dq, theta_u)
-        elif self.type == "fcs":
-            state, u_ab = self.law.step(i_dq, theta_el, w_el, i_q_ref, i_d_ref)
-            u_dq = ab_to_dq(u_ab, theta_u)
+        law = self.law
+        u = law.step(Period(t_ns // self.T_s_ns, t_ns / 1e9, t_ns, i_abc, i_ab, i_dq, theta_m,
+                            omega_m, theta_el, w_el, theta_u, tau, np.array([i_d_ref, i_q_ref])))
+        if law.frame == "ab":
+            u_ab, u_dq = u, ab_to_dq(u, theta_u)
         else:
-            u = self.law.step(t_ns + self.T_s_ns)
-            if self.law.frame == "ab":
-                u_ab, u_dq = u, ab_to_dq(u, theta_u)
-            else:
-                u_dq, u_ab = u, dq_to_ab(u, theta_u)
+            u_dq, u_ab = u, dq_to_ab(u, theta_u)
         self.compute_ns.append(time.perf_counter_ns() - start)
         t_next = t_ns + self.T_s_ns
         out = [
@@ -523,22 +487,7 @@ class ControllerStage:
         ]
         if not self.speed_mode:
             out.append(("rotor_ref", t_ns, (0.0, 0.0, float(tau))))
-        if self.type == "fcs":
-            sig = self.law.signals()
-            out += [("switch_state", t_next, (float(sig["state"]), float(sig["cost"]), 0.0)),
-                    ("i_s_dq_pred", t_next, (float(sig["i_pred"][0]), float(sig["i_pred"][1]),
-                                             0.0)),
-                    ("i_s_dq_fb", t_next, (float(sig["i_fb"][0]), float(sig["i_fb"][1]), 0.0)),
-                    ("i_s_dq_ref_gov", t_ns, (float(sig["i_ref_gov"][0]),
-                                              float(sig["i_ref_gov"][1]), 0.0))]
-        signal_topics = {"deadbeat": DEADBEAT_SIGNALS, "mpc": MPC_SIGNALS}.get(self.type)
-        if signal_topics is not None:
-            for key, v in self.law.signals().items():
-                topic, offset = signal_topics[key]
-                z = float(v[2]) if len(v) > 2 else 0.0
-                out.append((topic, t_ns + offset * self.T_s_ns, (float(v[0]), float(v[1]), z)))
-        return out
-
+        return out + law.records(t_ns)
 
     def _step_im(self, t_ns, i_abc_meas, theta_m, omega_m, tau, i_q_ref, start) -> list[Record]:
         """IM: field orientation from the flux observer (the frame of every dq record here).

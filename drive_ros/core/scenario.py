@@ -168,7 +168,7 @@ SCHEMA: dict[str, Any] = {
         "friction": F("float", 0.0, lo=0.0, hi=1e3),
     },
     "controller": {
-        "type": F("choice", "pi", choices=("pi", "deadbeat", "mpc", "openloop", "fcs")),
+        "type": F("choice", "pi", choices=("pi", "deadbeat", "mpc", "openloop", "fcs", "custom")),
         "params": {
             # absolute values of the controller's own model copy (default: the machine's)
             "R_s": _pos(None, optional=True),
@@ -236,6 +236,10 @@ SCHEMA: dict[str, Any] = {
         "fcs": {  # finite-control-set predictive control (Appendix E), two-level inverter
             "q": F("float", 1.0, lo=0.0, hi=1.0),  # mixed initial condition, 1 conventional
             "governor": F("bool", True),
+        },
+        "custom": {  # your own controller class (docs/controller_plugins.md)
+            "class": F("plugin", None, optional=True),
+            "params": F("mapping", {}),
         },
         "openloop": {
             "frame": F("choice", "dq", choices=("dq", "ab")),
@@ -348,6 +352,10 @@ def _check_field(path: str, f: F, v):
         return _check_harmonics(path, v)
     if f.kind == "seed_values":
         return _check_seed_values(path, v)
+    if f.kind == "plugin":
+        return _check_plugin(path, v)
+    if f.kind == "mapping":
+        return _check_mapping(path, v)
     raise AssertionError(f.kind)
 
 
@@ -370,6 +378,37 @@ def _check_points(path: str, v):
         t_prev = t
         out.append([t, _check_number(f"{path}[{i}][1]", _POINT_VALUE, p[1])])
     return out
+
+
+# controller.custom.class: "package.module:Class", "path/file.py:Class" or an entry-point name
+_PLUGIN_SPEC = re.compile(r"^(?:[A-Za-z_][\w.]*|[^:]+\.py):[A-Za-z_]\w*$|^[A-Za-z_][\w.-]*$")
+
+
+def _check_plugin(path: str, v):
+    if not isinstance(v, str) or not _PLUGIN_SPEC.match(v):
+        raise ScenarioError(path, "expected 'package.module:ClassName', 'path/to/file.py:"
+                            f"ClassName' or an entry-point name (group drive_ros.controllers), "
+                            f"got {v!r}")
+    return v
+
+
+def _check_mapping(path: str, v):
+    """Keyword arguments: identifiers -> YAML values whose numbers are finite."""
+    if not isinstance(v, dict):
+        raise ScenarioError(path, f"expected a mapping of parameter names to values, got {v!r}")
+
+    def finite(where, x):
+        if isinstance(x, float) and not math.isfinite(x):
+            raise ScenarioError(where, f"must be finite, got {x}")
+        for i, item in (x.items() if isinstance(x, dict) else
+                        enumerate(x) if isinstance(x, list) else ()):
+            finite(f"{where}.{i}" if isinstance(x, dict) else f"{where}[{i}]", item)
+
+    for key, item in v.items():
+        if not isinstance(key, str) or not key.isidentifier():
+            raise ScenarioError(f"{path}.{key}", "parameter names must be Python identifiers")
+        finite(f"{path}.{key}", item)
+    return copy.deepcopy(v)
 
 
 HARMONIC_FIELDS = {
@@ -453,8 +492,10 @@ def _check_machine(sc: dict) -> None:
     from .bench import controller_params, machine_params  # the builders own the validation
 
     kind = sc["machine"]["type"]
+    if sc["controller"]["type"] == "custom" and sc["controller"]["custom"]["class"] is None:
+        raise ScenarioError("controller.custom.class", "is required for controller.type custom")
     if kind != "pmsm":
-        allowed = ("pi", "deadbeat") if kind == "im" else ("pi", "deadbeat", "openloop")
+        allowed = ("pi", "deadbeat") if kind == "im" else ("pi", "deadbeat", "openloop", "custom")
         if sc["controller"]["type"] not in allowed:
             raise ScenarioError("machine.type", f"{kind} supports controller.type "
                                 f"{' or '.join(allowed)}, got {sc['controller']['type']!r}")
@@ -524,9 +565,12 @@ def apply_override(raw: dict, assignment: str) -> None:
     node, spec = raw, SCHEMA
     for i, part in enumerate(parts):
         where = ".".join(parts[: i + 1])
-        if not isinstance(spec, dict) or part not in spec:
+        if isinstance(spec, F) and spec.kind == "mapping":
+            pass  # free keys inside a mapping field (controller.custom.params.K_p)
+        elif not isinstance(spec, dict) or part not in spec:
             raise ScenarioError(where, "unknown key")
-        spec = spec[part]
+        else:
+            spec = spec[part]
         if i == len(parts) - 1:
             node[part] = value
         else:

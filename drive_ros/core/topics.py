@@ -13,6 +13,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from .control.contract import SIGNAL_NAME, ControllerError, Signal, load_class
+
 # Queue depth of the loop topics (reliable, keep-last): a lagging recorder loses nothing.
 DATA_DEPTH = 10000
 # Codes of the ``fault`` topic (x); y is the value that tripped, z the threshold (README, Faults).
@@ -90,8 +92,57 @@ FCS_TOPICS = [
 ]
 
 
+# Names of the graph's control topics and of ROS's own (never data topics of a plug-in).
+CONTROL_TOPICS = ("clock", "graph_ready", "run_end", "recorder_progress", "rosout",
+                  "parameter_events")
+
+
 def topic_table(sc: dict) -> list[Topic]:
-    """Data topics of the graph described by a validated scenario, in recording order."""
+    """Data topics of the graph described by a validated scenario, in recording order.
+
+    With ``controller.type: custom`` the plug-in's declared signals follow the controller's
+    topics; a plug-in that cannot be loaded has none (its controller fails at period 0)."""
+    topics = _bench_topics(sc)
+    if sc["controller"]["type"] == "custom":
+        try:
+            signals = plugin_signals(sc)
+        except ControllerError:
+            signals = {}
+        spec = sc["controller"]["custom"]["class"]
+        at = next(i for i, t in enumerate(topics) if t.publisher == "external")
+        topics[at:at] = [Topic(name, "vec3", "controller", (), "T_s", s.units,
+                               f"{s.description} (plug-in {spec}), stamped {s.stamp}")
+                         for name, s in signals.items()]
+    return topics
+
+
+def plugin_signals(sc: dict) -> dict[str, Signal]:
+    """The signals the plug-in class of ``controller.custom.class`` declares (its ``signals``
+    attribute), checked: snake_case names, no topic of the bench, :class:`Signal` values.
+    Raises :class:`ControllerError`."""
+    spec = sc["controller"]["custom"]["class"]
+    declared = getattr(load_class(spec), "signals", {})
+    if not isinstance(declared, dict):
+        raise ControllerError(f"{spec}: `signals` must be a dict of name -> Signal, got "
+                              f"{type(declared).__name__}")
+    taken = {t.name for t in _bench_topics(sc)} | set(CONTROL_TOPICS) | {
+        t.name for t in (*DEADBEAT_TOPICS, *MPC_TOPICS, *IM_PLANT_TOPICS, *IM_OPTIMIZER_TOPICS,
+                         *IM_CONTROLLER_TOPICS, *FCS_TOPICS)}
+    for name, s in declared.items():
+        if not isinstance(name, str) or not SIGNAL_NAME.match(name):
+            raise ControllerError(f"{spec}: signal name {name!r} is not a snake_case topic name "
+                                  f"(lowercase letters, digits, single underscores)")
+        if name in taken:
+            raise ControllerError(f"{spec}: signal name {name!r} is a topic of the bench; "
+                                  f"choose another name")
+        if not isinstance(s, Signal):
+            raise ControllerError(f"{spec}: signal {name!r} must be declared as "
+                                  f"Signal(units, description), got {s!r}")
+    return dict(declared)
+
+
+def _bench_topics(sc: dict) -> list[Topic]:
+    """The bench's own data topics of a scenario (without a plug-in's)."""
     speed = sc["speed_control"]["enabled"]
     cmd_hold = sc["inverter"]["hold"]
     ref_pub = "speed_pi" if speed else "controller"
