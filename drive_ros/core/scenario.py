@@ -44,255 +44,325 @@ class ScenarioError(ValueError):
 
 @dataclass(frozen=True)
 class F:
-    """One scalar/list field of the schema."""
+    """One scalar/list field of the schema: its kind, default, range, unit and meaning."""
 
-    kind: str  # "float", "int", "bool", "str", "choice", "points", "floats3", "floats2", "harmonics"
+    kind: str  # "float", "int", "bool", "str", "choice", "points", "floats3", "floats2", ...
     default: Any = None
     lo: float | None = None
     hi: float | None = None
     choices: tuple = ()
     lo_open: bool = False  # True: value must be > lo
     optional: bool = False  # None allowed
+    unit: str = ""  # SI unit ("–": dimensionless; points: "s, <unit of the value>")
+    doc: str = ""  # what the field means (docs/scenario_reference.md)
+    none: str = ""  # what null means, for an optional field
 
 
-def _pos(default, optional=False, hi=1e6):
-    return F("float", default, lo=0.0, lo_open=True, optional=optional, hi=hi)
+def _pos(default, unit="", doc="", optional=False, hi=1e6, none=""):
+    return F("float", default, lo=0.0, lo_open=True, optional=optional, hi=hi, unit=unit,
+             doc=doc, none=none)
+
+
+def _interp(what: str) -> F:
+    return F("choice", "step", choices=("step", "linear"),
+             doc=f"interpolation between the points of {what}: held (step) or linear")
 
 
 SCHEMA: dict[str, Any] = {
-    "name": F("str", "unnamed"),
-    "description": F("str", ""),
-    "reproduces": F("str", ""),
-    "seed_reports": F("str", ""),
-    "seed": F("int", 0, lo=0, hi=2**63 - 1),
-    "T_s": F("float", 62.5e-6, lo=1e-6, hi=1e-2),
-    "duration": F("float", 0.02, lo=0.0, hi=3600.0, lo_open=True),
+    "name": F("str", "unnamed", doc="name of the run (output directory, report rows)"),
+    "description": F("str", "", doc="what the scenario does"),
+    "reproduces": F("str", "", doc="the seed's figure or section it reproduces"),
+    "seed_reports": F("str", "", doc="what the seed reports for it, in words"),
+    "seed": F("int", 0, lo=0, hi=2**63 - 1, unit="–",
+              doc="random seed (current-sensor noise); same seed, same bag"),
+    "T_s": F("float", 62.5e-6, lo=1e-6, hi=1e-2, unit="s",
+             doc="sampling period of the current control, one lockstep period (whole ns)"),
+    "duration": F("float", 0.02, lo=0.0, hi=3600.0, lo_open=True, unit="s",
+                  doc="simulated time of the run"),
     "machine": {
-        # pmsm: params (Table B.1); im: machine.im (Table B.2); synrm: machine.synrm
-        "type": F("choice", "pmsm", choices=("pmsm", "im", "synrm")),
+        "type": F("choice", "pmsm", choices=("pmsm", "im", "synrm"),
+                  doc="machine: PMSM (machine.params, Table B.1), induction machine "
+                      "(machine.im, Table B.2) or synchronous reluctance machine (machine.synrm)"),
         "params": {
-            "R_s": _pos(0.92),
-            "L_d": _pos(4.8e-3),
-            "L_q": _pos(7.2e-3),
-            "psi_pm": F("float", 0.334, lo=0.0, hi=100.0, lo_open=True),
-            "n_p": F("int", 3, lo=1, hi=100),
-            "k_fe": F("float", 1.27, lo=0.0, hi=1e3),
-            "i_rated": _pos(8.0),
-            "tau_rated": _pos(10.5),
-            "speed_rated_rpm": _pos(3000.0),
-            "u_rated": _pos(560.0),
+            "R_s": _pos(0.92, "Ω", "stator resistance (Table B.1)"),
+            "L_d": _pos(4.8e-3, "H", "d-axis inductance"),
+            "L_q": _pos(7.2e-3, "H", "q-axis inductance"),
+            "psi_pm": F("float", 0.334, lo=0.0, hi=100.0, lo_open=True, unit="Vs",
+                        doc="permanent-magnet flux linkage (peak)"),
+            "n_p": F("int", 3, lo=1, hi=100, unit="–", doc="pole pairs"),
+            "k_fe": F("float", 1.27, lo=0.0, hi=1e3, unit="A/Vs",
+                      doc="hysteresis (iron) loss constant (MPC loss model)"),
+            "i_rated": _pos(8.0, "A", "rated current (peak)"),
+            "tau_rated": _pos(10.5, "N·m", "rated torque (external torque_ref clamp ±3 τ_rated)"),
+            "speed_rated_rpm": _pos(3000.0, "rpm", "rated speed"),
+            "u_rated": _pos(560.0, "V", "rated voltage (peak)"),
         },
         "im": {  # induction machine, section 2.3; defaults Table B.2
             "params": {
-                "R_s": _pos(2.66),
-                "R_r": _pos(2.27),
-                "L_s": _pos(0.255),
-                "L_r": _pos(0.255),
-                "L_m": _pos(0.245),  # secant magnetizing inductance at psi_rated
-                "n_p": F("int", 1, lo=1, hi=100),
-                "R_fe": _pos(1400.0),
-                "i_rated": _pos(7.0),
-                "tau_rated": _pos(7.4),
-                "speed_rated_rpm": _pos(2840.0),
-                "u_rated": _pos(560.0),
-                "psi_rated": _pos(0.9),
+                "R_s": _pos(2.66, "Ω", "stator resistance (Table B.2)"),
+                "R_r": _pos(2.27, "Ω", "rotor resistance (referred to the stator)"),
+                "L_s": _pos(0.255, "H", "stator self-inductance"),
+                "L_r": _pos(0.255, "H", "rotor self-inductance"),
+                "L_m": _pos(0.245, "H", "magnetizing inductance (secant at psi_rated)"),
+                "n_p": F("int", 1, lo=1, hi=100, unit="–", doc="pole pairs"),
+                "R_fe": _pos(1400.0, "Ω", "iron-loss resistance (energy account)"),
+                "i_rated": _pos(7.0, "A", "rated current (peak)"),
+                "tau_rated": _pos(7.4, "N·m", "rated torque"),
+                "speed_rated_rpm": _pos(2840.0, "rpm", "rated speed"),
+                "u_rated": _pos(560.0, "V", "rated voltage (peak)"),
+                "psi_rated": _pos(0.9, "Vs", "rated rotor flux"),
             },
-            # main-flux saturation (2.33)/(2.34): i_mag = psi/L_m (1 + a (psi/psi_rated)^k)/(1 + a)
             "saturation": {
-                "enabled": F("bool", True),
-                "a": _pos(0.25, hi=100.0),
-                "k": _pos(3.0, hi=20.0),
+                "enabled": F("bool", True, doc="main-flux saturation (2.33)/(2.34): i_mag = "
+                             "ψ/L_m (1 + a (ψ/ψ_rated)^k)/(1 + a)"),
+                "a": _pos(0.25, "–", "saturation coefficient a of (2.34)", hi=100.0),
+                "k": _pos(3.0, "–", "saturation exponent k of (2.34)", hi=20.0),
             },
         },
         "synrm": {  # synchronous reluctance machine, drive_ros.core.synrm (assumed values)
             "params": {
-                "R_s": _pos(12.0),
-                "n_p": F("int", 2, lo=1, hi=100),
-                "a_d0": _pos(1.43),
-                "a_dd": F("float", 4.25, lo=0.0, hi=1e6),
-                "S": F("float", 4.0, lo=0.0, hi=20.0),
-                "a_q0": _pos(1.79),
-                "a_qq": F("float", 32.2, lo=0.0, hi=1e6),
-                "T": F("float", 2.0, lo=0.0, hi=20.0),
-                "a_dq": F("float", 11.0, lo=0.0, hi=1e6),
-                "U": F("float", 1.0, lo=0.0, hi=20.0),
-                "V": F("float", 0.0, lo=0.0, hi=20.0),
-                "i_rated": _pos(2.0),
-                "tau_rated": _pos(1.67),
-                "speed_rated_rpm": _pos(1500.0),
-                "u_rated": _pos(326.6),
+                "R_s": _pos(12.0, "Ω", "stator resistance (assumed, drive_ros.core.synrm)"),
+                "n_p": F("int", 2, lo=1, hi=100, unit="–", doc="pole pairs"),
+                "a_d0": _pos(1.43, "A/Vs", "unsaturated inverse d inductance 1/L_d0"),
+                "a_dd": F("float", 4.25, lo=0.0, hi=1e6, unit="A/Vs^(S+1)",
+                          doc="d-axis self-saturation coefficient"),
+                "S": F("float", 4.0, lo=0.0, hi=20.0, unit="–", doc="d-axis saturation exponent"),
+                "a_q0": _pos(1.79, "A/Vs", "unsaturated inverse q inductance 1/L_q0"),
+                "a_qq": F("float", 32.2, lo=0.0, hi=1e6, unit="A/Vs^(T+1)",
+                          doc="q-axis self-saturation coefficient"),
+                "T": F("float", 2.0, lo=0.0, hi=20.0, unit="–", doc="q-axis saturation exponent"),
+                "a_dq": F("float", 11.0, lo=0.0, hi=1e6, unit="A/Vs^(U+V+3)",
+                          doc="cross-saturation coefficient"),
+                "U": F("float", 1.0, lo=0.0, hi=20.0, unit="–", doc="cross-saturation exponent of ψ_d"),
+                "V": F("float", 0.0, lo=0.0, hi=20.0, unit="–", doc="cross-saturation exponent of ψ_q"),
+                "i_rated": _pos(2.0, "A", "rated current (peak)"),
+                "tau_rated": _pos(1.67, "N·m", "rated torque"),
+                "speed_rated_rpm": _pos(1500.0, "rpm", "rated speed"),
+                "u_rated": _pos(326.6, "V", "rated voltage (peak)"),
             },
         },
-        # PMSM only: q-axis saturation i_q = psi_q/L_q (1 + (|psi_q|/psi_knee)^order) (Appendix E)
         "saturation_q": {
-            "enabled": F("bool", False),
-            "psi_knee": _pos(0.35, hi=100.0),  # Vs
-            "order": _pos(4.0, hi=20.0),
+            "enabled": F("bool", False, doc="PMSM only: q-axis saturation i_q = ψ_q/L_q "
+                         "(1 + (|ψ_q|/psi_knee)^order) (Appendix E)"),
+            "psi_knee": _pos(0.35, "Vs", "knee flux of the q-axis saturation", hi=100.0),
+            "order": _pos(4.0, "–", "exponent of the q-axis saturation", hi=20.0),
         },
-        "harmonics": F("harmonics", []),
+        "harmonics": F("harmonics", [], unit="–",
+                       doc="flux harmonics in the rotor frame: list of {order, psi_d, psi_q, "
+                           "phase} (see machine.harmonics[i] below)"),
         "initial": {
-            "i_d": F("float", 0.0, lo=-1e4, hi=1e4),
-            "i_q": F("float", 0.0, lo=-1e4, hi=1e4),
-            "theta_m": F("float", 0.0, lo=-1e6, hi=1e6),
-            # IM: rotor flux magnitude at t = 0 (Vs, along α); with i_d, i_q the machine starts
-            # in the steady state of that flux (i_d, i_q ignored then); 0: demagnetized, i = 0
-            "psi_r": F("float", 0.0, lo=0.0, hi=100.0),
+            "i_d": F("float", 0.0, lo=-1e4, hi=1e4, unit="A", doc="stator current d at t = 0"),
+            "i_q": F("float", 0.0, lo=-1e4, hi=1e4, unit="A", doc="stator current q at t = 0"),
+            "theta_m": F("float", 0.0, lo=-1e6, hi=1e6, unit="rad",
+                         doc="mechanical rotor angle at t = 0"),
+            "psi_r": F("float", 0.0, lo=0.0, hi=100.0, unit="Vs",
+                       doc="IM: rotor flux at t = 0 (along α); > 0: the steady state of that flux "
+                           "at initial.i_q; 0: demagnetized, initial.i_d/i_q along α/β"),
         },
     },
     "inverter": {
-        "limit": F("choice", "circle", choices=("circle", "hexagon")),
-        "u_max": _pos(220.0, optional=True),
-        "u_dc": _pos(None, optional=True),
-        "hold": F("choice", "ab", choices=("ab", "dq")),
+        "limit": F("choice", "circle", choices=("circle", "hexagon"),
+                   doc="voltage limit: circle of radius u_max, or the two-level hexagon of u_dc"),
+        "u_max": _pos(220.0, "V", "radius of the voltage circle (limit circle)", optional=True,
+                      none="no value (needed for limit: circle)"),
+        "u_dc": _pos(None, "V", "DC-link voltage (limit hexagon, FCS)", optional=True,
+                     none="no value (needed for limit: hexagon)"),
+        "hold": F("choice", "ab", choices=("ab", "dq"),
+                  doc="frame in which the inverter holds the voltage over a period: αβ (PWM) "
+                      "or dq (for comparisons with analytical results)"),
     },
     "sensor": {
-        "conversion_time": F("float", 0.0, lo=0.0, hi=1e-2),
-        "extra_delay": F("int", 0, lo=0, hi=1000),
-        "gain": F("floats3", [1.0, 1.0, 1.0]),
-        "offset": F("floats3", [0.0, 0.0, 0.0]),
-        "noise_std": F("float", 0.0, lo=0.0, hi=1e3),
-        "lsb": F("float", 0.0, lo=0.0, hi=1e3),
-        # periodic interference on the measurement lines (Fig. 4.12): per-phase amplitude (A)
-        "ping": F("floats3", [0.0, 0.0, 0.0], lo=-1e3, hi=1e3),
-        "ping_period": F("float", 0.0, lo=0.0, hi=3600.0),  # s; 0 = no ping
-        "ping_start": F("float", 0.0, lo=0.0, hi=3600.0),   # s
-        "encoder_counts": F("int", 0, lo=0, hi=2**31),
-        "speed_window": F("int", 1, lo=1, hi=100000),
+        "conversion_time": F("float", 0.0, lo=0.0, hi=1e-2, unit="s",
+                             doc="A/D conversion time: shortens the compute budget, not the sample"),
+        "extra_delay": F("int", 0, lo=0, hi=1000, unit="T_s",
+                         doc="extra whole-sample delay of the current measurement"),
+        "gain": F("floats3", [1.0, 1.0, 1.0], unit="–", doc="per-phase gain a, b, c"),
+        "offset": F("floats3", [0.0, 0.0, 0.0], unit="A", doc="per-phase offset a, b, c"),
+        "noise_std": F("float", 0.0, lo=0.0, hi=1e3, unit="A",
+                       doc="standard deviation of white Gaussian noise per phase"),
+        "lsb": F("float", 0.0, lo=0.0, hi=1e3, unit="A", doc="quantization step; 0: none"),
+        "ping": F("floats3", [0.0, 0.0, 0.0], lo=-1e3, hi=1e3, unit="A",
+                  doc="periodic interference on the measurement lines (Fig. 4.12), per phase"),
+        "ping_period": F("float", 0.0, lo=0.0, hi=3600.0, unit="s",
+                         doc="period of the ping; 0: no ping"),
+        "ping_start": F("float", 0.0, lo=0.0, hi=3600.0, unit="s", doc="first ping"),
+        "encoder_counts": F("int", 0, lo=0, hi=2**31, unit="1/rev",
+                            doc="encoder resolution; 0: ideal angle"),
+        "speed_window": F("int", 1, lo=1, hi=100000, unit="T_s",
+                          doc="speed = angle difference over this many periods"),
     },
     "load": {
-        "mode": F("choice", "speed", choices=("speed", "inertia")),
-        "speed_rpm": F("points", [[0.0, 0.0]]),
-        "interp": F("choice", "step", choices=("step", "linear")),
-        "J": _pos(1e-2),
-        "load_torque": F("points", [[0.0, 0.0]]),
-        "friction": F("float", 0.0, lo=0.0, hi=1e3),
+        "mode": F("choice", "speed", choices=("speed", "inertia"),
+                  doc="load drive: imposes the speed profile, or a free shaft with inertia J"),
+        "speed_rpm": F("points", [[0.0, 0.0]], unit="s, rpm", doc="imposed speed (mode speed)"),
+        "interp": _interp("speed_rpm and load_torque"),
+        "J": _pos(1e-2, "kg·m²", "inertia of the shaft (mode inertia)"),
+        "load_torque": F("points", [[0.0, 0.0]], unit="s, N·m", doc="load torque (mode inertia)"),
+        "friction": F("float", 0.0, lo=0.0, hi=1e3, unit="N·m·s/rad",
+                      doc="viscous friction (mode inertia)"),
     },
     "controller": {
-        "type": F("choice", "pi", choices=("pi", "deadbeat", "mpc", "openloop", "fcs", "custom")),
-        "params": {
-            # absolute values of the controller's own model copy (default: the machine's)
-            "R_s": _pos(None, optional=True),
-            "L_d": _pos(None, optional=True),
-            "L_q": _pos(None, optional=True),
-            "psi_pm": F("float", None, lo=0.0, hi=100.0, lo_open=True, optional=True),
+        "type": F("choice", "pi", choices=("pi", "deadbeat", "mpc", "openloop", "fcs", "custom"),
+                  doc="current control law; custom: your own class (controller.custom)"),
+        "params": {  # absolute values of the controller's own model copy (default: the machine's)
+            "R_s": _pos(None, "Ω", "the controller's model R̂_s", optional=True,
+                        none="the machine's"),
+            "L_d": _pos(None, "H", "the controller's model L̂_d", optional=True,
+                        none="the machine's"),
+            "L_q": _pos(None, "H", "the controller's model L̂_q", optional=True,
+                        none="the machine's"),
+            "psi_pm": F("float", None, lo=0.0, hi=100.0, lo_open=True, optional=True, unit="Vs",
+                        doc="the controller's model ψ̂_PM", none="the machine's"),
         },
-        "scale": {
-            # multiplicative model error: L_q: 2.0 means L̂_q = 2 L_q (Fig. 2.8 b)
-            "R_s": _pos(1.0),
-            "L_d": _pos(1.0),
-            "L_q": _pos(1.0),
-            "psi_pm": F("float", 1.0, lo=0.0, hi=100.0, lo_open=True),
+        "scale": {  # multiplicative model error: L_q: 2.0 means L̂_q = 2 L_q (Fig. 2.8 b)
+            "R_s": _pos(1.0, "–", "model error R̂_s / R_s (after controller.params)"),
+            "L_d": _pos(1.0, "–", "model error L̂_d / L_d"),
+            "L_q": _pos(1.0, "–", "model error L̂_q / L_q (2: Fig. 2.8 b)"),
+            "psi_pm": F("float", 1.0, lo=0.0, hi=100.0, lo_open=True, unit="–",
+                        doc="model error ψ̂_PM / ψ_PM"),
         },
-        "u_max": _pos(None, optional=True),
-        # deadbeat's rectangular limit (3.11)/(3.12) [U_d, U_q] (V); default: the rectangle with
-        # U_d = 0.2 u_max whose corners touch the controller's voltage circle
-        "u_limit": F("floats2", None, lo=0.0, lo_open=True, optional=True),
-        "angle_advance": F("float", 1.5, lo=-10.0, hi=10.0),
+        "u_max": _pos(None, "V", "voltage circle the controller keeps to", optional=True,
+                      none="the inverter's linear range"),
+        "u_limit": F("floats2", None, lo=0.0, lo_open=True, optional=True, unit="V",
+                     doc="deadbeat's rectangular limit [U_d, U_q] (3.11)/(3.12)",
+                     none="U_d = 0.2 u_max, corners on the controller's voltage circle"),
+        "angle_advance": F("float", 1.5, lo=-10.0, hi=10.0, unit="T_s",
+                           doc="dq → αβ of the command at θ_el + angle_advance·ω_el·T_s "
+                               "(1.5: middle of the application interval)"),
         "pi": {
-            "decoupling": F("bool", False),
-            "two_dof": F("bool", False),
+            "decoupling": F("bool", False, doc="cross-coupling and back-EMF feed-forward"),
+            "two_dof": F("bool", False, doc="two-degree-of-freedom structure (Fig. 2.9)"),
         },
         "deadbeat": {
-            "q": F("q", 0.5),  # 1 conventional (3.31), 0 feedforward (3.37), else mixed (3.44)
-            "estimator": F("bool", True),
-            "T_LP": F("float", None, lo=0.0, hi=1.0, optional=True),  # null: 3 T_s; 0: α = 1
-            "delay_compensation": F("bool", True),
-            "governor": F("bool", True),
+            "q": F("q", 0.5, unit="–", doc="initial-condition weight: 1 conventional (3.31), "
+                   "0 feedforward (3.37), else mixed (3.44); one value or [q_d, q_q]"),
+            "estimator": F("bool", True, doc="disturbance estimator (3.10)"),
+            "T_LP": F("float", None, lo=0.0, hi=1.0, optional=True, unit="s",
+                      doc="estimator low-pass time constant; 0: α = 1", none="3 T_s"),
+            "delay_compensation": F("bool", True, doc="predict i[k+1|k] (2.29)"),
+            "governor": F("bool", True, doc="reference governor (chapter 3)"),
         },
         "mpc": {  # chapter 5: flatness-based long-horizon MPC (PMSM torque control)
-            "horizon": F("float", 2e-3, lo=0.0, hi=1.0, lo_open=True),  # T (s)
-            "n": F("int", 3, lo=1, hi=12),  # polynomial degree
-            "w_L": F("float", 0.05, lo=0.0, hi=1e6),  # loss weight in (5.10)
-            "solver": F("choice", "daqp", choices=("daqp", "seed_lp", "osqp", "unconstrained")),
-            "i_max": _pos(None, optional=True),  # A; default the rated current
-            "constraints": F("choice", "interlay", choices=("interlay", "bernstein")),
-            "q": F("float", 1.0, lo=0.0, hi=1.0),  # mixed initial condition (5.2.4)
-            "estimator": F("bool", True),
-            "T_LP": F("float", None, lo=0.0, hi=1.0, optional=True),  # null: 3 T_s; 0: α = 1
+            "horizon": F("float", 2e-3, lo=0.0, hi=1.0, lo_open=True, unit="s",
+                         doc="prediction horizon T"),
+            "n": F("int", 3, lo=1, hi=12, unit="–", doc="polynomial degree of the trajectory"),
+            "w_L": F("float", 0.05, lo=0.0, hi=1e6, unit="(N·m)²/W", doc="loss weight in (5.10)"),
+            "solver": F("choice", "daqp", choices=("daqp", "seed_lp", "osqp", "unconstrained"),
+                        doc="QP solver; unconstrained: constraints ignored (Fig. 5.9 a/b)"),
+            "i_max": _pos(None, "A", "current limit of the i_q box", optional=True,
+                          none="the rated current"),
+            "constraints": F("choice", "interlay", choices=("interlay", "bernstein"),
+                             doc="constraint sampling: the seed's interlay Δ, or Bernstein (sound)"),
+            "q": F("float", 1.0, lo=0.0, hi=1.0, unit="–",
+                   doc="mixed initial condition (5.2.4); 1: delay-compensated measurement"),
+            "estimator": F("bool", True, doc="disturbance observer"),
+            "T_LP": F("float", None, lo=0.0, hi=1.0, optional=True, unit="s",
+                      doc="observer low-pass time constant; 0: α = 1", none="3 T_s"),
         },
         "im": {  # induction machine field-oriented control (seed 4.2.3)
-            "xi": F("float", 4.0, lo=0.0, hi=1e6),  # observer feedback ξ of (4.5)-(4.8)
-            "flux_control": F("bool", True),  # deadbeat flux control (4.12)-(4.14); deadbeat only
-            "i_sd_limit": F("floats2", [0.0, 7.0], lo=-1e4, hi=1e4),  # A, flux controller
-            "flux_delay_compensation": F("bool", True),  # False: literal (4.13)/(4.14)
-            "observer_psi_r0": F("float", None, lo=0.0, hi=100.0, optional=True),  # Vs, along α;
-            # null: the machine's initial flux (premagnetized machine, known flux)
+            "xi": F("float", 4.0, lo=0.0, hi=1e6, unit="–",
+                    doc="observer feedback ξ of (4.5)-(4.8) (the seed's value for Appendix B)"),
+            "flux_control": F("bool", True, doc="deadbeat flux control (4.12)-(4.14); deadbeat "
+                              "only, else i_sd from references.i_d"),
+            "i_sd_limit": F("floats2", [0.0, 7.0], lo=-1e4, hi=1e4, unit="A",
+                            doc="[min, max] of i_sd from the flux controller"),
+            "flux_delay_compensation": F("bool", True, doc="false: literal (4.13)/(4.14)"),
+            "observer_psi_r0": F("float", None, lo=0.0, hi=100.0, optional=True, unit="Vs",
+                                 doc="observer's rotor flux at t = 0, along α",
+                                 none="the machine's initial flux (premagnetized, known)"),
             "scale": {  # multiplicative model error of the controller's IM model
-                "R_s": _pos(1.0), "R_r": _pos(1.0), "L_m": _pos(1.0),
-                "L_sigma": _pos(1.0),  # both leakage inductances L_s - L_m, L_r - L_m
+                "R_s": _pos(1.0, "–", "model error R̂_s / R_s"),
+                "R_r": _pos(1.0, "–", "model error R̂_r / R_r"),
+                "L_m": _pos(1.0, "–", "model error L̂_m / L_m"),
+                "L_sigma": _pos(1.0, "–", "model error of both leakage inductances L_s - L_m, "
+                                "L_r - L_m"),
             },
-            # σL_s of the deadbeat current controller's model only (its dynamic gain B (4.11)),
-            # times this factor; observer and flux controller keep the model above (Fig. 4.16)
-            "sigma_Ls_scale": _pos(1.0, hi=100.0),
-            # efficiency optimizer (chapter 6): flux and torque references from the torque
-            # request; off, rated flux, steady-state optimal (6.12) or dynamic optimal (6.28)
-            "optimizer": {
-                "mode": F("choice", "off", choices=("off", "rated", "steady_state", "dynamic")),
-                "lam": _pos(200.0),  # eigenvalue λ of the torque transient (6.23) (1/s)
-                "psi_min": _pos(0.2, hi=10.0),  # lower flux limit (6.13) (Vs)
-                "i_max": _pos(None, optional=True),  # A, current saturation 6.3.1; null: rated
+            "sigma_Ls_scale": _pos(1.0, "–", "σL_s of the deadbeat current controller only "
+                                   "(its gain B (4.11)) times this (Fig. 4.16)", hi=100.0),
+            "optimizer": {  # efficiency optimizer (chapter 6)
+                "mode": F("choice", "off", choices=("off", "rated", "steady_state", "dynamic"),
+                          doc="flux and torque references from the torque request: off, rated "
+                              "flux, steady-state optimal (6.12), dynamic optimal (6.28)"),
+                "lam": _pos(200.0, "1/s", "eigenvalue λ of the torque transient (6.23)"),
+                "psi_min": _pos(0.2, "Vs", "lower flux limit (6.13)", hi=10.0),
+                "i_max": _pos(None, "A", "current saturation (6.3.1)", optional=True,
+                              none="the rated current"),
             },
         },
         "fcs": {  # finite-control-set predictive control (Appendix E), two-level inverter
-            "q": F("float", 1.0, lo=0.0, hi=1.0),  # mixed initial condition, 1 conventional
-            "governor": F("bool", True),
+            "q": F("float", 1.0, lo=0.0, hi=1.0, unit="–",
+                   doc="mixed initial condition; 1 conventional"),
+            "governor": F("bool", True, doc="reference governor"),
         },
         "custom": {  # your own controller class (docs/controller_plugins.md)
-            "class": F("plugin", None, optional=True),
-            "params": F("mapping", {}),
+            "class": F("plugin", None, optional=True,
+                       doc="'package.module:ClassName', 'path/to/file.py:ClassName' (relative "
+                           "to the working directory) or an entry-point name of group "
+                           "drive_ros.controllers", none="none (required for type custom)"),
+            "params": F("mapping", {}, doc="keyword arguments of the class (any YAML values)"),
         },
         "openloop": {
-            "frame": F("choice", "dq", choices=("dq", "ab")),
-            "u_1": F("points", [[0.0, 0.0]]),
-            "u_2": F("points", [[0.0, 0.0]]),
-            "interp": F("choice", "step", choices=("step", "linear")),
+            "frame": F("choice", "dq", choices=("dq", "ab"), doc="frame of u_1, u_2"),
+            "u_1": F("points", [[0.0, 0.0]], unit="s, V", doc="first voltage component (d or α)"),
+            "u_2": F("points", [[0.0, 0.0]], unit="s, V", doc="second voltage component (q or β)"),
+            "interp": _interp("u_1 and u_2"),
         },
     },
     "references": {
-        "torque": F("points", None, optional=True),
-        "i_d": F("points", [[0.0, 0.0]]),
-        "i_q": F("points", None, optional=True),
-        "speed_rpm": F("points", [[0.0, 0.0]]),
-        "psi_r": F("points", [[0.0, 0.9]]),  # IM rotor-flux reference (Vs)
-        # point-to-point move (Fig. 6.9) replacing speed_rpm: revolutions in time (s) from t0,
-        # duty cycle d = share at constant speed (drive_ros.core.profiles.positioning_points)
-        "positioning": {
-            "revolutions": _pos(None, optional=True),
-            "time": _pos(2.5, hi=3600.0),
-            "t0": F("float", 0.0, lo=0.0, hi=3600.0),
-            "d": F("float", 0.5, lo=0.0, hi=0.99),
+        "torque": F("points", None, optional=True, unit="s, N·m", doc="torque reference",
+                    none="0 (with references.i_q: no torque reference)"),
+        "i_d": F("points", [[0.0, 0.0]], unit="s, A", doc="d current reference (SynRM: floor "
+                 "of the MTPA i_d)"),
+        "i_q": F("points", None, optional=True, unit="s, A",
+                 doc="q current reference instead of the torque", none="from the torque"),
+        "speed_rpm": F("points", [[0.0, 0.0]], unit="s, rpm",
+                       doc="speed reference (speed_control)"),
+        "psi_r": F("points", [[0.0, 0.9]], unit="s, Vs", doc="IM rotor-flux reference"),
+        "positioning": {  # point-to-point move (Fig. 6.9), replaces speed_rpm
+            "revolutions": _pos(None, "–", "revolutions of a point-to-point move (Fig. 6.9), "
+                                "replacing speed_rpm", optional=True, none="no move"),
+            "time": _pos(2.5, "s", "duration of the move", hi=3600.0),
+            "t0": F("float", 0.0, lo=0.0, hi=3600.0, unit="s", doc="start of the move"),
+            "d": F("float", 0.5, lo=0.0, hi=0.99, unit="–",
+                   doc="share of the move at constant speed"),
         },
-        "interp": F("choice", "step", choices=("step", "linear")),
+        "interp": _interp("the reference profiles"),
     },
     "speed_control": {
-        "enabled": F("bool", False),
-        "decimation": F("int", 16, lo=1, hi=100000),
-        "K_p": _pos(None, optional=True),
-        "T_i": _pos(None, optional=True),
-        "tau_max": _pos(10.5),
+        "enabled": F("bool", False, doc="speed PI (cascade, Fig. 5.8); needs load.mode inertia"),
+        "decimation": F("int", 16, lo=1, hi=100000, unit="T_s", doc="speed PI period"),
+        "K_p": _pos(None, "N·m·s/rad", "speed PI gain", optional=True,
+                    none="symmetric optimum"),
+        "T_i": _pos(None, "s", "speed PI integral time", optional=True, none="symmetric optimum"),
+        "tau_max": _pos(10.5, "N·m", "torque limit of the speed PI"),
     },
-    # what the seed reports, machine-readable, for the reproduction report: summary.json path ->
-    # number, or {value, rel_tol (default 0.1), note}; e.g. "step.overshoot": 40.4
-    "seed_values": F("seed_values", {}),
-    # bench protection: trips end the run with the inverter in its safe state (issue 7)
-    "protection": {
-        "i_trip": _pos(None, optional=True),  # peak phase current (A)
-        "u_trip": _pos(None, optional=True),  # induced (back-EMF) voltage magnitude (V)
-        "safe_state": F("choice", "short_circuit", choices=("short_circuit", "open_circuit")),
+    "seed_values": F("seed_values", {}, doc="what the seed reports, machine-readable, for the "
+                     "report: summary.json path -> number or {value, rel_tol, bound, note}"),
+    "protection": {  # bench protection: trips end the run with the inverter in its safe state
+        "i_trip": _pos(None, "A", "overcurrent trip, peak phase current", optional=True,
+                       none="off"),
+        "u_trip": _pos(None, "V", "overvoltage trip, induced (back-EMF) voltage magnitude",
+                       optional=True, none="off"),
+        "safe_state": F("choice", "short_circuit", choices=("short_circuit", "open_circuit"),
+                        doc="inverter state after a trip or the watchdog"),
     },
     "metrics": {
-        "signal": F("choice", "i_q", choices=("i_d", "i_q", "torque", "speed", "psi_r")),
-        "t_step": F("float", None, lo=0.0, hi=3600.0, optional=True),
-        # figure metrics added to the summary (drive_ros.core.summary.figure_summaries)
-        "ripple": F("bool", False),       # RMS of i_d, i_q about their means over the tail
-        "oscillation": F("bool", False),  # decay of the tracking error after the step
-        "ping": F("bool", False),         # voltage reaction to sensor.ping / available voltage
-        "estimate": F("bool", False),     # steady-state ê and u_R (deadbeat) over the tail
-        "energy": F("bool", False),       # IM energy account (input, losses, mechanical)
-        "spectrum": F("bool", False),     # i_q spectrum at the current limit, switching freq.
-        "band": F("floats2", [2000.0, 16000.0], lo=0.0, hi=1e7),  # Hz, spectrum peak search
-        "tail": F("float", 0.005, lo=0.0, hi=3600.0, lo_open=True),    # s, end of the record
-        "window": F("float", 0.001, lo=0.0, hi=3600.0, lo_open=True),  # s, decay / ping window
+        "signal": F("choice", "i_q", choices=("i_d", "i_q", "torque", "speed", "psi_r"),
+                    doc="signal of the step metrics in the summary"),
+        "t_step": F("float", None, lo=0.0, hi=3600.0, optional=True, unit="s",
+                    doc="time of the step", none="the first change of the reference"),
+        "ripple": F("bool", False, doc="RMS of i_d, i_q about their means over the tail"),
+        "oscillation": F("bool", False, doc="decay of the tracking error after the step"),
+        "ping": F("bool", False, doc="voltage reaction to sensor.ping / available voltage"),
+        "estimate": F("bool", False, doc="steady-state ê and u_R (deadbeat) over the tail"),
+        "energy": F("bool", False, doc="IM energy account (input, losses, mechanical)"),
+        "spectrum": F("bool", False, doc="i_q spectrum at the current limit, switching freq."),
+        "band": F("floats2", [2000.0, 16000.0], lo=0.0, hi=1e7, unit="Hz",
+                  doc="spectrum peak search band"),
+        "tail": F("float", 0.005, lo=0.0, hi=3600.0, lo_open=True, unit="s",
+                  doc="end of the record used by the tail metrics"),
+        "window": F("float", 0.001, lo=0.0, hi=3600.0, lo_open=True, unit="s",
+                    doc="decay / ping window"),
     },
 }
 
@@ -411,11 +481,12 @@ def _check_mapping(path: str, v):
     return copy.deepcopy(v)
 
 
-HARMONIC_FIELDS = {
-    "order": F("int", None, lo=1, hi=1000),
-    "psi_d": F("float", 0.0, lo=-10.0, hi=10.0),
-    "psi_q": F("float", 0.0, lo=-10.0, hi=10.0),
-    "phase": F("float", 0.0, lo=-100.0, hi=100.0),
+HARMONIC_FIELDS = {  # one flux harmonic, psi_h = [psi_d cos(order θ_el + phase), psi_q sin(...)]
+    "order": F("int", None, lo=1, hi=1000, unit="–",
+               doc="multiple of θ_el in the dq frame (6: the 5th/7th of the stator frame)"),
+    "psi_d": F("float", 0.0, lo=-10.0, hi=10.0, unit="Vs", doc="amplitude on the d axis"),
+    "psi_q": F("float", 0.0, lo=-10.0, hi=10.0, unit="Vs", doc="amplitude on the q axis"),
+    "phase": F("float", 0.0, lo=-100.0, hi=100.0, unit="rad", doc="phase"),
 }
 
 
@@ -426,10 +497,13 @@ def _check_harmonics(path: str, v):
 
 
 SEED_VALUE_FIELDS = {
-    "value": F("float", None, lo=-1e12, hi=1e12),
-    "rel_tol": F("float", 0.1, lo=0.0, hi=100.0),
-    "bound": F("choice", "point", choices=("point", "at_least", "at_most")),  # "more than 100 mA"
-    "note": F("str", ""),
+    "value": F("float", None, lo=-1e12, hi=1e12, unit="that of the summary entry",
+               doc="the number the seed reports"),
+    "rel_tol": F("float", 0.1, lo=0.0, hi=100.0, unit="–",
+                 doc="relative tolerance of the comparison (absolute for a seed value of 0)"),
+    "bound": F("choice", "point", choices=("point", "at_least", "at_most"),
+               doc="a value, or a bound the seed states (\"more than 100 mA\": at_least)"),
+    "note": F("str", "", doc="remark shown in the report"),
 }
 
 
@@ -607,3 +681,97 @@ def load(path: str | Path, overrides: list[str] = (), seed: int | None = None) -
 def dump(sc: dict) -> str:
     """YAML text of a validated scenario (reloads to the same dict)."""
     return yaml.safe_dump(sc, sort_keys=False)
+
+
+# -- the scenario reference (docs/scenario_reference.md) ----------------------------------------
+
+REFERENCE_FILE = "docs/scenario_reference.md"
+
+
+def _num(x) -> str:
+    return f"{x:g}".replace("e+0", "e").replace("e+", "e").replace("e-0", "e-")
+
+
+def _range(f: F) -> str:
+    """The values a field accepts, in words."""
+    bounds = []
+    if f.lo is not None:
+        bounds.append(f"{'>' if f.lo_open else '≥'} {_num(f.lo)}")
+    if f.hi is not None:
+        bounds.append(f"≤ {_num(f.hi)}")
+    b = ", ".join(bounds)
+    text = {
+        "float": f"number {b}", "int": f"integer {b}", "bool": "true / false", "str": "text",
+        "choice": "one of " + ", ".join(f"`{c}`" for c in f.choices),
+        "floats2": f"[2 numbers{', each ' + b if b else ''}]",
+        "floats3": f"[3 numbers{', each ' + b if b else ''}]",
+        "q": "number in [0, 1], or [q_d, q_q]",
+        "points": "profile: a number, or [[t, value], ...] with t ≥ 0 non-decreasing, "
+                  "|value| ≤ 1e6",
+        "harmonics": "list of harmonics (table below)",
+        "seed_values": "mapping (table below)",
+        "plugin": "class name (see meaning)",
+        "mapping": "mapping of names to values",
+    }[f.kind]
+    return text + (" or null" if f.optional else "")
+
+
+def _default(f: F) -> str:
+    if f.default is None:
+        return f"null: {f.none}" if f.none else "required"
+    if isinstance(f.default, bool):
+        return "true" if f.default else "false"
+    if isinstance(f.default, str):
+        return f'"{f.default}"'
+    if isinstance(f.default, (list, dict)):
+        return yaml.safe_dump(f.default, default_flow_style=True).strip()
+    return _num(f.default)
+
+
+def _rows(schema: dict, prefix: str = ""):
+    for key, spec in schema.items():
+        path = f"{prefix}.{key}" if prefix else key
+        if isinstance(spec, dict):
+            yield from _rows(spec, path)
+        else:
+            yield path, spec
+
+
+def _table(rows) -> list[str]:
+    cell = lambda s: str(s).replace("|", "\\|")  # noqa: E731
+    return ["| key | meaning | default | values | unit |", "|---|---|---|---|---|"] + [
+        f"| `{path}` | {cell(f.doc)} | {cell(_default(f))} | {cell(_range(f))} | "
+        f"{cell(f.unit) or ''} |" for path, f in rows]
+
+
+def reference_markdown() -> str:
+    """docs/scenario_reference.md: every key of the schema with its meaning, default, values
+    and unit (generated here, so it cannot drift from the code; ``python -m
+    drive_ros.core.scenario`` prints it)."""
+    lines = [
+        "# Scenario reference", "",
+        "Every key of a scenario file, generated from the schema in `drive_ros/core/scenario.py` "
+        "(`python -m drive_ros.core.scenario > docs/scenario_reference.md`; a test regenerates "
+        "it and compares). Any key can be set on the command line with `--set key=value` (YAML "
+        "value) or in the Python API with `overrides={key: value}`.", "",
+        "Units are SI; rpm only in keys ending in `_rpm`; `–` is dimensionless; `T_s` as a unit "
+        "counts sampling periods. A profile (`s, <unit>`) is a number (constant) or a list of "
+        "`[t, value]` points, t in s, held or interpolated by the section's `interp`. A key "
+        "that is left out takes its default; `null` keeps an optional key unset.", ""]
+    general = [(p, f) for p, f in _rows(SCHEMA) if "." not in p]
+    lines += ["## General", ""] + _table(general) + [""]
+    for key, spec in SCHEMA.items():
+        if isinstance(spec, dict):
+            lines += [f"## {key}", ""] + _table(_rows(spec, key)) + [""]
+    lines += ["## machine.harmonics[i]", "", "One entry of `machine.harmonics`: "
+              "ψ_h = [psi_d cos(order θ_el + phase), psi_q sin(order θ_el + phase)], added to the "
+              "flux linkage in the rotor frame.", ""] + _table(
+        _rows(HARMONIC_FIELDS, "machine.harmonics[i]")) + [""]
+    lines += ["## seed_values.\\<path\\>", "", "One entry of `seed_values`, keyed by a dotted path "
+              "of `summary.json` (e.g. `step.overshoot`); a plain number is its `value`.", ""] + \
+        _table(_rows(SEED_VALUE_FIELDS, "seed_values.<path>")) + [""]
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    print(reference_markdown(), end="")
