@@ -86,7 +86,7 @@ def cmd_run(a) -> int:
               file=sys.stderr)
         return code or 1
     summary = make_summary(sc, out / "bag", mode, wall, loop_s, compute, nodes, code,
-                           run_faults=run_faults)
+                           run_faults=run_faults, overrides=a.set or [])
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     print(json.dumps(summary, indent=2))
     if summary.get("fault") is not None or summary["faults"]:
@@ -104,12 +104,13 @@ def cmd_run(a) -> int:
 
 
 def make_summary(sc, bag_dir: Path, mode: str, wall: float, loop_s: float, compute: dict,
-                 nodes: dict, code: int, run_faults: list | None = None) -> dict:
+                 nodes: dict, code: int, run_faults: list | None = None,
+                 overrides=()) -> dict:
     """summary.json: wall time includes start-up and discovery; the loop rate excludes them.
 
     ``fault``: the bag's ``fault`` record (kind, time, period, value, threshold, safe state) or
     None; ``faults``: the fault text of every node's end marker, and the launcher's
-    (``run_faults``: nodes that died)."""
+    (``run_faults``: nodes that died); ``overrides``: the run's ``key=value`` (the plot titles)."""
     from drive_ros.bag.reader import read_signals
     from drive_ros.core.topics import FAULT_CODES
     from drive_ros.report import build_summary
@@ -130,6 +131,7 @@ def make_summary(sc, bag_dir: Path, mode: str, wall: float, loop_s: float, compu
                  "threshold": float(rec["z"][0]) if unit else None, "unit": unit,
                  "safe_state": sc["protection"]["safe_state"]}
     summary["fault"] = fault
+    summary["overrides"] = list(overrides)
     return summary
 
 
@@ -141,15 +143,24 @@ def cmd_info(a) -> int:
 
 
 def cmd_plot(a) -> int:
-    from drive_ros.bag.reader import read_signals
-    from drive_ros.plot import plot_signals
+    """PNG of a bag; the scenario and the overrides come from its run directory."""
+    from drive_ros.api import load_bag
 
-    title = a.title
-    resolved = Path(a.bag).parent / "scenario.yaml"
-    if title is None and resolved.exists():
-        sc = scenario_mod.load(resolved)
-        title = f"{sc['name']}: {sc['reproduces']}"
-    out = plot_signals(read_signals(a.bag), Path(a.out), title=title or str(a.bag))
+    window = a.window
+    if window not in (None, "step"):
+        try:
+            window = tuple(float(x) for x in window.split(","))
+        except ValueError:
+            window = ()
+        if len(window) != 2 or not window[0] < window[1]:
+            _fail(f"--window: expected t0,t1 in s with t0 < t1, or 'step', got {a.window!r}")
+    if not Path(a.bag).is_dir():
+        _fail(f"bag {a.bag} does not exist")
+    try:
+        res = load_bag(a.bag)
+    except scenario_mod.ScenarioError as exc:
+        _fail(f"scenario.yaml beside {a.bag}: {exc}")
+    out = res.plot(Path(a.out), window=window, title=a.title)
     print(f"drive-ros: wrote {out}", file=sys.stderr)
     return 0
 
@@ -340,7 +351,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("plot", help="plot a bag to PNG")
     p.add_argument("bag")
     p.add_argument("--out", required=True)
-    p.add_argument("--title")
+    p.add_argument("--title", help="replaces the title (default: scenario and what was changed)")
+    p.add_argument("--window", metavar="T0,T1",
+                   help="zoom to t0..t1 (s), or 'step': around the reference step")
     p.set_defaults(func=cmd_plot)
     w = sub.add_parser("sweep", help="run scenario variants over a grid, in parallel processes")
     w.add_argument("scenario")

@@ -90,7 +90,9 @@ def run_sweep(path, grid, out: Path, overrides=(), seed=None, jobs: int = 2,
         w.writeheader()
         w.writerows(rows)
     (out / "sweep.md").write_text(markdown_table(rows, keys))
-    plot_sweep(rows, keys, out / "sweep.png", title=Path(path).stem)
+    from drive_ros.plot import save
+
+    save(sweep_figure(rows, keys, Path(path).stem, overrides), out / "sweep.png")
     return rows
 
 
@@ -101,31 +103,48 @@ def markdown_table(rows: list[dict], keys: list[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def plot_sweep(rows: list[dict], keys: list[str], png: Path, title: str) -> None:
-    """Error growth and overshoot over the first grid axis, one line per other combination."""
+def sweep_figure(rows: list[dict], keys: list[str], title: str, overrides=()):
+    """Error growth and overshoot over the first grid axis, one line per other combination.
+
+    Growth is drawn on a symmetric-log axis, so a point with zero growth (no error left) stays
+    on the plot; null grid values (a default) are labelled with what they mean."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from drive_ros.plot import axis_label, describe, label
+
     x_key, rest = keys[0], keys[1:]
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
         groups.setdefault(tuple(r[k] for k in rest), []).append(r)
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
+    xs = list(dict.fromkeys(r[x_key] for r in rows))
+    numeric = all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in xs)
+    position = (lambda x: x) if numeric else xs.index  # noqa: E731  (categorical: by order)
+
+    def value(v):
+        return np.nan if v is None or not math.isfinite(v) else float(v)
+
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 7), sharex=True, layout="constrained")
     for g, rs in groups.items():
-        label = ", ".join(f"{k}={v}" for k, v in zip(rest, g)) or None
-        x = [r[x_key] for r in rs]
-        ax1.semilogy(x, [r["growth"] if r["growth"] else np.nan for r in rs], "o-", label=label)
-        ax2.plot(x, [r["overshoot"] if r["overshoot"] is not None else np.nan for r in rs], "o-",
-                 label=label)
-    ax1.axhline(1.0, color="k", lw=0.8)
+        name = ", ".join(label(k, v) for k, v in zip(rest, g)) or None
+        x = [position(r[x_key]) for r in rs]
+        ax1.plot(x, [value(r["growth"]) for r in rs], "o-", label=name)
+        ax2.plot(x, [value(r["overshoot"]) for r in rs], "o-", label=name)
+    positive = [r["growth"] for r in rows if r["growth"] is not None and r["growth"] > 0]
+    floor = 10.0 ** math.floor(math.log10(min(positive))) if positive else 1.0
+    ax1.set_yscale("symlog", linthresh=min(floor, 0.1), linscale=0.5)
+    ax1.axhline(1.0, color="k", lw=0.8, label="growth 1: undamped")
+    ax1.axhline(0.5, color="k", lw=0.8, ls=":", label="growth 0.5: stable below")
     ax1.set_ylabel("error growth (late / early)")
     ax2.set_ylabel("overshoot (%)")
-    ax2.set_xlabel(x_key)
-    if any(rest):
-        ax1.legend(fontsize=8)
-    fig.suptitle(f"sweep of {title}")
-    fig.tight_layout()
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
+    ax2.set_xlabel(axis_label(x_key))
+    if not numeric:
+        ax2.set_xticks(range(len(xs)), [label(x_key, x).split(" = ", 1)[1] for x in xs])
+    for ax in (ax1, ax2):
+        ax.grid(True, lw=0.4, alpha=0.5)
+    ax1.legend(fontsize=8)
+    changed = describe(overrides)
+    fig.suptitle(f"sweep of {title}" + (f" with {', '.join(changed)}" if changed else ""))
+    return fig

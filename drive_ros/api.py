@@ -1,0 +1,215 @@
+"""The Python API: run a scenario, read a recorded run, plot it (``import drive_ros``).
+
+    import drive_ros
+
+    res = drive_ros.run("fig2_8a_pi_nominal", overrides={"controller.scale.L_q": 2})
+    res.signals["i_s_dq"]["y"]        # numpy arrays per topic and field, as read_signals gives
+    res.summary["step"]["overshoot"]  # summary.json
+    res.plot("step.png", window=(0.0018, 0.004))
+
+A run writes what ``drive-ros run`` writes (``scenario.yaml``, ``bag/``, ``summary.json``) into
+``out``, or into a temporary directory that lives as long as the :class:`Result`.
+"""
+from __future__ import annotations
+
+import json
+import shutil
+import tempfile
+import time
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from drive_ros import paths
+from drive_ros.core import scenario as scenario_mod
+from drive_ros.core.control.contract import ControllerError
+
+__all__ = ["run", "load_bag", "Result", "MODES"]
+
+MODES = ("in-process", "single-process", "multi-process")  # "graph" is "multi-process"
+
+
+@dataclass
+class Result:
+    """A run: its scenario, signals and summary, and where its bag is.
+
+    Attributes
+    ----------
+    scenario : dict or None
+        The validated scenario, every default filled in (None for a bag without
+        ``scenario.yaml`` beside it).
+    signals : dict
+        ``{topic: {"t": int64 ns, field: float64 array}}``: the bag's contents
+        (``drive_ros.bag.reader.read_signals``); fields ``x, y, z`` (Vector3Stamped) or
+        ``position, velocity, effort`` (JointState); units in the README's topic table.
+    summary : dict
+        ``summary.json``: step metrics, voltage, compute time, faults, ...
+    out : Path or None
+        The run directory (``scenario.yaml``, ``bag/``, ``summary.json``).
+    overrides : tuple of str
+        The ``key=value`` overrides of the run, as the plot titles show them.
+    exit_code : int
+        0, or 1 for a run fault (protection trip, watchdog): then ``summary["fault"]``.
+    """
+
+    scenario: dict | None
+    signals: dict
+    summary: dict
+    out: Path | None
+    overrides: tuple[str, ...] = ()
+    exit_code: int = 0
+    _tmp: object = field(default=None, repr=False)  # keeps a temporary ``out`` alive
+
+    @property
+    def bag(self) -> Path:
+        """The rosbag2 directory of the run."""
+        return self.out / "bag"
+
+    def plot(self, path=None, window=None, title: str | None = None):
+        """The run's figure (``drive_ros.plot.figure``): currents, voltages with the limit,
+        torque and speed (IM: rotor flux), the overrides in the title.
+
+        Parameters
+        ----------
+        path : str or Path, optional
+            Write a PNG there and return its path; without it, return the matplotlib Figure.
+        window : (t0, t1) or "step", optional
+            Zoom to this time window (s), or around the reference step.
+        title : str, optional
+            Replaces the generated title.
+        """
+        from drive_ros import plot
+
+        fig = plot.figure(self.signals, sc=self.scenario, overrides=self.overrides,
+                          window=window, title=title)
+        return fig if path is None else plot.save(fig, path)
+
+
+def _overrides(overrides) -> list[str]:
+    """``{"a.b": 2}`` or ``["a.b=2"]`` -> ``["a.b=2"]`` (values as YAML)."""
+    if overrides is None:
+        return []
+    if isinstance(overrides, Mapping):
+        return [f"{k}={json.dumps(list(v) if isinstance(v, tuple) else v)}"
+                for k, v in overrides.items()]
+    if isinstance(overrides, str):
+        raise TypeError("overrides: give a dict {key: value} or a list of 'key=value' strings")
+    return [str(o) for o in overrides]
+
+
+def _scenario(scenario, overrides: list[str], seed: int | None) -> dict:
+    if isinstance(scenario, Mapping):
+        import copy
+
+        raw = copy.deepcopy(dict(scenario))
+        for assignment in overrides:
+            scenario_mod.apply_override(raw, assignment)
+        if seed is not None:
+            raw["seed"] = seed
+        return scenario_mod.validate(raw)
+    return scenario_mod.load(paths.scenario(str(scenario)), overrides, seed)
+
+
+def run(scenario, overrides: Mapping | Iterable[str] | None = None, seed: int | None = None,
+        mode: str = "in-process", out=None, overwrite: bool = False) -> Result:
+    """Run a scenario and return its :class:`Result`.
+
+    Parameters
+    ----------
+    scenario : str, Path or dict
+        A scenario file, the name of one in ``config/scenarios`` (``"demo"``), or a scenario
+        mapping (as in a YAML file).
+    overrides : dict or list of str, optional
+        Changes to the scenario, ``{"controller.scale.L_q": 2}`` or ``["controller.scale.L_q=2"]``
+        (the keys of docs/scenario_reference.md, like ``drive-ros run --set``).
+    seed : int, optional
+        Random seed (replaces the scenario's).
+    mode : str
+        ``"in-process"`` (default: the core stepper, no ROS graph), ``"single-process"`` or
+        ``"multi-process"`` (``"graph"``): the ROS 2 graph over DDS. All give the same bag.
+    out : str or Path, optional
+        Run directory (must not exist or be empty, unless ``overwrite``); default a temporary
+        directory, removed with the Result.
+
+    Raises
+    ------
+    ScenarioError
+        Bad scenario or override (names the field); nothing is written.
+    ControllerError
+        The controller failed (a plug-in: names the class and the period); the bag is closed.
+    """
+    from drive_ros.cli import make_summary
+    from drive_ros.core.bench import compute_time_stats
+
+    mode = "multi-process" if mode == "graph" else mode
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES} or 'graph', got {mode!r}")
+    given = _overrides(overrides)
+    sc = _scenario(scenario, given, seed)
+    tmp = None
+    if out is None:
+        tmp = tempfile.TemporaryDirectory(prefix=f"drive_ros_{sc['name']}_")
+        out = Path(tmp.name)
+    out = Path(out)
+    if out.exists() and any(out.iterdir()):
+        if not overwrite:
+            raise FileExistsError(f"{out} exists and is not empty (pass overwrite=True)")
+        shutil.rmtree(out)
+    out.mkdir(parents=True, exist_ok=True)
+    resolved = out / "scenario.yaml"
+    resolved.write_text(scenario_mod.dump(sc))
+    from drive_ros import launcher
+
+    t0 = time.monotonic()
+    nodes, run_faults = {}, []
+    if mode == "in-process":
+        bench = launcher.run_in_process(sc, out / "bag")  # ControllerError: bag closed, raised
+        loop_s = time.monotonic() - t0
+        code = 1 if bench.plant.fault is not None else 0
+        compute = compute_time_stats(bench.controller.compute_ns,
+                                     sc["T_s"] - sc["sensor"]["conversion_time"])
+    else:
+        code = launcher.run_graph(sc, resolved, out, single_process=mode == "single-process",
+                                  faults=run_faults)
+        report = out / "nodes.json"
+        nodes = json.loads(report.read_text()) if report.exists() else {}
+        roles = nodes.get("roles", {})
+        loop_s = float(roles.get("plant", {}).get("loop_wall_s", "nan"))
+        compute = {k.split("/", 1)[1]: float(v) for k, v in roles.get("controller", {}).items()
+                   if k.startswith("compute/")}
+        failed = roles.get("controller", {}).get("fault")
+        if failed:
+            raise ControllerError(failed)
+        if not (out / "bag" / "metadata.yaml").exists():
+            raise RuntimeError(f"the {mode} run failed (exit {code}), bag not closed: "
+                               f"{'; '.join(run_faults) or 'see the node log above'}")
+    summary = make_summary(sc, out / "bag", mode, time.monotonic() - t0, loop_s, compute, nodes,
+                           code, run_faults=run_faults, overrides=given)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    from drive_ros.bag.reader import read_signals
+
+    return Result(sc, read_signals(out / "bag"), summary, out, tuple(given), code, _tmp=tmp)
+
+
+def load_bag(path) -> Result:
+    """A recorded run: the bag's signals, and the ``scenario.yaml`` and ``summary.json`` of
+    its run directory if they are there.
+
+    Parameters
+    ----------
+    path : str or Path
+        The bag directory (``metadata.yaml`` + ``.mcap``; a truncated bag is read up to its
+        last complete chunk), or the run directory that holds ``bag/``.
+    """
+    from drive_ros.bag.reader import read_signals
+
+    path = Path(path)
+    bag = path / "bag" if (path / "bag").is_dir() else path
+    run_dir = bag.parent
+    sc = scenario_mod.load(run_dir / "scenario.yaml") if (run_dir / "scenario.yaml").exists() \
+        else None
+    summary_file = run_dir / "summary.json"
+    summary = json.loads(summary_file.read_text()) if summary_file.exists() else {}
+    return Result(sc, read_signals(bag), summary, run_dir, tuple(summary.get("overrides", ())),
+                  summary.get("exit_code", 0))
+
