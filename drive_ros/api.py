@@ -136,7 +136,8 @@ def run(scenario, overrides: Mapping | Iterable[str] | None = None, seed: int | 
     ScenarioError
         Bad scenario or override (names the field); nothing is written.
     ControllerError
-        The controller failed (a plug-in: names the class and the period); the bag is closed.
+        The controller failed (a plug-in: names the class and the period); its ``bag``
+        attribute is the closed bag of the run up to then.
     """
     from drive_ros.cli import make_summary
     from drive_ros.core.bench import compute_time_stats
@@ -163,7 +164,11 @@ def run(scenario, overrides: Mapping | Iterable[str] | None = None, seed: int | 
     t0 = time.monotonic()
     nodes, run_faults = {}, []
     if mode == "in-process":
-        bench = launcher.run_in_process(sc, out / "bag")  # ControllerError: bag closed, raised
+        try:
+            bench = launcher.run_in_process(sc, out / "bag")
+        except ControllerError as exc:  # the bag is closed; it lives as long as the exception
+            exc.bag, exc._tmp = out / "bag", tmp
+            raise
         loop_s = time.monotonic() - t0
         code = 1 if bench.plant.fault is not None else 0
         compute = compute_time_stats(bench.controller.compute_ns,
@@ -179,7 +184,9 @@ def run(scenario, overrides: Mapping | Iterable[str] | None = None, seed: int | 
                    if k.startswith("compute/")}
         failed = roles.get("controller", {}).get("fault")
         if failed:
-            raise ControllerError(failed)
+            exc = ControllerError(failed)
+            exc.bag, exc._tmp = out / "bag", tmp
+            raise exc
         if not (out / "bag" / "metadata.yaml").exists():
             raise RuntimeError(f"the {mode} run failed (exit {code}), bag not closed: "
                                f"{'; '.join(run_faults) or 'see the node log above'}")

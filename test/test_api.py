@@ -106,11 +106,14 @@ def test_a_broken_controller_raises_controller_error_with_a_closed_bag(tmp_path)
 
     (tmp_path / "bad.py").write_text("class Bad:\n    def __init__(self, setup):\n        pass\n"
                                      "    def step(self, p):\n        return [p.k / (p.k - 7), 0]\n")
+    bad = {"controller.type": "custom", "controller.custom.class": f"{tmp_path / 'bad.py'}:Bad"}
     with pytest.raises(drive_ros.ControllerError, match=r"Bad .* failed in period 7 .*"
                                                         r"ZeroDivisionError"):
-        drive_ros.run(STEP, out=tmp_path / "run", overrides={
-            "controller.type": "custom", "controller.custom.class": f"{tmp_path / 'bad.py'}:Bad"})
+        drive_ros.run(STEP, out=tmp_path / "run", overrides=bad)
     assert bag_info(tmp_path / "run" / "bag")["complete"]
+    with pytest.raises(drive_ros.ControllerError) as err:  # a temporary run directory
+        drive_ros.run(STEP, overrides=bad)
+    assert drive_ros.load_bag(err.value.bag).signals["u_s_dq_cmd"]["t"].size == 7
 
 
 def test_a_temporary_run_directory_lives_as_long_as_the_result():
