@@ -140,17 +140,9 @@ def test_import_drive_ros_is_cheap_and_names_its_surface():
 
 # -- the scenario reference --------------------------------------------------------------------
 
-def _leaves(schema, prefix=""):
-    for key, spec in schema.items():
-        path = f"{prefix}.{key}" if prefix else key
-        if isinstance(spec, dict):
-            yield from _leaves(spec, path)
-        else:
-            yield path, spec
-
-
-ALL_FIELDS = [*_leaves(scenario.SCHEMA), *_leaves(scenario.HARMONIC_FIELDS, "harmonics[i]"),
-              *_leaves(scenario.SEED_VALUE_FIELDS, "seed_values.<path>")]
+ALL_FIELDS = [*scenario.leaves(scenario.SCHEMA),
+              *scenario.leaves(scenario.HARMONIC_FIELDS, "harmonics[i]"),
+              *scenario.leaves(scenario.SEED_VALUE_FIELDS, "seed_values.<path>")]
 
 
 def test_scenario_reference_is_generated_from_the_schema():
@@ -158,7 +150,7 @@ def test_scenario_reference_is_generated_from_the_schema():
     assert doc == scenario.reference_markdown(), (
         "docs/scenario_reference.md is stale: python -m drive_ros.core.scenario > "
         "docs/scenario_reference.md")
-    for path, _ in _leaves(scenario.SCHEMA):
+    for path, _ in scenario.leaves(scenario.SCHEMA):
         assert f"| `{path}` |" in doc, path
 
 

@@ -728,11 +728,12 @@ def _default(f: F) -> str:
     return _num(f.default)
 
 
-def _rows(schema: dict, prefix: str = ""):
+def leaves(schema: dict, prefix: str = ""):
+    """``(dotted path, F)`` of every field of a schema (mapping), depth first."""
     for key, spec in schema.items():
         path = f"{prefix}.{key}" if prefix else key
         if isinstance(spec, dict):
-            yield from _rows(spec, path)
+            yield from leaves(spec, path)
         else:
             yield path, spec
 
@@ -758,18 +759,18 @@ def reference_markdown() -> str:
         "counts sampling periods. A profile (`s, <unit>`) is a number (constant) or a list of "
         "`[t, value]` points, t in s, held or interpolated by the section's `interp`. A key "
         "that is left out takes its default; `null` keeps an optional key unset.", ""]
-    general = [(p, f) for p, f in _rows(SCHEMA) if "." not in p]
+    general = [(p, f) for p, f in leaves(SCHEMA) if "." not in p]
     lines += ["## General", ""] + _table(general) + [""]
     for key, spec in SCHEMA.items():
         if isinstance(spec, dict):
-            lines += [f"## {key}", ""] + _table(_rows(spec, key)) + [""]
+            lines += [f"## {key}", ""] + _table(leaves(spec, key)) + [""]
     lines += ["## machine.harmonics[i]", "", "One entry of `machine.harmonics`: "
               "ψ_h = [psi_d cos(order θ_el + phase), psi_q sin(order θ_el + phase)], added to the "
               "flux linkage in the rotor frame.", ""] + _table(
-        _rows(HARMONIC_FIELDS, "machine.harmonics[i]")) + [""]
+        leaves(HARMONIC_FIELDS, "machine.harmonics[i]")) + [""]
     lines += ["## seed_values.\\<path\\>", "", "One entry of `seed_values`, keyed by a dotted path "
               "of `summary.json` (e.g. `step.overshoot`); a plain number is its `value`.", ""] + \
-        _table(_rows(SEED_VALUE_FIELDS, "seed_values.<path>")) + [""]
+        _table(leaves(SEED_VALUE_FIELDS, "seed_values.<path>")) + [""]
     return "\n".join(lines)
 
 
