@@ -7,19 +7,40 @@
   <maintainer email="drive_ros@example.org">drive_ros developers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- ROS 2 packages: the nodes, their messages, the launch file -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>rmw_fastrtps_cpp</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <!-- Python libraries by their rosdep keys (pinned versions: requirements.txt); the ones
+       without a Debian package have pip keys -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-threadpoolctl</exec_depend>
+  <exec_depend>python3-osqp-pip</exec_depend>
+  <exec_depend>python3-daqp-pip</exec_depend>
+  <exec_depend>python3-mcap-pip</exec_depend>
+  <exec_depend>python3-mcap-ros2-support-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
+  <test_depend>python3-rosbags-pip</test_depend>
+  <test_depend>ros2cli</test_depend>
+  <test_depend>ros2topic</test_depend>
+  <test_depend>ros2param</test_depend>
+  <test_depend>ros2node</test_depend>
+  <test_depend>ros2launch</test_depend>
+  <test_depend>ros2run</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

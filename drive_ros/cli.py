@@ -195,6 +195,7 @@ def cmd_run(a) -> int:
         _fail("run: duration null (--until-stopped) needs a ROS graph (not --in-process)")
     from drive_ros import launcher
     from drive_ros.core.bench import compute_time_stats, n_periods
+    from drive_ros.core.control.contract import ControllerError
 
     try:
         launcher.timeouts()
@@ -227,15 +228,19 @@ def cmd_run(a) -> int:
             cause = "disk full" if exc.errno == errno.ENOSPC else f"cannot write the bag: {exc}"
             print(f"drive-ros: run failed (exit 1): {cause}; bag {out / 'bag'} readable up to "
                   f"its last complete chunk", file=sys.stderr)
+            return 1
         except ArithmeticError as exc:  # a state the plant cannot integrate (rk4_substeps)
             print(f"drive-ros: run failed (exit 1): {exc}; bag {out / 'bag'} is complete up to "
                   f"the failed period", file=sys.stderr)
             return 1
+        except ControllerError as exc:  # a plug-in failed: the bag is closed before its period
+            bench, nodes = None, {"roles": {"controller": {"fault": str(exc)}}}
         loop_s = time.monotonic() - t_loop
-        code = 1 if bench.plant.fault is not None else 0  # a protection trip is a run fault
+        # a protection trip or a failed controller is a run fault
+        code = 1 if bench is None or bench.plant.fault is not None else 0
         budget = sc["T_s"] - sc["sensor"]["conversion_time"]
-        compute = compute_time_stats(bench.controller.compute_ns, budget)
-        ended_by = "fault" if bench.plant.fault is not None else "duration"
+        compute = compute_time_stats(bench.controller.compute_ns, budget) if bench else {}
+        ended_by = "fault" if code else "duration"
     else:
         code = launcher.run_graph(sc, resolved, out, single_process=a.single_process,
                                   domain_id=a.domain_id, faults=run_faults,
@@ -261,7 +266,7 @@ def cmd_run(a) -> int:
               file=sys.stderr)
         return code or 1
     summary = make_summary(sc, out / "bag", mode, wall, loop_s, compute, nodes, code,
-                           run_faults=run_faults, ended_by=ended_by)
+                           run_faults=run_faults, ended_by=ended_by, overrides=a.set or [])
     try:
         (out / "summary.json").write_text(json.dumps(summary, indent=2))
     except OSError as exc:
@@ -279,6 +284,8 @@ def cmd_run(a) -> int:
                     f"{f['safe_state']}"
         else:
             first = "; ".join(map(str, summary["faults"].values()))
+        if f and "controller" in summary["faults"]:  # the watchdog after a failed controller
+            first += f"; controller: {summary['faults']['controller']}"
         print(f"drive-ros: FAULT: {first}; exit {code or 1}; bag {out / 'bag'} is complete up "
               f"to the end of the run", file=sys.stderr)
     return code
@@ -305,7 +312,7 @@ def _warn_disk_space(sc, out: Path) -> None:
 
 def make_summary(sc, bag_dir: Path, mode: str, wall: float, loop_s: float, compute: dict,
                  nodes: dict, code: int, run_faults: list | None = None,
-                 ended_by: str = "duration") -> dict:
+                 ended_by: str = "duration", overrides=()) -> dict:
     """summary.json: wall time includes start-up and discovery; the loop rate excludes them.
 
     ``periods``, ``simulated_time_s`` and the rates come from what was recorded; ``ended_by``
@@ -314,7 +321,8 @@ def make_summary(sc, bag_dir: Path, mode: str, wall: float, loop_s: float, compu
     failed handshake (kind ``handshake``), or None; ``faults``: the fault text of every node's
     end marker, and the launcher's (``run_faults``: nodes that died). ``foreign_messages``:
     messages from outside the run, dropped, per topic; ``references``: the external references
-    received, applied, rejected, dropped (``drive_ros.nodes.references``)."""
+    received, applied, rejected, dropped (``drive_ros.nodes.references``); ``overrides``: the
+    run's ``key=value`` (the plot titles)."""
     from drive_ros.bag.reader import read_signals
     from drive_ros.core.topics import FAULT_CODES
     from drive_ros.report import build_summary
@@ -353,6 +361,7 @@ def make_summary(sc, bag_dir: Path, mode: str, wall: float, loop_s: float, compu
             fault = {"kind": "handshake", "role": role, "message": v.get("fault", "")}
             summary["ended_by"] = "handshake"
     summary["fault"] = fault
+    summary["overrides"] = list(overrides)
     return summary
 
 
@@ -364,15 +373,24 @@ def cmd_info(a) -> int:
 
 
 def cmd_plot(a) -> int:
-    from drive_ros.bag.reader import read_signals
-    from drive_ros.plot import plot_signals
+    """PNG of a bag; the scenario and the overrides come from its run directory."""
+    from drive_ros.api import load_bag
 
-    title = a.title
-    resolved = Path(a.bag).parent / "scenario.yaml"
-    if title is None and resolved.exists():
-        sc = scenario_mod.load(resolved)
-        title = f"{sc['name']}: {sc['reproduces']}"
-    out = plot_signals(read_signals(a.bag), Path(a.out), title=title or str(a.bag))
+    window = a.window
+    if window not in (None, "step"):
+        try:
+            window = tuple(float(x) for x in window.split(","))
+        except ValueError:
+            window = ()
+        if len(window) != 2 or not window[0] < window[1]:
+            _fail(f"--window: expected t0,t1 in s with t0 < t1, or 'step', got {a.window!r}")
+    if not Path(a.bag).is_dir():
+        _fail(f"bag {a.bag} does not exist")
+    try:
+        res = load_bag(a.bag)
+    except scenario_mod.ScenarioError as exc:
+        _fail(f"scenario.yaml beside {a.bag}: {exc}")
+    out = res.plot(Path(a.out), window=window, title=a.title)
     print(f"drive-ros: wrote {out}", file=sys.stderr)
     return 0
 
@@ -599,7 +617,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("plot", help="plot a bag to PNG")
     p.add_argument("bag", type=_directory)
     p.add_argument("--out", required=True, type=_file_out)
-    p.add_argument("--title")
+    p.add_argument("--title", help="replaces the title (default: scenario and what was changed)")
+    p.add_argument("--window", metavar="T0,T1",
+                   help="zoom to t0..t1 (s), or 'step': around the reference step")
     p.set_defaults(func=cmd_plot)
     w = sub.add_parser("sweep", help="run scenario variants over a grid, in parallel processes")
     w.add_argument("scenario")

@@ -423,7 +423,7 @@ class BenchNode(Node):
             if kind == "stop":
                 if s.name not in self.stop_requests:
                     self.stop_requests[s.name] = values.get("reason", "")
-                    self.on_stop_request(s.name)
+                    self.on_stop_request(s.name, fault=values.get("fault") == "1")
                 continue
             if s.name in self.ended_roles:
                 continue
@@ -432,7 +432,7 @@ class BenchNode(Node):
             self.ended_roles[s.name] = values
             self.on_run_end(s.name)
 
-    def on_stop_request(self, role: str) -> None:
+    def on_stop_request(self, role: str, fault: bool = False) -> None:
         """A node asked to end the run (the plant acts on it)."""
 
     def on_run_end(self, role: str) -> None:
@@ -472,10 +472,11 @@ class BenchNode(Node):
     def end_values(self) -> dict:
         return {}
 
-    def request_stop(self, reason: str) -> None:
-        """SIGINT/SIGTERM arrived: ask the plant to end the run at the current period; the end
-        handshake then runs as after the last period (the plant overrides this). Before the
-        run is armed there is nothing to finish: the node ends at once."""
+    def request_stop(self, reason: str, fault: bool = False) -> None:
+        """Ask the plant to end the run at the current period (SIGINT/SIGTERM, or this node
+        failed: ``fault``, then the plant goes to its safe state at once); the end handshake then
+        runs as after the last period (the plant overrides this). Before the run is armed there
+        is nothing to finish: the node ends at once."""
         self.interrupted = True
         if self.done:
             return
@@ -483,7 +484,8 @@ class BenchNode(Node):
             self.done = True
             self.exit_code = EXIT_FAULT
             return
-        self._end_pub.publish(status_msg(0, self.role, {"kind": "stop", "reason": reason}))
+        values = {"kind": "stop", "reason": reason} | ({"fault": "1"} if fault else {})
+        self._end_pub.publish(status_msg(0, self.role, values))
 
     def shutdown(self, interrupted: bool) -> None:
         """Hook run once when the process stops (the recorder closes its bag here)."""

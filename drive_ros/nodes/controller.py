@@ -4,12 +4,18 @@ Subscribes the measurement of t_k (and, in speed control, the speed PI's ``rotor
 u[k+1] stamped t_k+1. In torque control it is the one subscriber of ``torque_ref``
 (std_msgs/Float64, N·m, from any publisher; :mod:`drive_ros.nodes.references`): applied from the
 next period on; non-finite values are rejected and logged, the last valid value is kept.
+
+A controller that fails (``ControllerError``: a plug-in that cannot be built, raises or returns
+garbage) is logged with its class and period and publishes nothing more; it asks the plant to
+stop with a fault, so the plant puts the inverter into its safe state at once (as its watchdog
+would) and ends the run, and this node's end marker carries the error (``fault``): the run exits
+1 with a closed bag.
 """
 from __future__ import annotations
 
-from drive_ros.core.bench import ControllerStage, compute_time_stats
+from drive_ros.core.bench import ControllerError, ControllerStage, compute_time_stats
 
-from .base import BenchNode, StampJoiner, spin_nodes
+from .base import EXIT_FAULT, BenchNode, StampJoiner, spin_nodes
 from .references import WAIT_FOR_PUBLISHERS, ReferenceInput
 
 
@@ -20,6 +26,7 @@ class ControllerNode(BenchNode):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.stage = ControllerStage(self.sc)
+        self.error = ""  # the ControllerError that stopped this controller
         self.make_publishers()
         inputs = ["i_s_abc_meas", "rotor_meas"]
         if self.stage.speed_mode:
@@ -42,12 +49,21 @@ class ControllerNode(BenchNode):
         return "" if self.refs is None else self.refs.missing()
 
     def on_period(self, t_ns: int, inputs: dict) -> None:
+        if self.error:
+            return
         if "rotor_ref" in inputs:
             _, w_ref, tau_ref = inputs["rotor_ref"]
             self.stage.speed_reference(w_ref, tau_ref)
         relays = self.refs.take(t_ns) if self.refs is not None else []
         i_meas, rotor = inputs["i_s_abc_meas"], inputs["rotor_meas"]
-        self.publish_records(relays + self.stage.step(t_ns, i_meas, rotor[0], rotor[1]))
+        try:
+            recs = self.stage.step(t_ns, i_meas, rotor[0], rotor[1])
+        except ControllerError as exc:
+            self.error, self.exit_code = str(exc), EXIT_FAULT
+            self.get_logger().error(self.error)
+            self.request_stop(f"controller failed: {self.error}", fault=True)
+            return
+        self.publish_records(relays + recs)
 
     def finish_run(self, t_end_ns) -> None:
         if self.refs is not None:
@@ -58,6 +74,8 @@ class ControllerNode(BenchNode):
         budget = self.sc["T_s"] - self.sc["sensor"]["conversion_time"]
         stats = compute_time_stats(self.stage.compute_ns, budget)
         values = {f"compute/{k}": v for k, v in stats.items()}
+        if self.error:
+            values["fault"] = self.error
         return values | (self.refs.end_values() if self.refs is not None else {})
 
 

@@ -136,20 +136,25 @@ class PlantNode(BenchNode):
         return "; ".join(f"{reason or 'stop'} ({role})"
                          for role, reason in sorted(self.stop_requests.items())) or "stop"
 
-    def on_stop_request(self, role: str) -> None:
+    def on_stop_request(self, role: str, fault: bool = False) -> None:
         """End the run at the current period: now if the plant waits for nothing, else when the
-        command of the period in progress arrives (``on_command``)."""
+        command of the period in progress arrives (``on_command``). A node that failed (``fault``:
+        the controller, whose command will not come) makes the plant go to its safe state at
+        once, as its watchdog would."""
         self.get_logger().info(f"stop requested by {role} ({self.stop_requests[role]})")
         if self._ended_at is not None:
+            return
+        if fault and self.running and self.waiting_since is None:
+            self.command_missing(self.stop_requests[role])
             return
         if not self.started or (self.running and self.waiting_since is not None):
             self.running = False
             self.end(self.stage.t_ns, ended_by=self._stop_reason())
 
-    def request_stop(self, reason: str) -> None:
+    def request_stop(self, reason: str, fault: bool = False) -> None:
         self.interrupted = True
         self.stop_requests.setdefault(self.role, reason)
-        self.on_stop_request(self.role)
+        self.on_stop_request(self.role, fault)
 
     def safe_state_tail(self) -> None:
         """After a fault: log it, simulate the safe state for a few periods (commands ignored, no
@@ -203,13 +208,18 @@ class PlantNode(BenchNode):
                 self.publish_period()
             return
         if self.running and time.monotonic() - self.last_period_wall > self.command_timeout:
-            # the inverter held u[k] over [t_k, t_k+1); the safe state starts at t_k+1
             self.get_logger().error(f"command for t={self.stage.t_ns + self.T_s_ns} ns missing "
                                     f"after {self.command_timeout} s (watchdog)")
-            self.stage.command(None)
-            self.k += 1
-            self.stage.trip("watchdog")
-            self.publish_period()
+            self.command_missing("command missing")
+
+    def command_missing(self, reason: str) -> None:
+        """The command of the period in progress will not come: the inverter held u[k] over
+        [t_k, t_k+1), the safe state starts at t_k+1 (a watchdog fault)."""
+        self.watchdog_reason = reason
+        self.stage.command(None)
+        self.k += 1
+        self.stage.trip("watchdog")
+        self.publish_period()
 
     def on_run_end(self, role: str) -> None:
         if role == "recorder":

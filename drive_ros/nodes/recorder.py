@@ -212,8 +212,8 @@ class RecorderNode(BenchNode):
             except OSError as exc:
                 self.get_logger().error(f"cannot write {self.report_file}: {exc}")
 
-    def request_stop(self, reason: str) -> None:
-        super().request_stop(reason)
+    def request_stop(self, reason: str, fault: bool = False) -> None:
+        super().request_stop(reason, fault)
         if self.end_wait_start is None:
             self.end_wait_start = time.monotonic()  # the quiet timer runs from the signal on
 
