@@ -240,7 +240,8 @@ def test_external_torque_ref_from_a_separate_publisher(tmp_path):
     iq = controller_params(sc).i_q_for_torque(4.0)
     np.testing.assert_array_equal(sig["i_s_dq_ref"]["y"][k:], iq)
     refs = json.loads((out / "summary.json").read_text())["references"]
-    assert refs == {"received": 2, "applied": 1, "rejected": 1, "dropped": 0, "not_applied": 0}
+    assert refs == {"received": 2, "applied": 1, "rejected": 1, "dropped": 0, "not_applied": 0,
+                    "unheard": 0}
 
 
 def test_sigint_leaves_a_readable_bag(tmp_path):

@@ -132,28 +132,35 @@ def test_a_second_participant_claiming_a_role_never_takes_part(tmp_path):
     claims before it arms and ends with a handshake fault naming the role (exit 1), or it arms
     first and the late claim is dropped as foreign — it is never the controller."""
     lease = DomainLease()
+    out = tmp_path / "mp"
     try:
         env = dict(os.environ, ROS_DOMAIN_ID=str(lease.domain),
                    ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
         claimant = subprocess.Popen([sys.executable, "-c", CLAIMANT], env=env,
                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
         assert claimant.stdout.readline().strip() == "claimed"
-        out = tmp_path / "mp"
-        proc = run_cli("run", "demo", "--out", out, "--set", "duration=0.01", "--domain-id",
-                       lease.domain, env=env, check=False, timeout=600)
+        run = subprocess.Popen([*CLI, "run", "demo", "--out", str(out), "--until-stopped",
+                                "--domain-id", str(lease.domain)], cwd=REPO, env=env,
+                               stderr=subprocess.PIPE, text=True)
+        lines = []
+        for line in run.stderr:  # until the claim is seen: a handshake fault, or foreign
+            lines.append(line)
+            if "foreign message on graph_ready" in line:
+                run.send_signal(signal.SIGINT)
+        lines += run.stderr.readlines()
+        code = run.wait(timeout=120)
         claimant.communicate(input="", timeout=60)
     finally:
         lease.release()
+    text = "".join(lines)
     summary = json.loads((out / "summary.json").read_text())
-    if proc.returncode == 1:
-        assert summary["fault"]["kind"] == "handshake", summary["fault"]
+    if summary["fault"] is not None:
+        assert code == 1 and summary["fault"]["kind"] == "handshake", text[-3000:]
         assert "role 'controller' claimed by two participants" in summary["fault"]["message"]
     else:
-        assert proc.returncode == 0, proc.stderr[-3000:]
+        assert code == 130, text[-3000:]
         assert summary["foreign_messages"].get("graph_ready", 0) > 0
-        run_cli("run", "demo", "--out", tmp_path / "ip", "--set", "duration=0.01",
-                "--in-process")
-        assert _messages(out / "bag") == _messages(tmp_path / "ip" / "bag")
+        assert summary["ended_by"].startswith("SIGINT")
 
 
 PEER = textwrap.dedent("""

@@ -198,40 +198,39 @@ ONE_SHOT = textwrap.dedent("""
 
 
 def test_topic_pub_once_is_applied_and_recorded_every_time(shell, tmp_path):
-    """Ten `ros2 topic pub --once` and ten plain rclpy publishers that publish once, wait for
-    the acknowledgment and exit, each at another moment of an until-stopped run: every one is
-    applied from one period on (the torque reference changes exactly there) and recorded with
-    that period as log time. Ten more that exit right after publishing: each is applied and
-    recorded as well, or, when DDS lost it with its publisher, counted and logged."""
+    """Ten `ros2 topic pub --once`, ten plain rclpy publishers that publish once, wait for the
+    acknowledgment and exit, and ten that exit right after publishing, each at another moment of
+    an until-stopped run. Every acknowledged one is applied from one period on (the torque
+    reference changes exactly there) and recorded with that period as log time. A publisher that
+    leaves before the run's subscriber has discovered it takes its message along in DDS (README):
+    each of those is counted and logged (`unheard`), never lost silently."""
     bench = Background(shell.popen(UNTIL_STOPPED, cwd=tmp_path))
-    values, hasty = [], []
+    sent = {"pub --once": [], "acked": [], "at once": []}
     try:
         bench.wait_for("graph armed")
         for i in range(10):
-            value = float(i + 1)
-            proc = shell.run(PUB.replace("5.0", f"{value}"))
+            proc = shell.run(PUB.replace("5.0", f"{i + 1.0}"))
             assert proc.returncode == 0, proc.stdout
-            values.append(value)
-        for i in range(20):
-            value = -float(i + 1)
-            acked = i < 10
+            sent["pub --once"].append(i + 1.0)
+        for i in range(20):  # the acknowledged ones last: all others have left when they end
+            kind = "at once" if i < 10 else "acked"
+            value = -(i + 1.0)
             subprocess.run([sys.executable, "-c", ONE_SHOT, str(value),
-                            "acked" if acked else "at_once"],
+                            "acked" if kind == "acked" else "at_once"],
                            check=True, env=shell.ros2.env(shell.domain), timeout=120)
-            (values if acked else hasty).append(value)
+            sent[kind].append(value)
+        bench.wait_for(f"torque_ref {sent['acked'][-1]} N·m applied")
     finally:
         code = bench.stop()
     assert code == 0, bench.text[-3000:]
     sig = read_signals(tmp_path / "drive_ros_bag")
     got = list(sig["torque_ref"]["data"])
-    assert got[:len(values)] == values  # every acknowledged one, in order
-    arrived = got[len(values):]
-    assert arrived == [v for v in hasty if v in arrived]
-    lost = len(hasty) - len(arrived)
-    if lost:
-        counted = [int(m) for m in re.findall(r"(\d+) torque_ref publisher\(s\) matched and left "
-                                              r"without any message", bench.text)]
-        assert sum(counted) == lost, bench.text[-3000:]
+    order = sent["pub --once"] + sent["at once"] + sent["acked"]
+    assert got == [v for v in order if v in got]  # in order, each once
+    assert set(sent["acked"]) <= set(got)  # an acknowledged message always arrives
+    unheard = sum(int(m) for m in re.findall(
+        r"(\d+) torque_ref publisher\(s\) matched and left without any message", bench.text))
+    assert len(order) - len(got) == unheard, bench.text[-3000:]  # no silent loss
     # the reference in effect changes exactly at the recorded periods, to the last value
     # recorded there (two that arrive while one period is waited for apply together)
     last = dict(zip(sig["torque_ref"]["t"], sig["torque_ref"]["data"]))

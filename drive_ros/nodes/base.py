@@ -78,7 +78,7 @@ PARENT_DEATH_DRAIN = 1.5  # s (wall)
 # of the group, and ros2 launch forwards it once more); a later one stops at once.
 SIGNAL_REPEAT = 1.0  # s (wall)
 RCLError = _rclpy.RCLError
-CONFIG_ERROR_LINGER = 2.0  # s (wall) a node that cannot start waits to tell the others
+CONFIG_ERROR_LINGER = 10.0  # s (wall) a node that cannot start waits, at most, to tell the others
 # The recorder's progress, read by the plant for back-pressure; graph control, not recorded.
 PROGRESS_TOPIC = "recorder_progress"
 PROGRESS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
@@ -210,7 +210,8 @@ class BenchNode(Node):
             self.params = self._declare(PARAMS + self.NODE_PARAMS)
             self.configure()
         except ConfigError as exc:
-            self._tell_config_error(str(exc))
+            if self.role in getattr(self, "roles", (self.role,)):  # a role the run waits for
+                self._tell_config_error(str(exc))
             raise
         subscribe_with_sender(self, MSG_TYPES["status"], "graph_ready", self._on_ready_marker,
                               CONTROL_QOS)
@@ -273,11 +274,13 @@ class BenchNode(Node):
         return SetParametersResult(successful=True)
 
     def _tell_config_error(self, text: str) -> None:
-        """Publish a ``config_error`` marker so the rest of the graph ends at once; wait up to
-        CONFIG_ERROR_LINGER s for the others to match and acknowledge it."""
+        """Publish a ``config_error`` marker so the rest of the graph ends at once; wait until
+        the other roles (or, without a scenario, one node) have matched and acknowledged it, at
+        most CONFIG_ERROR_LINGER s."""
         self._end_pub.publish(status_msg(0, self.role, {"kind": "config_error"}, 2, text))
+        others = max(1, len(getattr(self, "roles", ())) - 1)
         deadline = time.monotonic() + CONFIG_ERROR_LINGER
-        while self._end_pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+        while self._end_pub.get_subscription_count() < others and time.monotonic() < deadline:
             time.sleep(0.05)
         self._end_pub.wait_for_all_acked(Duration(seconds=max(0.0, deadline - time.monotonic())))
 
@@ -415,7 +418,7 @@ class BenchNode(Node):
             values = {kv.key: kv.value for kv in s.values}
             kind = values.get("kind", "end")
             if kind == "config_error":  # from a node that never joined: trusted before start
-                if not self.is_armed and not self.done:
+                if not self.is_armed and not self.done and s.name in self.roles:
                     self.fail(f"{s.name} could not start: {s.message}")
                 continue
             if not self.accept("run_end", s.name, sender):
