@@ -154,8 +154,8 @@ def test_a_second_participant_claiming_a_role_never_takes_part(tmp_path):
         lease.release()
     text = "".join(lines)
     summary = json.loads((out / "summary.json").read_text())
-    if summary["fault"] is not None:
-        assert code == 1 and summary["fault"]["kind"] == "handshake", text[-3000:]
+    if summary["fault"] is not None:  # (the SIGINT may have come meanwhile)
+        assert code in (1, 130) and summary["fault"]["kind"] == "handshake", text[-3000:]
         assert "role 'controller' claimed by two participants" in summary["fault"]["message"]
     else:
         assert code == 130, text[-3000:]

@@ -139,7 +139,9 @@ class RecorderNode(BenchNode):
             self.progress_pub.publish(ClockMsg(clock=stamp(max(0, self.watermark))))
 
     def on_run_end(self, role: str) -> None:
-        if self.handshake_failed(role):  # shutdown closes the (empty) bag
+        info = self.ended_roles[role]
+        if info.get("ended_by") == "handshake":  # the run cannot start: close the empty bag
+            self.close_and_end(f"{role}: {info.get('_message', '')}")
             return
         if self.end_wait_start is None:
             self.end_wait_start = time.monotonic()
