@@ -83,9 +83,8 @@ def test_a_held_voltage_drives_the_current_of_the_voltage_minus_the_dead_time_er
 
 
 def test_dead_time_needs_the_dc_link_voltage():
-    sc = scenario.load(SCENARIOS / "fig2_8a_pi_nominal.yaml", ["inverter.dead_time=2e-6"])
-    with pytest.raises(ValueError, match="inverter.u_dc"):
-        PlantStage(sc)
+    with pytest.raises(scenario.ScenarioError, match="^inverter.u_dc: is required with"):
+        scenario.load(SCENARIOS / "fig2_8a_pi_nominal.yaml", ["inverter.dead_time=2e-6"])
 
 
 def test_without_dead_time_the_bench_is_unchanged():

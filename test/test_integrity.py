@@ -237,6 +237,14 @@ def _alive(pid: int) -> bool:
         return False
 
 
+def _flock_holders(path: Path) -> set[int]:
+    """PIDs that /proc/locks names for flocks on ``path`` (the process that took the lock, even
+    when it is gone and an inherited descriptor keeps the lock)."""
+    inode = os.stat(path).st_ino
+    return {int(f[4]) for f in (line.split() for line in Path("/proc/locks").read_text().splitlines())
+            if len(f) > 5 and f[1] == "FLOCK" and f[5].rsplit(":", 1)[-1] == str(inode)}
+
+
 def test_killing_the_launcher_ends_its_nodes_and_keeps_the_domain_until_they_are_gone(tmp_path):
     out = tmp_path / "orphan"
     env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
@@ -267,7 +275,10 @@ def test_killing_the_launcher_ends_its_nodes_and_keeps_the_domain_until_they_are
                 pass
             time.sleep(0.02)
         assert not [p for p in freed_while_alive if p], freed_while_alive
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # free once the last node is gone
+        try:  # free once the last node is gone
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:  # or already taken by a run that started in the meantime
+            assert cli.pid not in _flock_holders(lock), "the domain lease outlived its nodes"
     finally:
         os.close(fd)
     assert (out / "bag" / "metadata.yaml").exists()  # SIGHUP: the run ended, the bag closed

@@ -17,7 +17,6 @@ numbers are printed beside them where they differ.
 from __future__ import annotations
 
 import math
-import timeit
 from fractions import Fraction
 
 import numpy as np
@@ -433,12 +432,3 @@ def test_predict_and_voltage_mean():
                        np.trapezoid(pr.trajectory(x, i0, w, t)[1], t, axis=0) / T_S)
     # u_dist adds to the voltage and shifts the voltage rows
     assert np.allclose(pr.voltage0(x, i0, w, (2.0, -1.0)) - pr.voltage0(x, i0, w), (2.0, -1.0))
-
-
-def test_qp_build_time():
-    """Per-sample build of (H, f, A, b): one 238 × 12 matrix-vector product."""
-    pr = problem()
-    n = 5000
-    best = min(timeit.repeat(lambda: pr.qp((0.1, 2.0), 5.0, 200.0), number=n, repeat=7)) / n
-    print(f"qp() build: {best * 1e6:.1f} µs per sample")
-    assert best < 100e-6

@@ -191,6 +191,24 @@ def test_rl_step_small_argument_branch_and_symmetry():
     assert a[0] == b[0] and a[1] == -b[1] and a[2] == -b[2]
 
 
+@pytest.mark.parametrize("R", [40.0, 1e3, 1e6])
+def test_stiff_discretization_neither_overflows_nor_cancels(R):
+    """‖A‖h from about 1 to 1e8 (a controller model with R_s = 1e6 Ω, say): cosh and sinh alone
+    overflow there and e^(mh) C - 1 cancels; Φ, Γ and the held-vector map X still equal expm."""
+    L_d, L_q, h = 4.8e-3, 7.2e-3, 30.769e-6
+    for w in (0.0, 100.0, 3e4):
+        A = np.zeros((6, 6))
+        A[:2, :2], A[:2, 2:4], A[:2, 4:] = _system(R, L_d, L_q, w), np.eye(2), np.diag(
+            [1 / L_d, 1 / L_q])
+        A[4, 5], A[5, 4] = w, -w
+        E = expm(A * h)
+        phi, gam = rl_step(R, L_d, L_q, w, h)
+        _, X, _ = rotating_input(R, L_d, L_q, w, h)
+        for got, ref in ((phi, E[:2, :2]), (gam, E[:2, 2:4]), (X, E[:2, 4:])):
+            np.testing.assert_allclose(np.reshape(got, (2, 2)), ref, rtol=0,
+                                       atol=1e-12 * np.abs(ref).max())
+
+
 def test_mpc_prediction_is_the_exact_discretization_of_its_model():
     """MPCProblem.predict (2.29) in closed form vs expm of the controller model (5.7)/(5.8)."""
     rng = np.random.default_rng(5)

@@ -321,7 +321,7 @@ OHM, HENRY, VOLTSEC, VOLT, AMP = 1e-6, 1e-7, 1e-4, 1e-3, 1e-3
 NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}")
 
 SCHEMA: dict[str, Any] = {
-    "name": F("str", "unnamed", doc="name of the run (output directory, report rows)"),
+    "name": F("name", "unnamed", doc="name of the run (output directory, report rows)"),
     "description": F("str", "", doc="what the scenario does"),
     "reproduces": F("str", "", doc="the seed's figure or section it reproduces"),
     "seed_reports": F("str", "", doc="what the seed reports for it, in words"),
@@ -485,7 +485,7 @@ SCHEMA: dict[str, Any] = {
         },
         "u_max": _pos(None, "V", "voltage circle the controller keeps to", optional=True,
                       none="the inverter's linear range", lo=VOLT),
-        "u_limit": F("floats2", None, lo=0.0, lo_open=True, optional=True, unit="V",
+        "u_limit": F("floats2", None, lo=VOLT, optional=True, unit="V",
                      doc="deadbeat's rectangular limit [U_d, U_q] (3.11)/(3.12)",
                      none="U_d = 0.2 u_max, corners on the controller's voltage circle"),
         "angle_advance": F("float", 1.5, lo=-10.0, hi=10.0, unit="T_s",
@@ -859,6 +859,8 @@ def _check_consistency(sc: dict) -> None:
         raise ScenarioError("inverter.u_max", "is required for limit: circle")
     if inv["limit"] == "hexagon" and inv["u_dc"] is None:
         raise ScenarioError("inverter.u_dc", "is required for limit: hexagon")
+    if inv["dead_time"] > 0.0 and inv["u_dc"] is None:
+        raise ScenarioError("inverter.u_dc", "is required with inverter.dead_time")
     refs = sc["references"]
     if refs["torque"] is not None and refs["i_q"] is not None:
         raise ScenarioError("references.i_q", "give either references.torque or references.i_q")
@@ -1143,6 +1145,7 @@ def _range(f: F) -> str:
     b = ", ".join(bounds)
     text = {
         "float": f"number {b}", "int": f"integer {b}", "bool": "true / false", "str": "text",
+        "name": "plain name: letters, digits, `_`, `.`, `-` (at most 100, no `..`)",
         "choice": "one of " + ", ".join(f"`{c}`" for c in f.choices),
         "floats2": f"[2 numbers{', each ' + b if b else ''}]",
         "floats3": f"[3 numbers{', each ' + b if b else ''}]",

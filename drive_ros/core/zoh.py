@@ -40,6 +40,14 @@ def _phi(a: float, b: float, c: float, d: float, h: float):
     """``(Φ, Φ - I)`` of ``A = (a, b, c, d)`` over ``h`` (module docstring)."""
     m, dl = 0.5 * (a + d), 0.5 * (a - d)
     q = dl * dl + b * c
+    if q > 0.0 and math.sqrt(q) * h >= 1.0:
+        # stiff (‖A‖h large): cosh, sinh and e^(mh) over- and underflow apart, so form
+        # e^(mh) C and e^(mh) S from the eigenvalues m ± √q, both ≤ 0 for R ≥ 0
+        r = math.sqrt(q)
+        ep, em = math.expm1((m + r) * h), math.expm1((m - r) * h)
+        diag, eS = 0.5 * (ep + em), 0.5 * (ep - em) / r
+        dm = (diag + eS * dl, eS * b, eS * c, diag - eS * dl)
+        return (dm[0] + 1.0, dm[1], dm[2], dm[3] + 1.0), dm
     if q > 0.0:
         r = math.sqrt(q)
         x = r * h
