@@ -197,8 +197,11 @@ def cmd_run(a) -> int:
     from drive_ros.core.bench import compute_time_stats, n_periods
     from drive_ros.core.control.contract import ControllerError
 
+    from drive_ros.bag.recording import bag_compression
+
     try:
         launcher.timeouts()
+        bag_compression()
     except ValueError as exc:
         _fail(str(exc))
     if not a.in_process and a.domain_id is None:
@@ -312,9 +315,14 @@ def _warn_disk_space(sc, out: Path) -> None:
 
 def make_summary(sc, bag_dir: Path, mode: str, wall: float, loop_s: float, compute: dict,
                  nodes: dict, code: int, run_faults: list | None = None,
-                 ended_by: str = "duration", overrides=()) -> dict:
+                 ended_by: str = "duration", overrides=(), signals=None) -> dict:
     """summary.json: wall time includes start-up and discovery; the loop rate excludes them.
 
+    The metrics come from ``signals`` (``read_signals`` layout), by default the columns the run
+    collected while it went (``drive_ros.core.summary.StreamSummary``, saved beside the bag as
+    ``summary_signals.npz`` by the recorder or the in-process run), not from reading the bag
+    back; only if that file is missing (its writer died after closing the bag) are those
+    columns read from the bag.
     ``periods``, ``simulated_time_s`` and the rates come from what was recorded; ``ended_by``
     says what ended the run (``duration``, ``fault``, a signal or stop request, ``handshake``).
     ``fault``: the bag's ``fault`` record (kind, time, period, value, threshold, safe state), a
@@ -323,11 +331,18 @@ def make_summary(sc, bag_dir: Path, mode: str, wall: float, loop_s: float, compu
     messages from outside the run, dropped, per topic; ``references``: the external references
     received, applied, rejected, dropped (``drive_ros.nodes.references``); ``overrides``: the
     run's ``key=value`` (the plot titles)."""
-    from drive_ros.bag.reader import read_signals
+    from drive_ros.core.summary import STREAM_FILE, load_stream_summary, summary_columns
     from drive_ros.core.topics import FAULT_CODES
     from drive_ros.report import build_summary
 
-    signals = read_signals(bag_dir)
+    if signals is None:
+        stream = Path(bag_dir).parent / STREAM_FILE
+        if stream.is_file():
+            signals = load_stream_summary(stream)
+        else:
+            from drive_ros.bag.reader import read_signals
+
+            signals = read_signals(bag_dir, topics=summary_columns(sc))
     summary = build_summary(sc, signals, mode, wall, loop_s, compute, nodes, code, bag_dir)
     roles = nodes.get("roles", {})
     summary["ended_by"] = ended_by

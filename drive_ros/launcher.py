@@ -317,25 +317,21 @@ def _signal_alive(procs, sig) -> None:
 
 
 def run_in_process(sc: dict, bag_dir: Path, progress=None):
-    """Run the in-process stepper and write its records to a bag exactly as the recorder would.
+    """Run the in-process stepper and write its records to a bag exactly as the recorder would;
+    the columns of summary.json (``drive_ros.core.summary.StreamSummary``) go beside the bag
+    (``STREAM_FILE``), as the recorder writes them beside ``nodes.json``.
 
     A protection trip ends the run as in the graph (``drive_ros.core.stepper.run``).
     """
-    from drive_ros.bag.cdr import encode
     from drive_ros.bag.recording import open_recording
+    from drive_ros.core.summary import STREAM_FILE, StreamSummary
 
     topics = [t for t in topic_table(sc) if not t.relay_of]
-    table = {t.name: t for t in topics}
-    recording = open_recording(bag_dir, topics, 0, period_ns(sc))
-
-    def sink(recs):
-        for topic, t_ns, values in recs:
-            t = table[topic]
-            recording.add(topic, encode(t.kind, t_ns, values, t.frame), t_ns)
-        recording.advance(min(t for _, t, _ in recs))
-
+    collector = StreamSummary(sc)
+    recording = open_recording(bag_dir, topics, 0, period_ns(sc), collector=collector)
     try:
-        bench = run_stepper(sc, sink=sink, progress=progress)
+        bench = run_stepper(sc, sink=recording.add_records, progress=progress)
     finally:
         recording.close()
+        collector.save(Path(bag_dir).parent / STREAM_FILE)
     return bench

@@ -325,14 +325,12 @@ def test_scenario_runs_and_its_summary_carries_its_figure_metric(name):
             {"order": 12, "psi_d": 0.0, "psi_q": 0.0001, "phase": 0.0}]
 
 
-def test_cli_summary_includes_the_figure_metrics(monkeypatch, tmp_path):
-    """drive-ros run writes these summaries into summary.json (make_summary reads the bag; here the
-    bag reader is replaced by the stepper's signals, which equal a bag's bit for bit)."""
-    import drive_ros.bag.reader as reader
+def test_cli_summary_includes_the_figure_metrics(tmp_path):
+    """drive-ros run writes these summaries into summary.json (make_summary takes the columns the
+    run collected; here the stepper's signals, which equal a bag's bit for bit)."""
     from drive_ros.cli import make_summary
 
     sc, sig = simulate("fig4_12b_mixed_ping")
-    monkeypatch.setattr(reader, "read_signals", lambda _bag: sig)
-    out = make_summary(sc, tmp_path / "bag", "in-process", 1.0, 1.0, {}, {}, 0)
+    out = make_summary(sc, tmp_path / "bag", "in-process", 1.0, 1.0, {}, {}, 0, signals=sig)
     assert out["ping"] == figure("fig4_12b_mixed_ping", "ping")
     assert out["step"]["signal"] == "i_q" and "ripple" not in out

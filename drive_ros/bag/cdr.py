@@ -64,31 +64,45 @@ def _vec3_layout(frame_id: str) -> tuple[struct.Struct, bytes]:
     return struct.Struct(f"<4siII{len(raw)}s{pad}x3d"), raw
 
 
-def encode(kind: str, t_ns: int, values, frame_id: str = "", joint: str = "rotor") -> bytes:
-    """CDR bytes of a record ``(t_ns, values)`` of kind ``vec3``, ``joint`` or ``scalar``."""
+@functools.cache
+def encoder(kind: str, frame_id: str = "", joint: str = "rotor"):
+    """``encode`` for one kind and frame: a function ``(t_ns, values) -> bytes`` (the layout is
+    looked up once; one ``struct`` pack per message)."""
     if kind == "vec3":
-        layout, raw = _vec3_layout(frame_id)
-        sec, nsec = divmod(t_ns, 1_000_000_000)
-        return layout.pack(ENCAPSULATION_LE, sec, nsec, len(raw), raw, *values)
-    if not frame_id and joint == "rotor":
-        sec, nsec = divmod(t_ns, 1_000_000_000)
-        if kind == "joint":
-            return _JOINT.pack(ENCAPSULATION_LE, sec, nsec, 1, _NUL4, 1, 6, b"rotor\x00",
-                               1, values[0], 1, values[1], 1, values[2])
-        if kind == "scalar":
-            return _SCALAR.pack(ENCAPSULATION_LE, values[0])
-    o = _Out()
-    if kind == "joint":
+        pack, raw = _vec3_layout(frame_id)
+        pack, n = pack.pack, len(raw)
+
+        def vec3(t_ns: int, values) -> bytes:
+            return pack(ENCAPSULATION_LE, t_ns // 1_000_000_000, t_ns % 1_000_000_000, n, raw,
+                        *values)
+        return vec3
+    if not frame_id and joint == "rotor" and kind == "joint":
+        pack = _JOINT.pack
+
+        def rotor(t_ns: int, values) -> bytes:
+            return pack(ENCAPSULATION_LE, t_ns // 1_000_000_000, t_ns % 1_000_000_000, 1, _NUL4,
+                        1, 6, b"rotor\x00", 1, values[0], 1, values[1], 1, values[2])
+        return rotor
+    if kind == "scalar":
+        pack = _SCALAR.pack
+        return lambda t_ns, values: pack(ENCAPSULATION_LE, values[0])
+    if kind != "joint":
+        raise ValueError(f"no canonical CDR for kind {kind!r}")
+
+    def general(t_ns: int, values) -> bytes:
+        o = _Out()
         o.header(t_ns, frame_id)
         o.pack("<I", 1)
         o.string(joint)
         for v in values:
             o.doubles([v])
-    elif kind == "scalar":
-        o.body += struct.pack("<d", values[0])
-    else:
-        raise ValueError(f"no canonical CDR for kind {kind!r}")
-    return o.bytes()
+        return o.bytes()
+    return general
+
+
+def encode(kind: str, t_ns: int, values, frame_id: str = "", joint: str = "rotor") -> bytes:
+    """CDR bytes of a record ``(t_ns, values)`` of kind ``vec3``, ``joint`` or ``scalar``."""
+    return encoder(kind, frame_id, joint)(t_ns, values)
 
 
 class _In:

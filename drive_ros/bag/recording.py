@@ -10,17 +10,24 @@ per-period topic is complete). One that arrives later than that is still written
 
 Chunks are completed at fixed multiples of ``chunk_ns`` of simulated time (so chunk boundaries,
 too, depend only on the data), which bounds what a killed recorder can lose (``recording_bounds``).
+They are compressed as ``DRIVE_ROS_BAG_COMPRESSION`` says (``bag_compression``; default zstd).
+
+A ``collector`` (``drive_ros.core.summary.StreamSummary``) gets every written message of the
+topics it asks for, as values, in the bag's order: summary.json comes from it, not from reading
+the bag back.
 """
 from __future__ import annotations
 
-import heapq
+import os
+from bisect import bisect_left, bisect_right
 from dataclasses import dataclass
+from operator import itemgetter
 
 from drive_ros.core.topics import DATA_DEPTH
 
-from .cdr import TYPE_NAMES
-from .schemas import qos_profile_yaml
-from .writer import BagWriter
+from .cdr import TYPE_NAMES, decode, encode, encoder
+from .schemas import canonical_cdr, qos_profile_yaml
+from .writer import COMPRESSIONS, BagWriter
 
 # The QoS the bench publishers offer (drive_ros.nodes.messages), as the bag records it.
 DATA_QOS_YAML = qos_profile_yaml("reliable", "volatile", "keep_last", DATA_DEPTH)
@@ -51,51 +58,131 @@ def recording_bounds(T_s_ns: int) -> RecordingBounds:
                            chunk=step)
 
 
+COMPRESSION_ENV = "DRIVE_ROS_BAG_COMPRESSION"
+DEFAULT_COMPRESSION = "zstd"  # BENCHMARKS.md, "Bag writing": 3.7 times smaller for 9 % more time
+
+
+def bag_compression(env=None) -> str:
+    """The chunk compression of recorded bags: ``DRIVE_ROS_BAG_COMPRESSION`` (``none``,
+    ``zstd`` or ``lz4``), else ``DEFAULT_COMPRESSION``. ValueError naming the variable for any
+    other value (the CLI checks it before anything starts)."""
+    value = (os.environ if env is None else env).get(COMPRESSION_ENV) or DEFAULT_COMPRESSION
+    if value not in COMPRESSIONS:
+        raise ValueError(f"{COMPRESSION_ENV} must be one of {', '.join(COMPRESSIONS)}, got "
+                         f"{value!r}")
+    return value
+
+
+_KEY = itemgetter(0)
+_RANK_BITS = 12  # sort key = log time << _RANK_BITS | channel id (fewer than 4096 channels)
+
+
 class SortedRecording:
-    """Sorts messages by (log_time, topic rank, arrival order) before writing them."""
+    """Sorts messages by (log_time, topic rank, arrival order) before writing them.
+
+    ``topic_order`` names the writer's channels in the order they were added (the channel id
+    is the rank), ``names`` their names in the bag (default: the same). Messages of the topics in
+    ``canonical`` are stored as given (``drive_ros.bag.cdr.encode`` bytes), the others in
+    canonical form (``schemas.canonical_cdr``). ``kinds``: the record kind of each topic
+    (``drive_ros.bag.cdr``), for the ``collector`` and ``add_records``."""
 
     def __init__(self, writer: BagWriter, topic_order: list[str], margin_ns: int, chunk_ns: int,
-                 canonical: frozenset[str] = frozenset(), names: dict[str, str] | None = None):
+                 canonical: frozenset[str] = frozenset(), names: dict[str, str] | None = None,
+                 kinds: dict[str, str] | None = None, frames: dict[str, str] | None = None,
+                 collector=None):
         self.writer = writer
-        self.rank = {name: i for i, name in enumerate(topic_order)}
-        self.names = names or {}
+        names, kinds, frames = names or {}, kinds or {}, frames or {}
+        info = {n: writer.channel(names.get(n, n)) for n in topic_order}
+        self.channel = {n: channel for n, (channel, _) in info.items()}
+        if list(self.channel.values()) != sorted(self.channel.values()) or \
+                len(self.channel) >= 1 << _RANK_BITS:
+            raise ValueError("topic_order must list the writer's channels in the order added")
+        self.types = {n: type_name for n, (_, type_name) in info.items()}
         self.margin_ns = margin_ns
         self.chunk_ns = chunk_ns
         self.next_chunk_ns = chunk_ns
-        self.heap: list = []
-        self.arrival = 0
+        # (sort key, log time, channel, data, values or None), sorted by key: the sort is
+        # stable, so equal keys keep their arrival order
+        self.pending: list[tuple] = []
         self.written_until = -1
         self.flushed_until = -1  # stamp up to which the bag is on disk in complete chunks
         self.late = 0
         self.closed = False
         self.canonical = canonical  # topics whose bytes come from drive_ros.bag.cdr.encode
+        self.encoders = {n: (self.channel[n], encoder(kinds[n], frames.get(n, "")))
+                         for n in topic_order if n in kinds and n in canonical}
+        self.collector = collector
+        self.collect = {self.channel[n]: (n, kinds.get(n)) for n in
+                        (collector.columns if collector is not None else ()) if n in self.channel}
 
-    def add(self, topic: str, data: bytes, log_time_ns: int) -> None:
+    def add(self, topic: str, data: bytes, log_time_ns: int, values=None) -> None:
+        """Queue one message; ``values``: its record's values if the caller has them (else the
+        collector decodes ``data``)."""
         if log_time_ns < self.written_until:
             self.late += 1
-        heapq.heappush(self.heap, (log_time_ns, self.rank[topic], self.arrival, topic, data))
-        self.arrival += 1
+        if topic not in self.canonical:
+            data = canonical_cdr(self.types[topic], data)
+        channel = self.channel[topic]
+        self.pending.append((log_time_ns << _RANK_BITS | channel, log_time_ns, channel, data,
+                             values))
+
+    def add_records(self, recs) -> None:
+        """Queue records ``(topic, t_ns, values)`` of topics in ``canonical`` (the in-process
+        stepper's, ``drive_ros.core.bench.Record``), encoded with ``drive_ros.bag.cdr.encoder``,
+        and write, whenever they start a new chunk, everything before it: the bag is the one
+        that ``add(topic, encode(...), t_ns)`` and an ``advance`` per period would give."""
+        pending, encoders = self.pending, self.encoders
+        lo = None
+        for topic, t, values in recs:
+            channel, encode = encoders[topic]
+            pending.append((t << _RANK_BITS | channel, t, channel, encode(t, values), values))
+            if lo is None or t < lo:
+                lo = t
+        if lo is not None:
+            if lo < self.written_until:
+                self.late += sum(1 for _, t, _ in recs if t < self.written_until)
+            if lo >= self.next_chunk_ns:
+                self.advance(lo - 1 + self.margin_ns)
 
     def advance(self, now_ns: int) -> None:
         """Write everything stamped at or before ``now_ns - margin_ns``."""
-        limit = now_ns - self.margin_ns
-        heap = self.heap
-        while heap and heap[0][0] <= limit:
-            t, _, _, topic, data = heapq.heappop(heap)
+        pending = self.pending
+        if not pending:
+            return
+        pending.sort(key=_KEY)
+        n = bisect_right(pending, (now_ns - self.margin_ns) << _RANK_BITS | 0xFFF, key=_KEY)
+        if n == 0:
+            return
+        ready = pending[:n]
+        del pending[:n]
+        i = 0
+        while i < n:
+            t = ready[i][1]
             if t >= self.next_chunk_ns:
                 self.writer.end_chunk()
                 self.flushed_until = self.written_until
                 self.next_chunk_ns = (t // self.chunk_ns + 1) * self.chunk_ns
-            self.writer.write(self.names.get(topic, topic), data, t, t,
-                              canonical=topic in self.canonical)
-            self.written_until = t
+            j = bisect_left(ready, self.next_chunk_ns << _RANK_BITS, lo=i, key=_KEY)
+            part = ready[i:j] if i or j < n else ready
+            self.writer.write_sorted(part)
+            if self.collect:
+                self._collect(part)
+            self.written_until = ready[j - 1][1]
+            i = j
+
+    def _collect(self, messages) -> None:
+        collect, add = self.collect, self.collector.add
+        for _, t, channel, data, values in messages:
+            if channel in collect:
+                topic, kind = collect[channel]
+                add(topic, t, values if values is not None else decode(kind, data)[1])
 
     def close(self) -> None:
         if self.closed:
             return
         self.closed = True
-        if self.heap:
-            self.advance(max(item[0] for item in self.heap) + self.margin_ns)
+        if self.pending:
+            self.advance(max(item[1] for item in self.pending) + self.margin_ns)
         self.writer.close()
 
     def abandon(self) -> None:
@@ -110,24 +197,26 @@ RECORD_OVERHEAD = 31 + 16  # bytes per message beside its data: MCAP record and 
 def estimated_bag_bytes(topics, periods: int) -> int:
     """About how large the bag of ``periods`` periods gets: every per-period topic's message
     (``drive_ros.bag.cdr.encode`` sizes) with its MCAP overhead, once per period."""
-    from .cdr import encode
-
     per_period = sum(len(encode(t.kind, 0, (0.0, 0.0, 0.0), t.frame)) + RECORD_OVERHEAD
                      for t in topics if t.rate == "T_s" and t.publisher != "external")
     return per_period * periods
 
 
 def open_recording(bag_dir, topics, margin_ns: int, T_s_ns: int,
-                   names: dict[str, str] | None = None) -> SortedRecording:
+                   names: dict[str, str] | None = None, collector=None,
+                   compression: str | None = None) -> SortedRecording:
     """A bag with one channel per topic of the table (``drive_ros.core.topics``), in table order,
-    chunked as ``recording_bounds(T_s_ns)`` says. ``names``: fully qualified name per topic
-    (default ``/<name>``)."""
+    chunked as ``recording_bounds(T_s_ns)`` says and compressed as ``compression`` (default
+    ``bag_compression()``). ``names``: fully qualified name per topic (default ``/<name>``);
+    ``collector``: gets the written values of the topics in its ``columns``."""
     names = names or {t.name: f"/{t.name}" for t in topics}
-    writer = BagWriter(bag_dir, chunk_size=CHUNK_BYTES_MAX)
+    writer = BagWriter(bag_dir, chunk_size=CHUNK_BYTES_MAX,
+                       compression=compression or bag_compression())
     for t in topics:
         writer.add_topic(names[t.name], TYPE_NAMES[t.kind],
                          DATA_QOS_YAML if t.stamped else REF_QOS_YAML)
     stamped = frozenset(t.name for t in topics if t.stamped)  # published as cdr.encode bytes
     chunk_ns = recording_bounds(T_s_ns).chunk * T_s_ns
     return SortedRecording(writer, [t.name for t in topics], margin_ns, chunk_ns,
-                           canonical=stamped, names=names)
+                           canonical=stamped, names=names, kinds={t.name: t.kind for t in topics},
+                           frames={t.name: t.frame for t in topics}, collector=collector)

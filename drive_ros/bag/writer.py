@@ -1,9 +1,23 @@
 """Deterministic rosbag2-layout MCAP writer (``metadata.yaml`` + ``<dirname>_0.mcap``).
 
-What is written follows rosbag2's MCAP storage plugin (kilted): header profile ``ros2``, no chunk
-compression, one ``ros2msg`` schema per type, one ``cdr`` channel per topic with metadata
-``offered_qos_profiles`` (YAML string) and ``topic_type_hash``, a ``rosbag2`` metadata record
-with key ``serialized_metadata``, and a version 9 ``metadata.yaml``.
+What is written follows rosbag2's MCAP storage plugin (kilted): header profile ``ros2``, one
+``ros2msg`` schema per type, one ``cdr`` channel per topic with metadata ``offered_qos_profiles``
+(YAML string) and ``topic_type_hash``, a ``rosbag2`` metadata record with key
+``serialized_metadata``, and a version 9 ``metadata.yaml``. Chunks are stored uncompressed or
+compressed with ``zstd`` or ``lz4`` (``COMPRESSIONS``), as rosbag2's MCAP storage writes them with
+a storage configuration that asks for chunk compression; ``metadata.yaml`` then says
+``compression_format: ''`` as rosbag2 does (that field is for rosbag2's own file or message
+compression, not the storage's chunk compression).
+
+The records are laid out exactly as the ``mcap`` library's ``Writer`` lays them out (schemas and
+channels at the start of the first chunk, a message index per channel after each chunk, the
+summary section with schemas, channels, statistics, chunk, attachment and metadata indexes and
+summary offsets): with the same calls and no or ``lz4`` compression the file is byte-identical
+to that writer's (tested). The message records are packed here instead of by ``mcap``, because
+that library's per-message work (a record object and ten small stream writes) costs more than
+the simulation of a period: a message is one ``struct`` pack into the chunk in progress, and a
+chunk reaches the file with one ``write`` when it is completed. The other records are the
+``mcap`` library's own (``mcap.records``).
 
 Determinism: the output depends only on the sequence of calls and their arguments (no wall-clock
 time, no random ids, fixed library string), so equal call sequences give byte-identical files.
@@ -18,21 +32,40 @@ to its last full chunk.
 """
 from __future__ import annotations
 
+import functools
 import os
+import struct
+import zlib
+from collections.abc import Iterable
 from pathlib import Path
 
+import lz4.frame
 import yaml
-from mcap.writer import CompressionType, Writer
+import zstandard
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import (Channel, ChunkIndex, DataEnd, Footer, Header, Metadata, MetadataIndex,
+                          Schema, Statistics, SummaryOffset)
 
 from .schemas import canonical_cdr, msg_definition, type_hash
 
-__all__ = ["BagWriter", "LIBRARY", "CHUNK_SIZE"]
+__all__ = ["BagWriter", "LIBRARY", "CHUNK_SIZE", "COMPRESSIONS", "ZSTD_LEVEL"]
 
 LIBRARY = "drive_ros"
 """MCAP header library string (fixed, so output is deterministic)."""
 CHUNK_SIZE = 256 * 1024
 """Default uncompressed chunk size (bytes) after which a chunk is completed and flushed."""
+COMPRESSIONS = ("none", "zstd", "lz4")
+"""Chunk compressions: the MCAP ``compression`` strings ``''``, ``zstd`` and ``lz4`` (LZ4 frame)."""
+ZSTD_LEVEL = 1
+"""zstd level: the ``mcap`` C++ library's default level, which rosbag2's MCAP storage uses."""
+_Loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml's parser where it is built
 _EMPTY_START_NS = 2**63 - 1  # rosbag2's starting_time of a bag without messages (time_point max)
+_MAGIC = b"\x89MCAP0\r\n"
+_MESSAGE = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log/publish time
+_MESSAGE_HEAD = _MESSAGE.size - 9  # record length of a message without its data
+_CHUNK_HEAD = struct.Struct("<BQQQQII")  # ..., start, end, size, crc, len(compression)
+_INDEX_HEAD = struct.Struct("<BQHI")  # message index: opcode, length, channel, entries length
 
 
 class _Dumper(yaml.SafeDumper):
@@ -47,6 +80,36 @@ def _dump(data) -> str:
                      allow_unicode=True)
 
 
+@functools.cache
+def _parse_qos(qos_yaml: str) -> str:
+    """Check ``qos_yaml`` (a YAML list of profiles) once per text; returns it."""
+    if not isinstance(yaml.load(qos_yaml, Loader=_Loader), list):
+        raise ValueError("qos_yaml must be a YAML list of profiles")
+    return qos_yaml
+
+
+def _qos(qos_yaml: str) -> list:
+    """The profiles of ``qos_yaml`` as fresh objects (PyYAML writes anchors for shared ones)."""
+    return yaml.load(_parse_qos(qos_yaml), Loader=_Loader)
+
+
+def _record(record) -> bytes:
+    """Bytes of one ``mcap.records`` record."""
+    builder = RecordBuilder()
+    record.write(builder)
+    return builder.end()
+
+
+def _compressor(compression: str):
+    if compression == "none":
+        return ""
+    if compression == "zstd":
+        return zstandard.ZstdCompressor(level=ZSTD_LEVEL).compress
+    if compression == "lz4":
+        return lz4.frame.compress
+    raise ValueError(f"compression must be one of {COMPRESSIONS}, got {compression!r}")
+
+
 class BagWriter:
     """Write a rosbag2 directory with one MCAP file of serialized (CDR) messages.
 
@@ -58,6 +121,8 @@ class BagWriter:
         rosbag2 ``custom_data`` entries for ``metadata.yaml`` (e.g. scenario name and seed).
     chunk_size : int
         Uncompressed chunk size (bytes) after which a chunk is completed.
+    compression : str
+        Chunk compression, one of ``COMPRESSIONS``.
 
     Notes
     -----
@@ -66,23 +131,36 @@ class BagWriter:
     """
 
     def __init__(self, bag_dir: str | Path, *, custom_data: dict[str, str] | None = None,
-                 chunk_size: int = CHUNK_SIZE):
+                 chunk_size: int = CHUNK_SIZE, compression: str = "none"):
+        self._compress = _compressor(compression)
+        self.compression = "" if compression == "none" else compression
         self.path = Path(bag_dir)
         if self.path.exists() and (not self.path.is_dir() or any(self.path.iterdir())):
             raise FileExistsError(f"bag directory {str(self.path)!r} exists and is not empty")
         self.path.mkdir(parents=True, exist_ok=True)
         self.file_name = f"{self.path.resolve().name}_0.mcap"
         self._custom_data = {str(k): str(v) for k, v in (custom_data or {}).items()}
+        self._chunk_size = chunk_size
         self._file = open(self.path / self.file_name, "wb")
-        self._mcap = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.NONE)
-        self._mcap.start(profile="ros2", library=LIBRARY)
-        self._file.flush()
-        self._schemas: dict[str, int] = {}
+        self._pos = 0  # bytes handed to the file so far
+        self._schemas: dict[str, Schema] = {}
+        self._channels: dict[str, Channel] = {}
         self._topics: dict[str, dict] = {}
+        self._seq = [0]  # messages so far per channel id (index 0 unused)
+        self._counts: dict[int, int] = {}  # per channel, in the order of first messages
+        self._chunk_indexes: list[ChunkIndex] = []
+        self._metadata_indexes: list[MetadataIndex] = []
+        self._parts: list[bytes] = []  # records of the chunk in progress
+        self._offset = 0  # its uncompressed length
+        self._index: dict[int, list[int]] = {}  # its message index: channel -> [t, offset, ...]
+        self._chunk_start = self._chunk_end = 0
+        self._chunk_messages = 0
         self._start_ns: int | None = None
         self._end_ns = 0
         self._count = 0
         self._closed = False
+        self._emit([_MAGIC, _record(Header("ros2", LIBRARY))])
+        self._file.flush()
 
     def __enter__(self) -> BagWriter:
         return self
@@ -90,7 +168,7 @@ class BagWriter:
     def __exit__(self, *exc_info) -> None:
         self.close()
 
-    def add_topic(self, name: str, type_name: str, qos_yaml: str) -> None:
+    def add_topic(self, name: str, type_name: str, qos_yaml: str) -> int:
         """Register a topic (one MCAP channel; its type's schema once per type).
 
         Parameters
@@ -101,22 +179,39 @@ class BagWriter:
             Message type, e.g. ``'geometry_msgs/msg/Vector3Stamped'``.
         qos_yaml : str
             Offered QoS profiles, as from ``schemas.qos_profile_yaml``.
+
+        Returns
+        -------
+        int
+            The MCAP channel id (1, 2, ... in the order of the calls), for ``write_sorted``.
         """
         self._check_open()
         if name in self._topics:
             raise ValueError(f"topic {name!r} already added")
-        if not isinstance(yaml.safe_load(qos_yaml), list):
-            raise ValueError(f"topic {name!r}: qos_yaml must be a YAML list of profiles")
+        try:
+            _parse_qos(qos_yaml)
+        except (ValueError, yaml.YAMLError) as exc:
+            raise ValueError(f"topic {name!r}: {exc}") from None
         digest = type_hash(type_name)
         if type_name not in self._schemas:
-            self._schemas[type_name] = self._mcap.register_schema(
-                name=type_name, encoding="ros2msg",
-                data=msg_definition(type_name).encode("utf-8"))
-        channel_id = self._mcap.register_channel(
-            topic=name, message_encoding="cdr", schema_id=self._schemas[type_name],
-            metadata={"offered_qos_profiles": qos_yaml, "topic_type_hash": digest})
-        self._topics[name] = {"channel_id": channel_id, "type": type_name, "qos_yaml": qos_yaml,
-                              "hash": digest, "count": 0}
+            schema = Schema(id=len(self._schemas) + 1, name=type_name, encoding="ros2msg",
+                            data=msg_definition(type_name).encode("utf-8"))
+            self._schemas[type_name] = schema
+            self._add_to_chunk(_record(schema))
+        channel = Channel(id=len(self._channels) + 1, topic=name, message_encoding="cdr",
+                          schema_id=self._schemas[type_name].id,
+                          metadata={"offered_qos_profiles": qos_yaml, "topic_type_hash": digest})
+        self._channels[name] = channel
+        self._seq.append(0)
+        self._add_to_chunk(_record(channel))
+        self._topics[name] = {"channel_id": channel.id, "type": type_name, "qos_yaml": qos_yaml,
+                              "hash": digest}
+        return channel.id
+
+    def channel(self, name: str) -> tuple[int, str]:
+        """``(channel id, type name)`` of a topic registered with ``add_topic``."""
+        info = self._topics[name]
+        return info["channel_id"], info["type"]
 
     def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int,
               canonical: bool = False) -> None:
@@ -146,19 +241,43 @@ class BagWriter:
             raise ValueError(f"topic {topic!r}: negative time ({log_time_ns}, {publish_time_ns})")
         if not canonical:
             data = canonical_cdr(info["type"], data)
-        info["count"] += 1
-        self._mcap.add_message(channel_id=info["channel_id"], log_time=int(log_time_ns),
-                               data=data, publish_time=int(publish_time_ns),
-                               sequence=info["count"] & 0xFFFFFFFF)
-        self._count += 1
-        self._start_ns = log_time_ns if self._start_ns is None else min(self._start_ns, log_time_ns)
-        self._end_ns = max(self._end_ns, log_time_ns)
+        self._append(info["channel_id"], int(log_time_ns), int(publish_time_ns), data)
+        if self._offset > self._chunk_size:
+            self._finish_chunk()
+
+    def write_sorted(self, messages: list[tuple]) -> None:
+        """Append canonical messages (``drive_ros.bag.cdr.encode`` bytes) in bulk: a list of
+        ``(_, t_ns, channel_id, data, _)`` (the entries of ``recording.SortedRecording``; the
+        first and last items are not used) sorted by ``t_ns`` ≥ 0, with log time = publish time
+        = ``t_ns`` and a channel id from ``add_topic`` (the caller's duty: nothing is checked
+        here). Equal to ``write(topic, data, t_ns, t_ns, canonical=True)`` for each, except that
+        a chunk that grows past ``chunk_size`` is completed only at the end of the call."""
+        self._check_open()
+        if not messages:
+            return
+        pack, seq, index = _MESSAGE.pack, self._seq, self._index
+        parts, offset = self._parts, self._offset
+        for _, t, channel, data, _ in messages:
+            seq[channel] += 1
+            size = len(data)
+            if channel in index:
+                index[channel] += (t, offset)
+            else:
+                index[channel] = [t, offset]
+            parts += (pack(5, _MESSAGE_HEAD + size, channel, seq[channel] & 0xFFFFFFFF, t, t),
+                      data)
+            offset += 31 + size
+        self._offset = offset
+        self._note_times(messages[0][1], messages[-1][1], len(messages))
+        if offset > self._chunk_size:
+            self._finish_chunk()
 
     def end_chunk(self) -> None:
         """Complete the chunk in progress (if any) and hand the file to the OS (a killed
         process keeps it)."""
         self._check_open()
-        self._mcap.flush()
+        self._finish_chunk()
+        self._file.flush()
 
     def metadata(self) -> dict:
         """The ``rosbag2_bagfile_information`` mapping for what was written so far."""
@@ -176,10 +295,10 @@ class BagWriter:
                         "name": name,
                         "type": info["type"],
                         "serialization_format": "cdr",
-                        "offered_qos_profiles": yaml.safe_load(info["qos_yaml"]),
+                        "offered_qos_profiles": _qos(info["qos_yaml"]),
                         "type_description_hash": info["hash"],
                     },
-                    "message_count": info["count"],
+                    "message_count": self._seq[info["channel_id"]],
                 }
                 for name, info in self._topics.items()
             ],
@@ -205,10 +324,13 @@ class BagWriter:
             return
         self._closed = True
         info = self.metadata()
-        self._mcap.flush()
+        self._finish_chunk()
         # rosbag2 stores the bag metadata mapping itself (without the top-level key) here.
-        self._mcap.add_metadata("rosbag2", {"serialized_metadata": _dump(info)})
-        self._mcap.finish()
+        record = _record(Metadata("rosbag2", {"serialized_metadata": _dump(info)}))
+        self._metadata_indexes.append(MetadataIndex(offset=self._pos, length=len(record),
+                                                    name="rosbag2"))
+        self._emit([record])
+        self._finish_file()
         self._file.close()
         tmp = self.path / "metadata.yaml.tmp"
         tmp.write_text(_dump({"rosbag2_bagfile_information": info}), encoding="utf-8")
@@ -222,6 +344,98 @@ class BagWriter:
             self._file.close()
         except OSError:
             pass
+
+    # -- records ----------------------------------------------------------------------------------
+
+    def _emit(self, parts: list[bytes]) -> None:
+        data = b"".join(parts)
+        self._file.write(data)
+        self._pos += len(data)
+
+    def _add_to_chunk(self, record: bytes) -> None:
+        self._parts.append(record)
+        self._offset += len(record)
+
+    def _append(self, channel: int, log_time: int, publish_time: int, data: bytes) -> None:
+        self._seq[channel] += 1
+        self._index.setdefault(channel, []).extend((log_time, self._offset))
+        self._parts += (_MESSAGE.pack(5, _MESSAGE_HEAD + len(data), channel,
+                                      self._seq[channel] & 0xFFFFFFFF, log_time, publish_time),
+                        data)
+        self._offset += 31 + len(data)
+        self._note_times(log_time, log_time, 1)
+
+    def _note_times(self, lo: int, hi: int, n: int) -> None:
+        """Account for ``n`` messages of log times in [lo, hi] in the chunk and the file."""
+        if self._chunk_messages == 0:
+            self._chunk_start, self._chunk_end = lo, hi
+        else:
+            self._chunk_start = min(self._chunk_start, lo)
+            self._chunk_end = max(self._chunk_end, hi)
+        self._chunk_messages += n
+        self._start_ns = lo if self._start_ns is None else min(self._start_ns, lo)
+        self._end_ns = max(self._end_ns, hi)
+        self._count += n
+
+    def _finish_chunk(self) -> None:
+        """Write the chunk in progress and its message indexes (one ``write``), as the ``mcap``
+        writer does: nothing if it holds no message."""
+        if not self._index:
+            return
+        data = b"".join(self._parts)
+        crc = zlib.crc32(data)
+        stored = self._compress(data) if self._compress else data
+        head = _CHUNK_HEAD.pack(Opcode.CHUNK, 3 * 8 + 4 + 4 + len(self.compression) + 8
+                                + len(stored), self._chunk_start, self._chunk_end, len(data),
+                                crc, len(self.compression))
+        chunk = [head, self.compression.encode(), struct.pack("<Q", len(stored)), stored]
+        chunk_length = sum(map(len, chunk))
+        at = self._pos + chunk_length
+        offsets = {}
+        for channel, entries in self._index.items():
+            offsets[channel] = at
+            self._counts[channel] = self._counts.get(channel, 0) + len(entries) // 2
+            chunk += (_INDEX_HEAD.pack(Opcode.MESSAGE_INDEX, 6 + 8 * len(entries), channel,
+                                       8 * len(entries)),
+                      struct.pack(f"<{len(entries)}Q", *entries))
+            at += 15 + 8 * len(entries)
+        self._chunk_indexes.append(ChunkIndex(
+            message_start_time=self._chunk_start, message_end_time=self._chunk_end,
+            chunk_start_offset=self._pos, chunk_length=chunk_length,
+            message_index_offsets=offsets, message_index_length=at - self._pos - chunk_length,
+            compression=self.compression, compressed_size=len(stored),
+            uncompressed_size=len(data)))
+        self._emit(chunk)
+        self._parts, self._offset, self._index, self._chunk_messages = [], 0, {}, 0
+
+    def _finish_file(self) -> None:
+        """Data end, summary section, footer and closing magic (``mcap`` ``Writer.finish``)."""
+        self._emit([_record(DataEnd(0))])
+        start = self._pos
+        groups = [(Opcode.SCHEMA, list(self._schemas.values())),
+                  (Opcode.CHANNEL, list(self._channels.values())),
+                  (Opcode.STATISTICS, [Statistics(
+                      message_count=self._count, schema_count=len(self._schemas),
+                      channel_count=len(self._channels), attachment_count=0,
+                      metadata_count=len(self._metadata_indexes),
+                      chunk_count=len(self._chunk_indexes),
+                      message_start_time=self._start_ns or 0, message_end_time=self._end_ns,
+                      channel_message_counts=dict(self._counts))]),
+                  (Opcode.CHUNK_INDEX, self._chunk_indexes),
+                  (Opcode.ATTACHMENT_INDEX, []),
+                  (Opcode.METADATA_INDEX, self._metadata_indexes)]
+        summary, offsets = b"", []
+        for opcode, records in groups:
+            group = b"".join(_record(r) for r in records)
+            offsets.append(SummaryOffset(group_opcode=opcode, group_start=start + len(summary),
+                                         group_length=len(group)))
+            summary += group
+        offset_start = start + len(summary)
+        summary += b"".join(_record(o) for o in offsets)
+        crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, start, offset_start),
+                         zlib.crc32(summary))
+        self._emit([summary, _record(Footer(summary_start=start, summary_offset_start=offset_start,
+                                            summary_crc=crc)), _MAGIC])
 
     def _check_open(self) -> None:
         if self._closed:

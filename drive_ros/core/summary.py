@@ -2,14 +2,19 @@
 
 ``signals`` has the layout of ``drive_ros.bag.reader.read_signals`` (``{topic: {"t": ns, ...}}``),
 so the same function serves a bag of a graph run and the in-process stepper's collector.
+``drive-ros run`` gets them from :class:`StreamSummary`, which keeps, while the run goes, only the
+columns these functions read (:func:`summary_columns`).
 """
 from __future__ import annotations
 
 import math
+from array import array
 
 import numpy as np
 
 from .metrics import rms, step_metrics
+from .stepper import FIELDS
+from .topics import topic_table
 
 # metrics.signal -> (actual topic, field, reference topic, field, unit)
 SIGNALS = {
@@ -358,4 +363,87 @@ def figure_summaries(sc: dict, signals: dict) -> dict:
         if sc["metrics"][key]:
             out[key] = {k: _finite_or_none(v) if isinstance(v, float) else v
                         for k, v in fn(sc, signals).items()}
+    return out
+
+
+# -- from the stream: the columns the summaries read, collected while the run goes ---------------
+
+STREAM_FILE = "summary_signals.npz"
+"""Where a run saves its :class:`StreamSummary` (in the run directory, beside ``nodes.json``)."""
+
+
+def summary_columns(sc: dict) -> dict[str, tuple[str, ...]]:
+    """The topics and fields that summary.json reads for this scenario (its ``metrics`` flags):
+    ``{topic: fields}``; every topic also has its stamps ``t``. ``i_s_abc`` (stamps only) gives
+    the period count, ``fault`` the fault record."""
+    name = sc["metrics"]["signal"]
+    topic, field, ref_topic, ref_field, _ = SIGNALS[name]
+    need: dict[str, set[str]] = {"i_s_abc": set(), "fault": {"x", "y", "z"},
+                                 "u_s_ab_applied": {"x", "y"}}  # voltage_summary
+
+    def use(*pairs):
+        for t, fields in pairs:
+            need.setdefault(t, set()).update(fields)
+
+    use((topic, {field}), (ref_topic, {ref_field}))  # step_summary
+    m = sc["metrics"]
+    if m["ripple"]:
+        use(("i_s_dq", "xy"), ("e_s_dq_est", "y"))
+    if m["oscillation"]:
+        use((topic, {field}), (ref_topic, {ref_field}))
+    if m["ping"]:
+        use(("u_s_dq_cmd", "xy"), ("i_s_dq", "xy"))
+    if m["estimate"]:
+        use(("e_s_dq_est", "xy"), ("u_r_dq_cmd", "xy"), ("i_s_dq", "xy"), ("i_s_dq_ref", "xy"))
+    if m["energy"]:
+        use(("energy_in", "xyz"), ("energy_loss", "xyz"), ("rotor_state", {"velocity"}))
+    if m["spectrum"]:
+        use(("i_s_dq_ref", "y"), ("i_s_dq", "y"), ("switch_state", "x"))
+    if m["field_weakening"]:
+        use(("i_s_dq", "x"),)
+    if m["cruise"]:
+        use(("rotor_ref", {"velocity", "effort"}), ("rotor_state", {"effort"}))
+    return {t: tuple(sorted(fields)) for t, fields in need.items()}
+
+
+class StreamSummary:
+    """The columns of ``summary_columns(sc)``, collected message by message while the run goes
+    (8 bytes per value: stamps int64, values float64), in the layout of
+    ``drive_ros.bag.reader.read_signals`` restricted to them, so the summary functions give the
+    same numbers as from the whole bag read back. The recorder (and the in-process run) feed it
+    what they write to the bag (``drive_ros.bag.recording``)."""
+
+    def __init__(self, sc: dict):
+        kinds = {t.name: t.kind for t in topic_table(sc)}
+        self.columns = {t: f for t, f in summary_columns(sc).items() if t in kinds}
+        self._t = {t: array("q") for t in self.columns}
+        self._v = {t: [(FIELDS[kinds[t]].index(f), f, array("d")) for f in fields]
+                   for t, fields in self.columns.items()}
+
+    def add(self, topic: str, t_ns: int, values) -> None:
+        """One message of a topic of ``columns``: stamp (ns) and its values (fields in
+        ``drive_ros.core.stepper.FIELDS`` order)."""
+        self._t[topic].append(t_ns)
+        for i, _, col in self._v[topic]:
+            col.append(values[i])
+
+    def signals(self) -> dict[str, dict[str, np.ndarray]]:
+        """``{topic: {"t": int64 ns, field: float64}}`` of the topics that had messages."""
+        return {topic: {"t": np.frombuffer(t, dtype=np.int64),
+                        **{f: np.frombuffer(col, dtype=np.float64) for _, f, col in self._v[topic]}}
+                for topic, t in self._t.items() if len(t)}
+
+    def save(self, path) -> None:
+        """Write the columns as ``.npz`` (arrays named ``<topic>/<field>``)."""
+        np.savez(path, **{f"{topic}/{f}": a for topic, cols in self.signals().items()
+                          for f, a in cols.items()})
+
+
+def load_stream_summary(path) -> dict[str, dict[str, np.ndarray]]:
+    """The signals a :class:`StreamSummary` saved (``save``)."""
+    out: dict[str, dict[str, np.ndarray]] = {}
+    with np.load(path) as data:
+        for key in data.files:
+            topic, f = key.rsplit("/", 1)
+            out.setdefault(topic, {})[f] = data[key]
     return out

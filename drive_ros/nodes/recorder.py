@@ -29,6 +29,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 
 from drive_ros.bag.cdr import decode, encode, stamp_ns
 from drive_ros.bag.recording import open_recording, recording_bounds
+from drive_ros.core.summary import STREAM_FILE, StreamSummary
 
 from .base import (PROGRESS_QOS, PROGRESS_TOPIC, BenchNode, ConfigError, Param, spin_nodes,
                    subscribe_with_sender)
@@ -57,8 +58,9 @@ class RecorderNode(BenchNode):
         topics = [t for t in self.topics.values() if not t.relay_of]
         self.fq = {t.name: self.resolve_topic_name(t.name) for t in self.topics.values()}
         try:
+            self.summary = StreamSummary(self.sc)  # summary.json's columns, as written
             self.recording = open_recording(self.bag_dir, topics, self.bounds.hold * self.T_s_ns,
-                                            self.T_s_ns, names=self.fq)
+                                            self.T_s_ns, names=self.fq, collector=self.summary)
         except FileExistsError as exc:
             self._tell_config_error(str(exc))
             raise ConfigError(str(exc)) from None
@@ -203,12 +205,14 @@ class RecorderNode(BenchNode):
         self.done = True
 
     def write_report(self) -> None:
-        """End markers of all roles (counts, faults, compute-time statistics) as JSON."""
+        """End markers of all roles (counts, faults, compute-time statistics) as JSON, and beside
+        it the columns of summary.json (``drive_ros.core.summary.StreamSummary``)."""
         if self.report_file:
             report = {"roles": self.ended_roles, "received": dict(self.received),
                       "late": self.recording.late, "foreign": dict(self.foreign)}
             try:
                 Path(self.report_file).write_text(json.dumps(report, indent=1, sort_keys=True))
+                self.summary.save(Path(self.report_file).with_name(STREAM_FILE))
             except OSError as exc:
                 self.get_logger().error(f"cannot write {self.report_file}: {exc}")
 
