@@ -146,6 +146,344 @@ def controller_bench(repeat: int, periods: int, baseline: Path | None, work: Pat
     return report
 
 
+# -- bag path: in-process with and without the bag, per chunk compression (issue 12, item 2) --------
+
+# Run in a fresh process with the code of a checkout (only APIs that older checkouts have too):
+# the in-process stepper alone ("off") or with its bag (DRIVE_ROS_BAG_COMPRESSION picks the
+# compression where the code has it), timed from the start of the run to the closed bag.
+_BAG_RUN = """
+import json, sys, tempfile, time
+from pathlib import Path
+import yaml
+from drive_ros import launcher
+from drive_ros.core import scenario, stepper
+path, duration, bag = sys.argv[1:]
+sc = scenario.load(path, [f"duration={duration}"])
+with tempfile.TemporaryDirectory() as tmp:
+    t0 = time.perf_counter()
+    if bag == "off":
+        bench = stepper.run(sc)
+    else:
+        bench = launcher.run_in_process(sc, Path(tmp) / "bag")
+    wall = time.perf_counter() - t0
+    out = {"wall_s": wall, "periods": bench.k}
+    if bag != "off":
+        meta = yaml.safe_load((Path(tmp) / "bag" / "metadata.yaml").read_text())
+        out["messages"] = meta["rosbag2_bagfile_information"]["message_count"]
+        out["bag_bytes"] = sum(f.stat().st_size for f in (Path(tmp) / "bag").iterdir())
+print(json.dumps(out))
+"""
+BAG_VARIANTS = ("off", "none", "zstd", "lz4")  # no bag, then the chunk compressions
+
+
+def _code_env(code: Path, extra: dict | None = None) -> dict:
+    """The environment of a process that runs the code of the checkout ``code``."""
+    return {**os.environ, **(extra or {}), "PYTHONPATH": os.pathsep.join(
+        [str(code), *filter(None, [os.environ.get("PYTHONPATH")])])}
+
+
+def bag_run(code: Path, scenario: Path, duration: float, variant: str, work: Path) -> dict:
+    """One fresh in-process run of ``variant`` (``BAG_VARIANTS``) with the code of ``code``."""
+    env = _code_env(code, {} if variant == "off" else {"DRIVE_ROS_BAG_COMPRESSION": variant})
+    proc = subprocess.run([sys.executable, "-c", _BAG_RUN, str(scenario), repr(duration),
+                           variant], capture_output=True, text=True, env=env, cwd=work,
+                          timeout=3600)
+    if proc.returncode != 0:
+        raise RuntimeError(f"bag run {variant} ({code}) failed:\n{proc.stderr[-2000:]}")
+    return json.loads(proc.stdout)
+
+
+def bag_bench(repeat: int, duration: float, scenario: Path, baseline: Path | None,
+              work: Path) -> dict:
+    """In-process periods/s without and with the bag for each chunk compression, interleaved
+    run by run (and the ``baseline`` checkout's, whose writer has no compression: ``none``).
+    Per variant: medians of periods/s, ratio to no bag, the bag's cost per message
+    ((wall with bag − wall without) / messages, whole path: encoding, sorting, MCAP records,
+    compression, the summary's columns, opening and closing), MB per simulated second."""
+    codes = {"new": Path(__file__).resolve().parents[1]}
+    if baseline is not None:
+        codes["old"] = baseline.resolve()
+    runs: dict[tuple[str, str], list[dict]] = {}
+    for _ in range(repeat):
+        for k, code in codes.items():
+            for variant in BAG_VARIANTS if k == "new" else ("off", "none"):
+                runs.setdefault((k, variant), []).append(
+                    bag_run(code, scenario, duration, variant, work))
+    report = {}
+    for k in codes:
+        off = statistics.median(r["wall_s"] for r in runs[(k, "off")])
+        for variant in BAG_VARIANTS:
+            rs = runs.get((k, variant))
+            if rs is None:
+                continue
+            wall = statistics.median(r["wall_s"] for r in rs)
+            entry = {"periods_per_second": statistics.median(r["periods"] / r["wall_s"]
+                                                             for r in rs),
+                     "runs_wall_s": [r["wall_s"] for r in rs], "ratio_to_no_bag": off / wall}
+            if variant != "off":
+                msgs = rs[0]["messages"]
+                entry.update({"messages": msgs, "us_per_message": (wall - off) / msgs * 1e6,
+                              "MB_per_simulated_s": rs[0]["bag_bytes"] / duration / 1e6})
+            report[f"{k} {variant}"] = entry
+            line = (f"in-process {k:3s} bag {variant:4s} {entry['periods_per_second']:7.0f} "
+                    f"periods/s, x{entry['ratio_to_no_bag']:.2f} of no bag")
+            if variant != "off":
+                line += (f", {entry['us_per_message']:.2f} µs per message, "
+                         f"{entry['MB_per_simulated_s']:.2f} MB per simulated s")
+            print(line, file=sys.stderr)
+    return report
+
+
+def cli_peak_rss(code: Path, scenario: Path, duration: float, work: Path) -> dict:
+    """Peak RSS (MB) and wall time (s) of one ``drive-ros run --in-process`` with the code of
+    ``code`` (a fresh process: start-up, run, summary)."""
+    out = work / f"rss-{len(list(work.iterdir()))}"
+    t0 = time.monotonic()
+    proc = subprocess.Popen([sys.executable, "-m", "drive_ros.cli", "run", str(scenario), "--out",
+                             str(out), "--set", f"duration={duration}", "--in-process"],
+                            env=_code_env(code), cwd=work, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.monotonic() - t0
+    stderr = proc.stderr.read().decode(errors="replace")
+    proc.stderr.close()
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    if proc.returncode != 0:
+        raise RuntimeError(f"drive-ros run ({code}) failed:\n{stderr[-2000:]}")
+    return {"peak_rss_MB": usage.ru_maxrss / 1024, "wall_s": wall}
+
+
+def rss_bench(repeat: int, scenario: Path, baseline: Path | None, work: Path,
+              durations=(0.5, 5.0)) -> dict:
+    """Peak RSS and wall time of ``drive-ros run --in-process`` for each of ``durations``
+    (simulated s), medians over ``repeat`` runs, and the RSS ratio of the longest to the
+    shortest (issue 12, item 3: at most 1.2)."""
+    codes = {"new": Path(__file__).resolve().parents[1]}
+    if baseline is not None:
+        codes["old"] = baseline.resolve()
+    report = {}
+    for k, code in codes.items():
+        entry = {}
+        for d in durations:
+            rs = [cli_peak_rss(code, scenario, d, work) for _ in range(repeat)]
+            entry[f"{d:g} s"] = {q: statistics.median(r[q] for r in rs) for q in rs[0]}
+        first, last = entry[f"{durations[0]:g} s"], entry[f"{durations[-1]:g} s"]
+        entry["rss_ratio"] = last["peak_rss_MB"] / first["peak_rss_MB"]
+        report[k] = entry
+        print(f"drive-ros run --in-process ({k}): " + ", ".join(
+            f"{d:g} s: {entry[f'{d:g} s']['peak_rss_MB']:.0f} MB, "
+            f"{entry[f'{d:g} s']['wall_s']:.2f} s" for d in durations)
+            + f"; RSS ratio {entry['rss_ratio']:.2f}", file=sys.stderr)
+    return report
+
+
+# -- the bare lockstep chain: the graph's reference (issue 12, item 5) ------------------------------
+
+BARE_ROLES = ("plant", "current_sensor", "controller", "recorder")
+BARE_READY_TIMEOUT = 120.0  # s of wall time for discovery before the chain gives up
+
+
+def bare_chain(roles: list[str], scenario: Path, periods: int) -> dict | None:
+    """Run ``roles`` of the bare lockstep chain in this process; the plant's loop rate.
+
+    The chain has the graph's data topics (names, types, the canonical CDR sizes of
+    ``drive_ros.bag.cdr.encode``, QoS ``DATA_QOS``), ``/clock`` published by the plant each
+    period, ``use_sim_time`` on every node (rclpy's four ``/clock`` subscriptions), the
+    recorder's raw subscriptions to every data topic and its progress topic (back-pressure as
+    the plant has it), the same executor (one ``EventsExecutor`` per process, ``spin_once``):
+    what rclpy and DDS cost. It has nothing else: no physics, no control law, no bag, no
+    participant checks, no timers, no parameters. The plant publishes period k with stamp t_k
+    and waits for the command stamped t_k+1; the current sensor answers once both of its
+    inputs of a stamp arrived, the controller likewise. Returns ``{"periods_per_second": ...}``
+    from the process with the plant (None in the others), timed from period 0 to the last
+    command, as the plant node times its loop.
+    """
+    import rclpy
+    import rclpy.experimental
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock as ClockMsg
+    from std_msgs.msg import String
+
+    from drive_ros.bag.cdr import encode, stamp_ns
+    from drive_ros.bag.recording import recording_bounds
+    from drive_ros.core import scenario as scenario_mod
+    from drive_ros.core.bench import period_ns
+    from drive_ros.core.topics import graph_roles
+    from drive_ros.core.topics import topic_table as table
+    from drive_ros.nodes.base import PROGRESS_QOS, PROGRESS_TOPIC
+    from drive_ros.nodes.messages import CONTROL_QOS, DATA_QOS, MSG_TYPES, REF_QOS, stamp
+
+    sc = scenario_mod.load(scenario, [])
+    all_roles = graph_roles(sc)
+    if set(all_roles) != set(BARE_ROLES):
+        raise ValueError(f"the bare chain has the roles {BARE_ROLES}, the scenario {all_roles}")
+    T = period_ns(sc)
+    topics = [t for t in table(sc) if t.publisher != "external"]
+    loop = [t for t in topics if t.rate == "T_s"]
+    command = next(t.name for t in loop if "plant" in t.subscribers)
+    bounds = recording_bounds(T)
+    subscribers = {t.name: sum(r in t.subscribers for r in all_roles) + 1 for t in topics}
+
+    class BareNode(Node):
+        def __init__(self, role: str):
+            super().__init__(f"bare_{role}", parameter_overrides=[
+                Parameter("use_sim_time", value=True)])
+            self.role, self.done, self.ready_sent = role, False, False
+            self.outputs = {t.name: (self.create_publisher(MSG_TYPES[t.kind], t.name, DATA_QOS),
+                                     t) for t in loop if t.publisher == role}
+            self.quiet = [self.create_publisher(MSG_TYPES[t.kind], t.name, DATA_QOS)
+                          for t in topics if t.publisher == role and t not in loop]  # fault
+            self.expected = {name: subscribers[name] for name in self.outputs}
+            self.inputs = [t.name for t in loop if role in t.subscribers]
+            self.seen = dict.fromkeys(self.inputs, -1)
+            self.answered = -1
+            for t in topics if role == "recorder" else [t for t in loop if t.name in self.inputs]:
+                self.create_subscription(MSG_TYPES[t.kind], t.name,
+                                         lambda data, n=t.name: self.on_data(n, data), DATA_QOS,
+                                         raw=True)
+            if role == "controller":  # the external reference, as the controller has it
+                self.create_subscription(MSG_TYPES["scalar"], "torque_ref", lambda _m: None,
+                                         REF_QOS, raw=True)
+            self.control = self.create_publisher(String, "bare_control", CONTROL_QOS)
+            self.create_subscription(String, "bare_control", self.on_control, CONTROL_QOS)
+            self.ready: set[str] = set()
+            if role == "plant":
+                self.clock = self.create_publisher(ClockMsg, "/clock", DATA_QOS)
+                self.expected["/clock"] = len(all_roles)
+                self.create_subscription(ClockMsg, PROGRESS_TOPIC, self.on_progress,
+                                         PROGRESS_QOS)
+                self.k, self.t, self.recorded, self.waiting = 0, 0, -1, False
+                self.t0 = self.t1 = None
+            if role == "recorder":
+                self.progress = self.create_publisher(ClockMsg, PROGRESS_TOPIC, PROGRESS_QOS)
+                self.expected[PROGRESS_TOPIC] = 1
+                self.count, self.per_period = 0, len(loop)
+
+        def matched(self) -> bool:
+            pubs = {n: p for n, (p, _) in self.outputs.items()}
+            if self.role == "plant":
+                pubs["/clock"] = self.clock
+            if self.role == "recorder":
+                pubs[PROGRESS_TOPIC] = self.progress
+            return all(pubs[n].get_subscription_count() >= c for n, c in self.expected.items())
+
+        def poll(self) -> None:
+            """Before the run: say ready once matched; the plant starts when all are."""
+            if self.ready_sent or not self.matched():
+                return
+            if self.role != "plant":
+                self.ready_sent = True
+                self.control.publish(String(data=f"ready {self.role}"))
+            elif self.ready >= set(all_roles) - {"plant"}:
+                self.ready_sent = True
+                self.t0 = time.monotonic()
+                self.publish_period()
+
+        def on_control(self, msg) -> None:
+            word, role = msg.data.split()
+            if word == "ready":
+                self.ready.add(role)
+            elif word == "end" and self.role != "plant":
+                self.done = True
+
+        def publish(self, t_ns: int) -> None:
+            for pub, t in self.outputs.values():
+                stamp_t = t_ns + T if t.name == command else t_ns
+                pub.publish(encode(t.kind, stamp_t, (0.0, 0.0, 0.0), t.frame))
+
+        def publish_period(self) -> None:
+            self.clock.publish(ClockMsg(clock=stamp(self.t)))
+            self.publish(self.t)
+
+        def on_data(self, name: str, data: bytes) -> None:
+            if self.role == "recorder":
+                self.count += 1
+                if self.count % (self.per_period * bounds.progress_every) == 0:
+                    self.progress.publish(ClockMsg(clock=stamp(stamp_ns(data))))
+                return
+            t = stamp_ns(data)
+            if self.role == "plant":
+                if t == self.t + T:
+                    self.on_command()
+                return
+            self.seen[name] = t
+            if t > self.answered and all(v == t for v in self.seen.values()):
+                self.answered = t
+                self.publish(t)
+
+        def on_command(self) -> None:
+            self.k += 1
+            self.t += T
+            if self.k >= periods:
+                self.t1 = time.monotonic()
+                self.control.publish(String(data="end plant"))
+                self.done = True
+            elif self.t - self.recorded > bounds.max_lag * T:
+                self.waiting = True
+            else:
+                self.publish_period()
+
+        def on_progress(self, msg) -> None:
+            self.recorded = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+            if self.waiting and self.t - self.recorded <= bounds.max_lag * T:
+                self.waiting = False
+                self.publish_period()
+
+    rclpy.init(args=[])
+    try:
+        nodes = [BareNode(r) for r in roles]
+        executor = rclpy.experimental.EventsExecutor()
+        for n in nodes:
+            executor.add_node(n)
+        t_start = time.monotonic()
+        while not all(n.done for n in nodes):
+            for n in nodes:
+                n.poll()
+            if time.monotonic() - t_start > BARE_READY_TIMEOUT and \
+                    not all(n.ready_sent for n in nodes):
+                raise RuntimeError(f"bare chain {roles}: not matched after "
+                                   f"{BARE_READY_TIMEOUT} s")
+            executor.spin_once(timeout_sec=0.05)
+        plant = next((n for n in nodes if n.role == "plant"), None)
+        if plant is not None:  # the other processes leave on the end message: let it go out
+            end = time.monotonic() + 5.0
+            while time.monotonic() < end and \
+                    plant.control.get_subscription_count() > len(nodes):
+                executor.spin_once(timeout_sec=0.05)
+        for n in nodes:
+            n.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+    if plant is None:
+        return None
+    return {"periods_per_second": periods / (plant.t1 - plant.t0)}
+
+
+def run_bare_chain(single_process: bool, scenario: Path, periods: int) -> float:
+    """Loop rate (periods/s) of the bare chain: its four roles in one process or in four, in a
+    DDS domain of its own on this host (``drive_ros.launcher.graph_env``), as a graph runs."""
+    from drive_ros.launcher import graph_env
+
+    env, lease = graph_env()
+    groups = [list(BARE_ROLES)] if single_process else [[r] for r in BARE_ROLES]
+    keep = (lease.fd,) if lease is not None else ()
+    try:
+        procs = [subprocess.Popen([sys.executable, "-m", "drive_ros.bench", "--bare-chain",
+                                   ",".join(g), "--periods", str(periods), "--scenario",
+                                   str(scenario)], env=env, stdout=subprocess.PIPE,
+                                  stderr=subprocess.PIPE, text=True, pass_fds=keep)
+                 for g in groups]
+        outs = [p.communicate(timeout=3600) for p in procs]
+    finally:
+        if lease is not None:
+            lease.release()
+    for p, (out, err) in zip(procs, outs):
+        if p.returncode != 0:
+            raise RuntimeError(f"bare chain failed ({p.args}):\n{err[-2000:]}")
+    return next(json.loads(out)["periods_per_second"] for out, _ in outs if out.strip())
+
+
 def machine() -> dict:
     cpu = ""
     try:
@@ -188,24 +526,53 @@ def main(argv=None) -> None:
                     help="with --controllers: also time the code of this checkout, interleaved")
     ap.add_argument("--skip-modes", action="store_true",
                     help="only the controller step (no loop-rate runs)")
+    ap.add_argument("--bag-duration", type=float, default=1.0,
+                    help="simulated s per in-process run with and without the bag (default 1)")
+    ap.add_argument("--skip-bag", action="store_true",
+                    help="no bag-path runs (in-process with/without bag, peak RSS)")
+    ap.add_argument("--bare-chain", default=None, help=argparse.SUPPRESS)  # ROLE,ROLE,...
     a = ap.parse_args(argv)
-    results = {}
-    controllers = {}
+    if a.bare_chain is not None:  # one process of the bare chain (run_bare_chain starts it)
+        out = bare_chain(a.bare_chain.split(","), Path(a.scenario), a.periods)
+        if out is not None:
+            print(json.dumps(out))
+        return
+    results, controllers, bag, rss = {}, {}, {}, {}
     load = {"start": os.getloadavg()}
     with tempfile.TemporaryDirectory() as tmp:
         if a.controllers:
             controllers = controller_bench(a.repeat, a.periods, a.baseline, Path(tmp))
+        if not a.skip_bag:
+            bag = bag_bench(a.repeat, a.bag_duration, Path(a.scenario), a.baseline, Path(tmp))
+            rss = rss_bench(a.repeat, Path(a.scenario), a.baseline, Path(tmp))
+        from drive_ros.core import scenario as scenario_mod
+        from drive_ros.core.bench import n_periods
+
+        periods = n_periods(scenario_mod.load(a.scenario, [f"duration={a.duration}"]))
         for mode in () if a.skip_modes else MODES:
-            runs = [run_once(mode, Path(a.scenario), a.duration, Path(tmp))
-                    for _ in range(a.repeat)]
+            runs, bare = [], []
+            for _ in range(a.repeat):  # the graph and its bare chain alternate
+                runs.append(run_once(mode, Path(a.scenario), a.duration, Path(tmp)))
+                if mode != "in-process":
+                    bare.append(run_bare_chain(mode == "single-process", Path(a.scenario),
+                                               periods))
             rates = [r["loop_periods_per_second"] for r in runs]
             results[mode] = {"median_periods_per_second": statistics.median(rates),
                              "runs_periods_per_second": rates,
                              "median_controller_us": statistics.median(
                                  r["controller_median_us"] for r in runs)}
-            print(f"{mode:15s} {results[mode]['median_periods_per_second']:9.0f} periods/s "
-                  f"(runs: {', '.join(f'{r:.0f}' for r in rates)}), controller median "
-                  f"{results[mode]['median_controller_us']:.1f} µs", file=sys.stderr)
+            line = (f"{mode:15s} {results[mode]['median_periods_per_second']:9.0f} periods/s "
+                    f"(runs: {', '.join(f'{r:.0f}' for r in rates)}), controller median "
+                    f"{results[mode]['median_controller_us']:.1f} µs")
+            if bare:
+                results[mode]["bare_chain_periods_per_second"] = statistics.median(bare)
+                results[mode]["bare_chain_runs"] = bare
+                results[mode]["ratio_to_bare_chain"] = statistics.median(
+                    r / b for r, b in zip(rates, bare))
+                line += (f"; bare chain {statistics.median(bare):.0f} periods/s (runs: "
+                         f"{', '.join(f'{b:.0f}' for b in bare)}): graph x"
+                         f"{results[mode]['ratio_to_bare_chain']:.2f} of it")
+            print(line, file=sys.stderr)
     load["end"] = os.getloadavg()
     base = results["in-process"]["median_periods_per_second"] if results else 1.0
     for r in results.values():
@@ -217,6 +584,8 @@ def main(argv=None) -> None:
               "real_time_factor_median": {m: r["median_periods_per_second"] * T_s
                                           for m, r in results.items()},
               "controllers_in_process": controllers,
+              "bag_in_process": bag, "bag_simulated_s_per_run": a.bag_duration,
+              "cli_in_process_peak_rss": rss,
               "controller_periods_per_run": a.periods if a.controllers else None,
               "baseline": str(a.baseline) if a.baseline else None}
     Path(a.out).mkdir(parents=True, exist_ok=True)
