@@ -59,7 +59,7 @@ def recording_bounds(T_s_ns: int) -> RecordingBounds:
 
 
 COMPRESSION_ENV = "DRIVE_ROS_BAG_COMPRESSION"
-DEFAULT_COMPRESSION = "zstd"  # BENCHMARKS.md, "Bag writing": 3.7 times smaller for 9 % more time
+DEFAULT_COMPRESSION = "zstd"  # BENCHMARKS.md, "Bag path": 3.8 times smaller than none
 
 
 def bag_compression(env=None) -> str:
