@@ -200,23 +200,44 @@ def run(scenario, overrides: Mapping | Iterable[str] | None = None, seed: int | 
 
 def load_bag(path) -> Result:
     """A recorded run: the bag's signals, and the ``scenario.yaml`` and ``summary.json`` of
-    its run directory if they are there.
+    its run directory if they are there (both read as a scenario is: bounded).
 
     Parameters
     ----------
     path : str or Path
-        The bag directory (``metadata.yaml`` + ``.mcap``; a truncated bag is read up to its
+        The bag directory (``metadata.yaml`` + ``.mcap``; an unfinished one is read up to its
         last complete chunk), or the run directory that holds ``bag/``.
+
+    Raises
+    ------
+    drive_ros.bag.BagError
+        The bag is missing or damaged.
+    drive_ros.core.scenario.ScenarioError
+        ``scenario.yaml`` or ``summary.json`` is invalid (the field names the file).
     """
     from drive_ros.bag.reader import read_signals
 
     path = Path(path)
     bag = path / "bag" if (path / "bag").is_dir() else path
     run_dir = bag.parent
-    sc = scenario_mod.load(run_dir / "scenario.yaml") if (run_dir / "scenario.yaml").exists() \
-        else None
-    summary_file = run_dir / "summary.json"
-    summary = json.loads(summary_file.read_text()) if summary_file.exists() else {}
-    return Result(sc, read_signals(bag), summary, run_dir, tuple(summary.get("overrides", ())),
-                  summary.get("exit_code", 0))
-
+    sc = summary = None
+    for name in ("scenario.yaml", "summary.json"):
+        file = run_dir / name
+        if not (file.exists() or file.is_symlink()):
+            continue
+        try:
+            if name == "scenario.yaml":
+                sc = scenario_mod.load(file)
+            else:
+                summary = json.loads(scenario_mod.read_text(file))
+        except (scenario_mod.ScenarioError, ValueError, RecursionError) as exc:
+            raise scenario_mod.ScenarioError(name, str(exc) or "nested too deeply") from None
+    if summary is not None and not isinstance(summary, dict):
+        raise scenario_mod.ScenarioError("summary.json", "expected a JSON object")
+    summary = summary or {}
+    overrides = summary.get("overrides", [])
+    if not (isinstance(overrides, list) and all(isinstance(o, str) for o in overrides)):
+        raise scenario_mod.ScenarioError("summary.json", "overrides: expected a list of strings")
+    code = summary.get("exit_code", 0)
+    return Result(sc, read_signals(bag), summary, run_dir, tuple(overrides),
+                  code if isinstance(code, int) else 0)

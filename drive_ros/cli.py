@@ -365,16 +365,82 @@ def make_summary(sc, bag_dir: Path, mode: str, wall: float, loop_s: float, compu
     return summary
 
 
-def cmd_info(a) -> int:
-    from drive_ros.bag.reader import bag_info
+def _bag_or_fail(path) -> dict:
+    """``check_bag`` of a bag that play, plot, regress can use: its info; a warning for an
+    incomplete one; exit 2 with one line for a missing, damaged or unreadable one."""
+    from drive_ros.bag.reader import BagError, check_bag
 
-    print(json.dumps(bag_info(a.bag), indent=2, default=str))
+    try:
+        info, warning = check_bag(path)
+    except BagError as exc:
+        _fail(str(exc))
+    if warning:
+        print(f"drive-ros: warning: {warning}", file=sys.stderr)
+    return info
+
+
+def _text(value) -> str:
+    """Text from a file, printable as it is or quoted (no control character reaches the
+    terminal), at most about 100 characters."""
+    text = str(value)
+    return text if text.isprintable() and len(text) <= scenario_mod.QUOTE else \
+        scenario_mod.quote(text)
+
+
+def _info_table(info: dict) -> str:
+    """``drive-ros info``: the bag's state, time span and topics (durations in s, rates in Hz),
+    then its problems."""
+    files = len(info["files"])
+    lines = [f"bag        {_text(info['path'])} ({files} file{'s' * (files != 1)}, "
+             f"{info['size_bytes'] / 1e6:.3g} MB, {info['chunks']} chunks)"]
+    if info["problems"]:
+        lost = f"; {info['lost_messages']} messages in damaged chunks left out" \
+            if info["lost_messages"] else ""
+        lines.append(f"state      DAMAGED: {len(info['problems'])} problem(s), listed below{lost}")
+    elif info["incomplete"]:
+        lines.append("state      INCOMPLETE: " + "; ".join(info["incomplete"]))
+        lines.append(f"           drive-ros recover {_text(info['path'])} writes a complete copy")
+    else:
+        lines.append("state      complete: every CRC, index and count checked, and the metadata")
+    lines += [f"messages   {info['message_count']}",
+              f"start      {info['start_ns'] / 1e9:.6f} s",
+              f"end        {info['end_ns'] / 1e9:.6f} s",
+              f"duration   {info['duration_ns'] / 1e9:.6f} s", ""]
+    rows = [(_text(t), _text(v["type"]), str(v["message_count"]),
+             "-" if info["rates_hz"][t] is None else f"{info['rates_hz'][t]:.6g}")
+            for t, v in info["topics"].items()]
+    head = ("topic", "type", "messages", "rate (Hz)")
+    widths = [max(len(r[i]) for r in [head, *rows]) for i in range(4)]
+    for r in [head, *rows]:
+        lines.append(f"{r[0]:<{widths[0]}}  {r[1]:<{widths[1]}}  {r[2]:>{widths[2]}}  "
+                     f"{r[3]:>{widths[3]}}")
+    if info["problems"]:
+        lines += ["", "problems:"] + [f"  {p if p.isprintable() else _text(p)}"
+                                      for p in info["problems"]]
+    return "\n".join(lines)
+
+
+def cmd_info(a) -> int:
+    """Exit 0: the bag is complete, or incomplete and readable; 2: missing, damaged, or
+    nothing in it readable."""
+    from drive_ros.bag.reader import BagError, bag_info
+
+    try:
+        info = bag_info(a.bag)
+    except BagError as exc:
+        _fail(str(exc))
+    print(json.dumps(info, indent=2) if a.json else _info_table(info))
+    if info["problems"]:
+        _fail(f"bag {_text(a.bag)} is damaged: {len(info['problems'])} problem(s)")
+    if info["incomplete"] and not info["message_count"]:
+        _fail(f"bag {_text(a.bag)}: nothing readable")
     return 0
 
 
 def cmd_plot(a) -> int:
     """PNG of a bag; the scenario and the overrides come from its run directory."""
     from drive_ros.api import load_bag
+    from drive_ros.bag.reader import BagError
 
     window = a.window
     if window not in (None, "step"):
@@ -384,14 +450,43 @@ def cmd_plot(a) -> int:
             window = ()
         if len(window) != 2 or not window[0] < window[1]:
             _fail(f"--window: expected t0,t1 in s with t0 < t1, or 'step', got {a.window!r}")
-    if not Path(a.bag).is_dir():
-        _fail(f"bag {a.bag} does not exist")
+    path = Path(a.bag)
+    bag = path / "bag" if (path / "bag").is_dir() else path
+    _bag_or_fail(bag)
     try:
-        res = load_bag(a.bag)
+        res = load_bag(path)
     except scenario_mod.ScenarioError as exc:
-        _fail(f"scenario.yaml beside {a.bag}: {exc}")
+        _fail(f"{_text(bag.parent)}: {exc}")
+    except BagError as exc:
+        _fail(str(exc))
     out = res.plot(Path(a.out), window=window, title=a.title)
     print(f"drive-ros: wrote {out}", file=sys.stderr)
+    return 0
+
+
+def cmd_recover(a) -> int:
+    """A complete bag (footer, summary, metadata.yaml) from what can be read of an unfinished
+    or damaged one; the bag itself is not touched."""
+    from drive_ros.bag.reader import BagError
+    from drive_ros.bag.recover import recover
+
+    bag = Path(a.bag).resolve()
+    out = Path(a.out) if a.out else bag.with_name(bag.name + "_recovered")
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        _fail(f"recover: output {_text(out)} exists and is not an empty directory")
+    try:
+        report = recover(a.bag, out)
+    except BagError as exc:
+        _fail(str(exc))
+    for kind in ("problems", "left_out"):
+        for text in report[kind]:
+            print(f"drive-ros: {'damage' if kind == 'problems' else 'left out'}: "
+                  f"{text if text.isprintable() else _text(text)}", file=sys.stderr)
+    whole = not report["problems"] and not report["left_out"]
+    print(f"drive-ros: wrote {_text(out)}: {report['message_count']} messages on "
+          f"{len(report['topics'])} topics, t = {report['start_ns'] / 1e9:.6f} .. "
+          f"{report['end_ns'] / 1e9:.6f} s{' (all of the bag)' if whole else ''}",
+          file=sys.stderr)
     return 0
 
 
@@ -461,26 +556,25 @@ def cmd_report(a) -> int:
 
 
 def cmd_play(a) -> int:
-    """Republish a bag with /clock in this process (ROS_DOMAIN_ID as set by the user)."""
-    import os
-
-    if not (Path(a.bag) / "metadata.yaml").exists() and not list(Path(a.bag).glob("*.mcap")):
-        _fail(f"{a.bag} is not a bag directory")
+    """Republish a bag in this process (ROS_DOMAIN_ID as set by the user); the player node
+    checks the bag first (exit 2 with one line if it cannot be read)."""
     _env_domain_id()
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     from drive_ros.nodes.base import spin_nodes
-    from drive_ros.nodes.player import PlayerNode
+    from drive_ros.nodes.player import player
 
-    args = ["drive-ros-play", "--ros-args", "-p", f"bag_dir:={a.bag}", "-p", f"rate:={a.rate}",
-            "-p", f"loop:={str(a.loop).lower()}", "-p",
-            f"wait_for_subscribers:={a.wait_for_subscribers}"]
+    params = {"bag_dir": a.bag, "rate": a.rate, "loop": a.loop,
+              "wait_for_subscribers": a.wait_for_subscribers, "start_offset": a.start_offset,
+              "delay": a.delay, "clock": a.clock, "clock_topics_all": a.clock_topics_all}
     if a.topics:
-        args += ["-p", f"topics:={json.dumps(a.topics)}"]
-    return spin_nodes([PlayerNode], args)
+        params["topics"] = a.topics
+    return spin_nodes([player(params)], ["drive-ros-play"])
 
 
 def cmd_regress(a) -> int:
-    """Exit 0: the controller reproduces the recorded commands bit for bit; 1: it differs."""
+    """Exit 0: the controller reproduces the recorded commands bit for bit; 1: it differs;
+    2: the bag or the scenario cannot be read."""
+    from drive_ros.bag.reader import BagError
     from drive_ros.regress import regress
 
     bag = Path(a.bag)
@@ -489,9 +583,11 @@ def cmd_regress(a) -> int:
         sc = scenario_mod.load(path, a.set or [])
     except scenario_mod.ScenarioError as exc:
         _scenario_fail(path, exc)
-    if not bag.is_dir():
-        _fail(f"bag {bag} does not exist")
-    report = regress(sc, bag)
+    _bag_or_fail(bag)
+    try:
+        report = regress(sc, bag)
+    except (BagError, ValueError) as exc:
+        _fail(f"regress: {exc}")
     print(json.dumps(report, indent=2))
     return 0 if report["identical"] else 1
 
@@ -611,8 +707,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--force", action="store_true",
                    help="replace a non-empty output directory that drive-ros made")
     r.set_defaults(func=cmd_run)
-    i = sub.add_parser("info", help="topics, counts and duration of a bag")
+    i = sub.add_parser("info", help="check a bag: its state (complete, incomplete, damaged: "
+                                    "where), topics, counts, rates and duration")
     i.add_argument("bag", type=_directory)
+    i.add_argument("--json", action="store_true", help="print JSON instead of the table")
     i.set_defaults(func=cmd_info)
     p = sub.add_parser("plot", help="plot a bag to PNG")
     p.add_argument("bag", type=_directory)
@@ -647,18 +745,34 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--out", required=True, metavar="DIR", type=_dir_out,
                    help="output directory for fig6_1.png, fig6_2.png, fig6_3.png, efficiency.json")
     e.set_defaults(func=cmd_efficiency)
-    pl = sub.add_parser("play", help="republish a bag with /clock (like ros2 bag play --clock)")
+    pl = sub.add_parser("play", help="republish a bag, like ros2 bag play")
     pl.add_argument("bag", type=_directory)
     pl.add_argument("--rate", type=_number(float, 0.0), default=1.0,
                     help="pace vs wall time; 0 = max speed")
     pl.add_argument("--topics", nargs="+", type=_topic, help="only these topics")
-    pl.add_argument("--loop", action="store_true")
+    pl.add_argument("--loop", action="store_true",
+                    help="play again from the start at the end, until stopped")
     pl.add_argument("--wait-for-subscribers", type=wait, default=0, metavar="N",
-                    help="start when every topic has N subscribers")
+                    help="also wait for N matched subscriptions on the played topics together")
+    pl.add_argument("--start-offset", type=_number(float, 0.0), default=0.0, metavar="S",
+                    help="start this many seconds into the bag")
+    pl.add_argument("-d", "--delay", type=_number(float, 0.0), default=0.0, metavar="S",
+                    help="sleep this many seconds before playing (each loop)")
+    pl.add_argument("--clock", type=_number(float, 0.0, 1e6, lo_open=True), nargs="?",
+                    const=40.0, default=0.0, metavar="HZ",
+                    help="publish the playback time on /clock at HZ (default 40)")
+    pl.add_argument("--clock-topics-all", action="store_true",
+                    help="publish /clock (the log time) before each message with a new one")
     pl.set_defaults(func=cmd_play)
+    rc = sub.add_parser("recover", help="write a complete bag (footer, summary, "
+                                        "metadata.yaml) from what can be read of an "
+                                        "unfinished or damaged one")
+    rc.add_argument("bag", type=_directory)
+    rc.add_argument("--out", type=_dir_out, help="new bag directory (default BAG_recovered)")
+    rc.set_defaults(func=cmd_recover)
     g2 = sub.add_parser("regress", help="replay a bag's measurements into a controller, open "
                                          "loop, and compare its commands with the recorded ones")
-    g2.add_argument("bag")
+    g2.add_argument("bag", type=_directory)
     g2.add_argument("--scenario", help="default: scenario.yaml beside the bag")
     g2.add_argument("--set", action="append", metavar="KEY=VALUE", type=_assignment,
                     help="change the controller, e.g. controller.scale.L_q=1.1")

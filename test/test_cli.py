@@ -21,10 +21,22 @@ def short_run(tmp_path_factory):
 
 
 def test_info_reports_topics_and_counts(short_run):
-    info = json.loads(run_cli("info", short_run / "bag").stdout)
+    info = json.loads(run_cli("info", short_run / "bag", "--json").stdout)
     assert info["topics"]["/i_s_dq"]["message_count"] == 128  # fully qualified, as ROS 2 names
     assert info["topics"]["/i_s_dq"]["type"] == "geometry_msgs/msg/Vector3Stamped"
     assert info["duration_ns"] == 128 * 62_500
+    assert info["complete"] and not info["problems"] and not info["incomplete"]
+    assert info["rates_hz"]["/i_s_dq"] == pytest.approx(16_000)  # 127 intervals of 62.5 µs
+
+
+def test_info_prints_a_table_in_seconds_and_hertz(short_run):
+    lines = run_cli("info", short_run / "bag").stdout.splitlines()
+    assert lines[1].startswith("state      complete")
+    assert "duration   0.008000 s" in lines
+    header = next(line for line in lines if line.startswith("topic"))
+    assert header.split() == ["topic", "type", "messages", "rate", "(Hz)"]
+    row = next(line for line in lines if line.startswith("/i_s_dq "))
+    assert row.split() == ["/i_s_dq", "geometry_msgs/msg/Vector3Stamped", "128", "16000"]
 
 
 def test_plot_writes_a_png(short_run, tmp_path):

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drive_ros.bag.reader import read_raw, read_signals
+from drive_ros.bag.reader import bag_info, read_raw, read_signals
 from drive_ros.bag.recording import recording_bounds
 from drive_ros.launcher import DomainLease, clean_shared_memory
 
@@ -293,7 +293,8 @@ def test_stale_fast_dds_shared_memory_is_removed_and_live_one_kept(tmp_path):
 def test_a_killed_recorder_loses_at_most_the_bound(tmp_path):
     """SIGKILL of the recorder at some moment of a run: its bag, read without footer, holds the
     in-process run's messages in order up to at most recording_bounds().loss_bound periods
-    (min(1000, 0.05 s / T_s)) before the last period the plant ran."""
+    (min(1000, 0.05 s / T_s)) before the last period the plant ran; `drive-ros recover` makes
+    a complete bag of exactly those messages."""
     args = ["--set", "duration=2.0"]
     out = tmp_path / "kill"
     run = subprocess.Popen([*CLI, "run", "demo", "--out", str(out), *args], cwd=REPO,
@@ -315,6 +316,10 @@ def test_a_killed_recorder_loses_at_most_the_bound(tmp_path):
     assert got == want[:len(got)]  # a prefix of the run, in order
     have = len(read_signals(out / "bag")["i_s_abc"]["t"])
     assert last - have <= recording_bounds(T).loss_bound, (last, have)
+    assert "INCOMPLETE" in run_cli("info", out / "bag").stdout  # exit 0: readable
+    run_cli("recover", out / "bag", "--out", tmp_path / "fixed")  # a complete bag of it all
+    assert bag_info(tmp_path / "fixed")["complete"]
+    assert _messages(tmp_path / "fixed") == got
 
 
 @pytest.fixture

@@ -3,7 +3,9 @@
 What is written follows rosbag2's MCAP storage plugin (kilted): header profile ``ros2``, no chunk
 compression, one ``ros2msg`` schema per type, one ``cdr`` channel per topic with metadata
 ``offered_qos_profiles`` (YAML string) and ``topic_type_hash``, a ``rosbag2`` metadata record
-with key ``serialized_metadata``, and a version 9 ``metadata.yaml``.
+with key ``serialized_metadata``, and a version 9 ``metadata.yaml``. Chunk, data section and
+summary CRCs are all written (rosbag2 leaves the data section CRC out), so that the checked
+reader (``scan``) finds a flipped bit anywhere in the file.
 
 Determinism: the output depends only on the sequence of calls and their arguments (no wall-clock
 time, no random ids, fixed library string), so equal call sequences give byte-identical files.
@@ -74,7 +76,8 @@ class BagWriter:
         self.file_name = f"{self.path.resolve().name}_0.mcap"
         self._custom_data = {str(k): str(v) for k, v in (custom_data or {}).items()}
         self._file = open(self.path / self.file_name, "wb")
-        self._mcap = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.NONE)
+        self._mcap = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.NONE,
+                            enable_crcs=True, enable_data_crcs=True)
         self._mcap.start(profile="ros2", library=LIBRARY)
         self._file.flush()
         self._schemas: dict[str, int] = {}

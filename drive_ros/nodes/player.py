@@ -1,25 +1,47 @@
-"""Player node: republishes a recorded bag with ``/clock``, like ``ros2 bag play --clock``.
+"""Player node: republishes a recorded bag, like ``ros2 bag play``.
 
-Messages go out as recorded (the raw CDR bytes, in file order, i.e. by simulated time), on their
-topics with their types; ``/clock`` follows the log time of every message. ``rate`` scales the
-pace against wall time (2.0 = twice as fast, 0 = as fast as possible). Parameters: ``bag_dir``,
-``rate``, ``topics`` (string array, empty = all), ``loop``, ``wait_for_subscribers`` (each
-publisher waits for that many subscribers first, up to ``ready_timeout`` s).
+Messages go out as recorded (the raw CDR bytes, in file order, i.e. by simulated time) on their
+topics with their types, reliable and volatile, keeping the last ``DATA_DEPTH`` per topic for
+retransmission. Parameters, as ``ros2 bag play`` has them: ``rate`` (2.0 = twice as fast; 0 =
+as fast as possible), ``topics`` (string array, empty = all), ``loop``, ``start_offset`` (s into
+the bag), ``delay`` (s of wall time before each loop), ``clock`` (Hz: publish the playback time
+on ``/clock`` at this wall-clock rate; 0 = no ``/clock``), ``clock_topics_all`` (``/clock`` with
+the log time before each message that has a new one). At a loop's wrap ``/clock`` jumps back to
+the start (and stands there during ``delay``), as in rosbag2.
+
+Before playing, the player waits until discovery has settled: at least ``SETTLE_MIN`` after its
+publishers exist, the ROS graph it sees unchanged for ``SETTLE_QUIET``, and every subscription of
+a played topic (and of ``/clock`` if it publishes it) with a compatible QoS matched; so a
+subscriber that exists before the player gets every message. ``wait_for_subscribers`` N also waits for N matched subscriptions on the
+played topics together (a subscriber of three of them counts three), up to ``ready_timeout``.
+At the end it waits up to ``ACK_TIMEOUT`` for every subscriber to acknowledge every message.
+All of it runs in short timer steps, so SIGINT/SIGTERM stop it within a step (``spin_nodes``).
 """
 from __future__ import annotations
 
+import functools
 import time
 
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import QoSCompatibility, qos_check_compatible
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from drive_ros.bag.reader import _message_class, bag_info, read_raw
+from drive_ros.bag.reader import BagError, check_bag, message_class, read_raw
 
-from .base import spin_nodes
-from .messages import DATA_QOS, REF_QOS, stamp
+from .base import EXIT_CONFIG, EXIT_FAULT, ConfigError, spin_nodes
+from .messages import DATA_QOS, stamp
+
+SETTLE_MIN = 2.0  # s (wall) after the publishers exist before playing
+SETTLE_QUIET = 1.0  # s (wall) without a change of the ROS graph before playing
+STEP = 0.02  # s (wall) one timer callback may publish for
+TICK = 0.002  # s (wall) timer period while playing
+CHECK = 0.05  # s (wall) timer period while waiting (discovery, delay, acknowledgments)
+ACK_TIMEOUT = 10.0  # s (wall) to wait at the end for every acknowledgment
+MAX_NAMED = 20  # topics named in an error
 
 
 class PlayerNode(Node):
@@ -33,20 +55,62 @@ class PlayerNode(Node):
         self.loop = self._param("loop", Parameter.Type.BOOL, False)
         self.wait_subs = self._param("wait_for_subscribers", Parameter.Type.INTEGER, 0)
         self.ready_timeout = self._param("ready_timeout", Parameter.Type.DOUBLE, 60.0)
-        info = bag_info(self.bag_dir)
+        self.start_offset = self._param("start_offset", Parameter.Type.DOUBLE, 0.0)
+        self.delay = self._param("delay", Parameter.Type.DOUBLE, 0.0)
+        self.clock_hz = self._param("clock", Parameter.Type.DOUBLE, 0.0)
+        self.clock_all = self._param("clock_topics_all", Parameter.Type.BOOL, False)
+        for name, value in (("rate", self.rate), ("start_offset", self.start_offset),
+                            ("delay", self.delay), ("clock", self.clock_hz),
+                            ("ready_timeout", self.ready_timeout)):
+            if not 0.0 <= value < float("inf"):
+                raise ConfigError(f"player: {name} must be finite and >= 0, got {value}")
+        try:
+            info, warning = check_bag(self.bag_dir)
+        except BagError as exc:
+            raise ConfigError(str(exc)) from None
+        if warning:
+            self.get_logger().warning(warning)
+        missing = [t for t in wanted if t not in info["topics"]]
+        if missing:
+            raise ConfigError(f"player: topics not in the bag: {', '.join(missing[:MAX_NAMED])}")
         self.topics = [t for t in info["topics"] if not wanted or t in wanted]
-        self.pubs = {t: self.create_publisher(_message_class(info["topics"][t]["type"]), t,
-                                              DATA_QOS if info["topics"][t]["type"].endswith(
-                                                  "Stamped") or "JointState" in
-                                              info["topics"][t]["type"] else REF_QOS)
-                     for t in self.topics}
-        self.clock_pub = self.create_publisher(ClockMsg, "/clock", DATA_QOS)
+        self.t0_bag = info["start_ns"] + round(self.start_offset * 1e9)
+        if not any(info["topics"][t]["message_count"] for t in self.topics):
+            raise ConfigError(f"player: nothing to play: no messages on {self._named()}")
+        if self.t0_bag > info["end_ns"]:
+            raise ConfigError(f"player: start_offset {self.start_offset} s is past the end of "
+                              f"the bag ({(info['end_ns'] - info['start_ns']) / 1e9:.6f} s)")
+        self.pubs = {}
+        for t in self.topics:
+            try:
+                cls = message_class(info["topics"][t]["type"])
+            except LookupError as exc:
+                raise ConfigError(f"player: topic {t}: {exc}; choose other topics") from None
+            self.pubs[t] = self.create_publisher(cls, t, DATA_QOS)
+        self.clock_pub = self.create_publisher(ClockMsg, "/clock", DATA_QOS) \
+            if self.clock_hz or self.clock_all else None
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(CHECK, self.step, clock=steady)
+        self._fast = self.create_timer(TICK, self.step, clock=steady)  # while playing
+        self._fast.cancel()
+        if self.clock_hz:
+            self.create_timer(1.0 / self.clock_hz, self.publish_clock, clock=steady)
         self.done = False
         self.exit_code = 0
         self.published = 0
-        self.create_timer(0.02, self.start, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.started = False
+        self.loops = 0
+        self.state = "discovery"
         self.t_created = time.monotonic()
+        self._graph_seen = None
+        self._graph_changed = self.t_created
+        self._until = 0.0  # end of the delay (wall), or of the acknowledgment wait
+        self._messages = None  # the bag's messages of the loop in progress (a generator)
+        self._next = None  # the message waiting for its time
+        self._t0_wall = 0.0
+        self._t_play = None  # playback time (bag ns) once playing
+        self._last_clock = None  # the last log time published on /clock (clock_topics_all)
+        wait = f" and {self.wait_subs} subscription(s)" if self.wait_subs else ""
+        self.get_logger().info(f"waiting for discovery to settle{wait} on {self._named()}")
 
     def _param(self, name, ptype, default):
         self.declare_parameter(name, ptype)
@@ -55,43 +119,142 @@ class PlayerNode(Node):
         except ParameterUninitializedException:
             return default
 
-    def start(self) -> None:
-        if self.started:
-            return
-        if any(p.get_subscription_count() < self.wait_subs for p in self.pubs.values()):
-            if time.monotonic() - self.t_created > self.ready_timeout:
-                self.get_logger().error("subscribers did not appear; not playing")
-                self.exit_code, self.done = 1, True
-            return
-        self.started = True
-        while True:
-            self.play_once()
-            if not self.loop:
-                break
-        self.get_logger().info(f"played {self.published} messages from {self.bag_dir}")
-        self.done = True
+    def _named(self) -> str:
+        more = len(self.topics) - MAX_NAMED
+        return ", ".join(self.topics[:MAX_NAMED]) + (f" and {more} more" if more > 0 else "")
 
-    def play_once(self) -> None:
-        t0_bag, t0_wall, last_clock = None, time.monotonic(), None
-        for topic, _type, log_ns, _pub_ns, _seq, data in read_raw(self.bag_dir, self.topics):
-            if t0_bag is None:
-                t0_bag = log_ns
+    # -- one step of the state machine (a timer callback: short, so signals are handled) ------
+    def step(self) -> None:
+        if self.done:
+            return
+        now = time.monotonic()
+        try:
+            if self.state == "discovery":
+                self._discover(now)
+            elif self.state == "delay" and now >= self._until:
+                self._start_loop(now)
+            elif self.state == "playing":
+                self._play(now)
+            elif self.state == "acks":
+                self._acks(now)
+        except BagError as exc:  # the file changed since it was checked
+            self.fail(str(exc), EXIT_CONFIG)
+
+    def _discover(self, now: float) -> None:
+        compatible, graph = {}, [tuple(sorted(self.get_node_names_and_namespaces()))]
+        pubs = self.pubs | ({"/clock": self.clock_pub} if self.clock_pub is not None else {})
+        for t, pub in pubs.items():
+            subs = [s for s in self.get_subscriptions_info_by_topic(t)
+                    if qos_check_compatible(DATA_QOS, s.qos_profile)[0]
+                    != QoSCompatibility.ERROR]
+            compatible[t] = len(subs)
+            graph.append((t, len(subs), pub.get_subscription_count()))
+        if graph != self._graph_seen:
+            self._graph_seen, self._graph_changed = graph, now
+        matched = sum(pub.get_subscription_count() for pub in self.pubs.values())
+        settled = (now - self.t_created >= SETTLE_MIN and now - self._graph_changed >=
+                   SETTLE_QUIET and all(pubs[t].get_subscription_count() >= n
+                                        for t, n in compatible.items()))
+        if settled and matched >= self.wait_subs:
+            self.get_logger().info(f"discovery settled: {matched} subscription(s) on the played "
+                                   f"topics; playing {self.bag_dir}")
+            self._enter_delay(now)
+        elif now - self.t_created > max(self.ready_timeout, SETTLE_MIN + SETTLE_QUIET):
+            have = ", ".join(f"{t} {p.get_subscription_count()}" for t, p in self.pubs.items()
+                             if p.get_subscription_count()) or "none"
+            what = (f"{self.wait_subs} subscription(s) on the played topics ({self._named()}) "
+                    f"did not appear within {self.ready_timeout:g} s; matched: {have}"
+                    if settled else f"discovery did not settle within {self.ready_timeout:g} s "
+                                    f"on {self._named()}")
+            self.fail(f"{what}; not playing")
+
+    def _enter_delay(self, now: float) -> None:
+        self.state, self._until, self._t_play = "delay", now + self.delay, self.t0_bag
+
+    def _start_loop(self, now: float) -> None:
+        self.state, self._t0_wall, self._t_play = "playing", now, self.t0_bag
+        self._fast.reset()
+        self._messages = read_raw(self.bag_dir, self.topics)
+        self._next = None
+        self._last_clock = None
+        self._play(now)
+
+    def _play(self, now: float) -> None:
+        deadline = now + STEP
+        while True:
+            if self._next is None:
+                self._next = next(self._messages, None)
+                if self._next is None:
+                    return self._end_loop(now)
+            topic, _, log_ns, _, _, data = self._next
+            if log_ns < self.t0_bag:
+                self._next = None
+                continue
             if self.rate > 0:
-                delay = t0_wall + (log_ns - t0_bag) / 1e9 / self.rate - time.monotonic()
-                if delay > 0:
-                    time.sleep(delay)
-            if log_ns != last_clock:
+                due = self._t0_wall + (log_ns - self.t0_bag) / 1e9 / self.rate
+                if due > now:
+                    self._t_play = self.t0_bag + round((now - self._t0_wall) * self.rate * 1e9)
+                    return
+            if self.clock_all and log_ns != self._last_clock:
                 self.clock_pub.publish(ClockMsg(clock=stamp(log_ns)))
-                last_clock = log_ns
+                self._last_clock = log_ns
             self.pubs[topic].publish(data)
             self.published += 1
+            self._t_play = log_ns
+            self._next = None
+            now = time.monotonic()
+            if now > deadline:
+                return
+
+    def _end_loop(self, now: float) -> None:
+        self.loops += 1
+        self._fast.cancel()
+        if self.loop:
+            if self.clock_pub is not None:
+                self.get_logger().info(f"loop {self.loops} done: /clock jumps back to "
+                                       f"{self.t0_bag / 1e9:.6f} s")
+            self._enter_delay(now)
+        else:
+            self.state, self._until = "acks", now + ACK_TIMEOUT
+
+    def _acks(self, now: float) -> None:
+        pending = [t for t, pub in self.pubs.items()
+                   if not pub.wait_for_all_acked(Duration(nanoseconds=1_000_000))]
+        if not pending:
+            self.get_logger().info(f"played {self.published} messages from {self.bag_dir}")
+            self.done = True
+        elif now >= self._until:
+            self.get_logger().warning(
+                f"played {self.published} messages; after {ACK_TIMEOUT:g} s not every "
+                f"subscriber had acknowledged every message of {', '.join(pending[:MAX_NAMED])} "
+                f"(a subscriber too slow, or gone)")
+            self.done = True
+
+    def publish_clock(self) -> None:
+        """``clock`` Hz: the playback time (bag ns), once the first loop has begun."""
+        if not self.done and self._t_play is not None:
+            if self.state == "playing" and self.rate > 0:
+                self._t_play = max(self._t_play, self.t0_bag + round(
+                    (time.monotonic() - self._t0_wall) * self.rate * 1e9))
+            self.clock_pub.publish(ClockMsg(clock=stamp(self._t_play)))
+
+    def fail(self, text: str, code: int = EXIT_FAULT) -> None:
+        self.get_logger().error(text)
+        self.exit_code, self.done = code, True
 
     def request_stop(self, reason: str) -> None:
-        """SIGINT/SIGTERM: stop playing (spin_nodes calls this on every node)."""
+        """SIGINT/SIGTERM: stop at once (spin_nodes calls this on every node)."""
         self.done = True
 
     def shutdown(self, interrupted: bool) -> None:
         """Nothing to close (spin_nodes calls this on every node)."""
+
+
+def player(parameters: dict) -> functools.partial:
+    """A PlayerNode factory for ``spin_nodes`` with these parameter values (no ROS argument
+    parsing: a bag path is never read as YAML)."""
+    return functools.partial(PlayerNode, parameter_overrides=[
+        Parameter(name, value=value) for name, value in parameters.items()])
 
 
 def main(args=None) -> None:
