@@ -238,3 +238,15 @@ def test_a_signal_stops_play_at_any_time(short_bag, domain, sig, phase):
     print(f"{signal.Signals(sig).name} during {phase}: ended after "
           f"{time.monotonic() - t:.3f} s")
     assert code == 128 + sig, "".join(lines.lines)[-3000:]
+
+
+def test_clock_at_a_rate_stands_at_the_start_during_the_delay(short_bag, domain, tmp_path):
+    """--clock 50 publishes the playback time at 50 Hz from the first loop on; during --delay
+    it is the start of the bag (as after a loop's wrap)."""
+    start = min(log for _, _, log, *_ in read_raw(short_bag))
+    sub = _subscriber({"/i_s_dq": "geometry_msgs/msg/Vector3Stamped"}, 0, tmp_path / "got.json",
+                      domain, n_clocks=10)
+    played = run_cli("play", short_bag, "--topics", "/i_s_dq", "--clock", "50", "--delay", "5",
+                     "--wait-for-subscribers", "1", env=domain, timeout=180)
+    clocks = _result(sub, tmp_path / "got.json", played.stderr)["clocks"]
+    assert clocks[:10] == [start] * 10
