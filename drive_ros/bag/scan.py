@@ -328,8 +328,10 @@ class McapScan:
                 elif op == DATA_END:
                     stored = _Fields(content).int("<I")
                     if stored and stored != crc:
+                        where = "the damaged chunks, or bytes outside them" \
+                            if self._damaged_chunks else "bytes outside chunks"
                         self._problem(at, f"data section CRC 0x{stored:08x} stored, 0x{crc:08x} "
-                                          f"computed: bytes outside chunks are damaged")
+                                          f"computed: {where} are damaged")
                     section, summary_start = "summary", pos
                 elif op in _SUMMARY_ONLY:
                     self._summary.append((at, op, 9 + length, self._summary_record(op, content)))
