@@ -90,9 +90,10 @@ def _write_new(path: Path, messages, compression: str, chunk_size: int, every: i
 
 
 def _write_reference(path: Path, messages, compression, chunk_size: int, every: int, info):
-    """What the writer did before (drive_ros at c8492c7): the mcap library's Writer."""
+    """The mcap library's Writer with every CRC on (what the writer did before, at c8492c7,
+    plus the data section CRC)."""
     with open(path, "wb") as f:
-        m = Writer(f, chunk_size=chunk_size, compression=compression)
+        m = Writer(f, chunk_size=chunk_size, compression=compression, enable_data_crcs=True)
         m.start(profile="ros2", library="drive_ros")
         schemas, channels, seq = {}, {}, {}
         for topic, type_name in TYPES.items():

@@ -7,7 +7,9 @@ What is written follows rosbag2's MCAP storage plugin (kilted): header profile `
 compressed with ``zstd`` or ``lz4`` (``COMPRESSIONS``), as rosbag2's MCAP storage writes them with
 a storage configuration that asks for chunk compression; ``metadata.yaml`` then says
 ``compression_format: ''`` as rosbag2 does (that field is for rosbag2's own file or message
-compression, not the storage's chunk compression).
+compression, not the storage's chunk compression). Chunk, data section and summary CRCs are all
+written (rosbag2 leaves the data section CRC out), so that the checked reader (``scan``) finds a
+flipped bit anywhere in the file.
 
 The records are laid out exactly as the ``mcap`` library's ``Writer`` lays them out (schemas and
 channels at the start of the first chunk, a message index per channel after each chunk, the
@@ -143,6 +145,7 @@ class BagWriter:
         self._chunk_size = chunk_size
         self._file = open(self.path / self.file_name, "wb")
         self._pos = 0  # bytes handed to the file so far
+        self._data_crc = 0  # their CRC-32: the data section's, up to the data end record
         self._schemas: dict[str, Schema] = {}
         self._channels: dict[str, Channel] = {}
         self._topics: dict[str, dict] = {}
@@ -351,6 +354,7 @@ class BagWriter:
         data = b"".join(parts)
         self._file.write(data)
         self._pos += len(data)
+        self._data_crc = zlib.crc32(data, self._data_crc)
 
     def _add_to_chunk(self, record: bytes) -> None:
         self._parts.append(record)
@@ -410,7 +414,7 @@ class BagWriter:
 
     def _finish_file(self) -> None:
         """Data end, summary section, footer and closing magic (``mcap`` ``Writer.finish``)."""
-        self._emit([_record(DataEnd(0))])
+        self._emit([_record(DataEnd(self._data_crc))])
         start = self._pos
         groups = [(Opcode.SCHEMA, list(self._schemas.values())),
                   (Opcode.CHANNEL, list(self._channels.values())),
