@@ -4,7 +4,8 @@ from glob import glob
 from setuptools import find_packages, setup
 
 PACKAGE = "drive_ros"
-NODES = ["plant", "current_sensor", "controller", "speed_pi", "recorder", "player"]
+NODES = ["plant", "current_sensor", "controller", "reference_generator", "speed_pi", "recorder",
+         "player"]
 
 setup(
     name=PACKAGE,

@@ -186,13 +186,17 @@ def cmd_run(a) -> int:
     if a.in_process and (a.domain_id is not None or a.wait_for_publishers):
         _fail("run: --domain-id and --wait-for-publishers need a ROS graph (not --in-process)")
     path = paths.scenario(a.scenario)
-    overrides = (a.set or []) + (["duration=null"] if a.until_stopped else [])
+    overrides = (a.set or []) + (["duration=null"] if a.until_stopped else []) + (
+        ["controller.external=true"] if a.external else [])
     try:
         sc = scenario_mod.load(path, overrides, a.seed)
     except scenario_mod.ScenarioError as exc:
         _scenario_fail(path, exc)
     if a.in_process and sc["duration"] is None:
         _fail("run: duration null (--until-stopped) needs a ROS graph (not --in-process)")
+    if a.in_process and sc["controller"]["external"]:
+        _fail("run: an external controller (--external, controller.external) needs a ROS graph "
+              "(not --in-process)")
     from drive_ros import launcher
     from drive_ros.core.bench import compute_time_stats, n_periods
     from drive_ros.core.control.contract import ControllerError
@@ -320,7 +324,8 @@ def make_summary(sc, bag_dir: Path, mode: str, wall: float, loop_s: float, compu
     ``fault``: the bag's ``fault`` record (kind, time, period, value, threshold, safe state), a
     failed handshake (kind ``handshake``), or None; ``faults``: the fault text of every node's
     end marker, and the launcher's (``run_faults``: nodes that died). ``foreign_messages``:
-    messages from outside the run, dropped, per topic; ``references``: the external references
+    messages from outside the run, dropped, per topic; ``wrong_stamps``: commands of the run's
+    controller with another stamp than the plant expected, dropped, per topic; ``references``: the external references
     received, applied, rejected, dropped (``drive_ros.nodes.references``); ``overrides``: the
     run's ``key=value`` (the plot titles)."""
     from drive_ros.bag.reader import read_signals
@@ -334,11 +339,14 @@ def make_summary(sc, bag_dir: Path, mode: str, wall: float, loop_s: float, compu
     if run_faults:
         summary["faults"]["launcher"] = "; ".join(run_faults)
     foreign: dict[str, int] = {}
+    wrong: dict[str, int] = {}  # commands with wrong stamps (the plant's end marker)
     for values in roles.values():
         for key, n in values.items():
-            if key.startswith("foreign/"):
-                foreign[key[len("foreign/"):]] = foreign.get(key[len("foreign/"):], 0) + int(n)
+            for prefix, counts in (("foreign/", foreign), ("wrong_stamps/", wrong)):
+                if key.startswith(prefix):
+                    counts[key[len(prefix):]] = counts.get(key[len(prefix):], 0) + int(n)
     summary["foreign_messages"] = foreign
+    summary["wrong_stamps"] = wrong
     refs = next(({k[len("refs/"):]: int(v) for k, v in r.items() if k.startswith("refs/")}
                  for r in roles.values() if any(k.startswith("refs/") for k in r)), None)
     if refs is not None:
@@ -608,6 +616,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--network", choices=("host", "any"), default="host",
                    help="host (default): DDS stays on this host (shared memory and loopback "
                         "only); any: the ROS 2 defaults, for a graph spread over hosts")
+    r.add_argument("--external", choices=("controller",),
+                   help="a node of your own plays this role (controller.external=true); the "
+                        "CLI prints what to start, in which ROS_DOMAIN_ID")
     r.add_argument("--force", action="store_true",
                    help="replace a non-empty output directory that drive-ros made")
     r.set_defaults(func=cmd_run)

@@ -12,6 +12,9 @@ bag); otherwise the plant's watchdog and the end handshake get ``command_timeout
 + 10 s before the others are stopped. Wall-clock timeouts of the nodes can be set with
 ``DRIVE_ROS_COMMAND_TIMEOUT`` (plant watchdog, default 10 s) and ``DRIVE_ROS_END_TIMEOUT``
 (recorder, default 10 s without progress).
+
+A role a node of the user's own plays (``controller.external``) is not started; the launcher
+prints what to start, in which domain, with the controller's parameters (:func:`external_hint`).
 """
 from __future__ import annotations
 
@@ -27,10 +30,10 @@ import time
 from pathlib import Path
 
 from drive_ros import paths
-from drive_ros.core.bench import period_ns
+from drive_ros.core.bench import controller_params, period_ns, voltage_limit
 from drive_ros.core.scenario import quote
 from drive_ros.core.stepper import run as run_stepper
-from drive_ros.core.topics import graph_roles, topic_table
+from drive_ros.core.topics import bench_roles, external_roles, topic_table
 
 DOMAIN_RANGE = range(1, 101)
 TIMEOUT_ENV = {"command_timeout": "DRIVE_ROS_COMMAND_TIMEOUT",
@@ -140,11 +143,49 @@ def ros_args(scenario_file: Path, out_dir: Path, wait_for_publishers: int = 0,
     return args
 
 
+EXAMPLE_CONTROLLER = "examples/external_controller.py"
+
+
+def external_parameters(sc: dict) -> dict:
+    """What an external controller needs to know, as ROS parameters: ``T_s`` (s), the
+    controller's machine model (``n_p``, ``R_s`` Ω, ``L_d``/``L_q`` H, ``psi_pm`` Vs, with
+    ``controller.params``/``scale``), ``u_max`` (V, the voltage circle the built-in controllers
+    keep to), ``angle_advance`` (T_s) and the inverter's ``hold`` frame (``ab``/``dq``)."""
+    c, p = sc["controller"], controller_params(sc)
+    u_max = c["u_max"] if c["u_max"] is not None else voltage_limit(sc).inscribed_radius
+    return {"T_s": float(sc["T_s"]), "n_p": int(p.n_p), "R_s": float(p.R_s),
+            "L_d": float(p.L_d), "L_q": float(p.L_q), "psi_pm": float(p.psi_pm),
+            "u_max": float(u_max), "angle_advance": float(c["angle_advance"]),
+            "hold": sc["inverter"]["hold"]}
+
+
+def external_hint(sc: dict, env: dict, network: str = "host",
+                  namespace: str | None = None) -> list[str]:
+    """Lines that tell the user which node to start for each external role, and how."""
+    if not external_roles(sc):
+        return []
+    table = topic_table(sc)
+    reads = [t.name for t in table if "controller" in t.subscribers]
+    writes = [t.name for t in table if t.publisher == "controller"]
+    env_text = f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}" + (
+        " ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST" if network == "host" else "")
+    args = " ".join(f"-p {k}:={v}" for k, v in external_parameters(sc).items())
+    if namespace:
+        args += f" -r __ns:=/{namespace.strip('/')}"
+    return ["the controller is external: start your node in the run's domain within the "
+            "ready timeout (60 s by default), e.g.",
+            f"  {env_text} python {EXAMPLE_CONTROLLER} --ros-args {args}",
+            f"  it subscribes {', '.join(reads)} and publishes {', '.join(writes)} (command "
+            "stamped t_k+1), then registers on graph_ready (README, \"A controller node of "
+            "your own\")"]
+
+
 def node_commands(sc: dict, scenario_file: Path, out_dir: Path, single_process: bool,
                   wait_for_publishers: int = 0, namespace: str | None = None):
-    """Command lines of the graph's processes (same interpreter as this one)."""
+    """Command lines of the graph's processes (same interpreter as this one); the roles of
+    the user's own nodes are not started."""
     args = ros_args(scenario_file, out_dir, wait_for_publishers, namespace)
-    roles = list(graph_roles(sc))
+    roles = list(bench_roles(sc))
     if single_process:
         return [[sys.executable, "-m", "drive_ros.nodes.graph", *roles, *args]]
     return [[sys.executable, "-m", f"drive_ros.nodes.{role}", *args] for role in roles]
@@ -179,6 +220,8 @@ def run_graph(sc: dict, scenario_file: Path, out_dir: Path, single_process: bool
     """
     env, lease = graph_env(domain_id, network)
     print(f"drive-ros: {connect_hint(env, network)}", file=log, flush=True)
+    for line in external_hint(sc, env, network, namespace):
+        print(f"drive-ros: {line}", file=log, flush=True)
     procs = []
     received = {"signal": None}
 
@@ -192,7 +235,7 @@ def run_graph(sc: dict, scenario_file: Path, out_dir: Path, single_process: bool
     try:
         cmds = node_commands(sc, scenario_file, out_dir, single_process, wait_for_publishers,
                              namespace)
-        names = ["graph"] if single_process else list(graph_roles(sc))
+        names = ["graph"] if single_process else list(bench_roles(sc))
         keep = (lease.fd,) if lease is not None else ()
         for cmd in cmds:
             procs.append(subprocess.Popen(cmd, env=env, stdout=log, stderr=log,
@@ -319,8 +362,12 @@ def _signal_alive(procs, sig) -> None:
 def run_in_process(sc: dict, bag_dir: Path, progress=None):
     """Run the in-process stepper and write its records to a bag exactly as the recorder would.
 
-    A protection trip ends the run as in the graph (``drive_ros.core.stepper.run``).
+    A protection trip ends the run as in the graph (``drive_ros.core.stepper.run``). A scenario
+    with an external controller needs the graph (ValueError).
     """
+    if external_roles(sc):
+        raise ValueError("controller.external: a node of your own needs a ROS graph (not "
+                         "in-process)")
     from drive_ros.bag.cdr import encode
     from drive_ros.bag.recording import open_recording
 

@@ -1,7 +1,10 @@
 """Launch the bench graph on a ROS 2 install: ``ros2 launch drive_ros bench.launch.py ...``.
 
 Starts plant, current_sensor, controller and recorder, and speed_pi when the scenario has speed
-control (inferred from the scenario), with config/bench.params.yaml. ``ros2 launch drive_ros
+control (inferred from the scenario), with config/bench.params.yaml. With ``external:=controller``
+(or ``controller.external: true`` in the scenario) a node of your own is the controller: the
+launch starts the reference_generator instead and logs what to start (README, "A controller node
+of your own"). ``ros2 launch drive_ros
 bench.launch.py --show-args`` lists the arguments. The launch ends when the run ends; it exits
 non-zero when a node failed (a fault, a bad parameter, a failed handshake).
 """
@@ -10,7 +13,8 @@ import signal
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction, RegisterEventHandler
+from launch.actions import (DeclareLaunchArgument, LogInfo, OpaqueFunction,
+                            RegisterEventHandler)
 from launch.event_handlers import OnProcessExit
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
@@ -31,7 +35,10 @@ ARGUMENTS = {
                                  "reads (torque_ref, or speed_ref in speed control) have matched"),
     "network": ("host", "host: DDS stays on this host (shared memory and loopback only); any: "
                         "the ROS 2 defaults, for a graph spread over hosts"),
+    "external": ("", "controller: a node of your own is the controller (not started here; "
+                     "controller.external=true); empty: the scenario says"),
 }
+EXTERNAL = ("", "controller")
 
 
 # exit codes of a node that a signal stopped cleanly (Ctrl-C, SIGTERM): the end of the run
@@ -49,14 +56,18 @@ def _fail_on_error(event, _context):
 
 def _nodes(context):
     from drive_ros.core import scenario as scenario_mod
-    from drive_ros.core.topics import graph_roles
-    from drive_ros.launcher import HOST_PROFILE
+    from drive_ros.core.topics import bench_roles
+    from drive_ros.launcher import HOST_PROFILE, external_hint
     from drive_ros.paths import scenario as scenario_path
 
     arg = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
     overrides = [o for o in arg["overrides"].split(";") if o.strip()]
     if arg["until_stopped"].lower() == "true":
         overrides.append("duration=null")
+    if arg["external"] not in EXTERNAL:
+        raise RunFailed(f"external: must be one of {list(EXTERNAL)}, got {arg['external']!r}")
+    if arg["external"]:
+        overrides.append("controller.external=true")
     path = str(scenario_path(arg["scenario"]))
     sc = scenario_mod.load(path, overrides)  # a bad scenario fails here, naming the field
     share = get_package_share_directory("drive_ros")
@@ -72,10 +83,12 @@ def _nodes(context):
                "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}
     nodes = [Node(package="drive_ros", executable=role, name=role, output="screen",
                   namespace=arg["namespace"], parameters=params, additional_env=env)
-             for role in graph_roles(sc)]
-    return [*nodes, *[RegisterEventHandler(OnProcessExit(target_action=n,
-                                                         on_exit=_fail_on_error))
-                      for n in nodes]]
+             for role in bench_roles(sc)]
+    hint = external_hint(sc, {"ROS_DOMAIN_ID": os.environ.get("ROS_DOMAIN_ID", "0")},
+                         arg["network"], arg["namespace"])
+    return [*[LogInfo(msg=line) for line in hint], *nodes,
+            *[RegisterEventHandler(OnProcessExit(target_action=n, on_exit=_fail_on_error))
+              for n in nodes]]
 
 
 def generate_launch_description():

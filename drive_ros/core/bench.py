@@ -406,6 +406,81 @@ IM_DEADBEAT_SIGNALS = {"u_r": ("u_r_dq_cmd", 1), "e_hat": ("e_s_dq_est", 1),
                        "i_s_dq_ref_gov": ("i_s_dq_ref_gov", 0)}
 
 
+class ReferenceStage:
+    """The current controller's references of a period: τ*, i_d*, i_q* (A) from the scenario's
+    profiles, an external ``torque_ref`` or the speed PI's torque, converted with the
+    controller's model (PMSM: (2.27) without reluctance torque; SynRM: the 60° current angle,
+    Fig. 4.15). Part of :class:`ControllerStage`; alone, it is the ``reference_generator`` of a
+    graph whose controller is a node of the user's own (``controller.external``).
+    """
+
+    def __init__(self, sc: dict, params=None):
+        self.params = controller_params(sc) if params is None else params
+        refs = sc["references"]
+        self.machine = sc["machine"]["type"]
+        self.speed_mode = sc["speed_control"]["enabled"]
+        self.i_d_ref = _profile(refs["i_d"], refs["interp"])
+        self.i_q_ref = None if refs["i_q"] is None else _profile(refs["i_q"], refs["interp"])
+        self.torque_ref = _profile(refs["torque"] if refs["torque"] is not None else [[0.0, 0.0]],
+                                   refs["interp"])
+        self.psi_r_ref = _profile(refs["psi_r"], refs["interp"])
+        self.tau_limit = 3.0 * self.params.tau_rated
+        self.external: float | None = None
+        self.pending: float | None = None
+        self.tau_from_speed = 0.0
+
+    def external_torque(self, value) -> tuple[float | None, str | None]:
+        """Queue an external torque reference (N·m) for the next period: ``(value in effect or
+        None if rejected, a note for the log or None)``.
+
+        Non-finite values are rejected; values beyond ±3 τ_rated are clamped (and reported).
+        """
+        if not _finite(value):
+            return None, f"torque_ref {value!r} rejected: not a finite number"
+        clamped = min(max(value, -self.tau_limit), self.tau_limit)
+        self.pending = clamped
+        if clamped != value:
+            return clamped, f"clamped to {clamped} (limit ±3 τ_rated)"
+        return clamped, None
+
+    def speed_reference(self, omega_ref: float, tau_ref: float) -> None:
+        """Torque reference from the speed PI (rotor_ref), held until its next update."""
+        self.tau_from_speed = tau_ref
+
+    def values(self, t_ns: int) -> tuple[float, float, float | None]:
+        """(τ*, i_d*, i_q*) for the period of t_ns (IM: i_q* None, from τ* in the controller)."""
+        if self.pending is not None:
+            self.external, self.pending = self.pending, None
+        if self.speed_mode:
+            tau = self.tau_from_speed
+        elif self.external is not None:
+            tau = self.external
+        else:
+            tau = self.torque_ref.value(t_ns)
+        i_d = self.i_d_ref.value(t_ns)
+        if self.i_q_ref is not None and self.external is None and not self.speed_mode:
+            i_q = self.i_q_ref.value(t_ns)
+        elif self.machine == "im":
+            i_q = None  # from τ* by (2.27) with the observed flux, in the controller
+        elif self.machine == "synrm":
+            i_d_mtpa, i_q = synrm_current_for_torque(self.params, tau)
+            i_d = max(i_d, i_d_mtpa)  # premagnetization as a floor (Fig. 4.15 c, d)
+        else:
+            i_q = self.params.i_q_for_torque(tau)
+        return tau, i_d, i_q
+
+    def records(self, t_ns: int, tau: float, i_d: float, i_q: float) -> list[Record]:
+        """``i_s_dq_ref`` and (torque control) the applied torque ``rotor_ref``, stamped t_k."""
+        out = [("i_s_dq_ref", t_ns, (float(i_d), float(i_q), 0.0))]
+        if not self.speed_mode:
+            out.append(("rotor_ref", t_ns, (0.0, 0.0, float(tau))))
+        return out
+
+    def step(self, t_ns: int) -> list[Record]:
+        """The reference records of the period of t_ns (PMSM, SynRM)."""
+        return self.records(t_ns, *self.values(t_ns))
+
+
 class ControllerStage:
     """Current controller with reference handling and the controller's frame transforms.
 
@@ -413,6 +488,7 @@ class ControllerStage:
     a user's plug-in among them) gets the period's inputs as a
     :class:`~drive_ros.core.control.contract.Period` and returns ``u[k+1]`` in its frame; the
     stage turns it into the other frame and adds the common records. IM: field orientation.
+    The references come from a :class:`ReferenceStage`.
     """
 
     def __init__(self, sc: dict):
@@ -436,58 +512,11 @@ class ControllerStage:
             self.law = build_law(sc, Setup(T_s=self.T_s, params=p, machine=self.machine,
                                            u_max=u_max, angle_advance=self.advance,
                                            scenario=copy.deepcopy(sc)))
-        refs = sc["references"]
-        self.speed_mode = sc["speed_control"]["enabled"]
-        self.i_d_ref = _profile(refs["i_d"], refs["interp"])
-        self.i_q_ref = None if refs["i_q"] is None else _profile(refs["i_q"], refs["interp"])
-        self.torque_ref = _profile(refs["torque"] if refs["torque"] is not None else [[0.0, 0.0]],
-                                   refs["interp"])
-        self.psi_r_ref = _profile(refs["psi_r"], refs["interp"])
-        self.tau_limit = 3.0 * p.tau_rated
-        self.external: float | None = None
-        self.pending: float | None = None
-        self.tau_from_speed = 0.0
+        self.refs = ReferenceStage(sc, p)
+        self.speed_mode = self.refs.speed_mode
+        self.external_torque = self.refs.external_torque
+        self.speed_reference = self.refs.speed_reference
         self.compute_ns = array("q")
-
-    def external_torque(self, value) -> tuple[float | None, str | None]:
-        """Queue an external torque reference (N·m) for the next period: ``(value in effect or
-        None if rejected, a note for the log or None)``.
-
-        Non-finite values are rejected; values beyond ±3 τ_rated are clamped (and reported).
-        """
-        if not _finite(value):
-            return None, f"torque_ref {value!r} rejected: not a finite number"
-        clamped = min(max(value, -self.tau_limit), self.tau_limit)
-        self.pending = clamped
-        if clamped != value:
-            return clamped, f"clamped to {clamped} (limit ±3 τ_rated)"
-        return clamped, None
-
-    def speed_reference(self, omega_ref: float, tau_ref: float) -> None:
-        """Torque reference from the speed PI (rotor_ref), held until its next update."""
-        self.tau_from_speed = tau_ref
-
-    def _references(self, t_ns: int) -> tuple[float, float, float]:
-        """(τ*, i_d*, i_q*) for the period of t_ns."""
-        if self.pending is not None:
-            self.external, self.pending = self.pending, None
-        if self.speed_mode:
-            tau = self.tau_from_speed
-        elif self.external is not None:
-            tau = self.external
-        else:
-            tau = self.torque_ref.value(t_ns)
-        i_d = self.i_d_ref.value(t_ns)
-        if self.i_q_ref is not None and self.external is None and not self.speed_mode:
-            i_q = self.i_q_ref.value(t_ns)
-        elif self.machine == "im":
-            i_q = None  # from τ* by (2.27) with the observed flux, in the controller
-        elif self.machine == "synrm":
-            i_d_mtpa, i_q = synrm_current_for_torque(self.params, tau)
-            i_d = max(i_d, i_d_mtpa)  # premagnetization as a floor (Fig. 4.15 c, d)
-        else:
-            i_q = self.params.i_q_for_torque(tau)
-        return tau, i_d, i_q
 
     def step(self, t_ns: int, i_abc_meas, theta_m: float, omega_m: float) -> list[Record]:
         """u[k+1] from the sample of t_k; records stamped t_k, commands stamped t_k+1.
@@ -499,7 +528,7 @@ class ControllerStage:
         i_abc = np.asarray(i_abc_meas, dtype=float)
         i_ab = abc_to_ab(i_abc)
         i_dq = ab_to_dq(i_ab, theta_el)
-        tau, i_d_ref, i_q_ref = self._references(t_ns)
+        tau, i_d_ref, i_q_ref = self.refs.values(t_ns)
         if self.machine == "im":
             return self._step_im(t_ns, i_abc_meas, theta_m, omega_m, tau, i_q_ref, start)
         theta_u = theta_el + self.advance * w_el * self.T_s
@@ -514,13 +543,10 @@ class ControllerStage:
         t_next = t_ns + self.T_s_ns
         out = [
             ("i_s_dq_meas", t_ns, (float(i_dq[0]), float(i_dq[1]), 0.0)),
-            ("i_s_dq_ref", t_ns, (float(i_d_ref), float(i_q_ref), 0.0)),
             ("u_s_dq_cmd", t_next, (float(u_dq[0]), float(u_dq[1]), 0.0)),
             ("u_s_ab_cmd", t_next, (float(u_ab[0]), float(u_ab[1]), 0.0)),
         ]
-        if not self.speed_mode:
-            out.append(("rotor_ref", t_ns, (0.0, 0.0, float(tau))))
-        return out + law.records(t_ns)
+        return out + self.refs.records(t_ns, tau, i_d_ref, i_q_ref) + law.records(t_ns)
 
     def _step_im(self, t_ns, i_abc_meas, theta_m, omega_m, tau, i_q_ref, start) -> list[Record]:
         """IM: field orientation from the flux observer (the frame of every dq record here).
@@ -536,7 +562,7 @@ class ControllerStage:
             opt_rec = [("psi_r_opt", t_ns, (info["mu"], float(info["n_iter"]),
                                              info["psi_end"]))]
         else:
-            psi_ref, opt_rec = self.psi_r_ref.value(t_ns), []
+            psi_ref, opt_rec = self.refs.psi_r_ref.value(t_ns), []
         i_ab = abc_to_ab(np.asarray(i_abc_meas, dtype=float))
         refs = {"tau_ref": tau} if i_q_ref is None else {"i_sq_ref": i_q_ref}
         u_ab = self.law.step(i_ab, theta_m, omega_m, psi_r_ref=psi_ref, **refs)

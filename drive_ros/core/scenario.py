@@ -286,7 +286,7 @@ class F:
     """One scalar/list field of the schema: its kind, default, range, unit and meaning."""
 
     kind: str  # "float", "int", "bool", "str", "name", "choice", "points", "floats3", "floats2",
-    # "q", "harmonics", "seed_values", "plugin", "mapping"
+    # "q", "harmonics", "seed_values", "plugin", "mapping", "names"
     default: Any = None
     lo: float | None = None
     hi: float | None = None
@@ -466,6 +466,13 @@ SCHEMA: dict[str, Any] = {
     "controller": {
         "type": F("choice", "pi", choices=("pi", "deadbeat", "mpc", "openloop", "fcs", "custom"),
                   doc="current control law; custom: your own class (controller.custom)"),
+        "external": F("bool", False, doc="true: a ROS 2 node of your own is the controller "
+                      "(README, \"A controller node of your own\"); the bench makes the current "
+                      "reference (i_s_dq_ref) and ignores controller.type; graph modes only"),
+        "external_topics": F("names", [], unit="–",
+                             doc="topics the external controller publishes besides the command "
+                                 "u_s_<inverter.hold>_cmd: i_s_dq_meas, the other command "
+                                 "frame, or Vector3Stamped topics of its own (snake_case)"),
         "params": {  # absolute values of the controller's own model copy (default: the machine's)
             "R_s": _pos(None, "Ω", "the controller's model R̂_s", optional=True,
                         none="the machine's", lo=OHM),
@@ -708,7 +715,26 @@ def _check_field(path: str, f: F, v):
         return _check_plugin(path, v)
     if f.kind == "mapping":
         return _check_mapping(path, v)
+    if f.kind == "names":
+        return _check_names(path, v)
     raise AssertionError(f.kind)
+
+
+MAX_NAMES = 100  # entries of a list of names
+_SNAKE = re.compile(r"[a-z][a-z0-9]*(_[a-z0-9]+)*")  # = control.contract.SIGNAL_NAME
+
+
+def _check_names(path: str, v):
+    """A list of distinct snake_case names (topic names), at most MAX_NAMES."""
+    if not isinstance(v, list) or len(v) > MAX_NAMES:
+        raise ScenarioError(path, f"expected a list of at most {MAX_NAMES} names, got {quote(v)}")
+    for i, name in enumerate(v):
+        if not isinstance(name, str) or len(name) > QUOTE or not _SNAKE.fullmatch(name):
+            raise ScenarioError(f"{path}[{i}]", f"expected a snake_case name (lowercase "
+                                f"letters, digits, single underscores), got {quote(name)}")
+        if name in v[:i]:
+            raise ScenarioError(f"{path}[{i}]", f"{quote(name)} is listed twice")
+    return list(v)
 
 
 _POINT_VALUE = F("float", lo=-1e6, hi=1e6)  # profile values (A, V, N·m, rpm, Vs)
@@ -884,6 +910,7 @@ def _check_machine(sc: dict) -> None:
     from .bench import controller_params, machine_params  # the builders own the validation
 
     kind = sc["machine"]["type"]
+    _check_external(sc)
     if sc["controller"]["type"] == "custom" and sc["controller"]["custom"]["class"] is None:
         raise ScenarioError("controller.custom.class", "is required for controller.type custom")
     if kind != "pmsm":
@@ -935,6 +962,27 @@ def _check_machine(sc: dict) -> None:
                                 f"L_d > L_q (reluctance torque), got {c.L_d} <= {c.L_q}")
     _check_work(sc)
     _check_stages(sc)
+
+
+def _check_external(sc: dict) -> None:
+    """An external controller: PMSM or SynRM (the induction machine's dq frame comes from the
+    controller's own flux observer), and topics of its own that are no bench topics."""
+    from .topics import EXTERNAL_CONTROLLER_TOPICS, reserved_names
+
+    c = sc["controller"]
+    if c["external_topics"] and not c["external"]:
+        raise ScenarioError("controller.external_topics", "needs controller.external: true")
+    if not c["external"]:
+        return
+    if sc["machine"]["type"] == "im":
+        raise ScenarioError("controller.external", "not offered for machine.type im (its "
+                            "references come from the controller's own flux observer)")
+    taken = reserved_names(sc)
+    for i, name in enumerate(c["external_topics"]):
+        if name in taken and name not in EXTERNAL_CONTROLLER_TOPICS:
+            raise ScenarioError(f"controller.external_topics[{i}]", f"{name!r} is a topic of "
+                                f"the bench; an external controller may add "
+                                f"{', '.join(EXTERNAL_CONTROLLER_TOPICS)} or names of its own")
 
 
 MAX_FLUX = 100.0  # Vs, the largest initial stator flux linkage (the bound of psi_pm)
@@ -1153,6 +1201,7 @@ def _range(f: F) -> str:
         "seed_values": "mapping (table below)",
         "plugin": "class name (see meaning)",
         "mapping": "mapping of names to values",
+        "names": f"list of distinct snake_case names (at most {MAX_NAMES})",
     }[f.kind]
     return text + (" or null" if f.optional else "")
 

@@ -19,7 +19,11 @@ from .control.contract import SIGNAL_NAME, ControllerError, Signal, load_class
 DATA_DEPTH = 10000
 # Codes of the ``fault`` topic (x); y is the value that tripped, z the threshold (README, Faults).
 FAULT_CODES = {"watchdog": 1, "overcurrent": 2, "overvoltage": 3}
-ROLES = ("plant", "current_sensor", "controller", "speed_pi", "recorder")
+ROLES = ("plant", "current_sensor", "reference_generator", "controller", "speed_pi", "recorder")
+# The controller topics an external controller (``controller.external``) may publish besides the
+# command the plant applies (``u_s_<inverter.hold>_cmd``), if ``controller.external_topics``
+# lists them; a name of its own there is a Vector3Stamped topic of its own.
+EXTERNAL_CONTROLLER_TOPICS = ("i_s_dq_meas", "u_s_dq_cmd", "u_s_ab_cmd")
 
 
 # header.frame_id of a space vector, from the frame token of its topic name
@@ -121,9 +125,19 @@ def topic_table(sc: dict) -> list[Topic]:
     """Data topics of the graph described by a validated scenario, in recording order.
 
     With ``controller.type: custom`` the plug-in's declared signals follow the controller's
-    topics; a plug-in that cannot be loaded has none (its controller fails at period 0)."""
+    topics; a plug-in that cannot be loaded has none (its controller fails at period 0). With
+    ``controller.external`` the controller role publishes exactly the command the plant applies
+    and the topics ``controller.external_topics`` lists (README, "A controller node of your
+    own")."""
     topics = _bench_topics(sc)
-    if sc["controller"]["type"] == "custom":
+    c = sc["controller"]
+    if c["external"]:
+        own = [n for n in c["external_topics"] if n not in EXTERNAL_CONTROLLER_TOPICS]
+        at = next(i for i, t in enumerate(topics) if t.publisher == "external")
+        topics[at:at] = [Topic(name, "vec3", "controller", (), "T_s", "as the node defines",
+                               "a topic of the external controller (controller.external_topics)")
+                         for name in own]
+    elif c["type"] == "custom":
         try:
             signals = plugin_signals(sc)
         except ControllerError:
@@ -145,9 +159,7 @@ def plugin_signals(sc: dict) -> dict[str, Signal]:
     if not isinstance(declared, dict):
         raise ControllerError(f"{spec}: `signals` must be a dict of name -> Signal, got "
                               f"{type(declared).__name__}")
-    taken = {t.name for t in _bench_topics(sc)} | set(CONTROL_TOPICS) | {
-        t.name for t in (*DEADBEAT_TOPICS, *MPC_TOPICS, *IM_PLANT_TOPICS, *IM_OPTIMIZER_TOPICS,
-                         *IM_CONTROLLER_TOPICS, *FCS_TOPICS)}
+    taken = reserved_names(sc)
     for name, s in declared.items():
         if not isinstance(name, str) or not SIGNAL_NAME.match(name):
             raise ControllerError(f"{spec}: signal name {name!r} is not a snake_case topic name "
@@ -161,15 +173,30 @@ def plugin_signals(sc: dict) -> dict[str, Signal]:
     return dict(declared)
 
 
+def reserved_names(sc: dict) -> set[str]:
+    """Names a signal of a plug-in or of an external controller cannot have: the bench's topics
+    (of any controller type) and the graph's control topics."""
+    return {t.name for t in _bench_topics(sc)} | set(CONTROL_TOPICS) | set(
+        EXTERNAL_CONTROLLER_TOPICS) | {
+        t.name for t in (*DEADBEAT_TOPICS, *MPC_TOPICS, *IM_PLANT_TOPICS, *IM_OPTIMIZER_TOPICS,
+                         *IM_CONTROLLER_TOPICS, *FCS_TOPICS)}
+
+
 def _bench_topics(sc: dict) -> list[Topic]:
     """The bench's own data topics of a scenario (without a plug-in's)."""
     speed = sc["speed_control"]["enabled"]
     cmd_hold = sc["inverter"]["hold"]
-    ref_pub = "speed_pi" if speed else "controller"
-    ref_subs = ("controller",) if speed else ()
+    ext = sc["controller"]["external"]
+    refs = "reference_generator" if ext else "controller"  # the role that makes i_s_dq_ref
+    ref_pub = "speed_pi" if speed else refs
+    ref_subs = (refs,) if speed else ()
     dec = f"every {sc['speed_control']['decimation']} T_s" if speed else "T_s"
     im = sc["machine"]["type"] == "im"
-    return [
+    # of the controller's common topics, an external controller publishes the held command and
+    # those controller.external_topics lists
+    published = ((f"u_s_{cmd_hold}_cmd", *sc["controller"]["external_topics"]) if ext
+                 else EXTERNAL_CONTROLLER_TOPICS)
+    topics = [
         Topic("i_s_abc", "vec3", "plant", ("current_sensor",), "T_s", "A",
               "true phase currents a, b, c at t_k"),
         Topic("i_s_dq", "vec3", "plant", (), "T_s", "A",
@@ -187,13 +214,15 @@ def _bench_topics(sc: dict) -> list[Topic]:
         Topic("i_s_abc_meas", "vec3", "current_sensor", ("controller",), "T_s", "A",
               "sampled phase currents (A/D model) of t_k"),
         Topic("rotor_meas", "joint", "current_sensor",
-              ("controller", "speed_pi") if speed else ("controller",), "T_s", "rad, rad/s",
+              ("controller", *(("reference_generator",) if ext else ()),
+               *(("speed_pi",) if speed else ())), "T_s", "rad, rad/s",
               "encoder angle and speed of t_k"),
         Topic("rotor_ref", "joint", ref_pub, ref_subs, dec, "rad/s, N·m",
               "applied mechanical references: speed (velocity), torque (effort)"),
         Topic("i_s_dq_meas", "vec3", "controller", (), "T_s", "A",
               "measured current in the controller's dq frame, t_k"),
-        Topic("i_s_dq_ref", "vec3", "controller", (), "T_s", "A", "current reference d, q at t_k"),
+        Topic("i_s_dq_ref", "vec3", refs, ("controller",) if ext else (), "T_s", "A",
+              "current reference d, q at t_k"),
         Topic("u_s_dq_cmd", "vec3", "controller", ("plant",) if cmd_hold == "dq" else (), "T_s", "V",
               "voltage command d, q, stamped t_k+1"),
         Topic("u_s_ab_cmd", "vec3", "controller", ("plant",) if cmd_hold == "ab" else (), "T_s", "V",
@@ -202,20 +231,22 @@ def _bench_topics(sc: dict) -> list[Topic]:
         *(IM_OPTIMIZER_TOPICS if im and sc["controller"]["im"]["optimizer"]["mode"] != "off"
           else []),
         *({"deadbeat": DEADBEAT_TOPICS, "mpc": MPC_TOPICS, "fcs": FCS_TOPICS}.get(
-            sc["controller"]["type"], [])),
-        *external_topics(speed),
+            sc["controller"]["type"], []) if not ext else []),
+        *external_topics(speed, refs),
     ]
+    return [t for t in topics if t.name not in EXTERNAL_CONTROLLER_TOPICS or t.name in published]
 
 
-def external_topics(speed: bool) -> list[Topic]:
+def external_topics(speed: bool, consumer: str = "controller") -> list[Topic]:
     """The reference the graph reads from outside (speed control: ``speed_ref``, else
-    ``torque_ref``), and its relay from the consuming role to the recorder."""
+    ``torque_ref``, read by ``consumer``), and its relay from the consuming role to the
+    recorder."""
     if speed:
         ext = Topic("speed_ref", "scalar", "external", ("speed_pi",), "on arrival", "rad/s",
                     "external speed reference, applied from the speed PI's next update on",
                     stamped=False)
     else:
-        ext = Topic("torque_ref", "scalar", "external", ("controller",), "on arrival", "N·m",
+        ext = Topic("torque_ref", "scalar", "external", (consumer,), "on arrival", "N·m",
                     "external torque reference, applied from the next period on", stamped=False)
     relay = Topic(ext.relay, "vec3", ext.subscribers[0], (), "on arrival", ext.units,
                   f"each {ext.name} message as received (x), stamped with the period it applies "
@@ -224,6 +255,20 @@ def external_topics(speed: bool) -> list[Topic]:
 
 
 def graph_roles(sc: dict) -> tuple[str, ...]:
-    """Roles (node processes) of the graph of a scenario."""
-    speed = sc["speed_control"]["enabled"]
-    return tuple(r for r in ROLES if r != "speed_pi" or speed)
+    """Roles of the graph of a scenario (its roster): the bench's nodes and the external ones.
+
+    ``speed_pi`` with speed control; with ``controller.external`` the ``reference_generator``
+    makes the controller's references and the ``controller`` is a node of the user's own."""
+    speed, ext = sc["speed_control"]["enabled"], sc["controller"]["external"]
+    return tuple(r for r in ROLES if (r != "speed_pi" or speed)
+                 and (r != "reference_generator" or ext))
+
+
+def external_roles(sc: dict) -> tuple[str, ...]:
+    """Roles of the graph that the bench does not start: a user's node plays them."""
+    return ("controller",) if sc["controller"]["external"] else ()
+
+
+def bench_roles(sc: dict) -> tuple[str, ...]:
+    """Roles of the graph whose nodes the bench starts."""
+    return tuple(r for r in graph_roles(sc) if r not in external_roles(sc))

@@ -22,6 +22,17 @@ Graph protocol (all on relative topics, so a whole drive can live under a namesp
   that many have arrived, then publishes its own ``end``, and the others exit;
   ``config_error`` — a node could not start (bad parameter, bag directory exists): the others end
   at once instead of waiting for the ready timeout.
+* External roles (``drive_ros.core.topics.external_roles``: the ``controller`` with
+  ``controller.external``) are played by a node of the user's own, which the bench does not
+  start (README, "A controller node of your own"). Such a node registers with one ``graph_ready``
+  status named after the role, phase ``armed``, once its publishers have matched (the plant and
+  the recorder for the command); that claim puts its participant into the roster, and the role
+  counts as armed. A bench node that reads one of its topics arms only when its subscription
+  has matched a publisher. The external node sends no end marker: the recorder expects its
+  topics up to the stamp of the last command the plant applied (``t_command_ns`` of the plant's
+  end marker). The plant logs a command with a wrong stamp (dropped) naming the node, counts it
+  (``wrong_stamps/<topic>`` in its end marker, summary.json ``wrong_stamps``), and its watchdog
+  names the node whose command is missing (node names from the ROS graph).
 * ``recorder_progress`` (rosgraph_msgs/Clock, transient-local, depth 1): the newest stamp up to
   which the recorder has every message of every per-period topic. The plant does not run more
   than ``recording_bounds(T_s).max_lag`` periods ahead of it (back-pressure), so a slow recorder
@@ -57,7 +68,7 @@ from rclpy.subscription import Subscription
 from drive_ros import paths
 from drive_ros.core import scenario as scenario_mod
 from drive_ros.core.bench import period_ns
-from drive_ros.core.topics import graph_roles, topic_table
+from drive_ros.core.topics import external_roles, graph_roles, topic_table
 
 from drive_ros.bag.cdr import decode, encode
 
@@ -258,6 +269,13 @@ class BenchNode(Node):
                 f"{self.role} is not part of the graph of scenario {self.sc['name']!r} "
                 f"(its roles: {', '.join(self.roles)}; speed_pi runs only when "
                 f"speed_control.enabled is true)")
+        self.external = external_roles(self.sc)
+        if self.role in self.external:
+            raise ConfigError(
+                f"the {self.role} of scenario {self.sc['name']!r} is external "
+                f"(controller.external: true): start your own node instead (README, \"A "
+                f"controller node of your own\")")
+        self._external_subs: dict[str, Subscription] = {}  # topics of external roles read here
         self.roster = Roster(self.roles)
         self.ready_timeout = p["ready_timeout"]
         self.command_timeout = p["command_timeout"]
@@ -316,7 +334,35 @@ class BenchNode(Node):
                 self.done_until = t_ns
             self._last_input_wall = time.monotonic()
 
-        subscribe_with_sender(self, MSG_TYPES[t.kind], topic, on_data, DATA_QOS, raw=True)
+        self.watch_external(t, subscribe_with_sender(self, MSG_TYPES[t.kind], topic, on_data,
+                                                     DATA_QOS, raw=True))
+
+    def watch_external(self, t, sub: Subscription) -> None:
+        """Remember a subscription to a topic of an external role: this node arms only once it
+        has matched a publisher (the external node's own check may be missing or wrong)."""
+        if t.publisher in self.external:
+            self._external_subs[t.name] = sub
+
+    def external_unmatched(self) -> list[str]:
+        return [n for n, sub in self._external_subs.items() if sub.get_publisher_count() == 0]
+
+    def node_names(self, role: str) -> str:
+        """The ROS node(s) of the participant the roster has for ``role``, from the graph (the
+        publishers of ``graph_ready`` and of the role's topics), e.g. ``/my_pi``; with the
+        participant's GUID prefix."""
+        part = self.roster.of.get(role)
+        if part is None:
+            return "(not registered)"
+        names = set()
+        for topic in ("graph_ready", *(n for n, t in self.topics.items() if t.publisher == role)):
+            for info in self.get_publishers_info_by_topic(topic):
+                if bytes(info.endpoint_gid[:12]) == part:
+                    names.add(f"{info.node_namespace.rstrip('/')}/{info.node_name}")
+        return f"{', '.join(sorted(names)) or '(name not in the graph)'} (participant {part.hex()})"
+
+    def describe(self, role: str) -> str:
+        """``role`` and who plays it, for messages: ``external controller node /my_pi (...)``."""
+        return f"{'external ' if role in self.external else ''}{role} node {self.node_names(role)}"
 
     def accept(self, topic: str, role: str, sender: bytes) -> bool:
         """True if ``sender`` is the run's participant for ``role``; else count and log it."""
@@ -370,7 +416,8 @@ class BenchNode(Node):
         if not self.is_ready and self.publishers_matched():
             self.is_ready = True
             self._ready_pub.publish(status_msg(0, self.role, {"phase": "ready"}))
-        if self.is_ready and self.roster.complete() and self.inputs_ready():
+        if (self.is_ready and self.roster.complete() and self.inputs_ready()
+                and not self.external_unmatched()):
             self.is_armed = self.roster.locked = True
             self._ready_pub.publish(status_msg(0, self.role, {"phase": "armed"}))
             self.on_armed()
@@ -382,6 +429,12 @@ class BenchNode(Node):
                 text += f"; unmatched topics: {missing}"
             if self.roster.missing():
                 text += f"; roles not ready: {self.roster.missing()}"
+            ext = [r for r in self.roster.missing() if r in self.external]
+            if ext:
+                text += (f" ({', '.join(ext)} external: start your node, README \"A controller "
+                         f"node of your own\")")
+            if self.external_unmatched():
+                text += f"; no publisher matched on {self.external_unmatched()}"
             self.fail_before_start(text + self.inputs_missing())
 
     def fail_before_start(self, text: str) -> None:

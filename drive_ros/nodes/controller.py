@@ -22,25 +22,34 @@ from .references import WAIT_FOR_PUBLISHERS, ReferenceInput
 class ControllerNode(BenchNode):
     role = "controller"
     NODE_PARAMS = (WAIT_FOR_PUBLISHERS,)
+    MEASURED = ("i_s_abc_meas", "rotor_meas")  # the inputs of every period
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.stage = ControllerStage(self.sc)
+        self.stage = self.make_stage()
         self.error = ""  # the ControllerError that stopped this controller
         self.make_publishers()
-        inputs = ["i_s_abc_meas", "rotor_meas"]
+        inputs = list(self.MEASURED)
         if self.stage.speed_mode:
             inputs.append("rotor_ref")
             dec_ns = self.sc["speed_control"]["decimation"] * self.T_s_ns
-            with_ref = ("i_s_abc_meas", "rotor_meas", "rotor_ref")
-            required = lambda t: with_ref if t % dec_ns == 0 else with_ref[:2]  # noqa: E731
+            with_ref = (*self.MEASURED, "rotor_ref")
+            required = lambda t: with_ref if t % dec_ns == 0 else self.MEASURED  # noqa: E731
         else:
-            required = lambda t: ("i_s_abc_meas", "rotor_meas")  # noqa: E731
+            required = lambda t: self.MEASURED  # noqa: E731
         self.joiner = StampJoiner(required, self.on_period)
         for topic in inputs:
             self.subscribe_data(topic, self.joiner.add)
         self.refs = (None if self.stage.speed_mode
                      else ReferenceInput(self, self.stage.external_torque))
+
+    def make_stage(self):
+        return ControllerStage(self.sc)
+
+    def compute(self, t_ns: int, inputs: dict) -> list:
+        """The records of the period of ``t_ns`` from its inputs."""
+        i_meas, rotor = inputs["i_s_abc_meas"], inputs["rotor_meas"]
+        return self.stage.step(t_ns, i_meas, rotor[0], rotor[1])
 
     def inputs_ready(self) -> bool:
         return self.refs is None or self.refs.ready()
@@ -55,9 +64,8 @@ class ControllerNode(BenchNode):
             _, w_ref, tau_ref = inputs["rotor_ref"]
             self.stage.speed_reference(w_ref, tau_ref)
         relays = self.refs.take(t_ns) if self.refs is not None else []
-        i_meas, rotor = inputs["i_s_abc_meas"], inputs["rotor_meas"]
         try:
-            recs = self.stage.step(t_ns, i_meas, rotor[0], rotor[1])
+            recs = self.compute(t_ns, inputs)
         except ControllerError as exc:
             self.error, self.exit_code = str(exc), EXIT_FAULT
             self.get_logger().error(self.error)

@@ -14,10 +14,12 @@ from .controller import ControllerNode
 from .current_sensor import CurrentSensorNode
 from .plant import PlantNode
 from .recorder import RecorderNode
+from .reference_generator import ReferenceGeneratorNode
 from .speed_pi import SpeedPINode
 
 NODE_CLASSES = {"plant": PlantNode, "current_sensor": CurrentSensorNode,
-                "controller": ControllerNode, "speed_pi": SpeedPINode, "recorder": RecorderNode}
+                "reference_generator": ReferenceGeneratorNode, "controller": ControllerNode,
+                "speed_pi": SpeedPINode, "recorder": RecorderNode}
 
 
 def main(args=None) -> None:

@@ -9,11 +9,16 @@ Faults (README, "Faults and protection"): a command that does not arrive within
 (``protection`` in the scenario). Either way the inverter goes to the scenario's safe state, the
 ``fault`` topic gets one record, the plant simulates ``PlantStage.post_fault_periods`` more periods
 in the safe state without waiting for commands, and the run ends with the fault in the end marker
-and exit code 1.
+and exit code 1. The watchdog's message names the node whose command is missing (an external
+controller's from the ROS graph).
+
+A command with another stamp than t_k+1 is dropped, logged once with the node that sent it, and
+counted (``wrong_stamps/<topic>`` in the end marker); the plant goes on waiting for the right one.
 """
 from __future__ import annotations
 
 import time
+from collections import Counter
 
 from rosgraph_msgs.msg import Clock as ClockMsg
 
@@ -49,6 +54,10 @@ class PlantNode(BenchNode):
         self.make_publishers()
         self.clock_pub = self.create_publisher(ClockMsg, "/clock", DATA_QOS)
         self.subscribe_data(self.stage.command_topic, self.on_command)
+        self.commander = self.topics[self.stage.command_topic].publisher  # the controller
+        self.last_command_ns = -1  # stamp of the last command applied
+        self.wrong_stamps = Counter()
+        self.last_wrong = -1  # the last wrong stamp (ns)
         self.running = False
         self.started = False
         self.last_period_wall = time.monotonic()
@@ -81,6 +90,8 @@ class PlantNode(BenchNode):
         self.t_first_period = time.monotonic()
         todo = f"{self.K} periods" if self.K is not None else "until stopped"
         self.get_logger().info(f"graph armed ({', '.join(self.roles)}); running {todo}")
+        for role in self.external:
+            self.get_logger().info(f"{role}: {self.describe(role)}")
         self.publish_period()
 
     def publish_period(self) -> None:
@@ -110,14 +121,20 @@ class PlantNode(BenchNode):
         if self.waiting_since is not None and self.running:
             self.next_period()
 
-    def on_command(self, _topic: str, t_ns: int, values) -> None:
+    def on_command(self, topic: str, t_ns: int, values) -> None:
         if not self.running:
             return
         expected = self.stage.t_ns + self.T_s_ns
         if t_ns != expected:
-            self.get_logger().warning(f"command stamped {t_ns} ns ignored (expected {expected})")
+            self.wrong_stamps[topic] += 1
+            if self.wrong_stamps[topic] == 1:
+                self.get_logger().warning(
+                    f"{topic} stamped {t_ns} ns ignored (expected t_k+1 = {expected} ns) from "
+                    f"{self.describe(self.commander)}; further ones are counted")
+            self.last_wrong = t_ns
             return
         self.stage.command(values)
+        self.last_command_ns = t_ns
         self.k += 1
         if self.k % self.progress_every == 0:
             done = f"{self.k}/{self.K} periods ({100 * self.k // self.K} %)" if self.K else \
@@ -177,7 +194,9 @@ class PlantNode(BenchNode):
         # once they have processed it (base.BenchNode.on_run_end)
         t_last = self.stage.t_ns if fault else t_ns - self.T_s_ns
         values = {"t_end_ns": t_ns, "t_last_ns": t_last if self.started else -1,
-                  "periods": self.k, "ended_by": ended_by, "fault": fault, "loop_wall_s": loop_s}
+                  "t_command_ns": self.last_command_ns, "periods": self.k, "ended_by": ended_by,
+                  "fault": fault, "loop_wall_s": loop_s,
+                  **{f"wrong_stamps/{k}": n for k, n in sorted(self.wrong_stamps.items())}}
         if self.stage.fault is not None:
             kind, t_f, value, threshold = self.stage.fault
             values.update({"fault_kind": kind, "fault_t_ns": t_f, "fault_value": repr(value),
@@ -208,9 +227,14 @@ class PlantNode(BenchNode):
                 self.publish_period()
             return
         if self.running and time.monotonic() - self.last_period_wall > self.command_timeout:
+            who = self.describe(self.commander)
+            wrong = sum(self.wrong_stamps.values())
+            if wrong:
+                who += (f", which sent {wrong} commands with wrong stamps (the last "
+                        f"{self.last_wrong} ns)")
             self.get_logger().error(f"command for t={self.stage.t_ns + self.T_s_ns} ns missing "
-                                    f"after {self.command_timeout} s (watchdog)")
-            self.command_missing("command missing")
+                                    f"after {self.command_timeout} s (watchdog) from {who}")
+            self.command_missing(f"command missing from {who}")
 
     def command_missing(self, reason: str) -> None:
         """The command of the period in progress will not come: the inverter held u[k] over

@@ -12,7 +12,10 @@ topic) order whatever the arrival order, and chunks are completed every ``CHUNK`
 killed recorder leaves all but the last moments of the run readable. The bag is closed when
 every node's end marker says how many messages it published and that many have arrived, or
 when markers or messages are still missing after ``end_timeout`` s without any new message (a
-node died; then with an error naming what is missing), or after a second signal. Parameter
+node died; then with an error naming what is missing), or after a second signal. A role played by
+a node of the user's own (``controller.external``) sends no end marker: its topics are complete
+when they have arrived up to the stamp of the last command the plant applied (``t_command_ns``),
+and its messages are brought into canonical CDR before they are written. Parameter
 ``bag_dir`` (string): output directory (must not exist or be empty); a relative one lies below
 the node's namespace (``drive0/<bag_dir>`` for ``/drive0``).
 """
@@ -27,8 +30,9 @@ from pathlib import Path
 from rclpy.duration import Duration
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from drive_ros.bag.cdr import decode, encode, stamp_ns
+from drive_ros.bag.cdr import TYPE_NAMES, decode, encode, stamp_ns
 from drive_ros.bag.recording import open_recording, recording_bounds
+from drive_ros.bag.schemas import canonical_cdr
 
 from .base import (PROGRESS_QOS, PROGRESS_TOPIC, BenchNode, ConfigError, Param, spin_nodes,
                    subscribe_with_sender)
@@ -68,9 +72,10 @@ class RecorderNode(BenchNode):
         self._progress = 0
         for t in self.topics.values():
             if t.publisher != "external":
-                subscribe_with_sender(self, MSG_TYPES[t.kind], t.name,
-                                      lambda data, sender, t=t: self.on_message(t, data, sender),
-                                      DATA_QOS, raw=True)
+                self.watch_external(t, subscribe_with_sender(
+                    self, MSG_TYPES[t.kind], t.name,
+                    lambda data, sender, t=t: self.on_message(t, data, sender), DATA_QOS,
+                    raw=True))
         self.progress_pub = self.create_publisher(ClockMsg, PROGRESS_TOPIC, PROGRESS_QOS)
         self._progress_sent = -1
         # per-period topics: (their next stamp - 1 after the last one received) is how far
@@ -90,6 +95,8 @@ class RecorderNode(BenchNode):
                 name, data = topic.relay_of, encode("scalar", 0, (value,))
             else:
                 t_ns, name = stamp_ns(data), topic.name
+                if topic.publisher in self.external:  # serialized by another library
+                    data = canonical_cdr(TYPE_NAMES[topic.kind], data)
         except ValueError as exc:
             self.get_logger().warning(f"malformed message on {topic.name} not recorded: {exc}")
             return
@@ -146,7 +153,9 @@ class RecorderNode(BenchNode):
         self.check_complete()
 
     def expected(self) -> Counter | None:
-        roles = [r for r in self.roles if r != self.role]
+        """Messages to wait for per topic, from the end markers (None: some still missing).
+        An external role's topics: the periods missing up to the plant's last command."""
+        roles = [r for r in self.roles if r != self.role and r not in self.external]
         if not all(r in self.ended_roles for r in roles):
             return None
         want = Counter()
@@ -154,6 +163,11 @@ class RecorderNode(BenchNode):
             for key, value in self.ended_roles[r].items():
                 if key.startswith("count/"):
                     want[key[len("count/"):]] += int(value)
+        t_command = int(self.ended_roles["plant"].get("t_command_ns", "-1"))
+        for t in self.topics.values():
+            if t.publisher in self.external:
+                behind = max(0, (t_command - self.complete_to[t.name]) // self.T_s_ns)
+                want[t.name] = self.received[t.name] + behind
         return want
 
     def on_armed(self) -> None:
