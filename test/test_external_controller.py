@@ -195,21 +195,27 @@ def test_speed_control_and_the_single_process_graph_with_the_example(tmp_path):
     assert sig["rotor_state"]["velocity"].max() > 10.0  # the speed step was followed
 
 
-def test_a_too_slow_external_controller_trips_the_watchdog_naming_the_node(tmp_path):
-    """The node stops answering in period 20: after command_timeout the plant's watchdog
-    trips, naming the node from the ROS graph; the bag holds the 20 commands it sent."""
+def _faulted_run(out, variant: str) -> tuple[Bench, dict]:
+    """demo with a variant of the example that makes the watchdog trip (command_timeout 2 s):
+    exit 1; the bench and its summary."""
     env = dict(os.environ, DRIVE_ROS_COMMAND_TIMEOUT="2")
-    bench = Bench.run("demo", "--external", "controller", "--out", tmp_path / "ext", env=env)
-    node = bench.start_node("slow")
+    bench = Bench.run("demo", "--external", "controller", "--out", out, env=env)
+    node = bench.start_node(variant)
     try:
         assert bench.wait() == 1, bench.text[-3000:]
     finally:
         node.kill()
         node.wait()
+    return bench, json.loads((out / "summary.json").read_text())
+
+
+def test_a_too_slow_external_controller_trips_the_watchdog_naming_the_node(tmp_path):
+    """The node stops answering in period 20: after command_timeout the plant's watchdog
+    trips, naming the node from the ROS graph; the bag holds the 20 commands it sent."""
+    bench, summary = _faulted_run(tmp_path / "ext", "slow")
     assert re.search(r"command for t=1312500 ns missing after 2(\.0)? s \(watchdog\) from "
                      r"external controller node /external_pi \(participant [0-9a-f]{24}\)",
                      bench.text), bench.text[-3000:]
-    summary = json.loads((tmp_path / "ext" / "summary.json").read_text())
     assert summary["fault"]["kind"] == "watchdog" and summary["fault"]["period"] == 21
     assert "/external_pi" in summary["faults"]["plant"]
     cmd = read_signals(tmp_path / "ext" / "bag")["u_s_ab_cmd"]
@@ -235,18 +241,12 @@ def test_commands_with_wrong_stamps_are_dropped_counted_and_reported(tmp_path):
 
 
 def test_a_node_that_always_stamps_t_k_is_named_by_the_watchdog(tmp_path):
-    env = dict(os.environ, DRIVE_ROS_COMMAND_TIMEOUT="2")
-    bench = Bench.run("demo", "--external", "controller", "--out", tmp_path / "ext", env=env)
-    node = bench.start_node("stamps_t_k")
-    try:
-        assert bench.wait() == 1, bench.text[-3000:]
-    finally:
-        node.kill()
-        node.wait()
+    """Stamped t_k, never t_k+1: nothing is applied, the watchdog names the node and says it
+    sent wrong stamps."""
+    bench, summary = _faulted_run(tmp_path / "ext", "stamps_t_k")
     assert ("from external controller node /external_pi (participant" in bench.text
             and "which sent 1 commands with wrong stamps (the last 0 ns)" in bench.text), \
         bench.text[-3000:]
-    summary = json.loads((tmp_path / "ext" / "summary.json").read_text())
     assert summary["wrong_stamps"] == {"u_s_ab_cmd": 1}
     assert summary["fault"]["kind"] == "watchdog" and summary["fault"]["period"] == 1
 

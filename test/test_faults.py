@@ -24,8 +24,8 @@ from drive_ros.bag.reader import read_messages, read_raw, read_signals
 from drive_ros.core import scenario
 from drive_ros.core.bench import PlantStage, n_periods
 from drive_ros.core.stepper import Bench
-from drive_ros.core.topics import FAULT_CODES
-from drive_ros.launcher import DomainLease, graph_roles, node_commands
+from drive_ros.core.topics import FAULT_CODES, bench_roles
+from drive_ros.launcher import DomainLease, node_commands
 
 from conftest import CLI, REPO, SCENARIOS, run_cli
 
@@ -424,7 +424,7 @@ def test_plant_and_controller_on_two_hosts_give_the_single_host_bag(tmp_path, tw
     before = two_hosts["link_bytes"](0)
     procs = []
     try:
-        for role, cmd in zip(graph_roles(sc), node_commands(sc, single / "scenario.yaml", out,
+        for role, cmd in zip(bench_roles(sc), node_commands(sc, single / "scenario.yaml", out,
                                                              single_process=False)):
             host = two_hosts["ns"][0 if role == "plant" else 1]
             procs.append(subprocess.Popen(["ip", "netns", "exec", host, *cmd], env=env,
