@@ -22,8 +22,8 @@ import zstandard
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Vector3Stamped
 from mcap.reader import make_reader
-from mcap.records import (Chunk, ChunkIndex, Footer, MessageIndex, MetadataIndex, Statistics,
-                          SummaryOffset)
+from mcap.records import (Chunk, ChunkIndex, DataEnd, Footer, MessageIndex, MetadataIndex,
+                          Statistics, SummaryOffset)
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 from mcap_ros2.decoder import DecoderFactory
@@ -143,8 +143,10 @@ def _content(path: Path):
                                 list(r.message_index_offsets), r.uncompressed_size))
             elif isinstance(r, MetadataIndex):
                 records.append(("metadata index", r.name, r.length))
+            elif isinstance(r, DataEnd):  # its CRC covers the stored (compressed) bytes
+                records.append(("data end", r.data_section_crc != 0))
             elif not isinstance(r, (MessageIndex, SummaryOffset, Footer, Statistics)):
-                records.append(r)  # header, schemas, channels, messages, metadata, data end
+                records.append(r)  # header, schemas, channels, messages, metadata
     with open(path, "rb") as f:
         reader = make_reader(f)
         stats = reader.get_summary().statistics

@@ -106,14 +106,13 @@ def test_plugin_gets_the_controller_model_and_reset_before_period_0(tmp_path):
         from drive_ros import Controller
 
         class Probe(Controller):
-            resets = 0
-
             def __init__(self, setup, gain=1.0):
+                self.resets = 0  # per instance (validation builds one too)
                 super().__init__(setup)
                 self.gain, self.seen = gain, []
 
             def reset(self):
-                type(self).resets += 1
+                self.resets += 1
 
             def step(self, p):
                 self.seen.append(p)
@@ -124,7 +123,7 @@ def test_plugin_gets_the_controller_model_and_reset_before_period_0(tmp_path):
                               "load.speed_rpm=600"])
     stage = ControllerStage(sc)
     obj = stage.law.obj
-    assert type(obj).resets == 1 and obj.gain == 3
+    assert obj.resets == 1 and obj.gain == 3
     assert obj.setup.params.L_q == 2 * 7.2e-3 and obj.setup.u_max == 220.0  # L̂_q = 2 L_q
     stage.step(62500, (1.0, -0.5, -0.5), 0.125, 60.0)  # i along α; n_p = 3
     p = obj.seen[0]

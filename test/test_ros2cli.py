@@ -156,7 +156,9 @@ def test_launch_exits_nonzero_when_a_node_cannot_start(shell, tmp_path):
     proc = shell.run("ros2 launch drive_ros bench.launch.py", cwd=tmp_path)
     assert proc.returncode != 0, proc.stdout[-3000:]
     assert "exists and is not empty" in proc.stdout
-    assert "recorder could not start" in proc.stdout  # the others learnt of it and ended
+    # the others ended at once: told by the recorder's marker ("recorder could not start") or
+    # stopped by the launch, whichever came first; never by their 60 s ready timeout
+    assert "graph not ready after" not in proc.stdout, proc.stdout[-3000:]
     assert (tmp_path / "drive_ros_bag" / "keep").read_text() == "not a bag"
 
 

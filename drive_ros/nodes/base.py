@@ -442,9 +442,10 @@ class BenchNode(Node):
 
     def fail_before_start(self, text: str) -> None:
         """The run cannot start: an end marker with the fault (the recorder closes its empty bag
-        and ends), then exit 1."""
-        self.publish_run_end(0, {"kind": "end", "ended_by": "handshake", "fault": text},
-                             level=2, message=text)
+        and ends; a recorder that fails itself reports its own marker), then exit 1."""
+        values = {"kind": "end", "ended_by": "handshake", "fault": text}
+        self.publish_run_end(0, values, level=2, message=text)
+        self.ended_roles.setdefault(self.role, {**values, "_level": 2, "_message": text})
         self._end_pub.wait_for_all_acked(Duration(seconds=1.0))
         self.fail(text)
 
