@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import errno
+import importlib.util
 import json
 import math
 import os
@@ -26,6 +27,8 @@ EXIT_BAD_INPUT = 2
 OUTPUT_MARKER = ".drive-ros-output"  # in every output directory drive-ros made (see --force)
 MAX_JOBS = 64  # parallel processes of report and sweep
 MAX_VARIANTS = 1000  # grid points of one sweep
+MAX_POINTS = 100_000  # points of one sweep (grid points × samples)
+SCHEDULER_ENV = "DRIVE_ROS_SCHEDULER"  # the cluster of sweep and report (default: local)
 MAX_WAIT = 1000  # publishers/subscribers to wait for
 
 
@@ -105,6 +108,17 @@ def _patterns(text: str) -> str:
         raise argparse.ArgumentTypeError(f"expected comma-separated patterns, got "
                                          f"{scenario_mod.quote(text)}")
     return text
+
+
+_ADDRESS = re.compile(r"((tcp|tls|ws|wss)://)?(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):[0-9]{1,5}")
+
+
+def _address(text: str) -> str:
+    """An argparse type: a dask scheduler address, ``[tcp://]host:port``."""
+    if len(text) > 300 or not _ADDRESS.fullmatch(text.strip()):
+        raise argparse.ArgumentTypeError(f"expected a scheduler address such as "
+                                         f"tcp://127.0.0.1:8786, got {scenario_mod.quote(text)}")
+    return text.strip()
 
 
 def _directory(text: str) -> str:
@@ -406,32 +420,123 @@ def cmd_list(_a) -> int:
     return EXIT_BAD_INPUT if bad else 0
 
 
+def _scheduler(given: str | None) -> str | None:
+    """The cluster to use: ``--scheduler``, else ``DRIVE_ROS_SCHEDULER`` (checked like the
+    option), else None (an embedded local cluster)."""
+    if given is not None:
+        return given
+    text = os.environ.get(SCHEDULER_ENV, "")
+    if not text.strip():
+        return None
+    try:
+        return _address(text)
+    except argparse.ArgumentTypeError as exc:
+        _fail(f"{SCHEDULER_ENV}: {exc}")
+
+
+def _start_engine(jobs: int | None, scheduler: str | None, modules: tuple[str, ...]):
+    """A started :class:`drive_ros.engine.Engine` (the caller closes it); a cluster that cannot
+    be started or reached is a one-line error, exit 2, before anything is written."""
+    from drive_ros.engine import Engine, EngineError
+
+    engine = Engine(jobs or 1, scheduler, modules)
+    try:
+        engine.__enter__()
+    except EngineError as exc:
+        _fail(str(exc))
+    return engine
+
+
+def _interruptible() -> None:
+    """SIGTERM ends a sweep or report like Ctrl-C (the rows so far are kept)."""
+    def stop(signum, frame):
+        raise KeyboardInterrupt
+    signal.signal(signal.SIGTERM, stop)
+
+
 def cmd_sweep(a) -> int:
+    """Run a study (grid and/or samples) on the engine; stream the rows, write the tables."""
     from drive_ros import sweep
 
     path = paths.scenario(a.scenario)
+    if not a.grid and not a.sample:
+        _fail("sweep: give --grid KEY=V1,V2,... and/or --sample KEY=DIST")
+    if bool(a.sample) != (a.samples is not None):
+        _fail("sweep: --sample KEY=DIST and --samples N go together")
+    scheduler = _scheduler(a.scheduler)
+    if scheduler and a.jobs is not None:
+        _fail("sweep: --jobs sizes the local cluster; with --scheduler the cluster's workers "
+              "run the points")
+    if a.resume and a.force:
+        _fail("sweep: --resume keeps the output directory, --force replaces it: give one")
+    if a.format == "parquet" and importlib.util.find_spec("pyarrow") is None:
+        _fail("sweep: --format parquet needs pyarrow (requirements.txt); or give --format csv")
+    out = Path(a.out) if a.out else Path("out") / f"sweep_{Path(path).stem}"
     try:
-        grid = sweep.parse_grid(a.grid)
+        grid = sweep.parse_grid(a.grid or [])
         if math.prod(len(values) for _, values in grid) > MAX_VARIANTS:
             _fail(f"sweep: --grid: more than {MAX_VARIANTS} variants")
-        n = len(sweep.variants(path, grid, a.set or [], a.seed))
+        study = sweep.Study(path, a.set or [], grid, [sweep.parse_sample(s) for s in a.sample
+                                                      or []], a.samples or 0, a.seed)
+        if study.n_points > MAX_POINTS:
+            _fail(f"sweep: {study.n_points} points (grid × --samples): at most {MAX_POINTS}")
+        study.check()
     except scenario_mod.ScenarioError as exc:
         _scenario_fail(path, exc)
-    out = Path(a.out) if a.out else Path("out") / f"sweep_{Path(path).stem}"
-    _prepare_out(out, a.force)
-    print(f"drive-ros: sweep of {path.stem}: {n} variants, {a.jobs} processes -> {out}",
-          file=sys.stderr)
-    rows = sweep.run_sweep(path, grid, out, a.set or [], a.seed, a.jobs, progress=lambda k, n:
-                           print(f"drive-ros: progress {k}/{n} variants", file=sys.stderr))
+    resume = a.resume and out.is_dir() and any(out.iterdir())
+    if resume:
+        _check_out(out, True)  # a drive-ros output directory, kept as it is
+        try:
+            done = len(sweep.resume_state(study, out, a.format))
+        except scenario_mod.ScenarioError as exc:
+            _fail(str(exc))
+    else:
+        _check_out(out, a.force)
+    jobs = None if scheduler else (a.jobs or 2)
+    engine = _start_engine(jobs, scheduler, ("drive_ros.sweep",))
+    try:
+        if not resume:
+            _prepare_out(out, a.force)
+        grid_text = (f" ({study.grid_points} grid points × {study.n_samples} samples)"
+                     if study.samples else "")
+        print(f"drive-ros: sweep of {path.stem}: {study.n_points} points{grid_text}, "
+              f"{engine.where()} of {engine.threads()} workers -> {out}"
+              + (f"; resuming, {done} points done" if resume else ""), file=sys.stderr)
+        _interruptible()
+        last = [0.0]
+
+        def progress(k, n, failed, eta):
+            now = time.monotonic()
+            if n <= 200 or k == n or now - last[0] >= 2.0:
+                last[0] = now
+                print(f"drive-ros: progress {k}/{n} points ({failed} failed), ETA {eta:.0f} s",
+                      file=sys.stderr)
+
+        try:
+            rec = sweep.run_study(study, out, engine=engine, bags=a.bags, fmt=a.format,
+                                  resume=resume, progress=progress)
+        except KeyboardInterrupt:
+            print(f"drive-ros: sweep interrupted; the points done are in {out}: continue with "
+                  f"the same command and --resume", file=sys.stderr)
+            return 130
+    finally:
+        engine.close()
     print((out / "sweep.md").read_text(), end="")
-    return 0 if rows else 1
+    c, t = rec["counts"], rec["timing"]
+    rate = f", {t['points_per_second']:.2f} points/s" if t["points_per_second"] else ""
+    print(f"drive-ros: wrote {out / 'sweep.csv'}: {', '.join(f'{c[s]} {s}' for s in c if c[s])}"
+          f"; {rec['points_run']} points run in {t['run_s']:.1f} s{rate}", file=sys.stderr)
+    return 0 if all(c[s] == 0 for s in sweep.STATUSES if s not in sweep.COMPLETE) else 1
 
 
 def cmd_report(a) -> int:
-    """Run every scenario (in parallel processes) and write report.md, report.json and PNGs."""
+    """Run every scenario (on the engine) and write report.md, report.json and PNGs."""
     from drive_ros import report
 
-    jobs = a.jobs or min(report.default_jobs(), MAX_JOBS)
+    scheduler = _scheduler(a.scheduler)
+    if scheduler and a.jobs is not None:
+        _fail("report: --jobs sizes the local cluster; with --scheduler the cluster's workers "
+              "run the scenarios")
     directory = report.scenario_dir()
     files = report.select(directory, a.only)
     if not files:
@@ -441,16 +546,23 @@ def cmd_report(a) -> int:
     except scenario_mod.ScenarioError as exc:
         _fail(str(exc))
     out = Path(a.out) if a.out else Path("out") / "report"
-    _prepare_out(out, a.force)
-    print(f"drive-ros: report of {len(files)} scenarios, {jobs} processes -> {out}",
-          file=sys.stderr)
+    _check_out(out, a.force)
+    jobs = None if scheduler else min(a.jobs or report.default_jobs(), MAX_JOBS, len(files))
+    engine = _start_engine(jobs, scheduler, ("drive_ros.report",))
+    try:
+        _prepare_out(out, a.force)
+        print(f"drive-ros: report of {len(files)} scenarios, {engine.where()} of "
+              f"{engine.threads()} workers -> {out}", file=sys.stderr)
 
-    def progress(k, n, res, elapsed):
-        state = "FAILED" if res["error"] else "done"
-        print(f"drive-ros: progress {k}/{n} scenarios: {res['name']} {state} in "
-              f"{res['seconds']:.1f} s ({elapsed:.1f} s elapsed)", file=sys.stderr)
+        def progress(k, n, res, elapsed):
+            state = "FAILED" if res["error"] else "done"
+            took = "" if res["seconds"] is None else f" in {res['seconds']:.1f} s"
+            print(f"drive-ros: progress {k}/{n} scenarios: {res['name']} {state}{took} "
+                  f"({elapsed:.1f} s elapsed)", file=sys.stderr)
 
-    rep = report.run_report(files, out, jobs, progress=progress)
+        rep = report.run_report(files, out, engine.threads(), progress=progress, engine=engine)
+    finally:
+        engine.close()
     rows = rep["comparisons"]
     print(f"drive-ros: wrote {out / 'report.md'}: {rep['headline']}; {len(rows)} rows, "
           f"{len(rep['failed'])} failed runs, {rep['wall_time_s']:.1f} s", file=sys.stderr)
@@ -581,6 +693,7 @@ def build_parser() -> argparse.ArgumentParser:
     seed = _number(int, 0, 2**63 - 1)
     jobs = _number(int, 1, MAX_JOBS)
     wait = _number(int, 0, MAX_WAIT)
+    sweep_bags = ("none", "failed", "all")
     ap = _Parser(prog="drive-ros", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="run a scenario, record a bag, print the summary")
@@ -621,14 +734,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--window", metavar="T0,T1",
                    help="zoom to t0..t1 (s), or 'step': around the reference step")
     p.set_defaults(func=cmd_plot)
-    w = sub.add_parser("sweep", help="run scenario variants over a grid, in parallel processes")
+    w = sub.add_parser("sweep", help="run scenario variants over a grid and/or Monte-Carlo "
+                                     "samples, on a local or dask cluster")
     w.add_argument("scenario")
-    w.add_argument("--grid", action="append", required=True, metavar="KEY=V1,V2,...",
-                   type=_grid_axis,
+    w.add_argument("--grid", action="append", metavar="KEY=V1,V2,...", type=_grid_axis,
                    help="one axis of the grid, e.g. controller.scale.L_q=1,1.5,2")
+    w.add_argument("--sample", action="append", metavar="KEY=DIST", type=_assignment,
+                   help="a sampled key: uniform(a,b), normal(mu,sigma) or choice(v1,v2,...), "
+                        "e.g. controller.scale.L_q=normal(1,0.05)")
+    w.add_argument("--samples", type=_number(int, 1, MAX_POINTS), metavar="N",
+                   help="samples drawn (per grid point) with --sample")
     w.add_argument("--set", action="append", metavar="KEY=VALUE", type=_assignment)
-    w.add_argument("--seed", type=seed)
-    w.add_argument("--jobs", type=jobs, default=2, help="parallel processes (default 2)")
+    w.add_argument("--seed", type=seed, help="grid: the run seed of every point; with "
+                                             "--sample: the study seed (default 0)")
+    w.add_argument("--jobs", type=jobs, help="worker processes of the local cluster (default 2)")
+    w.add_argument("--scheduler", type=_address, metavar="ADDRESS",
+                   help=f"run on this dask cluster (default: ${SCHEDULER_ENV}, else a local "
+                        "cluster of --jobs processes)")
+    w.add_argument("--bags", choices=sweep_bags, default="none",
+                   help="bags to keep: none (default), failed (points that did not end ok), all")
+    w.add_argument("--format", choices=("parquet", "csv"), default="parquet",
+                   help="the stream of rows: points.parquet/ (default) or points.csv")
+    w.add_argument("--resume", action="store_true",
+                   help="continue an interrupted sweep in --out (its finished points are kept)")
     w.add_argument("--out", type=_dir_out, help="output directory (default out/sweep_<scenario>)")
     w.add_argument("--force", action="store_true",
                    help="replace a non-empty output directory that drive-ros made")
@@ -636,7 +764,10 @@ def build_parser() -> argparse.ArgumentParser:
     rp = sub.add_parser("report", help="run every scenario and write a Markdown report with "
                                        "figures and the seed's numbers beside ours")
     rp.add_argument("--out", type=_dir_out, help="output directory (default out/report)")
-    rp.add_argument("--jobs", type=jobs, help="parallel processes (default: the usable CPUs)")
+    rp.add_argument("--jobs", type=jobs, help="worker processes of the local cluster (default: "
+                                              "the usable CPUs)")
+    rp.add_argument("--scheduler", type=_address, metavar="ADDRESS",
+                    help=f"run on this dask cluster (default: ${SCHEDULER_ENV}, else local)")
     rp.add_argument("--only", metavar="PATTERN", type=_patterns,
                     help="only these scenarios: comma-separated globs or substrings of the name")
     rp.add_argument("--force", action="store_true",

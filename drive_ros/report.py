@@ -1,8 +1,9 @@
 """Reproduction report: every scenario run, its figure, and its numbers next to the seed's.
 
 ``drive-ros report`` is the front end. Each scenario runs in the in-process stepper (the graph gives
-the same numbers bit for bit, see the README) in a pool of spawned processes; each worker writes
-its scenario's PNG and returns the summary, which has the layout of summary.json
+the same numbers bit for bit, see the README) as a task of :mod:`drive_ros.engine` (a local or a
+dask cluster); each task plots its scenario and returns the PNG and the summary, which has the
+layout of summary.json
 (:func:`build_summary`, shared with ``drive-ros run``). The comparison tables look every
 ``seed_values`` entry of a scenario up in that summary by its dotted path: nothing in the report
 is typed in, every number on the "ours" side comes from the run (``analysis.*``: closed forms of
@@ -29,12 +30,10 @@ from __future__ import annotations
 import fnmatch
 import json
 import math
-import multiprocessing
 import os
 import re
 import time
 import traceback
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import yaml
@@ -89,18 +88,22 @@ def run_scenario(sc: dict):
     return summary, signals
 
 
-def _worker(task: tuple[str, dict, str]) -> dict:
-    """Pool worker: run one scenario, write its PNG, return its summary (or the error)."""
-    path, sc, out = task
+def _worker(task: tuple[str, dict]) -> dict:
+    """Engine task: run one scenario and plot it; its summary and PNG (bytes), or the error."""
+    import tempfile
+
+    path, sc = task
     t0 = time.monotonic()
     try:
         from drive_ros.plot import plot_signals
 
         summary, signals = run_scenario(sc)
         png = f"{sc['name']}.png"
-        plot_signals(signals, Path(out) / png, title=f"{sc['name']}: {sc['reproduces']}")
-        return {"name": sc["name"], "path": path, "figure": png, "summary": summary,
-                "error": None, "seconds": time.monotonic() - t0}
+        with tempfile.TemporaryDirectory(prefix="drive-ros-report-") as tmp:
+            plot_signals(signals, Path(tmp) / png, title=f"{sc['name']}: {sc['reproduces']}")
+            image = (Path(tmp) / png).read_bytes()
+        return {"name": sc["name"], "path": path, "figure": png, "png": image,
+                "summary": summary, "error": None, "seconds": time.monotonic() - t0}
     except Exception:  # a failing scenario is reported, the others still run
         return {"name": sc["name"], "path": path, "figure": None, "summary": None,
                 "error": traceback.format_exc(), "seconds": time.monotonic() - t0}
@@ -680,23 +683,33 @@ def _cost(sc: dict) -> float:
     return n_periods(sc) * (10.0 if sc["controller"]["type"] == "mpc" else 1.0)
 
 
-def run_report(files: list[Path], out: Path, jobs: int, progress=None) -> dict:
-    """Run ``files`` in ``jobs`` processes; write the PNGs, report.md and report.json to ``out``.
+def run_report(files: list[Path], out: Path, jobs: int, progress=None, scheduler=None,
+               engine=None) -> dict:
+    """Run ``files`` on ``engine`` (default: an :class:`~drive_ros.engine.Engine` of ``jobs``
+    processes, or on ``scheduler``); write the PNGs, report.md and report.json to ``out``.
+    A scenario whose worker died each time it ran it is reported as failed.
 
     Returns the report dict (that of report.json)."""
+    from contextlib import nullcontext
+
+    from drive_ros.engine import Engine, Lost
+
     t0 = time.monotonic()
     scenarios = load_all(files)
     out.mkdir(parents=True, exist_ok=True)
     by_name = {sc["name"]: (str(f), sc) for f, sc in zip(files, scenarios)}
-    tasks = sorted(((str(f), sc, str(out)) for f, sc in zip(files, scenarios)),
-                   key=lambda t: -_cost(t[1]))
+    tasks = sorted(((str(f), sc) for f, sc in zip(files, scenarios)), key=lambda t: -_cost(t[1]))
     results: dict[str, dict] = {}
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=max(1, min(jobs, len(tasks) or 1)),
-                             mp_context=ctx) as pool:
-        futures = [pool.submit(_worker, t) for t in tasks]
-        for k, fut in enumerate(as_completed(futures), 1):
-            res = fut.result()
+    with nullcontext(engine) if engine is not None else \
+            Engine(min(jobs, len(tasks) or 1), scheduler, modules=("drive_ros.report",)) as eng:
+        for k, (i, res) in enumerate(eng.map(_worker, tasks, name="scenario"), 1):
+            if isinstance(res, Lost):
+                path, sc = tasks[i]
+                res = {"name": sc["name"], "path": path, "figure": None, "summary": None,
+                       "error": res.reason, "seconds": None}
+            image = res.pop("png", None)
+            if image is not None:
+                (out / res["figure"]).write_bytes(image)
             results[res["name"]] = res
             if progress is not None:
                 progress(k, len(tasks), res, time.monotonic() - t0)

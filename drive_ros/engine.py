@@ -1,0 +1,194 @@
+"""The engine of ``drive-ros sweep`` and ``drive-ros report``: runs on a dask.distributed cluster.
+
+By default the cluster is embedded: a ``LocalCluster`` on 127.0.0.1 of ``jobs`` worker processes
+(one thread each, no dashboard), which lives as long as the :class:`Engine`. With a scheduler
+address (``drive-ros --scheduler``, or ``DRIVE_ROS_SCHEDULER``) the same tasks go to an existing cluster
+(``dask scheduler`` / ``dask worker``, or any dask deployment) whose workers can import this
+``drive_ros``.
+
+- Workers are long-lived processes: drive_ros is imported once per worker, when it joins
+  (:class:`_Setup`, a worker plugin), never per task.
+- One BLAS thread per worker: importing drive_ros limits the pools (``drive_ros._threads``); an
+  embedded cluster's workers inherit this process's ``OPENBLAS_NUM_THREADS`` and its kin (the
+  nanny passes the environment on; ``DRIVE_ROS_BLAS_THREADS`` chooses another count).
+- A task runs one function call and returns its result; a task whose worker died (killed, out of
+  memory) is run again on another worker, up to :data:`RETRIES` more times on an embedded cluster
+  (an existing cluster applies its own ``distributed.scheduler.allowed-failures``), and is then
+  reported as :class:`Lost`. Every other task goes on.
+- At most one task per worker thread is in flight (:meth:`Engine.map`): a worker that dies takes
+  only the task it was running with it, and results arrive as they are done.
+"""
+from __future__ import annotations
+
+import logging
+import os
+import tempfile
+import time
+import uuid
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+
+from distributed.diagnostics.plugin import WorkerPlugin
+
+RETRIES = 2  # runs of a task after the first whose worker died, on an embedded cluster
+CONNECT_TIMEOUT_S = 30.0  # to reach an existing scheduler
+WORKER_TIMEOUT_S = 120.0  # for its first worker to join
+
+
+class EngineError(RuntimeError):
+    """The cluster cannot be started or reached (one line, for the command line)."""
+
+
+@dataclass(frozen=True)
+class Lost:
+    """The result of a task that did not return: its worker died ``RETRIES + 1`` times while
+    running it, or the task could not run there (``reason`` says which)."""
+
+    reason: str
+
+
+class _Setup(WorkerPlugin):
+    """Worker plugin: import drive_ros (and so limit its BLAS pools) and the modules the tasks
+    need, once per worker process, when it joins the cluster."""
+
+    name = "drive-ros"
+    idempotent = True
+
+    def __init__(self, modules: tuple[str, ...]):
+        self.modules = modules
+
+    def setup(self, worker) -> None:
+        import importlib
+
+        import drive_ros  # noqa: F401  (drive_ros._threads limits the pools)
+
+        for m in self.modules:
+            importlib.import_module(m)
+
+
+class Engine:
+    """A dask.distributed client, on an embedded LocalCluster of ``jobs`` processes or on the
+    cluster at ``scheduler``; a context manager (the embedded cluster ends with it).
+
+    ``modules``: imported on every worker when it joins (:class:`_Setup`)."""
+
+    def __init__(self, jobs: int = 1, scheduler: str | None = None,
+                 modules: tuple[str, ...] = ()):
+        self.jobs, self.scheduler, self.modules = max(1, int(jobs)), scheduler, modules
+        self.client = self.cluster = None
+        self._scratch = None
+        self.start_s = None  # s to start the cluster (or reach it) and set its workers up
+
+    def __enter__(self) -> Engine:
+        t0 = time.monotonic()
+        try:
+            self._start()
+            self.start_s = time.monotonic() - t0
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _start(self) -> None:
+        import dask
+        from distributed import Client, LocalCluster
+
+        if self.scheduler is None:
+            self._scratch = tempfile.TemporaryDirectory(prefix="drive-ros-dask-")
+            with dask.config.set({"distributed.scheduler.allowed-failures": RETRIES,
+                                  "distributed.worker.daemon": True}):
+                self.cluster = LocalCluster(
+                    n_workers=self.jobs, threads_per_worker=1, processes=True,
+                    host="127.0.0.1", scheduler_port=0, dashboard_address=None,
+                    local_directory=self._scratch.name, silence_logs=logging.CRITICAL)
+            self.client = Client(self.cluster, set_as_default=False)
+        else:
+            try:
+                self.client = Client(self.scheduler, timeout=CONNECT_TIMEOUT_S,
+                                     set_as_default=False)
+            except (OSError, TimeoutError) as exc:
+                raise EngineError(f"--scheduler {self.scheduler}: cannot connect within "
+                                  f"{CONNECT_TIMEOUT_S:g} s ({type(exc).__name__}: "
+                                  f"{' '.join(str(exc).split())[:200]})") from None
+            try:
+                self.client.wait_for_workers(1, timeout=WORKER_TIMEOUT_S)
+            except (OSError, TimeoutError):
+                raise EngineError(f"--scheduler {self.scheduler}: no worker joined within "
+                                  f"{WORKER_TIMEOUT_S:g} s (start one with `dask worker "
+                                  f"{self.scheduler}`)") from None
+        try:
+            self.client.register_plugin(_Setup(self.modules))
+        except Exception as exc:
+            raise EngineError(f"{self.where()}: a worker cannot import drive_ros "
+                              f"({type(exc).__name__}: {exc})") from None
+
+    def close(self) -> None:
+        for thing in (self.client, self.cluster):
+            if thing is not None:
+                try:
+                    thing.close()
+                except Exception:  # closing a broken cluster: nothing is left to do
+                    pass
+        self.client = self.cluster = None
+        if self._scratch is not None:
+            self._scratch.cleanup()
+            self._scratch = None
+
+    def where(self) -> str:
+        """What runs the tasks, for messages: the scheduler, or the embedded cluster."""
+        return f"scheduler {self.scheduler}" if self.scheduler else "local cluster"
+
+    def threads(self) -> int:
+        """Worker threads in the cluster now (at least 1)."""
+        return max(1, sum(self.client.nthreads().values()))
+
+    def map(self, fn: Callable, tasks: Iterable, *args, name: str = "task"
+            ) -> Iterator[tuple[int, object]]:
+        """``(i, fn(task_i, *args))`` for every task, in the order they complete; a task that
+        did not return gives ``(i, Lost(reason))``. Tasks are submitted as threads free up (at
+        most one in flight per worker thread), so ``tasks`` may be a long generator."""
+        from distributed import as_completed
+        from distributed.client import FutureCancelledError
+
+        todo = iter(enumerate(tasks))
+        token = uuid.uuid4().hex[:8]
+        index: dict[str, int] = {}
+        done = as_completed(loop=self.client.loop)
+
+        def top_up():
+            while len(index) < self.threads():
+                nxt = next(todo, None)
+                if nxt is None:
+                    return
+                i, task = nxt
+                f = self.client.submit(fn, task, *args, key=f"drive-ros-{name}-{token}-{i}",
+                                       pure=False)
+                index[f.key] = i
+                done.add(f)
+
+        top_up()
+        for f in done:
+            i = index.pop(f.key)
+            if f.status == "finished":
+                result = f.result()
+            else:
+                try:
+                    exc = f.exception()
+                except FutureCancelledError as e:
+                    exc = e
+                result = Lost(_lost_reason(exc))
+            f.release()
+            yield i, result
+            top_up()
+
+
+def _lost_reason(exc: BaseException) -> str:
+    from distributed import KilledWorker
+
+    if isinstance(exc, KilledWorker):
+        return (f"worker lost: the worker died (killed, or out of memory) each of the "
+                f"{exc.allowed_failures + 1} times it ran this task")
+    return f"not run: {type(exc).__name__}: {' '.join(str(exc).split())[:300]}"
