@@ -25,7 +25,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q test
 
 bench: $(STAMP)
-	$(BIN)/python -m drive_ros.bench --controllers
+	$(BIN)/python -m drive_ros.bench --controllers --sweeps
 
 clean:
 	rm -rf $(VENV) out build install log

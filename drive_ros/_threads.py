@@ -10,8 +10,9 @@ default pool (BENCHMARKS.md). Every process of the bench imports the ``drive_ros
 - numpy not imported yet: ``OPENBLAS_NUM_THREADS``, ``OMP_NUM_THREADS`` and ``MKL_NUM_THREADS``
   are set with ``setdefault``; the libraries read them when they load, and child processes
   inherit them;
-- numpy already imported (an API user who imported it before ``drive_ros``): the loaded pools are
-  limited with threadpoolctl (a warning, and no limit, if it is not installed).
+- numpy already imported (an API user who imported it before ``drive_ros``, a dask worker): the
+  loaded pools are limited with threadpoolctl (a warning, and no limit, if it is not installed),
+  and the variables are set too, for a BLAS loaded later (scipy's own OpenBLAS).
 
 The thread count is 1, or ``DRIVE_ROS_BLAS_THREADS`` (an integer >= 1). A variable the user set
 is kept: an ``OPENBLAS_NUM_THREADS`` (or ``MKL_NUM_THREADS``) of the user's leaves the BLAS pools
@@ -44,10 +45,11 @@ def thread_count(env=os.environ) -> int:
 def limit_threads() -> None:
     """Apply the limit to this process (module docstring)."""
     n = thread_count()
+    users = {api: any(name in os.environ for name in names) for api, names in POOL_VARS.items()}
+    for names in POOL_VARS.values():
+        for name in names:
+            os.environ.setdefault(name, str(n))  # read by each library when it loads
     if "numpy" not in sys.modules:
-        for names in POOL_VARS.values():
-            for name in names:
-                os.environ.setdefault(name, str(n))
         return
     try:
         import threadpoolctl
@@ -55,8 +57,8 @@ def limit_threads() -> None:
         warnings.warn("drive_ros: numpy was imported before drive_ros and threadpoolctl is not "
                       "installed; the BLAS/OpenMP pools keep their thread count", stacklevel=3)
         return
-    for api, names in POOL_VARS.items():
-        if not any(name in os.environ for name in names):
+    for api, user in users.items():
+        if not user:
             threadpoolctl.threadpool_limits(n, user_api=api)
 
 

@@ -1,6 +1,7 @@
 """Benchmark: lockstep periods per second of the in-process stepper, the single-process graph and
 the multi-process graph, for the demo scenario at 16 kHz (``make bench``), and with
-``--controllers`` the compute time of each control law's controller step.
+``--controllers`` the compute time of each control law's controller step, with ``--sweeps`` the
+throughput of ``drive-ros sweep`` (:func:`sweep_bench`).
 
 Each mode runs ``--repeat`` times; the report gives medians and the ratios to the in-process
 stepper, the machine, and writes ``out/bench/bench.json``. Loop rates exclude process start-up and
@@ -146,6 +147,43 @@ def controller_bench(repeat: int, periods: int, baseline: Path | None, work: Pat
     return report
 
 
+SWEEP_POINTS = 16  # points of the sweep benchmark (a grid over L̂_q/L_q)
+
+
+def sweep_bench(repeat: int, duration: float, jobs: tuple[int, ...], work: Path) -> dict:
+    """Sweep throughput: :data:`SWEEP_POINTS` points of the demo scenario (``duration`` s
+    each, no bags, CSV stream) on an embedded local cluster of each of ``jobs`` workers,
+    ``repeat`` times each, interleaved. Points/s from the first task submitted to the last row
+    stored (cluster start-up apart, reported as ``start_s``); medians, and each rate over that
+    of the first ``jobs``."""
+    from drive_ros import sweep
+
+    values = [0.5 + 0.1 * k for k in range(SWEEP_POINTS)]
+    study = sweep.Study(paths.scenario("demo"), [f"duration={duration!r}"],
+                        [("controller.scale.L_q", values)])
+    runs = {j: [] for j in jobs}
+    for r in range(repeat):
+        for j in jobs:
+            rec = sweep.run_study(study, work / f"sweep-j{j}-{r}", jobs=j, fmt="csv")
+            assert rec["counts"]["ok"] == SWEEP_POINTS, rec["counts"]
+            runs[j].append({"points_per_second": rec["timing"]["points_per_second"],
+                            "run_s": rec["timing"]["run_s"],
+                            "start_s": rec["engine"]["start_s"]})
+    report = {"points": SWEEP_POINTS, "simulated_s_per_point": duration, "jobs": {}}
+    for j, rs in runs.items():
+        rate = statistics.median(x["points_per_second"] for x in rs)
+        report["jobs"][str(j)] = {"median_points_per_second": rate, "runs": rs,
+                                  "median_start_s": statistics.median(x["start_s"] for x in rs)}
+    first = report["jobs"][str(jobs[0])]["median_points_per_second"]
+    for j, v in report["jobs"].items():
+        v["speedup"] = v["median_points_per_second"] / first
+        rates = ", ".join(f"{x['points_per_second']:.2f}" for x in v["runs"])
+        print(f"sweep --jobs {j:2s} {v['median_points_per_second']:6.2f} points/s (runs: "
+              f"{rates}), "
+              f"x{v['speedup']:.2f}; cluster start {v['median_start_s']:.1f} s", file=sys.stderr)
+    return report
+
+
 def machine() -> dict:
     cpu = ""
     try:
@@ -188,13 +226,20 @@ def main(argv=None) -> None:
                     help="with --controllers: also time the code of this checkout, interleaved")
     ap.add_argument("--skip-modes", action="store_true",
                     help="only the controller step (no loop-rate runs)")
+    ap.add_argument("--sweeps", action="store_true",
+                    help=f"also: sweep throughput with --jobs 1 and 2 ({SWEEP_POINTS} points of "
+                         "--sweep-duration s)")
+    ap.add_argument("--sweep-duration", type=float, default=0.05,
+                    help="simulated s per sweep point (default 0.05)")
     a = ap.parse_args(argv)
     results = {}
-    controllers = {}
+    controllers, sweeps = {}, {}
     load = {"start": os.getloadavg()}
     with tempfile.TemporaryDirectory() as tmp:
         if a.controllers:
             controllers = controller_bench(a.repeat, a.periods, a.baseline, Path(tmp))
+        if a.sweeps:
+            sweeps = sweep_bench(a.repeat, a.sweep_duration, (1, 2), Path(tmp))
         for mode in () if a.skip_modes else MODES:
             runs = [run_once(mode, Path(a.scenario), a.duration, Path(tmp))
                     for _ in range(a.repeat)]
@@ -218,7 +263,7 @@ def main(argv=None) -> None:
                                           for m, r in results.items()},
               "controllers_in_process": controllers,
               "controller_periods_per_run": a.periods if a.controllers else None,
-              "baseline": str(a.baseline) if a.baseline else None}
+              "baseline": str(a.baseline) if a.baseline else None, "sweeps": sweeps}
     Path(a.out).mkdir(parents=True, exist_ok=True)
     (Path(a.out) / "bench.json").write_text(json.dumps(report, indent=2))
     print(json.dumps(report, indent=2))

@@ -11,12 +11,14 @@ address (``drive-ros --scheduler``, or ``DRIVE_ROS_SCHEDULER``) the same tasks g
 - One BLAS thread per worker: importing drive_ros limits the pools (``drive_ros._threads``); an
   embedded cluster's workers inherit this process's ``OPENBLAS_NUM_THREADS`` and its kin (the
   nanny passes the environment on; ``DRIVE_ROS_BLAS_THREADS`` chooses another count).
-- A task runs one function call and returns its result; a task whose worker died (killed, out of
-  memory) is run again on another worker, up to :data:`RETRIES` more times on an embedded cluster
-  (an existing cluster applies its own ``distributed.scheduler.allowed-failures``), and is then
-  reported as :class:`Lost`. Every other task goes on.
-- At most one task per worker thread is in flight (:meth:`Engine.map`): a worker that dies takes
-  only the task it was running with it, and results arrive as they are done.
+- A task runs one function call and returns its result. A task whose worker died (killed, out of
+  memory) is submitted again, up to :data:`RETRIES` more times, and is then reported as
+  :class:`Lost`; every other task goes on. An embedded cluster fails a task at its worker's
+  first death (``allowed-failures`` 0), so the count is that of the deaths; an existing cluster
+  first applies its own ``distributed.scheduler.allowed-failures``.
+- At most one task per worker thread is in flight (:meth:`Engine.map`): a worker holds only the
+  task it runs, so a worker that dies takes no other task with it, and results arrive as they
+  are done.
 """
 from __future__ import annotations
 
@@ -25,6 +27,7 @@ import os
 import tempfile
 import time
 import uuid
+from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
@@ -98,7 +101,8 @@ class Engine:
 
         if self.scheduler is None:
             self._scratch = tempfile.TemporaryDirectory(prefix="drive-ros-dask-")
-            with dask.config.set({"distributed.scheduler.allowed-failures": RETRIES,
+            # a worker's death fails its task at once; map() runs it again (RETRIES)
+            with dask.config.set({"distributed.scheduler.allowed-failures": 0,
                                   "distributed.worker.daemon": True}):
                 self.cluster = LocalCluster(
                     n_workers=self.jobs, threads_per_worker=1, processes=True,
@@ -148,30 +152,36 @@ class Engine:
     def map(self, fn: Callable, tasks: Iterable, *args, name: str = "task"
             ) -> Iterator[tuple[int, object]]:
         """``(i, fn(task_i, *args))`` for every task, in the order they complete; a task that
-        did not return gives ``(i, Lost(reason))``. Tasks are submitted as threads free up (at
-        most one in flight per worker thread), so ``tasks`` may be a long generator."""
-        from distributed import as_completed
+        did not return gives ``(i, Lost(reason))``.
+
+        Tasks are submitted as threads free up, at most one in flight per worker thread (so
+        ``tasks`` may be a long generator, and a worker holds only the task it runs). A task
+        whose worker died is submitted again, before the others, up to :data:`RETRIES` times."""
+        from distributed import KilledWorker, as_completed
         from distributed.client import FutureCancelledError
 
         todo = iter(enumerate(tasks))
+        again: deque[tuple[int, object]] = deque()
+        tries: dict[int, int] = {}
         token = uuid.uuid4().hex[:8]
-        index: dict[str, int] = {}
+        index: dict[str, tuple[int, object]] = {}
         done = as_completed(loop=self.client.loop)
 
         def top_up():
             while len(index) < self.threads():
-                nxt = next(todo, None)
+                nxt = again.popleft() if again else next(todo, None)
                 if nxt is None:
                     return
                 i, task = nxt
-                f = self.client.submit(fn, task, *args, key=f"drive-ros-{name}-{token}-{i}",
-                                       pure=False)
-                index[f.key] = i
+                tries[i] = tries.get(i, 0) + 1
+                f = self.client.submit(fn, task, *args, pure=False,
+                                       key=f"drive-ros-{name}-{token}-{i}-{tries[i]}")
+                index[f.key] = (i, task)
                 done.add(f)
 
         top_up()
         for f in done:
-            i = index.pop(f.key)
+            i, task = index.pop(f.key)
             if f.status == "finished":
                 result = f.result()
             else:
@@ -179,16 +189,16 @@ class Engine:
                     exc = f.exception()
                 except FutureCancelledError as e:
                     exc = e
-                result = Lost(_lost_reason(exc))
+                if isinstance(exc, KilledWorker) and tries[i] <= RETRIES:
+                    again.append((i, task))
+                    f.release()
+                    top_up()
+                    continue
+                result = Lost(f"worker lost: its worker died (killed, or out of memory) each of "
+                              f"the {tries[i]} times it ran it" if isinstance(exc, KilledWorker)
+                              else f"not run: {type(exc).__name__}: "
+                                   f"{' '.join(str(exc).split())[:300]}")
             f.release()
+            tries.pop(i, None)
             yield i, result
             top_up()
-
-
-def _lost_reason(exc: BaseException) -> str:
-    from distributed import KilledWorker
-
-    if isinstance(exc, KilledWorker):
-        return (f"worker lost: the worker died (killed, or out of memory) each of the "
-                f"{exc.allowed_failures + 1} times it ran this task")
-    return f"not run: {type(exc).__name__}: {' '.join(str(exc).split())[:300]}"

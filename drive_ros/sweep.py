@@ -273,6 +273,8 @@ def _bag_run(raw: dict, sets: list[str], seed, out: Path) -> tuple[dict, str, st
         res = api.run(raw, sets, seed, out=out)
     except ControllerError as exc:
         return {}, "fault", f"controller: {exc}"
+    except ArithmeticError as exc:  # the plant cannot integrate: the bag up to that period
+        return {}, "fault", f"plant: {exc}"
     f = res.summary.get("fault")
     if f:
         return (metrics(res.scenario, res.signals), "fault",
