@@ -1,10 +1,10 @@
 """The engine of ``drive-ros sweep`` and ``drive-ros report``: runs on a dask.distributed cluster.
 
 By default the cluster is embedded: a ``LocalCluster`` on 127.0.0.1 of ``jobs`` worker processes
-(one thread each, no dashboard), which lives as long as the :class:`Engine`. With a scheduler
-address (``drive-ros --scheduler``, or ``DRIVE_ROS_SCHEDULER``) the same tasks go to an existing cluster
-(``dask scheduler`` / ``dask worker``, or any dask deployment) whose workers can import this
-``drive_ros``.
+(one thread each, no dashboard, every port chosen free), which lives as long as the
+:class:`Engine`. With a scheduler address (``drive-ros --scheduler``, or ``DRIVE_ROS_SCHEDULER``)
+the same tasks go to an existing cluster (``dask scheduler`` / ``dask worker``, or any dask
+deployment) whose workers can import this ``drive_ros``.
 
 - Workers are long-lived processes: drive_ros is imported once per worker, when it joins
   (:class:`_Setup`, a worker plugin), never per task.
@@ -107,6 +107,9 @@ class Engine:
                 self.cluster = LocalCluster(
                     n_workers=self.jobs, threads_per_worker=1, processes=True,
                     host="127.0.0.1", scheduler_port=0, dashboard_address=None,
+                    # no dashboard; the scheduler's HTTP server (health) on a free port, not
+                    # 8787, which a second study would find taken
+                    scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
                     local_directory=self._scratch.name, silence_logs=logging.CRITICAL)
             self.client = Client(self.cluster, set_as_default=False)
         else:
@@ -200,5 +203,5 @@ class Engine:
                                    f"{' '.join(str(exc).split())[:300]}")
             f.release()
             tries.pop(i, None)
+            top_up()  # the next task runs while the caller handles this result
             yield i, result
-            top_up()

@@ -1,4 +1,4 @@
-"""Sweeps and Monte-Carlo studies: many variants of one scenario, on the engine, as tables and plots.
+"""Sweeps and Monte-Carlo studies: variants of one scenario run on the engine, as tables and plots.
 
 A study is a grid (``--grid KEY=V1,V2,...``, every combination) and/or samples (``--sample
 KEY=DIST``, ``--samples N`` draws from ``--seed S``); with both, every grid point gets the same N
@@ -55,7 +55,7 @@ MAX_CHOICES = 1000
 FLUSH_ROWS, FLUSH_S = 200, 10.0  # a Parquet part at most this many rows or seconds apart
 
 
-# -- the study: grid, samples, points ---------------------------------------------------------------
+# -- the study: grid, samples, points -------------------------------------------------------------
 
 def parse_grid(items: list[str]) -> list[tuple[str, list]]:
     """``["a.b=1,2,3", ...]`` -> ``[("a.b", [1, 2, 3]), ...]`` (values parsed as YAML)."""
@@ -220,7 +220,7 @@ class Study:
                 "n_samples": self.n_samples, "seed": self.seed, "points": self.n_points}
 
 
-# -- one point, on a worker ------------------------------------------------------------------------
+# -- one point, on a worker -----------------------------------------------------------------------
 
 def evaluate(sc: dict) -> dict:
     """Run one variant in the stepper; its step metrics, error growth and peak voltage."""
@@ -334,7 +334,7 @@ def _files(d: Path) -> dict[str, bytes]:
     return {str(p.relative_to(d)): p.read_bytes() for p in sorted(d.rglob("*")) if p.is_file()}
 
 
-# -- the stream of rows: points.parquet/ or points.csv ----------------------------------------------
+# -- the stream of rows: points.parquet/ or points.csv --------------------------------------------
 
 def _kind(values) -> str:
     """The column type of a key's values: int, float, bool, str, or json (anything else)."""
@@ -431,7 +431,7 @@ class Store:
         return {"float": float, "bool": lambda t: t == "True", "str": str}[self.kinds[c]](text)
 
 
-# -- running a study --------------------------------------------------------------------------------
+# -- running a study ------------------------------------------------------------------------------
 
 class ResumeError(scenario_mod.ScenarioError):
     """``--resume`` on an output directory of another study."""
@@ -575,7 +575,7 @@ def write_tables(rows: list[dict], study: Study, out: Path, record: dict) -> Non
         save(sweep_figure(rows, study.keys, title, study.overrides), out / "sweep.png")
 
 
-# -- outcome distribution and sensitivity (samples) -------------------------------------------------
+# -- outcome distribution and sensitivity (samples) -----------------------------------------------
 
 SUMMARY_METRICS = ("overshoot", "ripple_rms", "settling_time", "rise_time", "growth",
                    "u_applied_max_V")
@@ -661,7 +661,7 @@ def sensitivity(rows: list[dict], study: Study) -> dict:
     return out
 
 
-# -- tables and figures -----------------------------------------------------------------------------
+# -- tables and figures ---------------------------------------------------------------------------
 
 def markdown_table(rows: list[dict], cols: list[str]) -> str:
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
@@ -701,7 +701,7 @@ def study_markdown(rows: list[dict], study: Study, record: dict) -> str:
              "Stable: the tracking-error envelope at least halves from the second to the last "
              "quarter after the step (95 % Wilson interval). Percentiles p5 / p50 / p95.", "",
              "| grid point | ok runs | stable | settled | overshoot (%) | ripple rms | "
-             "settling time (ms) | rise time (ms) | growth |", "|---|---|---|---|---|---|---|---|---|"]
+             "settling time (ms) | rise time (ms) | growth |", "|---" * 9 + "|"]
     for g in record["groups"]:
         st = g["stable"]
         share = "–" if st["share"] is None else (

@@ -55,7 +55,7 @@ def test_points_are_the_in_process_runs_bag_for_bag(local, tmp_path):
     out, proc = local
     rows = _table(out)
     assert [r["status"] for r in rows] == ["ok"] * 8 and "progress 8/8 points" in proc.stderr
-    assert len({r["seed"] for r in rows}) == 4  # a run seed per sample, the same at each grid point
+    assert len({r["seed"] for r in rows}) == 4  # a run seed per sample, the same per grid point
     for i in (0, 3, 6):
         r = rows[i]
         sets = [a for k in KEYS for a in ("--set", f"{k}={r[k]}")]
@@ -233,7 +233,7 @@ def test_a_drawn_value_out_of_range_is_an_invalid_row_and_a_protection_trip_keep
     assert sorted(set(statuses)) == ["fault", "invalid", "ok"], statuses
 
 
-# -- resume -------------------------------------------------------------------------------------------
+# -- resume ---------------------------------------------------------------------------------------
 
 def _outcomes(d: Path) -> list[dict]:
     return [{k: v for k, v in r.items()} for r in _table(d)]
@@ -297,7 +297,7 @@ def test_resume_refuses_another_study_and_a_second_run_needs_resume(local, tmp_p
     assert _outcomes(out) == _outcomes(local[0])
 
 
-# -- a real cluster: dask scheduler and two dask workers on this host ------------------------------
+# -- a real cluster: dask scheduler and two dask workers on this host -----------------------------
 
 def _wait(what, ready, procs, logs, timeout=180.0):
     """Wait (bounded) until ``ready()``; fail with the logs when a process ended first."""
@@ -394,7 +394,7 @@ def test_a_real_cluster_gives_the_local_table_with_one_blas_thread_per_worker(lo
     assert _outcomes(out2) == _outcomes(local[0])
 
 
-# -- the sampler ------------------------------------------------------------------------------------
+# -- the sampler ----------------------------------------------------------------------------------
 
 def _draws(dist: str, n: int, seed: int = 3) -> list:
     st = sweep.Study(SCENARIOS / "demo.yaml", [], [], [sweep.parse_sample(f"k={dist}")], n, seed)
@@ -452,7 +452,7 @@ def test_a_bad_distribution_names_its_key(text, words):
         sweep.parse_sample(text)
 
 
-# -- bad arguments: one line, exit 2, nothing written ----------------------------------------------
+# -- bad arguments: one line, exit 2, nothing written ---------------------------------------------
 
 @pytest.mark.parametrize("args, words", [
     (["--sample", "controller.scale.L_q=uniform(1,2)"], "--samples N go together"),
