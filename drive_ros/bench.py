@@ -154,7 +154,8 @@ def sweep_bench(repeat: int, duration: float, jobs: tuple[int, ...], work: Path)
     """Sweep throughput: :data:`SWEEP_POINTS` points of the demo scenario (``duration`` s
     each, no bags, CSV stream) on an embedded local cluster of each of ``jobs`` workers,
     ``repeat`` times each, interleaved. Points/s from the first task submitted to the last row
-    stored (cluster start-up apart, reported as ``start_s``); medians, and each rate over that
+    stored (cluster start-up apart, reported as ``start_s``), and the median time of a point
+    in its worker (it grows when the workers meet other load); medians, and each rate over that
     of the first ``jobs``."""
     from drive_ros import sweep
 
@@ -168,19 +169,24 @@ def sweep_bench(repeat: int, duration: float, jobs: tuple[int, ...], work: Path)
             assert rec["counts"]["ok"] == SWEEP_POINTS, rec["counts"]
             runs[j].append({"points_per_second": rec["timing"]["points_per_second"],
                             "run_s": rec["timing"]["run_s"],
-                            "start_s": rec["engine"]["start_s"]})
+                            "start_s": rec["engine"]["start_s"],
+                            "point_s_median": statistics.median(r["seconds"]
+                                                                for r in rec["rows"])})
     report = {"points": SWEEP_POINTS, "simulated_s_per_point": duration, "jobs": {}}
     for j, rs in runs.items():
         rate = statistics.median(x["points_per_second"] for x in rs)
         report["jobs"][str(j)] = {"median_points_per_second": rate, "runs": rs,
-                                  "median_start_s": statistics.median(x["start_s"] for x in rs)}
+                                  "median_start_s": statistics.median(x["start_s"] for x in rs),
+                                  "median_point_s": statistics.median(x["point_s_median"]
+                                                                      for x in rs)}
     first = report["jobs"][str(jobs[0])]["median_points_per_second"]
     for j, v in report["jobs"].items():
         v["speedup"] = v["median_points_per_second"] / first
         rates = ", ".join(f"{x['points_per_second']:.2f}" for x in v["runs"])
         print(f"sweep --jobs {j:2s} {v['median_points_per_second']:6.2f} points/s (runs: "
               f"{rates}), "
-              f"x{v['speedup']:.2f}; cluster start {v['median_start_s']:.1f} s", file=sys.stderr)
+              f"x{v['speedup']:.2f}; a point takes {v['median_point_s']:.3f} s in its worker; "
+              f"cluster start {v['median_start_s']:.1f} s", file=sys.stderr)
     return report
 
 
