@@ -1,6 +1,7 @@
 """Benchmark: lockstep periods per second of the in-process stepper, the single-process graph and
 the multi-process graph, for the demo scenario at 16 kHz (``make bench``), and with
-``--controllers`` the compute time of each control law's controller step.
+``--controllers`` the compute time of each control law's controller step, with ``--sweeps`` the
+throughput of ``drive-ros sweep`` (:func:`sweep_bench`).
 
 Each mode runs ``--repeat`` times; the report gives medians and the ratios to the in-process
 stepper, the machine, and writes ``out/bench/bench.json``. Loop rates exclude process start-up and
@@ -484,6 +485,49 @@ def run_bare_chain(single_process: bool, scenario: Path, periods: int) -> float:
     return next(json.loads(out)["periods_per_second"] for out, _ in outs if out.strip())
 
 
+SWEEP_POINTS = 16  # points of the sweep benchmark (a grid over L̂_q/L_q)
+
+
+def sweep_bench(repeat: int, duration: float, jobs: tuple[int, ...], work: Path) -> dict:
+    """Sweep throughput: :data:`SWEEP_POINTS` points of the demo scenario (``duration`` s
+    each, no bags, CSV stream) on an embedded local cluster of each of ``jobs`` workers,
+    ``repeat`` times each, interleaved. Points/s from the first task submitted to the last row
+    stored (cluster start-up apart, reported as ``start_s``), and the median time of a point
+    in its worker (it grows when the workers meet other load); medians, and each rate over that
+    of the first ``jobs``."""
+    from drive_ros import sweep
+
+    values = [0.5 + 0.1 * k for k in range(SWEEP_POINTS)]
+    study = sweep.Study(paths.scenario("demo"), [f"duration={duration!r}"],
+                        [("controller.scale.L_q", values)])
+    runs = {j: [] for j in jobs}
+    for r in range(repeat):
+        for j in jobs:
+            rec = sweep.run_study(study, work / f"sweep-j{j}-{r}", jobs=j, fmt="csv")
+            assert rec["counts"]["ok"] == SWEEP_POINTS, rec["counts"]
+            runs[j].append({"points_per_second": rec["timing"]["points_per_second"],
+                            "run_s": rec["timing"]["run_s"],
+                            "start_s": rec["engine"]["start_s"],
+                            "point_s_median": statistics.median(r["seconds"]
+                                                                for r in rec["rows"])})
+    report = {"points": SWEEP_POINTS, "simulated_s_per_point": duration, "jobs": {}}
+    for j, rs in runs.items():
+        rate = statistics.median(x["points_per_second"] for x in rs)
+        report["jobs"][str(j)] = {"median_points_per_second": rate, "runs": rs,
+                                  "median_start_s": statistics.median(x["start_s"] for x in rs),
+                                  "median_point_s": statistics.median(x["point_s_median"]
+                                                                      for x in rs)}
+    first = report["jobs"][str(jobs[0])]["median_points_per_second"]
+    for j, v in report["jobs"].items():
+        v["speedup"] = v["median_points_per_second"] / first
+        rates = ", ".join(f"{x['points_per_second']:.2f}" for x in v["runs"])
+        print(f"sweep --jobs {j:2s} {v['median_points_per_second']:6.2f} points/s (runs: "
+              f"{rates}), "
+              f"x{v['speedup']:.2f}; a point takes {v['median_point_s']:.3f} s in its worker; "
+              f"cluster start {v['median_start_s']:.1f} s", file=sys.stderr)
+    return report
+
+
 def machine() -> dict:
     cpu = ""
     try:
@@ -530,6 +574,11 @@ def main(argv=None) -> None:
                     help="simulated s per in-process run with and without the bag (default 1)")
     ap.add_argument("--skip-bag", action="store_true",
                     help="no bag-path runs (in-process with/without bag, peak RSS)")
+    ap.add_argument("--sweeps", action="store_true",
+                    help=f"also: sweep throughput with --jobs 1 and 2 ({SWEEP_POINTS} points of "
+                         "--sweep-duration s)")
+    ap.add_argument("--sweep-duration", type=float, default=0.05,
+                    help="simulated s per sweep point (default 0.05)")
     ap.add_argument("--bare-chain", default=None, help=argparse.SUPPRESS)  # ROLE,ROLE,...
     a = ap.parse_args(argv)
     if a.bare_chain is not None:  # one process of the bare chain (run_bare_chain starts it)
@@ -537,11 +586,13 @@ def main(argv=None) -> None:
         if out is not None:
             print(json.dumps(out))
         return
-    results, controllers, bag, rss = {}, {}, {}, {}
+    results, controllers, bag, rss, sweeps = {}, {}, {}, {}, {}
     load = {"start": os.getloadavg()}
     with tempfile.TemporaryDirectory() as tmp:
         if a.controllers:
             controllers = controller_bench(a.repeat, a.periods, a.baseline, Path(tmp))
+        if a.sweeps:
+            sweeps = sweep_bench(a.repeat, a.sweep_duration, (1, 2), Path(tmp))
         if not a.skip_bag:
             bag = bag_bench(a.repeat, a.bag_duration, Path(a.scenario), a.baseline, Path(tmp))
             rss = rss_bench(a.repeat, Path(a.scenario), a.baseline, Path(tmp))
@@ -587,7 +638,7 @@ def main(argv=None) -> None:
               "bag_in_process": bag, "bag_simulated_s_per_run": a.bag_duration,
               "cli_in_process_peak_rss": rss,
               "controller_periods_per_run": a.periods if a.controllers else None,
-              "baseline": str(a.baseline) if a.baseline else None}
+              "baseline": str(a.baseline) if a.baseline else None, "sweeps": sweeps}
     Path(a.out).mkdir(parents=True, exist_ok=True)
     (Path(a.out) / "bench.json").write_text(json.dumps(report, indent=2))
     print(json.dumps(report, indent=2))
