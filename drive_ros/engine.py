@@ -23,7 +23,6 @@ deployment) whose workers can import this ``drive_ros``.
 from __future__ import annotations
 
 import logging
-import os
 import tempfile
 import time
 import uuid

@@ -38,7 +38,6 @@ import functools
 import os
 import struct
 import zlib
-from collections.abc import Iterable
 from pathlib import Path
 
 import lz4.frame
