@@ -53,6 +53,17 @@ def good(tmp_path_factory):
     return bag
 
 
+def test_a_bag_without_messages_is_complete(tmp_path):
+    """A run that ends before period 0 (say, a plug-in that cannot be imported): the writer
+    then puts the schema and channel records in the summary only, as the mcap writer does."""
+    with BagWriter(tmp_path / "bag") as w:
+        w.add_topic("/x", "std_msgs/msg/Float64", qos_profile_yaml())
+    info = bag_info(tmp_path / "bag")
+    assert info["complete"] and info["message_count"] == 0, info
+    with Reader(tmp_path / "bag") as reader:
+        assert [c.topic for c in reader.connections] == ["/x"]
+
+
 def _copy(good, tmp_path, data: bytes | None = None, metadata: bool = True):
     bag = tmp_path / "bag"
     bag.mkdir()

@@ -301,11 +301,9 @@ class McapScan:
                 elif op in (SCHEMA, CHANNEL):
                     table, key, value = self._definition(op, _Fields(content), self.schemas,
                                                          self.channels)
-                    if section == "summary":
+                    if section == "summary":  # a repetition, or (a file without messages, as
+                        # the mcap writer makes it) the only definition: both are valid
                         self._summary.append((at, op, 9 + length, None))
-                        if key not in table:
-                            raise _Bad(f"the summary repeats {name} {key}, which the data "
-                                       f"section lacks")
                     table[key] = value
                 elif op == MESSAGE:
                     msg = self._message(content, at)
