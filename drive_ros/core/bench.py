@@ -34,7 +34,7 @@ from .fcs import QAxisSaturation, SaturatedPMSMPlant
 from .inverter import DeadTime, VoltageLimit
 from .mechanics import ImposedSpeed, InertiaLoad
 from .control.im_control import IMFieldOrientedController, IMPIController
-from .im import IMParams, IMPlant, MagnetizingCurve
+from .im import IMParams, IMPlant, LeakageSaturation, MagnetizingCurve
 from .params import FluxHarmonic, PMSMParams
 from .pmsm import PMSMPlant
 from .profiles import Profile, positioning_points
@@ -69,11 +69,14 @@ def _rated(p: dict) -> dict:
 
 
 def im_params(sc: dict) -> IMParams:
-    """The true induction machine of a scenario (Table B.2, optional main-flux saturation)."""
+    """The true induction machine of a scenario (Table B.2, optional main-flux and leakage
+    saturation)."""
     m = sc["machine"]["im"]
-    sat = m["saturation"]
+    sat, leak = m["saturation"], m["leakage_saturation"]
     curve = MagnetizingCurve(a=sat["a"], k=sat["k"]) if sat["enabled"] else None
-    return IMParams(saturation=curve, harmonics=_harmonics(sc), **_rated(m["params"]))
+    leakage = LeakageSaturation(leak["i_knee"], leak["ratio"]) if leak["enabled"] else None
+    return IMParams(saturation=curve, harmonics=_harmonics(sc), leakage=leakage,
+                    **_rated(m["params"]))
 
 
 def machine_params(sc: dict):
@@ -100,7 +103,7 @@ def controller_params(sc: dict):
     if kind == "im":
         p, f = im_params(sc), sc["controller"]["im"]["scale"]
         L_m = p.L_m * f["L_m"]
-        return replace(p, saturation=None, harmonics=(), R_s=p.R_s * f["R_s"],
+        return replace(p, saturation=None, harmonics=(), leakage=None, R_s=p.R_s * f["R_s"],
                        R_r=p.R_r * f["R_r"], L_m=L_m,
                        L_s=L_m + p.L_s_sigma * f["L_sigma"], L_r=L_m + p.L_r_sigma * f["L_sigma"])
     if kind == "synrm":

@@ -1,4 +1,5 @@
-"""Induction machine (squirrel cage): section 2.3 / Appendix C.2 model, optional saturation.
+"""Induction machine (squirrel cage): section 2.3 / Appendix C.2 model, optional saturation of
+the main flux and (an assumption) of the leakage.
 
 Parameters: Table B.2 (MSF Vathauer, 2.2 kW), the defaults of :class:`IMParams`:
 
@@ -19,6 +20,7 @@ u_rated         rated voltage (peak)                        V       560
 psi_rated       rated rotor flux                            Vs      0.9 (sections 2.6, 6)
 saturation      magnetizing curve                           –       None (linear)
 harmonics       flux harmonics in the rotor-flux frame      –       () (none)
+leakage         leakage saturation (not in the seeds)       –       None (linear leakage)
 ==============  ==========================================  ======  =======================
 
 Table B.2 also lists the rated power 2200 W and cos φ = 0.85, which are not model parameters.
@@ -36,6 +38,16 @@ with the leakage inductances ``L_ss = L_s - L_m`` and ``L_rs = L_r - L_m`` (line
 and ``a x b = a_α b_β - a_β b_α``. Only the main (magnetizing) flux saturates, along its own
 direction (no cross-saturation beyond what the vector curve implies). With the linear curve
 ``i_mag = |Psi_m| / L_m`` this is exactly the state model (2.16)–(2.19) with torque (2.20).
+
+Leakage saturation (``IMParams.leakage``, :class:`LeakageSaturation`; off by default, not in the
+seeds): ``L_ss i_s`` and ``L_rs i_r`` become saturating branches ``lambda_s(i_s)``,
+``lambda_r(i_r)``, each current an explicit odd function of its leakage flux, collinear with it.
+The state stays the fluxes; ``Psi_m`` is then the root of the 2-D equation
+``i_s(Psi_s - Psi_m) + i_r(Psi_r - Psi_m) = i_mag(Psi_m)``, solved by Newton with the symmetric
+positive definite incremental inverse-inductance matrix (damped, :func:`_leak_solve`); the torque
+is still ``3/2 n_p Psi_m x i_s`` and the stored energy adds each branch's ``∫ i dlambda`` in
+closed form. The RK4 bound uses the saturated leakage ``ratio (L_ss + L_rs)``. The controllers
+keep the linear leakage.
 
 Note on the seed text: (C.27) as extracted reads
 ``dPsi_r/dt = -n_p omega_M (-Psi_rβ, Psi_rα) ...``, the opposite sign of the rotation term of
@@ -72,7 +84,8 @@ Integration of one sampling period under a held voltage (:class:`IMPlant`):
   state ``(Psi_s, Psi_r, theta_m, omega_m)`` plus the energy integrals, split at the profile
   breakpoints, with ``n`` equal substeps such that ``lambda h <= 0.004`` for ``lambda`` = max(
   |omega_el| (bounded over the segment), rotation rates of ``Psi_s`` and ``Psi_r``, the leakage
-  eigenvalue estimate ``(R_s + R_r)/(L_ss + L_rs)`` ≈ 247 1/s): 4 substeps of 62.5 µs at standstill,
+  eigenvalue estimate ``(R_s + R_r)/(L_ss + L_rs)`` ≈ 247 1/s, divided by ``leakage.ratio`` with
+  leakage saturation): 4 substeps of 62.5 µs at standstill,
   5 at 2840 rpm. Against solve_ivp (DOP853, rtol 1e-13) over 20 ms at 2840 rpm the current error is
   ≈ 2e-11 A. The magnetizing flux is found from the fluxes by a scalar Newton iteration to full
   precision (``|Psi_m|`` solves ``m (1/L_ss + 1/L_rs) + i_mag(m) = |Psi_s/L_ss + Psi_r/L_rs|``;
@@ -175,13 +188,56 @@ TABLE_B2_SATURATION = MagnetizingCurve()
 
 
 @dataclass(frozen=True)
+class LeakageSaturation:
+    """Saturating stator and rotor leakage (an assumption: the seeds give no leakage curve).
+
+    Each leakage branch ``x`` (stator ``s``: ``L_0 = L_s - L_m``; rotor ``r``: ``L_0 = L_r - L_m``)
+    has the current as an explicit function of its leakage flux ``lambda`` (Vs, magnitude; the
+    current is collinear with the leakage flux), with ``lambda_k = L_0 i_knee`` and
+    ``y = lambda / lambda_k``::
+
+        i(lambda) = lambda / L_inf - (1/L_inf - 1/L_0) lambda_k y / sqrt(1 + y^2),
+        L_inf = ratio * L_0.
+
+    The incremental inductance ``d lambda / d i`` falls smoothly from ``L_0`` (small currents:
+    the unsaturated plant) to ``L_inf`` far above the knee; the secant one stays between them.
+    This is the two-slope characteristic of tooth-tip (zig-zag and slot-bridge) leakage
+    saturation (P. D. Agarwal, P. L. Alger, "Saturation factors for leakage reactance of
+    induction motors", AIEE Trans. PAS 79 (1961); I. Boldea, S. A. Nasar, "The Induction Machine
+    Handbook", leakage saturation): constant leakage below a critical current, a lower
+    incremental value once the tips saturate. The square-root blend between the two slopes is our
+    choice (it gives the stored energy in closed form), as is the common knee of both branches
+    (the rotor current is referred to the stator).
+
+    Parameters
+    ----------
+    i_knee : float
+        Knee current (A, peak) of the unsaturated line, ``lambda_k / L_0``, > 0.
+    ratio : float
+        ``L_inf / L_0``, the saturated over the unsaturated incremental leakage, in (0, 1].
+    """
+
+    i_knee: float = 14.0
+    ratio: float = 0.6
+
+    def __post_init__(self):
+        _require(_finite(self.i_knee) and self.i_knee > 0, "i_knee",
+                 f"must be a finite number > 0, got {self.i_knee!r}")
+        _require(_finite(self.ratio) and 0 < self.ratio <= 1, "ratio",
+                 f"must be a finite number in (0, 1], got {self.ratio!r}")
+        object.__setattr__(self, "i_knee", float(self.i_knee))
+        object.__setattr__(self, "ratio", float(self.ratio))
+
+
+@dataclass(frozen=True)
 class IMParams:
     """Induction machine parameters (SI, peak values); defaults are Table B.2 (module docstring).
 
     ``L_m`` is the secant magnetizing inductance at ``psi_rated``; with ``saturation=None`` the
     magnetics are linear with ``L_m``. The derived constants (section 2.3) use ``L_m``: they are
     the controller's linear model. ``harmonics``: stator flux harmonics in the rotor-flux frame
-    (module docstring, "Flux harmonics").
+    (module docstring, "Flux harmonics"). ``leakage``: saturating leakage (an assumption,
+    :class:`LeakageSaturation`), None: linear ``L_s - L_m``, ``L_r - L_m``.
     """
 
     R_s: float = 2.66
@@ -198,6 +254,7 @@ class IMParams:
     psi_rated: float = 0.9
     saturation: MagnetizingCurve | None = None
     harmonics: tuple[FluxHarmonic, ...] = ()
+    leakage: LeakageSaturation | None = None
 
     def __post_init__(self):
         for name in ("R_s", "R_r", "L_s", "L_r", "L_m", "R_fe", "tau_rated", "i_rated",
@@ -214,6 +271,8 @@ class IMParams:
         object.__setattr__(self, "n_p", int(self.n_p))
         _require(self.saturation is None or isinstance(self.saturation, MagnetizingCurve),
                  "saturation", "must be a MagnetizingCurve or None")
+        _require(self.leakage is None or isinstance(self.leakage, LeakageSaturation),
+                 "leakage", "must be a LeakageSaturation or None")
         harmonics = tuple(self.harmonics)
         _require(all(isinstance(h, FluxHarmonic) for h in harmonics), "harmonics",
                  "must be a sequence of FluxHarmonic")
@@ -306,6 +365,33 @@ class IMParams:
         _require(_finite(i_m), "i_m", "must be a finite number")
         return math.copysign(_solve_m(self, 0.0, abs(float(i_m))), i_m)
 
+
+    # --- leakage saturation (LeakageSaturation; linear without it) -----------------------------
+
+    def _leak_branch(self, which: str) -> tuple:
+        _require(which in ("s", "r"), "which", f"must be 's' or 'r', got {which!r}")
+        return _leak_const(self, self.L_s_sigma if which == "s" else self.L_r_sigma)
+
+    def leakage_current(self, which: str, lam: float) -> float:
+        """Current (A) of the stator (``which="s"``) or rotor (``"r"``) leakage branch for the
+        leakage flux ``lam`` (Vs), odd in ``lam`` (:class:`LeakageSaturation`)."""
+        _require(_finite(lam), "lam", "must be a finite number")
+        return math.copysign(_leak_phi(*self._leak_branch(which), abs(float(lam)))[0], lam)
+
+    def leakage_flux(self, which: str, i: float) -> float:
+        """Inverse of :meth:`leakage_current`: the leakage flux (Vs) for the branch current
+        ``i`` (A)."""
+        _require(_finite(i), "i", "must be a finite number")
+        return math.copysign(_leak_flux(self._leak_branch(which), abs(float(i))), i)
+
+    def leakage_inductance(self, which: str, i: float) -> tuple[float, float]:
+        """``(secant, incremental)`` leakage inductance (H) of a branch at the current ``i`` (A);
+        both ``L_s - L_m`` (``L_r - L_m``) without leakage saturation."""
+        c = self._leak_branch(which)
+        lam = _leak_flux(c, abs(float(i)))
+        _, sec, inc = _leak_phi(*c, lam)
+        return 1.0 / sec, 1.0 / inc
+
     # --- space-vector relations ----------------------------------------------------------------
 
     def harmonic_flux(self, rho: float) -> tuple[float, float]:
@@ -337,6 +423,9 @@ class IMParams:
         p_a, p_b = finite_pair(psi_r_ab, "psi_r_ab")
         m_a, m_b, _ = _psi_m_from_is_psir(self, i_a, i_b, p_a, p_b)
         h_a, h_b = _harmonic_ab(self, p_a, p_b)
+        if self.leakage is not None:
+            l_a, l_b = _leak_vec(self, self.L_s_sigma, i_a, i_b)
+            return np.array([l_a + m_a + h_a, l_b + m_b + h_b])
         return np.array([self.L_s_sigma * i_a + m_a + h_a, self.L_s_sigma * i_b + m_b + h_b])
 
     def rotor_current(self, i_s_ab, psi_r_ab) -> np.ndarray:
@@ -344,6 +433,8 @@ class IMParams:
         i_a, i_b = finite_pair(i_s_ab, "i_s_ab")
         p_a, p_b = finite_pair(psi_r_ab, "psi_r_ab")
         m_a, m_b, _ = _psi_m_from_is_psir(self, i_a, i_b, p_a, p_b)
+        if self.leakage is not None:
+            return np.array(_leak_cur_vec(self, self.L_r_sigma, p_a - m_a, p_b - m_b))
         return np.array([(p_a - m_a) / self.L_r_sigma, (p_b - m_b) / self.L_r_sigma])
 
     def currents_from_fluxes(self, psi_s_ab, psi_r_ab) -> tuple[np.ndarray, np.ndarray]:
@@ -391,8 +482,11 @@ class IMParams:
         L_rs, R_r = self.L_r_sigma, self.R_r
         # rotor: i_rd = 0, i_rq = -w_slip psi/R_r; Psi_m = (psi, L_rs w_slip psi / R_r);
         # i_sq = (w_slip psi / R_r) (1 + L_rs / L^S(|Psi_m|))  (fixed point in w_slip, contraction)
+        # with leakage saturation L_rs is the rotor branch's secant at |i_rq|
         w = 0.0
         for _ in range(200):
+            if self.leakage is not None:
+                L_rs = self.leakage_inductance("r", w * psi_r / R_r)[0]
             m = psi_r * math.hypot(1.0, L_rs * w / R_r)
             w_new = R_r * i_sq / (psi_r * (1.0 + L_rs / self.L_secant(m)))
             done = abs(w_new - w) <= 1e-15 * abs(w_new)
@@ -401,6 +495,8 @@ class IMParams:
                 break
         else:
             raise ArithmeticError("steady_state: the slip iteration did not converge")
+        if self.leakage is not None:
+            L_rs = self.leakage_inductance("r", w * psi_r / R_r)[0]
         m = psi_r * math.hypot(1.0, L_rs * w / R_r)
         psi_md, psi_mq = psi_r, L_rs * w * psi_r / R_r
         g = 1.0 / self.L_secant(m)  # i_m / psi_m
@@ -408,8 +504,11 @@ class IMParams:
         i_sd = g * psi_md
         i_sq_c = g * psi_mq - i_rq
         w_s = self.n_p * omega_m + w
-        psi_sd = self.L_s_sigma * i_sd + psi_md
-        psi_sq = self.L_s_sigma * i_sq_c + psi_mq
+        L_ss = self.L_s_sigma
+        if self.leakage is not None:
+            L_ss = self.leakage_inductance("s", math.hypot(i_sd, i_sq_c))[0]
+        psi_sd = L_ss * i_sd + psi_md
+        psi_sq = L_ss * i_sq_c + psi_mq
         return {
             "i_sd": i_sd, "i_sq": i_sq_c, "omega_slip": w, "omega_s": w_s,
             "u_sd": self.R_s * i_sd - w_s * psi_sq, "u_sq": self.R_s * i_sq_c + w_s * psi_sd,
@@ -456,6 +555,10 @@ def _solve_m(p: IMParams, c: float, W: float, m0: float | None = None) -> float:
 def _psi_m_from_is_psir(p: IMParams, i_a, i_b, p_a, p_b):
     """``Psi_m`` from ``(i_s, Psi_r)``: collinear with ``Psi_r/L_rs + i_s``, magnitude from
     ``m / L_rs + i_mag(m) = |Psi_r/L_rs + i_s|``. Returns ``(m_a, m_b, m)``."""
+    if p.leakage is not None:
+        br = ((p_a, p_b, _leak_const(p, p.L_r_sigma)),)
+        m_a, m_b, *_ = _leak_solve(p, br, i_a, i_b, *_leak_start(p, br, i_a, i_b))
+        return m_a, m_b, math.hypot(m_a, m_b)
     L_rs = p.L_r_sigma
     w_a, w_b = p_a / L_rs + i_a, p_b / L_rs + i_b
     W = math.hypot(w_a, w_b)
@@ -469,6 +572,11 @@ def _psi_m_from_is_psir(p: IMParams, i_a, i_b, p_a, p_b):
 def _currents(p: IMParams, s_a, s_b, r_a, r_b):
     """Currents from fluxes: ``(i_s_a, i_s_b, i_r_a, i_r_b, m_a, m_b, m)``."""
     L_ss, L_rs = p.L_s_sigma, p.L_r_sigma
+    if p.leakage is not None:
+        br = ((s_a, s_b, _leak_const(p, L_ss)), (r_a, r_b, _leak_const(p, L_rs)))
+        m_a, m_b, ((i_a, i_b), (j_a, j_b)), *_ = _leak_solve(p, br, 0.0, 0.0,
+                                                             *_leak_start(p, br, 0.0, 0.0))
+        return i_a, i_b, j_a, j_b, m_a, m_b, math.hypot(m_a, m_b)
     w_a, w_b = s_a / L_ss + r_a / L_rs, s_b / L_ss + r_b / L_rs
     W = math.hypot(w_a, w_b)
     if W == 0.0:
@@ -479,6 +587,141 @@ def _currents(p: IMParams, s_a, s_b, r_a, r_b):
         m_a, m_b = s * w_a, s * w_b
     return ((s_a - m_a) / L_ss, (s_b - m_b) / L_ss, (r_a - m_a) / L_rs, (r_b - m_b) / L_rs,
             m_a, m_b, m)
+
+
+# --- leakage saturation kernels (LeakageSaturation) ------------------------------------------------
+
+def _leak_const(p: IMParams, L0: float) -> tuple[float, float, float]:
+    """``(1/L_0, 1/L_inf - 1/L_0, lambda_k)`` of a leakage branch with unsaturated ``L0`` (H);
+    ``(1/L_0, 0, L_0)`` without leakage saturation (then linear)."""
+    sat = p.leakage
+    if sat is None:
+        return 1.0 / L0, 0.0, L0
+    return 1.0 / L0, (1.0 / sat.ratio - 1.0) / L0, L0 * sat.i_knee
+
+
+def _leak_phi(g0: float, d: float, lam_k: float, x: float) -> tuple[float, float, float]:
+    """Branch current magnitude (A), secant ``i/x`` and incremental ``di/dx`` inverse inductance
+    (1/H) at the leakage-flux magnitude ``x >= 0`` (Vs)."""
+    y = x / lam_k
+    q = 1.0 / math.sqrt(1.0 + y * y)
+    sec = g0 + d - d * q
+    return sec * x, sec, g0 + d - d * q * q * q
+
+
+def _leak_flux(c: tuple, i: float) -> float:
+    """Leakage-flux magnitude (Vs) with branch current ``i >= 0`` (A): Newton on the convex
+    increasing ``i(lambda)`` from ``i / g0`` (above the root: ``i(lambda) >= g0 lambda``), so the
+    iterates decrease monotonically to the root."""
+    x = i / c[0]
+    if c[1] == 0.0 or i == 0.0:
+        return x
+    for _ in range(_NEWTON_MAX):
+        cur, _, inc = _leak_phi(*c, x)
+        dx = (cur - i) / inc
+        x -= dx
+        if abs(dx) <= _NEWTON_TOL * x:
+            return x
+    raise ArithmeticError("leakage saturation: Newton iteration did not converge")
+
+
+def _leak_energy(c: tuple, i: float) -> float:
+    """``∫_0^lambda i dlambda`` (J, without 3/2) of a branch carrying the current ``i >= 0`` (A):
+    ``lambda^2 / (2 L_inf) - (1/L_inf - 1/L_0) lambda_k^2 (sqrt(1 + y^2) - 1)``."""
+    g0, d, lam_k = c
+    x = _leak_flux(c, i)
+    y2 = (x / lam_k) ** 2
+    return 0.5 * (g0 + d) * x * x - d * lam_k * lam_k * y2 / (math.sqrt(1.0 + y2) + 1.0)
+
+
+def _leak_vec(p: IMParams, L0: float, i_a: float, i_b: float) -> tuple[float, float]:
+    """Leakage flux vector (Vs) of a branch with unsaturated ``L0`` carrying ``(i_a, i_b)`` (A)."""
+    x = math.hypot(i_a, i_b)
+    if x == 0.0:
+        return 0.0, 0.0
+    s = _leak_flux(_leak_const(p, L0), x) / x
+    return s * i_a, s * i_b
+
+
+def _leak_cur_vec(p: IMParams, L0: float, l_a: float, l_b: float) -> tuple[float, float]:
+    """Current vector (A) of a branch with unsaturated ``L0`` and leakage flux ``(l_a, l_b)``
+    (Vs)."""
+    _, sec, _ = _leak_phi(*_leak_const(p, L0), math.hypot(l_a, l_b))
+    return sec * l_a, sec * l_b
+
+
+def _mag_sec_inc(p: IMParams, x: float) -> tuple[float, float]:
+    """Secant ``i_m/psi_m`` and incremental ``di_m/dpsi_m`` (1/H) of the magnetizing curve at
+    ``|Psi_m| = x`` (Vs)."""
+    sat = p.saturation
+    if sat is None:
+        return 1.0 / p.L_m, 1.0 / p.L_m
+    a, k = sat.a, sat.k
+    r = a * (x / p.psi_rated) ** k
+    L1 = p.L_m * (1.0 + a)
+    return (1.0 + r) / L1, (1.0 + (k + 1.0) * r) / L1
+
+
+def _leak_solve(p: IMParams, branches: tuple, e_a: float, e_b: float, m_a: float, m_b: float):
+    """Magnetizing flux ``Psi_m`` (Vs) with saturating leakage: the root of
+
+        F(Psi_m) = e + sum_j i_j(Psi_j - Psi_m) - i_mag(Psi_m) = 0     (i_s + i_r = i_m)
+
+    for ``branches = ((Psi_a, Psi_b, c), ...)`` (a branch's total flux and :func:`_leak_const`)
+    and an imposed current ``e`` (A; the stator current when only the rotor branch is given).
+    ``-dF/dPsi_m = K`` is the sum of the branches' and the magnetizing curve's incremental
+    inverse-inductance matrices (symmetric positive definite): Newton ``Psi_m += K^-1 F``, from
+    ``(m_a, m_b)``, halving a step that does not reduce ``|F|``. Returns ``(m_a, m_b, currents,
+    K, Hs)`` with the branches' currents ``((i_a, i_b), ...)`` and matrices ``((h11, h12, h22),
+    ...)`` at the root, ``K = (k11, k12, k22)``."""
+
+    def ev(ma, mb):
+        x = math.hypot(ma, mb)
+        sec, inc = _mag_sec_inc(p, x)
+        fa, fb = e_a - sec * ma, e_b - sec * mb
+        t = (inc - sec) / (x * x) if x > 0.0 else 0.0
+        k11, k12, k22 = sec + t * ma * ma, t * ma * mb, sec + t * mb * mb
+        cur, hs = [], []
+        for pa, pb, c in branches:
+            la, lb = pa - ma, pb - mb
+            y = math.hypot(la, lb)
+            _, bs, bi = _leak_phi(*c, y)
+            ia, ib = bs * la, bs * lb
+            fa += ia
+            fb += ib
+            t = (bi - bs) / (y * y) if y > 0.0 else 0.0
+            h = (bs + t * la * la, t * la * lb, bs + t * lb * lb)
+            k11, k12, k22 = k11 + h[0], k12 + h[1], k22 + h[2]
+            cur.append((ia, ib))
+            hs.append(h)
+        return fa, fb, (k11, k12, k22), cur, hs
+
+    fa, fb, K, cur, hs = ev(m_a, m_b)
+    for _ in range(_NEWTON_MAX):
+        det = K[0] * K[2] - K[1] * K[1]
+        da, db = (K[2] * fa - K[1] * fb) / det, (K[0] * fb - K[1] * fa) / det
+        f2 = fa * fa + fb * fb
+        step = 1.0
+        while True:
+            na, nb = m_a + step * da, m_b + step * db
+            ga, gb, K_n, cur_n, hs_n = ev(na, nb)
+            if ga * ga + gb * gb <= f2 or step < 1e-6:
+                break
+            step *= 0.5
+        dm = step * math.hypot(da, db)
+        m_a, m_b, fa, fb, K, cur, hs = na, nb, ga, gb, K_n, cur_n, hs_n
+        if dm <= _NEWTON_TOL * math.hypot(m_a, m_b) or dm <= 1e-15:
+            return m_a, m_b, cur, K, hs
+    raise ArithmeticError("leakage saturation: Newton iteration did not converge")
+
+
+def _leak_start(p: IMParams, branches: tuple, e_a: float, e_b: float) -> tuple[float, float]:
+    """Starting point of :func:`_leak_solve`: the root with unsaturated leakage and the
+    unsaturated magnetizing inductance."""
+    w_a, w_b, c = e_a, e_b, 1.0 / p.L_m_unsaturated
+    for pa, pb, (g0, _, _) in branches:
+        w_a, w_b, c = w_a + g0 * pa, w_b + g0 * pb, c + g0
+    return w_a / c, w_b / c
 
 
 def _harmonic_ab(p: IMParams, r_a, r_b):
@@ -494,7 +737,12 @@ def _harmonic_ab(p: IMParams, r_a, r_b):
 
 
 def _stored_energy(p: IMParams, i_a, i_b, j_a, j_b, m) -> float:
-    """Magnetic energy ``3/2 (L_ss |i_s|^2/2 + L_rs |i_r|^2/2 + ∫ i_m dpsi_m)`` (J)."""
+    """Magnetic energy ``3/2 (L_ss |i_s|^2/2 + L_rs |i_r|^2/2 + ∫ i_m dpsi_m)`` (J); with
+    leakage saturation the branches' ``∫ i dlambda`` (:func:`_leak_energy`)."""
+    if p.leakage is not None:
+        return 1.5 * (_leak_energy(_leak_const(p, p.L_s_sigma), math.hypot(i_a, i_b))
+                      + _leak_energy(_leak_const(p, p.L_r_sigma), math.hypot(j_a, j_b))
+                      + p.magnetizing_energy(m))
     return 1.5 * (0.5 * p.L_s_sigma * (i_a * i_a + i_b * i_b)
                   + 0.5 * p.L_r_sigma * (j_a * j_a + j_b * j_b) + p.magnetizing_energy(m))
 
@@ -503,14 +751,18 @@ def _stored_energy(p: IMParams, i_a, i_b, j_a, j_b, m) -> float:
 
 def _leakage_rate(p: IMParams) -> float:
     """Estimate of the fast (leakage, short-circuit) eigenvalue (1/s), 246.5 1/s for Table B.2
-    (the eigenvalue is gamma = 242.5 1/s linear, ≈ 240 1/s with the tangential L at 0.9 Vs)."""
+    (the eigenvalue is gamma = 242.5 1/s linear, ≈ 240 1/s with the tangential L at 0.9 Vs); with
+    leakage saturation the bound with the smallest incremental leakage ``ratio * L_0``."""
+    if p.leakage is not None:  # the incremental leakage falls to ratio * L_0
+        return (p.R_s + p.R_r) / (p.leakage.ratio * (p.L_s_sigma + p.L_r_sigma))
     return (p.R_s + p.R_r) / (p.L_s_sigma + p.L_r_sigma)
 
 
 def period_substeps(params: IMParams, T_s: float, w_el: float) -> dict[str, float]:
     """RK4 sub-steps the step rule of :class:`IMPlant` needs over one period ``T_s`` (s) at the
     electrical speed ``w_el`` (rad/s), per term: ``"electrical"`` (the leakage eigenvalue
-    (R_s + R_r) / (L_s - L_m + L_r - L_m)), ``"rotation"`` (omega_el) and ``"harmonics"``
+    (R_s + R_r) / (L_s - L_m + L_r - L_m), over ``leakage.ratio`` with leakage saturation),
+    ``"rotation"`` (omega_el) and ``"harmonics"``
     ((highest order + 1) times omega_el, for the rotor-flux rotation rho' near omega_el). The
     rotation rates of the fluxes beyond omega_el (the slip) depend on the state."""
     harm_rate = max([0] + [h.order + 1 for h in params.harmonics])
@@ -589,7 +841,12 @@ class IMPlant:
         h_a, h_b = _harmonic_ab(params, r_a, r_b)
         self._is = (i_a, i_b)
         self._pr = (r_a, r_b)
-        self._ps = (params.L_s_sigma * i_a + m_a + h_a, params.L_s_sigma * i_b + m_b + h_b)
+        if params.leakage is None:
+            self._ps = (params.L_s_sigma * i_a + m_a + h_a, params.L_s_sigma * i_b + m_b + h_b)
+        else:
+            l_a, l_b = _leak_vec(params, params.L_s_sigma, i_a, i_b)
+            self._ps = (l_a + m_a + h_a, l_b + m_b + h_b)
+        self._leak = params.leakage is not None
         self._harm = tuple((h.order, h.psi_d, h.psi_q, h.phase) for h in params.harmonics)
         # stator-frame rotation rate of the fastest harmonic vector per unit rho' (0: none)
         self._harm_rate = max([0] + [h.order + 1 for h in params.harmonics])
@@ -639,7 +896,10 @@ class IMPlant:
         i_a, i_b = i_s
         r_a, r_b = psi_r
         m_a, m_b, m = _psi_m_from_is_psir(p, i_a, i_b, r_a, r_b)
-        j_a, j_b = (r_a - m_a) / p.L_r_sigma, (r_b - m_b) / p.L_r_sigma
+        if self._leak:
+            j_a, j_b = _leak_cur_vec(p, p.L_r_sigma, r_a - m_a, r_b - m_b)
+        else:
+            j_a, j_b = (r_a - m_a) / p.L_r_sigma, (r_b - m_b) / p.L_r_sigma
         return _stored_energy(p, i_a, i_b, j_a, j_b, m)
 
     def analog(self) -> dict:
@@ -729,7 +989,7 @@ class IMPlant:
         self._W0 = self._W  # stored energies are evaluated lazily (power_balance, stored_energy)
         self._W = None
         self._start = (self._is, self._pr)
-        if (self._linear and not self._harm and self.hold == "ab"
+        if (self._linear and not self._leak and not self._harm and self.hold == "ab"
                 and mech.speed_constant_on(t0, t1)):
             self._step_exact(u0, u1, mech.omega_at(t0))
         else:
@@ -854,6 +1114,10 @@ class IMPlant:
         if not imposed:
             J, fr = mech.J, mech.friction
         m_prev = [0.0]
+        leak = self._leak
+        if leak:
+            c_s, c_r = _leak_const(p, L_ss), _leak_const(p, L_rs)
+            m_leak = [None]  # warm start of the 2-D Newton: the last evaluation's Psi_m
 
         def f(tau, sa, sb, ra, rb, om):
             if harm or hold_dq:  # unit vector of the rotor flux (the flux frame)
@@ -875,38 +1139,45 @@ class IMPlant:
                 sa_i, sb_i = sa - (ca * hd - sn * hq), sb - (sn * hd + ca * hq)  # Psi_s - psi_h
             else:
                 sa_i, sb_i = sa, sb
-            # magnetizing flux from the fluxes
-            wa, wb = sa_i * g_s + ra * g_r, sb_i * g_s + rb * g_r
-            if linear:
-                ma, mb = kl * wa, kl * wb
-                q = kl
-                sc = kl
+            if leak:  # saturating leakage: Psi_m by the 2-D Newton of _leak_solve
+                br = ((sa_i, sb_i, c_s), (ra, rb, c_r))
+                m0 = m_leak[0] or _leak_start(p, br, 0.0, 0.0)
+                ma, mb, ((isa, isb), (ira, irb)), K, (h_s, h_r) = _leak_solve(
+                    p, br, 0.0, 0.0, *m0)
+                m_leak[0] = (ma, mb)
             else:
-                W = math.sqrt(wa * wa + wb * wb)
-                if W == 0.0:
-                    ma = mb = 0.0
-                    sc = q = 1.0 / (c + 1.0 / L1)
+                # magnetizing flux from the fluxes
+                wa, wb = sa_i * g_s + ra * g_r, sb_i * g_s + rb * g_r
+                if linear:
+                    ma, mb = kl * wa, kl * wb
+                    q = kl
+                    sc = kl
                 else:
-                    m = m_prev[0]
-                    if not m > 0.0:
-                        m = W / (c + 1.0 / L1)
-                    for _ in range(_NEWTON_MAX):
-                        r = (m * inv_psi) ** k
-                        dg = c + (1.0 + ak1 * r) / L1
-                        dm = (c * m + m * (1.0 + a * r) / L1 - W) / dg
-                        m -= dm
-                        if m <= 0.0:
-                            m = 0.5 * (m + dm)
-                        if abs(dm) <= _NEWTON_TOL * m:
-                            break
+                    W = math.sqrt(wa * wa + wb * wb)
+                    if W == 0.0:
+                        ma = mb = 0.0
+                        sc = q = 1.0 / (c + 1.0 / L1)
                     else:
-                        raise ArithmeticError("magnetizing curve: Newton did not converge")
-                    m_prev[0] = m
-                    sc = m / W                                # Psi_m = sc * w
-                    q = 1.0 / (c + (1.0 + ak1 * r) / L1)      # dm/dW (r of the last iterate)
-                    ma, mb = sc * wa, sc * wb
-            isa, isb = (sa_i - ma) * g_s, (sb_i - mb) * g_s
-            ira, irb = (ra - ma) * g_r, (rb - mb) * g_r
+                        m = m_prev[0]
+                        if not m > 0.0:
+                            m = W / (c + 1.0 / L1)
+                        for _ in range(_NEWTON_MAX):
+                            r = (m * inv_psi) ** k
+                            dg = c + (1.0 + ak1 * r) / L1
+                            dm = (c * m + m * (1.0 + a * r) / L1 - W) / dg
+                            m -= dm
+                            if m <= 0.0:
+                                m = 0.5 * (m + dm)
+                            if abs(dm) <= _NEWTON_TOL * m:
+                                break
+                        else:
+                            raise ArithmeticError("magnetizing curve: Newton did not converge")
+                        m_prev[0] = m
+                        sc = m / W                                # Psi_m = sc * w
+                        q = 1.0 / (c + (1.0 + ak1 * r) / L1)      # dm/dW (r of the last iterate)
+                        ma, mb = sc * wa, sc * wb
+                isa, isb = (sa_i - ma) * g_s, (sb_i - mb) * g_s
+                ira, irb = (ra - ma) * g_r, (rb - mb) * g_r
             if hold_dq:
                 ua, ub = ca * u0 - sn * u1, sn * u0 + ca * u1
             else:
@@ -926,18 +1197,24 @@ class IMPlant:
                 p_h = 1.5 * (isa * dha + isb * dhb)
             else:
                 dsa_i, dsb_i, p_h = dsa, dsb, 0.0
-            # dPsi_m/dt = q (ŵ·ẇ) ŵ + sc (ẇ - (ŵ·ẇ) ŵ)
-            dwa, dwb = dsa_i * g_s + dra * g_r, dsb_i * g_s + drb * g_r
-            if linear:
-                dma, dmb = kl * dwa, kl * dwb
+            if leak:  # K dPsi_m/dt = H_s dPsi_s/dt + H_r dPsi_r/dt (F = 0 differentiated)
+                va = h_s[0] * dsa_i + h_s[1] * dsb_i + h_r[0] * dra + h_r[1] * drb
+                vb = h_s[1] * dsa_i + h_s[2] * dsb_i + h_r[1] * dra + h_r[2] * drb
+                det = K[0] * K[2] - K[1] * K[1]
+                dma, dmb = (K[2] * va - K[1] * vb) / det, (K[0] * vb - K[1] * va) / det
             else:
-                if W == 0.0:
-                    dma, dmb = q * dwa, q * dwb
+                # dPsi_m/dt = q (ŵ·ẇ) ŵ + sc (ẇ - (ŵ·ẇ) ŵ)
+                dwa, dwb = dsa_i * g_s + dra * g_r, dsb_i * g_s + drb * g_r
+                if linear:
+                    dma, dmb = kl * dwa, kl * dwb
                 else:
-                    ea, eb = wa / W, wb / W
-                    rad = ea * dwa + eb * dwb
-                    dma = sc * dwa + (q - sc) * rad * ea
-                    dmb = sc * dwb + (q - sc) * rad * eb
+                    if W == 0.0:
+                        dma, dmb = q * dwa, q * dwb
+                    else:
+                        ea, eb = wa / W, wb / W
+                        rad = ea * dwa + eb * dwb
+                        dma = sc * dwa + (q - sc) * rad * ea
+                        dmb = sc * dwb + (q - sc) * rad * eb
             return (dsa, dsb, dra, drb, om, dom,
                     1.5 * (ua * isa + ub * isb),
                     1.5 * R_s * (isa * isa + isb * isb),

@@ -371,6 +371,16 @@ SCHEMA: dict[str, Any] = {
                 "a": _pos(0.25, "–", "saturation coefficient a of (2.34)", hi=100.0),
                 "k": _pos(3.0, "–", "saturation exponent k of (2.34)", hi=20.0),
             },
+            "leakage_saturation": {
+                "enabled": F("bool", False, doc="saturating stator and rotor leakage (an "
+                             "assumption, drive_ros.core.im.LeakageSaturation): i(λ) = λ/L_∞ - "
+                             "(1/L_∞ - 1/L_σ0) λ_k y/√(1 + y²), y = λ/λ_k, λ_k = L_σ0 i_knee, "
+                             "L_∞ = ratio L_σ0"),
+                "i_knee": _pos(14.0, "A", "knee current (peak) of the unsaturated leakage line, "
+                               "both branches", lo=AMP, hi=1e4),
+                "ratio": F("float", 0.6, lo=0.05, hi=1.0, unit="–",
+                           doc="saturated over unsaturated incremental leakage inductance"),
+            },
         },
         "synrm": {  # synchronous reluctance machine, drive_ros.core.synrm (assumed values)
             "params": {
@@ -1063,7 +1073,8 @@ def _check_work(sc: dict) -> None:
     p = machine_params(sc)
     m = sc["machine"]  # exact: the plant integrates a period of constant speed without RK4
     if kind == "im":
-        exact = not (m["harmonics"] or m["im"]["saturation"]["enabled"]) and inv["hold"] == "ab"
+        exact = not (m["harmonics"] or m["im"]["saturation"]["enabled"]
+                     or m["im"]["leakage_saturation"]["enabled"]) and inv["hold"] == "ab"
     else:
         exact = kind == "pmsm" and not m["saturation_q"]["enabled"]
     if load["mode"] == "speed":
@@ -1084,6 +1095,10 @@ def _check_work(sc: dict) -> None:
         where = "machine.im.params"
         tau_el = ("the leakage time constant (L_s + L_r - 2 L_m)/(R_s + R_r) = "
                   f"{(p.L_s_sigma + p.L_r_sigma) / (p.R_s + p.R_r):.3g} s")
+        if p.leakage is not None:
+            where = "machine.im.leakage_saturation.ratio"
+            tau_el = ("the saturated leakage time constant ratio (L_s + L_r - 2 L_m)/(R_s + R_r) "
+                      f"= {p.leakage.ratio * (p.L_s_sigma + p.L_r_sigma) / (p.R_s + p.R_r):.3g} s")
     elif kind == "synrm":
         try:
             need = synrm.period_substeps(p, T_s, w_el, u)
