@@ -277,12 +277,16 @@ def test_echo_node_list_and_parameters_of_a_running_bench(shell, tmp_path):
 def test_two_namespaced_drives_in_one_domain_do_not_see_each_other(shell, tmp_path):
     """`namespace:=drive0` and a second drive at the same time, in the same domain, with
     different torque steps: each bag (fully qualified names, below its namespace) has the
-    messages of a single in-process run of its own scenario, and each drive has its own clock."""
+    messages of a single in-process run of its own scenario, and each drive has its own clock.
+    The second drive starts once the first is armed and runs while the first does (0.3 s
+    simulated, several seconds of wall time each)."""
     steps = {"drive0": "[[0,0],[0.002,5.0]]", "drive1": "[[0,0],[0.002,-3.0]]"}
     procs = {}
     for ns, torque in steps.items():
-        cmd = NAMESPACED.replace("drive0", ns) + f" overrides:='references.torque={torque}'"
+        cmd = (NAMESPACED.replace("drive0", ns)
+               + f" overrides:='references.torque={torque};duration=0.3'")
         procs[ns] = Background(shell.popen(cmd, cwd=tmp_path))
+        procs[ns].wait_for("graph armed", timeout=300)
     for ns, bench in procs.items():
         assert bench.proc.wait(timeout=300) == 0, bench.text[-3000:]
     for ns, torque in steps.items():
@@ -291,7 +295,7 @@ def test_two_namespaced_drives_in_one_domain_do_not_see_each_other(shell, tmp_pa
         assert topics and all(t.startswith(f"/{ns}/") for t in topics)
         ref = tmp_path / f"ip_{ns}"
         run_cli("run", "demo", "--in-process", "--out", ref, "--set",
-                f"references.torque={torque}")
+                f"references.torque={torque}", "--set", "duration=0.3")
         _assert_same_messages(bag, ref / "bag")
 
 
