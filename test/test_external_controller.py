@@ -245,7 +245,7 @@ def test_a_node_that_always_stamps_t_k_is_named_by_the_watchdog(tmp_path):
     sent wrong stamps."""
     bench, summary = _faulted_run(tmp_path / "ext", "stamps_t_k")
     assert ("from external controller node /external_pi (participant" in bench.text
-            and "which sent 1 commands with wrong stamps (the last 0 ns)" in bench.text), \
+            and "which sent 1 command with wrong stamps (the last 0 ns)" in bench.text), \
         bench.text[-3000:]
     assert summary["wrong_stamps"] == {"u_s_ab_cmd": 1}
     assert summary["fault"]["kind"] == "watchdog" and summary["fault"]["period"] == 1

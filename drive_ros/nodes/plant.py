@@ -230,8 +230,8 @@ class PlantNode(BenchNode):
             who = self.describe(self.commander)
             wrong = sum(self.wrong_stamps.values())
             if wrong:
-                who += (f", which sent {wrong} commands with wrong stamps (the last "
-                        f"{self.last_wrong} ns)")
+                who += (f", which sent {wrong} command{'s' * (wrong != 1)} with wrong stamps "
+                        f"(the last {self.last_wrong} ns)")
             self.get_logger().error(f"command for t={self.stage.t_ns + self.T_s_ns} ns missing "
                                     f"after {self.command_timeout} s (watchdog) from {who}")
             self.command_missing(f"command missing from {who}")
