@@ -250,14 +250,15 @@ def test_echo_node_list_and_parameters_of_a_running_bench(shell, tmp_path):
     bench = Background(shell.popen(UNTIL_STOPPED, cwd=tmp_path))
     try:
         bench.wait_for("graph armed")
-        echo = shell.run(ECHO)
-        assert echo.returncode == 0 and "name:" in echo.stdout and "- rotor" in echo.stdout
-        assert "frame_id: ''" in echo.stdout  # a joint state; vectors carry their frame
         roles = {"/plant", "/current_sensor", "/controller", "/recorder"}
         deadline = time.monotonic() + 120
-        while not roles <= set(shell.run(NODE_LIST).stdout.split()):  # the daemon discovers
+        while not (roles <= set(shell.run(NODE_LIST).stdout.split())  # the daemon discovers
+                   and "/rotor_state" in shell.run("ros2 topic list").stdout.split()):
             assert time.monotonic() < deadline, shell.run(NODE_LIST).stdout
             time.sleep(0.5)
+        echo = shell.run(ECHO)  # finds the type of the topic through that daemon
+        assert echo.returncode == 0 and "name:" in echo.stdout and "- rotor" in echo.stdout
+        assert "frame_id: ''" in echo.stdout  # a joint state; vectors carry their frame
         described = shell.run(DESCRIBE).stdout
         assert "watchdog" in described and "unit: s" in described and "Min value: 0.1" in \
             described and "Read only" not in described  # it applies live
