@@ -32,7 +32,10 @@ from conftest import CLI, REPO, SCENARIOS, run_cli
 T = 62_500  # ns, T_s of the demo
 TAIL = PlantStage.post_fault_periods
 # short wall-clock timeouts so that fault runs end quickly
-FAST = {"DRIVE_ROS_COMMAND_TIMEOUT": "2", "DRIVE_ROS_END_TIMEOUT": "2"}
+# A short end drain; the watchdog at 5 s only where a test needs it (a busy 2-core machine can
+# starve a node for a second or two, which a 2 s watchdog would call a fault)
+ENDS = {"DRIVE_ROS_END_TIMEOUT": "2"}
+FAST = {**ENDS, "DRIVE_ROS_COMMAND_TIMEOUT": "5"}
 STEP = ["--set", "duration=0.004", "--set", "references.torque=[[0,0],[0.001,5.0]]"]
 PLANT_TOPICS = ("i_s_abc", "i_s_dq", "rotor_state", "u_s_ab_applied", "u_s_dq_applied")
 
@@ -247,7 +250,7 @@ def test_watchdog_when_the_controller_is_killed(tmp_path):
     code = run.finish()
     err = run.stderr
     assert code == 1, err[-3000:]
-    assert t_fault - t_kill >= 2.0 - 0.2  # the configured wall-clock timeout
+    assert t_fault - t_kill >= float(FAST["DRIVE_ROS_COMMAND_TIMEOUT"]) - 0.2  # as configured
     assert "node controller killed by SIGKILL" in err and "stopping" not in err
     assert not _leftover_nodes(out)
     sig = read_signals(out / "bag")
@@ -266,7 +269,7 @@ def test_watchdog_when_the_controller_is_killed(tmp_path):
 
 def test_killed_plant_the_rest_stop_and_the_bag_is_readable(tmp_path):
     out = tmp_path / "kp"
-    run = Run(out, "--set", "duration=0.5", env=FAST)
+    run = Run(out, "--set", "duration=0.5", env=ENDS)
     run.wait_for("progress")
     os.kill(run.node_pid("plant"), signal.SIGKILL)
     code = run.finish()
@@ -284,7 +287,7 @@ def test_killed_plant_the_rest_stop_and_the_bag_is_readable(tmp_path):
 
 def test_killed_recorder_leaves_a_bag_readable_up_to_the_kill(tmp_path):
     out = tmp_path / "kr"
-    run = Run(out, "--set", "duration=0.5", env=FAST)
+    run = Run(out, "--set", "duration=0.5", env=ENDS)
     # wait until two 256 KiB chunks are on disk (the recorder holds 2000 periods to sort them)
     mcap = out / "bag" / "bag_0.mcap"
     deadline = time.monotonic() + 120

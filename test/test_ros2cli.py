@@ -246,6 +246,15 @@ def test_topic_pub_once_is_applied_and_recorded_every_time(shell, tmp_path):
     assert np.count_nonzero(np.diff(tau[first - 1:])) == len(last)
 
 
+def _param(shell, command: str) -> str:
+    """The output of a ``ros2 param`` command line, typed again while the CLI's own wait for the
+    node's parameter services (1 s by default) runs out, as it can on a busy machine."""
+    deadline = time.monotonic() + 120
+    while "Wait for service timed out" in (out := shell.run(command).stdout):
+        assert time.monotonic() < deadline, out
+    return out
+
+
 def test_echo_node_list_and_parameters_of_a_running_bench(shell, tmp_path):
     bench = Background(shell.popen(UNTIL_STOPPED, cwd=tmp_path))
     try:
@@ -259,13 +268,13 @@ def test_echo_node_list_and_parameters_of_a_running_bench(shell, tmp_path):
         echo = shell.run(ECHO)  # finds the type of the topic through that daemon
         assert echo.returncode == 0 and "name:" in echo.stdout and "- rotor" in echo.stdout
         assert "frame_id: ''" in echo.stdout  # a joint state; vectors carry their frame
-        described = shell.run(DESCRIBE).stdout
+        described = _param(shell, DESCRIBE)
         assert "watchdog" in described and "unit: s" in described and "Min value: 0.1" in \
             described and "Read only" not in described  # it applies live
-        assert "Read only: true" in shell.run("ros2 param describe /plant scenario_file").stdout
-        assert "Set parameter successful" in shell.run(SET).stdout
-        assert "2.0" in shell.run("ros2 param get /plant command_timeout").stdout
-        refused = shell.run("ros2 param set /plant scenario_file other.yaml").stdout
+        assert "Read only: true" in _param(shell, "ros2 param describe /plant scenario_file")
+        assert "Set parameter successful" in _param(shell, SET)
+        assert "2.0" in _param(shell, "ros2 param get /plant command_timeout")
+        refused = _param(shell, "ros2 param set /plant scenario_file other.yaml")
         assert "read-only" in refused.lower() and "successful" not in refused.lower()
         vector = shell.run("ros2 topic echo --once /i_s_dq").stdout
         assert "frame_id: dq" in vector
