@@ -388,5 +388,7 @@ def test_a_plant_that_stops_making_progress_is_a_fault(tmp_path):
     text = "".join(lines)
     assert "plant made no progress" in text, text[-3000:]
     assert (out / "bag" / "metadata.yaml").exists()
-    t = read_signals(out / "bag")["i_s_abc"]["t"]
+    # the stop may come before the plant's first period on a busy machine: then nothing arrived
+    sig = read_signals(out / "bag")
+    t = sig["i_s_abc"]["t"] if "i_s_abc" in sig else np.empty(0, dtype=np.int64)
     np.testing.assert_array_equal(t, np.arange(len(t)) * T)
