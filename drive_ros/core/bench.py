@@ -31,7 +31,7 @@ from .control.registry import DEADBEAT_SIGNALS, MPC_SIGNALS, build_law, deadbeat
 from .control.speed import SpeedPI
 from .efficiency import EfficiencyOptimizer
 from .fcs import QAxisSaturation, SaturatedPMSMPlant
-from .inverter import DeadTime, VoltageLimit
+from .inverter import CarrierPWM, DeadTime, VoltageLimit
 from .mechanics import ImposedSpeed, InertiaLoad
 from .control.im_control import IMFieldOrientedController, IMPIController
 from .im import IMParams, IMPlant, LeakageSaturation, MagnetizingCurve
@@ -138,6 +138,16 @@ def _dead_time(sc: dict) -> DeadTime | None:
     return DeadTime(inv["dead_time"], T_sw, inv["u_dc"], inv["dead_time_compensation"])
 
 
+def _carrier(sc: dict, T_s: float) -> CarrierPWM | None:
+    """The inverter's carrier PWM (``inverter.modulation: carrier``) for the plant's period
+    ``T_s`` (s), else None."""
+    inv = sc["inverter"]
+    if inv["modulation"] != "carrier":
+        return None
+    T_sw = T_s if inv["switching_period"] is None else inv["switching_period"]
+    return CarrierPWM(inv["u_dc"], T_sw, T_s)
+
+
 def im_initial_state(params: IMParams, init: dict, omega_m: float):
     """(i_s0, psi_r0) αβ of the IM at t = 0: demagnetized with ``initial.psi_r = 0`` (then
     ``initial.i_d``/``i_q`` along α/β), else the steady state of that flux along α at
@@ -180,6 +190,8 @@ class PlantStage:
                              i_dq0=(init["i_d"], init["i_q"]), theta_m0=init["theta_m"])
         self.limit = voltage_limit(sc)
         self.dead_time = _dead_time(sc)
+        self.pwm = _carrier(sc, self.plant.T_s)
+        self.ripple = (0.0, 0.0, 0.0)  # carrier: peak-to-peak of i_d, i_q, phase over [t_k-1, t_k)
         self._i_abc_prev = None  # phase currents at t_k-1 (A): what a dead-time compensation knew
         self.command_topic = "u_s_ab_cmd" if self.hold == "ab" else "u_s_dq_cmd"
         self.u_held = np.zeros(2)  # voltage held over the current period, in the hold frame (V)
@@ -272,6 +284,7 @@ class PlantStage:
             ("u_s_ab_applied", t, (float(u_ab[0]), float(u_ab[1]), 0.0)),
             ("u_s_dq_applied", t, (float(u_dq[0]), float(u_dq[1]), 0.0)),
         ] + (self._im_records(t, a) if self.kind == "im" else []) + (
+            [("i_s_dq_ripple", t, self.ripple)] if self.pwm is not None else []) + (
             self._fault_record() if self.fault is not None and self.fault[1] == t else [])
 
     def _applied(self, a: dict) -> np.ndarray:
@@ -307,7 +320,11 @@ class PlantStage:
         ``None``: no new command, the held voltage stays. In the safe state every command is
         ignored: the period is integrated under zero voltage (open circuit: then i = 0).
         """
-        if self.dead_time is None:
+        if self.pwm is not None:  # the safe state: the zero vector over the period
+            self.ripple = self.plant.step_switched(
+                *(self.pwm.intervals(self.u_held) if self.fault is None else
+                  ((0.0, self.plant.T_s), ((0.0, 0.0),))))
+        elif self.dead_time is None:
             self.plant.step(self.u_held)
         else:
             a = self.plant.analog()

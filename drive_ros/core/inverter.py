@@ -13,6 +13,9 @@ limit). Vectors within a relative 1e-12 of the boundary count as on it.
 :class:`DeadTime` is the averaged voltage error of the interlocking (dead) time of a two-level
 inverter, optional on the bench (``inverter.dead_time``, default 0: the ideal inverter the seed's
 models assume, chapter 2: "without switching nonlinearities").
+
+:class:`CarrierPWM` is the two-level inverter's switching within a period, optional on the bench
+(``inverter.modulation: carrier``; default ``averaged``: the period-mean voltage of section 2.5).
 """
 from __future__ import annotations
 
@@ -21,7 +24,7 @@ import numbers
 
 import numpy as np
 
-from .transforms import abc_to_ab, dq_to_ab
+from .transforms import ab_to_abc, abc_to_ab, dq_to_ab
 
 KINDS = ("circle", "hexagon")
 _TOL = 1e-12
@@ -165,3 +168,73 @@ class DeadTime:
     def error_ab(self, i_abc, i_abc_comp=None) -> np.ndarray:
         """The stationary-frame voltage error (V), shape (2,): Clarke of :meth:`leg_errors`."""
         return abc_to_ab(self.leg_errors(i_abc, i_abc_comp))
+
+
+class CarrierPWM:
+    """Regular-sampled symmetric (center-aligned) carrier PWM of a two-level inverter.
+
+    The held αβ command ``u`` (V) of a sampling period gives the phase references
+    ``u_x`` (inverse Clarke); the min/max zero sequence ``v_0 = -(max u_x + min u_x)/2`` makes the
+    leg references ``v_x = u_x + v_0``, equivalent to space-vector modulation: every vector of
+    the hexagon (vertices ``2/3 u_dc``, inscribed circle ``u_dc/sqrt(3)``) is realized without
+    clipping. Duty ``d_x = 1/2 + v_x/u_dc``. The triangular carrier has its peak at the sampling
+    instant t_k (Fig. 2.4: the A/D sample in the middle of a zero vector); leg x is on (``+u_dc/2``
+    against the DC midpoint, else ``-u_dc/2``) on ``[(1-d_x) T_sw/2, (1+d_x) T_sw/2]`` of each
+    carrier period, so a carrier period is 000, one, two legs on, 111, and back: up to 7
+    intervals with the voltages of the switching vectors (zero or a hexagon vertex). The mean of
+    the leg voltages is ``v_x``, the mean space vector (Clarke, zero sequence dropped) is ``u``.
+
+    Parameters
+    ----------
+    u_dc : float
+        DC-link voltage (V).
+    T_sw : float
+        Carrier (switching) period (s).
+    T_s : float
+        Sampling period (s), a whole multiple ``n`` of ``T_sw`` (the reference is sampled once
+        per T_s and held over its n carrier periods).
+    """
+
+    def __init__(self, u_dc: float, T_sw: float, T_s: float):
+        if not (_positive(u_dc) and _positive(T_sw) and _positive(T_s)):
+            raise ValueError(f"u_dc, T_sw, T_s: need finite numbers > 0, got {u_dc!r}, {T_sw!r}, "
+                             f"{T_s!r}")
+        n = round(T_s / T_sw)
+        if n < 1 or abs(T_s / T_sw - n) > 1e-9:
+            raise ValueError(f"T_sw: T_s = {T_s} s must be a whole multiple of it, got {T_sw!r}")
+        self.u_dc, self.T_s, self.n = float(u_dc), float(T_s), int(n)
+        self.T_sw = self.T_s / self.n
+
+    def duties(self, u_ab) -> tuple[float, float, float]:
+        """Duty cycles (on-time over T_sw) of legs a, b, c for the αβ command ``u_ab`` (V);
+        ValueError if ``u_ab`` lies outside the hexagon (a duty outside [0, 1])."""
+        u_x = ab_to_abc(u_ab).tolist()
+        v_0 = -0.5 * (max(u_x) + min(u_x))
+        d = tuple(0.5 + (x + v_0) / self.u_dc for x in u_x)
+        if not all(-_TOL <= x <= 1.0 + _TOL for x in d):
+            raise ValueError(f"u_ab: {list(u_ab)} V is outside the hexagon of u_dc = {self.u_dc} V")
+        return tuple(min(max(x, 0.0), 1.0) for x in d)
+
+    def intervals(self, u_ab) -> tuple[tuple[float, ...], tuple[tuple[float, float], ...]]:
+        """The switching of one sampling period: ``(times, voltages)``, ``times`` the interval
+        boundaries (s from t_k, ``0 = times[0] < ... < times[-1] = T_s`` exactly), ``voltages``
+        the αβ vector (V) of each interval (a switching vector; neighbours differ)."""
+        d = self.duties(u_ab)
+        half = 0.5 * self.T_sw
+        on = [((1.0 - x) * half, (1.0 + x) * half) for x in d]
+        cuts = sorted({0.0, self.T_sw, *(t for pair in on for t in pair)})
+        times, volts = [], []
+        for j in range(self.n):
+            t0 = j * self.T_sw
+            for a, b in zip(cuts, cuts[1:]):
+                if b <= a:
+                    continue
+                mid = 0.5 * (a + b)
+                legs = [0.5 * self.u_dc if lo < mid < hi else -0.5 * self.u_dc for lo, hi in on]
+                v = tuple(abc_to_ab(legs).tolist())
+                if volts and v == volts[-1]:
+                    continue  # the same switching vector goes on (a leg at duty 0 or 1)
+                times.append(t0 + a)
+                volts.append(v)
+        times.append(self.T_s)
+        return tuple(times), tuple(volts)

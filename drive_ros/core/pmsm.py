@@ -33,6 +33,7 @@ from scipy.linalg import expm
 
 from .mechanics import finite_pair, held_voltage, initial_speed, plant_period_ns, rk4_substeps
 from .params import PMSMParams
+from .transforms import ab_to_abc, dq_to_ab
 
 HOLDS = ("ab", "dq")
 _RK4_H_FUND = 0.005  # max omega_el * h and R/L * h of an RK4 substep
@@ -50,6 +51,16 @@ def period_substeps(params: PMSMParams, T_s: float, w_el: float) -> dict[str, fl
     return {"electrical": T_s * params.R_s / min(params.L_d, params.L_q) / _RK4_H_FUND,
             "rotation": T_s * w_el / _RK4_H_FUND,
             "harmonics": T_s * w_el * max_order / _RK4_H_HARM}
+
+
+def _peak_to_peak(path) -> tuple[float, float, float]:
+    """Peak-to-peak (A) of i_d, i_q and of the largest phase current over ``path``, a list of
+    ``(i_d A, i_q A, theta_el rad)``."""
+    d = [x[0] for x in path]
+    q = [x[1] for x in path]
+    abc = [ab_to_abc(dq_to_ab(x[:2], x[2])) for x in path]
+    ph = np.ptp(np.array(abc), axis=0)
+    return max(d) - min(d), max(q) - min(q), float(ph.max())
 
 
 class PMSMPlant:
@@ -144,10 +155,51 @@ class PMSMPlant:
         else:
             edges = (t0, *mech.breakpoints(t0, t1), t1)
             for ta, tb in zip(edges, edges[1:]):
-                self._rk4_segment(u, ta, tb)
+                self._rk4_segment(((0.0, (tb - ta) * 1e-9, u),), ta, tb)
             if mech.imposed:
                 self.omega_m = mech.omega_at(t1)
         self.t_ns = t1
+
+    def step_switched(self, times, volts) -> tuple[float, float, float]:
+        """Advance one period through the inverter's switching intervals (hold ``"ab"``).
+
+        Parameters
+        ----------
+        times : sequence of float
+            Interval boundaries (s from t_k), ``0 = times[0] < ... < times[-1] = T_s``
+            (:meth:`drive_ros.core.inverter.CarrierPWM.intervals`).
+        volts : sequence of (float, float)
+            αβ voltage (V) held on each interval.
+
+        Returns
+        -------
+        (float, float, float)
+            Peak-to-peak (A) of the true ``i_d``, ``i_q`` and of the largest phase current
+            over the period, from the current at the switching instants (the corners of the
+            piecewise trajectory).
+        """
+        if self.hold != "ab":
+            raise ValueError("hold: switched voltages need hold='ab'")
+        if not (len(times) == len(volts) + 1 and times[0] == 0.0 and
+                abs(times[-1] - self.T_s) <= 1e-12 * self.T_s):
+            raise ValueError("times: need len(volts) + 1 boundaries from 0 to T_s")
+        t0, t1 = self.t_ns, self.t_ns + self.T_s_ns
+        mech = self.mechanics
+        path = [(*self._current(), self._n_p * self.theta_m)]
+        if mech.speed_constant_on(t0, t1):
+            self._switched_exact(times, volts, mech.omega_at(t0), path)
+        else:
+            pieces = [(ta, tb, held_voltage(u)) for ta, tb, u in zip(times, times[1:], volts)]
+            edges = (t0, *mech.breakpoints(t0, t1), t1)
+            for ta, tb in zip(edges, edges[1:]):
+                a, b = (ta - t0) * 1e-9, (tb - t0) * 1e-9
+                self._rk4_segment(tuple((max(pa, a) - a, min(pb, b) - a, u)
+                                        for pa, pb, u in pieces if min(pb, b) > max(pa, a)),
+                                  ta, tb, path)
+            if mech.imposed:
+                self.omega_m = mech.omega_at(t1)
+        self.t_ns = t1
+        return _peak_to_peak(path)
 
     def analog(self) -> dict:
         """Analog signals at ``t_ns``: ``i_abc`` (3,) A, ``i_dq`` (2,) A, ``theta_m`` rad,
@@ -172,44 +224,56 @@ class PMSMPlant:
         tuples of floats (cheaper to apply to the 5 + 2 n_harmonics state than a numpy product)."""
         phi = self._cache.get(omega_m)
         if phi is None:
-            p = self.params
-            w = p.n_p * omega_m
-            n = 5 + 2 * len(self._harm)
-            A = np.zeros((n, n))
-            A[0, 0] = -p.R_s / p.L_d
-            A[0, 1] = w * p.L_q / p.L_d
-            A[1, 0] = -w * p.L_d / p.L_q
-            A[1, 1] = -p.R_s / p.L_q
-            A[0, 2] = 1.0 / p.L_d
-            A[1, 3] = 1.0 / p.L_q
-            if self.hold == "ab":  # dq image of a fixed αβ vector: dw/dt = -omega_el J w
-                A[2, 3] = w
-                A[3, 2] = -w
-            A[1, 4] = -w * p.psi_pm / p.L_q
-            for j, (h, a, b, _) in enumerate(self._harm):
-                c, s = 5 + 2 * j, 6 + 2 * j
-                A[0, s] = w * (b + h * a) / p.L_d
-                A[1, c] = -w * (a + h * b) / p.L_q
-                A[c, s] = -h * w  # d/dt [cos, sin](h theta_el + phi) = h omega_el J [cos, sin]
-                A[s, c] = h * w
-            r0, r1 = expm(A * self.T_s)[:2].tolist()
+            r0, r1 = expm(self._system(omega_m) * self.T_s)[:2].tolist()
             phi = (tuple(r0), tuple(r1))
             if len(self._cache) >= _CACHE_SIZE:
                 self._cache.pop(next(iter(self._cache)))
             self._cache[omega_m] = phi
         return phi
 
+    def _system(self, omega_m: float) -> np.ndarray:
+        """The augmented system matrix ``A`` (1/s) at the constant speed ``omega_m`` (rad/s)."""
+        p = self.params
+        w = p.n_p * omega_m
+        n = 5 + 2 * len(self._harm)
+        A = np.zeros((n, n))
+        A[0, 0] = -p.R_s / p.L_d
+        A[0, 1] = w * p.L_q / p.L_d
+        A[1, 0] = -w * p.L_d / p.L_q
+        A[1, 1] = -p.R_s / p.L_q
+        A[0, 2] = 1.0 / p.L_d
+        A[1, 3] = 1.0 / p.L_q
+        if self.hold == "ab":  # dq image of a fixed αβ vector: dw/dt = -omega_el J w
+            A[2, 3] = w
+            A[3, 2] = -w
+        A[1, 4] = -w * p.psi_pm / p.L_q
+        for j, (h, a, b, _) in enumerate(self._harm):
+            c, s = 5 + 2 * j, 6 + 2 * j
+            A[0, s] = w * (b + h * a) / p.L_d
+            A[1, c] = -w * (a + h * b) / p.L_q
+            A[c, s] = -h * w  # d/dt [cos, sin](h theta_el + phi) = h omega_el J [cos, sin]
+            A[s, c] = h * w
+        return A
+
     def _step_exact(self, u: tuple[float, float], omega_m: float) -> None:
-        th = self._n_p * self.theta_m
+        d, q = self._propagate(self._transition(omega_m), self._n_p * self.theta_m, u,
+                               *self._current())
+        self.i_dq = np.array([d, q])
+        self.theta_m += omega_m * self.T_s
+        self.omega_m = omega_m
+
+    def _propagate(self, phi, th: float, u: tuple[float, float], i_d: float,
+                   i_q: float) -> tuple[float, float]:
+        """Current (A) after the transition ``phi`` (two rows of ``expm(A t)``) from ``i_d, i_q``
+        at the electrical angle ``th`` (rad) with ``u`` held (V, in the hold frame)."""
         u0, u1 = u
         if self.hold == "ab":
             c, s = math.cos(th), math.sin(th)
             w_d, w_q = c * u0 + s * u1, -s * u0 + c * u1
         else:
             w_d, w_q = u0, u1
-        i_d, i_q = self._current()
-        r0, r1 = self._transition(omega_m)
-        # z(T_s)[:2] = phi @ [i_d, i_q, w_d, w_q, 1, cos/sin(h theta_el + phi_h)...], unrolled
+        r0, r1 = phi
+        # z(t)[:2] = phi @ [i_d, i_q, w_d, w_q, 1, cos/sin(h theta_el + phi_h)...], unrolled
         d = r0[0] * i_d + r0[1] * i_q + r0[2] * w_d + r0[3] * w_q + r0[4]
         q = r1[0] * i_d + r1[1] * i_q + r1[2] * w_d + r1[3] * w_q + r1[4]
         j = 5
@@ -219,19 +283,42 @@ class PMSMPlant:
             d += r0[j] * ca + r0[j + 1] * sa
             q += r1[j] * ca + r1[j + 1] * sa
             j += 2
-        self.i_dq = np.array([d, q])
+        return d, q
+
+    def _switched_exact(self, times, volts, omega_m: float, path: list) -> None:
+        """Exact step through the intervals of :meth:`step_switched` at constant speed: the
+        augmented system over each interval's duration (``expm`` once per distinct duration of
+        the period), its held αβ vector's dq image taken at the interval's start angle; appends
+        ``(i_d, i_q, theta_el)`` at each interval's end to ``path``."""
+        th0, w_el = self._n_p * self.theta_m, self._n_p * omega_m
+        A = self._system(omega_m)
+        phis: dict[float, tuple] = {}
+        i = self._current()
+        for ta, tb, u in zip(times, times[1:], volts):
+            dt = tb - ta
+            phi = phis.get(dt)
+            if phi is None:
+                r0, r1 = expm(A * dt)[:2].tolist()
+                phi = phis[dt] = (tuple(r0), tuple(r1))
+            i = self._propagate(phi, th0 + w_el * ta, u, *i)
+            path.append((*i, th0 + w_el * tb))
+        self.i_dq = np.array(i)
         self.theta_m += omega_m * self.T_s
         self.omega_m = omega_m
 
     # --- RK4 path ---------------------------------------------------------------------------
 
-    def _rk4_segment(self, u: tuple[float, float], ta: int, tb: int) -> None:
+    def _rk4_segment(self, pieces, ta: int, tb: int, path: list | None = None) -> None:
+        """RK4 over the breakpoint-free segment ``[ta, tb)`` (ns); ``pieces`` are
+        ``(tau_a, tau_b, u)`` with ``u`` held on ``[tau_a, tau_b)`` (s from ``ta``), covering the
+        segment, each with its own equal substeps; appends ``(i_d, i_q, theta_el)`` at each
+        piece's end to ``path`` if given."""
         p = self.params
         n_p, R, L_d, L_q, psi_pm = p.n_p, p.R_s, p.L_d, p.L_q, p.psi_pm
         harm = self._harm
         mech = self.mechanics
         imposed = mech.imposed
-        u0, u1 = float(u[0]), float(u[1])
+        u0 = u1 = 0.0
         hold_ab = self.hold == "ab"
         v_a, slope = mech.affine(ta, tb)  # imposed: speed; inertia: load torque
         if not imposed:
@@ -267,20 +354,25 @@ class PMSMPlant:
         T = (tb - ta) * 1e-9
         x = [*self._current(), self.theta_m,
              v_a if imposed else self.omega_m]
-        k1 = f(0.0, *x)
-        w_el = n_p * (abs(x[3]) + abs(k1[3]) * T)  # bound on omega_el over the segment
-        n = rk4_substeps(T * max(w_el / _RK4_H_FUND, w_el * self._max_order / _RK4_H_HARM,
-                                 R / min(L_d, L_q) / _RK4_H_FUND))
-        h = T / n
-        for k in range(n):
-            tau = k * h
-            if k:
-                k1 = f(tau, *x)
-            k2 = f(tau + 0.5 * h, *[xi + 0.5 * h * ki for xi, ki in zip(x, k1)])
-            k3 = f(tau + 0.5 * h, *[xi + 0.5 * h * ki for xi, ki in zip(x, k2)])
-            k4 = f(tau + h, *[xi + h * ki for xi, ki in zip(x, k3)])
-            x = [xi + h / 6.0 * (a + 2.0 * b + 2.0 * c + d)
-                 for xi, a, b, c, d in zip(x, k1, k2, k3, k4)]
+        for tau_a, tau_b, u in pieces:
+            u0, u1 = float(u[0]), float(u[1])
+            k1 = f(tau_a, *x)
+            w_el = n_p * (abs(x[3]) + abs(k1[3]) * T)  # bound on omega_el over the segment
+            T_p = tau_b - tau_a
+            n = rk4_substeps(T_p * max(w_el / _RK4_H_FUND, w_el * self._max_order / _RK4_H_HARM,
+                                       R / min(L_d, L_q) / _RK4_H_FUND))
+            h = T_p / n
+            for k in range(n):
+                tau = tau_a + k * h
+                if k:
+                    k1 = f(tau, *x)
+                k2 = f(tau + 0.5 * h, *[xi + 0.5 * h * ki for xi, ki in zip(x, k1)])
+                k3 = f(tau + 0.5 * h, *[xi + 0.5 * h * ki for xi, ki in zip(x, k2)])
+                k4 = f(tau + h, *[xi + h * ki for xi, ki in zip(x, k3)])
+                x = [xi + h / 6.0 * (a + 2.0 * b + 2.0 * c + d)
+                     for xi, a, b, c, d in zip(x, k1, k2, k3, k4)]
+            if path is not None:
+                path.append((x[0], x[1], n_p * x[2]))
         self.i_dq = np.array(x[:2])
         self.theta_m = x[2]
         self.omega_m = x[3]

@@ -440,8 +440,14 @@ SCHEMA: dict[str, Any] = {
         "dead_time_compensation": F("bool", False,
                                     doc="compensate the dead time with the previous period's "
                                         "current sign"),
-        "switching_period": _pos(None, "s", "PWM switching period T_sw of the dead-time model",
-                                 optional=True, hi=1.0, none="T_s"),
+        "switching_period": _pos(None, "s", "PWM switching (carrier) period T_sw of the "
+                                 "dead-time model and of modulation carrier (T_s a whole "
+                                 "multiple of it there)", optional=True, hi=1.0, none="T_s"),
+        "modulation": F("choice", "averaged", choices=("averaged", "carrier"),
+                        doc="averaged: the period-mean voltage is held; carrier: the switching "
+                            "states of regular-sampled symmetric PWM with min/max zero "
+                            "sequence within each period (inverter.CarrierPWM, ripple within a "
+                            "period); PMSM, needs u_dc"),
     },
     "sensor": {
         "conversion_time": F("float", 0.0, lo=0.0, hi=1e-2, unit="s",
@@ -897,6 +903,8 @@ def _check_consistency(sc: dict) -> None:
         raise ScenarioError("inverter.u_dc", "is required for limit: hexagon")
     if inv["dead_time"] > 0.0 and inv["u_dc"] is None:
         raise ScenarioError("inverter.u_dc", "is required with inverter.dead_time")
+    if inv["modulation"] == "carrier":
+        _check_carrier(sc)
     refs = sc["references"]
     if refs["torque"] is not None and refs["i_q"] is not None:
         raise ScenarioError("references.i_q", "give either references.torque or references.i_q")
@@ -915,6 +923,33 @@ def _check_consistency(sc: dict) -> None:
         raise ScenarioError("machine.params.k_fe", "must be > 0 for controller.type mpc (its "
                                                    "i_d bound (5.12) comes from the iron loss)")
     _check_machine(sc)
+
+
+def _check_carrier(sc: dict) -> None:
+    """What ``inverter.modulation: carrier`` needs and supports."""
+    inv = sc["inverter"]
+    if inv["u_dc"] is None:
+        raise ScenarioError("inverter.u_dc", "is required with inverter.modulation carrier")
+    if inv["limit"] == "circle" and inv["u_max"] > inv["u_dc"] / math.sqrt(3.0) * (1 + 1e-12):
+        raise ScenarioError("inverter.u_max", f"must be <= u_dc/sqrt(3) = "
+                            f"{inv['u_dc'] / math.sqrt(3.0):.6g} V with inverter.modulation "
+                            f"carrier (the linear range of the PWM), got {inv['u_max']:g}")
+    T_sw = inv["switching_period"]
+    if T_sw is not None and (round(sc["T_s"] / T_sw) < 1
+                             or abs(sc["T_s"] / T_sw - round(sc["T_s"] / T_sw)) > 1e-9):
+        raise ScenarioError("inverter.switching_period", f"T_s = {sc['T_s']:g} s must be a "
+                            f"whole multiple of it with inverter.modulation carrier, got {T_sw:g}")
+    if inv["dead_time"] > 0.0:
+        raise ScenarioError("inverter.dead_time", "is not modelled with inverter.modulation "
+                            "carrier (use the averaged dead-time model)")
+    if inv["hold"] != "ab":
+        raise ScenarioError("inverter.hold", "inverter.modulation carrier needs hold: ab")
+    if sc["machine"]["type"] != "pmsm" or sc["machine"]["saturation_q"]["enabled"]:
+        raise ScenarioError("inverter.modulation", "carrier is only modelled for machine.type "
+                            "pmsm without machine.saturation_q")
+    if sc["controller"]["type"] == "fcs":
+        raise ScenarioError("inverter.modulation", "carrier does not apply to controller.type "
+                            "fcs (it applies switching states itself)")
 
 
 def _check_machine(sc: dict) -> None:

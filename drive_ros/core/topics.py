@@ -95,6 +95,11 @@ IM_PLANT_TOPICS = [
     Topic("energy_loss", "vec3", "plant", (), "T_s", "J",
           "losses since t = 0: stator copper (x), rotor copper (y), iron with R_Fe (z)"),
 ]
+# inverter.modulation carrier only: the switching ripple of the true current.
+CARRIER_RIPPLE_TOPIC = Topic(
+    "i_s_dq_ripple", "vec3", "plant", (), "T_s", "A",
+    "peak-to-peak of the true i_d (x), i_q (y) and of the largest phase current (z) within "
+    "[t_k-1, t_k), at the switching instants; 0 at t = 0")
 IM_OPTIMIZER_TOPICS = [
     Topic("psi_r_opt", "vec3", "controller", (), "T_s", "1/s, –, Vs",
           "efficiency optimizer: flux eigenvalue μ (x, NaN unless dynamic), Newton–Raphson "
@@ -178,7 +183,8 @@ def reserved_names(sc: dict) -> set[str]:
     (of any controller type) and the graph's control topics."""
     return {t.name for t in _bench_topics(sc)} | set(CONTROL_TOPICS) | set(
         EXTERNAL_CONTROLLER_TOPICS) | {
-        t.name for t in (*DEADBEAT_TOPICS, *MPC_TOPICS, *IM_PLANT_TOPICS, *IM_OPTIMIZER_TOPICS,
+        t.name for t in (*DEADBEAT_TOPICS, *MPC_TOPICS, *IM_PLANT_TOPICS, CARRIER_RIPPLE_TOPIC,
+                         *IM_OPTIMIZER_TOPICS,
                          *IM_CONTROLLER_TOPICS, *FCS_TOPICS)}
 
 
@@ -208,6 +214,7 @@ def _bench_topics(sc: dict) -> list[Topic]:
         Topic("u_s_dq_applied", "vec3", "plant", (), "T_s", "V",
               "period mean of the applied voltage in dq"),
         *(IM_PLANT_TOPICS if im else []),
+        *([CARRIER_RIPPLE_TOPIC] if sc["inverter"]["modulation"] == "carrier" else []),
         Topic("fault", "vec3", "plant", (), "once, at a fault", "–, A or V",
               "x = fault code (1 watchdog, 2 overcurrent, 3 overvoltage), y = value, "
               "z = threshold, stamped at the period the safe state starts; none in a normal run"),
