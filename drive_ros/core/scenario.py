@@ -944,12 +944,12 @@ def _check_carrier(sc: dict) -> None:
                             "carrier (use the averaged dead-time model)")
     if inv["hold"] != "ab":
         raise ScenarioError("inverter.hold", "inverter.modulation carrier needs hold: ab")
-    if sc["machine"]["type"] != "pmsm" or sc["machine"]["saturation_q"]["enabled"]:
-        raise ScenarioError("inverter.modulation", "carrier is only modelled for machine.type "
-                            "pmsm without machine.saturation_q")
     if sc["controller"]["type"] == "fcs":
         raise ScenarioError("inverter.modulation", "carrier does not apply to controller.type "
                             "fcs (it applies switching states itself)")
+    if sc["machine"]["type"] != "pmsm" or sc["machine"]["saturation_q"]["enabled"]:
+        raise ScenarioError("inverter.modulation", "carrier is only modelled for machine.type "
+                            "pmsm without machine.saturation_q")
 
 
 def _check_machine(sc: dict) -> None:
