@@ -23,6 +23,11 @@ Integration over one sampling period ``[t_k, t_k + T_s)`` under a held voltage:
   acceleration at the segment start). The RK4 local error is ~ (lambda h)^5 / 120 relative to the
   component rotating at ``lambda``; measured against solve_ivp (rtol 1e-10) and against the exact
   path over 160 periods at 3000 rpm this gives a current error of a few 1e-10 A.
+
+:meth:`PMSMPlant.step_switched` takes the inverter's switching intervals of a period instead of
+one held voltage (``inverter.modulation: carrier``): on the exact path the augmented system over
+each interval's duration (expm per distinct duration, the dq image of the interval's αβ vector
+at its start angle), on the RK4 path the segments split at the switching instants too.
 """
 from __future__ import annotations
 
