@@ -65,6 +65,22 @@ def test_volt_seconds_equal_the_command_with_switching_vectors_only(n):
         assert len(mids) == len(volts)
 
 
+def test_double_update_periods_mirror_each_other_about_the_sample():
+    """T_sw = 2 T_s: each period is one carrier slope with the command's volt-seconds; period
+    k+1 is period k mirrored about t_k+1 (falling, then rising slope), at most 4 intervals, and
+    each sample t_k sits inside a zero vector (000 at a peak, 111 at a valley)."""
+    pwm = CarrierPWM(U_DC, 2 * T_S, T_S)
+    for u in hexagon_points(30):
+        u = 0.95 * u  # strictly inside: every zero vector has a duration
+        (t0, v0), (t1, v1) = pwm.intervals(u, 0), pwm.intervals(u, 1)
+        for t, v in ((t0, v0), (t1, v1)):
+            np.testing.assert_allclose(np.diff(t) @ np.array(v) / T_S, u, atol=1e-9 * U_DC)
+            assert len(v) <= 4 and max(abs(x) for x in v[0] + v[-1]) < 1e-9
+        np.testing.assert_allclose(T_S - np.array(t0[::-1]), t1, atol=1e-18)
+        assert v1 == v0[::-1]
+        assert pwm.intervals(u, 2) == (t0, v0)
+
+
 def test_duties_reach_the_hexagon_and_reject_beyond():
     pwm = CarrierPWM(U_DC, T_S, T_S)
     # on the inscribed circle (u_dc/sqrt(3)) along a hexagon edge normal: two legs at 0 and 1
@@ -73,8 +89,9 @@ def test_duties_reach_the_hexagon_and_reject_beyond():
     assert min(d) == pytest.approx(0.0, abs=1e-12) and max(d) == pytest.approx(1.0, abs=1e-12)
     with pytest.raises(ValueError, match="u_ab"):
         pwm.duties([0.7 * U_DC, 0.0])  # beyond the vertex 2/3 u_dc
-    with pytest.raises(ValueError, match="T_sw"):
-        CarrierPWM(U_DC, 0.4 * T_S, T_S)
+    for T_sw in (0.4 * T_S, 1.5 * T_S, 3 * T_S):
+        with pytest.raises(ValueError, match="T_sw"):
+            CarrierPWM(U_DC, T_sw, T_S)
 
 
 def test_standstill_current_rises_by_u_delta_t_over_l_in_each_interval():
@@ -242,6 +259,7 @@ def test_graph_run_equals_in_process_with_carrier_pwm(tmp_path):
     (["inverter.u_dc=null"], "inverter.u_dc"),
     (["inverter.u_max=330"], "inverter.u_max"),
     (["inverter.switching_period=2.5e-5"], "inverter.switching_period"),
+    (["inverter.switching_period=1.875e-4"], "inverter.switching_period"),
     (["inverter.dead_time=2e-6"], "inverter.dead_time"),
     (["inverter.hold=dq"], "inverter.hold"),
     (["inverter.modulation=sinus"], "inverter.modulation"),

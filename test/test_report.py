@@ -14,11 +14,11 @@ from drive_ros.core.summary import figure_summaries, step_summary, voltage_summa
 
 from conftest import SCENARIOS, run_cli
 
-# a seed number its own equations do not give (PI overshoot 40.4 % vs 31 %) and its variant with
-# dead time, an agreement (+70 % vs 69 %), the pings (a calibrated, b a ratio to a)
+# a seed number its own equations do not give (PI overshoot 40.4 % vs 31 %) and its variants
+# (carrier PWM, dead time), an agreement (+70 % vs 69 %), the pings (a calibrated, b a ratio to a)
 SUBSET = "fig2_8a_pi_nominal,fig4_6b_ff_L_1_7_fast_est,fig4_12?_*"
-NAMES = ["fig2_8a_pi_nominal", "fig2_8a_pi_nominal_dead_time", "fig4_6b_ff_L_1_7_fast_est",
-         "fig4_12a_conv_ping", "fig4_12b_mixed_ping"]  # natural order of the file names
+NAMES = ["fig2_8a_pi_nominal", "fig2_8a_pi_nominal_carrier_pwm", "fig2_8a_pi_nominal_dead_time",
+         "fig4_6b_ff_L_1_7_fast_est", "fig4_12a_conv_ping", "fig4_12b_mixed_ping"]  # natural order of the file names
 
 
 @pytest.fixture(scope="module")
@@ -128,9 +128,10 @@ def test_rows_sit_in_the_table_of_their_class(subset):
                  "### Calibrated (not counted as reproduced)")
     assert [r[0] for r in cal] == ["fig4_12a_conv_ping"] and "sensor.ping" in cal[0][8]
     var = _table(md, "| base scenario | variant |", "### With and without bench mechanisms")
-    assert [r[:3] for r in var] == [["fig2_8a_pi_nominal", "fig2_8a_pi_nominal_dead_time",
-                                     "`step.overshoot`"]]
-    assert not any(r[0] == "fig2_8a_pi_nominal_dead_time" for r in mis + pred + cal)
+    assert [r[:3] for r in var] == [
+        ["fig2_8a_pi_nominal", f"fig2_8a_pi_nominal_{v}", "`step.overshoot`"]
+        for v in ("carrier_pwm", "dead_time")]
+    assert not any(r[0].startswith("fig2_8a_pi_nominal_") for r in mis + pred + cal)
     assert not any(r[0] == "fig4_12a_conv_ping" for r in pred + mis)
     rep = json.loads((out / "report.json").read_text())
     n = {c: sum(r["class"] == c for r in rep["comparisons"]) for c in report.CLASSES}

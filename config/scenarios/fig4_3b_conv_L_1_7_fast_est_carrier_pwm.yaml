@@ -1,13 +1,13 @@
 name: fig4_3b_conv_L_1_7_fast_est_carrier_pwm
 variant_of: fig4_3b_conv_L_1_7_fast_est
 description: >
-  Variant with the inverter's switching within each period: regular-sampled symmetric carrier PWM (T_sw = T_s = 62.5 µs, 16 kHz, min/max zero sequence = SVPWM), u_dc = 560 V (Appendix B: 325 V = u_dc/sqrt(3) with SVM; as the dead-time variants), the current sampled at the carrier peak t_k, the plant integrated exactly through the switching intervals: inverter.modulation carrier. Base: Conventional deadbeat (q = 1, feedback linearization (3.31)) with fast estimator T_LP = 3 T_s, L̂ = 1.7L (both axes). i_q step 0 -> 1 A at 2 ms, zero speed (the seed gives no step height; 1 A keeps the first deadbeat voltage, 115 V nominal and 196 V at L̂ = 1.7L, inside U_q = 215.6 V, i.e. in the linear range). Error decay over two 1 ms windows from two periods after the step.
+  Variant with the inverter's switching within each period: regular-sampled symmetric carrier PWM with min/max zero sequence (= SVPWM), T_sw = 2 T_s = 125 µs (8 kHz, double update: the current sampled at every carrier peak and valley; the seed bench's ratio, section 5.1.2: 8 kHz sampling, 4 kHz switching), u_dc = 560 V (Appendix B: 325 V = u_dc/sqrt(3) with SVM; as the dead-time variants), the plant integrated exactly through the switching intervals: inverter.modulation carrier. Base: Conventional deadbeat (q = 1, feedback linearization (3.31)) with fast estimator T_LP = 3 T_s, L̂ = 1.7L (both axes). i_q step 0 -> 1 A at 2 ms, zero speed (the seed gives no step height; 1 A keeps the first deadbeat voltage, 115 V nominal and 196 V at L̂ = 1.7L, inside U_q = 215.6 V, i.e. in the linear range). Error decay over two 1 ms windows from two periods after the step.
 reproduces: "Fig. 4.3 (b): conventional deadbeat, L̂ = 1.7L, T_LP = 3 T_s, 0 rpm, with carrier PWM"
 seed_reports: "the stability limit at L̂ = 1.7L with a fast disturbance estimator: too high control voltage, the too strong counteraction repeats, an undamped oscillation"
 seed: 1
 T_s: 62.5e-6
 duration: 0.02
-inverter: {limit: circle, u_max: 220.0, hold: ab, u_dc: 560.0, modulation: carrier}
+inverter: {limit: circle, u_max: 220.0, hold: ab, u_dc: 560.0, modulation: carrier, switching_period: 125.0e-6}
 load: {mode: speed, speed_rpm: 0}
 controller:
   type: deadbeat

@@ -322,7 +322,8 @@ class PlantStage:
         """
         if self.pwm is not None:  # the safe state: the zero vector over the period
             self.ripple = self.plant.step_switched(
-                *(self.pwm.intervals(self.u_held) if self.fault is None else
+                *(self.pwm.intervals(self.u_held, self.plant.t_ns // self.plant.T_s_ns)
+                  if self.fault is None else
                   ((0.0, self.plant.T_s), ((0.0, 0.0),))))
         elif self.dead_time is None:
             self.plant.step(self.u_held)

@@ -177,12 +177,14 @@ class CarrierPWM:
     ``u_x`` (inverse Clarke); the min/max zero sequence ``v_0 = -(max u_x + min u_x)/2`` makes the
     leg references ``v_x = u_x + v_0``, equivalent to space-vector modulation: every vector of
     the hexagon (vertices ``2/3 u_dc``, inscribed circle ``u_dc/sqrt(3)``) is realized without
-    clipping. Duty ``d_x = 1/2 + v_x/u_dc``. The triangular carrier has its peak at the sampling
-    instant t_k (Fig. 2.4: the A/D sample in the middle of a zero vector); leg x is on (``+u_dc/2``
-    against the DC midpoint, else ``-u_dc/2``) on ``[(1-d_x) T_sw/2, (1+d_x) T_sw/2]`` of each
-    carrier period, so a carrier period is 000, one, two legs on, 111, and back: up to 7
-    intervals with the voltages of the switching vectors (zero or a hexagon vertex). The mean of
-    the leg voltages is ``v_x``, the mean space vector (Clarke, zero sequence dropped) is ``u``.
+    clipping. Duty ``d_x = 1/2 + v_x/u_dc``. The triangular carrier has a peak at t = 0 and a peak
+    or valley at every sampling instant t_k (Fig. 2.4: the A/D sample in the middle of a zero
+    vector); leg x is on (``+u_dc/2`` against the DC midpoint, else ``-u_dc/2``) while ``d_x``
+    exceeds the carrier (0 at the valley, 1 at the peak), i.e. on
+    ``[(1-d_x) T_sw/2, (1+d_x) T_sw/2]`` of each carrier period: 000, one, two legs on, 111, and
+    back, up to 7 intervals with the voltages of the switching vectors (zero or a hexagon vertex).
+    The mean of the leg voltages is ``v_x``, the mean space vector (Clarke, zero sequence
+    dropped) is ``u``, in every sampling period.
 
     Parameters
     ----------
@@ -191,19 +193,22 @@ class CarrierPWM:
     T_sw : float
         Carrier (switching) period (s).
     T_s : float
-        Sampling period (s), a whole multiple ``n`` of ``T_sw`` (the reference is sampled once
-        per T_s and held over its n carrier periods).
+        Sampling period (s): ``T_s = n T_sw`` (the reference is sampled once per T_s and held over
+        its n carrier periods) or ``T_sw = 2 T_s`` (double update: one carrier slope per period,
+        sampled at peak and valley; the seed's bench, section 5.1.2: 8 kHz sampling, 4 kHz
+        switching).
     """
 
     def __init__(self, u_dc: float, T_sw: float, T_s: float):
         if not (_positive(u_dc) and _positive(T_sw) and _positive(T_s)):
             raise ValueError(f"u_dc, T_sw, T_s: need finite numbers > 0, got {u_dc!r}, {T_sw!r}, "
                              f"{T_s!r}")
-        n = round(T_s / T_sw)
-        if n < 1 or abs(T_s / T_sw - n) > 1e-9:
-            raise ValueError(f"T_sw: T_s = {T_s} s must be a whole multiple of it, got {T_sw!r}")
-        self.u_dc, self.T_s, self.n = float(u_dc), float(T_s), int(n)
-        self.T_sw = self.T_s / self.n
+        self.u_dc, self.T_s = float(u_dc), float(T_s)
+        if not double_update_ok(T_s, T_sw) and not carrier_multiple_ok(T_s, T_sw):
+            raise ValueError(f"T_sw: need T_s = {T_s} s a whole multiple of it or T_sw = 2 T_s, "
+                             f"got {T_sw!r}")
+        self.n = 0 if double_update_ok(T_s, T_sw) else round(T_s / T_sw)  # 0: double update
+        self.T_sw = 2.0 * self.T_s if self.n == 0 else self.T_s / self.n
 
     def duties(self, u_ab) -> tuple[float, float, float]:
         """Duty cycles (on-time over T_sw) of legs a, b, c for the αβ command ``u_ab`` (V);
@@ -215,17 +220,24 @@ class CarrierPWM:
             raise ValueError(f"u_ab: {list(u_ab)} V is outside the hexagon of u_dc = {self.u_dc} V")
         return tuple(min(max(x, 0.0), 1.0) for x in d)
 
-    def intervals(self, u_ab) -> tuple[tuple[float, ...], tuple[tuple[float, float], ...]]:
-        """The switching of one sampling period: ``(times, voltages)``, ``times`` the interval
-        boundaries (s from t_k, ``0 = times[0] < ... < times[-1] = T_s`` exactly), ``voltages``
-        the αβ vector (V) of each interval (a switching vector; neighbours differ)."""
+    def intervals(self, u_ab, k: int = 0
+                  ) -> tuple[tuple[float, ...], tuple[tuple[float, float], ...]]:
+        """The switching of sampling period ``k`` (its index: with double update even periods
+        start at the carrier's peak, odd ones at its valley): ``(times, voltages)``, ``times``
+        the interval boundaries (s from t_k, ``0 = times[0] < ... < times[-1] = T_s`` exactly),
+        ``voltages`` the αβ vector (V) of each interval (a switching vector; neighbours
+        differ)."""
         d = self.duties(u_ab)
-        half = 0.5 * self.T_sw
-        on = [((1.0 - x) * half, (1.0 + x) * half) for x in d]
-        cuts = sorted({0.0, self.T_sw, *(t for pair in on for t in pair)})
+        if self.n:
+            span, reps, half = self.T_sw, self.n, 0.5 * self.T_sw
+            on = [((1.0 - x) * half, (1.0 + x) * half) for x in d]
+        else:  # falling slope (peak -> valley) in even periods, rising in odd ones
+            span, reps = self.T_s, 1
+            on = [((1.0 - x) * span, span) if k % 2 == 0 else (0.0, x * span) for x in d]
+        cuts = sorted({0.0, span, *(t for pair in on for t in pair)})
         times, volts = [], []
-        for j in range(self.n):
-            t0 = j * self.T_sw
+        for j in range(reps):
+            t0 = j * span
             for a, b in zip(cuts, cuts[1:]):
                 if b <= a:
                     continue
@@ -238,3 +250,14 @@ class CarrierPWM:
                 volts.append(v)
         times.append(self.T_s)
         return tuple(times), tuple(volts)
+
+
+def carrier_multiple_ok(T_s: float, T_sw: float) -> bool:
+    """True if ``T_s`` (s) is a whole multiple (>= 1) of the carrier period ``T_sw`` (s)."""
+    n = round(T_s / T_sw)
+    return n >= 1 and abs(T_s / T_sw - n) <= 1e-9
+
+
+def double_update_ok(T_s: float, T_sw: float) -> bool:
+    """True if the carrier period ``T_sw`` (s) is two sampling periods ``T_s`` (s)."""
+    return abs(T_sw / (2.0 * T_s) - 1.0) <= 1e-9

@@ -441,8 +441,8 @@ SCHEMA: dict[str, Any] = {
                                     doc="compensate the dead time with the previous period's "
                                         "current sign"),
         "switching_period": _pos(None, "s", "PWM switching (carrier) period T_sw of the "
-                                 "dead-time model and of modulation carrier (T_s a whole "
-                                 "multiple of it there)", optional=True, hi=1.0, none="T_s"),
+                                 "dead-time model and of modulation carrier (there T_s a "
+                                 "whole multiple of it, or it 2 T_s: double update)", optional=True, hi=1.0, none="T_s"),
         "modulation": F("choice", "averaged", choices=("averaged", "carrier"),
                         doc="averaged: the period-mean voltage is held; carrier: the switching "
                             "states of regular-sampled symmetric PWM with min/max zero "
@@ -927,6 +927,8 @@ def _check_consistency(sc: dict) -> None:
 
 def _check_carrier(sc: dict) -> None:
     """What ``inverter.modulation: carrier`` needs and supports."""
+    from .inverter import carrier_multiple_ok, double_update_ok
+
     inv = sc["inverter"]
     if inv["u_dc"] is None:
         raise ScenarioError("inverter.u_dc", "is required with inverter.modulation carrier")
@@ -935,10 +937,11 @@ def _check_carrier(sc: dict) -> None:
                             f"{inv['u_dc'] / math.sqrt(3.0):.6g} V with inverter.modulation "
                             f"carrier (the linear range of the PWM), got {inv['u_max']:g}")
     T_sw = inv["switching_period"]
-    if T_sw is not None and (round(sc["T_s"] / T_sw) < 1
-                             or abs(sc["T_s"] / T_sw - round(sc["T_s"] / T_sw)) > 1e-9):
-        raise ScenarioError("inverter.switching_period", f"T_s = {sc['T_s']:g} s must be a "
-                            f"whole multiple of it with inverter.modulation carrier, got {T_sw:g}")
+    if T_sw is not None and not (carrier_multiple_ok(sc["T_s"], T_sw)
+                                 or double_update_ok(sc["T_s"], T_sw)):
+        raise ScenarioError("inverter.switching_period", f"with inverter.modulation carrier T_s "
+                            f"= {sc['T_s']:g} s must be a whole multiple of it, or it 2 T_s, got "
+                            f"{T_sw:g}")
     if inv["dead_time"] > 0.0:
         raise ScenarioError("inverter.dead_time", "is not modelled with inverter.modulation "
                             "carrier (use the averaged dead-time model)")
