@@ -278,3 +278,20 @@ def test_fcs_rejects_carrier_and_cli_exits_2(tmp_path):
                    check=False)
     assert proc.returncode == 2 and "inverter.u_max" in proc.stderr
     assert "Traceback" not in proc.stderr and not (tmp_path / "o").exists()
+
+
+def test_safe_state_with_carrier_pwm_applies_the_zero_vector():
+    """An overcurrent trip: from the fault on the inverter applies the zero vector (short
+    circuit) for whole periods; the current decays as under the averaged model's zero voltage."""
+    sigs = [_signals(_load("protection.i_trip=1.0", *extra)) for extra in
+            ([], ["inverter.modulation=averaged"])]
+    for s in sigs:
+        assert len(s["fault"]["x"]) == 1
+    t_f = sigs[0]["fault"]["t"][0]
+    a, b = (s["i_s_dq"] for s in sigs)
+    after = a["t"] > t_f
+    assert np.all(sigs[0]["u_s_ab_applied"]["x"][a["t"] >= t_f] == 0.0)
+    # zero-vector periods: the boundary currents follow the averaged model's (same start state
+    # up to the sub-mA switching difference)
+    np.testing.assert_allclose(a["y"][after][-1], b["y"][b["t"] > t_f][-1], atol=5e-3)
+    assert np.all(np.isfinite(sigs[0]["i_s_dq_ripple"]["y"]))
