@@ -13,6 +13,9 @@ limit). Vectors within a relative 1e-12 of the boundary count as on it.
 :class:`DeadTime` is the averaged voltage error of the interlocking (dead) time of a two-level
 inverter, optional on the bench (``inverter.dead_time``, default 0: the ideal inverter the seed's
 models assume, chapter 2: "without switching nonlinearities").
+
+:class:`CarrierPWM` is the two-level inverter's switching within a period, optional on the bench
+(``inverter.modulation: carrier``; default ``averaged``: the period-mean voltage of section 2.5).
 """
 from __future__ import annotations
 
@@ -21,7 +24,7 @@ import numbers
 
 import numpy as np
 
-from .transforms import abc_to_ab, dq_to_ab
+from .transforms import ab_to_abc, abc_to_ab, dq_to_ab
 
 KINDS = ("circle", "hexagon")
 _TOL = 1e-12
@@ -165,3 +168,96 @@ class DeadTime:
     def error_ab(self, i_abc, i_abc_comp=None) -> np.ndarray:
         """The stationary-frame voltage error (V), shape (2,): Clarke of :meth:`leg_errors`."""
         return abc_to_ab(self.leg_errors(i_abc, i_abc_comp))
+
+
+class CarrierPWM:
+    """Regular-sampled symmetric (center-aligned) carrier PWM of a two-level inverter.
+
+    The held αβ command ``u`` (V) of a sampling period gives the phase references
+    ``u_x`` (inverse Clarke); the min/max zero sequence ``v_0 = -(max u_x + min u_x)/2`` makes the
+    leg references ``v_x = u_x + v_0``, equivalent to space-vector modulation: every vector of
+    the hexagon (vertices ``2/3 u_dc``, inscribed circle ``u_dc/sqrt(3)``) is realized without
+    clipping. Duty ``d_x = 1/2 + v_x/u_dc``. The triangular carrier has a peak at t = 0 and a peak
+    or valley at every sampling instant t_k (Fig. 2.4: the A/D sample in the middle of a zero
+    vector); leg x is on (``+u_dc/2`` against the DC midpoint, else ``-u_dc/2``) while ``d_x``
+    exceeds the carrier (0 at the valley, 1 at the peak), i.e. on
+    ``[(1-d_x) T_sw/2, (1+d_x) T_sw/2]`` of each carrier period: 000, one, two legs on, 111, and
+    back, up to 7 intervals with the voltages of the switching vectors (zero or a hexagon vertex).
+    The mean of the leg voltages is ``v_x``, the mean space vector (Clarke, zero sequence
+    dropped) is ``u``, in every sampling period.
+
+    Parameters
+    ----------
+    u_dc : float
+        DC-link voltage (V).
+    T_sw : float
+        Carrier (switching) period (s).
+    T_s : float
+        Sampling period (s): ``T_s = n T_sw`` (the reference is sampled once per T_s and held over
+        its n carrier periods) or ``T_sw = 2 T_s`` (double update: one carrier slope per period,
+        sampled at peak and valley; the seed's bench, section 5.1.2: 8 kHz sampling, 4 kHz
+        switching).
+    """
+
+    def __init__(self, u_dc: float, T_sw: float, T_s: float):
+        if not (_positive(u_dc) and _positive(T_sw) and _positive(T_s)):
+            raise ValueError(f"u_dc, T_sw, T_s: need finite numbers > 0, got {u_dc!r}, {T_sw!r}, "
+                             f"{T_s!r}")
+        self.u_dc, self.T_s = float(u_dc), float(T_s)
+        if not double_update_ok(T_s, T_sw) and not carrier_multiple_ok(T_s, T_sw):
+            raise ValueError(f"T_sw: need T_s = {T_s} s a whole multiple of it or T_sw = 2 T_s, "
+                             f"got {T_sw!r}")
+        self.n = 0 if double_update_ok(T_s, T_sw) else round(T_s / T_sw)  # 0: double update
+        self.T_sw = 2.0 * self.T_s if self.n == 0 else self.T_s / self.n
+
+    def duties(self, u_ab) -> tuple[float, float, float]:
+        """Duty cycles (on-time over T_sw) of legs a, b, c for the αβ command ``u_ab`` (V);
+        ValueError if ``u_ab`` lies outside the hexagon (a duty outside [0, 1])."""
+        u_x = ab_to_abc(u_ab).tolist()
+        v_0 = -0.5 * (max(u_x) + min(u_x))
+        d = tuple(0.5 + (x + v_0) / self.u_dc for x in u_x)
+        if not all(-_TOL <= x <= 1.0 + _TOL for x in d):
+            raise ValueError(f"u_ab: {list(u_ab)} V is outside the hexagon of u_dc = {self.u_dc} V")
+        return tuple(min(max(x, 0.0), 1.0) for x in d)
+
+    def intervals(self, u_ab, k: int = 0
+                  ) -> tuple[tuple[float, ...], tuple[tuple[float, float], ...]]:
+        """The switching of sampling period ``k`` (its index: with double update even periods
+        start at the carrier's peak, odd ones at its valley): ``(times, voltages)``, ``times``
+        the interval boundaries (s from t_k, ``0 = times[0] < ... < times[-1] = T_s`` exactly),
+        ``voltages`` the αβ vector (V) of each interval (a switching vector; neighbours
+        differ)."""
+        d = self.duties(u_ab)
+        if self.n:
+            span, reps, half = self.T_sw, self.n, 0.5 * self.T_sw
+            on = [((1.0 - x) * half, (1.0 + x) * half) for x in d]
+        else:  # falling slope (peak -> valley) in even periods, rising in odd ones
+            span, reps = self.T_s, 1
+            on = [((1.0 - x) * span, span) if k % 2 == 0 else (0.0, x * span) for x in d]
+        cuts = sorted({0.0, span, *(t for pair in on for t in pair)})
+        times, volts = [], []
+        for j in range(reps):
+            t0 = j * span
+            for a, b in zip(cuts, cuts[1:]):
+                if b <= a:
+                    continue
+                mid = 0.5 * (a + b)
+                legs = [0.5 * self.u_dc if lo < mid < hi else -0.5 * self.u_dc for lo, hi in on]
+                v = tuple(abc_to_ab(legs).tolist())
+                if volts and v == volts[-1]:
+                    continue  # the same switching vector goes on (a leg at duty 0 or 1)
+                times.append(t0 + a)
+                volts.append(v)
+        times.append(self.T_s)
+        return tuple(times), tuple(volts)
+
+
+def carrier_multiple_ok(T_s: float, T_sw: float) -> bool:
+    """True if ``T_s`` (s) is a whole multiple (>= 1) of the carrier period ``T_sw`` (s)."""
+    n = round(T_s / T_sw)
+    return n >= 1 and abs(T_s / T_sw - n) <= 1e-9
+
+
+def double_update_ok(T_s: float, T_sw: float) -> bool:
+    """True if the carrier period ``T_sw`` (s) is two sampling periods ``T_s`` (s)."""
+    return abs(T_sw / (2.0 * T_s) - 1.0) <= 1e-9
