@@ -340,7 +340,8 @@ class SensorStage:
                                      offset=tuple(s["offset"]), noise_std=s["noise_std"],
                                      lsb=s["lsb"], rng=rng, ping=tuple(s["ping"]),
                                      ping_period=int(round(s["ping_period"] / sc["T_s"])),
-                                     ping_start=int(round(s["ping_start"] / sc["T_s"])))
+                                     ping_start=int(round(s["ping_start"] / sc["T_s"])),
+                                     filter_time_constant=s["filter_time_constant"])
         self.encoder = Encoder(counts_per_rev=s["encoder_counts"], speed_window=s["speed_window"],
                                T_s=sc["T_s"])
 

@@ -458,6 +458,10 @@ SCHEMA: dict[str, Any] = {
         "ping_period": F("float", 0.0, lo=0.0, hi=3600.0, unit="s",
                          doc="period of the ping; 0: no ping"),
         "ping_start": F("float", 0.0, lo=0.0, hi=3600.0, unit="s", doc="first ping"),
+        "filter_time_constant": F("float", 0.0, lo=0.0, hi=1e-2, unit="s",
+                                  doc="analog first-order anti-aliasing filter T_f per phase "
+                                      "before the A/D converter (sensor.FirstOrderHoldFilter); "
+                                      "0: none; at most 10 T_s"),
         "encoder_counts": F("int", 0, lo=0, hi=2**31, unit="1/rev",
                             doc="encoder resolution; 0: ideal angle"),
         "speed_window": F("int", 1, lo=1, hi=100000, unit="T_s",
@@ -908,6 +912,11 @@ def _check_consistency(sc: dict) -> None:
     if not sc["sensor"]["conversion_time"] < sc["T_s"]:
         raise ScenarioError("sensor.conversion_time", f"must be < T_s = {sc['T_s']:g} s, got "
                                                       f"{sc['sensor']['conversion_time']:g}")
+    if not sc["sensor"]["filter_time_constant"] <= 10.0 * sc["T_s"]:
+        # corner 1/(2π T_f) below f_s/63: not an anti-aliasing filter but a lag in the loop
+        raise ScenarioError("sensor.filter_time_constant",
+                            f"must be <= 10 T_s = {10.0 * sc['T_s']:g} s, got "
+                            f"{sc['sensor']['filter_time_constant']:g}")
     if sc["controller"]["type"] == "mpc" and not sc["controller"]["mpc"]["horizon"] >= sc["T_s"]:
         raise ScenarioError("controller.mpc.horizon", f"must be >= T_s = {sc['T_s']:g} s, got "
                                                       f"{sc['controller']['mpc']['horizon']:g}")

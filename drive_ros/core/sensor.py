@@ -6,6 +6,10 @@ conversion time is a latency: the controller can only start once the sample is a
 compute budget is ``T_s - conversion_time``. The voltage it computes is applied at ``t_{k+1}``
 whatever the conversion time (computational delay), so the conversion time does not change the
 sampled value.
+
+Optional analog anti-aliasing filter (``filter_time_constant`` T_f, not in the seed's model): a
+first-order low pass ``T_f dy/dt = i - y`` per phase on the continuous current, in front of the
+A/D converter (:class:`FirstOrderHoldFilter`).
 """
 from __future__ import annotations
 
@@ -60,6 +64,49 @@ def _round_half_even(x: float) -> float:
     return math.copysign(float(round(x)), x) if _isfinite(x) else x
 
 
+class FirstOrderHoldFilter:
+    """First-order low pass ``T_f dy/dt = u - y`` per phase, sampled at ``t_k`` (not in the seed).
+
+    The filter's input is the continuous phase current, of which the bench knows only the samples
+    ``u_k = u(t_k)``; between two samples it is taken as the straight line through them (a
+    first-order hold). The filter's exact response to that ramp (the triangle-hold equivalent,
+    Franklin, Powell & Workman, *Digital Control of Dynamic Systems*, 3rd ed., section 6.3.2) is::
+
+        y_k = a y_{k-1} + b0 u_k + b1 u_{k-1},   a = exp(-T_s/T_f),
+        c = (T_f/T_s) (1 - a),   b0 = 1 - c,   b1 = c - a     (a + b0 + b1 = 1: unit DC gain)
+
+    from ``y(T_s) = a y_0 + ∫_0^T_s e^{-(T_s-s)/T_f}/T_f · (u_{k-1} + (u_k - u_{k-1}) s/T_s) ds``.
+    Error against the true input: the line through the samples misses a current of curvature
+    ``ü`` by at most ``T_s²/8 · max|ü|``, and the filter (unit DC gain, positive impulse response)
+    passes at most that much: ``|Δy| <= min(T_s²/8, T_s T_f/2) · max|ü|`` (``T_s T_f/2``: the
+    weighting ``e^{-r/T_f}/T_f`` of ``r (T_s - r)/2`` for a filter faster than the period).
+    The state starts at the first sample (``y_0 = u_0``: no start transient).
+    """
+
+    def __init__(self, T_s: float, T_f: float):
+        T_s = _period(T_s)
+        if not (_nonneg(T_f) and T_f > 0):
+            raise ValueError(f"filter_time_constant: must be a finite number > 0, got {T_f!r}")
+        self.T_s, self.T_f = T_s, float(T_f)
+        self.a = math.exp(-T_s / self.T_f)
+        c = -math.expm1(-T_s / self.T_f) * self.T_f / T_s
+        self.b0, self.b1 = 1.0 - c, c - self.a
+        self._u: tuple[float, float, float] | None = None
+        self._y: tuple[float, float, float] | None = None
+
+    def step(self, a: float, b: float, c: float) -> tuple[float, float, float]:
+        """Filter output (per phase, the input's unit) at the sample ``(a, b, c)``'s instant."""
+        if self._y is None:
+            self._u = self._y = (a, b, c)
+            return a, b, c
+        k, b0, b1 = self.a, self.b0, self.b1
+        (y_a, y_b, y_c), (u_a, u_b, u_c) = self._y, self._u
+        y = (k * y_a + b0 * a + b1 * u_a, k * y_b + b0 * b + b1 * u_b,
+             k * y_c + b0 * c + b1 * u_c)
+        self._u, self._y = (a, b, c), y
+        return y
+
+
 class CurrentSensor:
     """Phase-current measurement: gain/offset error, noise, quantization, extra delay.
 
@@ -86,10 +133,15 @@ class CurrentSensor:
         the seed's noise experiment (Fig. 4.12): added to one sample every ``ping_period`` samples.
     ping_period, ping_start : int
         Samples between pings (0 = no ping) and the sample index of the first one.
+    filter_time_constant : float
+        Time constant T_f (s) of an analog first-order anti-aliasing filter in front of the A/D
+        converter (:class:`FirstOrderHoldFilter`); 0 = none (the seed's model).
 
     Notes
     -----
-    Order per sample: gain/offset, noise, quantization, then the extra delay. Until the FIFO holds
+    Order per sample: filter (analog, on the transducer's current), gain/offset (transducer and
+    amplifier; linear like the filter, so the two commute), noise, ping and quantization (at the
+    A/D converter's input: after the filter), then the extra delay. Until the FIFO holds
     ``extra_delay + 1`` samples the output is the first sample taken (the converter's register
     holds it), so ``sample`` returns a defined value from the first call on.
     """
@@ -97,7 +149,8 @@ class CurrentSensor:
     def __init__(self, T_s: float, conversion_time: float = 0.0, extra_delay: int = 0,
                  gain=(1.0, 1.0, 1.0), offset=(0.0, 0.0, 0.0), noise_std: float = 0.0,
                  lsb: float = 0.0, rng: np.random.Generator | None = None,
-                 ping=(0.0, 0.0, 0.0), ping_period: int = 0, ping_start: int = 0):
+                 ping=(0.0, 0.0, 0.0), ping_period: int = 0, ping_start: int = 0,
+                 filter_time_constant: float = 0.0):
         self.T_s = _period(T_s)
         if not (_nonneg(conversion_time) and conversion_time < self.T_s):
             raise ValueError(f"conversion_time: must satisfy 0 <= conversion_time < T_s, "
@@ -127,6 +180,11 @@ class CurrentSensor:
         self._gain = tuple(self.gain.tolist())
         self._offset = tuple(self.offset.tolist())
         self._fifo: deque[tuple[float, float, float]] = deque(maxlen=self.extra_delay + 1)
+        if not _nonneg(filter_time_constant):
+            raise ValueError(f"filter_time_constant: must be a finite number >= 0, got "
+                             f"{filter_time_constant!r}")
+        self.filter = (FirstOrderHoldFilter(self.T_s, filter_time_constant)
+                       if filter_time_constant > 0 else None)
 
     @property
     def compute_budget(self) -> float:
@@ -136,6 +194,8 @@ class CurrentSensor:
     def sample(self, i_abc) -> np.ndarray:
         """Measure the phase currents ``i_abc`` (A, shape (3,)) at ``t_k``; returns (3,) A."""
         a, b, c = _floats3(i_abc, "i_abc")
+        if self.filter is not None:
+            a, b, c = self.filter.step(a, b, c)
         (g_a, g_b, g_c), (o_a, o_b, o_c) = self._gain, self._offset
         a, b, c = g_a * a + o_a, g_b * b + o_b, g_c * c + o_c
         if self.noise_std > 0:

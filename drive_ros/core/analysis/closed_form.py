@@ -14,7 +14,9 @@ What the reproduction report puts next to the seed's analytical numbers (``metri
   efficiencies of Fig. 6.1 (10 % rated torque, rated speed, rated and optimal flux).
 
 One discretization: every value without suffix uses the exact zero-order hold of the plant, which
-is what the bench simulates; ``*_euler`` uses the seed's Euler plant (2.32)/(3.45), the
+is what the bench simulates (the PI values with the scenario's measurement filter
+``sensor.filter_time_constant``, reported as ``measurement_filter_s``; the deadbeat limits and
+the ``*_euler``/``*_2_37`` values are without it); ``*_euler`` uses the seed's Euler plant (2.32)/(3.45), the
 discretization of its own analysis. The q axis of the machine (``machine.params``) is the plant,
 the controller's copy (``controller.params``/``scale``) the model.
 """
@@ -34,10 +36,10 @@ _STEP_SAMPLES = 4000
 
 
 def pi_overshoot_pct(T_s: float, R: float, L: float, L_hat: float, two_dof: bool = False,
-                     plant: str = PLANT) -> float:
+                     plant: str = PLANT, T_f: float = 0.0) -> float:
     """Overshoot (% of the step) of the PI (or 2DoF) loop's step response, final value 1 (the
-    integrator leaves no steady-state error)."""
-    num, den = pi_loop.pi_closed_loop(T_s, R, L, L_hat, R, two_dof, plant)
+    integrator leaves no steady-state error); ``T_f`` (s): measurement filter (exact plant)."""
+    num, den = pi_loop.pi_closed_loop(T_s, R, L, L_hat, R, two_dof, plant, T_f)
     y = pi_loop.step_response(num, den, _STEP_SAMPLES)
     return 100.0 * max(0.0, float(np.max(y)) - 1.0)
 
@@ -96,12 +98,15 @@ def analysis_summary(sc: dict) -> dict:
     p, c, T_s = machine_params(sc), controller_params(sc), sc["T_s"]
     R, L = p.R_s, p.L_q
     out = {"plant": f"{PLANT} (zero-order hold, as the bench); *_euler: the seed's Euler"}
+    T_f = sc["sensor"]["filter_time_constant"]
+    if T_f > 0.0:
+        out["measurement_filter_s"] = T_f  # in the PI values without suffix only
     kind = sc["controller"]["type"]
     if kind == "pi":
         two_dof = sc["controller"]["pi"]["two_dof"]
-        out["pi_overshoot_pct"] = pi_overshoot_pct(T_s, R, L, c.L_q, two_dof)
+        out["pi_overshoot_pct"] = pi_overshoot_pct(T_s, R, L, c.L_q, two_dof, T_f=T_f)
         out["pi_overshoot_euler_pct"] = pi_overshoot_pct(T_s, R, L, c.L_q, two_dof, "euler")
-        out["pi_stability_limit"] = pi_loop.stability_limit(T_s, R, L, plant=PLANT)
+        out["pi_stability_limit"] = pi_loop.stability_limit(T_s, R, L, plant=PLANT, T_f=T_f)
         out["pi_stability_limit_euler"] = pi_loop.stability_limit(T_s, R, L, plant="euler")
         out["pi_stability_limit_2_37"] = pi_loop.stability_limit_2_37(T_s, R, L)
     elif kind == "deadbeat":
