@@ -16,8 +16,8 @@ What the reproduction report puts next to the seed's analytical numbers (``metri
 One discretization: every value without suffix uses the exact zero-order hold of the plant, which
 is what the bench simulates (the PI values with the scenario's measurement filter
 ``sensor.filter_time_constant``, reported as ``measurement_filter_s``; the deadbeat limits and
-the ``*_euler``/``*_2_37`` values are without it); ``*_euler`` uses the seed's Euler plant (2.32)/(3.45), the
-discretization of its own analysis. The q axis of the machine (``machine.params``) is the plant,
+the ``*_euler``/``*_2_37`` values are without it); ``*_euler`` uses the seed's Euler plant
+(2.32)/(3.45), the discretization of its own analysis. The q axis of the machine (``machine.params``) is the plant,
 the controller's copy (``controller.params``/``scale``) the model.
 """
 from __future__ import annotations
