@@ -274,9 +274,14 @@ def check_seed_values(scenarios: list[dict]) -> None:
             bad("model", "only for class misprint")
         if e["ordinal"] and e["order"] is None:
             bad("ordinal", "a rank needs an order group")
-        if sc["variant_of"] and (e["relative_to"] is not None or e["order"] is not None):
-            bad("order" if e["order"] is not None else "relative_to",
-                "a variant's rows compare with its base scenario's, not in groups or ratios")
+        if sc["variant_of"] and e["order"] is not None:
+            bad("order", "a variant's rows compare with its base scenario's, not in groups")
+        if sc["variant_of"] and e["relative_to"] is not None:
+            base = by_name.get(sc["variant_of"], {}).get("seed_values", {}).get(key) or {}
+            other = by_name.get(e["relative_to"], {})
+            if base.get("relative_to") is None or other.get("variant_of") != base["relative_to"]:
+                bad("relative_to", "a variant's ratio is to a variant of the scenario its "
+                                   "base's ratio is to")
         if e["relative_to"] is not None:
             other = by_name.get(e["relative_to"])
             if other is None:
