@@ -15,10 +15,12 @@ from drive_ros.core.summary import figure_summaries, step_summary, voltage_summa
 from conftest import SCENARIOS, run_cli
 
 # a seed number its own equations do not give (PI overshoot 40.4 % vs 31 %) and its variant with
-# dead time, an agreement (+70 % vs 69 %), the pings (a calibrated, b a ratio to a)
+# dead time and with a measurement filter, an agreement (+70 % vs 69 %), the pings (a calibrated,
+# b a ratio to a) and their variants with the filter (b's ratio to the filtered a)
 SUBSET = "fig2_8a_pi_nominal,fig4_6b_ff_L_1_7_fast_est,fig4_12?_*"
-NAMES = ["fig2_8a_pi_nominal", "fig2_8a_pi_nominal_dead_time", "fig4_6b_ff_L_1_7_fast_est",
-         "fig4_12a_conv_ping", "fig4_12b_mixed_ping"]  # natural order of the file names
+NAMES = ["fig2_8a_pi_nominal", "fig2_8a_pi_nominal_dead_time", "fig2_8a_pi_nominal_meas_filter",
+         "fig4_6b_ff_L_1_7_fast_est", "fig4_12a_conv_ping", "fig4_12a_conv_ping_meas_filter",
+         "fig4_12b_mixed_ping", "fig4_12b_mixed_ping_meas_filter"]  # natural order of the names
 
 
 @pytest.fixture(scope="module")
@@ -128,13 +130,19 @@ def test_rows_sit_in_the_table_of_their_class(subset):
                  "### Calibrated (not counted as reproduced)")
     assert [r[0] for r in cal] == ["fig4_12a_conv_ping"] and "sensor.ping" in cal[0][8]
     var = _table(md, "| base scenario | variant |", "### With and without bench mechanisms")
-    assert [r[:3] for r in var] == [["fig2_8a_pi_nominal", "fig2_8a_pi_nominal_dead_time",
-                                     "`step.overshoot`"]]
+    assert [r[:3] for r in var] == [
+        ["fig2_8a_pi_nominal", "fig2_8a_pi_nominal_dead_time", "`step.overshoot`"],
+        ["fig2_8a_pi_nominal", "fig2_8a_pi_nominal_meas_filter", "`step.overshoot`"],
+        ["fig4_12a_conv_ping", "fig4_12a_conv_ping_meas_filter", "`ping.u_q_reaction_fraction`"],
+        ["fig4_12b_mixed_ping", "fig4_12b_mixed_ping_meas_filter",
+         "`ping.u_q_reaction_fraction`"]]
+    assert var[3][3] == "0.375 (ratio to fig4_12a_conv_ping_meas_filter)"
     assert not any(r[0] == "fig2_8a_pi_nominal_dead_time" for r in mis + pred + cal)
     assert not any(r[0] == "fig4_12a_conv_ping" for r in pred + mis)
     rep = json.loads((out / "report.json").read_text())
-    n = {c: sum(r["class"] == c for r in rep["comparisons"]) for c in report.CLASSES}
-    ok = sum(r["within"] for r in rep["comparisons"] if r["class"] == "prediction")
+    counted = [r for r in rep["comparisons"] if not r["variant_of"]]  # variants are not
+    n = {c: sum(r["class"] == c for r in counted) for c in report.CLASSES}
+    ok = sum(r["within"] for r in counted if r["class"] == "prediction")
     assert f"**Predictions reproduced: {ok} of {n['prediction']}**" in md
     assert f"Calibrated: {n['calibrated']} rows" in md
 
