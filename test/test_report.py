@@ -15,10 +15,13 @@ from drive_ros.core.summary import figure_summaries, step_summary, voltage_summa
 from conftest import SCENARIOS, run_cli
 
 # a seed number its own equations do not give (PI overshoot 40.4 % vs 31 %) and its variants
-# (carrier PWM, dead time), an agreement (+70 % vs 69 %), the pings (a calibrated, b a ratio to a)
+# (carrier PWM, dead time, measurement filter), an agreement (+70 % vs 69 %), the pings (a
+# calibrated, b a ratio to a) and their variants with the filter (b's ratio to the filtered a)
 SUBSET = "fig2_8a_pi_nominal,fig4_6b_ff_L_1_7_fast_est,fig4_12?_*"
 NAMES = ["fig2_8a_pi_nominal", "fig2_8a_pi_nominal_carrier_pwm", "fig2_8a_pi_nominal_dead_time",
-         "fig4_6b_ff_L_1_7_fast_est", "fig4_12a_conv_ping", "fig4_12b_mixed_ping"]  # natural order of the file names
+         "fig2_8a_pi_nominal_meas_filter", "fig4_6b_ff_L_1_7_fast_est", "fig4_12a_conv_ping",
+         "fig4_12a_conv_ping_meas_filter", "fig4_12b_mixed_ping",
+         "fig4_12b_mixed_ping_meas_filter"]  # natural order of the names
 
 
 @pytest.fixture(scope="module")
@@ -130,12 +133,17 @@ def test_rows_sit_in_the_table_of_their_class(subset):
     var = _table(md, "| base scenario | variant |", "### With and without bench mechanisms")
     assert [r[:3] for r in var] == [
         ["fig2_8a_pi_nominal", f"fig2_8a_pi_nominal_{v}", "`step.overshoot`"]
-        for v in ("carrier_pwm", "dead_time")]
+        for v in ("carrier_pwm", "dead_time", "meas_filter")] + [
+        ["fig4_12a_conv_ping", "fig4_12a_conv_ping_meas_filter", "`ping.u_q_reaction_fraction`"],
+        ["fig4_12b_mixed_ping", "fig4_12b_mixed_ping_meas_filter",
+         "`ping.u_q_reaction_fraction`"]]
+    assert var[4][3] == "0.375 (ratio to fig4_12a_conv_ping_meas_filter)"
     assert not any(r[0].startswith("fig2_8a_pi_nominal_") for r in mis + pred + cal)
     assert not any(r[0] == "fig4_12a_conv_ping" for r in pred + mis)
     rep = json.loads((out / "report.json").read_text())
-    n = {c: sum(r["class"] == c for r in rep["comparisons"]) for c in report.CLASSES}
-    ok = sum(r["within"] for r in rep["comparisons"] if r["class"] == "prediction")
+    counted = [r for r in rep["comparisons"] if not r["variant_of"]]  # variants are not
+    n = {c: sum(r["class"] == c for r in counted) for c in report.CLASSES}
+    ok = sum(r["within"] for r in counted if r["class"] == "prediction")
     assert f"**Predictions reproduced: {ok} of {n['prediction']}**" in md
     assert f"Calibrated: {n['calibrated']} rows" in md
 
