@@ -144,6 +144,7 @@ from .params import FluxHarmonic, _finite, _require
 HOLDS = ("ab", "dq")
 _RK4_H = 0.004  # max lambda * h of an RK4 substep
 _RK4_H_HARM = 0.02  # max (order + 1) * rho' * h (the harmonic flux is small), as in pmsm.py
+_EXPRB_H = 0.004  # max lambda * h of an exprb32 substep (iron-loss branch)
 _CACHE_SIZE = 256
 _HALF_SQRT3 = 0.5 * math.sqrt(3.0)
 # Newton stops after a step |dm| <= _NEWTON_TOL m: by quadratic convergence the new iterate's
@@ -255,6 +256,7 @@ class IMParams:
     saturation: MagnetizingCurve | None = None
     harmonics: tuple[FluxHarmonic, ...] = ()
     leakage: LeakageSaturation | None = None
+    iron_loss: bool = False
 
     def __post_init__(self):
         for name in ("R_s", "R_r", "L_s", "L_r", "L_m", "R_fe", "tau_rated", "i_rated",
@@ -277,6 +279,10 @@ class IMParams:
         _require(all(isinstance(h, FluxHarmonic) for h in harmonics), "harmonics",
                  "must be a sequence of FluxHarmonic")
         object.__setattr__(self, "harmonics", harmonics)
+        _require(isinstance(self.iron_loss, bool), "iron_loss",
+                 f"must be a bool, got {self.iron_loss!r}")
+        _require(not (self.iron_loss and (self.leakage is not None or harmonics)), "iron_loss",
+                 "the iron-loss branch is not combined with leakage saturation or flux harmonics")
 
     # --- derived constants (section 2.3) ------------------------------------------------------
 
@@ -813,7 +819,7 @@ class IMPlant:
 
     def __init__(self, params: IMParams, T_s: float, mechanics, hold: str = "ab",
                  i_s0=(0.0, 0.0), psi_r0=(0.0, 0.0), theta_m0: float = 0.0,
-                 omega_m0: float | None = None):
+                 omega_m0: float | None = None, psi_m0=None):
         if not isinstance(params, IMParams):
             raise ValueError("params: must be an IMParams")
         T_s_ns = plant_period_ns(T_s)
@@ -826,6 +832,10 @@ class IMPlant:
             raise ValueError("psi_r0: must be nonzero with harmonics (the flux frame is undefined)")
         if not _finite(theta_m0):
             raise ValueError("theta_m0: must be finite")
+        if params.iron_loss and hold != "ab":
+            raise ValueError("hold: the iron-loss branch (params.iron_loss) needs hold='ab'")
+        if psi_m0 is not None and not params.iron_loss:
+            raise ValueError("psi_m0: is a state only with the iron-loss branch (params.iron_loss)")
 
         self.params = params
         self.mechanics = mechanics
@@ -837,8 +847,13 @@ class IMPlant:
         self.omega_m = w0
         self._n_p = params.n_p
         self._linear = params.linear
-        m_a, m_b, _ = _psi_m_from_is_psir(params, i_a, i_b, r_a, r_b)
+        if psi_m0 is None:  # no iron current: i_s + i_r = i_mag(Psi_m)
+            m_a, m_b, _ = _psi_m_from_is_psir(params, i_a, i_b, r_a, r_b)
+        else:
+            m_a, m_b = finite_pair(psi_m0, "psi_m0")
         h_a, h_b = _harmonic_ab(params, r_a, r_b)
+        self._fe = params.iron_loss
+        self._pm = (m_a, m_b) if self._fe else None  # magnetizing flux: a state with R_Fe
         self._is = (i_a, i_b)
         self._pr = (r_a, r_b)
         if params.leakage is None:
@@ -850,7 +865,7 @@ class IMPlant:
         self._harm = tuple((h.order, h.psi_d, h.psi_q, h.phase) for h in params.harmonics)
         # stator-frame rotation rate of the fastest harmonic vector per unit rho' (0: none)
         self._harm_rate = max([0] + [h.order + 1 for h in params.harmonics])
-        self._start = (self._is, self._pr)  # state at the start of the last period
+        self._start = (self._is, self._pr, self._pm)  # state at the start of the last period
         self._W0 = self._W = None
         self._last = None  # how to evaluate the energy terms of the last period
         self.last_path = None  # "exact" or "rk4": how the last period was integrated
@@ -878,6 +893,14 @@ class IMPlant:
         return np.array(self._pr)
 
     @property
+    def psi_m_ab(self) -> np.ndarray:
+        """Magnetizing flux (Vs), stator frame: the state with the iron-loss branch, else the
+        function of ``(i_s, Psi_r)``."""
+        if self._fe:
+            return np.array(self._pm)
+        return self.params.magnetizing_flux(self._is, self._pr)
+
+    @property
     def theta_psi(self) -> float:
         """Angle of the true rotor flux ``atan2(Psi_rβ, Psi_rα)``, in (-π, π] (rad); 0 at zero
         flux."""
@@ -891,11 +914,15 @@ class IMPlant:
         """Stator current in the true rotor-flux frame (A), as ``analog()["i_dq"]``."""
         return self.analog()["i_dq"]
 
-    def _energy_of(self, i_s: tuple, psi_r: tuple) -> float:
+    def _energy_of(self, i_s: tuple, psi_r: tuple, psi_m: tuple | None) -> float:
         p = self.params
         i_a, i_b = i_s
         r_a, r_b = psi_r
-        m_a, m_b, m = _psi_m_from_is_psir(p, i_a, i_b, r_a, r_b)
+        if self._fe:  # Psi_m is a state
+            m_a, m_b = psi_m
+            m = math.hypot(m_a, m_b)
+        else:
+            m_a, m_b, m = _psi_m_from_is_psir(p, i_a, i_b, r_a, r_b)
         if self._leak:
             j_a, j_b = _leak_cur_vec(p, p.L_r_sigma, r_a - m_a, r_b - m_b)
         else:
@@ -916,6 +943,11 @@ class IMPlant:
         r_a, r_b = self._pr
         h_a, h_b = _harmonic_ab(self.params, r_a, r_b)
         s_a, s_b = self._ps[0] - h_a, self._ps[1] - h_b  # current-dependent stator flux
+        if self._fe:  # the rotor's torque; the iron current i_Fe makes none
+            m_a, m_b = self._pm
+            tq = 1.5 * self._n_p * (r_a * m_b - r_b * m_a) / self.params.L_r_sigma
+        else:
+            tq = 1.5 * self._n_p * (s_a * i_b - s_b * i_a)
         mag = math.hypot(r_a, r_b)
         if mag > 0.0:
             c, s = r_a / mag, r_b / mag
@@ -928,7 +960,7 @@ class IMPlant:
             "i_dq": np.array([c * i_a + s * i_b, -s * i_a + c * i_b]),
             "theta_m": self.theta_m,
             "omega_m": self.omega_m,
-            "torque": 1.5 * self._n_p * (s_a * i_b - s_b * i_a),
+            "torque": tq,
             "psi_r_ab": np.array([r_a, r_b]),
             "psi_r": mag,
             "theta_psi": th,
@@ -938,7 +970,7 @@ class IMPlant:
         """Magnetic energy stored at ``t_ns`` (J):
         ``3/2 (L_ss|i_s|²/2 + L_rs|i_r|²/2 + ∫ i_m dpsi_m)``."""
         if self._W is None:
-            self._W = self._energy_of(self._is, self._pr)
+            self._W = self._energy_of(self._is, self._pr, self._pm)
         return self._W
 
     def power_balance(self) -> dict:
@@ -968,8 +1000,9 @@ class IMPlant:
         if self._W0 is None:
             self._W0 = self._energy_of(*self._start)
         d_w = self.stored_energy() - self._W0
+        res = e_in - e_cs - e_cr - e_me - d_w - e_h
         return {"e_in": e_in, "e_cu_s": e_cs, "e_cu_r": e_cr, "e_mech": e_me, "d_w": d_w,
-                "e_harm": e_h, "residual": e_in - e_cs - e_cr - e_me - d_w - e_h, "e_fe": e_fe}
+                "e_harm": e_h, "residual": res - e_fe if self._fe else res, "e_fe": e_fe}
 
     # --- stepping ----------------------------------------------------------------------------
 
@@ -988,19 +1021,20 @@ class IMPlant:
         mech = self.mechanics
         self._W0 = self._W  # stored energies are evaluated lazily (power_balance, stored_energy)
         self._W = None
-        self._start = (self._is, self._pr)
-        if (self._linear and not self._leak and not self._harm and self.hold == "ab"
-                and mech.speed_constant_on(t0, t1)):
+        self._start = (self._is, self._pr, self._pm)
+        if (self._linear and not self._leak and not self._harm and not self._fe
+                and self.hold == "ab" and mech.speed_constant_on(t0, t1)):
             self._step_exact(u0, u1, mech.omega_at(t0))
         else:
             edges = (t0, *mech.breakpoints(t0, t1), t1)
             acc = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+            segment = self._fe_segment if self._fe else self._rk4_segment
             for ta, tb in zip(edges, edges[1:]):
-                self._rk4_segment(u0, u1, ta, tb, acc)
+                segment(u0, u1, ta, tb, acc)
             if mech.imposed:
                 self.omega_m = mech.omega_at(t1)
             self._last = ("done", tuple(acc))
-            self.last_path = "rk4"
+            self.last_path = "exprb" if self._fe else "rk4"
         self.t_ns = t1
 
     # --- exact path (linear, no harmonics, αβ hold, constant speed) ---------------------------
@@ -1277,3 +1311,130 @@ class IMPlant:
         self._is = (i_a, i_b)
         self.theta_m = x4
         self.omega_m = x5
+
+    # --- iron-loss path (params.iron_loss): exponential Rosenbrock, Psi_m a state -------------
+
+    def _fe_segment(self, u0: float, u1: float, ta: int, tb: int, acc: list) -> None:
+        """One breakpoint-free segment with the R_Fe branch (module docstring, "Iron-loss
+        branch"): exprb32 on ``x = (Psi_s, Psi_r, Psi_m, theta_m, omega_m, tau)`` with the exact
+        Jacobian; the energy terms are the integrals of the power terms' second-order Taylor
+        forms along the linearized flow of each substep (Van Loan's Gramian)."""
+        p = self.params
+        n_p, R_s, R_r, R_fe = p.n_p, p.R_s, p.R_r, p.R_fe
+        g_s, g_r = 1.0 / p.L_s_sigma, 1.0 / p.L_r_sigma
+        c = g_s + g_r
+        k_t = 1.5 * n_p * g_r  # tau_M = -3/2 n_p Psi_r x i_r = k_t Psi_r x Psi_m
+        mech = self.mechanics
+        imposed = mech.imposed
+        v_a, slope = mech.affine(ta, tb)  # imposed: speed; inertia: load torque
+        J_m, fr = (1.0, 0.0) if imposed else (mech.J, mech.friction)
+        ua, ub = u0, u1
+
+        def f(x, jac: bool):
+            """dx/dt; with ``jac`` also the Jacobian (9, 9) and the power terms' quadratic forms
+            Q (5, 10, 10) in ``z = (x' - x, 1)``: e_in, e_cu_s, e_cu_r, e_mech, e_fe."""
+            sa, sb, ra, rb, ma, mb, _, om, tau = x
+            isa, isb = g_s * (sa - ma), g_s * (sb - mb)
+            ira, irb = g_r * (ra - ma), g_r * (rb - mb)
+            mm = math.hypot(ma, mb)
+            sec, inc = _mag_sec_inc(p, mm)
+            fa, fb = isa + ira - sec * ma, isb + irb - sec * mb  # i_Fe = i_s + i_r - i_mag
+            tq = k_t * (ra * mb - rb * ma)
+            w = n_p * om
+            dom = slope if imposed else (tq - (v_a + slope * tau) - fr * om) / J_m
+            F = np.array((ua - R_s * isa, ub - R_s * isb, -R_r * ira - w * rb, -R_r * irb + w * ra,
+                          R_fe * fa, R_fe * fb, om, dom, 1.0))
+            if not jac:
+                return F
+            t = (inc - sec) / (mm * mm) if mm > 0.0 else 0.0
+            k11, k12, k22 = c + sec + t * ma * ma, t * ma * mb, c + sec + t * mb * mb  # -di_Fe/dm
+            A = np.zeros((9, 9))
+            A[0, 0] = A[1, 1] = -R_s * g_s
+            A[0, 4] = A[1, 5] = R_s * g_s
+            A[2, 2] = A[3, 3] = -R_r * g_r
+            A[2, 4] = A[3, 5] = R_r * g_r
+            A[2, 3], A[3, 2], A[2, 7], A[3, 7] = -w, w, -n_p * rb, n_p * ra
+            A[4, 0] = A[5, 1] = R_fe * g_s
+            A[4, 2] = A[5, 3] = R_fe * g_r
+            A[4, 4], A[4, 5], A[5, 4], A[5, 5] = -R_fe * k11, -R_fe * k12, -R_fe * k12, -R_fe * k22
+            A[6, 7] = 1.0
+            dtq = np.array((0.0, 0.0, k_t * mb, -k_t * ma, -k_t * rb, k_t * ra, 0.0, 0.0, 0.0))
+            if not imposed:
+                A[7] = dtq / J_m
+                A[7, 7], A[7, 8] = -fr / J_m, -slope / J_m
+            # currents as affine maps of z: i_s, i_r exact, i_Fe linearized
+            C_s, C_r, C_f = np.zeros((3, 2, 10))
+            C_s[0, 0] = C_s[1, 1] = g_s
+            C_s[0, 4] = C_s[1, 5] = -g_s
+            C_s[:, 9] = isa, isb
+            C_r[0, 2] = C_r[1, 3] = g_r
+            C_r[0, 4] = C_r[1, 5] = -g_r
+            C_r[:, 9] = ira, irb
+            C_f[0, 0] = C_f[1, 1] = g_s
+            C_f[0, 2] = C_f[1, 3] = g_r
+            C_f[:, 4:6] = ((-k11, -k12), (-k12, -k22))
+            C_f[:, 9] = fa, fb
+            Q = np.zeros((5, 10, 10))
+            lin = 0.75 * (ua * C_s[0] + ub * C_s[1])      # p_in = 3/2 u.i_s (affine), halved
+            Q[0, 9] += lin
+            Q[0, :, 9] += lin
+            Q[1] = 1.5 * R_s * C_s.T @ C_s
+            Q[2] = 1.5 * R_r * C_r.T @ C_r
+            Q[4] = 1.5 * R_fe * C_f.T @ C_f
+            # p_mech = tau_M omega_M to second order: tq om + om dtq.d + tq d_om
+            # + om k_t (d_r x d_m) + d_om dtq.d
+            lin = 0.5 * om * np.append(dtq, 0.0)
+            lin[7] += 0.5 * tq
+            Q[3, 9] += lin
+            Q[3, :, 9] += lin
+            Q[3, 9, 9] = tq * om
+            Q[3, 2, 5] = Q[3, 5, 2] = 0.5 * om * k_t
+            Q[3, 3, 4] = Q[3, 4, 3] = -0.5 * om * k_t
+            Q[3, 7, :9] += 0.5 * dtq
+            Q[3, :9, 7] += 0.5 * dtq
+            return F, A, Q
+
+        T = (tb - ta) * 1e-9
+        sa, sb = self._ps
+        ra, rb = self._pr
+        ma, mb = self._pm
+        x = np.array((sa, sb, ra, rb, ma, mb, self.theta_m, v_a if imposed else self.omega_m,
+                      0.0))
+        F, A, Q = f(x, True)
+        # substep count: the RK4 rule's rotation rates and leakage eigenvalue (the R_Fe
+        # eigenvalue is in the exponential, exact for the linearized system)
+        w_el = n_p * (abs(x[7]) + abs(F[7]) * T)
+        r2 = ra * ra + rb * rb
+        rho_dot = abs(ra * F[3] - rb * F[2]) / r2 if r2 > 0.0 else 0.0
+        s2 = sa * sa + sb * sb
+        sig_dot = abs(sa * F[1] - sb * F[0]) / s2 if s2 > 0.0 else 0.0
+        n = rk4_substeps(T * max(w_el, rho_dot, sig_dot, self._lam_leak) / _EXPRB_H)
+        h = T / n
+        V = np.zeros((20, 20))   # Van Loan: [[-At, z0 z0'], [0, At']] h, At = [[A, F], [0, 0]]
+        M3 = np.zeros((12, 12))  # [[hA, 2hD, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1], [0, 0, 0, 0]]
+        M3[9, 10] = M3[10, 11] = 1.0
+        e = np.zeros(5)
+        for j in range(n):
+            if j:
+                F, A, Q = f(x, True)
+            V[:9, :9] = -h * A
+            V[:9, 9] = -h * F
+            V[10:19, 10:19] = h * A.T
+            V[19, 10:19] = h * F
+            V[9, 19] = h                                 # z0 = (0, ..., 0, 1)
+            E = expm(V)
+            eAt = E[10:, 10:].T                          # expm(At h)
+            e += np.einsum("kij,ij->k", Q, eAt @ E[:10, 10:])  # ∫ z'Qz dt, Gramian eAt G1
+            U = x + eAt[:9, 9]                           # x + h phi1(hA) F
+            M3[:9, :9] = h * A
+            M3[:9, 9] = 2.0 * h * (f(U, False) - F - A @ (U - x))
+            x = U + expm(M3)[:9, 11]                     # + 2h phi3(hA) (g(U) - g(x))
+        for k in range(5):
+            acc[k] += float(e[k])
+        sa, sb, ra, rb, ma, mb = (float(v) for v in x[:6])
+        self._ps = (sa, sb)
+        self._pr = (ra, rb)
+        self._pm = (ma, mb)
+        self._is = (g_s * (sa - ma), g_s * (sb - mb))
+        self.theta_m = float(x[6])
+        self.omega_m = float(x[7])
