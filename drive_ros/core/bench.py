@@ -76,7 +76,7 @@ def im_params(sc: dict) -> IMParams:
     curve = MagnetizingCurve(a=sat["a"], k=sat["k"]) if sat["enabled"] else None
     leakage = LeakageSaturation(leak["i_knee"], leak["ratio"]) if leak["enabled"] else None
     return IMParams(saturation=curve, harmonics=_harmonics(sc), leakage=leakage,
-                    **_rated(m["params"]))
+                    iron_loss=m["iron_loss"]["enabled"], **_rated(m["params"]))
 
 
 def machine_params(sc: dict):
@@ -103,7 +103,8 @@ def controller_params(sc: dict):
     if kind == "im":
         p, f = im_params(sc), sc["controller"]["im"]["scale"]
         L_m = p.L_m * f["L_m"]
-        return replace(p, saturation=None, harmonics=(), leakage=None, R_s=p.R_s * f["R_s"],
+        return replace(p, saturation=None, harmonics=(), leakage=None, iron_loss=False,
+                       R_s=p.R_s * f["R_s"],
                        R_r=p.R_r * f["R_r"], L_m=L_m,
                        L_s=L_m + p.L_s_sigma * f["L_sigma"], L_r=L_m + p.L_r_sigma * f["L_sigma"])
     if kind == "synrm":
@@ -288,7 +289,8 @@ class PlantStage:
     def _im_records(self, t: int, a: dict) -> list[Record]:
         """True rotor flux and the energy account over [0, t_k) (J): ``energy_in`` = (electrical
         input ∫3/2 u·i, air-gap power to the shaft ∫τω, stored magnetic energy at t_k),
-        ``energy_loss`` = (stator copper, rotor copper, iron loss estimate with R_Fe)."""
+        ``energy_loss`` = (stator copper, rotor copper, iron loss: the estimate with R_Fe, or
+        with ``machine.im.iron_loss`` the R_Fe branch's dissipation)."""
         e = self.energy
         return [("psi_r_ab", t, (float(a["psi_r_ab"][0]), float(a["psi_r_ab"][1]),
                                  float(a["psi_r"]))),

@@ -358,7 +358,8 @@ SCHEMA: dict[str, Any] = {
                 "L_r": _pos(0.255, "H", "rotor self-inductance", lo=HENRY),
                 "L_m": _pos(0.245, "H", "magnetizing inductance (secant at psi_rated)", lo=HENRY),
                 "n_p": F("int", 1, lo=1, hi=100, unit="–", doc="pole pairs"),
-                "R_fe": _pos(1400.0, "Ω", "iron-loss resistance (energy account)", lo=1e-3),
+                "R_fe": _pos(1400.0, "Ω", "iron-loss resistance (optimizer, energy account, "
+                             "machine.im.iron_loss)", lo=1e-3),
                 "i_rated": _pos(7.0, "A", "rated current (peak)", lo=AMP),
                 "tau_rated": _pos(7.4, "N·m", "rated torque"),
                 "speed_rated_rpm": _pos(2840.0, "rpm", "rated speed"),
@@ -380,6 +381,12 @@ SCHEMA: dict[str, Any] = {
                                "both branches", lo=AMP, hi=1e4),
                 "ratio": F("float", 0.6, lo=0.05, hi=1.0, unit="–",
                            doc="saturated over unsaturated incremental leakage inductance"),
+            },
+            "iron_loss": {
+                "enabled": F("bool", False, doc="iron-loss resistance machine.im.params.R_fe in "
+                             "parallel to the magnetizing branch of the plant (T circuit; "
+                             "drive_ros.core.im, 'Iron-loss branch'); the controllers keep their "
+                             "model without it"),
             },
         },
         "synrm": {  # synchronous reluctance machine, drive_ros.core.synrm (assumed values)
@@ -947,7 +954,14 @@ def _check_machine(sc: dict) -> None:
         if sc["protection"]["safe_state"] == "open_circuit":
             raise ScenarioError("protection.safe_state", "open_circuit is not modelled with "
                                 "machine.saturation_q")
+    if kind != "im" and sc["machine"]["im"]["iron_loss"]["enabled"]:
+        raise ScenarioError("machine.im.iron_loss.enabled", "only for machine.type im")
     if kind == "im":
+        m = sc["machine"]
+        if m["im"]["iron_loss"]["enabled"] and (m["harmonics"]
+                                                or m["im"]["leakage_saturation"]["enabled"]):
+            raise ScenarioError("machine.im.iron_loss.enabled", "is not modelled together with "
+                                "machine.harmonics or machine.im.leakage_saturation")
         im = sc["controller"]["im"]
         if im["optimizer"]["mode"] != "off" and not (sc["controller"]["type"] == "deadbeat"
                                                      and im["flux_control"]):
@@ -1074,7 +1088,8 @@ def _check_work(sc: dict) -> None:
     m = sc["machine"]  # exact: the plant integrates a period of constant speed without RK4
     if kind == "im":
         exact = not (m["harmonics"] or m["im"]["saturation"]["enabled"]
-                     or m["im"]["leakage_saturation"]["enabled"]) and inv["hold"] == "ab"
+                     or m["im"]["leakage_saturation"]["enabled"]
+                     or m["im"]["iron_loss"]["enabled"]) and inv["hold"] == "ab"
     else:
         exact = kind == "pmsm" and not m["saturation_q"]["enabled"]
     if load["mode"] == "speed":

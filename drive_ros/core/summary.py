@@ -234,7 +234,8 @@ def energy_summary(sc: dict, signals: dict) -> dict:
     electrical input, shaft (air-gap) energy, stator/rotor copper and iron losses, the
     controllable losses (their sum, the quantity of (6.8)), the change of stored magnetic energy,
     the kinetic energy at the end (½Jω², inertia load) and the balance residual
-    input − losses(copper) − shaft − Δ magnetic (iron loss is an estimate outside the dynamics)."""
+    input − losses(copper) − shaft − Δ magnetic (iron loss is an estimate outside the dynamics;
+    with ``machine.im.iron_loss`` it is the R_Fe branch's dissipation and in the balance)."""
     if "energy_in" not in signals:
         return {"error": "no energy account recorded (machine.type: im)"}
     e_in, e_loss = signals["energy_in"], signals["energy_loss"]
@@ -243,7 +244,8 @@ def energy_summary(sc: dict, signals: dict) -> dict:
     d_mag = float(e_in["z"][-1] - e_in["z"][0])
     out = {"input_J": inp, "shaft_J": shaft, "copper_stator_J": cu_s, "copper_rotor_J": cu_r,
            "iron_J": fe, "controllable_losses_J": cu_s + cu_r + fe, "magnetic_change_J": d_mag,
-           "residual_J": inp - cu_s - cu_r - shaft - d_mag}
+           "residual_J": inp - cu_s - cu_r - shaft - d_mag
+           - (fe if sc["machine"]["im"]["iron_loss"]["enabled"] else 0.0)}
     if sc["load"]["mode"] == "inertia" and "rotor_state" in signals:
         w = signals["rotor_state"]["velocity"]
         out["kinetic_end_J"] = 0.5 * sc["load"]["J"] * float(w[-1]) ** 2
