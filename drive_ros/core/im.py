@@ -753,6 +753,30 @@ def _stored_energy(p: IMParams, i_a, i_b, j_a, j_b, m) -> float:
                   + 0.5 * p.L_r_sigma * (j_a * j_a + j_b * j_b) + p.magnetizing_energy(m))
 
 
+def _flow_gram(At: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """``expm(At h)`` and the Gramian ``∫_0^h z(t) z(t)' dt`` of ``z(t) = expm(At t) e`` (``e`` the
+    last unit vector): Van Loan's block exponential ``[[-At, e e'], [0, At']]`` (C. F. Van Loan,
+    "Computing integrals involving the matrix exponential", IEEE TAC 23 (1978)) over
+    ``d = h / 2^k`` with ``||At d||_1 <= 1/2`` (its ``expm(-At d)`` block grows like
+    ``e^(lambda d)`` for the stiff R_Fe eigenvalue ``-lambda``), then ``k`` doublings
+    ``W(2t) = W(t) + Phi(t) W(t) Phi(t)'``, ``Phi(2t) = Phi(t)^2`` (contractions: stable)."""
+    n = At.shape[0]
+    norm = float(np.abs(At).sum(axis=0).max()) * h
+    k = max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0.5 else 0
+    d = h / 2 ** k
+    V = np.zeros((2 * n, 2 * n))
+    V[:n, :n] = -d * At
+    V[n:, n:] = d * At.T
+    V[n - 1, 2 * n - 1] = d
+    E = expm(V)
+    phi = E[n:, n:].T
+    W = phi @ E[:n, n:]
+    for _ in range(k):
+        W = W + phi @ W @ phi.T
+        phi = phi @ phi
+    return phi, W
+
+
 # --- the plant ---------------------------------------------------------------------------------
 
 def _leakage_rate(p: IMParams) -> float:
@@ -1410,21 +1434,17 @@ class IMPlant:
         sig_dot = abs(sa * F[1] - sb * F[0]) / s2 if s2 > 0.0 else 0.0
         n = rk4_substeps(T * max(w_el, rho_dot, sig_dot, self._lam_leak) / _EXPRB_H)
         h = T / n
-        V = np.zeros((20, 20))   # Van Loan: [[-At, z0 z0'], [0, At']] h, At = [[A, F], [0, 0]]
+        At = np.zeros((10, 10))  # the linearized flow of z = (x' - x, 1): [[A, F], [0, 0]]
         M3 = np.zeros((12, 12))  # [[hA, 2hD, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1], [0, 0, 0, 0]]
         M3[9, 10] = M3[10, 11] = 1.0
         e = np.zeros(5)
         for j in range(n):
             if j:
                 F, A, Q = f(x, True)
-            V[:9, :9] = -h * A
-            V[:9, 9] = -h * F
-            V[10:19, 10:19] = h * A.T
-            V[19, 10:19] = h * F
-            V[9, 19] = h                                 # z0 = (0, ..., 0, 1)
-            E = expm(V)
-            eAt = E[10:, 10:].T                          # expm(At h)
-            e += np.einsum("kij,ij->k", Q, eAt @ E[:10, 10:])  # ∫ z'Qz dt, Gramian eAt G1
+            At[:9, :9] = A
+            At[:9, 9] = F
+            eAt, G = _flow_gram(At, h)
+            e += np.einsum("kij,ij->k", Q, G)            # ∫ z'Qz dt = <Q, Gramian>
             U = x + eAt[:9, 9]                           # x + h phi1(hA) F
             M3[:9, :9] = h * A
             M3[:9, 9] = 2.0 * h * (f(U, False) - F - A @ (U - x))
