@@ -20,7 +20,8 @@ as reproduced). The check follows from the entry:
 - ``relative_to: OTHER``: the ratio ours/ours(OTHER) against the seed's value/value(OTHER), as a
   point check (where only a ratio is comparable);
 - ``order: GROUP``: one row per group, ✔ when ours ranks the members as the seed's values (or
-  ranks, ``ordinal``) do.
+  ranks, ``ordinal``) do. A group of variants (all its members variants) is shown beside the
+  group of their bases.
 
 A metric that is null (the data did not determine it), missing from the summary or not a number
 is a ✘, and the "ours" column says which.
@@ -274,9 +275,8 @@ def check_seed_values(scenarios: list[dict]) -> None:
             bad("model", "only for class misprint")
         if e["ordinal"] and e["order"] is None:
             bad("ordinal", "a rank needs an order group")
-        if sc["variant_of"] and (e["relative_to"] is not None or e["order"] is not None):
-            bad("order" if e["order"] is not None else "relative_to",
-                "a variant's rows compare with its base scenario's, not in groups or ratios")
+        if sc["variant_of"] and e["relative_to"] is not None:
+            bad("relative_to", "a variant's rows compare with its base scenario's, not in ratios")
         if e["relative_to"] is not None:
             other = by_name.get(e["relative_to"])
             if other is None:
@@ -298,6 +298,8 @@ def check_seed_values(scenarios: list[dict]) -> None:
             raise scenario_mod.ScenarioError(where, "members need the same key and class")
         if len({m[2]["value"] for m in members}) != len(members):
             raise scenario_mod.ScenarioError(where, "the seed's values (ranks) must differ")
+        if len({bool(m[0]["variant_of"]) for m in members}) != 1:
+            raise scenario_mod.ScenarioError(where, "members are all variants or none")
 
 
 def comparisons(scenarios: list[dict], results: dict[str, dict]) -> list[dict]:
@@ -532,7 +534,9 @@ def _variant_table(scenarios: list[dict], rows: list[dict]) -> list[str]:
     variants = [sc for sc in scenarios if sc["variant_of"]]
     if not variants:
         return []
-    base_rows = {(r["scenario"], r["key"]): r for r in rows if isinstance(r["scenario"], str)}
+    base_rows = {(r["scenario"] if isinstance(r["scenario"], str) else tuple(sorted(r["scenario"])),
+                  r["key"]): r for r in rows}
+    by_name = {sc["name"]: sc for sc in scenarios}
     lines = ["### With and without bench mechanisms", "",
              "Variants switch on one mechanism the seed's bench had and the emulation leaves out "
              "by default, or leave out one calibration (the variant's description names it, "
@@ -548,6 +552,16 @@ def _variant_table(scenarios: list[dict], rows: list[dict]) -> list[str]:
                          f"{_cell(_seed(r))} | {_cell(_ours(b)) if b else 'no such row'} | "
                          f"{b['mark'] if b else '–'} | {_cell(_ours(r))} | {r['mark']} | "
                          f"{_cell(sc['description'].split(' Base: ')[0])} |")
+    for r in rows:  # variant ordering groups beside their bases' group
+        if not r["variant_of"] or isinstance(r["scenario"], str):
+            continue
+        bases = [by_name[n]["variant_of"] if n in by_name else n for n in r["scenario"]]
+        b = base_rows.get((tuple(sorted(bases)), r["key"]))
+        mech = by_name[r["scenario"][0]]["description"].split(" Base: ")[0]
+        lines.append(f"| {', '.join(bases)} | {', '.join(r['scenario'])} | `{r['quantity']}` | "
+                     f"{_cell(_seed(r))} | {_cell(_ours_side(b)) if b else 'no such row'} | "
+                     f"{b['mark'] if b else '–'} | {_cell(_ours_side(r))} | {r['mark']} | "
+                     f"{_cell(mech)} |")
     return lines + [""]
 
 

@@ -236,3 +236,38 @@ def test_a_variant_is_shown_beside_its_base_and_not_counted():
                                                "40.4", "31", "40")
     assert (mark_b, mark_v) == ("✘", "✔") and "interlocking time" in mech
     assert report.headline(rows)["misprint"]["total"] == 1   # the variant's row is not counted
+
+
+def test_a_variant_ordering_group_is_shown_beside_its_bases_group():
+    """The three Fig. 6.6 iron-loss variants form their own ordering group; the report shows it
+    beside the bases' group (not counted), and a group that mixes variants and bases is
+    rejected."""
+    names = ["fig6_6a_im_dynamic_torque_step_3_7Nm", "fig6_6b_im_steady_state_torque_step_3_7Nm",
+             "fig6_6c_im_rated_torque_step_3_7Nm"]
+    bases = [scenario.load(SCENARIOS / f"{n}.yaml") for n in names]
+    variants = [scenario.load(SCENARIOS / f"{n}_iron_loss.yaml") for n in names]
+    # ours: bases rated < steady < dynamic (✘), variants in the seed's order rated < dyn < steady
+    losses = dict(zip(names, (67.6, 49.1, 30.2)))
+    losses.update({f"{n}_iron_loss": v for n, v in zip(names, (38.0, 40.0, 27.0))})
+    results = {n: {"name": n, "figure": "x.png", "error": None, "seconds": 0,
+                   "summary": {"step": {"error": "x"}, "energy": {"input_J": v, "controllable_losses_J": v}}}
+               for n, v in losses.items()}
+    scs = bases + variants
+    report.check_seed_values(scs)
+    rows = report.comparisons(scs, results)
+    md = report.markdown(scs, results, rows, {"jobs": 1, "wall_time_s": 0.1})
+    table = _table(md, "| base scenario | variant |", "### With and without bench mechanisms")
+    group = [r for r in table if "," in r[0]]
+    assert len(group) == 1
+    b, v, q, seed, ours_b, mark_b, ours_v, mark_v, mech = group[0]
+    assert b.split(", ") == [names[2], names[0], names[1]]  # in the seed's order 27.5 < 37 < 39
+    assert v.split(", ") == [f"{n}_iron_loss" for n in (names[2], names[0], names[1])]
+    assert (mark_b, mark_v) == ("✘", "✔") and "iron-loss branch" in mech
+    assert ours_b.index(names[2]) < ours_b.index(names[1]) < ours_b.index(names[0])
+    order_rows = [r for r in rows if r["check"] == "order"]
+    assert len(order_rows) == 2 and sum(bool(r["variant_of"]) for r in order_rows) == 1
+    assert report.headline(rows)["prediction"]["total"] == 4  # 3 bases' losses_J + 1 ordering
+    mixed = [bases[0], bases[1], {**variants[2], "seed_values": {
+        "energy.controllable_losses_J": {**bases[2]["seed_values"]["energy.controllable_losses_J"]}}}]
+    with pytest.raises(scenario.ScenarioError, match="all variants or none"):
+        report.check_seed_values(mixed)

@@ -31,4 +31,5 @@ references:
   torque: [[0.0, 0.0], [0.05, 1.0]]
 metrics: {signal: torque, energy: true, analysis: true}
 seed_values:
+  energy.controllable_losses_J: {value: 9, order: "Fig. 6.5: controllable losses, 0 → 1.0 N·m, with the iron-loss branch", class: prediction, note: "seed: bench measurement on the saturating machine; the figure is about this ordering"}
   losses_J: {path: energy.controllable_losses_J, value: 9, rel_tol: 0.1, class: prediction, note: "seed: 9 J measured; the tolerance keeps the bands of the compared cases apart (a wider band would pass a wrong ordering); duration 0.3 s (the energy window; the seed does not state its own) calibrated on fig6_5c"}

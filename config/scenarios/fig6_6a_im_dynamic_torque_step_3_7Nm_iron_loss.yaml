@@ -31,4 +31,5 @@ references:
   torque: [[0.0, 0.0], [0.05, 3.7]]
 metrics: {signal: torque, energy: true}
 seed_values:
+  energy.controllable_losses_J: {value: 37, order: "Fig. 6.6: controllable losses, 0 → 3.7 N·m, with the iron-loss branch", class: prediction, note: "seed: bench measurement on the saturating machine; the figure is about this ordering"}
   losses_J: {path: energy.controllable_losses_J, value: 37, rel_tol: 0.025, class: prediction, note: "seed: 37 J measured; the tolerance keeps the bands of the compared cases apart (a wider band would pass a wrong ordering); duration 0.3 s (the energy window; the seed does not state its own) calibrated on fig6_5c"}

@@ -66,13 +66,45 @@ the **tangential** inductance there is ``L^T = L_m (1 + a) / (1 + (k + 1) a)``. 
 153.1 mH``. Fig. 2.6 is a sketch without numbers; these values are our choice (a typical knee at
 rated flux), not identified data.
 
-Iron loss: ``R_fe`` is **not** part of the dynamics (a parallel R_Fe branch across the magnetizing
-inductance adds a state with eigenvalue ≈ R_Fe/(L_ss || L_rs) ≈ 2.8e5 1/s). The plant reports an
+Iron loss, by default: ``R_fe`` is **not** part of the dynamics. The plant reports an
 a-posteriori iron loss ``P_Fe = 3/2 |u_m|^2 / R_fe`` with the magnetizing voltage
 ``u_m = dPsi_m/dt`` of the model, which is outside the energy balance
 (see :meth:`IMPlant.power_balance`).
 In steady state ``|u_m| = omega_s |Psi_m|`` (stator frequency), whereas (6.7) approximates it by
 ``n_p omega_M (L_m/L_r) Psi_rd``.
+
+Iron-loss branch (``IMParams.iron_loss``, off by default)
+---------------------------------------------------------
+The seed's loss model (section 6.1, (6.3) with ``k_e = 1/R_m`` and (6.7)): stator eddy-current
+loss ``3/2 k_e omega_s^2 |Psi|^2``, "in the T equivalent circuit the iron loss resistance is
+parallel to the mutual inductance"; hysteresis and rotor iron losses neglected. A **constant**
+``R_Fe`` (Table B.2: 1400 Ω) across the magnetizing branch dissipates exactly
+``3/2 |u_m|^2 / R_Fe = 3/2 omega_s^2 |Psi_m|^2 / R_Fe`` in steady state, the eddy-current law
+(6.3) (losses ∝ frequency² × flux²); (6.7) is this with ``omega_s ≈ n_p omega_M`` and
+``|Psi_m| ≈ (L_m/L_r) Psi_rd``. The standard model of the branch in the dynamics is E. Levi,
+"Impact of iron loss on behavior of vector controlled induction machines", IEEE Trans. Ind.
+Appl. 31 (6), 1995 (stator frame here)::
+
+    i_s + i_r = i_mag(Psi_m) + i_Fe,   dPsi_m/dt = u_m = R_Fe i_Fe
+    Psi_s = L_ss i_s + Psi_m,  Psi_r = L_rs i_r + Psi_m,  (2.12), (2.13) unchanged
+    tau_M = -3/2 n_p Psi_r x i_r = 3/2 n_p Psi_m x (i_s - i_Fe)
+
+so ``Psi_m`` becomes a state: ``dPsi_m/dt = R_Fe (Psi_s/L_ss + Psi_r/L_rs - Psi_m (1/L_ss +
+1/L_rs) - i_mag(Psi_m))``, a stiff mode with eigenvalue ``-R_Fe (1/L_ss + 1/L_rs + di_mag/dpsi)``
+≈ -2.9e5 1/s (36/T_s at 8 kHz), with main-flux saturation as above. The iron current makes no
+torque (it does not link the rotor). Energy: ``3/2 u_s·i_s = 3/2 (R_s|i_s|² + R_r|i_r|² +
+R_Fe|i_Fe|²) + tau_M omega_M + dW/dt`` with the same ``W``; ``e_fe`` is then the branch's
+dissipation and in the balance. Not combined with leakage saturation, flux harmonics or the dq
+hold (rejected). The controllers and the optimizer keep their model without the branch.
+
+Integration (:meth:`IMPlant._fe_segment`): the exponential Rosenbrock method ``exprb32``
+(M. Hochbruck, A. Ostermann, "Exponential integrators", Acta Numerica 19 (2010), section 2.4;
+order 3, the linearized flow exact, so the stiff mode is integrated without a step limit) on
+``(Psi_s, Psi_r, Psi_m, theta_m, omega_m, t)`` with the exact Jacobian, substeps by the RK4 rule
+below; the energy terms are the integrals of the power terms' second-order Taylor forms along
+each substep's linearized flow (a Gramian, :func:`_flow_gram`). Against Radau (rtol 1e-12) the
+fluxes agree to ≈ 3e-11 Vs, the energy terms to ≈ 2e-6 of their size (test/test_im_iron_loss.py).
+One period costs ≈ 2.5 ms (8 substeps at 125 µs) instead of ≈ 0.1 ms.
 
 Integration of one sampling period under a held voltage (:class:`IMPlant`):
 
@@ -1008,7 +1040,9 @@ class IMPlant:
         docstring; 0 without harmonics),
         ``residual`` = e_in - e_cu_s - e_cu_r - e_mech - d_w - e_harm (zero up to the integration
         error), and ``e_fe`` = ∫ 3/2 |dPsi_m/dt|² / R_fe dt, the iron loss estimate, which is
-        **not** in the balance (R_fe is not in the dynamics). All zero before the first step.
+        **not** in the balance (R_fe is not in the dynamics); with ``params.iron_loss`` it is the
+        branch's dissipation ∫ 3/2 R_fe |i_Fe|² dt and the residual subtracts it. All zero before
+        the first step.
         """
         if self._last is None:
             e = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
