@@ -250,7 +250,8 @@ def test_a_variant_ordering_group_is_shown_beside_its_bases_group():
     losses = dict(zip(names, (67.6, 49.1, 30.2)))
     losses.update({f"{n}_iron_loss": v for n, v in zip(names, (38.0, 40.0, 27.0))})
     results = {n: {"name": n, "figure": "x.png", "error": None, "seconds": 0,
-                   "summary": {"step": {"error": "x"}, "energy": {"input_J": v, "controllable_losses_J": v}}}
+                   "summary": {"step": {"error": "x"},
+                               "energy": {"input_J": v, "controllable_losses_J": v}}}
                for n, v in losses.items()}
     scs = bases + variants
     report.check_seed_values(scs)
@@ -267,7 +268,8 @@ def test_a_variant_ordering_group_is_shown_beside_its_bases_group():
     order_rows = [r for r in rows if r["check"] == "order"]
     assert len(order_rows) == 2 and sum(bool(r["variant_of"]) for r in order_rows) == 1
     assert report.headline(rows)["prediction"]["total"] == 4  # 3 bases' losses_J + 1 ordering
-    mixed = [bases[0], bases[1], {**variants[2], "seed_values": {
-        "energy.controllable_losses_J": {**bases[2]["seed_values"]["energy.controllable_losses_J"]}}}]
+    entry = bases[2]["seed_values"]["energy.controllable_losses_J"]
+    mixed = [bases[0], bases[1],
+             {**variants[2], "seed_values": {"energy.controllable_losses_J": entry}}]
     with pytest.raises(scenario.ScenarioError, match="all variants or none"):
         report.check_seed_values(mixed)

@@ -103,7 +103,8 @@ order 3, the linearized flow exact, so the stiff mode is integrated without a st
 ``(Psi_s, Psi_r, Psi_m, theta_m, omega_m, t)`` with the exact Jacobian, substeps by the RK4 rule
 below; the energy terms are the integrals of the power terms' second-order Taylor forms along
 each substep's linearized flow (a Gramian, :func:`_flow_gram`). Against Radau (rtol 1e-12) the
-fluxes agree to ≈ 3e-11 Vs, the energy terms to ≈ 2e-6 of their size (test/test_im_iron_loss.py).
+fluxes agree to ≈ 3e-11 Vs, the energy terms to ≈ 2e-6 of their size
+(test/test_im_iron_loss.py).
 One period costs ≈ 2.5 ms (8 substeps at 125 µs) instead of ≈ 0.1 ms.
 
 Integration of one sampling period under a held voltage (:class:`IMPlant`):
@@ -786,9 +787,9 @@ def _stored_energy(p: IMParams, i_a, i_b, j_a, j_b, m) -> float:
 
 
 def _flow_gram(At: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
-    """``expm(At h)`` and the Gramian ``∫_0^h z(t) z(t)' dt`` of ``z(t) = expm(At t) e`` (``e`` the
-    last unit vector): Van Loan's block exponential ``[[-At, e e'], [0, At']]`` (C. F. Van Loan,
-    "Computing integrals involving the matrix exponential", IEEE TAC 23 (1978)) over
+    """``expm(At h)`` and the Gramian ``∫_0^h z(t) z(t)' dt`` of ``z(t) = expm(At t) e``
+    (``e`` the last unit vector): Van Loan's block exponential ``[[-At, e e'], [0, At']]``
+    (C. F. Van Loan, "Computing integrals involving the matrix exponential", IEEE TAC 23 (1978)) over
     ``d = h / 2^k`` with ``||At d||_1 <= 1/2`` (its ``expm(-At d)`` block grows like
     ``e^(lambda d)`` for the stiff R_Fe eigenvalue ``-lambda``), then ``k`` doublings
     ``W(2t) = W(t) + Phi(t) W(t) Phi(t)'``, ``Phi(2t) = Phi(t)^2`` (contractions: stable)."""

@@ -234,8 +234,9 @@ def energy_summary(sc: dict, signals: dict) -> dict:
     electrical input, shaft (air-gap) energy, stator/rotor copper and iron losses, the
     controllable losses (their sum, the quantity of (6.8)), the change of stored magnetic energy,
     the kinetic energy at the end (½Jω², inertia load) and the balance residual
-    input − losses(copper) − shaft − Δ magnetic (iron loss is an estimate outside the dynamics;
-    with ``machine.im.iron_loss`` it is the R_Fe branch's dissipation and in the balance)."""
+    input − losses(copper) − shaft − Δ magnetic (iron loss is an estimate outside the
+    dynamics; with ``machine.im.iron_loss`` it is the R_Fe branch's dissipation and in the
+    balance)."""
     if "energy_in" not in signals:
         return {"error": "no energy account recorded (machine.type: im)"}
     e_in, e_loss = signals["energy_in"], signals["energy_loss"]
