@@ -789,8 +789,8 @@ def _stored_energy(p: IMParams, i_a, i_b, j_a, j_b, m) -> float:
 def _flow_gram(At: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
     """``expm(At h)`` and the Gramian ``∫_0^h z(t) z(t)' dt`` of ``z(t) = expm(At t) e``
     (``e`` the last unit vector): Van Loan's block exponential ``[[-At, e e'], [0, At']]``
-    (C. F. Van Loan, "Computing integrals involving the matrix exponential", IEEE TAC 23 (1978)) over
-    ``d = h / 2^k`` with ``||At d||_1 <= 1/2`` (its ``expm(-At d)`` block grows like
+    (C. F. Van Loan, "Computing integrals involving the matrix exponential", IEEE TAC 23
+    (1978)) over ``d = h / 2^k`` with ``||At d||_1 <= 1/2`` (its ``expm(-At d)`` block grows like
     ``e^(lambda d)`` for the stiff R_Fe eigenvalue ``-lambda``), then ``k`` doublings
     ``W(2t) = W(t) + Phi(t) W(t) Phi(t)'``, ``Phi(2t) = Phi(t)^2`` (contractions: stable)."""
     n = At.shape[0]
