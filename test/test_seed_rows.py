@@ -199,9 +199,11 @@ def test_every_disagreement_of_the_readme_has_a_row(name, key):
 def test_a_selection_gets_the_scenarios_its_rows_need():
     names = [f.stem for f in report.select(SCENARIOS, "fig4_12b")]
     assert names == ["fig4_12a_conv_ping", "fig4_12b_mixed_ping"]
-    names = {f.stem for f in report.select(SCENARIOS, "fig6_9a")}
-    assert names == {"fig6_9a_flywheel_dynamic", "fig6_9b_flywheel_steady_state",
-                     "fig6_9c_flywheel_rated"}
+    trio = {"fig6_9a_flywheel_dynamic", "fig6_9b_flywheel_steady_state", "fig6_9c_flywheel_rated"}
+    assert {f.stem for f in report.select(SCENARIOS, "fig6_9a_*dynamic")} == trio
+    # a variant brings its base and its own ordering group (the variants of the other members)
+    names = {f.stem for f in report.select(SCENARIOS, "fig6_9a_flywheel_dynamic_iron_loss")}
+    assert names == trio | {f"{n}_iron_loss" for n in trio}
     assert [f.stem for f in report.select(SCENARIOS, "fig4_4_conv_2000rpm_harmonics_dead_time")] \
         == ["fig4_4_conv_2000rpm_harmonics", "fig4_4_conv_2000rpm_harmonics_dead_time"]
     assert [f.stem for f in report.select(SCENARIOS, "fig2_8b")] == ["fig2_8b_pi_L_double"]
