@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from drive_ros.core import scenario
+from drive_ros.core.bench import SpeedStage
 from drive_ros.core.control.speed import SpeedPI
 from drive_ros.core.stepper import SignalCollector, run
 from drive_ros.core.summary import cruise_summary
@@ -31,6 +32,10 @@ def test_speed_gains_are_the_symmetric_optimum_on_the_whole_lag(name):
     so = SpeedPI.symmetric_optimum(sc["load"]["J"], T_sigma, T_speed, c["tau_max"])
     assert c["K_p"] == pytest.approx(so.K_p, rel=1e-12)
     assert c["T_i"] == pytest.approx(so.T_i, rel=1e-12)
+    # the bench's default rule (gains left out) includes the lag too
+    auto = SpeedStage(scenario.load(SCENARIOS / f"{name}.yaml",
+                                    ["speed_control.K_p=null", "speed_control.T_i=null"])).pi
+    assert (auto.K_p, auto.T_i) == pytest.approx((so.K_p, so.T_i), rel=1e-12)
 
 
 def _cruise(name: str, *sets: str) -> dict:

@@ -386,8 +386,7 @@ class SpeedStage:
         self.decimation = c["decimation"]
         T_s_speed = self.decimation * sc["T_s"]
         if c["K_p"] is None or c["T_i"] is None:
-            # equivalent delay: speed sampling plus the closed current loop (~4 T_s)
-            T_sigma = T_s_speed + 4.0 * sc["T_s"]
+            T_sigma = self.equivalent_delay(sc)
             so = SpeedPI.symmetric_optimum(sc["load"]["J"], T_sigma, T_s_speed, c["tau_max"])
             K_p = c["K_p"] if c["K_p"] is not None else so.K_p
             T_i = c["T_i"] if c["T_i"] is not None else so.T_i
@@ -404,6 +403,18 @@ class SpeedStage:
         self.external: float | None = None
         self.pending: float | None = None
         self.k = 0
+
+    @staticmethod
+    def equivalent_delay(sc: dict) -> float:
+        """T_σ (s) of the symmetric optimum: speed sampling (``decimation`` T_s), the closed
+        current loop (~4 T_s), and with the IM efficiency optimizer the first-order torque
+        transient (6.23) of time constant 1/λ between τ* and the air-gap torque."""
+        T_sigma = sc["speed_control"]["decimation"] * sc["T_s"] + 4.0 * sc["T_s"]
+        if sc["machine"]["type"] == "im":
+            opt = sc["controller"]["im"]["optimizer"]
+            if opt["mode"] != "off":
+                T_sigma += 1.0 / opt["lam"]
+        return T_sigma
 
     def external_speed(self, value) -> tuple[float | None, str | None]:
         """Queue an external speed reference (rad/s) for the next update: ``(value in effect or
