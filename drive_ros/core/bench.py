@@ -555,20 +555,31 @@ class ControllerStage:
         """IM: field orientation from the flux observer (the frame of every dq record here).
 
         With the efficiency optimizer (chapter 6, Fig. 6.4) the torque request τ* becomes the
-        transient (6.23) and the flux reference its (near-)optimal trajectory, from the
-        observer's flux ψ̃[k|k-1]; both go to the deadbeat flux and current controllers (the
-        torque → i_sq conversion (2.27) with the observed flux raises i_sq while the flux lags,
-        the saturation law of 6.3.1)."""
+        transient (6.23) and the flux reference its (near-)optimal trajectory, started at the
+        observer's flux predicted to the instant the new reference cannot change any more (the
+        flux the deadbeat flux law (4.13) is applied to, Ψ_rd[k+2|k]; starting at ψ̃[k|k-1]
+        instead, three periods before the flux the reference sets, the loop splits into three
+        undamped interleaved ones: a period-3 i_sd chatter); both go to the deadbeat flux and
+        current controllers (the torque → i_sq conversion (2.27) with the observed flux raises
+        i_sq while the flux lags, the saturation law of 6.3.1)."""
+        i_ab = abc_to_ab(np.asarray(i_abc_meas, dtype=float))
         if self.optimizer is not None:
-            psi_obs = float(np.hypot(*self.law.observer.psi_r_ab))
-            psi_ref, tau, info = self.optimizer.step(psi_obs, tau, omega_m)
+            opt, plan = self.optimizer, []
+            tau_opt = opt.torque_next(tau)
+
+            def psi_ref(psi_start: float) -> float:
+                plan.append(opt.step(psi_start, tau, omega_m))
+                return plan[0][0]
+
+            refs = {"tau_ref": tau_opt} if i_q_ref is None else {"i_sq_ref": i_q_ref}
+            u_ab = self.law.step(i_ab, theta_m, omega_m, psi_r_ref=psi_ref, **refs)
+            psi_ref, tau, info = plan[0]
             opt_rec = [("psi_r_opt", t_ns, (info["mu"], float(info["n_iter"]),
                                              info["psi_end"]))]
         else:
             psi_ref, opt_rec = self.refs.psi_r_ref.value(t_ns), []
-        i_ab = abc_to_ab(np.asarray(i_abc_meas, dtype=float))
-        refs = {"tau_ref": tau} if i_q_ref is None else {"i_sq_ref": i_q_ref}
-        u_ab = self.law.step(i_ab, theta_m, omega_m, psi_r_ref=psi_ref, **refs)
+            refs = {"tau_ref": tau} if i_q_ref is None else {"i_sq_ref": i_q_ref}
+            u_ab = self.law.step(i_ab, theta_m, omega_m, psi_r_ref=psi_ref, **refs)
         self.compute_ns.append(time.perf_counter_ns() - start)
         sig = self.law.signals()
         t1 = t_ns + self.T_s_ns

@@ -71,7 +71,9 @@ Per-period use (:class:`EfficiencyOptimizer`)::
     psi_ref_next, tau_ref_next, info = opt.step(psi_obs, tau_ref, omega_m)
 
 once per sampling period: ``psi_obs`` the observed flux magnitude ψ_rd (Vs) at the trajectory's
-start instant, ``tau_ref`` the commanded final torque m1 (N·m), ``omega_m`` the speed (rad/s). The
+start instant (in the bench: the flux the deadbeat flux law (4.13) is applied to, the observer's
+flux predicted to the last instant the new reference cannot change, see
+:meth:`drive_ros.core.control.im_control.IMFieldOrientedController.step`), ``tau_ref`` the commanded final torque m1 (N·m), ``omega_m`` the speed (rad/s). The
 torque transient (6.23) starts at the optimizer's own previous torque reference (or at ``tau_now``,
 e.g. the torque from observed flux and measured current, the seed's m0), so for a constant command
 the recomputed and the open-loop trajectories coincide. It returns the flux and torque references
@@ -469,6 +471,13 @@ class EfficiencyOptimizer:
         """Restart the torque trajectory at ``tau0`` (N·m)."""
         self._tau = float(tau0)
 
+    def torque_next(self, tau_ref: float, tau_now: float | None = None) -> float:
+        """The torque reference (6.23) one period ahead (N·m) that :meth:`step` with the same
+        arguments returns, without a state change (``tau_now`` as in :meth:`step`)."""
+        m0 = self._tau if tau_now is None else float(tau_now)
+        m1 = float(tau_ref)
+        return m1 + (m0 - m1) * self._x_lam
+
     def step(self, psi_obs: float, tau_ref: float, omega_m: float,
              tau_now: float | None = None) -> tuple[float, float, dict]:
         """One period: ``(psi_ref_next, tau_ref_next, info)`` (Vs, N·m, dict) for t = T_s ahead.
@@ -480,14 +489,14 @@ class EfficiencyOptimizer:
         fields.
         """
         p, T_s = self.params, self.T_s
-        m0 = self._tau if tau_now is None else float(tau_now)
         m1 = float(tau_ref)
         if omega_m != self._omega:  # k1..k4, ψ_max(ω) and t_s (6.30) depend on the speed only
             self._omega, k = omega_m, loss_coefficients(p, omega_m)
             t_s = k.t_s if self.t_s is None else self.t_s
             self._at_speed = (k, float(psi_max(p, omega_m)), t_s)
         k, psi_hi, t_s = self._at_speed
-        tau_next = m1 + (m0 - m1) * self._x_lam
+        m0 = self._tau if tau_now is None else float(tau_now)
+        tau_next = self.torque_next(m1, tau_now)
         mu, n_iter = math.nan, 0
         if self.mode == "dynamic":
             plan = plan_flux(k, float(psi_obs), m0, m1, psi_hi, self.lam, self.psi_min, t_s)

@@ -280,6 +280,16 @@ class IMDeadbeatFluxController:
         self._calls = 0              # calls since reset (the estimator needs the compared i_sd,R)
         self._sig = {k: 0.0 for k in self.SIGNALS}
 
+    def flux_start(self, psi_rd: float, i_sd_next: float | None = None) -> float:
+        """The flux (Vs) the law (4.13) of :meth:`step` is applied to: the last one the new i*_sd
+        cannot change, so the reference Ψ*_rd is reached one period after it. Delay
+        compensation: ``Ψ_p = a Ψ̂_rd[k+1|k] + b i_sd[k+1|k]`` (Ψ_rd[k+2]); literal: Ψ̂_rd[k+1|k]."""
+        if not self.delay_compensation:
+            return float(psi_rd)
+        if i_sd_next is None:
+            raise ValueError("delay_compensation=True needs i_sd_next (A)")
+        return self.a * float(psi_rd) + self.b * float(i_sd_next)
+
     def step(self, psi_rd: float, psi_rd_ref: float, i_sd_next: float | None = None) -> float:
         """i*_sd[k] (A) from Ψ̂_rd[k+1|k] (Vs, the observer's prediction) and Ψ*_rd (Vs).
 
@@ -289,13 +299,10 @@ class IMDeadbeatFluxController:
         a, b = self.a, self.b
         lo, hi = self.i_sd_limit
         psi = float(psi_rd)
+        psi_p = self.flux_start(psi, i_sd_next)
         if self.delay_compensation:
-            if i_sd_next is None:
-                raise ValueError("delay_compensation=True needs i_sd_next (A)")
-            psi_p = a * psi + b * float(i_sd_next)
             old, lag = self._iR[0], 2  # issued two calls ago: its current is in Ψ[k+1] - aΨ[k]
         else:
-            psi_p = psi
             old, lag = self._iR[1], 1  # (4.14) as printed: the previous call's
         e = self._e
         if self.estimator and self._calls >= lag:
@@ -419,8 +426,13 @@ class IMFieldOrientedController:
             Mechanical angle (rad); not used (see module docstring).
         omega_m : float
             Mechanical speed ω_M at ``t_k`` (rad/s).
-        psi_r_ref : float, optional
-            Rotor-flux reference Ψ*_rd (Vs); required with ``flux_control=True``.
+        psi_r_ref : float or callable, optional
+            Rotor-flux reference Ψ*_rd (Vs); required with ``flux_control=True``. A callable
+            ``psi_r_ref(ψ_start) -> Ψ*_rd`` (flux control only) is called once with
+            :meth:`IMDeadbeatFluxController.flux_start`, the flux one period before the one
+            Ψ*_rd sets: a trajectory generator (Fig. 6.4) starts there and returns its value one
+            period ahead, so that the flux loop's delay does not split the closed loop into
+            interleaved ones (see the module docstring).
         tau_ref, i_sq_ref : float, optional
             Torque (N·m, by (2.27) with Ψ̂_rd) or q current (A) reference; at most one; neither: 0.
         i_sd_ref : float, optional
@@ -446,6 +458,8 @@ class IMFieldOrientedController:
                 raise ValueError("flux_control=True needs psi_r_ref (Vs)")
             if i_sd_ref is not None:
                 raise ValueError("i_sd_ref is not used with flux_control=True")
+            if callable(psi_r_ref):  # a trajectory started at the flux (4.13) is applied to
+                psi_r_ref = float(psi_r_ref(self.flux.flux_start(psi_rd, float(i_pred[0]))))
             r_d = self.flux.step(psi_rd, psi_r_ref, float(i_pred[0]))
         else:
             r_d = _i_sd_ref(c, psi_r_ref, i_sd_ref)
