@@ -37,12 +37,36 @@ def test_fig6_5_small_step_dynamic_beats_steady_state_beats_rated_flux():
 
 
 def test_fig6_6_large_step_rated_flux_is_best():
-    """0 -> 3.7 N·m: the optimum is the rated flux, so norm operation loses least (seed: 27.5 J
-    vs 37 / 39 J). Our closed loop ranks the steady-state criterion (its flux rise limited by
-    i_sd ≤ 7 A) before the dynamic one (README: not reproduced)."""
+    """0 -> 3.7 N·m: the optimum is the rated flux, so norm operation loses least, and the
+    dynamic criterion still beats the steady-state one (seed: 27.5 < 37 < 39 J)."""
     loss = {mode: _energy("6_6", "3_7", sub, mode)[2]["controllable_losses_J"]
             for sub, mode in MODES}
-    assert loss["rated"] < loss["steady_state"] and loss["rated"] < loss["dynamic"], loss
+    assert loss["rated"] < loss["dynamic"] < loss["steady_state"], loss
+
+
+def _chatter_V(sig, t0=0.07, t1=0.15) -> float:
+    """RMS of the period-to-period change of the commanded dq voltage |u[k+1] - u[k]| (V) over
+    [t0, t1) s."""
+    u = sig["u_s_dq_cmd"]
+    t = u["t"] * 1e-9
+    m = (t >= t0) & (t < t1)
+    du = np.diff(np.c_[u["x"][m], u["y"][m]], axis=0)
+    return float(np.sqrt(np.mean(np.sum(du ** 2, axis=1))))
+
+
+@pytest.mark.parametrize("fig,tau", [("6_5", "1_0"), ("6_6", "3_7")])
+def test_dynamic_flux_transient_has_no_voltage_chatter(fig, tau):
+    """The dynamic flux plan restarted every period must not excite the flux loop: after the
+    torque step (70-150 ms) the voltage changes from period to period as little as a smooth
+    trajectory needs. The plan's i_sd changes by ≈ 1 mA per period, i.e. u_d by
+    ≈ (σL_s/T_s + R_s) mA ≈ 0.2 V at most; bound 1 V. (Started at ψ̃[k|k-1], three periods
+    before the flux its reference sets, the plan split the loop into three interleaved
+    undamped ones: a 2.67 kHz chatter of 174 / 183 V RMS.) The rated-flux run is the
+    reference: its loop sees a constant flux reference."""
+    dyn = _chatter_V(_energy(fig, tau, "a", "dynamic")[1])
+    rated = _chatter_V(_energy(fig, tau, "c", "rated")[1])
+    assert rated < 0.1, rated
+    assert dyn < 1.0, (dyn, rated)
 
 
 def test_energy_account_closes_and_torque_follows_6_23():

@@ -494,6 +494,70 @@ def test_flux_estimator_ideal_loop_double_pole():
     assert fc.signals()["e_hat"] == pytest.approx(0.3, abs=1e-9)
 
 
+def _planned_flux_loop(start: str, mu: float = 14.0, n: int = 400):
+    """The ideal delay-compensated flux loop of the test above, its reference from a first-order
+    trajectory generator (the dynamic optimizer's prototype, Fig. 6.4) restarted every call:
+    Ψ* = f1 + (ψ_start - f1) e^(-μ T_s), one period ahead of ``ψ_start``, with ``start`` "obs" the
+    flux at t_k (the optimizer's old start ψ̃[k|k-1]) or "flux_start" (Ψ_rd[k+2|k]). A 0.3 A
+    current shortfall in call 20 excites the loop. Returns (i*_sd, ψ)."""
+    c = im_constants(TABLE_B2)
+    a, b = 1 - T_S * c.eta, T_S * c.eta * c.L_m
+    fc = IMDeadbeatFluxController(TABLE_B2, T_S, (-50.0, 50.0), estimator=False)
+    f1, x = 0.45, math.exp(-mu * T_S)
+    psi, i, i_ref = [0.2], [0.2 / c.L_m] * 2, []
+    for k in range(n):
+        psi.append(a * psi[k] + b * i[k])
+        s = psi[k] if start == "obs" else fc.flux_start(psi[k + 1], i[k + 1])
+        i_ref.append(fc.step(psi[k + 1], f1 + (s - f1) * x, i[k + 1]))
+        i.append(i_ref[-1] - (0.3 if k == 20 else 0.0))
+    return np.array(i_ref), np.array(psi)
+
+
+def test_flux_trajectory_started_at_flux_start_has_no_period3_mode():
+    """Why the optimizer starts its flux plan at :meth:`flux_start`: the flux law sets
+    Ψ[k+3] = Ψ*, so a plan restarted at ψ[k] gives Ψ[k+3] = G(ψ[k]), z³ = e^(-μT_s): three
+    interleaved loops, a period-3 mode (8 kHz / 3 in the bench) decaying only as e^(-μt/3).
+    Started at Ψ[k+2|k], Ψ[k+3] = G(Ψ[k+2]): z = e^(-μT_s) and two poles at 0, no oscillation."""
+    mu = 14.0
+    for start in ("obs", "flux_start"):
+        i_ref, psi = _planned_flux_loop(start, mu)
+        d = np.diff(i_ref[30:])                       # after the disturbance's deadbeat steps
+        p3 = d[:-2] + d[1:-1] + d[2:]                 # a period-3 mode cancels in 3-sums
+        if start == "obs":
+            # the disturbance stays in the d sequence as a period-3 mode of ≈ 0.3 A, decaying
+            # with e^(-μ T_s / 3) per call (closed form of z³ = e^(-μ T_s))
+            amp = np.abs(d[: d.size - d.size % 3]).reshape(-1, 3).max(axis=1)
+            assert amp[0] > 0.05
+            ratio = amp[60] / amp[0]
+            assert ratio == pytest.approx(math.exp(-mu * T_S * 180 / 3), rel=1e-3)
+            assert np.abs(p3).max() < 1e-3 * np.abs(d).max()
+        else:
+            # the first-order plan itself: the changes of i*_sd shrink by e^(-μ T_s) per call
+            assert np.abs(d).max() < 1e-3
+            np.testing.assert_allclose(d[1:] / d[:-1], math.exp(-mu * T_S), rtol=2e-5)
+
+
+def test_callable_flux_reference_gets_flux_start_and_matches_a_float():
+    """``psi_r_ref`` as a trajectory generator: called once with the flux (4.13) is applied to,
+    and the step is bit-identical to the one with the returned float."""
+    ref = []
+
+    def plan(s):
+        ref.append(s)
+        return 0.2 + 0.5 * (s - 0.2)
+
+    ctl = [IMFieldOrientedController(TABLE_B2, T_S, U_LIMIT, psi_r_ab0=(0.3, 0.0))
+           for _ in range(2)]
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        i_ab = rng.normal(0.0, 1.0, 2)
+        u0 = ctl[0].step(i_ab, 0.0, 10.0, psi_r_ref=plan, tau_ref=0.5)
+        u1 = ctl[1].step(i_ab, 0.0, 10.0, psi_r_ref=0.2 + 0.5 * (ref[-1] - 0.2), tau_ref=0.5)
+        np.testing.assert_array_equal(u0, u1)
+        assert ref[-1] == ctl[0].signals()["psi_flux_pred"]
+    assert len(ref) == 50
+
+
 def test_flux_literal_seed_law_oscillates():
     """Seed deviation check: the literal (4.13)/(4.14) ignores the current loop's one-period delay;
     on the same loop (0 → 0.45 Vs, i*_sd ≤ 5 A) it ends in a sustained slow oscillation, i*_sd
