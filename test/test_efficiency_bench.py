@@ -129,7 +129,7 @@ def test_fig6_9_flywheel_cycle_positions_and_balances_its_energy():
     0.07 revolutions short): the move ends at the target at rest; the shaft
     energy is the bearing friction ∫bω²dt and the energy account balances. (The ranking of the
     input energies is a row of the reproduction report: on the steady speed loop the seed's
-    "dynamic <= steady-state" is not reproduced, README.)"""
+    "dynamic <= steady-state < rated" is not reproduced, rated is best, README.)"""
     for sub, mode in (("a", "dynamic"), ("b", "steady_state")):
         sc = scenario.load(SCENARIOS / f"fig6_9{sub}_flywheel_{mode}.yaml")
         col = SignalCollector(sc)

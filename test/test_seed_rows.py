@@ -184,7 +184,7 @@ README_DISAGREEMENTS = [
     ("paper_fig8a_daqp_2000rpm", "analysis.loss_reduction_pct"),     # 4 vs 1.3 %
     ("paper_fig8b_daqp_2400rpm", "field_weakening.depth_A"),         # QP vs LP opposite
     ("fig6_5a_im_dynamic_torque_step_1_0Nm", "analysis.im_t_s_rated_s"),     # 0.052 vs 0.099 s
-    ("fig6_6a_im_dynamic_torque_step_3_7Nm", "energy.controllable_losses_J"),  # ordering
+    ("fig6_6a_im_dynamic_torque_step_3_7Nm", "energy.controllable_losses_J"),  # 47.8 vs 37 J
     ("fig6_9a_flywheel_dynamic", "energy.input_J"),                  # ranking
     ("figE_2_fcs_runup_24A_q0_2", "spectrum.peak_A"),                # does not disappear
 ]

@@ -60,6 +60,14 @@ change); the estimator starts once that value exists (third call; literal: secon
 T_LP = 3 T_s its loop ``z² - z + α`` has the double pole z = 1/2 (tested).
 ``delay_compensation=False`` is the seed's literal (4.13)/(4.14) (one-call-old ``i_sd,R``).
 
+A reference trajectory generated online (Fig. 6.4: the optimizer restarts its flux plan every
+period from the observed flux and feeds the plan's next value) must start at the flux (4.13) is
+applied to, :meth:`IMDeadbeatFluxController.flux_start` (Ψ_p, i.e. Ψ_rd[k+2|k]; literal:
+Ψ̂_rd[k+1|k]), one period before the flux the reference sets: then ``Ψ[k+3] = G(Ψ[k+2])`` is the
+plan's own first-order loop. Started at ψ̃[k|k-1], ``Ψ[k+3] = G(Ψ[k])`` has ``z³ = e^(-μT_s)``:
+three interleaved loops whose period-3 mode (8 kHz/3) decays only as ``e^(-μt/3)`` (tested).
+:meth:`IMFieldOrientedController.step` takes such a generator as a callable ``psi_r_ref``.
+
 Top level: :class:`IMFieldOrientedController`
 ---------------------------------------------
 One call at ``t_k`` (:meth:`IMFieldOrientedController.step`)::
