@@ -52,7 +52,13 @@ def test_cruise_is_steady_and_the_old_tuning_limit_cycles():
     assert good["torque_mean_Nm"] == pytest.approx(0.0037 * 160.85, rel=0.05)
     assert good["ripple_to_mean"] < 0.1
     assert good["torque_ref_max_Nm"] < 0.2 * 12.0
-    old = _cruise("fig6_9c_flywheel_rated", "speed_control.K_p=null", "speed_control.T_i=null")
+    sc = scenario.load(SCENARIOS / "fig6_9c_flywheel_rated.yaml")
+    c = sc["speed_control"]
+    T_speed = c["decimation"] * sc["T_s"]
+    so = SpeedPI.symmetric_optimum(sc["load"]["J"], T_speed + 4.0 * sc["T_s"], T_speed,
+                                   c["tau_max"])              # the old tuning: 1/λ left out
+    old = _cruise("fig6_9c_flywheel_rated", f"speed_control.K_p={so.K_p!r}",
+                  f"speed_control.T_i={so.T_i!r}")
     assert old["ripple_to_mean"] > 3.0                        # ±5 N·m around 0.6 N·m
     assert old["torque_ref_max_Nm"] == pytest.approx(12.0)    # τ* hits its limit
     assert 30.0 < old["ripple_peak_Hz"] < 50.0
