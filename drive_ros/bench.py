@@ -1,7 +1,8 @@
 """Benchmark: lockstep periods per second of the in-process stepper, the single-process graph and
 the multi-process graph, for the demo scenario at 16 kHz (``make bench``), and with
 ``--controllers`` the compute time of each control law's controller step, with ``--sweeps`` the
-throughput of ``drive-ros sweep`` (:func:`sweep_bench`).
+throughput of ``drive-ros sweep`` (:func:`sweep_bench`), with ``--mechanisms`` the cost per period
+of the bench-mechanism options against their base scenarios (:func:`mechanism_bench`).
 
 Each mode runs ``--repeat`` times; the report gives medians and the ratios to the in-process
 stepper, the machine, and writes ``out/bench/bench.json``. Loop rates exclude process start-up and
@@ -488,6 +489,42 @@ def run_bare_chain(single_process: bool, scenario: Path, periods: int) -> float:
 SWEEP_POINTS = 16  # points of the sweep benchmark (a grid over L̂_q/L_q)
 
 
+# (variant, base, simulated s): the bench-mechanism options of README "What is not reproduced"
+MECHANISM_CASES = (
+    ("fig4_4_conv_2000rpm_harmonics_carrier_pwm", "fig4_4_conv_2000rpm_harmonics", 0.02),
+    ("fig4_4_conv_2000rpm_harmonics_dead_time", "fig4_4_conv_2000rpm_harmonics", 0.02),
+    ("fig2_8a_pi_nominal_meas_filter", "fig2_8a_pi_nominal", 0.02),
+    ("fig4_16a_im_conv_torque_step_0rpm_leakage_sat", "fig4_16a_im_conv_torque_step_0rpm", 0.02),
+    ("fig6_5a_im_dynamic_torque_step_1_0Nm_iron_loss", "fig6_5a_im_dynamic_torque_step_1_0Nm",
+     0.06),
+)
+
+
+def mechanism_bench(repeat: int) -> dict:
+    """µs per period (in-process stepper, no bag, medians of ``repeat`` runs in this process) of
+    each variant of :data:`MECHANISM_CASES` and its base, and their ratio."""
+    from drive_ros.core import scenario as scenario_mod
+    from drive_ros.core.bench import n_periods
+    from drive_ros.core.stepper import run
+
+    def cost(name: str, duration: float) -> float:
+        sc = scenario_mod.load(paths.scenario(name), [f"duration={duration}"])
+        walls = []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            run(sc)
+            walls.append(time.perf_counter() - t0)
+        return statistics.median(walls) / n_periods(sc) * 1e6
+
+    out = {}
+    for variant, base, duration in MECHANISM_CASES:
+        v, b = cost(variant, duration), cost(base, duration)
+        out[variant] = {"base": base, "us_per_period": v, "base_us_per_period": b,
+                        "ratio_to_base": v / b}
+        print(f"{variant:50s} {v:8.1f} µs/period, base {b:7.1f}: x{v / b:.2f}", file=sys.stderr)
+    return out
+
+
 def sweep_bench(repeat: int, duration: float, jobs: tuple[int, ...], work: Path) -> dict:
     """Sweep throughput: :data:`SWEEP_POINTS` points of the demo scenario (``duration`` s
     each, no bags, CSV stream) on an embedded local cluster of each of ``jobs`` workers,
@@ -579,6 +616,8 @@ def main(argv=None) -> None:
                          "--sweep-duration s)")
     ap.add_argument("--sweep-duration", type=float, default=0.05,
                     help="simulated s per sweep point (default 0.05)")
+    ap.add_argument("--mechanisms", action="store_true",
+                    help="also: cost per period of the bench-mechanism options (MECHANISM_CASES)")
     ap.add_argument("--bare-chain", default=None, help=argparse.SUPPRESS)  # ROLE,ROLE,...
     a = ap.parse_args(argv)
     if a.bare_chain is not None:  # one process of the bare chain (run_bare_chain starts it)
@@ -586,11 +625,13 @@ def main(argv=None) -> None:
         if out is not None:
             print(json.dumps(out))
         return
-    results, controllers, bag, rss, sweeps = {}, {}, {}, {}, {}
+    results, controllers, bag, rss, sweeps, mechanisms = {}, {}, {}, {}, {}, {}
     load = {"start": os.getloadavg()}
     with tempfile.TemporaryDirectory() as tmp:
         if a.controllers:
             controllers = controller_bench(a.repeat, a.periods, a.baseline, Path(tmp))
+        if a.mechanisms:
+            mechanisms = mechanism_bench(a.repeat)
         if a.sweeps:
             sweeps = sweep_bench(a.repeat, a.sweep_duration, (1, 2), Path(tmp))
         if not a.skip_bag:
@@ -638,7 +679,8 @@ def main(argv=None) -> None:
               "bag_in_process": bag, "bag_simulated_s_per_run": a.bag_duration,
               "cli_in_process_peak_rss": rss,
               "controller_periods_per_run": a.periods if a.controllers else None,
-              "baseline": str(a.baseline) if a.baseline else None, "sweeps": sweeps}
+              "baseline": str(a.baseline) if a.baseline else None, "sweeps": sweeps,
+              "mechanisms_in_process": mechanisms}
     Path(a.out).mkdir(parents=True, exist_ok=True)
     (Path(a.out) / "bench.json").write_text(json.dumps(report, indent=2))
     print(json.dumps(report, indent=2))
