@@ -84,10 +84,33 @@ class Ros2Shell:
         return subprocess.CompletedProcess(shlex.split(command), p.returncode, out, "")
 
     def stop_daemons(self) -> None:
-        """`ros2 node list` and friends start a per-domain daemon; stop each one."""
+        """`ros2 node list` and friends start a per-domain daemon; stop each one (kill it if it
+        does not answer)."""
         for d in sorted(self.domains):
-            subprocess.run(self.script(f"{self.ros2} daemon stop"), env=self.env(d),
-                           capture_output=True, timeout=60)
+            try:
+                subprocess.run(self.script(f"{self.ros2} daemon stop"), env=self.env(d),
+                               capture_output=True, timeout=60)
+            except subprocess.TimeoutExpired:
+                kill_daemon(d)
+
+
+def kill_daemon(domain: int) -> int:
+    """SIGKILL the ros2 daemon of ``domain`` (a hung daemon, spinning and not answering, was seen
+    on a loaded machine: then `ros2 node list` waits for it forever); how many were killed."""
+    n = 0
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            args = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if b"ros2-daemon" in args and b"--ros-domain-id" in args[:-1] and \
+                args[args.index(b"--ros-domain-id") + 1] == str(domain).encode():
+            try:
+                os.kill(int(pid), signal.SIGKILL)
+                n += 1
+            except ProcessLookupError:
+                pass
+    return n
 
 
 def stop(p: subprocess.Popen, sig=signal.SIGINT, timeout: float = 30) -> int:
