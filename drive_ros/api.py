@@ -22,7 +22,7 @@ from pathlib import Path
 
 from drive_ros import paths
 from drive_ros.core import scenario as scenario_mod
-from drive_ros.core.control.contract import ControllerError
+from drive_ros.core.control.contract import ControllerError, plugins_only
 
 __all__ = ["run", "load_bag", "Result", "MODES"]
 
@@ -200,7 +200,8 @@ def run(scenario, overrides: Mapping | Iterable[str] | None = None, seed: int | 
 
 def load_bag(path) -> Result:
     """A recorded run: the bag's signals, and the ``scenario.yaml`` and ``summary.json`` of
-    its run directory if they are there (both read as a scenario is: bounded).
+    its run directory if they are there (both read as a scenario is: bounded). A run directory
+    is untrusted data: a plug-in class its ``scenario.yaml`` names is never imported.
 
     Parameters
     ----------
@@ -227,7 +228,8 @@ def load_bag(path) -> Result:
             continue
         try:
             if name == "scenario.yaml":
-                sc = scenario_mod.load(file)
+                with plugins_only():
+                    sc = scenario_mod.load(file)
             else:
                 summary = json.loads(scenario_mod.read_text(file))
         except (scenario_mod.ScenarioError, ValueError, RecursionError) as exc:

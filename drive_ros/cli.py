@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import errno
+import fcntl
 import importlib.util
 import json
 import math
@@ -25,6 +26,8 @@ from drive_ros.core import scenario as scenario_mod
 
 EXIT_BAD_INPUT = 2
 OUTPUT_MARKER = ".drive-ros-output"  # in every output directory drive-ros made (see --force)
+MARKER_TEXT = "made by drive-ros; drive-ros --force may replace it\n"
+_HELD: list[int] = []  # descriptors of the locked OUTPUT_MARKERs of this process (its outputs)
 MAX_JOBS = 64  # parallel processes of report and sweep
 MAX_VARIANTS = 1000  # grid points of one sweep
 MAX_POINTS = 100_000  # points of one sweep (grid points × samples)
@@ -83,6 +86,14 @@ def _topic(text: str) -> str:
     if len(text) > 255 or not _TOPIC.fullmatch(text):
         raise argparse.ArgumentTypeError(f"not a ROS topic name: {scenario_mod.quote(text)}")
     return text
+
+
+def _plugin(text: str) -> str:
+    """An argparse type: a plug-in class, as ``controller.custom.class`` names one."""
+    try:
+        return scenario_mod.check_plugin("--controller", text)
+    except scenario_mod.ScenarioError as exc:
+        raise argparse.ArgumentTypeError(str(exc).split(": ", 1)[-1]) from None
 
 
 def _assignment(text: str) -> str:
@@ -144,10 +155,13 @@ def _dir_out(text: str) -> str:
 
 
 def _file_out(text: str) -> str:
-    """An argparse type: a file to write: not an existing directory, in a directory that exists
-    or can be made (:func:`_dir_out`)."""
+    """An argparse type: a file to write: not an existing directory nor a symbolic link (it is
+    not followed), in a directory that exists or can be made (:func:`_dir_out`)."""
     if not text or os.path.isdir(text):
         raise argparse.ArgumentTypeError(f"is a directory, not a file: "
+                                         f"{scenario_mod.quote(text)}")
+    if os.path.islink(text):
+        raise argparse.ArgumentTypeError(f"is a symbolic link (not followed, not replaced): "
                                          f"{scenario_mod.quote(text)}")
     _dir_out(os.path.dirname(text) or ".")
     return text
@@ -160,15 +174,38 @@ def _env_domain_id() -> None:
         _fail(f"ROS_DOMAIN_ID must be an integer 0..232, got {scenario_mod.quote(text)}")
 
 
+def _holder(out: Path) -> str | None:
+    """Who holds ``out`` (a live process that writes there has its OUTPUT_MARKER locked):
+    ``pid N``, or None if no one does."""
+    try:
+        fd = os.open(out / OUTPUT_MARKER, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+    except OSError:
+        return None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        return None
+    except BlockingIOError:
+        found = re.search(r"\bpid (\d+)", os.read(fd, 4096).decode(errors="replace"))
+        return f"pid {found.group(1)}" if found else "another process"
+    finally:
+        os.close(fd)
+
+
 def _check_out(out: Path, force: bool) -> None:
     """Refuse an output directory that may not be written or replaced; nothing is touched.
 
-    ``--force`` replaces only a directory that drive-ros made (it holds OUTPUT_MARKER), never
-    a symbolic link, and never the current directory or one that contains it."""
+    A directory in use (a live run, sweep or report writes there: :func:`_lock_out`) is
+    refused, ``--force`` or not. ``--force`` replaces only a directory that drive-ros made (it
+    holds OUTPUT_MARKER), never a symbolic link, and never the current directory or one that
+    contains it."""
     shown = scenario_mod.quote(str(out))[1:-1]
     try:
         if out.is_symlink() or (out.exists() and not out.is_dir()):
             _fail(f"output {shown} exists and is not a directory (or is a symbolic link)")
+        holder = _holder(out) if out.is_dir() else None
+        if holder:
+            _fail(f"output directory {shown} is in use by a live drive-ros process ({holder}): "
+                  f"not touched, --force or not")
         if not (out.is_dir() and any(out.iterdir())):
             return
     except OSError as exc:
@@ -183,15 +220,36 @@ def _check_out(out: Path, force: bool) -> None:
         _fail(f"output directory {shown} contains the current directory: not replaced")
 
 
+def _lock_out(out: Path) -> None:
+    """Lock ``out`` for the life of this process: an exclusive ``flock`` on its OUTPUT_MARKER
+    (made if missing), which then names this process; exit 2 if another process holds it."""
+    fd = os.open(out / OUTPUT_MARKER, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        _fail(f"output directory {scenario_mod.quote(str(out))[1:-1]} is in use by a live "
+              f"drive-ros process ({_holder(out) or 'another process'}): not touched")
+    os.ftruncate(fd, 0)
+    os.write(fd, f"{MARKER_TEXT}locked by pid {os.getpid()} while it writes here\n".encode())
+    _HELD.append(fd)
+
+
 def _prepare_out(out: Path, force: bool) -> None:
-    """An empty output directory with OUTPUT_MARKER; with ``force`` a drive-ros output directory
-    is replaced (checked by :func:`_check_out`)."""
+    """An empty output directory with OUTPUT_MARKER, locked by this process (:func:`_lock_out`);
+    with ``force`` a drive-ros output directory is emptied (checked by :func:`_check_out`), its
+    marker and lock kept throughout."""
     _check_out(out, force)
     try:
-        if out.is_dir() and any(out.iterdir()):
-            shutil.rmtree(out)
         out.mkdir(parents=True, exist_ok=True)
-        (out / OUTPUT_MARKER).write_text("made by drive-ros; drive-ros --force may replace it\n")
+        _lock_out(out)
+        for entry in out.iterdir():
+            if entry.name == OUTPUT_MARKER:
+                continue
+            if entry.is_dir() and not entry.is_symlink():
+                shutil.rmtree(entry)
+            else:
+                entry.unlink()
     except OSError as exc:
         _fail(f"output directory {scenario_mod.quote(str(out))[1:-1]}: {exc.strerror}")
 
@@ -224,6 +282,11 @@ def cmd_run(a) -> int:
         _fail(str(exc))
     if not a.in_process and a.domain_id is None:
         _env_domain_id()
+        if "ROS_DOMAIN_ID" not in os.environ:  # a free domain, before anything is written
+            try:
+                launcher.DomainLease().release()
+            except RuntimeError as exc:
+                _fail(f"run: {exc}: every domain is taken by a live run; nothing written")
     out = Path(a.out) if a.out else Path("out") / sc["name"]  # the name is one path component
     _prepare_out(out, a.force)
     resolved = out / "scenario.yaml"
@@ -243,12 +306,19 @@ def cmd_run(a) -> int:
         def progress(k, n):
             print(f"drive-ros: progress {k}/{n} periods", file=sys.stderr)
         t_loop = time.monotonic()
+        stopped, signum = _stop_on_sigterm(), None
         try:
             bench = launcher.run_in_process(sc, out / "bag", progress=progress)
+        except KeyboardInterrupt:  # Ctrl-C or SIGTERM: the bag was closed on the way out
+            bench, signum = None, stopped.get("signal", signal.SIGINT)
+            print(f"drive-ros: interrupted ({signal.Signals(signum).name}); "
+                  f"{_bag_state(out / 'bag')}", file=sys.stderr)
+            if not (out / "bag" / "metadata.yaml").exists():
+                return 128 + signum
         except OSError as exc:
-            cause = "disk full" if exc.errno == errno.ENOSPC else f"cannot write the bag: {exc}"
-            print(f"drive-ros: run failed (exit 1): {cause}; bag {out / 'bag'} readable up to "
-                  f"its last complete chunk", file=sys.stderr)
+            cause = "disk full" if exc.errno == errno.ENOSPC else f"cannot write: {exc}"
+            print(f"drive-ros: run failed (exit 1): {cause}; {_bag_state(out / 'bag')}; "
+                  f"summary.json not written", file=sys.stderr)
             return 1
         except ArithmeticError as exc:  # a state the plant cannot integrate (rk4_substeps)
             print(f"drive-ros: run failed (exit 1): {exc}; bag {out / 'bag'} is complete up to "
@@ -256,17 +326,25 @@ def cmd_run(a) -> int:
             return 1
         except ControllerError as exc:  # a plug-in failed: the bag is closed before its period
             bench, nodes = None, {"roles": {"controller": {"fault": str(exc)}}}
+        finally:
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
         loop_s = time.monotonic() - t_loop
         # a protection trip or a failed controller is a run fault
-        code = 1 if bench is None or bench.plant.fault is not None else 0
+        code = 128 + signum if signum else 1 if bench is None or bench.plant.fault is not None \
+            else 0
         budget = sc["T_s"] - sc["sensor"]["conversion_time"]
         compute = compute_time_stats(bench.controller.compute_ns, budget) if bench else {}
-        ended_by = "fault" if code else "duration"
+        ended_by = f"signal {signal.Signals(signum).name}" if signum else \
+            "fault" if code else "duration"
     else:
-        code = launcher.run_graph(sc, resolved, out, single_process=a.single_process,
-                                  domain_id=a.domain_id, faults=run_faults,
-                                  wait_for_publishers=a.wait_for_publishers,
-                                  namespace=a.namespace, network=a.network)
+        try:
+            code = launcher.run_graph(sc, resolved, out, single_process=a.single_process,
+                                      domain_id=a.domain_id, faults=run_faults,
+                                      wait_for_publishers=a.wait_for_publishers,
+                                      namespace=a.namespace, network=a.network)
+        except RuntimeError as exc:  # the last free domain taken since the check above
+            _fail(f"run: {exc}: every domain is taken by a live run; {out} holds only "
+                  f"scenario.yaml")
         try:
             nodes = json.loads((out / "nodes.json").read_text())
         except (OSError, ValueError):  # not written: the recorder died or the disk is full
@@ -280,11 +358,8 @@ def cmd_run(a) -> int:
             f"signal {signal.Signals(code - 128).name}" if code > 128 else "unknown")
     wall = time.monotonic() - t0
     if not (out / "bag" / "metadata.yaml").exists():
-        partial = list((out / "bag").glob("*.mcap")) if (out / "bag").is_dir() else []
-        what = (f"bag {out / 'bag'} not closed (readable up to its last complete chunk)"
-                if partial else "no bag written")
-        print(f"drive-ros: run failed (exit {code}), {what}; {'; '.join(run_faults)}",
-              file=sys.stderr)
+        print(f"drive-ros: run failed (exit {code}), {_bag_state(out / 'bag')}; "
+              f"{'; '.join(run_faults)}", file=sys.stderr)
         return code or 1
     summary = make_summary(sc, out / "bag", mode, wall, loop_s, compute, nodes, code,
                            run_faults=run_faults, ended_by=ended_by, overrides=a.set or [])
@@ -310,6 +385,37 @@ def cmd_run(a) -> int:
         print(f"drive-ros: FAULT: {first}; exit {code or 1}; bag {out / 'bag'} is complete up "
               f"to the end of the run", file=sys.stderr)
     return code
+
+
+def _stop_on_sigterm() -> dict:
+    """SIGTERM raises KeyboardInterrupt, as Ctrl-C does (the in-process run closes its bag on
+    the way out); the returned dict gets the signal's number."""
+    got: dict = {}
+
+    def stop(signum, _frame):
+        got["signal"] = signum
+        raise KeyboardInterrupt
+    signal.signal(signal.SIGTERM, stop)
+    return got
+
+
+def _bag_state(bag: Path) -> str:
+    """What a run left of its bag, read from the files: complete (closed), or not closed and
+    readable up to a time, or nothing."""
+    if (bag / "metadata.yaml").is_file():
+        return f"bag {bag} is closed and complete"
+    if not (bag.is_dir() and any(bag.glob("*.mcap"))):
+        return "no bag written"
+    from drive_ros.bag.reader import BagError, bag_info
+
+    try:
+        info = bag_info(bag)
+    except BagError:
+        return f"bag {bag} not closed, nothing in it readable"
+    if not info["message_count"]:
+        return f"bag {bag} not closed, no message in it readable"
+    return (f"bag {bag} not closed: readable up to t = {info['end_ns'] / 1e9:.6g} s "
+            f"(drive-ros recover writes a complete copy)")
 
 
 def _warn_disk_space(sc, out: Path) -> None:
@@ -604,6 +710,7 @@ def cmd_sweep(a) -> int:
     resume = a.resume and out.is_dir() and any(out.iterdir())
     if resume:
         _check_out(out, True)  # a drive-ros output directory, kept as it is
+        _lock_out(out)
         try:
             done = len(sweep.resume_state(study, out, a.format))
         except scenario_mod.ScenarioError as exc:
@@ -708,21 +815,43 @@ def cmd_play(a) -> int:
 
 def cmd_regress(a) -> int:
     """Exit 0: the controller reproduces the recorded commands bit for bit; 1: it differs;
-    2: the bag or the scenario cannot be read."""
+    2: the bag or the scenario cannot be read, or does not match the recorded run.
+
+    The bag's run directory is data: a plug-in it names is never imported; the class is the
+    one of ``--controller`` (:func:`drive_ros.core.control.contract.plugins_only`)."""
     from drive_ros.bag.reader import BagError
+    from drive_ros.core.control.contract import plugins_only
     from drive_ros.regress import regress
 
     bag = Path(a.bag)
-    path = Path(a.scenario) if a.scenario else bag.parent / "scenario.yaml"
-    try:
-        sc = scenario_mod.load(path, a.set or [])
-    except scenario_mod.ScenarioError as exc:
-        _scenario_fail(path, exc)
-    _bag_or_fail(bag)
-    try:
-        report = regress(sc, bag)
-    except (BagError, ValueError) as exc:
-        _fail(f"regress: {exc}")
+    beside = bag.parent / "scenario.yaml"
+    path = Path(a.scenario) if a.scenario else beside
+    given = [f"controller.custom.class={json.dumps(a.controller)}"] if a.controller else []
+    with plugins_only(*([a.controller] if a.controller else [])):
+        try:
+            sc = scenario_mod.load(path, (a.set or []) + given)
+        except scenario_mod.ScenarioError as exc:
+            _scenario_fail(path, exc)
+        recorded = None
+        if a.scenario and (beside.exists() or beside.is_symlink()):
+            try:
+                recorded = scenario_mod.load(beside)
+            except scenario_mod.ScenarioError:
+                pass  # then only the bag's own facts are checked
+        kind = sc["controller"]["type"]
+        if a.controller and kind != "custom":
+            _fail(f"regress: --controller names a plug-in class, but the run's controller is "
+                  f"{kind} (controller.type)")
+        if kind == "custom" and not a.controller:
+            _fail(f"regress: the run's controller is a plug-in "
+                  f"({_text(sc['controller']['custom']['class'])}); a class named by a file "
+                  f"read is never imported: name it with --controller FILE.py:Class or "
+                  f"module:Class")
+        _bag_or_fail(bag)
+        try:
+            report = regress(sc, bag, recorded)
+        except (BagError, ValueError) as exc:
+            _fail(f"regress: {exc}")
     print(json.dumps(report, indent=2))
     return 0 if report["identical"] else 1
 
@@ -933,6 +1062,10 @@ def build_parser() -> argparse.ArgumentParser:
     g2.add_argument("--scenario", help="default: scenario.yaml beside the bag")
     g2.add_argument("--set", action="append", metavar="KEY=VALUE", type=_assignment,
                     help="change the controller, e.g. controller.scale.L_q=1.1")
+    g2.add_argument("--controller", metavar="FILE.py:Class", type=_plugin,
+                    help="the plug-in class of a controller.type custom run (never taken from "
+                         "the bag's scenario.yaml): FILE.py:Class, module:Class or an entry "
+                         "point")
     g2.set_defaults(func=cmd_regress)
     an = sub.add_parser("analyze", help="closed-loop transfer functions, poles, stability limit")
     ratio = _number(float, 0.0, 1e3, lo_open=True)
@@ -966,8 +1099,19 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> None:
-    a = build_parser().parse_args(argv)
-    raise SystemExit(a.func(a))
+    """Run a command. Ctrl-C outside a run's own handling is one line, exit 130; a closed
+    stdout (``drive-ros info BAG | head``) ends the command silently, as coreutils do."""
+    try:
+        a = build_parser().parse_args(argv)
+        code = a.func(a)
+        sys.stdout.flush()
+    except KeyboardInterrupt:
+        print("drive-ros: interrupted", file=sys.stderr)
+        code = 128 + signal.SIGINT
+    except BrokenPipeError:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no error at exit
+        code = 128 + signal.SIGPIPE
+    raise SystemExit(code)
 
 
 if __name__ == "__main__":

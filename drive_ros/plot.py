@@ -12,6 +12,8 @@ samples. Times in ms on the axis, s in the API.
 from __future__ import annotations
 
 import math
+import os
+import tempfile
 import textwrap
 from pathlib import Path
 
@@ -353,14 +355,31 @@ def _flux_panel(ax, signals, window):
 
 
 def save(fig, out) -> Path:
-    """Write ``fig`` as PNG to ``out`` (parent directories made) and close it."""
+    """Write ``fig`` as PNG to ``out`` (parent directories made) and close it. The PNG is
+    written beside ``out`` and renamed onto it: a symbolic link at ``out`` is replaced, its
+    target never written, and a failed write leaves no half file."""
     import matplotlib.pyplot as plt
 
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            fig.savefig(f, dpi=110, format="png")
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, out)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+    finally:
+        plt.close(fig)
     return out
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def plot_signals(signals: dict, out: Path, title: str | None = None, sc: dict | None = None,

@@ -4,7 +4,9 @@ The controller stage (the same code the controller node runs) gets, period by pe
 ``i_s_abc_meas`` and ``rotor_meas`` (and, in speed control, the recorded ``rotor_ref``), and its
 commands are compared with the recorded ones. With the same controller and parameters they are
 bit-identical; after a change (code or ``--set``) the report says where and how much they differ.
-External torque references of the run are replayed through the recorded applied reference.
+External torque references of the run (``torque_ref``, recorded at the period from which the
+controller applied it) are given to the stage at that period, as the controller node does.
+A scenario that does not describe the recorded run (:func:`mismatch`) is not compared.
 """
 from __future__ import annotations
 
@@ -16,27 +18,62 @@ from drive_ros.bag.reader import read_signals
 from drive_ros.core.bench import ControllerStage
 
 COMPARED = ("u_s_dq_cmd", "u_s_ab_cmd", "i_s_dq_ref", "i_s_dq_meas")
+MATCHED = ("machine.type", "T_s", "controller.type", "speed_control.enabled")
 
 
-def regress(sc: dict, bag_dir) -> dict:
-    """Run the scenario's controller against the bag; per-topic max error and first divergence."""
+def _get(sc: dict, key: str):
+    for part in key.split("."):
+        sc = sc[part]
+    return sc
+
+
+def mismatch(sc: dict, sig: dict, recorded: dict | None = None) -> list[str]:
+    """What keeps ``sc`` from describing the run of the bag (``read_signals`` layout): its T_s
+    against the bag's measurement stamps, the machine (the induction machine records its rotor
+    flux), and with the run's own scenario ``recorded`` the fields :data:`MATCHED`. Empty if
+    they match."""
+    out = []
+    t = sig["i_s_abc_meas"]["t"]
+    T_ns = int(round(sc["T_s"] * 1e9))
+    if len(t) > 1 and int(t[1] - t[0]) != T_ns:
+        out.append(f"T_s: the bag's periods are {int(t[1] - t[0]) / 1e3:g} µs, the scenario's "
+                   f"{T_ns / 1e3:g} µs")
+    if recorded is None and ("psi_r_ab" in sig) != (sc["machine"]["type"] == "im"):
+        out.append(f"machine.type: {sc['machine']['type']}, but the bag "
+                   f"{'has' if 'psi_r_ab' in sig else 'has no'} induction-machine rotor flux")
+    for key in MATCHED if recorded is not None else ():
+        if _get(sc, key) != _get(recorded, key):
+            out.append(f"{key}: {_get(recorded, key)} in the recorded run, {_get(sc, key)} given")
+    return out
+
+
+def regress(sc: dict, bag_dir, recorded: dict | None = None) -> dict:
+    """Run the scenario's controller against the bag; per-topic max error and first divergence.
+    ValueError if the bag is no bench bag or ``sc`` does not describe its run (:func:`mismatch`,
+    ``recorded``: the run's own scenario, if known)."""
     sig = read_signals(bag_dir)
     for topic in ("i_s_abc_meas", "rotor_meas"):
         if topic not in sig:
             raise ValueError(f"bag {bag_dir} has no {topic}: not a drive_ros bench bag")
+    problems = mismatch(sc, sig, recorded)
+    if problems:
+        raise ValueError(f"the scenario does not match the recorded run: {'; '.join(problems)}")
     stage = ControllerStage(sc)
     meas, rotor = sig["i_s_abc_meas"], sig["rotor_meas"]
-    ref = sig.get("rotor_ref")
+    ref = sig.get("rotor_ref") if stage.speed_mode else None
     ref_at = {int(t): k for k, t in enumerate(ref["t"])} if ref is not None else {}
-    replay_torque = "torque_ref" in sig and not stage.speed_mode
+    torque = {} if stage.speed_mode else sig.get("torque_ref", {"t": ()})
+    external: dict[int, list[float]] = {}  # period stamp -> torque_ref values applied from it
+    for t, value in zip(torque["t"], torque.get("data", ())):
+        external.setdefault(int(t), []).append(float(value))
     produced: dict[str, list] = {}
     for k, t in enumerate(meas["t"]):
         t = int(t)
         j = ref_at.get(t)
-        if j is not None and stage.speed_mode:
+        if j is not None:
             stage.speed_reference(ref["velocity"][j], ref["effort"][j])
-        elif j is not None and replay_torque:
-            stage.external = float(ref["effort"][j])
+        for value in external.get(t, ()):
+            stage.external_torque(value)
         for topic, stamp, values in stage.step(t, (meas["x"][k], meas["y"][k], meas["z"][k]),
                                                rotor["position"][k], rotor["velocity"][k]):
             produced.setdefault(topic, []).append((stamp, values))

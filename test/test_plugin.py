@@ -147,8 +147,9 @@ def test_plugin_bags_are_bit_identical_in_all_three_modes(tmp_path):
     assert bags["--in-process"] == bags["--single-process"] == bags[None]
     sig = read_signals(tmp_path / "multi" / "bag")
     assert len(sig["u_s_dq_ff"]["t"]) == 64
-    # and the controller regression reproduces the plug-in's commands bit for bit
-    report = json.loads(run_cli("regress", tmp_path / "multi" / "bag").stdout)
+    # and the controller regression, given the class, reproduces the plug-in's commands bit for bit
+    report = json.loads(run_cli("regress", tmp_path / "multi" / "bag", "--controller",
+                                "examples/pi_backemf.py:PIBackEMF").stdout)
     assert report["identical"] and report["topics"]["u_s_dq_cmd"]["samples"] == 64
 
 

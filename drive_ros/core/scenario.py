@@ -739,7 +739,7 @@ def _check_field(path: str, f: F, v):
     if f.kind == "seed_values":
         return _check_seed_values(path, v)
     if f.kind == "plugin":
-        return _check_plugin(path, v)
+        return check_plugin(path, v)
     if f.kind == "mapping":
         return _check_mapping(path, v)
     if f.kind == "names":
@@ -790,7 +790,7 @@ def _check_points(path: str, v):
 _PLUGIN_SPEC = re.compile(r"^(?:[A-Za-z_][\w.]*|[^:]+\.py):[A-Za-z_]\w*$|^[A-Za-z_][\w.-]*$")
 
 
-def _check_plugin(path: str, v):
+def check_plugin(path: str, v):
     if not isinstance(v, str) or not _PLUGIN_SPEC.match(v):
         raise ScenarioError(path, "expected 'package.module:ClassName', 'path/to/file.py:"
                             f"ClassName' or an entry-point name (group drive_ros.controllers), "

@@ -24,13 +24,14 @@ import time
 
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
-from rclpy.exceptions import ParameterUninitializedException
+from rclpy.exceptions import InvalidTopicNameException, ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSCompatibility, qos_check_compatible
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from drive_ros.bag.reader import BagError, check_bag, message_class, read_raw
+from drive_ros.core.scenario import QUOTE, quote
 
 from .base import EXIT_CONFIG, EXIT_FAULT, ConfigError, spin_nodes
 from .messages import DATA_QOS, stamp
@@ -85,8 +86,13 @@ class PlayerNode(Node):
             try:
                 cls = message_class(info["topics"][t]["type"])
             except LookupError as exc:
-                raise ConfigError(f"player: topic {t}: {exc}; choose other topics") from None
-            self.pubs[t] = self.create_publisher(cls, t, DATA_QOS)
+                raise ConfigError(f"player: topic {quote(t)}: {exc}; choose other topics") \
+                    from None
+            try:
+                self.pubs[t] = self.create_publisher(cls, t, DATA_QOS)
+            except InvalidTopicNameException:
+                raise ConfigError(f"player: the bag's topic {quote(t)} is not a valid ROS topic "
+                                  f"name; choose other topics (--topics)") from None
         self.clock_pub = self.create_publisher(ClockMsg, "/clock", DATA_QOS) \
             if self.clock_hz or self.clock_all else None
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -121,7 +127,8 @@ class PlayerNode(Node):
 
     def _named(self) -> str:
         more = len(self.topics) - MAX_NAMED
-        return ", ".join(self.topics[:MAX_NAMED]) + (f" and {more} more" if more > 0 else "")
+        return ", ".join(t if len(t) <= QUOTE else quote(t) for t in self.topics[:MAX_NAMED]) + (
+            f" and {more} more" if more > 0 else "")
 
     # -- one step of the state machine (a timer callback: short, so signals are handled) ------
     def step(self) -> None:

@@ -19,6 +19,9 @@ import importlib.util
 import os
 import re
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass
 from importlib.metadata import entry_points
 from pathlib import Path
@@ -27,7 +30,7 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 
 __all__ = ["Setup", "Period", "Signal", "Controller", "ControllerError", "FRAMES", "SIGNAL_NAME",
-           "ENTRY_POINT_GROUP", "load_class"]
+           "ENTRY_POINT_GROUP", "load_class", "plugins_only"]
 
 FRAMES = ("dq", "ab")  # frame of the returned voltage: controller's dq frame, or stator αβ
 SIGNAL_NAME = re.compile(r"^[a-z][a-z0-9]*(_[a-z0-9]+)*$")  # snake_case topic name
@@ -185,14 +188,34 @@ class Controller:
         raise NotImplementedError
 
 
+_ALLOWED: ContextVar[frozenset[str] | None] = ContextVar("drive_ros_plugins", default=None)
+
+
+@contextmanager
+def plugins_only(*specs: str) -> Iterator[None]:
+    """Within this block :func:`load_class` loads only the plug-ins named by ``specs`` (none:
+    no plug-in at all) and refuses any other without importing anything: the readers of bags
+    and run directories (untrusted files) run in it, with the class the user named, if any."""
+    token = _ALLOWED.set(frozenset(specs))
+    try:
+        yield
+    finally:
+        _ALLOWED.reset(token)
+
+
 def load_class(spec: str) -> type:
     """The controller class named by ``controller.custom.class``.
 
     ``package.module:ClassName`` is imported from the import path, then from the working
     directory; ``path/to/file.py:ClassName`` is loaded from that file (a relative path from the
     working directory); a name without ``:`` is an entry point of the group
-    :data:`ENTRY_POINT_GROUP` of an installed package. Raises :class:`ControllerError`.
+    :data:`ENTRY_POINT_GROUP` of an installed package. Inside :func:`plugins_only` a spec it
+    does not name is refused before anything is imported. Raises :class:`ControllerError`.
     """
+    allowed = _ALLOWED.get()
+    if allowed is not None and spec not in allowed:
+        raise ControllerError(f"{spec!r} not loaded: a plug-in named by a file that is read as "
+                              f"data (a run directory's scenario.yaml) is never imported")
     try:
         if ":" not in spec:
             found = entry_points(group=ENTRY_POINT_GROUP, name=spec)
