@@ -62,9 +62,9 @@ def regress(sc: dict, bag_dir, recorded: dict | None = None) -> dict:
     meas, rotor = sig["i_s_abc_meas"], sig["rotor_meas"]
     ref = sig.get("rotor_ref") if stage.speed_mode else None
     ref_at = {int(t): k for k, t in enumerate(ref["t"])} if ref is not None else {}
-    torque = {} if stage.speed_mode else sig.get("torque_ref", {"t": ()})
+    torque = None if stage.speed_mode else sig.get("torque_ref")
     external: dict[int, list[float]] = {}  # period stamp -> torque_ref values applied from it
-    for t, value in zip(torque["t"], torque.get("data", ())):
+    for t, value in zip(*((torque["t"], torque["data"]) if torque else ((), ()))):
         external.setdefault(int(t), []).append(float(value))
     produced: dict[str, list] = {}
     for k, t in enumerate(meas["t"]):
