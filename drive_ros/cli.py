@@ -290,7 +290,13 @@ def cmd_run(a) -> int:
     out = Path(a.out) if a.out else Path("out") / sc["name"]  # the name is one path component
     _prepare_out(out, a.force)
     resolved = out / "scenario.yaml"
-    resolved.write_text(scenario_mod.dump(sc))
+    try:
+        resolved.write_text(scenario_mod.dump(sc))
+    except OSError as exc:
+        resolved.unlink(missing_ok=True)
+        print(f"drive-ros: run not started (exit 1): cannot write {resolved}: {exc.strerror}",
+              file=sys.stderr)
+        return 1
     mode = "in-process" if a.in_process else "single-process" if a.single_process else \
         "multi-process"
     K = n_periods(sc)
@@ -306,19 +312,21 @@ def cmd_run(a) -> int:
         def progress(k, n):
             print(f"drive-ros: progress {k}/{n} periods", file=sys.stderr)
         t_loop = time.monotonic()
-        stopped, signum = _stop_on_sigterm(), None
+        stopped = _interrupt_between_writes()
         try:
             bench = launcher.run_in_process(sc, out / "bag", progress=progress)
         except KeyboardInterrupt:  # Ctrl-C or SIGTERM: the bag was closed on the way out
-            bench, signum = None, stopped.get("signal", signal.SIGINT)
-            print(f"drive-ros: interrupted ({signal.Signals(signum).name}); "
-                  f"{_bag_state(out / 'bag')}", file=sys.stderr)
-            if not (out / "bag" / "metadata.yaml").exists():
-                return 128 + signum
+            bench = None
         except OSError as exc:
+            from drive_ros.core.summary import STREAM_FILE
+
             cause = "disk full" if exc.errno == errno.ENOSPC else f"cannot write: {exc}"
+            lost = "summary.json"
+            if (out / "bag" / "metadata.yaml").exists():  # then saving STREAM_FILE failed
+                (out / STREAM_FILE).unlink(missing_ok=True)
+                lost = f"{STREAM_FILE} and summary.json"
             print(f"drive-ros: run failed (exit 1): {cause}; {_bag_state(out / 'bag')}; "
-                  f"summary.json not written", file=sys.stderr)
+                  f"not written: {lost}", file=sys.stderr)
             return 1
         except ArithmeticError as exc:  # a state the plant cannot integrate (rk4_substeps)
             print(f"drive-ros: run failed (exit 1): {exc}; bag {out / 'bag'} is complete up to "
@@ -327,7 +335,13 @@ def cmd_run(a) -> int:
         except ControllerError as exc:  # a plug-in failed: the bag is closed before its period
             bench, nodes = None, {"roles": {"controller": {"fault": str(exc)}}}
         finally:
-            signal.signal(signal.SIGTERM, signal.SIG_DFL)
+            _restore_signals()
+        signum = stopped.get("signal")  # also a signal that came as the run was ending
+        if signum:
+            print(f"drive-ros: interrupted ({signal.Signals(signum).name}); "
+                  f"{_bag_state(out / 'bag')}", file=sys.stderr)
+            if not (out / "bag" / "metadata.yaml").exists():
+                return 128 + signum
         loop_s = time.monotonic() - t_loop
         # a protection trip or a failed controller is a run fault
         code = 128 + signum if signum else 1 if bench is None or bench.plant.fault is not None \
@@ -366,7 +380,9 @@ def cmd_run(a) -> int:
     try:
         (out / "summary.json").write_text(json.dumps(summary, indent=2))
     except OSError as exc:
-        print(f"drive-ros: cannot write {out / 'summary.json'}: {exc}", file=sys.stderr)
+        (out / "summary.json").unlink(missing_ok=True)
+        print(f"drive-ros: summary.json not written ({exc.strerror}; the summary is on "
+              f"stdout); {_bag_state(out / 'bag')}", file=sys.stderr)
         code = code or 1
     print(json.dumps(summary, indent=2))
     if summary.get("fault") is not None or summary["faults"]:
@@ -387,16 +403,37 @@ def cmd_run(a) -> int:
     return code
 
 
-def _stop_on_sigterm() -> dict:
-    """SIGTERM raises KeyboardInterrupt, as Ctrl-C does (the in-process run closes its bag on
-    the way out); the returned dict gets the signal's number."""
+_WRITERS = (str(Path(__file__).parent / "bag"), str(Path(__file__).parent / "core" / "summary"))
+
+
+def _interrupt_between_writes() -> dict:
+    """SIGINT and SIGTERM raise KeyboardInterrupt in an in-process run, never inside the bag or
+    summary writers (from there it is tried again every millisecond), so the run's ``finally``
+    closes a whole bag; signals after the first are ignored. The returned dict gets the
+    ``signal``; :func:`_restore_signals` ends it."""
     got: dict = {}
 
-    def stop(signum, _frame):
-        got["signal"] = signum
+    def handler(signum, frame):
+        if "raised" in got:
+            return
+        got.setdefault("signal", signum)
+        while frame is not None:
+            if frame.f_code.co_filename.startswith(_WRITERS):
+                signal.setitimer(signal.ITIMER_REAL, 0.001)
+                return
+            frame = frame.f_back
+        got["raised"] = True
         raise KeyboardInterrupt
-    signal.signal(signal.SIGTERM, stop)
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGALRM):
+        signal.signal(sig, handler)
     return got
+
+
+def _restore_signals() -> None:
+    signal.setitimer(signal.ITIMER_REAL, 0)
+    for sig in (signal.SIGTERM, signal.SIGALRM):
+        signal.signal(sig, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def _bag_state(bag: Path) -> str:
