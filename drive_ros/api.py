@@ -128,8 +128,8 @@ def run(scenario, overrides: Mapping | Iterable[str] | None = None, seed: int | 
         ``"in-process"`` (default: the core stepper, no ROS graph), ``"single-process"`` or
         ``"multi-process"`` (``"graph"``): the ROS 2 graph over DDS. All give the same bag.
     out : str or Path, optional
-        Run directory (must not exist or be empty, unless ``overwrite``); default a temporary
-        directory, removed with the Result.
+        Run directory (must not exist or be empty, unless ``overwrite``; never one a live
+        ``drive-ros`` command holds); default a temporary directory, removed with the Result.
 
     Raises
     ------
@@ -139,7 +139,7 @@ def run(scenario, overrides: Mapping | Iterable[str] | None = None, seed: int | 
         The controller failed (a plug-in: names the class and the period); its ``bag``
         attribute is the closed bag of the run up to then.
     """
-    from drive_ros.cli import make_summary
+    from drive_ros.cli import make_summary, output_holder
     from drive_ros.core.bench import compute_time_stats
 
     mode = "multi-process" if mode == "graph" else mode
@@ -155,6 +155,9 @@ def run(scenario, overrides: Mapping | Iterable[str] | None = None, seed: int | 
     if out.exists() and any(out.iterdir()):
         if not overwrite:
             raise FileExistsError(f"{out} exists and is not empty (pass overwrite=True)")
+        holder = output_holder(out)
+        if holder:
+            raise FileExistsError(f"{out} is in use by a live drive-ros process ({holder})")
         shutil.rmtree(out)
     out.mkdir(parents=True, exist_ok=True)
     resolved = out / "scenario.yaml"

@@ -174,7 +174,7 @@ def _env_domain_id() -> None:
         _fail(f"ROS_DOMAIN_ID must be an integer 0..232, got {scenario_mod.quote(text)}")
 
 
-def _holder(out: Path) -> str | None:
+def output_holder(out: Path) -> str | None:
     """Who holds ``out`` (a live process that writes there has its OUTPUT_MARKER locked):
     ``pid N``, or None if no one does."""
     try:
@@ -202,7 +202,7 @@ def _check_out(out: Path, force: bool) -> None:
     try:
         if out.is_symlink() or (out.exists() and not out.is_dir()):
             _fail(f"output {shown} exists and is not a directory (or is a symbolic link)")
-        holder = _holder(out) if out.is_dir() else None
+        holder = output_holder(out) if out.is_dir() else None
         if holder:
             _fail(f"output directory {shown} is in use by a live drive-ros process ({holder}): "
                   f"not touched, --force or not")
@@ -229,7 +229,7 @@ def _lock_out(out: Path) -> None:
     except BlockingIOError:
         os.close(fd)
         _fail(f"output directory {scenario_mod.quote(str(out))[1:-1]} is in use by a live "
-              f"drive-ros process ({_holder(out) or 'another process'}): not touched")
+              f"drive-ros process ({output_holder(out) or 'another process'}): not touched")
     os.ftruncate(fd, 0)
     os.write(fd, f"{MARKER_TEXT}locked by pid {os.getpid()} while it writes here\n".encode())
     _HELD.append(fd)

@@ -11,6 +11,7 @@ import threading
 
 import pytest
 
+import drive_ros
 from drive_ros.bag.reader import bag_info
 from drive_ros.launcher import DOMAIN_RANGE
 
@@ -60,6 +61,8 @@ def test_a_second_run_refuses_the_output_directory_of_a_live_run(tmp_path):
             assert proc.returncode == 2, proc.stderr[-2000:]
             line = _one_line(proc)
             assert f"in use by a live drive-ros process (pid {holder.pid})" in line, line
+        with pytest.raises(FileExistsError, match=f"in use .*pid {holder.pid}"):
+            drive_ros.run("fig2_8a_pi_nominal", out=out, overwrite=True)
     finally:
         os.killpg(holder.pid, signal.SIGINT)
         stdout = _finish(holder)
