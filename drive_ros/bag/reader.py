@@ -156,6 +156,14 @@ class _Bag:
     def messages(self) -> Iterator[tuple[str, str, int, int, int, bytes, int]]:
         """``(topic, type, log_ns, publish_ns, sequence, data, chunk)`` in file order; ``chunk``
         numbers the chunks of the bag (recover keeps its boundaries)."""
+        return self._read(True)
+
+    def check(self) -> None:
+        """The checks of ``messages`` without handing out the messages."""
+        for _ in self._read(False):
+            pass
+
+    def _read(self, wanted: bool) -> Iterator[tuple]:
         chunk_base = 0
         for path in self.files:
             if not path.exists():
@@ -165,17 +173,20 @@ class _Bag:
             self.scans.append(scan)
             names: dict[int, tuple[str, str]] = {}
             try:
-                for chunk, channel, seq, log, pub, data in scan.messages():
-                    topic = names.get(channel)
-                    if topic is None:
-                        topic = names[channel] = scan.topic(channel)
-                    yield topic[0], topic[1], log, pub, seq, data, chunk_base + chunk
+                if not wanted:
+                    scan.check()
+                else:
+                    for chunk, channel, seq, log, pub, data in scan.messages():
+                        topic = names.get(channel)
+                        if topic is None:
+                            topic = names[channel] = scan.topic(channel)
+                        yield topic[0], topic[1], log, pub, seq, data, chunk_base + chunk
             except Damage as exc:
                 self._problem(f"{path.name}: {exc}")
             self.problems += [f"{path.name}: {p}" for p in scan.problems]
             if scan.more_problems:
                 self.problems.append(f"{path.name}: {scan.more_problems} more problems")
-            chunk_base += len(scan.chunks)
+            chunk_base += scan.chunk_count
         self._check_metadata()
 
     def topics(self) -> dict[str, dict]:
@@ -468,8 +479,7 @@ def bag_info(bag_dir: str | Path) -> dict:
         The directory does not exist or holds no bag.
     """
     bag = _Bag(bag_dir, strict=False)
-    for _ in bag.messages():
-        pass
+    bag.check()
     topics = bag.topics()
     firsts = [t["first_ns"] for t in topics.values() if t["message_count"]]
     lasts = [t["last_ns"] for t in topics.values() if t["message_count"]]
@@ -492,7 +502,7 @@ def bag_info(bag_dir: str | Path) -> dict:
         "start_ns": start,
         "end_ns": end,
         "duration_ns": end - start,
-        "chunks": sum(len(s.chunks) for s in bag.scans),
+        "chunks": sum(s.chunk_count for s in bag.scans),
         "lost_messages": sum(s.lost_messages for s in bag.scans),
         "topics": {n: {"type": t["type"], "message_count": t["message_count"]}
                    for n, t in topics.items()},

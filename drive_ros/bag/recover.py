@@ -59,8 +59,7 @@ def recover(bag_dir: str | Path, out_dir: str | Path) -> dict:
         No bag there, or nothing readable in it (then nothing is written).
     """
     survey = _Bag(bag_dir, strict=False)
-    for _ in survey.messages():
-        pass
+    survey.check()
     left_out = [f"{s.path.name}: everything from byte {s.cut_at} on (the file ends {s.cut})"
                 for s in survey.scans if s.cut_at is not None]
     readable = sum(t["message_count"] for t in survey.topics().values())

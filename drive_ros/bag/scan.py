@@ -1,10 +1,14 @@
 """Checked reading of MCAP files (the storage of a rosbag2 bag): one linear pass that verifies
-everything it reads.
+everything it reads, in memory bounded by one record, and in time linear in the file.
 
 Nothing in a file is trusted (MCAP format: https://mcap.dev/spec). Every length, count and offset
-is checked against the bytes that are really there before it is used; a chunk is decompressed to
-at most its declared size, and that is at most ``MAX_CHUNK_BYTES``; chunk, attachment, data and
-summary CRCs are verified when the writer set them. What no CRC covers is cross-checked: message
+is checked against the bytes that are really there before it is used (a record that runs past
+the end of the file is never read); a chunk's declared uncompressed size is at most
+``MAX_CHUNK_BYTES`` and, if it is compressed, at most ``MAX_RATIO`` times its compressed size,
+and it is decompressed to at most that size + 1 byte; chunk, attachment, data and summary CRCs
+are verified when the writer set them. A chunk is checked whole before any of its messages is
+used; what the pass keeps about a chunk once it is read is an 8-byte digest (for the summary's
+chunk index), so many small chunks cost memory linear in their number at 8 bytes each. What no CRC covers is cross-checked: message
 indexes against the chunk they index, the summary (statistics, chunk, metadata and attachment
 indexes, summary offsets, the repeated schemas and channels) against the data section.
 
@@ -16,22 +20,28 @@ raises ``Damage`` at the first.
 """
 from __future__ import annotations
 
+import functools
+import hashlib
 import io
 import os
 import stat
 import struct
 import zlib
-from collections import Counter
+from collections import ChainMap, Counter
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["Damage", "McapScan", "MAGIC", "MAX_CHUNK_BYTES"]
+__all__ = ["Damage", "McapScan", "MAGIC", "MAX_CHUNK_BYTES", "MAX_RATIO"]
 
 MAGIC = b"\x89MCAP0\r\n"
-MAX_CHUNK_BYTES = 128 * 1024 * 1024  # uncompressed chunk (the recorder's chunks are ~100 kB)
-MAX_RECORD_BYTES = MAX_CHUNK_BYTES + 4096  # any record outside a chunk
+MAX_CHUNK_BYTES = 32 * 1024 * 1024  # uncompressed chunk (the recorder's are ~256 KiB, rosbag2's
+# and mcap's default 768 KiB to 1 MiB)
+MAX_RATIO = 1000  # uncompressed : compressed size of a compressed chunk (the recorder's: ~4)
+MAX_RECORD_BYTES = MAX_CHUNK_BYTES + 4096  # any record outside a chunk; also the longest run of
+# zero bytes at the end of an unfinished file that counts as never written (not damage)
 MAX_PROBLEMS = 50  # problems listed per file; more are counted
+MAX_METADATA_NAMES = 100  # metadata records whose values are kept (by name); all are checked
 
 (HEADER, FOOTER, SCHEMA, CHANNEL, MESSAGE, CHUNK, MESSAGE_INDEX, CHUNK_INDEX, ATTACHMENT,
  ATTACHMENT_INDEX, STATISTICS, METADATA, METADATA_INDEX, SUMMARY_OFFSET, DATA_END) = range(1, 16)
@@ -45,6 +55,8 @@ _SUMMARY_ONLY = {CHUNK_INDEX, ATTACHMENT_INDEX, STATISTICS, METADATA_INDEX, SUMM
 _DATA_ONLY = {HEADER, MESSAGE, CHUNK, MESSAGE_INDEX, ATTACHMENT, METADATA, DATA_END}
 _OPLEN = struct.Struct("<BQ")
 _MSG = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+_CHUNK_HEAD = struct.Struct("<QQQII")  # start, end, uncompressed size, CRC, len(compression)
+_ENTRY = struct.Struct("<QQ")  # message index entry: log time, offset in the chunk
 _FOOTER_SIZE = 9 + 8 + 8 + 4
 
 
@@ -58,6 +70,11 @@ class Damage(Exception):
 
 class _Bad(Exception):
     """A record's content does not parse (reported with the record's offset)."""
+
+
+@functools.cache
+def _struct(fmt: str) -> struct.Struct:
+    return struct.Struct(fmt)
 
 
 class _Fields:
@@ -75,12 +92,18 @@ class _Fields:
         return self.data[self.pos - n:self.pos]
 
     def int(self, fmt: str) -> int:
-        size = struct.calcsize(fmt)
-        return struct.unpack(fmt, self.take(size))[0]
+        return self.fields(_struct(fmt))[0]
+
+    def fields(self, fmt: struct.Struct) -> tuple:
+        return fmt.unpack(self.take(fmt.size))
 
     def string(self) -> str:
+        return self.text(self.int("<I"))
+
+    def text(self, n: int) -> str:
+        """The UTF-8 string of the next ``n`` bytes."""
         try:
-            return self.take(self.int("<I")).decode("utf-8")
+            return self.take(n).decode("utf-8")
         except UnicodeDecodeError:
             raise _Bad("a string is not UTF-8") from None
 
@@ -113,8 +136,10 @@ class _Fields:
 
 @dataclass
 class ChunkInfo:
-    """A chunk record as found (offsets in bytes from the start of the file; times in ns)."""
+    """The chunk record being read, until its message indexes end (offsets in bytes from the
+    start of the file; times in ns)."""
 
+    number: int  # 0, 1, ... in the file
     offset: int
     length: int  # whole record, opcode and length included
     start_ns: int
@@ -124,10 +149,34 @@ class ChunkInfo:
     uncompressed_size: int
     messages: int | None = None  # None: not known (the chunk does not parse)
     damaged: bool = False
-    index: dict[int, list[tuple[int, int]]] = field(default_factory=dict)  # expected
+    index: dict[int, bytearray] = field(default_factory=dict)  # expected entries, packed
     index_found: dict[int, int] = field(default_factory=dict)  # channel id -> record offset
     index_end: int = 0  # byte after its last message index record
-    records: list | None = None  # its schema, channel and message records, checked
+    data: bytes | None = None  # its records, checked, until its messages are yielded
+
+
+class _Digests:
+    """8-byte digests of a sequence of records' fields: two long sequences (the chunks and the
+    summary's chunk index, say) compared in 8 bytes per record."""
+
+    __slots__ = ("data",)
+
+    def __init__(self):
+        self.data = bytearray()
+
+    def add(self, fields: tuple) -> None:
+        self.data += hashlib.blake2b(repr(fields).encode(), digest_size=8).digest()
+
+    def __len__(self) -> int:
+        return len(self.data) // 8
+
+    def first_difference(self, other: _Digests) -> int | None:
+        """The first position where the sequences differ (None if they are equal)."""
+        if self.data == other.data:
+            return None
+        return next((k for k in range(min(len(self), len(other)))
+                     if self.data[8 * k:8 * k + 8] != other.data[8 * k:8 * k + 8]),
+                    min(len(self), len(other)))
 
 
 def _open_regular(path: Path):
@@ -158,11 +207,12 @@ class McapScan:
         Raise ``Damage`` at the first problem; otherwise record it in ``problems`` and go on
         where the file's framing allows (a damaged chunk is left out, the rest is read).
 
-    After ``messages()`` is exhausted: ``finished`` (footer and magic at the end, everything
-    checked), ``cut_at``/``cut`` (an unfinished file: the byte where the readable part ends and
-    why), ``problems`` (damage), ``schemas``, ``channels``, ``counts`` and ``times`` (per
-    channel id: messages read and (first, last) log time), ``chunks``, ``metadata`` (metadata
-    records by name), ``profile``.
+    After ``messages()`` is exhausted (or ``check()`` has run): ``finished`` (footer and magic at
+    the end, everything checked), ``cut_at``/``cut`` (an unfinished file: the byte where the
+    readable part ends and why), ``problems`` (damage), ``schemas``, ``channels``, ``counts``
+    and ``times`` (per channel id: messages read and (first, last) log time), ``chunk_count``,
+    ``metadata`` (metadata records by name, the first ``MAX_METADATA_NAMES`` names),
+    ``profile``.
     """
 
     def __init__(self, path: Path, strict: bool = True):
@@ -180,13 +230,16 @@ class McapScan:
         # message encoding, metadata)
         self.counts: Counter = Counter()
         self.times: dict[int, list[int]] = {}
-        self.chunks: list[ChunkInfo] = []
+        self.chunk_count = 0
         self.metadata: dict[str, dict[str, str]] = {}
         self.lost_messages = 0  # in damaged chunks (where their count is known)
         self._damaged_chunks = 0
-        self._metadata_records: list[tuple[int, int, str]] = []  # offset, length, name
-        self._attachments: list[tuple[int, int, int, int, int, str, str]] = []
-        self._summary: list[tuple[int, int, int, object]] = []  # offset, opcode, length, parsed
+        # what the summary indexes, as found in the data section and as the summary says it:
+        self._found = {op: _Digests() for op in (CHUNK_INDEX, METADATA_INDEX, ATTACHMENT_INDEX)}
+        self._said = {op: _Digests() for op in (CHUNK_INDEX, METADATA_INDEX, ATTACHMENT_INDEX)}
+        self._attachment_count = self._metadata_count = 0
+        self._groups: dict[int, list] = {}  # summary opcode -> [first offset, end, contiguous]
+        self._statistics: tuple[int, tuple] | None = None  # offset, parsed
         self._unchunked_messages = 0
         self._claims_finished = False  # the last bytes are a footer and the magic
 
@@ -208,6 +261,14 @@ class McapScan:
     def messages(self) -> Iterator[tuple[int, int, int, int, int, bytes]]:
         """``(chunk number, channel id, sequence, log_time_ns, publish_time_ns, data)`` of every
         message that can be read, in file order (chunk number -1: outside any chunk)."""
+        return self._pass(True)
+
+    def check(self) -> None:
+        """The pass without handing out messages (what ``info`` and ``recover`` need first)."""
+        for _ in self._pass(False):
+            pass
+
+    def _pass(self, wanted: bool) -> Iterator[tuple]:
         try:
             f = _open_regular(self.path)
         except OSError as exc:
@@ -215,7 +276,7 @@ class McapScan:
             return
         with f:
             self.size = os.fstat(f.fileno()).st_size
-            yield from self._records(f)
+            yield from self._records(f, wanted)
 
     def _tail_claims_finished(self, f) -> bool:
         """The file ends with a footer record and the magic (its writer finished it)."""
@@ -236,7 +297,7 @@ class McapScan:
         else:
             self.cut_at, self.cut = offset, cut
 
-    def _records(self, f) -> Iterator[tuple]:
+    def _records(self, f, wanted: bool) -> Iterator[tuple]:
         self._claims_finished = self._tail_claims_finished(f)
         f.seek(0)
         head = f.read(len(MAGIC))
@@ -261,11 +322,11 @@ class McapScan:
             raw_head = f.read(9)
             op, length = _OPLEN.unpack(raw_head)
             if op == 0 or 0x10 <= op < 0x80:
-                if not self._claims_finished and self._zeros_from(f, pos):
+                if not self._claims_finished and self._zeros_to_end(f, pos):
                     self._end_early(pos, "in zeros (never written)")
                 else:
                     self._problem(pos, f"not an MCAP record (opcode 0x{op:02x}): the rest of "
-                                       f"the file cannot be read")
+                                       f"the file ({self.size - pos} bytes) cannot be read")
                 return
             if length > self.size - pos - 9:
                 what = _NAMES.get(op, "private")
@@ -303,17 +364,18 @@ class McapScan:
                                                          self.channels)
                     if section == "summary":  # a repetition, or (a file without messages, as
                         # the mcap writer makes it) the only definition: both are valid
-                        self._summary.append((at, op, 9 + length, None))
+                        self._group(at, op, 9 + length)
                     table[key] = value
                 elif op == MESSAGE:
                     msg = self._message(content, at)
-                    if msg is not None:
-                        self._unchunked_messages += 1
+                    self._unchunked_messages += 1
+                    if wanted:
                         yield (-1, *msg)
                 elif op == CHUNK:
                     pending = self._chunk(content, at, 9 + length)
-                    if pending is not None and not pending.damaged:
+                    if wanted and not pending.damaged:
                         yield from self._chunk_messages(pending)
+                    pending.data = None
                 elif op == MESSAGE_INDEX:
                     self._message_index(content, at, pending, 9 + length)
                 elif op == ATTACHMENT:
@@ -321,8 +383,10 @@ class McapScan:
                 elif op == METADATA:
                     r = _Fields(content)
                     meta_name, values = r.string(), r.strings()
-                    self._metadata_records.append((at, 9 + length, meta_name))
-                    self.metadata.setdefault(meta_name, values)
+                    self._found[METADATA_INDEX].add((at, 9 + length, meta_name))
+                    self._metadata_count += 1
+                    if meta_name in self.metadata or len(self.metadata) < MAX_METADATA_NAMES:
+                        self.metadata.setdefault(meta_name, values)
                 elif op == DATA_END:
                     stored = _Fields(content).int("<I")
                     if stored and stored != crc:
@@ -332,7 +396,7 @@ class McapScan:
                                           f"computed: {where} are damaged")
                     section, summary_start = "summary", pos
                 elif op in _SUMMARY_ONLY:
-                    self._summary.append((at, op, 9 + length, self._summary_record(op, content)))
+                    self._summary_record(op, content, at, 9 + length)
                 elif op == FOOTER:
                     footer_at = at
                     self._footer(content, at, summary_start, summary_crc)
@@ -356,7 +420,11 @@ class McapScan:
             self._problem(footer_at, "no data end record before the footer")
         self._check_summary(footer_at)
 
-    def _zeros_from(self, f, pos: int) -> bool:
+    def _zeros_to_end(self, f, pos: int) -> bool:
+        """Zero bytes from ``pos`` to the end, at most ``MAX_RECORD_BYTES`` of them (what a
+        writer killed in a record may leave; a longer run is no record and is not read)."""
+        if self.size - pos > MAX_RECORD_BYTES:
+            return False
         f.seek(pos)
         while block := f.read(1 << 20):
             if block.count(0) != len(block):
@@ -389,61 +457,77 @@ class McapScan:
         channel, seq, log, pub = _MSG.unpack_from(content)
         if channel not in self.channels:
             raise _Bad(f"for channel {channel}, which is not defined before")
-        self._count(channel, log)
+        self._count(channel, 1, log, log)
         return channel, seq, log, pub, content[_MSG.size:]
 
-    def _count(self, channel: int, log: int) -> None:
-        self.counts[channel] += 1
+    def _count(self, channel: int, n: int, first: int, last: int) -> None:
+        self.counts[channel] += n
         t = self.times.get(channel)
         if t is None:
-            self.times[channel] = [log, log]
+            self.times[channel] = [first, last]
         else:
-            t[0], t[1] = min(t[0], log), max(t[1], log)
+            t[0], t[1] = min(t[0], first), max(t[1], last)
 
     def _chunk(self, content: bytes, at: int, length: int) -> ChunkInfo:
         r = _Fields(content)
-        start, end, size, crc = r.int("<Q"), r.int("<Q"), r.int("<Q"), r.int("<I")
-        compression = r.string()
+        start, end, size, crc, n = r.fields(_CHUNK_HEAD)
+        compression = r.text(n)
         records = r.blob("<Q")
-        info = ChunkInfo(at, length, start, end, compression, len(records), size)
-        self.chunks.append(info)
-        where = f"chunk {len(self.chunks)} (t = {_seconds(start)}..{_seconds(end)} s)"
+        info = ChunkInfo(self.chunk_count, at, length, start, end, compression, len(records),
+                         size)
+        self.chunk_count += 1
         try:
             data = self._decompress(records, compression, size)
         except _Bad as exc:
-            return self._damaged(info, at, f"{where}: {exc}")
+            return self._damaged(info, f"{exc}")
         computed = zlib.crc32(data)
         bad_crc = f"CRC 0x{crc:08x} stored, 0x{computed:08x} computed" \
             if crc and crc != computed else ""
         try:
-            parsed, span = self._chunk_records(data)
+            schemas, channels = self._chunk_records(data, info)
         except _Bad as exc:
-            return self._damaged(info, at, f"{where}: {bad_crc or exc}")
-        info.messages = sum(1 for p in parsed if p[0] == MESSAGE)
+            return self._damaged(info, bad_crc or str(exc))
         if bad_crc:
-            return self._damaged(info, at, f"{where}, {info.messages} messages: {bad_crc}")
-        info.records = parsed
+            return self._damaged(info, bad_crc, f", {info.messages} messages")
+        self.schemas.update(schemas)
+        self.channels.update(channels)
+        span = None
+        for channel, entries in info.index.items():
+            logs = memoryview(entries).cast("Q")[::2]
+            first, last = min(logs), max(logs)
+            self._count(channel, len(logs), first, last)
+            span = (first, last) if span is None else (min(span[0], first), max(span[1], last))
+        info.data = data
         if span is not None and span != (start, end):
-            self._problem(at, f"{where}: its messages span t = {_seconds(span[0])}.."
+            self._problem(at, f"{self._where(info)}: its messages span t = {_seconds(span[0])}.."
                               f"{_seconds(span[1])} s, its header says otherwise")
         return info
 
-    def _damaged(self, info: ChunkInfo, at: int, text: str) -> ChunkInfo:
+    @staticmethod
+    def _where(info: ChunkInfo) -> str:
+        return (f"chunk {info.number + 1} (t = {_seconds(info.start_ns)}..{_seconds(info.end_ns)}"
+                f" s)")
+
+    def _damaged(self, info: ChunkInfo, text: str, messages: str = "") -> ChunkInfo:
         info.damaged = True
         self._damaged_chunks += 1
         if info.messages is not None:
             self.lost_messages += info.messages
         lost = f"its {info.messages} messages are" if info.messages is not None else \
             "its messages are"
-        self._problem(at, f"{text}: {lost} left out")
+        self._problem(info.offset, f"{self._where(info)}{messages}: {text}: {lost} left out")
         return info
 
     @staticmethod
     def _decompress(records: bytes, compression: str, size: int) -> bytes:
         """The chunk's records, uncompressed to at most ``size`` + 1 bytes (a declared size that
-        is wrong is found without unpacking more)."""
+        is wrong is found without unpacking more), ``size`` checked first against
+        ``MAX_CHUNK_BYTES`` and ``MAX_RATIO`` times the compressed size."""
         if size > MAX_CHUNK_BYTES:
             raise _Bad(f"{size} bytes uncompressed declared (at most {MAX_CHUNK_BYTES})")
+        if compression and size > MAX_RATIO * len(records):
+            raise _Bad(f"{size} bytes uncompressed declared for {len(records)} compressed "
+                       f"(a ratio above {MAX_RATIO}:1)")
         if compression == "":
             data = records
         elif compression == "lz4":
@@ -458,7 +542,7 @@ class McapScan:
 
             parts, got = [], 0
             try:
-                reader = zstandard.ZstdDecompressor().stream_reader(io.BytesIO(records))
+                reader = _zstd().stream_reader(io.BytesIO(records))
                 while got <= size and (part := reader.read(size + 1 - got)):
                     parts.append(part)
                     got += len(part)
@@ -472,51 +556,56 @@ class McapScan:
                        f"{size} declared")
         return data
 
-    def _chunk_records(self, data: bytes) -> tuple[list[tuple], tuple[int, int] | None]:
-        """The records of a chunk (schema, channel, message), all checked before any is used,
-        and the span of the messages' log times."""
-        out, pos, n = [], 0, len(data)
-        schemas, channels = dict(self.schemas), dict(self.channels)
-        t_min = t_max = None
+    def _chunk_records(self, data: bytes, info: ChunkInfo) -> tuple[dict, dict]:
+        """Check the records of a chunk (schema, channel, message) before any is used: sets
+        ``info.messages`` and ``info.index`` (the message index entries they call for); returns
+        the schemas and channels the chunk defines."""
+        pos, n, count = 0, len(data), 0
+        schemas = channels = None  # those defined in the chunk, over those before (if any)
+        index = info.index
+        unpack_head, unpack_msg, entry = _OPLEN.unpack_from, _MSG.unpack_from, _ENTRY.pack
         while pos < n:
             if n - pos < 9:
                 raise _Bad(f"a record header is cut at byte {pos} of the chunk")
-            op, length = _OPLEN.unpack_from(data, pos)
+            op, length = unpack_head(data, pos)
             body = pos + 9
             if length > n - body:
                 raise _Bad(f"a record at byte {pos} of the chunk runs past its end")
             if op == MESSAGE:
                 if length < _MSG.size:
                     raise _Bad(f"a message at byte {pos} of the chunk is shorter than its header")
-                channel, seq, log, pub = _MSG.unpack_from(data, body)
-                if channel not in channels:
-                    raise _Bad(f"a message at byte {pos} of the chunk is for channel {channel}, "
-                               f"which is not defined before")
-                t_min = log if t_min is None or log < t_min else t_min
-                t_max = log if t_max is None or log > t_max else t_max
-                out.append((MESSAGE, pos, channel, seq, log, pub,
-                            data[body + _MSG.size:body + length]))
+                channel, _, log, _ = unpack_msg(data, body)
+                entries = index.get(channel)
+                if entries is None:
+                    if channel not in (self.channels if channels is None else channels):
+                        raise _Bad(f"a message at byte {pos} of the chunk is for channel "
+                                   f"{channel}, which is not defined before")
+                    entries = index[channel] = bytearray()
+                entries += entry(log, pos)
+                count += 1
             elif op in (SCHEMA, CHANNEL):
+                if schemas is None:
+                    schemas, channels = ChainMap({}, self.schemas), ChainMap({}, self.channels)
                 table, key, value = self._definition(op, _Fields(data, body, body + length),
                                                      schemas, channels)
                 table[key] = value
-                out.append((op, pos, key, value))
             elif op < 0x80:
                 raise _Bad(f"a {_NAMES.get(op, f'0x{op:02x}')} record inside a chunk")
             pos = body + length
-        return out, None if t_min is None else (t_min, t_max)
+        info.messages = count
+        return ({}, {}) if schemas is None else (schemas.maps[0], channels.maps[0])
 
     def _chunk_messages(self, info: ChunkInfo) -> Iterator[tuple]:
-        number = len(self.chunks) - 1
-        for rec in info.records:
-            if rec[0] == MESSAGE:
-                _, offset, channel, seq, log, pub, data = rec
-                info.index.setdefault(channel, []).append((log, offset))
-                self._count(channel, log)
-                yield number, channel, seq, log, pub, data
-            else:
-                (self.schemas if rec[0] == SCHEMA else self.channels)[rec[2]] = rec[3]
-        info.records = None
+        """The messages of a checked chunk, in order."""
+        data, pos, n = info.data, 0, len(info.data)
+        unpack_head, unpack_msg = _OPLEN.unpack_from, _MSG.unpack_from
+        while pos < n:
+            op, length = unpack_head(data, pos)
+            if op == MESSAGE:
+                channel, seq, log, pub = unpack_msg(data, pos + 9)
+                yield info.number, channel, seq, log, pub, data[pos + 9 + _MSG.size:
+                                                                pos + 9 + length]
+            pos += 9 + length
 
     def _message_index(self, content: bytes, at: int, chunk: ChunkInfo | None,
                        length: int) -> None:
@@ -532,19 +621,24 @@ class McapScan:
         chunk.index_found[channel] = at
         if chunk.damaged:
             return
-        entries = list(struct.iter_unpack("<QQ", raw))
-        if entries != chunk.index.get(channel, []):
-            raise _Bad(f"the index of channel {channel} ({len(entries)} entries) does not match "
-                       f"the chunk at byte {chunk.offset} "
-                       f"({len(chunk.index.get(channel, []))} messages)")
+        expected = chunk.index.get(channel, b"")
+        if raw != expected:
+            raise _Bad(f"the index of channel {channel} ({len(raw) // 16} entries) does not "
+                       f"match the chunk at byte {chunk.offset} ({len(expected) // 16} messages)")
 
     def _close_chunk(self, chunk: ChunkInfo) -> None:
-        """After a chunk's message indexes: every channel with messages has one (if any)."""
+        """After a chunk's message indexes: every channel with messages has one (if any); what
+        the summary's chunk index must say of it is kept (as a digest)."""
         if chunk.index_found and not chunk.damaged:
             missing = sorted(set(chunk.index) - set(chunk.index_found))
             if missing:
-                self._problem(chunk.offset, f"chunk {self.chunks.index(chunk) + 1}: no message "
-                                            f"index for channel(s) {missing}")
+                self._problem(chunk.offset, f"chunk {chunk.number + 1}: no message index for "
+                                            f"channel(s) {missing}")
+        self._found[CHUNK_INDEX].add((
+            chunk.start_ns, chunk.end_ns, chunk.offset, chunk.length,
+            tuple(sorted(chunk.index_found.items())),
+            max(0, chunk.index_end - chunk.offset - chunk.length) if chunk.index_found else 0,
+            chunk.compression, chunk.compressed_size, chunk.uncompressed_size))
 
     def _attachment(self, content: bytes, at: int, length: int) -> None:
         r = _Fields(content)
@@ -555,24 +649,52 @@ class McapScan:
         crc = r.int("<I")
         if crc and crc != zlib.crc32(content[:fields_end]):
             raise _Bad(f"attachment {name[:40]!r}: CRC mismatch")
-        self._attachments.append((at, length, log, create, len(data), name, media))
+        self._found[ATTACHMENT_INDEX].add((at, length, log, create, len(data), name, media))
+        self._attachment_count += 1
 
     # -- summary section -------------------------------------------------------------------
-    @staticmethod
-    def _summary_record(op: int, content: bytes):
+    def _group(self, at: int, op: int, length: int) -> None:
+        """Note a summary record of ``op`` (for the summary offsets: where each kind's records
+        begin and end, and whether they follow each other)."""
+        group = self._groups.get(op)
+        if group is None:
+            self._groups[op] = [at, at + length, True]
+        else:
+            group[2] = group[2] and group[1] == at
+            group[1] = at + length
+
+    def _summary_record(self, op: int, content: bytes, at: int, length: int) -> None:
+        """Parse a summary record and check it as far as it can be before the footer."""
         r = _Fields(content)
         if op == CHUNK_INDEX:
-            return (r.int("<Q"), r.int("<Q"), r.int("<Q"), r.int("<Q"), r.ids(), r.int("<Q"),
-                    r.string(), r.int("<Q"), r.int("<Q"))
-        if op == STATISTICS:
-            return (r.int("<Q"), r.int("<H"), r.int("<I"), r.int("<I"), r.int("<I"),
-                    r.int("<I"), r.int("<Q"), r.int("<Q"), r.ids())
-        if op == METADATA_INDEX:
-            return r.int("<Q"), r.int("<Q"), r.string()
-        if op == ATTACHMENT_INDEX:
-            return (r.int("<Q"), r.int("<Q"), r.int("<Q"), r.int("<Q"), r.int("<Q"),
-                    r.string(), r.string())
-        return r.int("<B"), r.int("<Q"), r.int("<Q")  # summary offset
+            parsed = (r.int("<Q"), r.int("<Q"), r.int("<Q"), r.int("<Q"),
+                      tuple(sorted(r.ids().items())), r.int("<Q"), r.string(), r.int("<Q"),
+                      r.int("<Q"))
+        elif op == STATISTICS:
+            parsed = (r.int("<Q"), r.int("<H"), r.int("<I"), r.int("<I"), r.int("<I"),
+                      r.int("<I"), r.int("<Q"), r.int("<Q"), r.ids())
+        elif op == METADATA_INDEX:
+            parsed = r.int("<Q"), r.int("<Q"), r.string()
+        elif op == ATTACHMENT_INDEX:
+            parsed = (r.int("<Q"), r.int("<Q"), r.int("<Q"), r.int("<Q"), r.int("<Q"),
+                      r.string(), r.string())
+        else:  # summary offset
+            parsed = r.int("<B"), r.int("<Q"), r.int("<Q")
+        self._group(at, op, length)
+        if op in self._said:
+            self._said[op].add(parsed)
+        elif op == STATISTICS:
+            if self._statistics is not None:
+                self._problem(at, "summary: a second statistics record")
+            else:
+                self._statistics = at, parsed
+        else:  # the records it points to come before it
+            group_op, start, size = parsed
+            group = self._groups.get(group_op)
+            if size and not (group and group[0] == start and group[2]
+                             and group[1] - group[0] == size):
+                self._problem(at, f"summary offset of the {_NAMES.get(group_op, 'private')} "
+                                  f"records ({start}, {size} bytes) does not match them")
 
     def _footer(self, content: bytes, at: int, summary_start: int | None, crc: int) -> None:
         """Check the footer: where it says the summary and its offsets begin, and the summary
@@ -582,10 +704,10 @@ class McapScan:
         expected_start = summary_start if summary_start is not None and summary_start < at else 0
         if start != expected_start:
             raise _Bad(f"summary start {start}, the summary begins at {expected_start}")
-        offsets = [s[0] for s in self._summary if s[1] == SUMMARY_OFFSET]
-        if offset_start != (offsets[0] if offsets else 0):
+        first_offset = self._groups.get(SUMMARY_OFFSET, [0])[0]
+        if offset_start != first_offset:
             raise _Bad(f"summary offset start {offset_start}, the first summary offset record "
-                       f"is at {offsets[0] if offsets else 0}")
+                       f"is at {first_offset}")
         if stored:
             computed = zlib.crc32(content[:16], crc)
             if computed != stored:
@@ -594,48 +716,27 @@ class McapScan:
     def _check_summary(self, footer_at) -> None:
         if footer_at is None:
             return
-        by_op: dict[int, list] = {}
-        for at, op, length, parsed in self._summary:
-            by_op.setdefault(op, []).append((at, length, parsed))
-        found = [(c.start_ns, c.end_ns, c.offset, c.length, dict(c.index_found),
-                  max(0, c.index_end - c.offset - c.length) if c.index_found else 0,
-                  c.compression, c.compressed_size, c.uncompressed_size) for c in self.chunks]
-        indexes = [p for _, _, p in by_op.get(CHUNK_INDEX, [])]
-        if CHUNK_INDEX in by_op and indexes != found:
-            k = next((i for i, (a, b) in enumerate(zip(indexes, found)) if a != b),
-                     min(len(indexes), len(found)))
+        said, found = self._said[CHUNK_INDEX], self._found[CHUNK_INDEX]
+        k = said.first_difference(found)
+        if CHUNK_INDEX in self._groups and k is not None:
             self._problem(footer_at, f"summary: the chunk index does not match the chunks "
-                                     f"(from chunk {k + 1}; {len(indexes)} indexed, "
+                                     f"(from chunk {k + 1}; {len(said)} indexed, "
                                      f"{len(found)} found)")
-        meta = [p for _, _, p in by_op.get(METADATA_INDEX, [])]
-        if METADATA_INDEX in by_op and meta != self._metadata_records:
-            self._problem(footer_at, "summary: the metadata index does not match the metadata "
-                                     "records")
-        att = [p for _, _, p in by_op.get(ATTACHMENT_INDEX, [])]
-        if ATTACHMENT_INDEX in by_op and att != [(a[0], a[1], a[2], a[3], a[4], a[5], a[6])
-                                                 for a in self._attachments]:
-            self._problem(footer_at, "summary: the attachment index does not match the "
-                                     "attachments")
-        stats = by_op.get(STATISTICS, [])
-        if len(stats) > 1:
-            self._problem(stats[1][0], "summary: a second statistics record")
-        if stats:
-            self._check_statistics(stats[0][0], stats[0][2])
-        for at, _, (group_op, start, length) in by_op.get(SUMMARY_OFFSET, []):
-            group = [(a, n) for a, op, n, _ in self._summary if op == group_op]
-            contiguous = all(a + n == b for (a, n), (b, _) in zip(group, group[1:]))
-            if length and not (group and group[0][0] == start and contiguous
-                               and sum(n for _, n in group) == length):
-                self._problem(at, f"summary offset of the {_NAMES.get(group_op, 'private')} "
-                                  f"records ({start}, {length} bytes) does not match them")
+        for op, what in ((METADATA_INDEX, "metadata index does not match the metadata "
+                                          "records"),
+                         (ATTACHMENT_INDEX, "attachment index does not match the attachments")):
+            if op in self._groups and self._said[op].first_difference(self._found[op]) is not None:
+                self._problem(footer_at, f"summary: the {what}")
+        if self._statistics is not None:
+            self._check_statistics(*self._statistics)
 
     def _check_statistics(self, at: int, s: tuple) -> None:
         (count, n_schemas, n_channels, n_attach, n_meta, n_chunks, t0, t1, per_channel) = s
         have = {"schemas": (n_schemas, len(self.schemas)),
                 "channels": (n_channels, len(self.channels)),
-                "attachments": (n_attach, len(self._attachments)),
-                "metadata records": (n_meta, len(self._metadata_records)),
-                "chunks": (n_chunks, len(self.chunks))}
+                "attachments": (n_attach, self._attachment_count),
+                "metadata records": (n_meta, self._metadata_count),
+                "chunks": (n_chunks, self.chunk_count)}
         if not self._damaged_chunks:
             total = sum(self.counts.values())
             starts = [t[0] for t in self.times.values()]
@@ -651,3 +752,12 @@ class McapScan:
             if said != found:
                 self._problem(at, f"summary: the statistics say {said} {what}, the file has "
                                   f"{found}")
+
+
+@functools.cache
+def _zstd():
+    """One zstd decompressor for all chunks (making one costs more than a small chunk)."""
+    import zstandard
+
+    return zstandard.ZstdDecompressor()
+
