@@ -6,8 +6,8 @@ data.
 
 The files are built here byte by byte (MCAP framing: https://mcap.dev/spec), in ``tmp_path``.
 Each command runs in a process of its own, measured with ``os.wait4`` by a small parent (its
-own peak RSS and CPU time, printed). The bounds asserted are generous (60 s of CPU, 300 MB): speed is measured, not
-asserted."""
+own peak RSS and CPU time, printed). The bounds asserted are generous (60 s of CPU, 300 MB):
+speed is measured, not asserted."""
 from __future__ import annotations
 
 import json

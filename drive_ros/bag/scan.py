@@ -1,16 +1,16 @@
 """Checked reading of MCAP files (the storage of a rosbag2 bag): one linear pass that verifies
-everything it reads, in memory bounded by one record, and in time linear in the file.
+everything it reads, in memory bounded by one chunk, and in time linear in the records.
 
 Nothing in a file is trusted (MCAP format: https://mcap.dev/spec). Every length, count and offset
 is checked against the bytes that are really there before it is used (a record that runs past
 the end of the file is never read); a chunk's declared uncompressed size is at most
 ``MAX_CHUNK_BYTES`` and, if it is compressed, at most ``MAX_RATIO`` times its compressed size,
 and it is decompressed to at most that size + 1 byte; chunk, attachment, data and summary CRCs
-are verified when the writer set them. A chunk is checked whole before any of its messages is
-used; what the pass keeps about a chunk once it is read is an 8-byte digest (for the summary's
-chunk index), so many small chunks cost memory linear in their number at 8 bytes each. What no CRC covers is cross-checked: message
-indexes against the chunk they index, the summary (statistics, chunk, metadata and attachment
-indexes, summary offsets, the repeated schemas and channels) against the data section.
+are verified when the writer set them. What no CRC covers is cross-checked: message indexes
+against the chunk they index, the summary (statistics, chunk, metadata and attachment indexes,
+summary offsets, the repeated schemas and channels) against the data section. A chunk is
+checked whole before any of its messages is used; what is kept of it afterwards is an 8-byte
+digest of what the summary's chunk index must say (likewise for metadata and attachments).
 
 A file that ends with a footer and the magic is *finished* and must be correct to its last byte.
 A file that ends early without footer (its writer was killed) is *unfinished*: its records up to
@@ -240,7 +240,6 @@ class McapScan:
         self._attachment_count = self._metadata_count = 0
         self._groups: dict[int, list] = {}  # summary opcode -> [first offset, end, contiguous]
         self._statistics: tuple[int, tuple] | None = None  # offset, parsed
-        self._unchunked_messages = 0
         self._claims_finished = False  # the last bytes are a footer and the magic
 
     # -- reporting -------------------------------------------------------------------------
@@ -368,7 +367,6 @@ class McapScan:
                     table[key] = value
                 elif op == MESSAGE:
                     msg = self._message(content, at)
-                    self._unchunked_messages += 1
                     if wanted:
                         yield (-1, *msg)
                 elif op == CHUNK:

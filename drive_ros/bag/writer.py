@@ -150,7 +150,7 @@ class BagWriter:
         self._topics: dict[str, dict] = {}
         self._seq = [0]  # messages so far per channel id (index 0 unused)
         self._counts: dict[int, int] = {}  # per channel, in the order of first messages
-        self._chunk_indexes: list[ChunkIndex] = []
+        self._chunk_indexes: list[bytes] = []  # records (bytes: ~130 a chunk, not ~1 kB)
         self._metadata_indexes: list[MetadataIndex] = []
         self._parts: list[bytes] = []  # records of the chunk in progress
         self._offset = 0  # its uncompressed length
@@ -402,12 +402,12 @@ class BagWriter:
                                        8 * len(entries)),
                       struct.pack(f"<{len(entries)}Q", *entries))
             at += 15 + 8 * len(entries)
-        self._chunk_indexes.append(ChunkIndex(
+        self._chunk_indexes.append(_record(ChunkIndex(
             message_start_time=self._chunk_start, message_end_time=self._chunk_end,
             chunk_start_offset=self._pos, chunk_length=chunk_length,
             message_index_offsets=offsets, message_index_length=at - self._pos - chunk_length,
             compression=self.compression, compressed_size=len(stored),
-            uncompressed_size=len(data)))
+            uncompressed_size=len(data))))
         self._emit(chunk)
         self._parts, self._offset, self._index, self._chunk_messages = [], 0, {}, 0
 
@@ -415,21 +415,21 @@ class BagWriter:
         """Data end, summary section, footer and closing magic (``mcap`` ``Writer.finish``)."""
         self._emit([_record(DataEnd(self._data_crc))])
         start = self._pos
-        groups = [(Opcode.SCHEMA, list(self._schemas.values())),
-                  (Opcode.CHANNEL, list(self._channels.values())),
-                  (Opcode.STATISTICS, [Statistics(
+        groups = [(Opcode.SCHEMA, map(_record, self._schemas.values())),
+                  (Opcode.CHANNEL, map(_record, self._channels.values())),
+                  (Opcode.STATISTICS, [_record(Statistics(
                       message_count=self._count, schema_count=len(self._schemas),
                       channel_count=len(self._channels), attachment_count=0,
                       metadata_count=len(self._metadata_indexes),
                       chunk_count=len(self._chunk_indexes),
                       message_start_time=self._start_ns or 0, message_end_time=self._end_ns,
-                      channel_message_counts=dict(self._counts))]),
+                      channel_message_counts=dict(self._counts)))]),
                   (Opcode.CHUNK_INDEX, self._chunk_indexes),
                   (Opcode.ATTACHMENT_INDEX, []),
-                  (Opcode.METADATA_INDEX, self._metadata_indexes)]
+                  (Opcode.METADATA_INDEX, map(_record, self._metadata_indexes))]
         summary, offsets = b"", []
         for opcode, records in groups:
-            group = b"".join(_record(r) for r in records)
+            group = b"".join(records)
             offsets.append(SummaryOffset(group_opcode=opcode, group_start=start + len(summary),
                                          group_length=len(group)))
             summary += group
