@@ -491,7 +491,7 @@ class McapScan:
         self.channels.update(channels)
         span = None
         for channel, entries in info.index.items():
-            logs = memoryview(entries).cast("Q")[::2]
+            logs = memoryview(entries).cast("Q")[::2]  # native = little endian (x86_64 only)
             first, last = min(logs), max(logs)
             self._count(channel, len(logs), first, last)
             span = (first, last) if span is None else (min(span[0], first), max(span[1], last))
@@ -503,8 +503,8 @@ class McapScan:
 
     @staticmethod
     def _where(info: ChunkInfo) -> str:
-        return (f"chunk {info.number + 1} (t = {_seconds(info.start_ns)}..{_seconds(info.end_ns)}"
-                f" s)")
+        span = f"{_seconds(info.start_ns)}..{_seconds(info.end_ns)}"
+        return f"chunk {info.number + 1} (t = {span} s)"
 
     def _damaged(self, info: ChunkInfo, text: str, messages: str = "") -> ChunkInfo:
         info.damaged = True

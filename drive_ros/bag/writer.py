@@ -150,7 +150,7 @@ class BagWriter:
         self._topics: dict[str, dict] = {}
         self._seq = [0]  # messages so far per channel id (index 0 unused)
         self._counts: dict[int, int] = {}  # per channel, in the order of first messages
-        self._chunk_indexes: list[bytes] = []  # records (bytes: ~130 a chunk, not ~1 kB)
+        self._chunk_indexes: list[bytes] = []  # records (~130 bytes a chunk, not ~1 kB objects)
         self._metadata_indexes: list[MetadataIndex] = []
         self._parts: list[bytes] = []  # records of the chunk in progress
         self._offset = 0  # its uncompressed length
@@ -427,18 +427,20 @@ class BagWriter:
                   (Opcode.CHUNK_INDEX, self._chunk_indexes),
                   (Opcode.ATTACHMENT_INDEX, []),
                   (Opcode.METADATA_INDEX, map(_record, self._metadata_indexes))]
-        summary, offsets = b"", []
-        for opcode, records in groups:
-            group = b"".join(records)
-            offsets.append(SummaryOffset(group_opcode=opcode, group_start=start + len(summary),
-                                         group_length=len(group)))
-            summary += group
-        offset_start = start + len(summary)
-        summary += b"".join(_record(o) for o in offsets)
+        crc, offsets = 0, []  # of the summary section, written record by record (not joined)
+        for opcode, pieces in groups:
+            group_start = self._pos
+            for piece in pieces:
+                self._emit([piece])
+                crc = zlib.crc32(piece, crc)
+            offsets.append(SummaryOffset(group_opcode=opcode, group_start=group_start,
+                                         group_length=self._pos - group_start))
+        offset_start = self._pos
+        piece = b"".join(_record(o) for o in offsets)
         crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, start, offset_start),
-                         zlib.crc32(summary))
-        self._emit([summary, _record(Footer(summary_start=start, summary_offset_start=offset_start,
-                                            summary_crc=crc)), _MAGIC])
+                         zlib.crc32(piece, crc))
+        self._emit([piece, _record(Footer(summary_start=start, summary_offset_start=offset_start,
+                                          summary_crc=crc)), _MAGIC])
 
     def _check_open(self) -> None:
         if self._closed:
