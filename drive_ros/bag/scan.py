@@ -26,6 +26,7 @@ import io
 import os
 import stat
 import struct
+import threading
 import zlib
 from collections import ChainMap, Counter
 from collections.abc import Iterator
@@ -58,6 +59,7 @@ _MSG = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
 _CHUNK_HEAD = struct.Struct("<QQQII")  # start, end, uncompressed size, CRC, len(compression)
 _ENTRY = struct.Struct("<QQ")  # message index entry: log time, offset in the chunk
 _FOOTER_SIZE = 9 + 8 + 8 + 4
+_local = threading.local()
 
 
 class Damage(Exception):
@@ -752,10 +754,11 @@ class McapScan:
                                   f"{found}")
 
 
-@functools.cache
 def _zstd():
-    """One zstd decompressor for all chunks (making one costs more than a small chunk)."""
+    """This thread's zstd decompressor, for all its chunks (making one costs ~25 µs, more than
+    reading a small chunk; one is not safe to share between threads)."""
     import zstandard
 
-    return zstandard.ZstdDecompressor()
-
+    if not hasattr(_local, "zstd"):
+        _local.zstd = zstandard.ZstdDecompressor()
+    return _local.zstd
