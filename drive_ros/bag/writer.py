@@ -210,6 +210,11 @@ class BagWriter:
                               "hash": digest}
         return channel.id
 
+    def set_custom_data(self, key: str, value: str) -> None:
+        """Add a ``custom_data`` entry; it is written at ``close``."""
+        self._check_open()
+        self._custom_data[str(key)] = str(value)
+
     def channel(self, name: str) -> tuple[int, str]:
         """``(channel id, type name)`` of a topic registered with ``add_topic``."""
         info = self._topics[name]

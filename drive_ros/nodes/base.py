@@ -39,8 +39,11 @@ Graph protocol (all on relative topics, so a whole drive can live under a namesp
   slows the loop instead of losing data, and a killed recorder loses little.
 
 Parameters (``PARAMS`` below and each node's own; ``ros2 param describe`` shows description,
-unit and range): those that take effect only at start are read-only; ``command_timeout`` (plant)
-and ``end_timeout`` (recorder) can be changed while a run goes on.
+unit and range): those that take effect only at start are read-only. The protection settings
+``command_timeout`` (plant watchdog, recorder liveness) and ``end_timeout`` (recorder) are
+bounded to ``PROTECTION_RANGE`` and may be set over the parameter services only until the run
+is armed; once it is, every parameter of a bench node is fixed. Every call is logged with its
+caller (``param_guard``); accepted changes go into the end marker (``param/<name>``).
 """
 from __future__ import annotations
 
@@ -73,6 +76,7 @@ from drive_ros.core.topics import external_roles, graph_roles, topic_table
 from drive_ros.bag.cdr import decode, encode
 
 from .messages import CONTROL_QOS, DATA_QOS, MSG_TYPES, status_msg
+from .param_guard import ParameterAudit, participant_node_names, participant_nodes
 
 EXIT_OK, EXIT_FAULT, EXIT_CONFIG = 0, 1, 2
 END_LINGER = 30.0  # s (wall) a node waits for the recorder's end marker before giving up
@@ -90,8 +94,13 @@ PARENT_DEATH_DRAIN = 1.5  # s (wall)
 SIGNAL_REPEAT = 1.0  # s (wall)
 RCLError = _rclpy.RCLError
 CONFIG_ERROR_LINGER = 10.0  # s (wall) a node that cannot start waits, at most, to tell the others
+# s (wall) a config_error marker waits, at most, for the graph to name its sender's nodes
+CONFIG_ERROR_RESOLVE = 5.0
 # The recorder's progress, read by the plant for back-pressure; graph control, not recorded.
 PROGRESS_TOPIC = "recorder_progress"
+# s (wall): the bounds of the protection settings (watchdog, end drain). Below 1 s a loaded
+# 2-core machine trips a healthy run; above 60 s a stalled drive goes unnoticed too long.
+PROTECTION_RANGE = (1.0, 60.0)
 PROGRESS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                           reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -133,7 +142,8 @@ PARAMS = (
     Param("ready_timeout", 60.0, "wall-clock time to wait for the graph to connect", "s",
           (0.1, 3600.0)),
     Param("command_timeout", 10.0, "watchdog: wall-clock time the plant waits for a period's "
-          "command (applies live)", "s", (0.1, 3600.0), read_only=False),
+          "command (may be set until the run is armed)", "s", PROTECTION_RANGE,
+          read_only=False),
 )
 
 
@@ -229,7 +239,9 @@ class BenchNode(Node):
         subscribe_with_sender(self, MSG_TYPES["status"], "run_end", self._on_run_end,
                               CONTROL_QOS)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.audit = ParameterAudit(self)
         self.ended_roles: dict[str, dict] = {}
+        self._config_errors: dict[bytes, tuple[str, str, float]] = {}  # sender: role, text, t
         self.stop_requests: dict[str, str] = {}
         self._ended_at: float | None = None  # wall time this node published its end marker
         self.done_until = -1  # stamp of the latest period whose inputs this node has processed
@@ -285,7 +297,13 @@ class BenchNode(Node):
         self.pubs = {}
 
     def _on_set_parameters(self, params) -> SetParametersResult:
-        """Live parameters take effect at once (ranges and read-only are checked by rclpy)."""
+        """Until the run is armed, a protection setting takes effect at once (ranges and
+        read-only are checked by rclpy before); from then on every parameter is fixed."""
+        if self.is_armed:
+            names = ", ".join(prm.name for prm in params)
+            return SetParametersResult(successful=False, reason=(
+                f"{names}: the run is armed, its parameters are fixed (set them at start, "
+                f"--ros-args -p name:=value)"))
         for prm in params:
             if prm.name in ("command_timeout", "end_timeout"):
                 setattr(self, prm.name, float(prm.value))
@@ -356,12 +374,8 @@ class BenchNode(Node):
         part = self.roster.of.get(role)
         if part is None:
             return "(not registered)"
-        names = set()
-        for topic in ("graph_ready", *(n for n, t in self.topics.items() if t.publisher == role)):
-            for info in self.get_publishers_info_by_topic(topic):
-                if bytes(info.endpoint_gid[:12]) == part:
-                    names.add(f"{info.node_namespace.rstrip('/')}/{info.node_name}")
-        return f"{', '.join(sorted(names)) or '(name not in the graph)'} (participant {part.hex()})"
+        return participant_nodes(self, part, (
+            "graph_ready", *(n for n, t in self.topics.items() if t.publisher == role)))
 
     def describe(self, role: str) -> str:
         """``role`` and who plays it, for messages: ``external controller node /my_pi (...)``."""
@@ -374,9 +388,11 @@ class BenchNode(Node):
         self.foreign[topic] += 1
         if (topic, sender) not in self._foreign_logged:
             self._foreign_logged.add((topic, sender))
+            names = ", ".join(sorted(participant_node_names(self, sender, (topic,))))
             self.get_logger().warning(
-                f"foreign message on {topic} from participant {sender.hex()} dropped (only "
-                f"{role} of this run may publish it); further ones are counted")
+                f"foreign message on {topic} from participant {sender.hex()} (node "
+                f"{names or 'not in the graph yet'}) dropped (only {role} of this run may "
+                f"publish it); further ones are counted")
         return False
 
     def expected_readers(self, topic: str) -> int:
@@ -408,7 +424,9 @@ class BenchNode(Node):
         if self.done:
             return
         if not self.is_armed and self._ended_at is None:
-            self._check_ready()
+            self._check_config_errors()
+            if not self.done:
+                self._check_ready()
         elif self._end_pending is not None:
             self._answer_end()
         elif (self._ended_at is not None and not self.done
@@ -463,7 +481,8 @@ class BenchNode(Node):
     def publish_run_end(self, t_ns: int, extra: dict | None = None, level: int = 0,
                         message: str = "") -> None:
         values = {"kind": "end", **{f"count/{k}": v for k, v in sorted(self.published.items())},
-                  **{f"foreign/{k}": v for k, v in sorted(self.foreign.items())}}
+                  **{f"foreign/{k}": v for k, v in sorted(self.foreign.items())},
+                  **self.audit.end_values()}
         values.update(extra or {})
         self._end_pub.publish(status_msg(t_ns, self.role, values, level, message))
 
@@ -471,9 +490,8 @@ class BenchNode(Node):
         for s in msg.status:
             values = {kv.key: kv.value for kv in s.values}
             kind = values.get("kind", "end")
-            if kind == "config_error":  # from a node that never joined: trusted before start
-                if not self.is_armed and not self.done and s.name in self.roles:
-                    self.fail(f"{s.name} could not start: {s.message}")
+            if kind == "config_error":
+                self._on_config_error(s.name, s.message, sender)
                 continue
             if not self.accept("run_end", s.name, sender):
                 continue
@@ -488,6 +506,37 @@ class BenchNode(Node):
             values["_message"] = s.message
             self.ended_roles[s.name] = values
             self.on_run_end(s.name)
+
+    def _on_config_error(self, role: str, text: str, sender: bytes) -> None:
+        """A ``config_error`` marker: the node of ``role`` could not start, so it never joined
+        and is not in the roster. Foreign (dropped, counted) if the roster has another
+        participant for the role, if the role is this node's own or not in the run, or once the
+        run is armed; otherwise resolved by ``_check_config_errors``."""
+        known = self.roster.of.get(role)
+        if (role not in self.roles or role == self.role or self.is_armed
+                or (known is not None and known != sender)):
+            self.accept("run_end", role, sender)
+        elif not self.done:
+            self._config_errors.setdefault(sender, (role, text, time.monotonic()))
+
+    def _check_config_errors(self) -> None:
+        """A pending ``config_error`` is foreign once the graph shows that its sender hosts no
+        node of that role's name (``/<namespace>/<role>``) or the roster gets another
+        participant for the role. It ends the run (a handshake fault that names the sender)
+        once the graph shows that node, or when the graph still names none of the sender's
+        nodes after ``CONFIG_ERROR_RESOLVE`` s."""
+        for sender, (role, text, t) in list(self._config_errors.items()):
+            known = self.roster.of.get(role)
+            names = participant_node_names(self, sender, ("run_end",))
+            own = f"{self.get_namespace().rstrip('/')}/{role}"
+            if (known is not None and known != sender) or (names and own not in names):
+                del self._config_errors[sender]
+                self.accept("run_end", role, sender)
+            elif names or time.monotonic() - t > CONFIG_ERROR_RESOLVE:
+                who = participant_nodes(self, sender, ("run_end",))
+                self.fail_before_start(f"{role} could not start: {text} (config_error from "
+                                       f"{who})")
+                return
 
     def on_stop_request(self, role: str, fault: bool = False) -> None:
         """A node asked to end the run (the plant acts on it)."""

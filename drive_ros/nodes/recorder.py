@@ -35,8 +35,8 @@ from drive_ros.bag.recording import open_recording, recording_bounds
 from drive_ros.bag.schemas import canonical_cdr
 from drive_ros.core.summary import STREAM_FILE, StreamSummary
 
-from .base import (PROGRESS_QOS, PROGRESS_TOPIC, BenchNode, ConfigError, Param, spin_nodes,
-                   subscribe_with_sender)
+from .base import (PROGRESS_QOS, PROGRESS_TOPIC, PROTECTION_RANGE, BenchNode, ConfigError,
+                   Param, spin_nodes, subscribe_with_sender)
 from .messages import DATA_QOS, MSG_TYPES, stamp
 
 
@@ -46,8 +46,8 @@ class RecorderNode(BenchNode):
         Param("bag_dir", "bag", "bag directory to create (must not exist or be empty); a "
               "relative path lies below the namespace"),
         Param("end_timeout", 10.0, "wall-clock time without progress after which the recorder "
-              "closes the bag with what arrived (applies live)", "s", (0.1, 3600.0),
-              read_only=False),
+              "closes the bag with what arrived (may be set until the run is armed)", "s",
+              PROTECTION_RANGE, read_only=False),
         Param("report_file", "", "JSON file for the end markers of all roles (empty: none)"),
     )
 
@@ -200,8 +200,21 @@ class RecorderNode(BenchNode):
             self.close_and_end(fault=f"{missing} missing after {self.end_timeout} s without "
                                      f"progress; bag closed with what arrived")
 
+    def record_parameter_changes(self) -> None:
+        """The accepted parameter changes of every role (``param/<name>`` of the end markers) go
+        into the bag's ``custom_data`` as ``parameter/<role>/<name>``: value and caller. Without
+        changes the bag is unchanged."""
+        if self.recording.closed:  # abandoned (disk error)
+            return
+        roles = {**self.ended_roles, self.role: self.audit.end_values()}
+        for role, values in sorted(roles.items()):
+            for key, text in sorted(values.items()):
+                if key.startswith("param/"):
+                    self.recording.writer.set_custom_data(f"parameter/{role}/{key[6:]}", text)
+
     def close_and_end(self, fault: str) -> None:
         try:
+            self.record_parameter_changes()
             self.recording.close()
         except OSError as exc:
             fault = fault or f"cannot close the bag: {exc}"
@@ -240,6 +253,7 @@ class RecorderNode(BenchNode):
     def shutdown(self, interrupted: bool) -> None:
         if not self.recording.closed:
             try:
+                self.record_parameter_changes()
                 self.recording.close()
             except OSError as exc:
                 self.get_logger().error(f"cannot close the bag: {exc}")
