@@ -32,7 +32,8 @@ SETUP = [
 LAUNCH_SPEED = "ros2 launch drive_ros bench.launch.py scenario:=speed_step_pi"
 SHOW_ARGS = "ros2 launch drive_ros bench.launch.py --show-args"
 UNTIL_STOPPED = "ros2 launch drive_ros bench.launch.py until_stopped:=true"
-PUB = 'ros2 topic pub --once /torque_ref std_msgs/msg/Float64 "{data: 5.0}"'
+PUB = 'ros2 topic pub --once --keep-alive 3 /torque_ref std_msgs/msg/Float64 "{data: 5.0}"'
+PUB_BARE = PUB.replace(" --keep-alive 3", "")  # stays 0.1 s after publishing (the default)
 ECHO = "ros2 topic echo --once /rotor_state"
 NODE_LIST = "ros2 node list"
 DESCRIBE = "ros2 param describe /plant command_timeout"
@@ -206,21 +207,24 @@ ONE_SHOT = textwrap.dedent("""
 
 
 def test_topic_pub_once_is_applied_and_recorded_every_time(shell, tmp_path):
-    """Ten `ros2 topic pub --once`, ten plain rclpy publishers that publish once, wait for the
+    """Ten `ros2 topic pub --once --keep-alive 3` (the README's command), ten with the default
+    keep-alive of 0.1 s, ten plain rclpy publishers that publish once, wait for the
     acknowledgment and exit, and ten that exit right after publishing, each at another moment of
-    an until-stopped run. Every acknowledged one is applied from one period on (the torque
-    reference changes exactly there) and recorded with that period as log time. A publisher that
-    exits right after publishing can take its message along in DDS (README): only those are
-    lost, and each whose match the run's subscriber saw is counted and logged (`unheard`); one
-    that left before the subscriber discovered it leaves the run no trace to count."""
+    an until-stopped run. Every acknowledged one and every one that stays 3 s is applied from one
+    period on (the torque reference changes exactly there) and recorded with that period as log
+    time. A publisher that leaves at once or after 0.1 s can take its message along in DDS when
+    the run's subscriber has not matched it yet (README): only those are lost, and each whose
+    match the run's subscriber saw is counted and logged (`unheard`); one that left before the
+    subscriber discovered it leaves the run no trace to count."""
     bench = Background(shell.popen(UNTIL_STOPPED, cwd=tmp_path))
-    sent = {"pub --once": [], "acked": [], "at once": []}
+    sent = {"pub --once": [], "pub --once, 0.1 s": [], "acked": [], "at once": []}
     try:
         bench.wait_for("graph armed")
-        for i in range(10):
-            proc = shell.run(PUB.replace("5.0", f"{i + 1.0}"))
+        for i in range(20):
+            kind = "pub --once" if i < 10 else "pub --once, 0.1 s"
+            proc = shell.run((PUB if i < 10 else PUB_BARE).replace("5.0", f"{i + 1.0}"))
             assert proc.returncode == 0, proc.stdout
-            sent["pub --once"].append(i + 1.0)
+            sent[kind].append(i + 1.0)
         for i in range(20):  # the acknowledged ones last: all others have left when they end
             kind = "at once" if i < 10 else "acked"
             value = -(i + 1.0)
@@ -234,10 +238,12 @@ def test_topic_pub_once_is_applied_and_recorded_every_time(shell, tmp_path):
     assert code == 0, bench.text[-3000:]
     sig = read_signals(tmp_path / "drive_ros_bag")
     got = list(sig["torque_ref"]["data"])
-    order = sent["pub --once"] + sent["at once"] + sent["acked"]
+    order = sent["pub --once"] + sent["pub --once, 0.1 s"] + sent["at once"] + sent["acked"]
     assert got == [v for v in order if v in got]  # in order, each once
     assert set(sent["acked"]) <= set(got)  # an acknowledged message always arrives
-    assert set(sent["pub --once"]) <= set(got)  # so does `ros2 topic pub --once` (README)
+    assert set(sent["pub --once"]) <= set(got)  # so does `pub --once --keep-alive 3` (README)
+    print(f"pub --once with the default keep-alive: "
+          f"{len(set(sent['pub --once, 0.1 s']) & set(got))} of 10 arrived")
     unheard = sum(int(m) for m in re.findall(
         r"(\d+) torque_ref publisher\(s\) matched and left without any message", bench.text))
     assert unheard <= len(order) - len(got), bench.text[-3000:]  # counts only real losses
@@ -277,11 +283,12 @@ def test_echo_node_list_and_parameters_of_a_running_bench(shell, tmp_path):
         assert echo.returncode == 0 and "name:" in echo.stdout and "- rotor" in echo.stdout
         assert "frame_id: ''" in echo.stdout  # a joint state; vectors carry their frame
         described = _param(shell, DESCRIBE)
-        assert "watchdog" in described and "unit: s" in described and "Min value: 0.1" in \
-            described and "Read only" not in described  # it applies live
+        assert "watchdog" in described and "unit: s" in described and "Min value: 1.0" in \
+            described and "Max value: 60.0" in described and "Read only" not in described
         assert "Read only: true" in _param(shell, "ros2 param describe /plant scenario_file")
-        assert "Set parameter successful" in _param(shell, SET)
-        assert "2.0" in _param(shell, "ros2 param get /plant command_timeout")
+        refused = _param(shell, SET)  # settable until the run is armed; now it is fixed
+        assert "Setting parameter failed" in refused and "the run is armed" in refused, refused
+        assert "10.0" in _param(shell, "ros2 param get /plant command_timeout")
         refused = _param(shell, "ros2 param set /plant scenario_file other.yaml")
         assert "read-only" in refused.lower() and "successful" not in refused.lower()
         vector = shell.run("ros2 topic echo --once /i_s_dq").stdout
