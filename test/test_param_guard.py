@@ -16,7 +16,8 @@ import yaml
 
 from drive_ros.launcher import DomainLease
 
-from test_faults import Run
+from conftest import run_cli
+from test_faults import Run, _rosbags_count
 
 ATTACKER = textwrap.dedent("""
     import json, sys, rclpy
@@ -105,3 +106,5 @@ def test_a_foreign_process_cannot_switch_the_watchdog_off(tmp_path):
     custom = meta["rosbag2_bagfile_information"]["custom_data"]
     assert custom["parameter/plant/command_timeout"].startswith("2.0 (set by /attacker"), custom
     assert len(custom) == 1, custom  # the refused ones changed nothing
+    assert run_cli("info", out / "bag").returncode == 0  # the bag's own checks accept it
+    assert _rosbags_count(out / "bag") > 0  # and so does an independent reader

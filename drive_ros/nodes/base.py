@@ -21,7 +21,8 @@ Graph protocol (all on relative topics, so a whole drive can live under a namesp
   last period, with how many messages it published per topic; the recorder closes the bag when
   that many have arrived, then publishes its own ``end``, and the others exit;
   ``config_error`` — a node could not start (bad parameter, bag directory exists): the others end
-  at once instead of waiting for the ready timeout.
+  at once instead of waiting for the ready timeout, once the graph shows that the sender hosts
+  the role's node (``_check_config_errors``); any other is foreign.
 * External roles (``drive_ros.core.topics.external_roles``: the ``controller`` with
   ``controller.external``) are played by a node of the user's own, which the bench does not
   start (README, "A controller node of your own"). Such a node registers with one ``graph_ready``

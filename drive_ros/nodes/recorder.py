@@ -4,7 +4,7 @@ Topic names in the bag are fully qualified (``/drive0/i_s_abc`` under a namespac
 the header stamp (simulated time). An external reference (``torque_ref``/``speed_ref``) is not
 subscribed here: the role that applies it republishes each message on its relay topic, stamped
 with the period it applies from, and the bag gets it under its own name with that log time —
-so a ``ros2 topic pub --once``, which waits for one subscriber only, is applied and recorded.
+so a ``ros2 topic pub --once``, which waits for one subscriber only, is recorded as applied.
 
 Writing is incremental (README, "Crash-safe recording"): a message is written once every
 per-period topic has arrived up to ``HOLD`` periods past its stamp (the watermark), in (stamp,

@@ -3,7 +3,10 @@ the one role that applies them, applied from one well-defined period on, and rec
 
 The consuming role (the controller in torque control, the speed PI in speed control) is the only
 subscriber of the topic in the run, so a publisher that waits for one matched subscription
-(``ros2 topic pub --once``) always reaches it. Every message received is queued; at its next
+(``ros2 topic pub --once``) waits for this one. Its message arrives if this node, in turn, has
+discovered the publisher before the publisher exits (``--keep-alive``, 0.1 s by default); a
+publisher that leaves earlier loses it in DDS (README, "References from outside"). Every message
+received is queued; at its next
 period (the speed PI: its next update) the node applies the queue in order (the last valid value
 wins) and republishes each message on the topic's relay, stamped with that period, for the
 recorder — which records it under the topic's own name with that log time. Gaps in a
