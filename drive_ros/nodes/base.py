@@ -96,7 +96,7 @@ SIGNAL_REPEAT = 1.0  # s (wall)
 RCLError = _rclpy.RCLError
 CONFIG_ERROR_LINGER = 10.0  # s (wall) a node that cannot start waits, at most, to tell the others
 # s (wall) a config_error marker waits, at most, for the graph to name its sender's nodes
-CONFIG_ERROR_RESOLVE = 5.0
+CONFIG_ERROR_RESOLVE = 10.0
 # The recorder's progress, read by the plant for back-pressure; graph control, not recorded.
 PROGRESS_TOPIC = "recorder_progress"
 # s (wall): the bounds of the protection settings (watchdog, end drain). Below 1 s a loaded
