@@ -24,7 +24,7 @@ VISITOR = textwrap.dedent("""
     from rclpy.duration import Duration
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
-    from std_msgs.msg import Empty
+    from std_msgs.msg import Empty, Float64
     name, moment = sys.argv[1:3]
     rclpy.init()
     node = rclpy.create_node(name)
@@ -43,8 +43,13 @@ VISITOR = textwrap.dedent("""
     pub.publish(DiagnosticArray(status=[DiagnosticStatus(
         level=bytes([2]), name="plant", message="forged by visitor",
         values=[KeyValue(key="kind", value="config_error")])]))
-    pub.wait_for_all_acked(Duration(seconds=60))
     print(me, flush=True)
+    while pub.get_subscription_count() < 4:  # plant, current_sensor, controller, recorder
+        rclpy.spin_once(node, timeout_sec=0.1)
+    pub.wait_for_all_acked(Duration(seconds=60))
+    if moment == "before":  # the run, started with --wait-for-publishers 1, may now arm
+        node.create_publisher(Float64, "/torque_ref", 10)
+    print("acked", flush=True)
     sys.stdin.read()  # stay (transient local) until the test ends
 """)
 ARGS = ["--set", "duration=0.05", "--set", "references.torque=[[0,0],[0.01,5.0]]"]
@@ -74,12 +79,15 @@ def test_a_forged_config_error_is_dropped_before_and_after_arming(tmp_path, mome
         if moment == "before":
             visitor = _visitor(dict(os.environ, **env), "visitor", moment)
             visitor.stdout.readline()  # published, and it stays
-            run = Run(out, *ARGS, "--domain-id", lease.domain, env=env)
+            # the run arms once every node has the marker (the visitor then offers torque_ref)
+            run = Run(out, *ARGS, "--wait-for-publishers", "1", "--domain-id", lease.domain,
+                      env=env)
         else:
             run = Run(out, "--until-stopped", "--domain-id", lease.domain, env=env)
             run.wait_for("graph armed")
             visitor = _visitor(dict(os.environ, **env), "visitor", moment)
-            visitor.stdout.readline()  # every node has acknowledged the marker
+            visitor.stdout.readline()
+            assert visitor.stdout.readline().strip() == "acked"  # every node has the marker
             run.proc.send_signal(signal.SIGINT)
         code = run.finish()
         visitor.communicate(input="", timeout=60)

@@ -524,8 +524,9 @@ class BenchNode(Node):
         """A pending ``config_error`` is foreign once the graph shows that its sender hosts no
         node of that role's name (``/<namespace>/<role>``) or the roster gets another
         participant for the role. It ends the run (a handshake fault that names the sender)
-        once the graph shows that node, or when the graph still names none of the sender's
-        nodes after ``CONFIG_ERROR_RESOLVE`` s."""
+        once the graph shows that node, if its sender plays the role, or when the graph still
+        names none of the sender's nodes after ``CONFIG_ERROR_RESOLVE`` s. Runs before every
+        arming check: nothing is pending when this node arms (its roster is then complete)."""
         for sender, (role, text, t) in list(self._config_errors.items()):
             known = self.roster.of.get(role)
             names = participant_node_names(self, sender, ("run_end",))
@@ -533,7 +534,7 @@ class BenchNode(Node):
             if (known is not None and known != sender) or (names and own not in names):
                 del self._config_errors[sender]
                 self.accept("run_end", role, sender)
-            elif names or time.monotonic() - t > CONFIG_ERROR_RESOLVE:
+            elif known == sender or names or time.monotonic() - t > CONFIG_ERROR_RESOLVE:
                 who = participant_nodes(self, sender, ("run_end",))
                 self.fail_before_start(f"{role} could not start: {text} (config_error from "
                                        f"{who})")
