@@ -311,21 +311,26 @@ def test_killed_recorder_leaves_a_bag_readable_up_to_the_kill(tmp_path):
 
 
 def test_stalled_recorder_and_controller_slow_the_loop_but_lose_nothing(tmp_path):
-    """SIGSTOP of the recorder for 3 s and of the controller for 1 s (under command_timeout): the
-    plant waits for them (back-pressure from the recorder, logged; lockstep with the
-    controller), the run completes, and the bag equals the in-process one."""
+    """SIGSTOP of the recorder until the plant says it waits for it (back-pressure, logged),
+    and of the controller for 1 s (under command_timeout, lockstep): the run completes, and the
+    bag equals the in-process one. The recorder stays stopped until the log line appears, not
+    for a fixed time, so a slow machine (a plant that needs long to get ahead) passes too."""
     out = tmp_path / "stall"
     args = ["--set", "duration=0.15", "--set", "references.torque=[[0,0],[0.05,5.0]]"]
     run = Run(out, *args)
     run.wait_for("progress")
-    for role, seconds in (("recorder", 3.0), ("controller", 1.0)):
-        pid = run.node_pid(role)
-        os.kill(pid, signal.SIGSTOP)
-        time.sleep(seconds)
-        os.kill(pid, signal.SIGCONT)
+    recorder = run.node_pid("recorder")
+    os.kill(recorder, signal.SIGSTOP)
+    try:
+        run.wait_for("waiting for the recorder")
+    finally:
+        os.kill(recorder, signal.SIGCONT)
+    controller = run.node_pid("controller")
+    os.kill(controller, signal.SIGSTOP)
+    time.sleep(1.0)  # a stall shorter than command_timeout: the watchdog must not trip
+    os.kill(controller, signal.SIGCONT)
     code = run.finish()
     assert code == 0, run.stderr[-3000:]
-    assert "waiting for the recorder" in run.stderr
     run_cli("run", SCENARIOS / "demo.yaml", "--out", tmp_path / "ip", "--in-process", *args)
     assert _mcap(out) == _mcap(tmp_path / "ip")
 
