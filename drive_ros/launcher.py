@@ -1,15 +1,16 @@
 """Starting a bench graph: node processes, DDS isolation, and the in-process alternative.
 
 Every graph started here keeps DDS discovery on this host (``ROS_AUTOMATIC_DISCOVERY_RANGE``
-= ``LOCALHOST``) and runs in a ``ROS_DOMAIN_ID`` of its own, taken with a lock file so that
-concurrent runs (parallel tests, sweeps) never see each other. Both are left alone when the user
-has set them.
+= ``LOCALHOST``) and runs in a ``ROS_DOMAIN_ID`` of its own, taken with a lock file in this
+user's lease directory (:func:`lease_dir`) so that concurrent runs (parallel tests, sweeps) never
+see each other. Both are left alone when the user has set them.
 
 The launcher also supervises the node processes (README, "Faults and protection"): a node that
 dies (SIGKILL, crash) is reported as a run fault (exit code 1). If the plant or the recorder died,
 nothing can complete the run and the others are stopped at once (SIGTERM: the recorder closes its
 bag); otherwise the plant's watchdog and the end handshake get ``command_timeout + end_timeout``
-+ 10 s before the others are stopped. Wall-clock timeouts of the nodes can be set with
++ 10 s before the others are stopped. A node still alive 5 s after the recorder closed the bag
+is killed (``EXIT_GRACE``). Wall-clock timeouts of the nodes can be set with
 ``DRIVE_ROS_COMMAND_TIMEOUT`` (plant watchdog, default 10 s) and ``DRIVE_ROS_END_TIMEOUT``
 (recorder, default 10 s without progress).
 
@@ -18,11 +19,11 @@ prints what to start, in which domain, with the controller's parameters (:func:`
 """
 from __future__ import annotations
 
-import ctypes
 import fcntl
 import math
 import os
 import signal
+import stat
 import subprocess
 import sys
 import tempfile
@@ -41,21 +42,56 @@ TIMEOUT_ENV = {"command_timeout": "DRIVE_ROS_COMMAND_TIMEOUT",
 DEFAULT_TIMEOUTS = {"command_timeout": 10.0, "end_timeout": 10.0}
 STOP_GRACE = 10.0  # s after SIGTERM before a node that does not stop is killed
 STOP_REPEAT = 3.0  # s after the launcher's own SIGTERM before the second one (stop at once)
-PR_SET_PDEATHSIG = 1  # prctl(2)
+# set for a node process: the pid of the process it must not outlive (its parent)
+PARENT_ENV = "DRIVE_ROS_PARENT_PID"
+EXIT_GRACE = 5.0  # s after the run ended (bag closed) before a node still alive is killed
+
+
+class LeaseError(RuntimeError):
+    """The lease directory cannot be trusted (another owner, or others may write it)."""
+
+
+def lease_dir() -> Path:
+    """The directory of this user's domain leases: ``$XDG_RUNTIME_DIR/drive_ros_domains`` when
+    that is a directory of ours, else ``<tmp>/drive_ros_domains-<uid>``; created with mode 0700.
+    LeaseError naming it if it is not a real directory owned by us, or group or others may
+    write it (then anyone could hold every lease)."""
+    runtime = os.environ.get("XDG_RUNTIME_DIR")
+    if runtime and os.path.isdir(runtime) and os.stat(runtime).st_uid == os.getuid():
+        path = Path(runtime) / "drive_ros_domains"
+    else:
+        path = Path(tempfile.gettempdir()) / f"drive_ros_domains-{os.getuid()}"
+    try:
+        path.mkdir(mode=0o700)
+    except FileExistsError:
+        pass
+    except OSError as exc:
+        raise LeaseError(f"lease directory {path}: cannot create it: {exc.strerror}") from None
+    st = os.lstat(path)
+    if not stat.S_ISDIR(st.st_mode):
+        raise LeaseError(f"lease directory {path} is not a directory (a link or a file): "
+                         f"remove it, or set ROS_DOMAIN_ID")
+    if st.st_uid != os.getuid():
+        raise LeaseError(f"lease directory {path} is owned by uid {st.st_uid}, not by this user "
+                         f"(uid {os.getuid()}): remove it, or set ROS_DOMAIN_ID")
+    if st.st_mode & 0o022:
+        raise LeaseError(f"lease directory {path} has mode {stat.S_IMODE(st.st_mode):o}: others "
+                         f"may write it (chmod 700 it, or set ROS_DOMAIN_ID)")
+    return path
 
 
 class DomainLease:
-    """An exclusive ROS_DOMAIN_ID on this machine, held while the object lives."""
+    """An exclusive ROS_DOMAIN_ID among this user's runs on this machine, held while its lock
+    file descriptor is open (in this process or in the node processes that inherit it)."""
 
     def __init__(self):
         self.fd = None
         self.domain = None
-        lock_dir = Path(tempfile.gettempdir()) / "drive_ros_domains"
-        lock_dir.mkdir(exist_ok=True)
+        lock_dir = lease_dir()
         start = os.getpid() % len(DOMAIN_RANGE)
         ids = list(DOMAIN_RANGE)
         for d in ids[start:] + ids[:start]:
-            fd = os.open(lock_dir / f"{d}.lock", os.O_CREAT | os.O_RDWR, 0o644)
+            fd = os.open(lock_dir / f"{d}.lock", os.O_CREAT | os.O_RDWR | os.O_NOFOLLOW, 0o600)
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
@@ -63,7 +99,7 @@ class DomainLease:
                 continue
             self.fd, self.domain = fd, d
             return
-        raise RuntimeError("no free ROS_DOMAIN_ID in 1..100")
+        raise LeaseError(f"no free ROS_DOMAIN_ID in 1..100 (all leased in {lock_dir})")
 
     def release(self) -> None:
         if self.fd is not None:
@@ -191,17 +227,6 @@ def node_commands(sc: dict, scenario_file: Path, out_dir: Path, single_process: 
     return [[sys.executable, "-m", f"drive_ros.nodes.{role}", *args] for role in roles]
 
 
-def _child_setup(parent: int):
-    """Run in each node process before exec: it gets SIGHUP when the launcher dies, even by
-    SIGKILL (Linux parent-death signal), and then ends within ``base.PARENT_DEATH_DRAIN``."""
-    def setup():
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(PR_SET_PDEATHSIG, signal.SIGHUP)
-        if os.getppid() != parent:  # the launcher died before prctl took effect
-            os._exit(1)
-    return setup
-
-
 def run_graph(sc: dict, scenario_file: Path, out_dir: Path, single_process: bool = False,
               domain_id: int | None = None, log=sys.stderr, faults: list | None = None,
               wait_for_publishers: int = 0, namespace: str | None = None,
@@ -209,16 +234,21 @@ def run_graph(sc: dict, scenario_file: Path, out_dir: Path, single_process: bool
     """Run the node processes to completion; forwards SIGINT/SIGTERM; returns the exit code.
 
     0: every node finished cleanly; 128 + n: interrupted by signal n; 2: a node rejected its
-    configuration; otherwise 1 (a node reported a fault, died, or had to be stopped). Process
+    configuration, or the domain lease directory is not safe (``lease_dir``); otherwise 1 (a node reported a fault, died, or had to be stopped). Process
     level faults (a node killed, stopped) are logged and appended to ``faults``. With
     ``wait_for_publishers`` N the run starts once N publishers of the external reference it
     reads (``torque_ref``, or ``speed_ref`` in speed control) have matched.
 
     The nodes hold the domain lease themselves (the lock file descriptor is inherited), so the
-    domain stays taken until the last of them is gone, and they end when the launcher dies.
+    domain stays taken until the last of them is gone, and they end when the launcher dies
+    (``PARENT_ENV``: ``drive_ros.nodes.base.end_with_parent``).
     Afterwards the Fast DDS shared-memory files that no live process holds are removed.
     """
-    env, lease = graph_env(domain_id, network)
+    try:
+        env, lease = graph_env(domain_id, network)
+    except LeaseError as exc:
+        print(f"drive-ros: error: {exc}", file=log, flush=True)
+        return 2
     print(f"drive-ros: {connect_hint(env, network)}", file=log, flush=True)
     for line in external_hint(sc, env, network, namespace):
         print(f"drive-ros: {line}", file=log, flush=True)
@@ -237,14 +267,14 @@ def run_graph(sc: dict, scenario_file: Path, out_dir: Path, single_process: bool
                              namespace)
         names = ["graph"] if single_process else list(bench_roles(sc))
         keep = (lease.fd,) if lease is not None else ()
+        env[PARENT_ENV] = str(os.getpid())  # the nodes end when this process dies
         for cmd in cmds:
             procs.append(subprocess.Popen(cmd, env=env, stdout=log, stderr=log,
-                                          start_new_session=True, pass_fds=keep,
-                                          preexec_fn=_child_setup(os.getpid())))
+                                          start_new_session=True, pass_fds=keep))
         if lease is not None:
             lease.release()  # the nodes hold it now
         codes = supervise(procs, names, received, timeouts(env), log,
-                          faults if faults is not None else [])
+                          faults if faults is not None else [], out_dir / "nodes.json")
         if received["signal"] is not None:
             return 128 + received["signal"]
         return max(_run_code(c) for c in codes)
@@ -299,23 +329,33 @@ def _describe(code: int) -> str:
     return f"exited with {code}"
 
 
-def supervise(procs, names, received: dict, limits: dict, log, faults: list) -> list[int]:
-    """Wait for the node processes; handle a node that dies before the end of the run.
+def supervise(procs, names, received: dict, limits: dict, log, faults: list,
+              report_file: Path | None = None) -> list[int]:
+    """Wait for the node processes; handle a node that dies before the end of the run, and one
+    that does not exit after it.
 
     A dead plant or recorder: the others are stopped at once (after 1 s for messages in flight).
     Another dead node: the plant's watchdog ends the run; the others get ``command_timeout +
     end_timeout + 10 s`` to finish by themselves. Stopping is SIGTERM (the nodes end the run
     through the end handshake), a second SIGTERM ``STOP_REPEAT`` s later when the handshake
     cannot complete (a node that waits for a dead recorder then stops at once), and SIGKILL
-    after ``STOP_GRACE``. Returns the exit codes in the order of ``procs``.
+    after ``STOP_GRACE``. Once the run has ended (``report_file`` written: the recorder closed
+    the bag; or a node exited 0), a node still alive ``EXIT_GRACE`` s later is killed and named
+    in ``faults`` (``node plant did not exit; killed``). Returns the exit codes in the order of
+    ``procs``.
     """
     deadline = None
     terminated_at = None
+    ended_at = None
     repeated = False
-    reported = set()
+    reported, killed = set(), set()
+    started = time.time()
     while any(p.poll() is None for p in procs):
         time.sleep(0.1)
         now = time.monotonic()
+        if ended_at is None and (any(p.poll() == 0 for p in procs)
+                                 or _written_since(report_file, started)):
+            ended_at = now
         if received["signal"] is not None:  # the user's signal was forwarded; wait, then force
             deadline = None
             if terminated_at is None:
@@ -345,12 +385,25 @@ def supervise(procs, names, received: dict, limits: dict, log, faults: list) -> 
         if terminated_at is not None and not repeated and now - terminated_at > STOP_REPEAT:
             _signal_alive(procs, signal.SIGTERM)
             repeated = True
-        if terminated_at is not None and now - terminated_at > STOP_GRACE:
+        killing = terminated_at is not None and now - terminated_at > STOP_GRACE
+        if killing or (ended_at is not None and now - ended_at > EXIT_GRACE):
+            verb = "stop" if killing else "exit"
             for i, p in enumerate(procs):
-                if p.poll() is None:
-                    faults.append(f"node {names[i]} did not stop; killed")
+                if p.poll() is None and i not in killed:
+                    killed.add(i)
+                    text = f"node {names[i]} did not {verb}; killed"
+                    faults.append(text)
+                    print(f"drive-ros: {text}", file=log, flush=True)
                     p.kill()
     return [p.wait() for p in procs]
+
+
+def _written_since(path: Path | None, t0: float) -> bool:
+    """``path`` exists and was written at or after the wall time ``t0``."""
+    try:
+        return path is not None and path.stat().st_mtime >= t0 - 1.0
+    except OSError:
+        return False
 
 
 def _signal_alive(procs, sig) -> None:

@@ -6,7 +6,8 @@ control (inferred from the scenario), with config/bench.params.yaml. With ``exte
 launch starts the reference_generator instead and logs what to start (README, "A controller node
 of your own"). ``ros2 launch drive_ros
 bench.launch.py --show-args`` lists the arguments. The launch ends when the run ends; it exits
-non-zero when a node failed (a fault, a bad parameter, a failed handshake).
+non-zero when a node failed (a fault, a bad parameter, a failed handshake). The nodes end when
+this launch process dies, even by SIGKILL (``drive_ros.nodes.base.end_with_parent``).
 """
 import os
 import signal
@@ -57,7 +58,7 @@ def _fail_on_error(event, _context):
 def _nodes(context):
     from drive_ros.core import scenario as scenario_mod
     from drive_ros.core.topics import bench_roles
-    from drive_ros.launcher import HOST_PROFILE, external_hint
+    from drive_ros.launcher import HOST_PROFILE, PARENT_ENV, external_hint
     from drive_ros.paths import scenario as scenario_path
 
     arg = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
@@ -77,10 +78,10 @@ def _nodes(context):
                "bag_dir": arg["bag_dir"]}]
     if overrides:
         params.append({"overrides": overrides})
-    env = {}
+    env = {PARENT_ENV: str(os.getpid())}  # the nodes end when this launch process dies
     if arg["network"] == "host" and "FASTDDS_DEFAULT_PROFILES_FILE" not in os.environ:
-        env = {"FASTDDS_DEFAULT_PROFILES_FILE": os.path.join(share, "config", HOST_PROFILE),
-               "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}
+        env.update({"FASTDDS_DEFAULT_PROFILES_FILE": os.path.join(share, "config", HOST_PROFILE),
+                    "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"})
     nodes = [Node(package="drive_ros", executable=role, name=role, output="screen",
                   namespace=arg["namespace"], parameters=params, additional_env=env)
              for role in bench_roles(sc)]

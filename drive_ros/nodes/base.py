@@ -44,11 +44,16 @@ and ``end_timeout`` (recorder) can be changed while a run goes on.
 """
 from __future__ import annotations
 
+import ctypes
+import faulthandler
+import os
 import signal
 import sys
+import threading
 import time
 from collections import Counter
 from collections.abc import Callable
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import rclpy
@@ -69,6 +74,7 @@ from drive_ros import paths
 from drive_ros.core import scenario as scenario_mod
 from drive_ros.core.bench import period_ns
 from drive_ros.core.topics import external_roles, graph_roles, topic_table
+from drive_ros.launcher import PARENT_ENV
 
 from drive_ros.bag.cdr import decode, encode
 
@@ -82,9 +88,12 @@ END_INPUT_QUIET = 1.0
 # after SIGINT/SIGTERM: the end handshake runs as after the last period, at most this long;
 # a second signal stops at once
 STOP_DRAIN_MAX = 60.0  # s (wall)
-# SIGHUP: the launcher died (the parent-death signal drive_ros.launcher sets) or the terminal
-# closed: the same end, but within this bound
+# SIGHUP: the parent died (the parent-death signal, end_with_parent) or the terminal closed:
+# the same end, but within this bound
 PARENT_DEATH_DRAIN = 1.5  # s (wall)
+PR_SET_PDEATHSIG = 1  # prctl(2)
+# s (wall) the DDS teardown of a process may take once its work is done; then it exits anyway
+TEARDOWN_BOUND = 1.0
 # A repeated signal within this time is the same stop (a terminal's Ctrl-C reaches every process
 # of the group, and ros2 launch forwards it once more); a later one stops at once.
 SIGNAL_REPEAT = 1.0  # s (wall)
@@ -588,20 +597,67 @@ def clock_remap(args: list[str]) -> list[str]:
     return [*args, "--ros-args", "-r", f"/clock:=/{ns.strip('/')}/clock"]
 
 
-def spin_nodes(node_classes, args=None) -> int:
+def end_with_parent() -> bool:
+    """Arm this process's parent-death signal (SIGHUP: the run ends as on a terminal's hang-up,
+    within ``PARENT_DEATH_DRAIN``), so a node never outlives what started it (drive-ros run, ros2
+    launch, ros2 run, a shell), even when that is SIGKILLed. The parent is the pid in
+    ``PARENT_ENV`` if set (drive-ros run and bench.launch.py set it; a live one that is not the
+    parent: a launch prefix in between, whose death counts), else the parent at start. False if
+    that parent is gone already (it died before the signal was armed). With SIGHUP ignored
+    (``nohup``) nothing is armed: the node is meant to outlive its parent."""
+    if signal.getsignal(signal.SIGHUP) == signal.SIG_IGN:
+        return True
+    text = os.environ.get(PARENT_ENV, "")
+    parent = int(text) if text.isdigit() else os.getppid()
+    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGHUP)
+    if os.getppid() == parent:
+        return True
+    try:
+        os.kill(parent, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        pass
+    return True
+
+
+@contextmanager
+def bounded_teardown(code: int, bound: float = TEARDOWN_BOUND):
+    """Run the DDS teardown (node destruction, ``rclpy.shutdown``) for at most ``bound`` s, then
+    exit the process with ``code``: the node's work is done by then (bag closed, end marker
+    acknowledged), and a Fast DDS participant can spin forever in ``destroy_participant``."""
+    def give_up():
+        print(f"drive_ros: DDS teardown did not return in {bound:g} s; exiting",
+              file=sys.stderr)
+        for f in (sys.stdout, sys.stderr):
+            try:
+                f.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(code)
+
+    timer = threading.Timer(bound, give_up)
+    timer.daemon = True
+    timer.start()
+    try:
+        yield
+    finally:
+        timer.cancel()
+
+
+def spin_nodes(node_classes, args=None, stopped_exit: int | None = None) -> int:
     """Create the nodes (one process), spin until all are done; exit code.
 
     The first SIGINT/SIGTERM ends the run at the current period through the end handshake (so
     the bag gets every message that was published), at most ``STOP_DRAIN_MAX`` s (SIGHUP:
     ``PARENT_DEATH_DRAIN``); a second one, ``SIGNAL_REPEAT`` s later or more, stops at once.
-    Exit code 128 + signal after a signal.
+    Before the run is armed a signal ends the process at once. After a signal the exit code is
+    ``stopped_exit`` when the handshake completed without a fault (the bench nodes: 0, as ROS 2
+    launch expects of a clean stop), else 128 + signal. The process ends when its parent dies
+    (:func:`end_with_parent`), prints a Python stack on a crash (faulthandler), and does not
+    wait more than ``TEARDOWN_BOUND`` s for DDS at the end (:func:`bounded_teardown`).
     """
-    args = clock_remap(list(sys.argv if args is None else args))
-    try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    except RCLError as exc:  # e.g. a --params-file that does not exist or does not parse
-        print(f"drive_ros: bad ROS arguments: {str(exc).split(', at ')[0]}", file=sys.stderr)
-        return EXIT_CONFIG
+    faulthandler.enable()
     stop = {"signal": None, "count": 0, "at": 0.0}
 
     def on_signal(signum, _frame):
@@ -611,37 +667,61 @@ def spin_nodes(node_classes, args=None) -> int:
         if stop["signal"] is None:
             stop["signal"], stop["at"] = signum, now
 
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+    hup = () if signal.getsignal(signal.SIGHUP) == signal.SIG_IGN else (signal.SIGHUP,)  # nohup
+    for sig in (signal.SIGINT, signal.SIGTERM, *hup):
         signal.signal(sig, on_signal)
+    if not end_with_parent():
+        print("drive_ros: the parent process is gone; not starting", file=sys.stderr)
+        return EXIT_FAULT
+    args = clock_remap(list(sys.argv if args is None else args))
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except RCLError as exc:  # e.g. a --params-file that does not exist or does not parse
+        print(f"drive_ros: bad ROS arguments: {str(exc).split(', at ')[0]}", file=sys.stderr)
+        return EXIT_CONFIG
     nodes = []
+    code = EXIT_FAULT  # unless the nodes end normally
     try:
         try:
             nodes = [cls() for cls in node_classes]
         except ConfigError as exc:
             print(f"drive_ros: {exc}", file=sys.stderr)
-            return EXIT_CONFIG
+            code = EXIT_CONFIG
+            return code
         executor = rclpy.experimental.EventsExecutor()
         for n in nodes:
             executor.add_node(n)
         deadline = None
-        while not all(n.done for n in nodes) and stop["count"] < 2:
+        cut = False  # the end handshake did not complete (a second signal, or too long)
+        while not all(n.done for n in nodes):
+            if stop["count"] >= 2:
+                cut = True
+                break
             if stop["signal"] is not None and deadline is None:
                 name = signal.Signals(stop["signal"]).name
                 for n in nodes:
-                    n.request_stop(name)
+                    if n.done or getattr(n, "is_armed", True):
+                        n.request_stop(name)
+                    else:  # not armed: nothing to finish yet, the process ends at once
+                        n.done = True
                 drain = PARENT_DEATH_DRAIN if stop["signal"] == signal.SIGHUP else STOP_DRAIN_MAX
                 deadline = time.monotonic() + drain
             if deadline is not None and time.monotonic() > deadline:
                 print(f"drive_ros: end handshake not complete {drain} s after {name}; "
                       f"stopping", file=sys.stderr)
+                cut = True
                 break
             executor.spin_once(timeout_sec=0.05)
         for n in nodes:
             n.shutdown(interrupted=stop["signal"] is not None)
-        if stop["signal"] is not None:
-            return 128 + stop["signal"]
-        return max(n.exit_code for n in nodes)
+        code = max(n.exit_code for n in nodes)
+        if stop["signal"] is not None and (cut or stopped_exit is None):
+            code = 128 + stop["signal"]
+        elif stop["signal"] is not None:
+            code = max(code, stopped_exit)
+        return code
     finally:
-        for n in nodes:
-            n.destroy_node()
-        rclpy.try_shutdown()
+        with bounded_teardown(code):
+            for n in nodes:
+                n.destroy_node()
+            rclpy.try_shutdown()

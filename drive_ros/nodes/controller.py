@@ -88,7 +88,7 @@ class ControllerNode(BenchNode):
 
 
 def main(args=None) -> None:
-    raise SystemExit(spin_nodes([ControllerNode], args))
+    raise SystemExit(spin_nodes([ControllerNode], args, stopped_exit=0))
 
 
 if __name__ == "__main__":

@@ -24,7 +24,7 @@ class CurrentSensorNode(BenchNode):
 
 
 def main(args=None) -> None:
-    raise SystemExit(spin_nodes([CurrentSensorNode], args))
+    raise SystemExit(spin_nodes([CurrentSensorNode], args, stopped_exit=0))
 
 
 if __name__ == "__main__":

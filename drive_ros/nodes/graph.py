@@ -31,7 +31,7 @@ def main(args=None) -> None:
         print(f"usage: graph ROLE... (roles: {', '.join(NODE_CLASSES)}); unknown: {unknown}",
               file=sys.stderr)
         raise SystemExit(2)
-    raise SystemExit(spin_nodes([NODE_CLASSES[r] for r in roles], args))
+    raise SystemExit(spin_nodes([NODE_CLASSES[r] for r in roles], args, stopped_exit=0))
 
 
 if __name__ == "__main__":

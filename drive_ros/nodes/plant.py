@@ -253,7 +253,7 @@ class PlantNode(BenchNode):
 
 
 def main(args=None) -> None:
-    raise SystemExit(spin_nodes([PlantNode], args))
+    raise SystemExit(spin_nodes([PlantNode], args, stopped_exit=0))
 
 
 if __name__ == "__main__":

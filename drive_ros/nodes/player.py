@@ -258,7 +258,7 @@ def player(parameters: dict) -> functools.partial:
 
 
 def main(args=None) -> None:
-    raise SystemExit(spin_nodes([PlayerNode], args))
+    raise SystemExit(spin_nodes([PlayerNode], args, stopped_exit=0))
 
 
 if __name__ == "__main__":

@@ -249,7 +249,7 @@ class RecorderNode(BenchNode):
 
 
 def main(args=None) -> None:
-    raise SystemExit(spin_nodes([RecorderNode], args))
+    raise SystemExit(spin_nodes([RecorderNode], args, stopped_exit=0))
 
 
 if __name__ == "__main__":

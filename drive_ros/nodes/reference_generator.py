@@ -30,7 +30,7 @@ class ReferenceGeneratorNode(ControllerNode):
 
 
 def main(args=None) -> None:
-    raise SystemExit(spin_nodes([ReferenceGeneratorNode], args))
+    raise SystemExit(spin_nodes([ReferenceGeneratorNode], args, stopped_exit=0))
 
 
 if __name__ == "__main__":

@@ -42,7 +42,7 @@ class SpeedPINode(BenchNode):
 
 
 def main(args=None) -> None:
-    raise SystemExit(spin_nodes([SpeedPINode], args))
+    raise SystemExit(spin_nodes([SpeedPINode], args, stopped_exit=0))
 
 
 if __name__ == "__main__":
