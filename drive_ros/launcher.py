@@ -234,10 +234,11 @@ def run_graph(sc: dict, scenario_file: Path, out_dir: Path, single_process: bool
     """Run the node processes to completion; forwards SIGINT/SIGTERM; returns the exit code.
 
     0: every node finished cleanly; 128 + n: interrupted by signal n; 2: a node rejected its
-    configuration, or the domain lease directory is not safe (``lease_dir``); otherwise 1 (a node reported a fault, died, or had to be stopped). Process
-    level faults (a node killed, stopped) are logged and appended to ``faults``. With
-    ``wait_for_publishers`` N the run starts once N publishers of the external reference it
-    reads (``torque_ref``, or ``speed_ref`` in speed control) have matched.
+    configuration, or the domain lease directory is not safe (``lease_dir``); otherwise 1 (a
+    node reported a fault, died, or had to be stopped). Process level faults (a node killed,
+    stopped) are logged and appended to ``faults``. With ``wait_for_publishers`` N the run
+    starts once N publishers of the external reference it reads (``torque_ref``, or
+    ``speed_ref`` in speed control) have matched.
 
     The nodes hold the domain lease themselves (the lock file descriptor is inherited), so the
     domain stays taken until the last of them is gone, and they end when the launcher dies

@@ -10,7 +10,6 @@ import re
 import signal
 import subprocess
 import sys
-import tempfile
 import textwrap
 import threading
 import time
@@ -21,7 +20,7 @@ import pytest
 
 from drive_ros.bag.reader import bag_info, read_raw, read_signals
 from drive_ros.bag.recording import recording_bounds
-from drive_ros.launcher import DomainLease, clean_shared_memory
+from drive_ros.launcher import DomainLease, clean_shared_memory, lease_dir
 
 from conftest import CLI, REPO, run_cli
 
@@ -231,8 +230,11 @@ def _role_pid(cli: subprocess.Popen, role: str) -> int:
 
 
 def _alive(pid: int) -> bool:
+    """Not gone: a zombie leader whose other threads still exit holds the process's descriptors
+    (and so the lease) until the last of them is gone."""
     try:
-        return (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+        state = (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[0]
+        return state != "Z" or len(os.listdir(f"/proc/{pid}/task")) > 1
     except OSError:
         return False
 
@@ -258,7 +260,7 @@ def test_killing_the_launcher_ends_its_nodes_and_keeps_the_domain_until_they_are
             break
     nodes = _node_pids(cli.pid)
     assert len(nodes) == 4 and domain is not None
-    lock = Path(tempfile.gettempdir()) / "drive_ros_domains" / f"{domain}.lock"
+    lock = lease_dir() / f"{domain}.lock"
     cli.kill()
     cli.wait()
     t_kill = time.monotonic()

@@ -53,6 +53,7 @@ import threading
 import time
 from collections import Counter
 from collections.abc import Callable
+from typing import NoReturn
 from contextlib import contextmanager
 from dataclasses import dataclass
 
@@ -629,12 +630,7 @@ def bounded_teardown(code: int, bound: float = TEARDOWN_BOUND):
     def give_up():
         print(f"drive_ros: DDS teardown did not return in {bound:g} s; exiting",
               file=sys.stderr)
-        for f in (sys.stdout, sys.stderr):
-            try:
-                f.flush()
-            except (OSError, ValueError):
-                pass
-        os._exit(code)
+        _exit(code)
 
     timer = threading.Timer(bound, give_up)
     timer.daemon = True
@@ -645,15 +641,23 @@ def bounded_teardown(code: int, bound: float = TEARDOWN_BOUND):
         timer.cancel()
 
 
+def _before_start(node) -> bool:
+    """The run has not started as far as this bench node knows: some role is not armed yet (the
+    plant starts the run when it arms, after all the others)."""
+    roles = getattr(node, "roles", None)  # None: not a bench node (the player)
+    armed = node.armed_roles | ({node.role} if node.is_armed else set()) if roles else set()
+    return bool(roles) and not node.done and not set(roles) <= armed
+
+
 def spin_nodes(node_classes, args=None, stopped_exit: int | None = None) -> int:
     """Create the nodes (one process), spin until all are done; exit code.
 
     The first SIGINT/SIGTERM ends the run at the current period through the end handshake (so
     the bag gets every message that was published), at most ``STOP_DRAIN_MAX`` s (SIGHUP:
     ``PARENT_DEATH_DRAIN``); a second one, ``SIGNAL_REPEAT`` s later or more, stops at once.
-    Before the run is armed a signal ends the process at once. After a signal the exit code is
-    ``stopped_exit`` when the handshake completed without a fault (the bench nodes: 0, as ROS 2
-    launch expects of a clean stop), else 128 + signal. The process ends when its parent dies
+    Before the run has started (some role not armed) a signal ends the process at once. After a
+    signal the exit code is ``stopped_exit`` when the handshake completed without a fault
+    (:func:`node_main`: 0), else 128 + signal. The process ends when its parent dies
     (:func:`end_with_parent`), prints a Python stack on a crash (faulthandler), and does not
     wait more than ``TEARDOWN_BOUND`` s for DDS at the end (:func:`bounded_teardown`).
     """
@@ -700,10 +704,10 @@ def spin_nodes(node_classes, args=None, stopped_exit: int | None = None) -> int:
             if stop["signal"] is not None and deadline is None:
                 name = signal.Signals(stop["signal"]).name
                 for n in nodes:
-                    if n.done or getattr(n, "is_armed", True):
-                        n.request_stop(name)
-                    else:  # not armed: nothing to finish yet, the process ends at once
+                    if _before_start(n):  # nothing to finish: the process ends at once
                         n.done = True
+                    else:
+                        n.request_stop(name)
                 drain = PARENT_DEATH_DRAIN if stop["signal"] == signal.SIGHUP else STOP_DRAIN_MAX
                 deadline = time.monotonic() + drain
             if deadline is not None and time.monotonic() > deadline:
@@ -725,3 +729,20 @@ def spin_nodes(node_classes, args=None, stopped_exit: int | None = None) -> int:
             for n in nodes:
                 n.destroy_node()
             rclpy.try_shutdown()
+
+
+def node_main(node_classes, args=None) -> NoReturn:
+    """Entry point of a bench node process: :func:`spin_nodes` (a clean stop exits 0, as ROS 2
+    launch expects), then the process exits at once with that code (stdout and stderr flushed):
+    its work is done, and the interpreter's and Fast DDS's exit-time destructors that would
+    follow took 1–3 s on a loaded machine."""
+    _exit(spin_nodes(node_classes, args, stopped_exit=EXIT_OK))
+
+
+def _exit(code: int) -> NoReturn:
+    for f in (sys.stdout, sys.stderr):
+        try:
+            f.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from drive_ros.core.bench import ControllerError, ControllerStage, compute_time_stats
 
-from .base import EXIT_FAULT, BenchNode, StampJoiner, spin_nodes
+from .base import EXIT_FAULT, BenchNode, StampJoiner, node_main
 from .references import WAIT_FOR_PUBLISHERS, ReferenceInput
 
 
@@ -88,7 +88,7 @@ class ControllerNode(BenchNode):
 
 
 def main(args=None) -> None:
-    raise SystemExit(spin_nodes([ControllerNode], args, stopped_exit=0))
+    node_main([ControllerNode], args)
 
 
 if __name__ == "__main__":

@@ -4,7 +4,7 @@ from __future__ import annotations
 from drive_ros.core.bench import SensorStage
 from drive_ros.core.stepper import sensor_rng
 
-from .base import BenchNode, StampJoiner, spin_nodes
+from .base import BenchNode, StampJoiner, node_main
 
 
 class CurrentSensorNode(BenchNode):
@@ -24,7 +24,7 @@ class CurrentSensorNode(BenchNode):
 
 
 def main(args=None) -> None:
-    raise SystemExit(spin_nodes([CurrentSensorNode], args, stopped_exit=0))
+    node_main([CurrentSensorNode], args)
 
 
 if __name__ == "__main__":

@@ -9,7 +9,7 @@ import sys
 
 from rclpy.utilities import remove_ros_args
 
-from .base import spin_nodes
+from .base import node_main
 from .controller import ControllerNode
 from .current_sensor import CurrentSensorNode
 from .plant import PlantNode
@@ -31,7 +31,7 @@ def main(args=None) -> None:
         print(f"usage: graph ROLE... (roles: {', '.join(NODE_CLASSES)}); unknown: {unknown}",
               file=sys.stderr)
         raise SystemExit(2)
-    raise SystemExit(spin_nodes([NODE_CLASSES[r] for r in roles], args, stopped_exit=0))
+    node_main([NODE_CLASSES[r] for r in roles], args)
 
 
 if __name__ == "__main__":

@@ -25,7 +25,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from drive_ros.bag.recording import recording_bounds
 from drive_ros.core.bench import PlantStage, n_periods
 
-from .base import (EXIT_FAULT, PROGRESS_QOS, PROGRESS_TOPIC, BenchNode, spin_nodes,
+from .base import (EXIT_FAULT, PROGRESS_QOS, PROGRESS_TOPIC, BenchNode, node_main,
                    subscribe_with_sender)
 from .messages import DATA_QOS, stamp
 
@@ -253,7 +253,7 @@ class PlantNode(BenchNode):
 
 
 def main(args=None) -> None:
-    raise SystemExit(spin_nodes([PlantNode], args, stopped_exit=0))
+    node_main([PlantNode], args)
 
 
 if __name__ == "__main__":

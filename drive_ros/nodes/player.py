@@ -32,7 +32,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 
 from drive_ros.bag.reader import BagError, check_bag, message_class, read_raw
 
-from .base import EXIT_CONFIG, EXIT_FAULT, ConfigError, spin_nodes
+from .base import EXIT_CONFIG, EXIT_FAULT, ConfigError, node_main
 from .messages import DATA_QOS, stamp
 
 SETTLE_MIN = 2.0  # s (wall) after the publishers exist before playing
@@ -258,7 +258,7 @@ def player(parameters: dict) -> functools.partial:
 
 
 def main(args=None) -> None:
-    raise SystemExit(spin_nodes([PlayerNode], args, stopped_exit=0))
+    node_main([PlayerNode], args)
 
 
 if __name__ == "__main__":

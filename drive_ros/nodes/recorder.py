@@ -35,7 +35,7 @@ from drive_ros.bag.recording import open_recording, recording_bounds
 from drive_ros.bag.schemas import canonical_cdr
 from drive_ros.core.summary import STREAM_FILE, StreamSummary
 
-from .base import (PROGRESS_QOS, PROGRESS_TOPIC, BenchNode, ConfigError, Param, spin_nodes,
+from .base import (PROGRESS_QOS, PROGRESS_TOPIC, BenchNode, ConfigError, Param, node_main,
                    subscribe_with_sender)
 from .messages import DATA_QOS, MSG_TYPES, stamp
 
@@ -249,7 +249,7 @@ class RecorderNode(BenchNode):
 
 
 def main(args=None) -> None:
-    raise SystemExit(spin_nodes([RecorderNode], args, stopped_exit=0))
+    node_main([RecorderNode], args)
 
 
 if __name__ == "__main__":

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from drive_ros.core.bench import ReferenceStage
 
-from .base import spin_nodes
+from .base import node_main
 from .controller import ControllerNode
 
 
@@ -30,7 +30,7 @@ class ReferenceGeneratorNode(ControllerNode):
 
 
 def main(args=None) -> None:
-    raise SystemExit(spin_nodes([ReferenceGeneratorNode], args, stopped_exit=0))
+    node_main([ReferenceGeneratorNode], args)
 
 
 if __name__ == "__main__":

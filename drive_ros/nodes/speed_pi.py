@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from drive_ros.core.bench import SpeedStage
 
-from .base import BenchNode, spin_nodes
+from .base import BenchNode, node_main
 from .references import WAIT_FOR_PUBLISHERS, ReferenceInput
 
 
@@ -42,7 +42,7 @@ class SpeedPINode(BenchNode):
 
 
 def main(args=None) -> None:
-    raise SystemExit(spin_nodes([SpeedPINode], args, stopped_exit=0))
+    node_main([SpeedPINode], args)
 
 
 if __name__ == "__main__":
