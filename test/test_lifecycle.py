@@ -6,9 +6,11 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import textwrap
 import threading
 import time
 from pathlib import Path
@@ -205,7 +207,7 @@ def test_the_lease_directory_is_private_and_a_foreign_or_open_one_is_refused(tmp
     leases.chmod(0o777)
     with pytest.raises(LeaseError, match=f"lease directory {leases} has mode 777: others may"):
         DomainLease()
-    leases.rmdir()
+    shutil.rmtree(leases)
     leases.symlink_to(tmp_path / "elsewhere")
     (tmp_path / "elsewhere").mkdir(mode=0o700)
     with pytest.raises(LeaseError, match="is not a directory"):
@@ -229,3 +231,34 @@ def test_the_lease_directory_is_private_and_a_foreign_or_open_one_is_refused(tmp
         assert "Traceback" not in proc.stderr
     monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path / "nonexistent"))
     assert lease_dir().name == f"drive_ros_domains-{os.getuid()}"  # the per-uid one in tmp
+
+
+def test_a_teardown_that_does_not_return_ends_the_process_with_its_code():
+    """A DDS teardown that spins forever (seen: destroy_participant): the process exits with the
+    node's code once the bound has passed, with what it printed before flushed."""
+    code = textwrap.dedent("""
+        import time
+        from drive_ros.nodes.base import bounded_teardown
+        print("bag closed")  # block-buffered: a pipe
+        with bounded_teardown(3, bound=0.5):
+            time.sleep(600)
+    """)
+    t0 = time.monotonic()
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120, cwd=REPO)
+    print(f"exited {time.monotonic() - t0:.2f} s after the start (bound 0.5 s)")
+    assert proc.returncode == 3 and proc.stdout == "bag closed\n", proc.stderr[-3000:]
+    assert proc.stderr.strip().endswith("drive_ros: DDS teardown did not return in 0.5 s; exiting")
+
+
+def test_a_node_whose_parent_is_gone_before_it_armed_the_signal_does_not_start(tmp_path):
+    """The parent (DRIVE_ROS_PARENT_PID, as drive-ros run and bench.launch.py pass it) died
+    before the node armed its parent-death signal: the node exits 1 at once instead of running
+    as an orphan."""
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    env = dict(os.environ, **{launcher.PARENT_ENV: str(dead.pid)})
+    proc = subprocess.run([sys.executable, "-m", "drive_ros.nodes.plant"], env=env, cwd=tmp_path,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1, proc.stderr[-3000:]
+    assert proc.stderr.strip() == "drive_ros: the parent process is gone; not starting"
