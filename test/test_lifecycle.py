@@ -21,6 +21,7 @@ from drive_ros import launcher
 from drive_ros.launcher import DomainLease, LeaseError, lease_dir, supervise
 
 from conftest import CLI, REPO
+from test_integrity import _alive
 from test_ros2cli import UNTIL_STOPPED, Background, shell, ws  # noqa: F401 (fixtures)
 
 SIGHUP_BIT = 1 << (signal.SIGHUP - 1)
@@ -39,16 +40,6 @@ def _children(pid: int) -> list[int]:
             if int(stat.rsplit(")", 1)[1].split()[1]) == pid and b"drive_ros" in cmd:
                 out.append(int(d.name))
     return out
-
-
-def _alive(pid: int) -> bool:
-    """Not gone: running, stopped, or a zombie leader whose other threads still exit (they
-    still hold the process's descriptors)."""
-    try:
-        state = (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[0]
-        return state != "Z" or len(os.listdir(f"/proc/{pid}/task")) > 1
-    except OSError:
-        return False
 
 
 def _handles_sighup(pid: int) -> bool:
