@@ -340,10 +340,9 @@ def supervise(procs, names, received: dict, limits: dict, log, faults: list,
     end_timeout + 10 s`` to finish by themselves. Stopping is SIGTERM (the nodes end the run
     through the end handshake), a second SIGTERM ``STOP_REPEAT`` s later when the handshake
     cannot complete (a node that waits for a dead recorder then stops at once), and SIGKILL
-    after ``STOP_GRACE``. Once the run has ended (``report_file`` written: the recorder closed
-    the bag; or a node exited 0), a node still alive ``EXIT_GRACE`` s later is killed and named
-    in ``faults`` (``node plant did not exit; killed``). Returns the exit codes in the order of
-    ``procs``.
+    after ``STOP_GRACE``. Once the recorder has closed the bag (it wrote ``report_file``, or
+    exited 0), a node still alive ``EXIT_GRACE`` s later is killed and named in ``faults``
+    (``node plant did not exit; killed``). Returns the exit codes in the order of ``procs``.
     """
     deadline = None
     terminated_at = None
@@ -354,8 +353,8 @@ def supervise(procs, names, received: dict, limits: dict, log, faults: list,
     while any(p.poll() is None for p in procs):
         time.sleep(0.1)
         now = time.monotonic()
-        if ended_at is None and (any(p.poll() == 0 for p in procs)
-                                 or _written_since(report_file, started)):
+        if ended_at is None and (_written_since(report_file, started) or any(
+                p.poll() == 0 for p, name in zip(procs, names) if name in ("recorder", "graph"))):
             ended_at = now
         if received["signal"] is not None:  # the user's signal was forwarded; wait, then force
             deadline = None
@@ -363,7 +362,7 @@ def supervise(procs, names, received: dict, limits: dict, log, faults: list,
                 terminated_at, repeated = now, True  # a user's second Ctrl-C forces the stop
         for i, p in enumerate(procs):
             code = p.poll()
-            if code is None or code == 0 or i in reported:
+            if code is None or code == 0 or i in reported or i in killed:
                 continue
             reported.add(i)
             if received["signal"] is not None or terminated_at is not None:

@@ -65,27 +65,33 @@ def _wait_gone(pids, timeout: float = 120) -> float:
     return time.monotonic() - t0
 
 
-def test_supervise_kills_a_node_still_alive_after_the_run_ended():
-    """One node exits 0 (the run ended), the other never does: it is killed EXIT_GRACE s later
-    and named; supervise returns (it used to wait forever)."""
+def test_supervise_kills_a_node_still_alive_after_the_recorder_closed_the_bag(tmp_path):
+    """The recorder writes its report and exits 0, another node never exits: it is killed
+    EXIT_GRACE s later and named; supervise returns (it used to wait forever). A node that
+    exits 0 before the recorder is done (a stop before the run started) starts no deadline."""
+    report = tmp_path / "nodes.json"
     procs = [subprocess.Popen([sys.executable, "-c", "pass"]),
+             subprocess.Popen([sys.executable, "-c", "import pathlib, time; time.sleep(3); "
+                               f"pathlib.Path({str(report)!r}).write_text('{{}}')"]),
              subprocess.Popen(["sleep", "600"])]
     faults, result = [], {}
     log = open(os.devnull, "w")
     t = threading.Thread(target=lambda: result.setdefault("codes", supervise(
-        procs, ["recorder", "current_sensor"], {"signal": None}, launcher.DEFAULT_TIMEOUTS,
-        log, faults)), daemon=True)
+        procs, ["controller", "recorder", "current_sensor"], {"signal": None},
+        launcher.DEFAULT_TIMEOUTS, log, faults, report)), daemon=True)
     t0 = time.monotonic()
     t.start()
     t.join(timeout=120)
     took = time.monotonic() - t0
     if t.is_alive():
-        procs[1].kill()
+        procs[2].kill()
         t.join()
     log.close()
-    assert result["codes"] == [0, -signal.SIGKILL] and took < 120
+    assert result["codes"] == [0, 0, -signal.SIGKILL] and took < 120
     assert faults == ["node current_sensor did not exit; killed"]
-    print(f"killed {took:.2f} s after the start (EXIT_GRACE {launcher.EXIT_GRACE} s)")
+    assert took > 3 + launcher.EXIT_GRACE - 1  # counted from the report, not the first exit
+    print(f"killed {took:.2f} s after the start (report at 3 s, EXIT_GRACE "
+          f"{launcher.EXIT_GRACE} s)")
 
 
 def test_a_node_frozen_after_the_end_is_killed_and_named(tmp_path):
