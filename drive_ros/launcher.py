@@ -53,11 +53,11 @@ class LeaseError(RuntimeError):
 
 def lease_dir() -> Path:
     """The directory of this user's domain leases: ``$XDG_RUNTIME_DIR/drive_ros_domains`` when
-    that is a directory of ours, else ``<tmp>/drive_ros_domains-<uid>``; created with mode 0700.
-    LeaseError naming it if it is not a real directory owned by us, or group or others may
-    write it (then anyone could hold every lease)."""
+    that is a private directory of ours, else ``<tmp>/drive_ros_domains-<uid>``; created with
+    mode 0700. LeaseError naming it if it is not a real directory owned by us, or group or
+    others may write it (then anyone could hold every lease)."""
     runtime = os.environ.get("XDG_RUNTIME_DIR")
-    if runtime and os.path.isdir(runtime) and os.stat(runtime).st_uid == os.getuid():
+    if runtime and _private(runtime):
         path = Path(runtime) / "drive_ros_domains"
     else:
         path = Path(tempfile.gettempdir()) / f"drive_ros_domains-{os.getuid()}"
@@ -80,6 +80,15 @@ def lease_dir() -> Path:
     return path
 
 
+def _private(path: str) -> bool:
+    """A directory of this user that nobody else may write."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return False
+    return stat.S_ISDIR(st.st_mode) and st.st_uid == os.getuid() and not st.st_mode & 0o022
+
+
 class DomainLease:
     """An exclusive ROS_DOMAIN_ID among this user's runs on this machine, held while its lock
     file descriptor is open (in this process or in the node processes that inherit it)."""
@@ -99,7 +108,7 @@ class DomainLease:
                 continue
             self.fd, self.domain = fd, d
             return
-        raise LeaseError(f"no free ROS_DOMAIN_ID in 1..100 (all leased in {lock_dir})")
+        raise RuntimeError(f"no free ROS_DOMAIN_ID in 1..100 (all leased in {lock_dir})")
 
     def release(self) -> None:
         if self.fd is not None:

@@ -10,6 +10,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import textwrap
 import threading
 import time
@@ -226,8 +227,12 @@ def test_the_lease_directory_is_private_and_a_foreign_or_open_one_is_refused(tmp
         assert errors == [f"drive-ros: error: lease directory {leases} is owned by uid 12345, "
                           f"not by this user (uid 0): remove it, or set ROS_DOMAIN_ID"]
         assert "Traceback" not in proc.stderr
-    monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path / "nonexistent"))
-    assert lease_dir().name == f"drive_ros_domains-{os.getuid()}"  # the per-uid one in tmp
+    open_runtime = tmp_path / "open"
+    open_runtime.mkdir()
+    open_runtime.chmod(0o777)  # an XDG_RUNTIME_DIR others may write is not used
+    for runtime in (open_runtime, tmp_path / "nonexistent"):
+        monkeypatch.setenv("XDG_RUNTIME_DIR", str(runtime))
+        assert lease_dir() == Path(tempfile.gettempdir()) / f"drive_ros_domains-{os.getuid()}"
 
 
 def test_a_teardown_that_does_not_return_ends_the_process_with_its_code():
