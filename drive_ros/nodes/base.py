@@ -645,21 +645,23 @@ def _before_start(node) -> bool:
     """The run has not started as far as this bench node knows: some role is not armed yet (the
     plant starts the run when it arms, after all the others)."""
     roles = getattr(node, "roles", None)  # None: not a bench node (the player)
-    armed = node.armed_roles | ({node.role} if node.is_armed else set()) if roles else set()
-    return bool(roles) and not node.done and not set(roles) <= armed
+    if not roles or node.done:
+        return False
+    armed = node.armed_roles | ({node.role} if node.is_armed else set())
+    return not set(roles) <= armed
 
 
-def spin_nodes(node_classes, args=None, stopped_exit: int | None = None) -> int:
+def spin_nodes(node_classes, args=None, clean_stop_exits_0: bool = False) -> int:
     """Create the nodes (one process), spin until all are done; exit code.
 
     The first SIGINT/SIGTERM ends the run at the current period through the end handshake (so
     the bag gets every message that was published), at most ``STOP_DRAIN_MAX`` s (SIGHUP:
     ``PARENT_DEATH_DRAIN``); a second one, ``SIGNAL_REPEAT`` s later or more, stops at once.
     Before the run has started (some role not armed) a signal ends the process at once. After a
-    signal the exit code is ``stopped_exit`` when the handshake completed without a fault
-    (:func:`node_main`: 0), else 128 + signal. The process ends when its parent dies
-    (:func:`end_with_parent`), prints a Python stack on a crash (faulthandler), and does not
-    wait more than ``TEARDOWN_BOUND`` s for DDS at the end (:func:`bounded_teardown`).
+    signal the exit code is 128 + signal, or with ``clean_stop_exits_0`` (:func:`node_main`) the
+    nodes' own code (0 for a clean stop) unless the handshake was cut. The process ends when its
+    parent dies (:func:`end_with_parent`), prints a Python stack on a crash (faulthandler), and
+    does not wait more than ``TEARDOWN_BOUND`` s for DDS at the end (:func:`bounded_teardown`).
     """
     faulthandler.enable()
     stop = {"signal": None, "count": 0, "at": 0.0}
@@ -719,10 +721,8 @@ def spin_nodes(node_classes, args=None, stopped_exit: int | None = None) -> int:
         for n in nodes:
             n.shutdown(interrupted=stop["signal"] is not None)
         code = max(n.exit_code for n in nodes)
-        if stop["signal"] is not None and (cut or stopped_exit is None):
+        if stop["signal"] is not None and (cut or not clean_stop_exits_0):
             code = 128 + stop["signal"]
-        elif stop["signal"] is not None:
-            code = max(code, stopped_exit)
         return code
     finally:
         with bounded_teardown(code):
@@ -736,7 +736,7 @@ def node_main(node_classes, args=None) -> NoReturn:
     launch expects), then the process exits at once with that code (stdout and stderr flushed):
     its work is done, and the interpreter's and Fast DDS's exit-time destructors that would
     follow took 1–3 s on a loaded machine."""
-    _exit(spin_nodes(node_classes, args, stopped_exit=EXIT_OK))
+    _exit(spin_nodes(node_classes, args, clean_stop_exits_0=True))
 
 
 def _exit(code: int) -> NoReturn:
