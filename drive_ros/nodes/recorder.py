@@ -36,7 +36,7 @@ from drive_ros.bag.schemas import canonical_cdr
 from drive_ros.core.summary import STREAM_FILE, StreamSummary
 
 from .base import (PROGRESS_QOS, PROGRESS_TOPIC, PROTECTION_RANGE, BenchNode, ConfigError,
-                   Param, spin_nodes, subscribe_with_sender)
+                   Param, node_main, subscribe_with_sender)
 from .messages import DATA_QOS, MSG_TYPES, stamp
 
 
@@ -263,7 +263,7 @@ class RecorderNode(BenchNode):
 
 
 def main(args=None) -> None:
-    raise SystemExit(spin_nodes([RecorderNode], args))
+    node_main([RecorderNode], args)
 
 
 if __name__ == "__main__":
