@@ -1,6 +1,7 @@
 """FCS predictive torque control of seed Appendix E: inverter, controller, saturated plant, run-ups.
 
-References are written here independently of drive_ros.core.fcs: the inverter vectors from the
+References are written here independently of drive_ros.core.control.fcs,
+drive_ros.core.pmsm_saturated and TwoLevelInverter: the inverter vectors from the
 phase voltages, the controller's model from scipy's expm, the plant ODE in the stationary frame with
 the flux linkage as state, integrated by solve_ivp.
 """
@@ -11,13 +12,19 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from drive_ros.core.fcs import (MT4_0530, MT4_Q_SATURATION, T_S, U_DC, FCSController,
-                                QAxisSaturation, SaturatedPMSMPlant, TwoLevelInverter,
-                                iq_spectrum, simulate_runup, switching_frequency)
+from drive_ros.core import scenario
+from drive_ros.core.control.fcs import T_S, U_DC, FCSController
+from drive_ros.core.inverter import TwoLevelInverter, switching_frequency
 from drive_ros.core.mechanics import ImposedSpeed, InertiaLoad
+from drive_ros.core.metrics import iq_spectrum
 from drive_ros.core.pmsm import PMSMPlant
+from drive_ros.core.pmsm_saturated import (MT4_0530, MT4_Q_SATURATION, QAxisSaturation,
+                                           SaturatedPMSMPlant)
 from drive_ros.core.profiles import Profile
+from drive_ros.core.stepper import SignalCollector, run
 from drive_ros.core.transforms import abc_to_ab, ab_to_dq, rot
+
+from conftest import SCENARIOS
 
 RPM = 2 * math.pi / 60
 K_T = 1.5 * MT4_0530.n_p * MT4_0530.psi_pm
@@ -220,9 +227,25 @@ DURATION = {10.0: 0.075, 24.0: 0.035}  # full run-ups to 3000 rpm with J = 2e-3 
 HF = (2e3, 16.25e3)  # "high-frequency" band of the i_q spectrum (Hz)
 
 
+def bench_runup(q, i_max, duration, overrides=()):
+    """The Fig. E.1/E.2 run-up scenario on the bench's loop (in-process stepper), per period k:
+    ``t`` (s), the true ``i_dq`` (A) and ``omega_m`` (rad/s) at t_k, ``i_q_ref`` (A) given at
+    t_k, ``state`` (the switching state applied over [t_k, t_k+1))."""
+    name = f"fig{'E_1' if i_max == 10 else 'E_2'}_fcs_runup_{i_max:.0f}A_q{q:.1f}".replace(".", "_")
+    sc = scenario.load(SCENARIOS / f"{name}.yaml", [f"duration={duration!r}", *overrides])
+    col = SignalCollector(sc)
+    run(sc, sink=col)
+    sig = col.signals()
+    i_dq = np.column_stack([sig["i_s_dq"]["x"], sig["i_s_dq"]["y"]])
+    n = len(i_dq)
+    return {"t": sig["i_s_dq"]["t"] * 1e-9, "i_dq": i_dq, "i_q_ref": sig["i_s_dq_ref"]["y"][:n],
+            "omega_m": sig["rotor_state"]["velocity"][:n],
+            "state": np.concatenate([[0], sig["switch_state"]["x"][:n - 1].astype(int)])}
+
+
 @pytest.fixture(scope="module")
 def runups():
-    return {(i_max, q): simulate_runup(q, i_max, DURATION[i_max])
+    return {(i_max, q): bench_runup(q, i_max, DURATION[i_max])
             for i_max in DURATION for q in (1.0, 0.5, 0.2)}
 
 
@@ -292,10 +315,10 @@ def test_24A_ripple_peak_shrinks_at_q02(runups):
 
 def test_24A_ripple_needs_saturation():
     """The same run-up on the linear plant shows no such peak: it comes from the L_q error."""
-    r = simulate_runup(1.0, 24.0, 0.01, saturated=False)
+    r = bench_runup(1.0, 24.0, 0.01, ["machine.saturation_q.enabled=false"])
     sl = slice(100, None)
     f, m = iq_spectrum(r["i_dq"][sl, 1], T_S)
-    r_sat = simulate_runup(1.0, 24.0, 0.01)
+    r_sat = bench_runup(1.0, 24.0, 0.01)
     f, m_sat = iq_spectrum(r_sat["i_dq"][sl, 1], T_S)
     band = (f > 4e3) & (f < 9e3)
     assert m_sat[band].max() > 3 * m[band].max()

@@ -1,5 +1,5 @@
 """FCS predictive control on the bench (issue 8): the Fig. E.1/E.2 run-ups through the shared
-stages and the node graph, against the pure-core simulation of drive_ros.core.fcs."""
+stages and the node graph."""
 from __future__ import annotations
 
 import numpy as np
@@ -7,7 +7,6 @@ import pytest
 
 from drive_ros.bag.reader import read_signals
 from drive_ros.core import scenario
-from drive_ros.core.fcs import simulate_runup
 from drive_ros.core.scenario import ScenarioError
 from drive_ros.core.stepper import SignalCollector, run
 from drive_ros.core.summary import spectrum_summary
@@ -45,16 +44,6 @@ def test_10A_the_three_q_behave_alike():
     peaks = [v["peak_A"] for v in s.values()]
     assert max(peaks) < 0.1 and max(peaks) < 1.5 * min(peaks)
     assert len({round(v["rise_90_s"], 6) for v in s.values()}) == 1
-
-
-def test_bench_equals_the_core_run_up_simulation():
-    """The bench stages (sensor ideal, speed PI every 10 periods) reproduce simulate_runup."""
-    sc, sig, _ = _spectrum(24, "0_5", ["duration=0.01"])
-    ref = simulate_runup(0.5, 24.0, 0.01)
-    n = len(sig["i_s_dq"]["t"])
-    np.testing.assert_allclose(sig["i_s_dq"]["y"], ref["i_dq"][:n, 1], atol=1e-6)
-    np.testing.assert_array_equal(sig["switch_state"]["x"][:n - 1].astype(int),
-                                  ref["state"][1:n])
 
 
 def test_graph_run_equals_in_process_run(tmp_path):

@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 
 from drive_ros import launcher, paths
 from drive_ros.cli import OUTPUT_MARKER
-from drive_ros.core import fcs, im, mechanics, pmsm, scenario, synrm
+from drive_ros.core import im, mechanics, pmsm, pmsm_saturated, scenario, synrm
 from drive_ros.core.bench import PlantStage
 from drive_ros.core.profiles import Profile
 from drive_ros.core.scenario import MAX_BYTES, MAX_DEPTH, MAX_NODES, QUOTE, ScenarioError
@@ -434,7 +434,8 @@ def test_a_state_beyond_bounded_work_stops_the_plant_instead_of_hanging(plant):
     make = {"pmsm": lambda: pmsm.PMSMPlant(TABLE_B1, 62.5e-6, load, omega_m0=1e9),
             "im": lambda: IMPlant(TABLE_B2, 62.5e-6, load, omega_m0=1e9),
             "synrm": lambda: SynRMPlant(SynRMParams(), 62.5e-6, load, omega_m0=1e9),
-            "fcs": lambda: fcs.SaturatedPMSMPlant(TABLE_B1, 62.5e-6, load, omega_m0=1e9)}
+            "fcs": lambda: pmsm_saturated.SaturatedPMSMPlant(TABLE_B1, 62.5e-6, load,
+                                                              omega_m0=1e9)}
     with pytest.raises(ArithmeticError, match=r"needs .* RK4 sub-steps in one period"):
         make[plant]().step((0.0, 0.0))
 

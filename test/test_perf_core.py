@@ -14,10 +14,11 @@ from scipy.linalg import expm
 
 from conftest import REPO, SCENARIOS, run_cli
 from drive_ros.core.efficiency import EfficiencyOptimizer
-from drive_ros.core.fcs import MT4_0530, T_S as T_FCS, U_DC, FCSController
+from drive_ros.core.control.fcs import T_S as T_FCS, U_DC, FCSController
 from drive_ros.core.im import TABLE_B2
 from drive_ros.core.mpc import MPCProblem
 from drive_ros.core.params import PMSMParams
+from drive_ros.core.pmsm_saturated import MT4_0530
 from drive_ros.core.zoh import rl_step, rotating_input
 
 # A sitecustomize (imported by every Python process before its main module) that writes, at exit,

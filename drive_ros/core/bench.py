@@ -30,13 +30,13 @@ from .control.contract import ControllerError, Period, Setup  # noqa: F401  (Con
 from .control.registry import DEADBEAT_SIGNALS, MPC_SIGNALS, build_law, deadbeat_limit  # noqa: F401
 from .control.speed import SpeedPI
 from .efficiency import EfficiencyOptimizer
-from .fcs import QAxisSaturation, SaturatedPMSMPlant
 from .inverter import CarrierPWM, DeadTime, VoltageLimit
 from .mechanics import ImposedSpeed, InertiaLoad
 from .control.im_control import IMFieldOrientedController, IMPIController
 from .im import IMParams, IMPlant, LeakageSaturation, MagnetizingCurve
 from .params import FluxHarmonic, PMSMParams
 from .pmsm import PMSMPlant
+from .pmsm_saturated import QAxisSaturation, SaturatedPMSMPlant
 from .profiles import Profile, positioning_points
 from .sensor import CurrentSensor, Encoder
 from .synrm import SynRMParams, SynRMPlant

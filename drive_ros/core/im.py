@@ -113,8 +113,9 @@ Integration of one sampling period under a held voltage (:class:`IMPlant`):
   model (2.16)–(2.19) is LTI with a constant input; exact step ``z(T_s) = expm(A T_s) z(0)`` with
   ``z = (i_s, Psi_r, u_s)``, cached per speed. Energy terms of the period are exact quadratic forms
   of ``z(0)`` (Van Loan's integral of ``expm(A' t) Q expm(A t)``), computed only when asked for;
-- otherwise (saturation, harmonics, inertia load, speed ramps, dq hold): classical RK4 on the flux
-  state ``(Psi_s, Psi_r, theta_m, omega_m)`` plus the energy integrals, split at the profile
+- otherwise (saturation, harmonics, inertia load, speed ramps, dq hold): classical RK4
+  (:func:`drive_ros.core.integrate.rk4`) on the flux state ``(Psi_s, Psi_r, theta_m, omega_m)``
+  plus the energy integrals (its quadratures), split at the profile
   breakpoints, with ``n`` equal substeps such that ``lambda h <= 0.004`` for ``lambda`` = max(
   |omega_el| (bounded over the segment), rotation rates of ``Psi_s`` and ``Psi_r``, the leakage
   eigenvalue estimate ``(R_s + R_r)/(L_ss + L_rs)`` ≈ 247 1/s, divided by ``leakage.ratio`` with
@@ -171,6 +172,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
+from .integrate import rk4
 from .mechanics import finite_pair, held_voltage, initial_speed, plant_period_ns, rk4_substeps
 from .params import FluxHarmonic, _finite, _require
 
@@ -1212,7 +1214,7 @@ class IMPlant:
             c_s, c_r = _leak_const(p, L_ss), _leak_const(p, L_rs)
             m_leak = [None]  # warm start of the 2-D Newton: the last evaluation's Psi_m
 
-        def f(tau, sa, sb, ra, rb, om):
+        def f(tau, sa, sb, ra, rb, th, om):  # th: theta_m, does not enter
             if harm or hold_dq:  # unit vector of the rotor flux (the flux frame)
                 rr2 = ra * ra + rb * rb
                 rr = math.sqrt(rr2)
@@ -1320,7 +1322,7 @@ class IMPlant:
         sa, sb = self._ps
         ra, rb = self._pr
         x = [sa, sb, ra, rb, self.theta_m, v_a if imposed else self.omega_m]
-        k1 = f(0.0, *x[:4], x[5])
+        k1 = f(0.0, *x)
         # substep count: rotation rates and the leakage eigenvalue bound
         w_el = n_p * (abs(x[5]) + abs(k1[5]) * T)
         r2 = ra * ra + rb * rb
@@ -1329,40 +1331,9 @@ class IMPlant:
         sig_dot = abs(sa * k1[1] - sb * k1[0]) / s2 if s2 > 0.0 else 0.0
         lam = max(w_el, rho_dot, sig_dot, self._lam_leak)
         n = rk4_substeps(max(T * lam / _RK4_H, T * self._harm_rate * rho_dot / _RK4_H_HARM))
-        h = T / n
-        hh = 0.5 * h
-        h6 = h / 6.0
-        x0, x1, x2, x3, x4, x5 = x
-        e0 = e1 = e2 = e3 = e4 = e5 = 0.0
-        a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11 = k1
-        for j in range(n):
-            tau = j * h
-            if j:
-                a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11 = f(tau, x0, x1, x2, x3, x5)
-            b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10, b11 = f(
-                tau + hh, x0 + hh * a0, x1 + hh * a1, x2 + hh * a2, x3 + hh * a3, x5 + hh * a5)
-            c0, c1, c2, c3, c4, c5, c6, c7, c8, c9, c10, c11 = f(
-                tau + hh, x0 + hh * b0, x1 + hh * b1, x2 + hh * b2, x3 + hh * b3, x5 + hh * b5)
-            d0, d1, d2, d3, d4, d5, d6, d7, d8, d9, d10, d11 = f(
-                tau + h, x0 + h * c0, x1 + h * c1, x2 + h * c2, x3 + h * c3, x5 + h * c5)
-            x0 += h6 * (a0 + 2.0 * (b0 + c0) + d0)
-            x1 += h6 * (a1 + 2.0 * (b1 + c1) + d1)
-            x2 += h6 * (a2 + 2.0 * (b2 + c2) + d2)
-            x3 += h6 * (a3 + 2.0 * (b3 + c3) + d3)
-            x4 += h6 * (a4 + 2.0 * (b4 + c4) + d4)
-            x5 += h6 * (a5 + 2.0 * (b5 + c5) + d5)
-            e0 += h6 * (a6 + 2.0 * (b6 + c6) + d6)
-            e1 += h6 * (a7 + 2.0 * (b7 + c7) + d7)
-            e2 += h6 * (a8 + 2.0 * (b8 + c8) + d8)
-            e3 += h6 * (a9 + 2.0 * (b9 + c9) + d9)
-            e4 += h6 * (a10 + 2.0 * (b10 + c10) + d10)
-            e5 += h6 * (a11 + 2.0 * (b11 + c11) + d11)
-        acc[0] += e0
-        acc[1] += e1
-        acc[2] += e2
-        acc[3] += e3
-        acc[4] += e4
-        acc[5] += e5
+        (x0, x1, x2, x3, x4, x5), e = rk4(f, x, [0.0] * 6, T / n, n, 0.0, k1)
+        for j, e_j in enumerate(e):
+            acc[j] += e_j
         self._ps = (x0, x1)
         self._pr = (x2, x3)
         h_a, h_b = _harmonic_ab(p, x2, x3)

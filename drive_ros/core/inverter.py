@@ -16,6 +16,10 @@ models assume, chapter 2: "without switching nonlinearities").
 
 :class:`CarrierPWM` is the two-level inverter's switching within a period, optional on the bench
 (``inverter.modulation: carrier``; default ``averaged``: the period-mean voltage of section 2.5).
+
+:class:`TwoLevelInverter` is the inverter at switching-state level that the finite-control-set
+controller (:mod:`drive_ros.core.control.fcs`, Appendix E) switches directly;
+:func:`switching_frequency` the device switching frequency of a sequence of its states.
 """
 from __future__ import annotations
 
@@ -28,6 +32,8 @@ from .transforms import ab_to_abc, abc_to_ab, dq_to_ab
 
 KINDS = ("circle", "hexagon")
 _TOL = 1e-12
+_SQRT3 = math.sqrt(3.0)
+_HALF_SQRT3 = 0.5 * _SQRT3
 # unit normals of the hexagon's edges (30°, 90°, 150°; the other three are their negatives)
 _NORMALS = np.array([[math.cos(a), math.sin(a)] for a in (math.pi / 6, math.pi / 2,
                                                             5 * math.pi / 6)])
@@ -261,3 +267,62 @@ def carrier_multiple_ok(T_s: float, T_sw: float) -> bool:
 def double_update_ok(T_s: float, T_sw: float) -> bool:
     """True if the carrier period ``T_sw`` (s) is two sampling periods ``T_s`` (s)."""
     return abs(T_sw / (2.0 * T_s) - 1.0) <= 1e-9
+
+
+class TwoLevelInverter:
+    """Two-level three-phase inverter at switching-state level.
+
+    State ``s`` in 0..7 is the leg pattern ``SWITCHES[s] = (S_a, S_b, S_c)`` (1: phase on the
+    positive rail). Its voltage vector is the amplitude-invariant Clarke transform of the leg
+    potentials, ``u_ab = 2/3 u_dc (S_a + a S_b + a² S_c)``, ``a = exp(j 2π/3)``: states 1..6 are the
+    active vectors of length ``2/3 u_dc`` at 0°, 60°, …, 300°; 0 and 7 are both the zero vector,
+    so there are 7 distinct vectors (:attr:`DISTINCT`).
+
+    Parameters
+    ----------
+    u_dc : float
+        DC-link voltage (V).
+    """
+
+    SWITCHES = ((0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (0, 1, 1), (0, 0, 1), (1, 0, 1),
+                (1, 1, 1))
+    DISTINCT = (0, 1, 2, 3, 4, 5, 6)
+    """One state per distinct vector (0 stands for both zero states)."""
+
+    def __init__(self, u_dc: float):
+        if not (math.isfinite(u_dc) and u_dc > 0):
+            raise ValueError(f"u_dc: must be a finite number > 0 (V), got {u_dc!r}")
+        self.u_dc = float(u_dc)
+        a = np.exp(2j * math.pi / 3.0)
+        z = [2.0 / 3.0 * self.u_dc * (sa + a * sb + a * a * sc) for sa, sb, sc in self.SWITCHES]
+        self.vectors = np.array([[v.real, v.imag] for v in z])
+        """(8, 2) αβ voltage vectors (V) of the states."""
+        self._v = tuple(tuple(v) for v in self.vectors.tolist())
+
+    def vector(self, state: int) -> np.ndarray:
+        """αβ voltage vector (V) of switching state ``state``, shape (2,)."""
+        return self.vectors[state].copy()
+
+    @classmethod
+    def commutations(cls, state_from: int, state_to: int) -> int:
+        """Number of legs that switch between two states (0..3)."""
+        return sum(a != b for a, b in zip(cls.SWITCHES[state_from], cls.SWITCHES[state_to]))
+
+    def contains(self, u_ab) -> bool:
+        """True if ``u_ab`` (V) lies in the hexagon spanned by the vectors, i.e. can be produced as
+        a period average (``|u · n| ≤ u_dc/√3`` for the edge normals at 30°, 90°, 150°)."""
+        u_a, u_b = float(u_ab[0]), float(u_ab[1])
+        r = self.u_dc / _SQRT3 * (1.0 + 1e-12)
+        return (abs(u_b) <= r and abs(_HALF_SQRT3 * u_a + 0.5 * u_b) <= r
+                and abs(-_HALF_SQRT3 * u_a + 0.5 * u_b) <= r)
+
+
+def switching_frequency(states, T_s: float) -> float:
+    """Average device switching frequency (Hz) of a sequence of switching states (one per
+    period): each leg commutation turns one device on and one off, so a device's switching
+    frequency is half its leg's commutation rate; averaged over the three legs,
+    ``f_sw = commutations / (2 · 3 · N T_s)``."""
+    s = np.asarray(states, dtype=int)
+    legs = np.array(TwoLevelInverter.SWITCHES)[s]
+    n_comm = int(np.abs(np.diff(legs, axis=0)).sum())
+    return n_comm / (6.0 * s.size * T_s)

@@ -105,3 +105,23 @@ def error_growth(t, y, ref, t_step: float) -> float:
     early = float(e[n:2 * n].max())
     late = float(e[-n:].max())
     return late / early if early > 0 else (0.0 if late == 0 else float("inf"))
+
+
+def iq_spectrum(signal, T_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Single-sided magnitude spectrum of a sampled signal (e.g. ``i_q``).
+
+    The mean is removed and a Hann window applied; the magnitude is scaled so that a sinusoid of
+    amplitude ``A`` (between bins: up to 15 % less) shows a peak of ``A``.
+
+    Returns
+    -------
+    f : numpy.ndarray
+        Frequencies (Hz), 0 … 1/(2 T_s).
+    mag : numpy.ndarray
+        Amplitude (units of ``signal``, peak).
+    """
+    x = np.asarray(signal, dtype=float)
+    x = x - x.mean()
+    w = np.hanning(x.size)
+    mag = 2.0 * np.abs(np.fft.rfft(x * w)) / w.sum()
+    return np.fft.rfftfreq(x.size, T_s), mag

@@ -16,7 +16,8 @@ Integration over one sampling period ``[t_k, t_k + T_s)`` under a held voltage:
   ``cos/sin(h theta_el + phi)`` per harmonic); the step is the **exact** solution
   ``z(T_s) = expm(A T_s) z(0)``. ``expm`` is cached per speed (the result is the same with or
   without the cache, bit for bit);
-- otherwise (inertia load, speed ramps and steps inside the period): classical RK4 on
+- otherwise (inertia load, speed ramps and steps inside the period): classical RK4
+  (:func:`drive_ros.core.integrate.rk4`, weighted sum ``k1 + 2 k2 + 2 k3 + k4``) on
   ``(i_d, i_q, theta_m, omega_m)``, split at the profile breakpoints, with ``n`` equal substeps
   of length ``h`` such that ``omega_el h <= 0.005``, ``R_s / min(L_d, L_q) h <= 0.005`` and
   ``order * omega_el h <= 0.02`` for the highest harmonic (``omega_el`` bounded from the speed and
@@ -36,6 +37,7 @@ import math
 import numpy as np
 from scipy.linalg import expm
 
+from .integrate import rk4
 from .mechanics import finite_pair, held_voltage, initial_speed, plant_period_ns, rk4_substeps
 from .params import PMSMParams
 from .transforms import ab_to_abc, dq_to_ab
@@ -366,16 +368,7 @@ class PMSMPlant:
             T_p = tau_b - tau_a
             n = rk4_substeps(T_p * max(w_el / _RK4_H_FUND, w_el * self._max_order / _RK4_H_HARM,
                                        R / min(L_d, L_q) / _RK4_H_FUND))
-            h = T_p / n
-            for k in range(n):
-                tau = tau_a + k * h
-                if k:
-                    k1 = f(tau, *x)
-                k2 = f(tau + 0.5 * h, *[xi + 0.5 * h * ki for xi, ki in zip(x, k1)])
-                k3 = f(tau + 0.5 * h, *[xi + 0.5 * h * ki for xi, ki in zip(x, k2)])
-                k4 = f(tau + h, *[xi + h * ki for xi, ki in zip(x, k3)])
-                x = [xi + h / 6.0 * (a + 2.0 * b + 2.0 * c + d)
-                     for xi, a, b, c, d in zip(x, k1, k2, k3, k4)]
+            x, _ = rk4(f, x, [], T_p / n, n, tau_a, k1, grouped=False)
             if path is not None:
                 path.append((x[0], x[1], n_p * x[2]))
         self.i_dq = np.array(x[:2])

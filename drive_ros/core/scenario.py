@@ -1125,9 +1125,8 @@ def _check_work(sc: dict) -> None:
     :func:`drive_ros.core.mechanics.rk4_substeps`). The speed is the imposed profile's bound (for
     a plant with an exact path for constant speed, over the periods where the speed changes), or
     for an inertia the speed change over one period at rated plus the largest load torque."""
-    from . import fcs, im, pmsm, synrm
+    from . import im, pmsm, pmsm_saturated, synrm
     from .bench import RPM, machine_params
-    from .fcs import QAxisSaturation
     from .mechanics import MAX_SUBSTEPS
 
     T_s, kind, load, inv = sc["T_s"], sc["machine"]["type"], sc["load"], sc["inverter"]
@@ -1176,8 +1175,8 @@ def _check_work(sc: dict) -> None:
                   f"{min(p.L_d, p.L_q) / p.R_s:.3g} s")
         sat = m["saturation_q"]
         if sat["enabled"]:
-            need = fcs.period_substeps(p, QAxisSaturation(sat["psi_knee"], sat["order"]), T_s,
-                                       w_el, u)
+            need = pmsm_saturated.period_substeps(
+                p, pmsm_saturated.QAxisSaturation(sat["psi_knee"], sat["order"]), T_s, w_el, u)
             where, tau_el = "machine.saturation_q", ("R_s times the inverse inductance di/dpsi "
                                                      "(at rated current)")
     term, n = max(need.items(), key=lambda item: item[1], default=(None, 0.0))

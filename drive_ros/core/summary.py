@@ -12,7 +12,8 @@ from array import array
 
 import numpy as np
 
-from .metrics import rms, step_metrics
+from .inverter import switching_frequency
+from .metrics import iq_spectrum, rms, step_metrics
 from .stepper import FIELDS
 from .topics import topic_table
 
@@ -258,12 +259,10 @@ def spectrum_summary(sc: dict, signals: dict) -> dict:
 
     The samples are the first run of periods with ``|i_q*| ≥ 0.999 max |i_q*|``, without its first
     ``metrics.window`` seconds (the rise); ``peak_A``/``peak_Hz``: the largest line of the
-    :func:`~drive_ros.core.fcs.iq_spectrum` of the true i_q within ``metrics.band`` (Hz);
+    :func:`~drive_ros.core.metrics.iq_spectrum` of the true i_q within ``metrics.band`` (Hz);
     ``band_sum_A`` the sum of the lines in the band; ``switching_frequency_Hz`` over the whole
     run (from ``switch_state``, FCS only); ``rise_90_s`` the time from the first period at the
     limit until i_q reaches 90 % of it."""
-    from .fcs import iq_spectrum, switching_frequency
-
     if "i_s_dq" not in signals or "i_s_dq_ref" not in signals:
         return {"error": "signal not recorded"}
     T = sc["T_s"]

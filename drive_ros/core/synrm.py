@@ -99,7 +99,8 @@ State: total stator flux linkage in rotor coordinates ``psi_dq`` (and ``theta_m`
 
     d psi_dq/dt = u_dq - R_s i_dq - omega_el J psi_dq,     i_dq = current(psi_dq - psi_h(theta_el)),
 
-which is (2.6) ``u_ab = R_s i_ab + d psi_ab/dt`` rotated into the rotor frame. Classical RK4, split
+which is (2.6) ``u_ab = R_s i_ab + d psi_ab/dt`` rotated into the rotor frame. Classical RK4
+(:func:`drive_ros.core.integrate.rk4`, the four energy integrals as its quadratures), split
 at the mechanical profile's breakpoints, ``n`` equal substeps with ``omega_el h <= 0.005``,
 ``R_s lambda_max(d i/d psi) h <= 0.005``, ``order omega_el h <= 0.04`` and a flux change per substep
 ``|d psi/dt| h <= 4 mVs`` (bounds from the state at the segment start, with margin 1.25). Against
@@ -114,6 +115,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .integrate import rk4
 from .mechanics import finite_pair, held_voltage, initial_speed, plant_period_ns, rk4_substeps
 from .params import FluxHarmonic, PMSMParams, _finite, _require
 
@@ -593,27 +595,10 @@ class SynRMPlant:
         n = rk4_substeps(_MARGIN * T_seg * max(w_el / _RK4_H_FUND,
                                                w_el * self._max_order / _RK4_H_HARM,
                                                R * lam / _RK4_H_FUND, dpsi / _RK4_DPSI))
-        h = T_seg / n
-        h2, h6 = 0.5 * h, h / 6.0
-        e_in, e_cu, e_me, e_h = e["input"], e["copper"], e["mechanical"], e["harmonic"]
-        for k in range(n):
-            tau = k * h
-            if k:
-                k1 = f(tau, p_d, p_q, th_m, om_m)
-            k2 = f(tau + h2, p_d + h2 * k1[0], p_q + h2 * k1[1], th_m + h2 * k1[2],
-                   om_m + h2 * k1[3])
-            k3 = f(tau + h2, p_d + h2 * k2[0], p_q + h2 * k2[1], th_m + h2 * k2[2],
-                   om_m + h2 * k2[3])
-            k4 = f(tau + h, p_d + h * k3[0], p_q + h * k3[1], th_m + h * k3[2], om_m + h * k3[3])
-            p_d += h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
-            p_q += h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
-            th_m += h6 * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
-            om_m += h6 * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
-            e_in += h6 * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4])
-            e_cu += h6 * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5])
-            e_me += h6 * (k1[6] + 2.0 * (k2[6] + k3[6]) + k4[6])
-            e_h += h6 * (k1[7] + 2.0 * (k2[7] + k3[7]) + k4[7])
+        keys = ("input", "copper", "mechanical", "harmonic")
+        (p_d, p_q, th_m, om_m), q = rk4(f, [p_d, p_q, th_m, om_m], [e[k] for k in keys],
+                                        T_seg / n, n, 0.0, k1)
         self.psi_dq = np.array([p_d, p_q])
         self.theta_m = th_m
         self.omega_m = om_m
-        e["input"], e["copper"], e["mechanical"], e["harmonic"] = e_in, e_cu, e_me, e_h
+        e.update(zip(keys, q))

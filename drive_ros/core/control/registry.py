@@ -17,11 +17,11 @@ import traceback
 
 import numpy as np
 
-from ..fcs import FCSController
 from ..profiles import Profile
 from ..topics import plugin_signals
 from .contract import FRAMES, ControllerError, Period, Setup, load_class
 from .deadbeat import DeadbeatController
+from .fcs import FCSController
 from .mpc import MPCController
 from .openloop import OpenLoopVoltage
 from .pi import PICurrentController
