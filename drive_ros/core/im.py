@@ -179,6 +179,7 @@ from .params import FluxHarmonic, _finite, _require
 HOLDS = ("ab", "dq")
 _RK4_H = 0.004  # max lambda * h of an RK4 substep
 _RK4_H_HARM = 0.02  # max (order + 1) * rho' * h (the harmonic flux is small), as in pmsm.py
+_RK4 = rk4(5, 7)  # (Psi_s, Psi_r, omega_m); theta_m and the six energy integrals of a period
 _EXPRB_H = 0.004  # max lambda * h of an exprb32 substep (iron-loss branch)
 _CACHE_SIZE = 256
 _HALF_SQRT3 = 0.5 * math.sqrt(3.0)
@@ -1214,7 +1215,7 @@ class IMPlant:
             c_s, c_r = _leak_const(p, L_ss), _leak_const(p, L_rs)
             m_leak = [None]  # warm start of the 2-D Newton: the last evaluation's Psi_m
 
-        def f(tau, sa, sb, ra, rb, th, om):  # th: theta_m, does not enter
+        def f(tau, sa, sb, ra, rb, om):
             if harm or hold_dq:  # unit vector of the rotor flux (the flux frame)
                 rr2 = ra * ra + rb * rb
                 rr = math.sqrt(rr2)
@@ -1310,7 +1311,7 @@ class IMPlant:
                         rad = ea * dwa + eb * dwb
                         dma = sc * dwa + (q - sc) * rad * ea
                         dmb = sc * dwb + (q - sc) * rad * eb
-            return (dsa, dsb, dra, drb, om, dom,
+            return (dsa, dsb, dra, drb, dom, om,  # theta_m: a quadrature, it does not enter
                     1.5 * (ua * isa + ub * isb),
                     1.5 * R_s * (isa * isa + isb * isb),
                     1.5 * R_r * (ira * ira + irb * irb),
@@ -1321,19 +1322,24 @@ class IMPlant:
         T = (tb - ta) * 1e-9
         sa, sb = self._ps
         ra, rb = self._pr
-        x = [sa, sb, ra, rb, self.theta_m, v_a if imposed else self.omega_m]
-        k1 = f(0.0, *x)
+        om = v_a if imposed else self.omega_m
+        k1 = f(0.0, sa, sb, ra, rb, om)
         # substep count: rotation rates and the leakage eigenvalue bound
-        w_el = n_p * (abs(x[5]) + abs(k1[5]) * T)
+        w_el = n_p * (abs(om) + abs(k1[4]) * T)
         r2 = ra * ra + rb * rb
         rho_dot = abs(ra * k1[3] - rb * k1[2]) / r2 if r2 > 0.0 else 0.0
         s2 = sa * sa + sb * sb
         sig_dot = abs(sa * k1[1] - sb * k1[0]) / s2 if s2 > 0.0 else 0.0
         lam = max(w_el, rho_dot, sig_dot, self._lam_leak)
         n = rk4_substeps(max(T * lam / _RK4_H, T * self._harm_rate * rho_dot / _RK4_H_HARM))
-        (x0, x1, x2, x3, x4, x5), e = rk4(f, x, [0.0] * 6, T / n, n, 0.0, k1)
-        for j, e_j in enumerate(e):
-            acc[j] += e_j
+        x0, x1, x2, x3, x5, x4, e0, e1, e2, e3, e4, e5 = _RK4(
+            f, T / n, n, 0.0, k1, sa, sb, ra, rb, om, self.theta_m, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        acc[0] += e0
+        acc[1] += e1
+        acc[2] += e2
+        acc[3] += e3
+        acc[4] += e4
+        acc[5] += e5
         self._ps = (x0, x1)
         self._pr = (x2, x3)
         h_a, h_b = _harmonic_ab(p, x2, x3)

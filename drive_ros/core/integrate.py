@@ -14,15 +14,17 @@ state. One sampling period is integrated by the plant's own rule:
   IM's exact step at constant speed (``im.py``) and the exponential Rosenbrock exprb32 of the IM's
   iron-loss branch (``IMPlant._fe_segment``).
 
-The rounding of :func:`rk4` is part of the recorded bags: the order of the arithmetic below is the
-one the plants have always used (``grouped=False`` is the PMSM's older form of the weighted sum).
+The rounding of :func:`rk4` is part of the recorded bags: its arithmetic, in its order, is the one
+of the loops the plants had each written (``grouped=False``: the PMSM's form of the weighted sum).
 """
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from typing import Protocol
+import functools
+from collections.abc import Callable
+from typing import Protocol, runtime_checkable
 
 
+@runtime_checkable
 class Plant(Protocol):
     """What the bench needs of a plant (the plants of ``pmsm.py``, ``pmsm_saturated.py``,
     ``synrm.py``, ``im.py``).
@@ -37,6 +39,7 @@ class Plant(Protocol):
     t_ns: int
     theta_m: float
     omega_m: float
+    mechanics: object
 
     def step(self, u) -> None:
         """Advance exactly one period ``[t_k, t_k + T_s)`` with the voltage ``u`` (V) held."""
@@ -46,48 +49,49 @@ class Plant(Protocol):
         ``omega_m`` rad/s, ``torque`` N·m."""
 
 
-def rk4(rhs: Callable[..., Sequence[float]], x: list[float], q: list[float], h: float, n: int,
-        tau0: float = 0.0, k1: Sequence[float] | None = None,
-        grouped: bool = True) -> tuple[list[float], list[float]]:
-    """``n`` classical RK4 substeps of length ``h`` (s) from the state ``x`` at ``tau0`` (s).
+@functools.cache
+def rk4(m: int, n_q: int = 0, grouped: bool = True) -> Callable[..., tuple[float, ...]]:
+    """The classical fixed-step RK4 integrator for ``m`` states and ``n_q`` quadratures.
 
-    Parameters
-    ----------
-    rhs : callable
-        ``rhs(tau, *x)``: the derivatives of the ``len(x)`` states, followed by the integrands of
-        the ``len(q)`` quadratures (e.g. powers, W), which do not feed back.
-    x, q : list of float
-        States and quadratures (e.g. energies, J) at ``tau0``.
-    h : float
-        Substep length (s).
-    n : int
-        Number of substeps.
-    tau0 : float
-        Time of ``x`` (s), as ``rhs`` counts it.
-    k1 : sequence of float, optional
-        ``rhs(tau0, *x)`` if the caller has it already (it sized the substeps from it).
-    grouped : bool
-        Weighted sum ``k1 + 2 (k2 + k3) + k4`` (True) or ``k1 + 2 k2 + 2 k3 + k4`` (False, the
-        PMSM's): equal in exact arithmetic, not in rounding.
+    Returns ``run(rhs, h, n, tau0, k1, *y)``: ``n`` RK4 substeps of length ``h`` (s) from
+    ``y = (x_1 .. x_m, q_1 .. q_n_q)`` at ``tau0`` (s), returning ``y`` at ``tau0 + n h`` as a
+    tuple. ``rhs(tau, *x)`` gives the derivatives of the ``m`` states, followed by the integrands
+    of the ``n_q`` quadratures (e.g. powers, W, integrated into energies, J), which do not feed
+    back; ``k1`` is ``rhs(tau0, *x)`` if the caller has it already (it sized the substeps from
+    it), else None. ``grouped``: weighted sum ``k1 + 2 (k2 + k3) + k4`` (True) or
+    ``k1 + 2 k2 + 2 k3 + k4`` (False, the PMSM's), equal in exact arithmetic, not in rounding.
 
-    Returns
-    -------
-    (list of float, list of float)
-        States and quadratures at ``tau0 + n h``.
-    """
-    h2, h6 = 0.5 * h, h / 6.0
-    m = len(x)
-    y = x + q
-    for k in range(n):
-        tau = tau0 + k * h
-        if k or k1 is None:
-            k1 = rhs(tau, *x)
-        k2 = rhs(tau + h2, *[xi + h2 * ki for xi, ki in zip(x, k1)])
-        k3 = rhs(tau + h2, *[xi + h2 * ki for xi, ki in zip(x, k2)])
-        k4 = rhs(tau + h, *[xi + h * ki for xi, ki in zip(x, k3)])
+    ``run`` is straight-line Python generated once per shape: per substep it does exactly the
+    arithmetic below, in this order, without the lists and loops over the components a generic
+    loop pays for (the plants' hand-written loops cost the same)."""
+    if not (m >= 1 and n_q >= 0):
+        raise ValueError(f"rk4: needs m >= 1 states and n_q >= 0 quadratures, got {m}, {n_q}")
+    x = [f"x{i}" for i in range(m)]
+    y = x + [f"q{j}" for j in range(n_q)]
+
+    def slopes(k: str) -> str:  # the components of the slope k (a = k1, b = k2, c = k3, d = k4)
+        return ", ".join(f"{k}{i}" for i in range(len(y)))
+
+    def stage(k: str, step: str) -> str:
+        return ", ".join(f"{xi} + {step} * {k}{i}" for i, xi in enumerate(x))
+
+    def weighted(i: int) -> str:
         if grouped:
-            y = [yi + h6 * (a + 2.0 * (b + c) + d) for yi, a, b, c, d in zip(y, k1, k2, k3, k4)]
-        else:
-            y = [yi + h6 * (a + 2.0 * b + 2.0 * c + d) for yi, a, b, c, d in zip(y, k1, k2, k3, k4)]
-        x = y[:m]
-    return x, y[m:]
+            return f"a{i} + 2.0 * (b{i} + c{i}) + d{i}"
+        return f"a{i} + 2.0 * b{i} + 2.0 * c{i} + d{i}"
+
+    lines = [f"def run(rhs, h, n, tau0, k1, {', '.join(y)}):",
+             "    h2, h6 = 0.5 * h, h / 6.0",
+             "    for k in range(n):",
+             "        tau = tau0 + k * h",
+             "        if k or k1 is None:",
+             f"            k1 = rhs(tau, {', '.join(x)})",
+             f"        {slopes('a')}, = k1",
+             f"        {slopes('b')}, = rhs(tau + h2, {stage('a', 'h2')})",
+             f"        {slopes('c')}, = rhs(tau + h2, {stage('b', 'h2')})",
+             f"        {slopes('d')}, = rhs(tau + h, {stage('c', 'h')})",
+             *(f"        {yi} += h6 * ({weighted(i)})" for i, yi in enumerate(y)),
+             f"    return ({', '.join(y)},)"]
+    scope: dict = {}
+    exec("\n".join(lines), scope)  # noqa: S102 (source built above from integers only)
+    return scope["run"]

@@ -46,6 +46,7 @@ HOLDS = ("ab", "dq")
 _RK4_H_FUND = 0.005  # max omega_el * h and R/L * h of an RK4 substep
 _RK4_H_HARM = 0.02  # max order * omega_el * h (harmonic back-EMF terms are small)
 _CACHE_SIZE = 256
+_RK4 = rk4(4, grouped=False)  # (i_d, i_q, theta_m, omega_m)
 _HALF_SQRT3 = 0.5 * math.sqrt(3.0)
 
 
@@ -368,7 +369,7 @@ class PMSMPlant:
             T_p = tau_b - tau_a
             n = rk4_substeps(T_p * max(w_el / _RK4_H_FUND, w_el * self._max_order / _RK4_H_HARM,
                                        R / min(L_d, L_q) / _RK4_H_FUND))
-            x, _ = rk4(f, x, [], T_p / n, n, tau_a, k1, grouped=False)
+            x = _RK4(f, T_p / n, n, tau_a, k1, *x)
             if path is not None:
                 path.append((x[0], x[1], n_p * x[2]))
         self.i_dq = np.array(x[:2])

@@ -106,6 +106,7 @@ MT4_Q_SATURATION = QAxisSaturation(psi_knee=0.35, order=4.0)
 _RK4_H = 0.005  # max ω_el h and R_s (di/dpsi) h of a substep
 _RK4_DPSI = 4e-3  # max flux change (Vs) per substep
 _MARGIN = 1.25
+_RK4 = rk4(4)  # (psi_d, psi_q, theta_m, omega_m)
 
 
 def period_substeps(params: PMSMParams, saturation: QAxisSaturation, T_s: float, w_el: float,
@@ -264,7 +265,7 @@ class SaturatedPMSMPlant:
         g_max = _g_max(p, sat, abs(p_q))
         dpsi = math.hypot(k1[0], k1[1])
         n = rk4_substeps(_MARGIN * T * max(w_el / _RK4_H, R * g_max / _RK4_H, dpsi / _RK4_DPSI))
-        (p_d, p_q, th_m, om_m), _ = rk4(f, [p_d, p_q, th_m, om_m], [], T / n, n, 0.0, k1)
+        p_d, p_q, th_m, om_m = _RK4(f, T / n, n, 0.0, k1, p_d, p_q, th_m, om_m)
         self.psi_dq = np.array([p_d, p_q])
         self.theta_m = th_m
         self.omega_m = om_m

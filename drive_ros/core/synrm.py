@@ -128,6 +128,7 @@ _RK4_H_FUND = 0.005  # max omega_el * h and R_s * lambda_max(di/dpsi) * h of an 
 _RK4_H_HARM = 0.04  # max order * omega_el * h (harmonic terms are small)
 _RK4_DPSI = 4e-3  # max flux change (Vs) per substep: keeps the polynomial i(psi) resolved
 _MARGIN = 1.25  # on the start-of-segment bounds (the state moves during the segment)
+_RK4 = rk4(4, 4)  # (psi_d, psi_q, theta_m, omega_m) and the four energies of SynRMPlant.energy
 _HALF_SQRT3 = 0.5 * math.sqrt(3.0)
 
 
@@ -595,10 +596,10 @@ class SynRMPlant:
         n = rk4_substeps(_MARGIN * T_seg * max(w_el / _RK4_H_FUND,
                                                w_el * self._max_order / _RK4_H_HARM,
                                                R * lam / _RK4_H_FUND, dpsi / _RK4_DPSI))
-        keys = ("input", "copper", "mechanical", "harmonic")
-        (p_d, p_q, th_m, om_m), q = rk4(f, [p_d, p_q, th_m, om_m], [e[k] for k in keys],
-                                        T_seg / n, n, 0.0, k1)
+        p_d, p_q, th_m, om_m, e_in, e_cu, e_me, e_h = _RK4(
+            f, T_seg / n, n, 0.0, k1, p_d, p_q, th_m, om_m,
+            e["input"], e["copper"], e["mechanical"], e["harmonic"])
         self.psi_dq = np.array([p_d, p_q])
         self.theta_m = th_m
         self.omega_m = om_m
-        e.update(zip(keys, q))
+        e["input"], e["copper"], e["mechanical"], e["harmonic"] = e_in, e_cu, e_me, e_h

@@ -2,10 +2,11 @@
 the multi-process graph, for the demo scenario at 16 kHz (``make bench``), and with
 ``--controllers`` the compute time of each control law's controller step, with ``--sweeps`` the
 throughput of ``drive-ros sweep`` (:func:`sweep_bench`), with ``--mechanisms`` the cost per period
-of the bench-mechanism options against their base scenarios (:func:`mechanism_bench`).
+of the bench-mechanism options against their base scenarios (:func:`mechanism_bench`), with
+``--plants`` the compute time of one plant step (:data:`PLANT_CASES`).
 
 Each mode runs ``--repeat`` times; the report gives medians and the ratios to the in-process
-stepper, the machine, and writes ``out/bench/bench.json``. Loop rates exclude process start-up and
+stepper, the machine, and writes ``out/benchmark/benchmark.json``. Loop rates exclude process start-up and
 DDS discovery (the plant times its loop from period 0 to the end). Benchmarks, not timed tests:
 these machines are shared and swing ±30 %.
 
@@ -18,6 +19,10 @@ switch) is flagged: the report also gives the p99 of the other steps and the pre
 ``--baseline DIR`` runs every case also with the code of another checkout (``PYTHONPATH=DIR``,
 e.g. the main branch), interleaved run by run, so that old and new meet the same load: on a
 shared machine, compare the two columns of one run rather than runs of different times.
+
+Plant step (``--plants``): the same for the plant stage's ``command`` call (the inverter stages
+and one sampling period of the plant, ``PlantStage.command``) of each case of
+:data:`PLANT_CASES`, one per integration path of the plants (:mod:`drive_ros.core.integrate`).
 """
 from __future__ import annotations
 
@@ -52,11 +57,21 @@ CONTROLLER_CASES = {
     "im optimizer dynamic": ("fig6_5a_im_dynamic_torque_step_1_0Nm", ()),
     "fcs": ("figE_2_fcs_runup_24A_q1_0", ()),
 }
+# Plant step per integration path: label -> (scenario, --set overrides)
+PLANT_CASES = {
+    "pmsm exact zoh + rk4 on the ramp": ("demo", ()),
+    "pmsm rk4 (inertia)": ("speed_step_pi", ()),
+    "pmsm exact, carrier pwm": ("fig2_8a_pi_nominal_carrier_pwm", ()),
+    "saturated pmsm rk4 (fcs)": ("figE_2_fcs_runup_24A_q1_0", ()),
+    "synrm rk4": ("fig4_15c_synrm_mtpa_0rpm", ()),
+    "im rk4 (harmonics)": ("fig4_17a_im_pi_1500rpm_harmonics", ()),
+    "im exprb32 (iron loss)": ("fig4_16a_im_conv_torque_step_0rpm_iron_loss", ()),
+}
 
 # Run in a fresh process: only APIs that older checkouts have too (the --baseline code). The
 # drive_ros package is imported before numpy, as in every process of the bench. Each period also
 # records whether the thread was preempted (an involuntary context switch) during the controller
-# step; the counter is read outside the timed region.
+# step; the counter is read outside the timed region. The plant stage's command call is timed too.
 _STEP_TIMES = """
 import json, resource, sys, time
 from drive_ros.core import scenario, stepper
@@ -65,6 +80,7 @@ sc = scenario.load(path, sets)
 sc = scenario.load(path, [*sets, f"duration={int(periods) * sc['T_s']!r}"])
 bench = stepper.Bench(sc)
 ctl, opt, preempted, opt_ns = bench.controller, bench.controller.optimizer, [], []
+plant_ns, plant_preempted = [], []
 
 def switches():
     return resource.getrusage(resource.RUSAGE_THREAD).ru_nivcsw
@@ -81,13 +97,22 @@ def timed_optimizer(*a, step=opt.step if opt else None, **kw):
     opt_ns.append(time.perf_counter_ns() - t0)
     return out
 
+def timed_plant(*a, stage=bench.plant.command):
+    n0 = switches()
+    t0 = time.perf_counter_ns()
+    out = stage(*a)
+    plant_ns.append(time.perf_counter_ns() - t0)
+    plant_preempted.append(switches() > n0)
+    return out
+
 ctl.step = timed_stage
+bench.plant.command = timed_plant
 if opt is not None:
     opt.step = timed_optimizer
 for _ in range(stepper.n_periods(sc)):
     bench.step()
 print(json.dumps({"controller": list(ctl.compute_ns), "optimizer": opt_ns,
-                  "preempted": preempted}))
+                  "preempted": preempted, "plant": plant_ns, "plant_preempted": plant_preempted}))
 """
 
 
@@ -99,11 +124,12 @@ def _stats(ns, preempted) -> dict:
             "preempted_fraction": float(preempted.mean())}
 
 
-def step_times(code: Path, name: str, sets, periods: int, work: Path) -> dict:
-    """Controller-step statistics (µs) of one fresh run of the scenario ``name`` with the code of
-    the checkout ``code``: ``{"controller": ..., "optimizer": ...}`` (the optimizer only for the
-    IM efficiency optimizer), each p50, p99, p99 of the steps without preemption and the fraction
-    of preempted steps."""
+def step_times(code: Path, name: str, sets, periods: int, work: Path,
+               parts=("controller", "optimizer")) -> dict:
+    """Step statistics (µs) of one fresh run of the scenario ``name`` with the code of the
+    checkout ``code``: ``{part: ...}`` for the ``parts`` among ``"controller"``, ``"optimizer"``
+    (only for the IM efficiency optimizer) and ``"plant"``, each p50, p99, p99 of the steps
+    without preemption and the fraction of preempted steps."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
         [str(code), *filter(None, [os.environ.get("PYTHONPATH")])])}
     proc = subprocess.run([sys.executable, "-c", _STEP_TIMES, str(paths.scenario(name)),
@@ -112,23 +138,26 @@ def step_times(code: Path, name: str, sets, periods: int, work: Path) -> dict:
     if proc.returncode != 0:
         raise RuntimeError(f"{name} ({code}) failed:\n{proc.stderr[-2000:]}")
     r = json.loads(proc.stdout)
-    preempted = np.asarray(r["preempted"], dtype=bool)
-    return {part: _stats(r[part], preempted) for part in ("controller", "optimizer") if r[part]}
+    masks = {"controller": "preempted", "optimizer": "preempted", "plant": "plant_preempted"}
+    return {part: _stats(r[part], np.asarray(r[masks[part]], dtype=bool)) for part in parts
+            if r[part]}
 
 
-def controller_bench(repeat: int, periods: int, baseline: Path | None, work: Path) -> dict:
-    """Every case of CONTROLLER_CASES ``repeat`` times (with ``baseline``: alternating with the
-    baseline code, case by case); medians of p50 and p99 over the runs and p99/p50."""
+def controller_bench(repeat: int, periods: int, baseline: Path | None, work: Path,
+                     cases=CONTROLLER_CASES, parts=("controller", "optimizer")) -> dict:
+    """Every case of ``cases`` (default CONTROLLER_CASES; PLANT_CASES with ``parts=("plant",)``)
+    ``repeat`` times (with ``baseline``: alternating with the baseline code, case by case);
+    medians of p50 and p99 over the runs and p99/p50."""
     codes = {"new": Path(__file__).resolve().parents[1]}
     if baseline is not None:
         codes["old"] = baseline.resolve()
-    runs = {label: {k: [] for k in codes} for label in CONTROLLER_CASES}
+    runs = {label: {k: [] for k in codes} for label in cases}
     for _ in range(repeat):
-        for label, (name, sets) in CONTROLLER_CASES.items():
+        for label, (name, sets) in cases.items():
             for k, code in codes.items():
-                runs[label][k].append(step_times(code, name, sets, periods, work))
+                runs[label][k].append(step_times(code, name, sets, periods, work, parts))
     report = {}
-    for label, (name, sets) in CONTROLLER_CASES.items():
+    for label, (name, sets) in cases.items():
         entry = {"scenario": name, "set": list(sets)}
         for k, rs in runs[label].items():
             entry[k] = {part: {q: statistics.median(r[part][q] for r in rs) for q in rs[0][part]
@@ -137,7 +166,7 @@ def controller_bench(repeat: int, periods: int, baseline: Path | None, work: Pat
                 v["p99_over_p50"] = v["p99_us"] / v["p50_us"]
         report[label] = entry
         for part in entry["new"]:
-            line = f"{label + ('' if part == 'controller' else ' (optimizer alone)'):38s}"
+            line = f"{label + (' (optimizer alone)' if part == 'optimizer' else ''):38s}"
             for k in codes:
                 v = entry[k][part]
                 line += (f" {k}: p50 {v['p50_us']:6.1f} p99 {v['p99_us']:7.1f} µs "
@@ -471,7 +500,7 @@ def run_bare_chain(single_process: bool, scenario: Path, periods: int) -> float:
     groups = [list(BARE_ROLES)] if single_process else [[r] for r in BARE_ROLES]
     keep = (lease.fd,) if lease is not None else ()
     try:
-        procs = [subprocess.Popen([sys.executable, "-m", "drive_ros.bench", "--bare-chain",
+        procs = [subprocess.Popen([sys.executable, "-m", "drive_ros.benchmark", "--bare-chain",
                                    ",".join(g), "--periods", str(periods), "--scenario",
                                    str(scenario)], env=env, stdout=subprocess.PIPE,
                                   stderr=subprocess.PIPE, text=True, pass_fds=keep)
@@ -597,16 +626,20 @@ def main(argv=None) -> None:
     ap.add_argument("--scenario", default=str(paths.scenario("demo")))
     ap.add_argument("--duration", type=float, default=0.1, help="simulated s per run")
     ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--out", default="out/bench")
+    ap.add_argument("--out", default="out/benchmark")
     ap.add_argument("--controllers", action="store_true",
                     help="also: controller step time of each law (CONTROLLER_CASES, in-process "
                          "stepper, --periods periods each)")
+    ap.add_argument("--plants", action="store_true",
+                    help="also: plant step time of each integration path (PLANT_CASES, "
+                         "in-process stepper, --periods periods each)")
     ap.add_argument("--periods", type=int, default=2000,
-                    help="periods per controller run (default 2000)")
+                    help="periods per controller or plant run (default 2000)")
     ap.add_argument("--baseline", type=Path, default=None,
-                    help="with --controllers: also time the code of this checkout, interleaved")
+                    help="with --controllers or --plants: also time the code of this checkout, "
+                         "interleaved")
     ap.add_argument("--skip-modes", action="store_true",
-                    help="only the controller step (no loop-rate runs)")
+                    help="no loop-rate runs (only the other parts asked for)")
     ap.add_argument("--bag-duration", type=float, default=1.0,
                     help="simulated s per in-process run with and without the bag (default 1)")
     ap.add_argument("--skip-bag", action="store_true",
@@ -625,11 +658,14 @@ def main(argv=None) -> None:
         if out is not None:
             print(json.dumps(out))
         return
-    results, controllers, bag, rss, sweeps, mechanisms = {}, {}, {}, {}, {}, {}
+    results, controllers, plants, bag, rss, sweeps, mechanisms = {}, {}, {}, {}, {}, {}, {}
     load = {"start": os.getloadavg()}
     with tempfile.TemporaryDirectory() as tmp:
         if a.controllers:
             controllers = controller_bench(a.repeat, a.periods, a.baseline, Path(tmp))
+        if a.plants:
+            plants = controller_bench(a.repeat, a.periods, a.baseline, Path(tmp), PLANT_CASES,
+                                      ("plant",))
         if a.mechanisms:
             mechanisms = mechanism_bench(a.repeat)
         if a.sweeps:
@@ -675,14 +711,14 @@ def main(argv=None) -> None:
               "machine": machine(), "load_average_1_5_15min": load, "results": results,
               "real_time_factor_median": {m: r["median_periods_per_second"] * T_s
                                           for m, r in results.items()},
-              "controllers_in_process": controllers,
+              "controllers_in_process": controllers, "plants_in_process": plants,
               "bag_in_process": bag, "bag_simulated_s_per_run": a.bag_duration,
               "cli_in_process_peak_rss": rss,
-              "controller_periods_per_run": a.periods if a.controllers else None,
+              "controller_periods_per_run": a.periods if a.controllers or a.plants else None,
               "baseline": str(a.baseline) if a.baseline else None, "sweeps": sweeps,
               "mechanisms_in_process": mechanisms}
     Path(a.out).mkdir(parents=True, exist_ok=True)
-    (Path(a.out) / "bench.json").write_text(json.dumps(report, indent=2))
+    (Path(a.out) / "benchmark.json").write_text(json.dumps(report, indent=2))
     print(json.dumps(report, indent=2))
 
 
