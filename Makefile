@@ -25,7 +25,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q test
 
 bench: $(STAMP)
-	$(BIN)/python -m drive_ros.bench --controllers --sweeps
+	$(BIN)/python -m drive_ros.benchmark --controllers --plants --sweeps
 
 clean:
 	rm -rf $(VENV) out build install log
