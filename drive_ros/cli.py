@@ -280,11 +280,14 @@ def cmd_run(a) -> int:
         bag_compression()
     except ValueError as exc:
         _fail(str(exc))
+    lease = None
     if not a.in_process and a.domain_id is None:
         _env_domain_id()
-        if "ROS_DOMAIN_ID" not in os.environ:  # a free domain, before anything is written
+        if "ROS_DOMAIN_ID" not in os.environ:  # the domain, taken before anything is written
             try:
-                launcher.DomainLease().release()
+                lease = launcher.DomainLease()
+            except launcher.LeaseError as exc:
+                _fail(f"run: {exc}; nothing written")
             except RuntimeError as exc:
                 _fail(f"run: {exc}: every domain is taken by a live run; nothing written")
     out = Path(a.out) if a.out else Path("out") / sc["name"]  # the name is one path component
@@ -351,14 +354,10 @@ def cmd_run(a) -> int:
         ended_by = f"signal {signal.Signals(signum).name}" if signum else \
             "fault" if code else "duration"
     else:
-        try:
-            code = launcher.run_graph(sc, resolved, out, single_process=a.single_process,
-                                      domain_id=a.domain_id, faults=run_faults,
-                                      wait_for_publishers=a.wait_for_publishers,
-                                      namespace=a.namespace, network=a.network)
-        except RuntimeError as exc:  # the last free domain taken since the check above
-            _fail(f"run: {exc}: every domain is taken by a live run; {out} holds only "
-                  f"scenario.yaml")
+        code = launcher.run_graph(sc, resolved, out, single_process=a.single_process,
+                                  domain_id=a.domain_id, faults=run_faults,
+                                  wait_for_publishers=a.wait_for_publishers,
+                                  namespace=a.namespace, network=a.network, lease=lease)
         try:
             nodes = json.loads((out / "nodes.json").read_text())
         except (OSError, ValueError):  # not written: the recorder died or the disk is full

@@ -40,6 +40,10 @@ DOMAIN_RANGE = range(1, 101)
 TIMEOUT_ENV = {"command_timeout": "DRIVE_ROS_COMMAND_TIMEOUT",
                "end_timeout": "DRIVE_ROS_END_TIMEOUT"}
 DEFAULT_TIMEOUTS = {"command_timeout": 10.0, "end_timeout": 10.0}
+# s (wall): the bounds of the protection settings (watchdog, end drain), for the environment
+# and the nodes' parameters alike. Below 1 s a loaded 2-core machine trips a healthy run; above
+# 60 s a stalled drive goes unnoticed too long.
+PROTECTION_RANGE = (1.0, 60.0)
 STOP_GRACE = 10.0  # s after SIGTERM before a node that does not stop is killed
 STOP_REPEAT = 3.0  # s after the launcher's own SIGTERM before the second one (stop at once)
 # set for a node process: the pid of the process it must not outlive (its parent)
@@ -120,9 +124,10 @@ NETWORKS = ("host", "any")
 HOST_PROFILE = "fastdds_host.xml"
 
 
-def graph_env(domain_id: int | None = None, network: str = "host"
-              ) -> tuple[dict, DomainLease | None]:
-    """Environment for the node processes and the lease that keeps its domain id.
+def graph_env(domain_id: int | None = None, network: str = "host",
+              lease: DomainLease | None = None) -> tuple[dict, DomainLease | None]:
+    """Environment for the node processes and the lease that keeps its domain id (``lease``:
+    one the caller took already, e.g. before it wrote anything).
 
     ``network`` ``host`` (default): DDS stays on this host — the Fast DDS profile
     ``config/fastdds_host.xml`` (shared memory and loopback UDP only) with discovery on the
@@ -136,11 +141,10 @@ def graph_env(domain_id: int | None = None, network: str = "host"
         env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET"
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST" if network == "host" else "SUBNET")
     env.setdefault("RCUTILS_CONSOLE_OUTPUT_FORMAT", "[{severity}] [{name}]: {message}")
-    lease = None
     if domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(domain_id)
     elif "ROS_DOMAIN_ID" not in env:
-        lease = DomainLease()
+        lease = lease or DomainLease()
         env["ROS_DOMAIN_ID"] = str(lease.domain)
     return env, lease
 
@@ -150,14 +154,11 @@ def connect_hint(env: dict, network: str) -> str:
     reach = "this host only" if network == "host" else "as configured"
     return (f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} (DDS: {reach}); to talk to the run: "
             f"export ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST")
-MAX_TIMEOUT = 3600.0  # s, the largest DRIVE_ROS_*_TIMEOUT
-
-
 def timeouts(env=None) -> dict[str, float]:
     """The nodes' wall-clock timeouts (s): defaults, or the DRIVE_ROS_*_TIMEOUT environment.
 
-    ValueError naming the variable unless its value is a number in (0, MAX_TIMEOUT] (the CLI
-    checks this before it writes anything)."""
+    ValueError naming the variable unless its value is a number in :data:`PROTECTION_RANGE`
+    (the CLI checks this before it writes anything; the nodes refuse others too)."""
     env = os.environ if env is None else env
     out = dict(DEFAULT_TIMEOUTS)
     for key, var in TIMEOUT_ENV.items():
@@ -167,8 +168,9 @@ def timeouts(env=None) -> dict[str, float]:
                 value = float(text)
             except ValueError:
                 value = math.nan
-            if not 0.0 < value <= MAX_TIMEOUT:
-                raise ValueError(f"{var} must be a number of seconds > 0 and <= {MAX_TIMEOUT:g}, "
+            low, high = PROTECTION_RANGE
+            if not low <= value <= high:
+                raise ValueError(f"{var} must be a number of seconds in [{low:g}, {high:g}], "
                                  f"got {quote(text)}")
             out[key] = value
     return out
@@ -239,7 +241,7 @@ def node_commands(sc: dict, scenario_file: Path, out_dir: Path, single_process: 
 def run_graph(sc: dict, scenario_file: Path, out_dir: Path, single_process: bool = False,
               domain_id: int | None = None, log=sys.stderr, faults: list | None = None,
               wait_for_publishers: int = 0, namespace: str | None = None,
-              network: str = "host") -> int:
+              network: str = "host", lease: DomainLease | None = None) -> int:
     """Run the node processes to completion; forwards SIGINT/SIGTERM; returns the exit code.
 
     0: every node finished cleanly; 128 + n: interrupted by signal n; 2: a node rejected its
@@ -255,7 +257,7 @@ def run_graph(sc: dict, scenario_file: Path, out_dir: Path, single_process: bool
     Afterwards the Fast DDS shared-memory files that no live process holds are removed.
     """
     try:
-        env, lease = graph_env(domain_id, network)
+        env, lease = graph_env(domain_id, network, lease)
     except LeaseError as exc:
         print(f"drive-ros: error: {exc}", file=log, flush=True)
         return 2

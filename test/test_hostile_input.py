@@ -318,7 +318,9 @@ def test_bad_environment_exits_2_before_anything_is_written(var, value, tmp_path
 def test_timeouts_take_only_sane_numbers():
     assert launcher.timeouts({"DRIVE_ROS_COMMAND_TIMEOUT": "2.5"})["command_timeout"] == 2.5
     assert launcher.timeouts({}) == launcher.DEFAULT_TIMEOUTS
-    for text in ("x", "0", "-3", "nan", "inf", str(launcher.MAX_TIMEOUT * 2), " "):
+    low, high = launcher.PROTECTION_RANGE
+    assert launcher.timeouts({"DRIVE_ROS_END_TIMEOUT": str(high)})["end_timeout"] == high
+    for text in ("x", "0", "-3", "nan", "inf", str(low / 2), str(high * 2), "3600", " "):
         with pytest.raises(ValueError, match="DRIVE_ROS_END_TIMEOUT"):
             launcher.timeouts({"DRIVE_ROS_END_TIMEOUT": text})
 
@@ -411,7 +413,7 @@ def test_the_refused_plant_would_really_need_that_work(name, overrides, field, w
         asked.append(x)
         return real(x)
 
-    for module in (pmsm, im, synrm, fcs):
+    for module in (pmsm, im, synrm, pmsm_saturated):
         monkeypatch.setattr(module, "rk4_substeps", spy)
     inv = sc["inverter"]
     u = inv["u_max"] if inv["limit"] == "circle" else inv["u_dc"] / math.sqrt(3.0)
@@ -444,7 +446,7 @@ def test_seed_scenarios_stay_far_inside_the_bound(monkeypatch):
     """Every scenario in config/scenarios needs less than 1/100 of MAX_SUBSTEPS by the static
     rule, and so does the plant's own rule in the first period (integrated at validation)."""
     needs, asked = {}, []
-    for module in (pmsm, im, synrm, fcs):
+    for module in (pmsm, im, synrm, pmsm_saturated):
         real = module.period_substeps
         monkeypatch.setattr(module, "period_substeps",
                             lambda *a, _r=real: needs.setdefault("last", _r(*a)))

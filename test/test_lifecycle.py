@@ -224,9 +224,11 @@ def test_the_lease_directory_is_private_and_a_foreign_or_open_one_is_refused(tmp
                               text=True, timeout=120)
         assert proc.returncode == 2, proc.stderr[-3000:]
         errors = [line for line in proc.stderr.splitlines() if "error" in line]
-        assert errors == [f"drive-ros: error: lease directory {leases} is owned by uid 12345, "
-                          f"not by this user (uid 0): remove it, or set ROS_DOMAIN_ID"]
+        assert errors == [f"drive-ros: error: run: lease directory {leases} is owned by uid "
+                          f"12345, not by this user (uid 0): remove it, or set ROS_DOMAIN_ID; "
+                          f"nothing written"]
         assert "Traceback" not in proc.stderr
+        assert not out.exists()
     open_runtime = tmp_path / "open"
     open_runtime.mkdir()
     open_runtime.chmod(0o777)  # an XDG_RUNTIME_DIR others may write is not used

@@ -79,15 +79,16 @@ def test_a_second_run_refuses_the_output_directory_of_a_live_run(tmp_path):
 def test_no_free_domain_is_one_line_and_nothing_is_made(tmp_path):
     """Every ROS_DOMAIN_ID taken (lock files of a private TMPDIR, so that other runs on this
     machine are not starved): exit 2 before the output directory exists."""
-    locks = tmp_path / "tmp" / "drive_ros_domains"
-    locks.mkdir(parents=True)
+    locks = tmp_path / "tmp" / f"drive_ros_domains-{os.getuid()}"  # launcher.lease_dir()
+    locks.mkdir(parents=True, mode=0o700)
     held = []
     for d in DOMAIN_RANGE:
-        fd = os.open(locks / f"{d}.lock", os.O_CREAT | os.O_RDWR, 0o644)
+        fd = os.open(locks / f"{d}.lock", os.O_CREAT | os.O_RDWR, 0o600)
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         held.append(fd)
     try:
-        env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
+        env = {k: v for k, v in os.environ.items()
+               if k not in ("ROS_DOMAIN_ID", "XDG_RUNTIME_DIR")}
         proc = run_cli("run", "demo", "--out", tmp_path / "X", env=dict(env, TMPDIR=str(
             tmp_path / "tmp")), check=False)
     finally:

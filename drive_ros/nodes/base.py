@@ -57,9 +57,9 @@ import threading
 import time
 from collections import Counter
 from collections.abc import Callable
-from typing import NoReturn
 from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import NoReturn
 
 import rclpy
 import rclpy.experimental
@@ -79,7 +79,7 @@ from drive_ros import paths
 from drive_ros.core import scenario as scenario_mod
 from drive_ros.core.bench import period_ns
 from drive_ros.core.topics import external_roles, graph_roles, topic_table
-from drive_ros.launcher import PARENT_ENV
+from drive_ros.launcher import PARENT_ENV, PROTECTION_RANGE
 
 from drive_ros.bag.cdr import decode, encode
 
@@ -109,9 +109,6 @@ CONFIG_ERROR_LINGER = 10.0  # s (wall) a node that cannot start waits, at most, 
 CONFIG_ERROR_RESOLVE = 10.0
 # The recorder's progress, read by the plant for back-pressure; graph control, not recorded.
 PROGRESS_TOPIC = "recorder_progress"
-# s (wall): the bounds of the protection settings (watchdog, end drain). Below 1 s a loaded
-# 2-core machine trips a healthy run; above 60 s a stalled drive goes unnoticed too long.
-PROTECTION_RANGE = (1.0, 60.0)
 PROGRESS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                           reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.TRANSIENT_LOCAL)

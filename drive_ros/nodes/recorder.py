@@ -35,8 +35,10 @@ from drive_ros.bag.recording import open_recording, recording_bounds
 from drive_ros.bag.schemas import canonical_cdr
 from drive_ros.core.summary import STREAM_FILE, StreamSummary
 
-from .base import (PROGRESS_QOS, PROGRESS_TOPIC, PROTECTION_RANGE, BenchNode, ConfigError,
-                   Param, node_main, subscribe_with_sender)
+from drive_ros.launcher import PROTECTION_RANGE
+
+from .base import (PROGRESS_QOS, PROGRESS_TOPIC, BenchNode, ConfigError, Param, node_main,
+                   subscribe_with_sender)
 from .messages import DATA_QOS, MSG_TYPES, stamp
 
 
