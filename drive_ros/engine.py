@@ -2,9 +2,11 @@
 
 By default the cluster is embedded: a ``LocalCluster`` on 127.0.0.1 of ``jobs`` worker processes
 (one thread each, no dashboard, every port chosen free), which lives as long as the
-:class:`Engine`. With a scheduler address (``drive-ros --scheduler``, or ``DRIVE_ROS_SCHEDULER``)
-the same tasks go to an existing cluster (``dask scheduler`` / ``dask worker``, or any dask
-deployment) whose workers can import this ``drive_ros``.
+:class:`Engine`. It accepts only its own client (:func:`local_security`: mutual TLS with a key
+made for it, in memory). With a scheduler address (``drive-ros --scheduler``, or
+``DRIVE_ROS_SCHEDULER``) the same tasks go to an existing cluster (``dask scheduler`` / ``dask
+worker``, or any dask deployment) whose workers can import this ``drive_ros``; a ``tls://``
+address is reached with the certificate files of dask's configuration (``distributed.comm.tls``).
 
 - Workers are long-lived processes: drive_ros is imported once per worker, when it joins
   (:class:`_Setup`, a worker plugin), never per task.
@@ -23,6 +25,7 @@ deployment) whose workers can import this ``drive_ros``.
 from __future__ import annotations
 
 import logging
+import os
 import tempfile
 import time
 import uuid
@@ -32,9 +35,13 @@ from dataclasses import dataclass
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
+# the embedded cluster's HTTP servers answer /health only (no worker pages, logs or metrics)
+HTTP_ROUTES = ["distributed.http.health"]
 RETRIES = 2  # runs of a task after the first whose worker died, on an embedded cluster
 CONNECT_TIMEOUT_S = 30.0  # to reach an existing scheduler
 WORKER_TIMEOUT_S = 120.0  # for its first worker to join
+TLS_ENV = tuple(f"DASK_DISTRIBUTED__COMM__TLS__{k}" for k in
+                ("CA_FILE", "CLIENT__CERT", "CLIENT__KEY"))  # a client's TLS files
 
 
 class EngineError(RuntimeError):
@@ -68,6 +75,45 @@ class _Setup(WorkerPlugin):
             importlib.import_module(m)
 
 
+def local_security():
+    """Mutual TLS for an embedded cluster: a 2048-bit RSA key and a self-signed certificate made
+    for this cluster (``Security.temporary``, in memory; needs ``cryptography``), held by its
+    scheduler, its workers and this client. Each end of every connection must present that
+    certificate: a process without the key cannot connect, let alone run a task."""
+    from distributed.security import Security
+
+    try:
+        return Security.temporary()
+    except ImportError:
+        raise EngineError("the local cluster needs the cryptography package for its TLS "
+                          "(requirements.txt)") from None
+
+
+def _client_security(scheduler: str):
+    """The client's TLS for ``scheduler``: dask's configuration (``distributed.comm.tls.*``,
+    e.g. ``DASK_DISTRIBUTED__COMM__TLS__CLIENT__CERT``); a ``tls://`` address without it, or
+    with files that cannot be read, is an :class:`EngineError`."""
+    from distributed.security import Security
+
+    security = Security()
+    if not scheduler.startswith("tls://"):
+        return security
+    files = (security.tls_ca_file, security.tls_client_cert, security.tls_client_key)
+    if not (files[0] and files[1]):
+        raise EngineError(f"--scheduler {scheduler}: a tls:// scheduler needs the client's "
+                          f"certificate files: set {', '.join(TLS_ENV)} (README, Studies)")
+    for var, path in zip(TLS_ENV, files):
+        if path and "\n" not in path and not os.path.isfile(path):  # a path, not PEM text
+            raise EngineError(f"{var}: no such file: {path}")
+    try:
+        security.get_connection_args("client")
+    except (OSError, ValueError) as exc:  # ssl.SSLError is an OSError
+        raise EngineError(f"--scheduler {scheduler}: the TLS files of dask's configuration "
+                          f"cannot be used ({type(exc).__name__}: "
+                          f"{' '.join(str(exc).split())[:200]})") from None
+    return security
+
+
 class Engine:
     """A dask.distributed client, on an embedded LocalCluster of ``jobs`` processes or on the
     cluster at ``scheduler``; a context manager (the embedded cluster ends with it).
@@ -99,22 +145,27 @@ class Engine:
         from distributed import Client, LocalCluster
 
         if self.scheduler is None:
+            security = local_security()
             self._scratch = tempfile.TemporaryDirectory(prefix="drive-ros-dask-")
             # a worker's death fails its task at once; map() runs it again (RETRIES)
             with dask.config.set({"distributed.scheduler.allowed-failures": 0,
-                                  "distributed.worker.daemon": True}):
+                                  "distributed.worker.daemon": True,
+                                  "distributed.scheduler.http.routes": HTTP_ROUTES,
+                                  "distributed.worker.http.routes": HTTP_ROUTES}):
                 self.cluster = LocalCluster(
                     n_workers=self.jobs, threads_per_worker=1, processes=True,
                     host="127.0.0.1", scheduler_port=0, dashboard_address=None,
+                    protocol="tls://", security=security,
                     # no dashboard; the scheduler's HTTP server (health) on a free port, not
                     # 8787, which a second study would find taken
                     scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
                     local_directory=self._scratch.name, silence_logs=logging.CRITICAL)
             self.client = Client(self.cluster, set_as_default=False)
         else:
+            security = _client_security(self.scheduler)
             try:
                 self.client = Client(self.scheduler, timeout=CONNECT_TIMEOUT_S,
-                                     set_as_default=False)
+                                     security=security, set_as_default=False)
             except (OSError, TimeoutError) as exc:
                 raise EngineError(f"--scheduler {self.scheduler}: cannot connect within "
                                   f"{CONNECT_TIMEOUT_S:g} s ({type(exc).__name__}: "
