@@ -3,7 +3,13 @@
 <package format="3">
   <name>drive_ros</name>
   <version>0.1.0</version>
-  <description>Electrical drive test bench emulation (PMSM plant, current sensor, PI/deadbeat/MPC current control, speed PI) as rclpy nodes in lockstep simulated time, recording rosbag2 MCAP bags. Models and controllers after J.-F. Stumper (TU Muenchen).</description>
+  <description>Electrical drive test bench emulation as rclpy nodes in lockstep simulated time
+    (plant, current sensor with A/D timing, controller, speed PI, recorder, player), recording
+    rosbag2 MCAP bags. Plants: PMSM, saturating PMSM with a two-level inverter, induction
+    machine, SynRM. Current control: PI, deadbeat family, flatness-based MPC, finite-control-set
+    control, induction-machine field-oriented control with the efficiency optimizer; speed PI.
+    Sweeps and Monte-Carlo studies on dask. Models and controllers after J.-F. Stumper's
+    dissertation (TU Muenchen).</description>
   <maintainer email="drive_ros@example.org">drive_ros developers</maintainer>
   <license>Apache-2.0</license>
 
@@ -30,14 +36,18 @@
   <exec_depend>python3-osqp-pip</exec_depend>
   <exec_depend>python3-daqp-pip</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>
-  <exec_depend>python3-mcap-ros2-support-pip</exec_depend>
+  <exec_depend>python3-lz4</exec_depend>
+  <exec_depend>python3-zstandard</exec_depend>
   <exec_depend>python3-dask</exec_depend>
   <exec_depend>python3-distributed</exec_depend>
+  <exec_depend>python3-cryptography</exec_depend>
   <exec_depend>python3-pyarrow-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-rosbags-pip</test_depend>
+  <test_depend>python3-mcap-ros2-support-pip</test_depend>
+  <test_depend>python3-psutil</test_depend>
   <test_depend>ros2cli</test_depend>
   <test_depend>ros2topic</test_depend>
   <test_depend>ros2param</test_depend>

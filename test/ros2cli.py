@@ -28,14 +28,18 @@ def find_ros2() -> Path | None:
     return venv if venv.exists() else None
 
 
-def colcon_build(ws: Path) -> Path:
-    """``colcon build`` of a clean copy of the tracked files in ``ws``; the install prefix."""
+def copy_checkout(dst: Path) -> None:
+    """A clean copy of the checkout's tracked files in ``dst``."""
     files = subprocess.run(["git", "ls-files"], cwd=REPO, capture_output=True, text=True,
                            check=True).stdout.split()
     for f in files:
-        dst = ws / f
-        dst.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(REPO / f, dst)
+        (dst / f).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(REPO / f, dst / f)
+
+
+def colcon_build(ws: Path) -> Path:
+    """``colcon build`` of a clean copy of the tracked files in ``ws``; the install prefix."""
+    copy_checkout(ws)
     env = dict(os.environ, PATH=f"{BIN}{os.pathsep}{os.environ['PATH']}")
     proc = subprocess.run(["colcon", "build"], cwd=ws, env=env, capture_output=True, text=True,
                           timeout=600)

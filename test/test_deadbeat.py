@@ -14,7 +14,7 @@ Timing of Fig. 2.4: at ``t_k`` the controller gets ``i[k]`` and returns ``u[k+1]
 ``u[k]`` over ``[t_k, t_{k+1})``: ``i[k+1] = A i[k] + B u[k] + c``. So a reference first seen at the
 call of ``t_k0`` is reached at ``i[k0 + 2]`` (two-step delay).
 
-Stability limits (SEED_NOTES: ≈ 2.0, 1.8, 3.0, 4.05 L; seed text: 2 L, 1.7 L, 3 L, 4 L) are checked by
+Stability limits (recomputed: ≈ 2.0, 1.8, 3.0, 4.05 L; seed text: 2 L, 1.7 L, 3 L, 4 L) are checked by
 simulation: growth or decay of a small step response, far from the voltage limit. Bisection with
 :func:`growth` on this exact plant gives L̂/L = 2.012 (q = 1, no estimator), 1.760 (q = 1, T_LP = 3 T_s),
 3.017 (q = 0.5, no estimator), 2.093 (q = 0.5, T_LP = 3 T_s), 4.016 (q = 0, T_LP = 3 T_s).
@@ -160,7 +160,7 @@ def test_stability_limits_under_inductance_overestimation(kw, stable, unstable):
 
 
 def test_mixed_q_half_with_fast_estimator_is_less_robust_than_without():
-    """q = 0.5 with T_LP = 3 T_s loses stability near L̂ = 2.09 L (SEED_NOTES ≈ 2.1), not at the
+    """q = 0.5 with T_LP = 3 T_s loses stability near L̂ = 2.09 L (recomputed ≈ 2.1), not at the
     (1 + 1/q) L = 3 L the seed states for the mixed design (that is the limit without estimator)."""
     assert growth(2.0, q=0.5, T_LP=3 * T_S) < 1.0
     assert growth(2.2, q=0.5, T_LP=3 * T_S) > 1.0

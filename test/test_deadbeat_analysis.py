@@ -118,12 +118,12 @@ def test_feedforward_linearization_poles_do_not_depend_on_inductance():
 
 # --------------------------------------------------------------------------- stability limits
 def test_limit_q1_without_estimator_is_2():
-    """Section 4.1.1: 'The stability limit is reached once Δ = 1 or L̂ = 2L' (SEED_NOTES ≈ 2.0)."""
+    """Section 4.1.1: 'The stability limit is reached once Δ = 1 or L̂ = 2L' (recomputed ≈ 2.0)."""
     assert stability_limit(q=1.0) == pytest.approx(2.0, abs=0.02)
 
 
 def test_limit_q1_fast_estimator_between_1_7_and_1_8():
-    """Seed: 'the stability limit is now L̂ = 1.7L' with T_LP = 3T_s (SEED_NOTES ≈ 1.8); derived 1.753."""
+    """Seed: 'the stability limit is now L̂ = 1.7L' with T_LP = 3T_s (recomputed ≈ 1.8); derived 1.753."""
     lim = stability_limit(q=1.0, estimator=True, T_LP=FAST)
     assert 1.7 <= lim <= 1.8
     assert lim < stability_limit(q=1.0)          # "the sensitivity is slightly increased"
@@ -136,12 +136,12 @@ def test_limit_q05_without_estimator_is_1_plus_1_over_q():
 
 
 def test_limit_q05_fast_estimator_about_2_1():
-    """SEED_NOTES ≈ 2.1 (the seed gives no number for Fig. 4.9 b); derived 2.084."""
+    """Recomputed ≈ 2.1 (the seed gives no number for Fig. 4.9 b); derived 2.084."""
     assert stability_limit(q=0.5, estimator=True, T_LP=FAST) == pytest.approx(2.1, abs=0.03)
 
 
 def test_limit_q0_fast_estimator_is_4():
-    """Section 4.1.2: 'The stability limit is reached at L̂ = 4L' (SEED_NOTES: 4.05).
+    """Section 4.1.2: 'The stability limit is reached at L̂ = 4L' (recomputed: 4.05).
 
     At a = â = 0 the q = 0 loop factors as (z - 1)(z² - z + α L̂/L): limit exactly 1/α = 4.
     """

@@ -1,7 +1,7 @@
 """IM efficiency optimizer (seed chapter 6): loss model, steady-state optimum, Euler–Lagrange BVP,
 the real-time approximation and the per-period optimizer, Table B.2 (drive_ros.core.im.TABLE_B2).
 
-Reference numbers (SEED_NOTES, recomputed from the seed's equations): ψ_opt(0 rpm, 1 N·m) ≈ 0.477 Vs;
+Reference numbers (recomputed from the seed's equations): ψ_opt(0 rpm, 1 N·m) ≈ 0.477 Vs;
 at 10 % of the rated 7.4 N·m and 2840 rpm η ≈ 63 % at 0.9 Vs and ≈ 87 % at ψ_opt ≈ 0.33 Vs;
 √(k3/k1) ≈ 0.099 s at 2840 rpm.
 """
@@ -41,7 +41,7 @@ def _fig_6_2(m0, m1):
 def test_loss_coefficients_and_time_constant():
     k = K_RATED
     assert k.eta == pytest.approx(P.R_r / P.L_r)
-    assert k.t_s == pytest.approx(0.0987, abs=5e-4)                    # SEED_NOTES: ≈ 0.099 s
+    assert k.t_s == pytest.approx(0.0987, abs=5e-4)                    # recomputed: ≈ 0.099 s
     k0 = E.loss_coefficients(P, 0.0)
     assert (k0.k2, k0.k3, k0.k4) == (k.k2, k.k3, k.k4)                # only k1 depends on speed
     assert k0.k1 == pytest.approx(P.R_s / P.L_m ** 2)

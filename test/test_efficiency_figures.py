@@ -1,6 +1,6 @@
 """Seed Fig. 6.1–6.3 (chapter 6, Table B.2 at rated speed) from drive_ros.efficiency_figures.
 
-Seed values beside ours (SEED_NOTES): ψ_opt(0 rpm, 1 N·m) 0.47 | 0.477 Vs; 10 % load efficiency at
+Seed values beside ours (recomputed): ψ_opt(0 rpm, 1 N·m) 0.47 | 0.477 Vs; 10 % load efficiency at
 0.9 Vs and at the optimum about 60 | 63 % and 90 | 87 %. Fig. 6.2/6.3: the approximation costs
 less than the steady-state criterion in every case and stays near the exact BVP for λ = 200 1/s.
 """

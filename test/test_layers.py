@@ -1,4 +1,4 @@
-"""Layering (DESIGN): drive_ros.core never imports rclpy, neither directly nor through others."""
+"""Layering (README): drive_ros.core never imports rclpy, neither directly nor through others."""
 from __future__ import annotations
 
 import pkgutil

@@ -1,12 +1,12 @@
 """MPC problem of seed chapter 5 / Appendix F / EPE paper (drive_ros.core.mpc): interlay constant,
 Ritz parameterization, cost (5.10), steady state (F.6)–(F.8), losses (5.1)–(5.4), constraints.
 
-Reference numbers are recomputed here from the seed's equations (SEED_NOTES rule): the seed's own
+Reference numbers are recomputed here from the seed's equations (not tuned to them): the seed's own
 numbers are printed beside them where they differ.
 
 - Δ(N) of Appendix F.3: 0.125, 0.06415, 0.04167 (= 1/24), 0.01182, 0.00486 for N = 2, 3, 4, 10, 20
   (seed table: 0.125, 0.064, 0.041, 0.012, 0.005 — each within one unit of its last printed digit;
-  SEED_NOTES: 0.0050 for N = 20, exact arithmetic gives 0.00486).
+  an earlier recomputation: 0.0050 for N = 20, exact arithmetic gives 0.00486).
 - F.3 proves less than it states: the sampled conditions (F.25)/(F.26) are not sufficient in general
   (the step (F.20) ⇒ (F.22) needs Q⁻¹ ≥ 0); tested below with a counterexample, the sound
   Bernstein alternative is checked densely.

@@ -3,7 +3,7 @@ deadbeat current controller with delay compensation, disturbance estimator and m
 feedforward linearization, on the PMSM of Table B.1 (q axis: L = 7.2 mH, R = 0.92 Ω, T_s = 62.5 µs).
 
 The seed's figures are bench measurements. These tests check what the bench model gives and keep
-the seed's number beside ours where they differ (SEED_NOTES: never tune to hit a number):
+the seed's number beside ours where they differ (never tuned to hit a number):
 
 - Fig. 4.3 b: the seed's stability limit is L̂ = 1.7L (undamped); ours lies between 1.75L and 1.8L,
   so at 1.7L the oscillation still decays, slowly.

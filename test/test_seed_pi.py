@@ -1,7 +1,7 @@
 """Section 2.7 reproduced through the bench (stepper = graph, see test_graph): PI tuned by the
 symmetric optimum, and its 2DoF variant, against the discrete closed loop (2.37).
 
-SEED_NOTES: the seed's measured 40.4 % overshoot and "stability limit Δ = 1.7" do not follow from
+Recomputed: the seed's measured 40.4 % overshoot and "stability limit Δ = 1.7" do not follow from
 (2.37); these tests check what the equations give (≈31 %, limit L̂ = 3.5 L).
 """
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 Why: ``rclpy.serialization.serialize_message`` leaves the alignment padding bytes uninitialized,
 so the same message can serialize to different bytes in different processes. Bags must be
-byte-identical for the same run (DESIGN, determinism), so every stamped bench message is written
+byte-identical for the same run (README, determinism), so every stamped bench message is written
 in this canonical form: the same field values, zero padding. Readers see no difference.
 
 Layouts (offsets relative to the body after the 4-byte encapsulation header):

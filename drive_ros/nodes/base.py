@@ -148,7 +148,7 @@ def subscribe_with_info(node: Node, msg_type, topic: str, callback, qos, raw: bo
     """``node.create_subscription`` whose callback gets ``(msg, info)`` (rclpy's message info:
     ``publisher_gid``, ``publication_sequence_number``, ...).
 
-    rclpy 9.1.2's EventsExecutor fails on a two-parameter callback (ROS_NOTES) but passes
+    rclpy 9.1.2's EventsExecutor fails on a two-parameter callback (checked here) but passes
     ``(msg, info)`` as one tuple to a callback registered ``WithMessageInfo``;
     SingleThreadedExecutor passes two arguments. The wrapper takes both.
     """

@@ -1,6 +1,6 @@
 """Message types and QoS of the bench topics.
 
-Only standard message types are used (DESIGN: every ROS tool works with them unchanged). Loop data
+Only standard message types are used (every ROS tool works with them unchanged). Loop data
 is published and received as canonical CDR bytes (``drive_ros.bag.cdr``): no Python message
 objects on the hot path, and the bytes on the wire are exactly the bytes in the bag.
 """

@@ -26,7 +26,7 @@ below (:func:`iron_conductance`).
 Steady-state optimum (F.6) and torque offset (F.8)
 --------------------------------------------------
 With constant currents the cost (F.1) is ``J = 2 T P_Ctrl + T w_L P_Loss`` (F.2) (the end weight
-is on the control error, ``T P_Ctrl(T)``, SEED_NOTES), ``P_Ctrl = (1.5 n_p ψ_PM i_q - τ*)²``.
+is on the control error, ``T P_Ctrl(T)``, paper (5)), ``P_Ctrl = (1.5 n_p ψ_PM i_q - τ*)²``.
 Setting
 ``∂J/∂i_d = 0`` and ``∂J/∂i_q = 0`` (decoupled, reluctance neglected)::
 
@@ -42,7 +42,7 @@ the formulas above are the derivation's (checked against a numerical minimizatio
 speed. ``w_L`` has units (N·m)²/W so that ``P_Ctrl + w_L P_Loss`` is in (N·m)².
 
 Numbers (Table B.1, 10.5 N·m → i_q = 6.986 A, 3000 rpm, i_d = 0): P_Hyst = 205.1 W (seed 200 W),
-P_Cu = 67.3 W (seed 47 W dissertation, 43 W paper — not consistent with R_s = 0.92 Ω, SEED_NOTES).
+P_Cu = 67.3 W (seed 47 W dissertation, 43 W paper — not consistent with R_s = 0.92 Ω).
 """
 from __future__ import annotations
 

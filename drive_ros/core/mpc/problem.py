@@ -4,7 +4,7 @@ the Ritz coefficients ``x = α`` (2n entries, A)::
     minimize ½ xᵀ H x + fᵀ x      subject to   A x ≤ b
 
 Cost (5.10), with the end weight on the control error as the paper's (5) and the text of the
-dissertation say (its (5.10) prints ``T·P_Loss(T)``, SEED_NOTES)::
+dissertation say (its (5.10) prints ``T·P_Loss(T)``, a misprint)::
 
     J = ∫_0^T (P_Ctrl(t) + w_L P_Loss(t)) dt + T P_Ctrl(T)
     P_Ctrl = (τ(t) - τ*)² = c² (i_q(t) - i_q*)²,  c = 3/2 n_p ψ_PM,  i_q* = τ*/c    (5.9), (5.11)

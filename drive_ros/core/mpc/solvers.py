@@ -46,8 +46,8 @@ Three solvers, one interface (``solver.solve(H, f, A, b) -> Solution``):
     u_max 560 V / 330 V; 55–70 % constrained): the least-distance excess is +15…40 % median, up to
     +114 %; relative to the *total* MPC cost J (q₀ included) it is only +0.02…0.03 % median,
     +0.3…1.8 % p90, up to +2.8…6.8 % — the applied voltage u(0) differs from the QP's by
-    2.6–4.7 V at p90, up to 17–38 V. (ROS_NOTES quotes "+2 % median, up to +57 %"; the metric
-    behind that figure is not stated.) Note that the 1-norm, unlike the 2-norm, depends on the
+    2.6–4.7 V at p90, up to 17–38 V. (An earlier note quoted "+2 % median, up to +57 %" without
+    saying which metric.) Note that the 1-norm, unlike the 2-norm, depends on the
     orientation of the β coordinates, i.e. on the choice of the Cholesky factor.
 
 ``DaqpSolver`` — exact QP, dual active-set (``daqp``, reused ``daqp.Model`` workspace)
@@ -66,7 +66,7 @@ Three solvers, one interface (``solver.solve(H, f, A, b) -> Solution``):
     when its primal/dual *residuals* are below ~1e-3 (+ 1e-3 relative); that does **not** bound
     the error of x by 1e-3. Measured against daqp (∞-norm of x, :func:`bench`): 50–60 % of the
     solutions are off by > 1e-3 on :func:`random_mpc_qp` with cond(H) up to 1e3 (median error
-    ~1e-3, max ~0.2–0.3), ~18 % with cond(H) ≤ 10 (ROS_NOTES quotes 10–20 %). Constraints are
+    ~1e-3, max ~0.2–0.3), ~18 % with cond(H) ≤ 10 (an earlier note quoted 10–20 %). Constraints are
     violated by up to ~3e-3 (feasible only to the tolerance). ``polish=True`` roughly halves the
     fraction; eps 1e-5 brings it to ~2 % at ~2× the iterations.
     On the SI-unit MPC QP of :class:`~drive_ros.core.mpc.problem.MPCProblem` (power basis,
