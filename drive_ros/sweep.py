@@ -6,8 +6,9 @@ samples (common random numbers). Point ``i`` is grid point ``i // N``, sample ``
 
 Each point runs in the in-process stepper, the same run as ``drive-ros run --in-process`` with its
 overrides and seed (the graph gives the same numbers bit for bit, see the README), as one task of
-:class:`drive_ros.engine.Engine` (an embedded LocalCluster or an existing dask cluster). A point
-that cannot run is a row with its ``status`` and ``reason``, and the others go on:
+:class:`drive_ros.engine.Engine` (an embedded LocalCluster, which accepts only its own client,
+or an existing dask cluster). A point that cannot run is a row with its ``status`` and
+``reason``, and the others go on:
 
 - ``ok``: the run ended at its duration;
 - ``fault``: a protection trip, a failed controller or a plant that could not be integrated
