@@ -201,6 +201,20 @@ def test_node_refuses_hostile_ros_parameter_overrides(tmp_path):
     assert "Traceback" not in proc.stderr
 
 
+@pytest.mark.parametrize("override", ["ready_timeout:=20", "seed:=abc", "command_timeout:=true"])
+def test_node_refuses_a_ros_parameter_of_the_wrong_type_in_one_line(override):
+    """A ROS parameter of the wrong type (an integer for a double, a string for an integer)
+    ends the node with exit code 2 and one line naming the parameter, no traceback."""
+    proc = subprocess.run(
+        [sys.executable, "-m", "drive_ros.nodes.plant", "--ros-args", "-p",
+         f"scenario_file:={SCENARIOS / 'demo.yaml'}", "-p", override],
+        capture_output=True, text=True, timeout=120,
+        env={**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}, cwd=REPO)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert f"parameter {override.split(':=')[0]}:" in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
 def test_error_messages_quote_at_most_about_100_characters_of_a_value():
     long = "q" * 10_000
     for override in (f"T_s={long}", f"machine.type={long}", f"references.torque={long}",

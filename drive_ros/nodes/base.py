@@ -67,7 +67,8 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 SetParametersResult)
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
-from rclpy.exceptions import (InvalidParameterValueException, ParameterUninitializedException)
+from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
+                              ParameterUninitializedException)
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -272,7 +273,8 @@ class BenchNode(Node):
                 else:
                     values[spec.name] = self.declare_parameter(
                         spec.name, spec.default, spec.descriptor()).value
-            except (InvalidParameterValueException, TypeError) as exc:
+            except (InvalidParameterValueException, InvalidParameterTypeException,
+                    TypeError) as exc:
                 raise ConfigError(f"parameter {spec.name}: {exc}") from None
         return values
 
