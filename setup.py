@@ -8,7 +8,8 @@ NODES = ["plant", "current_sensor", "controller", "reference_generator", "speed_
          "player"]
 ROS_WHEELS = ["ros-rclpy~=9.1.2", "ros-rmw-fastrtps-cpp~=9.3.3", "ros-rcl-interfaces~=2.3.0",
               "ros-builtin-interfaces~=2.3.0", "ros-std-msgs~=5.5.1", "ros-geometry-msgs~=5.5.1",
-              "ros-sensor-msgs~=5.5.1", "ros-rosgraph-msgs~=2.3.0", "ros-diagnostic-msgs~=5.5.1"]
+              "ros-sensor-msgs~=5.5.1", "ros-rosgraph-msgs~=2.3.0", "ros-diagnostic-msgs~=5.5.1",
+              "ros-service-msgs~=2.3.0"]
 
 setup(
     name=PACKAGE,
