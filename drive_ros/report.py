@@ -9,11 +9,14 @@ layout of summary.json
 is typed in, every number on the "ours" side comes from the run (``analysis.*``: closed forms of
 the seed's equations for the scenario's parameters).
 
-Each entry has a class (:data:`CLASSES`), and the report counts them apart: ``prediction``
-(nothing tuned to this figure), ``bound`` (the seed states a side only), ``misprint`` (the seed's
-number does not follow from its own equations; ``model`` is the summary path of what they give)
-and ``calibrated`` (a parameter identified from this figure or chosen to meet it, never counted
-as reproduced). The check follows from the entry:
+Each entry has a class (:data:`CLASSES`), and the report counts them apart, by what the row
+tests: ``prediction`` (an emulation result, nothing tuned to this figure or inherited from a fit
+on another), ``closed_form`` (the seed's own equations evaluated, no emulation), ``bound`` (the
+seed states a side only), ``misprint`` (the seed's number does not follow from its own
+equations; ``model`` is the summary path of what they give, also shown beside a prediction),
+``calibrated`` (a parameter identified from this or another figure, or chosen to meet it, never
+counted as reproduced) and ``identity`` (true by construction for any correct implementation:
+shown, never counted). The check follows from the entry:
 
 - point: ✔ when ``|ours − seed| <= rel_tol·|seed|`` (seed 0: ``|ours| <= rel_tol``);
 - ``bound: at_least`` / ``at_most``: ✔ when ours is on the stated side of the seed's bound;
@@ -22,6 +25,8 @@ as reproduced). The check follows from the entry:
 - ``order: GROUP``: one row per group, ✔ when ours ranks the members as the seed's values (or
   ranks, ``ordinal``) do. A group of variants (all its members variants) is shown beside the
   group of their bases.
+- ``over: A, B``: the row is evaluated in this scenario and in A, B (which move a parameter
+  the seed does not give); "ours" is the range, ✔ only when every one passes.
 
 A metric that is null (the data did not determine it), missing from the summary or not a number
 is a ✘, and the "ours" column says which.
@@ -113,7 +118,7 @@ def _worker(task: tuple[str, dict]) -> dict:
 # -- looking up and comparing ------------------------------------------------------------------------
 
 _MISSING = object()
-CLASSES = ("prediction", "bound", "misprint", "calibrated")
+CLASSES = ("prediction", "closed_form", "bound", "misprint", "calibrated", "identity")
 
 
 def lookup(summary: dict, path: str):
@@ -170,25 +175,38 @@ def _row(name, reproduces, key: str, entry: dict, check: str) -> dict:
             "note": entry["note"], "calibrated": entry.get("calibrated", ""),
             "ours": None, "ours_text": None, "deviation_pct": None,
             "model": None, "model_path": entry.get("model"), "model_text": None,
-            "model_within": None, "seed_vs_model_pct": None, "within": False, "mark": FAIL}
+            "model_within": None, "seed_vs_model_pct": None, "within": False, "mark": FAIL,
+            "over": [n.strip() for n in entry.get("over", "").split(",") if n.strip()],
+            "range": None}
 
 
-def compare(name: str, reproduces: str, key: str, entry: dict, summary: dict | None) -> dict:
+def compare(name: str, reproduces: str, key: str, entry: dict, summary: dict | None,
+            over: dict | None = None) -> dict:
     """One row of a single scenario: the seed's value (or bound) against ours at the entry's path.
 
-    Class ``misprint`` with ``model``: also what the seed's own equations give (the summary at
-    ``model``) and whether ours agrees with that (``model_within``, same tolerance)."""
+    With ``model``: also what the seed's own equations give (the summary at ``model``) and
+    whether ours agrees with that (``model_within``, same tolerance). ``over``: the summaries of
+    the entry's ``over`` scenarios; ✔ only if the check passes in each, ``range`` = (min, max)."""
     bound = entry.get("bound", "point")
     row = _row(name, reproduces, key, entry, bound)
     ours, why = _number(summary, row["quantity"])
     if ours is None:
         row["ours_text"] = why
         return row
+    values = [ours]
+    for other in row["over"]:
+        v, why = _number((over or {}).get(other), row["quantity"])
+        if v is None:
+            row["ours_text"] = f"{other}: {why}"
+            return row
+        values.append(v)
     row["ours"] = ours
     if row["seed"] != 0.0:
         row["deviation_pct"] = (ours - row["seed"]) / abs(row["seed"]) * 100.0
-    row["within"] = within(ours, row["seed"], row["rel_tol"], bound)
+    row["within"] = all(within(v, row["seed"], row["rel_tol"], bound) for v in values)
     row["mark"] = PASS if row["within"] else FAIL
+    if row["over"]:
+        row["range"] = (min(values), max(values))
     if row["model_path"]:
         model, why = _number(summary, row["model_path"])
         row["model"], row["model_text"] = model, why
@@ -265,14 +283,19 @@ def check_seed_values(scenarios: list[dict]) -> None:
             raise scenario_mod.ScenarioError(f"{where}.{field}", text)
 
         cls, bound = e["class"], e["bound"]
-        if (cls == "bound") != (bound != "point") and not (cls == "calibrated"):
-            bad("class", "class bound goes with bound at_least/at_most (and only it, or "
-                         f"calibrated), got class {cls} with bound {bound}")
+        if (cls == "bound") != (bound != "point") and cls not in ("calibrated", "closed_form"):
+            bad("class", "class bound goes with bound at_least/at_most (and only it, "
+                         f"calibrated or closed_form), got class {cls} with bound {bound}")
         if (cls == "calibrated") != bool(e["calibrated"]):
             bad("calibrated", "class calibrated must name the calibrated parameter here (and "
                               "only it)")
-        if e["model"] is not None and cls != "misprint":
-            bad("model", "only for class misprint")
+        if e["model"] is not None and cls not in ("misprint", "prediction"):
+            bad("model", "only for class misprint or prediction")
+        for other in (n.strip() for n in e["over"].split(",") if n.strip()):
+            if other not in by_name or other == sc["name"]:
+                bad("over", f"no other scenario named {other!r}")
+            if e["order"] is not None or e["relative_to"] is not None:
+                bad("over", "a range goes with a single value or bound, no order or ratio")
         if e["ordinal"] and e["order"] is None:
             bad("ordinal", "a rank needs an order group")
         if sc["variant_of"] and e["relative_to"] is not None:
@@ -330,7 +353,8 @@ def comparisons(scenarios: list[dict], results: dict[str, dict]) -> list[dict]:
             row = compare_ratio(name, sc["reproduces"], key, entry, summary(name), other["name"],
                                 other["seed_values"][key], summary(other["name"]))
         else:
-            row = compare(name, sc["reproduces"], key, entry, summary(name))
+            over = {n.strip(): summary(n.strip()) for n in entry["over"].split(",") if n.strip()}
+            row = compare(name, sc["reproduces"], key, entry, summary(name), over)
         row["variant_of"] = sc["variant_of"]
         rows.append(row)
     return rows
@@ -350,12 +374,15 @@ def headline(rows: list[dict]) -> dict:
 
 
 def headline_text(h: dict) -> str:
-    """One line of the counts (the CLI prints it)."""
-    p, b, m, c = (h[k] for k in CLASSES)
-    return (f"predictions reproduced {p['within']} of {p['total']}, bounds met {b['within']} of "
-            f"{b['total']}, seed numbers that do not follow from its own equations "
-            f"{m['total']} (ours agrees with the equations in {m['ours_as_model']} of "
-            f"{m['with_model']}), calibrated {c['total']} (not counted)")
+    """One line of the counts (the CLI prints it): emulation predictions first, every other
+    class apart."""
+    p, f, b, m, c, i = (h[k] for k in CLASSES)
+    return (f"emulation predictions reproduced {p['within']} of {p['total']}; closed-form checks "
+            f"agree {f['within']} of {f['total']}; bounds met {b['within']} of {b['total']}; "
+            f"seed numbers that do not follow from its own equations {m['total']} (ours agrees "
+            f"with the equations in {m['ours_as_model']} of {m['with_model']}); calibrated "
+            f"{c['total']} (not counted); identities {i['total']} (true by construction, not "
+            "counted)")
 
 
 # -- Markdown ------------------------------------------------------------------------------------
@@ -441,7 +468,15 @@ def _figures(r: dict) -> str:
 
 
 def _ours(r: dict) -> str:
-    return fmt(r["ours"]) if r["ours_text"] is None else r["ours_text"]
+    if r["ours_text"] is not None:
+        return r["ours_text"]
+    if r.get("range"):
+        lo, hi = r["range"]
+        return f"{fmt(r['ours'])} ({fmt(lo)}–{fmt(hi)} over {', '.join(r['over'])})"
+    beside = r.get("model")
+    if r["class"] == "prediction" and beside is not None:
+        return f"{fmt(r['ours'])} (its equations: {fmt(beside)})"
+    return fmt(r["ours"])
 
 
 def _seed(r: dict) -> str:
@@ -476,10 +511,15 @@ def _tol(r: dict) -> str:
 
 TABLES = {
     "prediction": (
-        "Predictions", "Nothing in the model or the scenario was tuned to these figures. Point "
-        "values within ±tolerance of the seed's (10 % unless the figure's question needs less), "
-        "ratios between two scenarios where only the ratio is comparable, and orderings where "
-        "the figure is about an ordering (the ranking must agree)."),
+        "Emulation predictions", "Results of the emulation that nothing was tuned to, neither "
+        "on this figure nor on another. Point values within ±tolerance of the seed's (10 % "
+        "unless the figure's question needs less), ratios between two scenarios where only the "
+        "ratio is comparable, and orderings where the figure is about an ordering (the ranking "
+        "must agree). Where the seed's equations give another value, it is shown beside ours."),
+    "closed_form": (
+        "Closed-form checks (the seed's own equations, no emulation)", "The seed's equations "
+        "evaluated for the scenario's parameters: they check the seed's arithmetic and our "
+        "reading of it, not the emulation."),
     "bound": (
         "Bounds", "The seed states only a side (\"more than\", \"less than\", \"stable\", "
         "\"undamped\"): ✔ when ours is on that side of the bound shown. A deviation in per cent "
@@ -491,9 +531,13 @@ TABLES = {
         "The first mark compares ours with the seed's number (so ✘ is expected), the second ours "
         "with its equations, within the same tolerance."),
     "calibrated": (
-        "Calibrated (not counted as reproduced)", "A parameter was identified from this very "
-        "figure, or chosen to meet it (named in the column \"calibrated\"), so agreement here "
-        "confirms the calibration only."),
+        "Calibrated (not counted as reproduced)", "A parameter was identified from this figure, "
+        "or from another figure and inherited here, or chosen to meet it (named in the column "
+        "\"calibrated\"), so agreement here confirms the calibration only."),
+    "identity": (
+        "Identities (shown, never counted)", "True by construction for any correct "
+        "implementation, whatever the bench does: they check the implementation, not the "
+        "seed's claim."),
 }
 
 
@@ -529,7 +573,7 @@ def _table(rows: list[dict], cls: str) -> list[str]:
             lines.append(head + f"{_cell(_ours_side(r))} | {dev} | {_tol(r)} | {r['mark']} | "
                          f"{_cell(r['note'])} |")
     if not rs:
-        lines.append("| – |" + " – |" * (10 if cls == "misprint" else 8))
+        lines.append("| – |" + " – |" * {"misprint": 10, "calibrated": 9}.get(cls, 8))
     return lines + [""]
 
 
@@ -569,10 +613,39 @@ def _variant_table(scenarios: list[dict], rows: list[dict]) -> list[str]:
     return lines + [""]
 
 
+def headline_lines(h: dict) -> list[str]:
+    """The counts as a Markdown list: emulation predictions first, each other class apart."""
+    p, f, b, m, c, i = (h[k] for k in CLASSES)
+    return [
+        f"- **Emulation predictions reproduced: {p['within']} of {p['total']}** (results of the "
+        "emulation, nothing tuned to the figure or inherited from a fit on another).",
+        f"- Closed-form checks (the seed's own equations, no emulation): {f['within']} of "
+        f"{f['total']} agree.",
+        f"- Bounds met: {b['within']} of {b['total']} (the seed states only a side).",
+        f"- Seed numbers that do not follow from its own equations: {m['total']}; ours agrees with "
+        f"what the equations give in {m['ours_as_model']} of {m['with_model']}.",
+        f"- Calibrated: {c['total']} rows, {c['within']} within tolerance; not counted as "
+        "reproduced.",
+        f"- Identities (true by construction): {i['total']}, {i['within']} hold; not counted."]
+
+
+def no_number_lines(scenarios: list[dict]) -> list[str]:
+    """The scenarios that have no row: why (``no_seed_number``), or that nobody said why."""
+    lines = []
+    for sc in scenarios:
+        if sc["seed_values"] or sc["variant_of"]:
+            continue
+        why = sc["no_seed_number"] or "**no row, and no reason given**"
+        lines.append(f"- {sc['name']} ({_cell(sc['reproduces'])}): {_cell(why)}")
+    if not lines:
+        return []
+    return ["### Figures without a seed number", "",
+            "Scenarios without a row, and why the seed prints no number for them.", "",
+            *lines, ""]
+
+
 def markdown(scenarios: list[dict], results: dict[str, dict], rows: list[dict],
              meta: dict) -> str:
-    h = headline(rows)
-    p, b, m, c = (h[k] for k in CLASSES)
     lines = [
         "# drive_ros reproduction report", "",
         f"{len(scenarios)} scenarios of `config/scenarios/`, each run in the in-process stepper "
@@ -582,13 +655,7 @@ def markdown(scenarios: list[dict], results: dict[str, dict], rows: list[dict],
         "numbers there are closed forms of the seed's equations for the scenario's parameters "
         "(exact zero-order-hold plant, as the bench simulates; `*_euler`: the seed's Euler "
         "discretization), not simulations.", "",
-        f"- **Predictions reproduced: {p['within']} of {p['total']}** (nothing tuned to the "
-        "figure).",
-        f"- Bounds met: {b['within']} of {b['total']} (the seed states only a side).",
-        f"- Seed numbers that do not follow from its own equations: {m['total']}; ours agrees with "
-        f"what the equations give in {m['ours_as_model']} of {m['with_model']}.",
-        f"- Calibrated: {c['total']} rows, {c['within']} within tolerance; not counted as "
-        "reproduced.", "",
+        *headline_lines(headline(rows)), "",
         "## Scenarios", "",
         "| scenario | reproduces | seed reports | our key metrics |", "|---|---|---|---|",
     ]
@@ -601,6 +668,7 @@ def markdown(scenarios: list[dict], results: dict[str, dict], rows: list[dict],
     for cls in CLASSES:
         lines += _table(rows, cls)
     lines += _variant_table(scenarios, rows)
+    lines += no_number_lines(scenarios)
     lines += ["## Figures", ""]
     for sc in scenarios:
         res = results.get(sc["name"], {})
@@ -612,6 +680,55 @@ def markdown(scenarios: list[dict], results: dict[str, dict], rows: list[dict],
             lines += [f"Ours: {_cell(key_metrics(res.get('summary')))}.", "",
                       f"![{sc['name']}]({res['figure']})", ""]
     return "\n".join(lines)
+
+
+# -- the README's generated block ---------------------------------------------------------------
+
+README_BEGIN = "<!-- generated by drive_ros.report from a full report: begin -->"
+README_END = "<!-- generated by drive_ros.report: end -->"
+
+
+def readme_block(report: dict) -> str:
+    """The README's seed table: the headline and every row of the scenarios that are not
+    variants, from a full report's ``report.json`` (so no number in it is typed in)."""
+    rows = [r for r in report["comparisons"] if not r["variant_of"]]
+    lines = [README_BEGIN, "", f"Full report of {report['scenario_count']} scenarios:", "",
+             *headline_lines(report["counts"]), "",
+             "| figure | scenario | quantity | class | seed | ours | mark |",
+             "|---|---|---|---|---|---|---|"]
+    for cls in CLASSES:
+        for r in (r for r in rows if r["class"] == cls):
+            lines.append(f"| {_cell(_figures(r))} | {_names(r)} | `{r['quantity']}` | "
+                         f"{cls.replace('_', ' ')} | {_cell(_seed(r))} | "
+                         f"{_cell(_ours_side(r))} | {r['mark']} |")
+    return "\n".join(lines + ["", README_END])
+
+
+def readme_with(text: str, block: str) -> str:
+    """``text`` (a README) with its generated block replaced by ``block``."""
+    i, j = text.find(README_BEGIN), text.find(README_END)
+    if i < 0 or j < i:
+        raise ValueError(f"the README has no block {README_BEGIN} ... {README_END}")
+    return text[:i] + block + text[j + len(README_END):]
+
+
+def main(argv=None) -> int:
+    """``python -m drive_ros.report REPORT_JSON README``: write the generated block."""
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m drive_ros.report",
+                                 description="write a full report's seed table into the README")
+    ap.add_argument("report_json", type=Path)
+    ap.add_argument("readme", type=Path)
+    a = ap.parse_args(argv)
+    try:
+        block = readme_block(json.loads(a.report_json.read_text()))
+        text = readme_with(a.readme.read_text(), block)
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        print(f"drive_ros.report: {exc}")
+        return 2
+    a.readme.write_text(text)
+    return 0
 
 
 # -- the whole report ----------------------------------------------------------------------------
@@ -637,6 +754,8 @@ def _references(raw: dict) -> tuple[set[str], set[str]]:
                 names.add(e["relative_to"])
             if isinstance(e.get("order"), str):
                 groups.add(e["order"])
+            if isinstance(e.get("over"), str):
+                names |= {n.strip() for n in e["over"].split(",") if n.strip()}
     return names, groups
 
 
@@ -749,3 +868,7 @@ def run_report(files: list[Path], out: Path, jobs: int, progress=None, scheduler
     (out / "report.md").write_text(markdown(scenarios, results, rows, meta))
     (out / "report.json").write_text(json.dumps(report, indent=2, ensure_ascii=False))
     return report
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

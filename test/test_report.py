@@ -118,13 +118,17 @@ def test_rows_sit_in_the_table_of_their_class(subset):
     md = (out / "report.md").read_text()
     mis = _table(md, "| scenario | figure ref | quantity | seed value | its equations |",
                  "### The seed's numbers that do not follow from its own equations")
-    pi = {(r[0], r[2]): r for r in mis}[("fig2_8a_pi_nominal", "`step.overshoot`")]
-    assert pi[3] == "40.4" and pi[4].startswith("31.") and pi[5].startswith("31.")
-    assert pi[8] == "✘" and pi[9] == "✔"      # 31 % is not the seed's 40.4 %, but its (2.37)'s
-    pred = _table(md, "| scenario | figure ref | quantity |", "### Predictions")
+    assert mis == [["–"] * 11]    # no misprint in the subset: 40.4 % is a bench measurement
+    pred = _table(md, "| scenario | figure ref | quantity |", "### Emulation predictions")
     rows = {(r[0], r[2]): r for r in pred}
-    ff = rows[("fig4_6b_ff_L_1_7_fast_est", "`step.overshoot`")]
-    assert ff[3] == "70" and ff[7] == "✔"                                  # 69 % vs 70 %
+    pi = rows[("fig2_8a_pi_nominal", "`step.overshoot`")]     # a prediction that fails, with
+    assert pi[3] == "40.4" and pi[4].startswith("31.") and "(its equations: 31." in pi[4]
+    assert pi[7] == "✘"                                       # the seed's (2.37) beside it
+    ident = _table(md, "| scenario | figure ref | quantity |", "### Identities (shown, never "
+                                                               "counted)")
+    ff = {(r[0], r[2]): r for r in ident}[("fig4_6b_ff_L_1_7_fast_est", "`step.overshoot`")]
+    assert ff[3] == "70" and ff[7] == "✔"            # 69 % vs Δ = 70 %, true by construction
+    assert ("fig4_6b_ff_L_1_7_fast_est", "`step.overshoot`") not in rows
     ping = rows[("fig4_12b_mixed_ping", "`ping.u_q_reaction_fraction`")]
     assert ping[3] == "0.375 (ratio to fig4_12a_conv_ping)" and ping[7] == "✘"
     cal = _table(md, "| scenario | figure ref | quantity |",
@@ -138,14 +142,16 @@ def test_rows_sit_in_the_table_of_their_class(subset):
         ["fig4_12b_mixed_ping", "fig4_12b_mixed_ping_meas_filter",
          "`ping.u_q_reaction_fraction`"]]
     assert var[4][3] == "0.375 (ratio to fig4_12a_conv_ping_meas_filter)"
-    assert not any(r[0].startswith("fig2_8a_pi_nominal_") for r in mis + pred + cal)
+    assert not any(r[0].startswith("fig2_8a_pi_nominal_") for r in mis + pred + cal + ident)
     assert not any(r[0] == "fig4_12a_conv_ping" for r in pred + mis)
     rep = json.loads((out / "report.json").read_text())
     counted = [r for r in rep["comparisons"] if not r["variant_of"]]  # variants are not
     n = {c: sum(r["class"] == c for r in counted) for c in report.CLASSES}
     ok = sum(r["within"] for r in counted if r["class"] == "prediction")
-    assert f"**Predictions reproduced: {ok} of {n['prediction']}**" in md
+    assert f"**Emulation predictions reproduced: {ok} of {n['prediction']}**" in md
     assert f"Calibrated: {n['calibrated']} rows" in md
+    assert f"Identities (true by construction): {n['identity']}," in md
+    assert rep["headline"].startswith(f"emulation predictions reproduced {ok} of ")
 
 
 def test_compare_handles_null_lists_missing_and_zero():
@@ -242,9 +248,10 @@ def test_a_variant_is_shown_beside_its_base_and_not_counted():
     assert len(table) == 1
     b, v, q, seed, ours_b, mark_b, ours_v, mark_v, mech = table[0]
     assert (b, v, q, seed, ours_b, ours_v) == (base["name"], var["name"], "`step.overshoot`",
-                                               "40.4", "31", "40")
+                                               "40.4", "31 (its equations: 31)",
+                                               "40 (its equations: 31)")
     assert (mark_b, mark_v) == ("✘", "✔") and "interlocking time" in mech
-    assert report.headline(rows)["misprint"]["total"] == 1   # the variant's row is not counted
+    assert report.headline(rows)["prediction"]["total"] == 1  # the variant's row is not counted
 
 
 def test_a_variant_ordering_group_is_shown_beside_its_bases_group():
@@ -276,7 +283,8 @@ def test_a_variant_ordering_group_is_shown_beside_its_bases_group():
     assert ours_b.index(names[2]) < ours_b.index(names[1]) < ours_b.index(names[0])
     order_rows = [r for r in rows if r["check"] == "order"]
     assert len(order_rows) == 2 and sum(bool(r["variant_of"]) for r in order_rows) == 1
-    assert report.headline(rows)["prediction"]["total"] == 4  # 3 bases' losses_J + 1 ordering
+    assert report.headline(rows)["calibrated"]["total"] == 4  # 3 bases' losses_J + 1 ordering
+    assert report.headline(rows)["prediction"]["total"] == 0  # the window is fitted on 6.5 (c)
     entry = bases[2]["seed_values"]["energy.controllable_losses_J"]
     mixed = [bases[0], bases[1],
              {**variants[2], "seed_values": {"energy.controllable_losses_J": entry}}]

@@ -45,14 +45,24 @@ def _single_rows():
             yield pytest.param(sc, key, e, id=f"{sc['name']}:{key}")
 
 
+def _over(e: dict, path: str, value: float) -> dict:
+    """Summaries of the entry's ``over`` scenarios, each with ``value`` at ``path``."""
+    return {n.strip(): _summary_with(path, value) for n in e["over"].split(",") if n.strip()}
+
+
 @pytest.mark.parametrize("sc, key, e", list(_single_rows()))
 def test_a_value_just_outside_the_tolerance_is_marked_a_failure(sc, key, e):
     path, ref, tol = report.entry_path(key, e), float(e["value"]), e["rel_tol"]
-    inside = report.compare(sc["name"], "", key, e, _summary_with(path, ref))
+    outside = _outside(ref, tol, e["bound"])
+    inside = report.compare(sc["name"], "", key, e, _summary_with(path, ref), _over(e, path, ref))
     assert inside["mark"] == "✔"
-    row = report.compare(sc["name"], "", key, e, _summary_with(path, _outside(ref, tol,
-                                                                           e["bound"])))
+    row = report.compare(sc["name"], "", key, e, _summary_with(path, outside),
+                         _over(e, path, ref))
     assert row["mark"] == "✘" and row["within"] is False
+    for name in _over(e, path, ref):  # one run of the assumption's range outside: ✘ too
+        over = {**_over(e, path, ref), name: _summary_with(path, outside)}
+        row = report.compare(sc["name"], "", key, e, _summary_with(path, ref), over)
+        assert row["mark"] == "✘" and row["range"] == tuple(sorted((ref, outside)))
     if e["model"]:  # the second mark, ours against the seed's own equations, can fail as well
         model = 2.0 * ref + 1.0
         summary = _summary_with(e["model"], model, _summary_with(path, model))
@@ -131,7 +141,35 @@ def test_classes_carry_what_they_need():
             assert e["bound"] in ("at_least", "at_most")
         if e["class"] == "prediction":
             assert e["bound"] == "point" and not e["calibrated"]
+        if e["class"] in ("closed_form", "identity"):   # the note says why it is in its class
+            assert e["note"].startswith(e["class"].replace("_", " ")), (sc["name"], key)
     assert all(v >= 3 for v in n.values()), n
+
+
+# fitted on one figure, inherited by others: every row of a scenario that uses the fit is
+# calibrated and names the scenario it was fitted on (the issue's "calibration is inherited")
+INHERITED = {
+    "fig2_8d_pi_2000rpm_harmonics": ("psi_q: 0.00133", "ripple"),
+    "fig4_17a_im_pi_1500rpm_harmonics": ("psi_q: 0.0141", "ripple"),
+    "fig6_5c_im_rated_torque_step_1_0Nm": ("duration: 0.3", "energy"),
+    "fig6_9c_flywheel_rated": ("friction: 0.0037", "energy"),
+    "fig4_16a_im_conv_torque_step_0rpm": ("sigma_Ls_scale: 2", "oscillation"),
+}
+
+
+@pytest.mark.parametrize("fit", sorted(INHERITED))
+def test_a_row_that_uses_a_fit_is_calibrated_and_names_it(fit):
+    marker, metric = INHERITED[fit]
+    users = [f for f in SCENARIOS.glob("*.yaml") if marker in f.read_text()]
+    assert len(users) >= 2, fit
+    for f in users:
+        sc = BY_NAME[yaml.safe_load(f.read_text())["name"]]
+        for key, e in sc["seed_values"].items():
+            if not report.entry_path(key, e).startswith(metric) or e["class"] == "identity":
+                continue
+            assert e["class"] == "calibrated", (sc["name"], key)
+            assert fit in e["calibrated"] or fit in (sc["name"], sc["variant_of"]), \
+                (sc["name"], key)
 
 
 def _with_seed_values(values: dict, name="x") -> dict:
@@ -145,7 +183,10 @@ def _with_seed_values(values: dict, name="x") -> dict:
     ({"value": 1, "class": "bound"}, "class"),
     ({"value": 1, "class": "calibrated"}, "calibrated"),
     ({"value": 1, "class": "prediction", "calibrated": "L_q"}, "calibrated"),
-    ({"value": 1, "class": "prediction", "model": "step.overshoot"}, "model"),
+    ({"value": 1, "class": "identity", "model": "step.overshoot"}, "model"),
+    ({"value": 1, "class": "prediction", "over": "nobody"}, "over"),
+    ({"value": 1, "class": "prediction", "over": "x"}, "over"),
+    ({"value": 1, "class": "identity", "bound": "at_most"}, "class"),
     ({"value": 1, "class": "prediction", "relative_to": "nobody"}, "relative_to"),
     ({"value": 1, "class": "prediction", "ordinal": True}, "ordinal"),
     ({"value": 1, "class": "prediction", "order": "alone"}, "alone"),
@@ -174,6 +215,8 @@ README_DISAGREEMENTS = [
     ("fig2_8a_pi_nominal", "step.overshoot"),                        # 40.4 % vs 31 %
     ("fig2_8b_pi_L_double", "analysis.pi_stability_limit"),          # 2.7 L vs 3.52 L
     ("fig4_3b_conv_L_1_7_fast_est", "oscillation.decay"),            # undamped vs decaying
+    ("fig4_3b_conv_L_1_7_fast_est", "analysis.deadbeat_stability_limit"),  # 1.7 L vs 1.76 L
+    ("figE_2_fcs_runup_24A_q1_0", "spectrum.peak_Hz"),               # 5.6-7.7 kHz over the knee
     ("fig4_10b_mixed_L_1_7_fast_est", "analysis.deadbeat_stability_limit"),  # 3 L vs 2.08 L
     ("fig4_4_conv_2000rpm_harmonics", "ripple.i_q_rms_A"),           # 50 vs 66 mA
     ("fig4_11a_mixed_2000rpm_fast_est", "ripple.i_q_rms_A"),         # 50 vs 85 mA
@@ -192,8 +235,14 @@ README_DISAGREEMENTS = [
 
 @pytest.mark.parametrize("name, key", README_DISAGREEMENTS)
 def test_every_disagreement_of_the_readme_has_a_row(name, key):
+    """A disagreement is a prediction, closed form, bound or misprint; calibrated only where the
+    calibration is inherited from another figure's scenario (named), never fitted on this one."""
     e = BY_NAME[name]["seed_values"][key]
-    assert e["class"] in ("prediction", "bound", "misprint"), "a disagreement is no calibration"
+    if e["class"] == "calibrated":
+        others = {n for n in BY_NAME if n in e["calibrated"] and n != name}
+        assert others, "a disagreement is no calibration on its own figure"
+    else:
+        assert e["class"] in ("prediction", "closed_form", "bound", "misprint")
 
 
 def test_a_selection_gets_the_scenarios_its_rows_need():
@@ -218,9 +267,25 @@ def test_headline_counts_predictions_and_never_calibrated_rows():
     rows = [{"class": c, "within": w, "variant_of": v, "model_within": m}
             for c, w, v, m in (("prediction", True, "", None), ("prediction", False, "", None),
                                ("prediction", True, "base", None), ("calibrated", True, "", None),
-                               ("bound", True, "", None), ("misprint", False, "", True))]
+                               ("bound", True, "", None), ("misprint", False, "", True),
+                               ("closed_form", True, "", None), ("identity", True, "", None),
+                               ("identity", True, "", None))]
     h = report.headline(copy.deepcopy(rows))
     assert h["prediction"] == {"total": 2, "within": 1}          # the variant is not counted
     assert h["calibrated"]["total"] == 1 and h["bound"]["total"] == 1
+    assert h["closed_form"] == {"total": 1, "within": 1}
+    assert h["identity"] == {"total": 2, "within": 2}
     assert h["misprint"]["with_model"] == 1 and h["misprint"]["ours_as_model"] == 1
-    assert "predictions reproduced 1 of 2" in report.headline_text(h)
+    text = report.headline_text(h)
+    assert text.startswith("emulation predictions reproduced 1 of 2;")
+    assert "closed-form checks agree 1 of 1" in text and "identities 2 (true by" in text
+
+
+def test_a_limit_the_readme_calls_not_reproduced_cannot_pass():
+    """Fig. 4.3 (b): the closed-form limit 1.76 L passed the old ±10 % band around 1.7 L; the
+    figure's question (undamped at 1.7 L) needs the limit at or below 1.7 L."""
+    e = BY_NAME["fig4_3b_conv_L_1_7_fast_est"]["seed_values"]["analysis.deadbeat_stability_limit"]
+    for ours, mark in ((1.76, "✘"), (1.7, "✔"), (1.69, "✔")):
+        row = report.compare("fig4_3b", "", "analysis.deadbeat_stability_limit", e,
+                             _summary_with("analysis.deadbeat_stability_limit", ours))
+        assert row["mark"] == mark, ours

@@ -14,4 +14,4 @@ references:
   i_q: [[0.0, 0.0], [0.002, 2.0]]
 metrics: {signal: i_q, analysis: true}
 seed_values:
-  step.overshoot: {value: 40.4, class: misprint, model: analysis.pi_overshoot_euler_pct, note: "a bench measurement; the seed's own loop (2.36)/(2.37) (Euler plant, as printed) gives the column 'its equations', ours is the bench run (exact plant)"}
+  step.overshoot: {value: 40.4, class: "prediction", model: "analysis.pi_overshoot_euler_pct", note: "prediction (the bench run against the seed's bench measurement; it fails): the seed's 40.4 % is measured on its bench, not computed from (2.37), so it is no misprint; its own loop (2.36)/(2.37) (Euler plant, as printed) gives 31 % (shown beside ours), our bench (exact plant) 31.1 %"}

@@ -20,4 +20,4 @@ references:
   i_q: [[0.0, 0.0], [0.005, 1.0]]
 metrics: {signal: i_q}
 seed_values:
-  step.ripple_rms: {value: 0.14, class: prediction, relative_to: fig2_8d_pi_2000rpm_harmonics, rel_tol: 0.05, note: "seed: ripple identical to the sole PI of Fig. 2.8 (d): the ratio 1 (the harmonics are calibrated there, the ratio is a prediction)"}
+  step.ripple_rms: {value: 0.14, rel_tol: 0.05, relative_to: "fig2_8d_pi_2000rpm_harmonics", class: "identity", note: "identity: a two-degree-of-freedom controller shapes only the reference path; its feedback is the PI's, so the harmonic ripple (a disturbance response) is the PI's for any correct implementation, whatever the bench does (the seed: 'identical to the sole PI')"}

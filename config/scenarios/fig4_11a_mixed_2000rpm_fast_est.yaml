@@ -19,4 +19,4 @@ references:
   i_q: [[0.0, 0.0], [0.005, 2.0]]
 metrics: {signal: i_q, ripple: true, tail: 0.01}
 seed_values:
-  ripple.i_q_rms_A: {value: 0.05, class: prediction, note: "seed: similar ripple to the conventional deadbeat of Fig. 4.4, about 50 mA (4.1.4); same voltage-reserve remark as fig4_4"}
+  ripple.i_q_rms_A: {value: 0.05, class: "calibrated", calibrated: "machine.harmonics: ψ_q6 = 1.33 mVs, ψ_q12 = 0.1 mVs, identified from Fig. 2.8 (d)'s 140 mA (fig2_8d_pi_2000rpm_harmonics) and inherited here: the ripple scales with them", note: "seed: similar ripple to the conventional deadbeat of Fig. 4.4, about 50 mA (4.1.4); same voltage-reserve remark as fig4_4"}

@@ -20,4 +20,4 @@ references:
   i_d: [[0.0, 0.0], [0.01, -4.0]]
 metrics: {signal: torque, ripple: true, tail: 0.01}
 seed_values:
-  ripple.i_q_rms_A: {value: 0.1, class: bound, bound: at_most, note: "seed: remaining ripple less than about 100 mA (1.25 % of the rated current, Fig. 4.13 c)"}
+  ripple.i_q_rms_A: {value: 0.1, bound: "at_most", class: "calibrated", calibrated: "machine.harmonics: ψ_q6 = 1.33 mVs, ψ_q12 = 0.1 mVs, identified from Fig. 2.8 (d)'s 140 mA (fig2_8d_pi_2000rpm_harmonics) and inherited here: the ripple scales with them", note: "seed: remaining ripple less than about 100 mA (1.25 % of the rated current, Fig. 4.13 c)"}

@@ -27,4 +27,4 @@ references:
   psi_r: 0.9
 metrics: {signal: i_q, oscillation: true, window: 0.02}
 seed_values:
-  oscillation.late: {value: 0.1, class: calibrated, bound: at_least, calibrated: "controller.im.sigma_Ls_scale: 2 imposed, a model error chosen to produce the seed's oscillation (main-flux saturation alone leaves q = 1 stable, README)", note: "seed: reduced at high speed (little voltage), but still an oscillation after the transient"}
+  oscillation.late: {value: 0.1, bound: "at_least", class: "calibrated", calibrated: "controller.im.sigma_Ls_scale: 2, the model error imposed to produce Fig. 4.16 (a)'s oscillation (fig4_16a_im_conv_torque_step_0rpm) and inherited here", note: "seed: reduced at high speed (little voltage), but still an oscillation after the transient"}

@@ -27,4 +27,4 @@ references:
   psi_r: 0.9
 metrics: {signal: i_q, oscillation: true, window: 0.02}
 seed_values:
-  oscillation.late: {value: 0.05, class: bound, bound: at_most, note: "seed: the instability does not appear at all (with the imposed σ̂L_s = 2σL_s of fig4_16a)"}
+  oscillation.late: {value: 0.05, bound: "at_most", class: "calibrated", calibrated: "controller.im.sigma_Ls_scale: 2, the model error imposed to produce Fig. 4.16 (a)'s oscillation (fig4_16a_im_conv_torque_step_0rpm) and inherited here", note: "seed: the instability does not appear at all (with the imposed σ̂L_s = 2σL_s of fig4_16a)"}

@@ -25,4 +25,4 @@ references:
   psi_r: 0.9
 metrics: {signal: i_q, ripple: true, tail: 0.02}
 seed_values:
-  ripple.i_q_p2p_A: {value: 0.1, class: bound, bound: at_most, note: "seed: less than 0.1 A with the deadbeat controller (a prediction once the harmonic is calibrated on fig4_17a)"}
+  ripple.i_q_p2p_A: {value: 0.1, bound: "at_most", class: "calibrated", calibrated: "machine.harmonics: the 6th harmonic's ψ_q identified from Fig. 4.17 (a)'s 0.2 A (fig4_17a_im_pi_1500rpm_harmonics) and inherited here: the ripple scales with it", note: "seed: less than 0.1 A with the deadbeat controller"}

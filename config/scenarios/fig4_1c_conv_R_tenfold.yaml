@@ -16,4 +16,4 @@ references:
   i_q: [[0.0, 0.0], [0.002, 1.0]]
 metrics: {signal: i_q, estimate: true, tail: 0.004}
 seed_values:
-  estimate.e_hat_q_V: {value: 1, ordinal: true, order: "Fig. 4.1: steady-state ê_q over R̂", class: prediction, note: "seed: a lower ê with R̂ = 10R (rank)"}
+  estimate.e_hat_q_V: {value: 1, ordinal: true, order: "Fig. 4.1: steady-state ê_q over R̂", class: "identity", note: "identity: at steady state the estimator's ê_q is the model error (R − R̂)·i_q for any correct estimator, so R/10 ranks above R and 10R below whatever the bench does; the figure's point (the offset is compensated) is the no-steady-error of the step metrics"}

@@ -17,5 +17,5 @@ references:
 metrics: {signal: i_q, oscillation: true, window: 0.001, analysis: true}
 seed_values:
   oscillation.decay: {value: 1.0, class: prediction, note: "seed: undamped oscillation at its stated stability limit 1.7 L (decay = late / early error peak, 1 = undamped); the analysis puts the limit at 1.75 L, so at 1.7 L the oscillation decays slowly"}
-  analysis.deadbeat_stability_limit: {value: 1.7, class: prediction, note: "seed: stability limit 1.7 L for q = 1 with T_LP = 3 T_s; the Appendix D loop derived from the block equations (exact plant; *_euler in report.json)"}
+  analysis.deadbeat_stability_limit: {value: 1.7, bound: "at_most", class: "closed_form", note: "closed form (Appendix D loop from the block equations, no emulation): the figure shows an undamped oscillation at 1.7 L, i.e. the limit at or below 1.7 L; ours is 1.76 L (1.75 Euler), so 1.7 L is stable and the oscillation decays: not reproduced, as the README says (the old ±10 % band passed 1.76 and answered another question)"}
   decay_vs_mixed: {path: oscillation.decay, value: 2, ordinal: true, order: "Fig. 4.3 (b) vs 4.10 (b): oscillation at 1.7 L", class: prediction, note: "seed: the conventional deadbeat oscillates undamped, the mixed one nearly not (rank 2 of 2)"}

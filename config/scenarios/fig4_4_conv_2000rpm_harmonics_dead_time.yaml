@@ -20,4 +20,4 @@ references:
   i_q: [[0.0, 0.0], [0.005, 2.0]]
 metrics: {signal: i_q, ripple: true, tail: 0.01}
 seed_values:
-  ripple.i_q_rms_A: {value: 0.05, class: prediction, note: "remaining ripple about 50 mA RMS (4.1.4; axis not stated, compared with i_q); our back-EMF of 210 V (Table B.1) leaves little reserve below U_q = 215.6 V, the q voltage touches the limit at the ripple peaks"}
+  ripple.i_q_rms_A: {value: 0.05, class: "calibrated", calibrated: "machine.harmonics: ψ_q6 = 1.33 mVs, ψ_q12 = 0.1 mVs, identified from Fig. 2.8 (d)'s 140 mA (fig2_8d_pi_2000rpm_harmonics) and inherited here: the ripple scales with them", note: "remaining ripple about 50 mA RMS (4.1.4; axis not stated, compared with i_q); our back-EMF of 210 V (Table B.1) leaves little reserve below U_q = 215.6 V, the q voltage touches the limit at the ripple peaks"}

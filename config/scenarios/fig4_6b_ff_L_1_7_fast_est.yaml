@@ -16,5 +16,5 @@ references:
   i_q: [[0.0, 0.0], [0.002, 1.0]]
 metrics: {signal: i_q, oscillation: true, window: 0.001, analysis: true}
 seed_values:
-  step.overshoot: {value: 70.0, class: prediction, note: "+70 % overshoot, which the two-step delay cannot reduce"}
-  analysis.deadbeat_stability_limit: {value: 4.0, class: prediction, note: "seed: stable up to 4 L for the feedforward linearization (q = 0) with T_LP = 3 T_s"}
+  step.overshoot: {value: 70.0, class: "identity", note: "identity: with feedforward linearization (q = 0) the first step applies L̂/L = 1.7 of the step, so the overshoot is Δ = 0.7 (70 %) for any correct feedforward loop, whatever the bench does"}
+  analysis.deadbeat_stability_limit: {value: 4.0, class: "closed_form", note: "closed form (Appendix D loop from the block equations, no emulation): stable up to 4 L for the feedforward linearization (q = 0) with T_LP = 3 T_s"}

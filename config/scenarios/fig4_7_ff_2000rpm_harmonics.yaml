@@ -19,4 +19,4 @@ references:
   i_q: [[0.0, 0.0], [0.03, 2.0]]
 metrics: {signal: i_q, ripple: true, tail: 0.01}
 seed_values:
-  ripple.i_q_rms_A: {value: 0.1, class: bound, bound: at_least, note: "seed: more than 100 mA RMS"}
+  ripple.i_q_rms_A: {value: 0.1, bound: "at_least", class: "calibrated", calibrated: "machine.harmonics: ψ_q6 = 1.33 mVs, ψ_q12 = 0.1 mVs, identified from Fig. 2.8 (d)'s 140 mA (fig2_8d_pi_2000rpm_harmonics) and inherited here: the ripple scales with them", note: "seed: more than 100 mA RMS"}

@@ -15,6 +15,6 @@ references:
   torque: [[0.0, 0.0], [0.005, 10.0]]
 metrics: {signal: torque, analysis: true}
 seed_values:
-  analysis.loss_reduction_pct: {value: 2.5, class: prediction, note: "seed (Fig. 5.11 c text): at 2000 rpm losses are decreased by about 2.5 % by the optimal i_d; ours: (5.4) with Table B.1 (k_Fe = 1.27 A/Vs) and (F.6) at this scenario's 10 N·m, 2000 rpm"}
+  analysis.loss_reduction_pct: {value: 2.5, class: "misprint", note: "seed (Fig. 5.11 c text): losses decreased by about 2.5 % by the optimal i_d; its own (5.4) with Table B.1 (k_Fe = 1.27 A/Vs) and (F.6) at this scenario's 10 N·m, 2000 rpm give 1.3 % (ours is its equation)"}
   analysis.rated_copper_loss_W: {value: 47.0, class: misprint, figure: "section 5.3.1 (rated point, Table B.1)", note: "seed: P_Ohm,S = 47 W at rated speed and torque; (5.1) with R = 0.92 Ω and i_q = 6.99 A for 10.5 N·m gives ours (no simulation: ours is its equation)"}
   analysis.rated_hysteresis_loss_W: {value: 200.0, class: calibrated, figure: "section 5.3.1 (rated point, Table B.1)", calibrated: "machine.params.k_fe = 1.27 A/Vs of Table B.1, which the seed identified from this 200 W", note: "(5.2) at the rated point"}

@@ -28,5 +28,5 @@ references:
   torque: [[0.0, 0.0], [0.05, 1.0]]
 metrics: {signal: torque, energy: true}
 seed_values:
-  energy.controllable_losses_J: {value: 17, order: "Fig. 6.5: controllable losses, 0 → 1.0 N·m", class: prediction, note: "seed: bench measurement on the saturating machine; the figure is about this ordering"}
-  losses_J: {path: energy.controllable_losses_J, value: 17, class: calibrated, calibrated: "duration 0.3 s (the energy window; the seed does not state its own) chosen so that this rated-flux case gives the seed's 17 J", note: "the same window serves all six Fig. 6.5/6.6 runs"}
+  energy.controllable_losses_J: {value: 17, order: "Fig. 6.5: controllable losses, 0 → 1.0 N·m", class: "calibrated", calibrated: "duration 0.3 s (the energy window; the seed does not state its own), chosen on fig6_5c_im_rated_torque_step_1_0Nm so that rated flux gives the seed's 17 J, and inherited by all six Fig. 6.5/6.6 runs (from the bags the Fig. 6.5 ordering holds only for windows of 0.175 s or more)", note: "seed: bench measurement on the saturating machine; the figure is about this ordering"}
+  losses_J: {path: "energy.controllable_losses_J", value: 17, class: "calibrated", calibrated: "duration 0.3 s (the energy window; the seed does not state its own), chosen on fig6_5c_im_rated_torque_step_1_0Nm so that rated flux gives the seed's 17 J, and inherited by all six Fig. 6.5/6.6 runs (from the bags the Fig. 6.5 ordering holds only for windows of 0.175 s or more)", note: "the same window serves all six Fig. 6.5/6.6 runs"}

@@ -37,4 +37,4 @@ references:
 speed_control: {enabled: true, decimation: 8, K_p: 3.3846153846153846, T_i: 0.026, tau_max: 12.0}
 metrics: {signal: speed, energy: true, cruise: true, window: 0.1}
 seed_values:
-  energy.input_J: {value: 2, ordinal: true, order: "Fig. 6.9 (b): input energy of the positioning cycle, d = 0.3, with the iron-loss branch", class: prediction, note: "seed: dynamic <= steady-state < rated flux (rank 2 of 3)"}
+  energy.input_J: {value: 2, ordinal: true, order: "Fig. 6.9 (b): input energy of the positioning cycle, d = 0.3, with the iron-loss branch", class: "calibrated", calibrated: "load.friction = 0.0037 N·m·s/rad, chosen on fig6_9c_flywheel_rated for about the seed's 120 J per cycle of this same figure, and inherited by the three runs (the friction sets the cruise torque, hence the losses the criteria trade)", note: "seed: dynamic <= steady-state < rated flux (rank 2 of 3)"}

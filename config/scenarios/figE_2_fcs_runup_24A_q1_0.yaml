@@ -26,4 +26,4 @@ references:
 speed_control: {enabled: true, decimation: 10, K_p: 1.9118, T_i: 2.0923e-3, tau_max: 24.0}
 metrics: {signal: speed, spectrum: true, window: 0.003, band: [2000.0, 16000.0]}
 seed_values:
-  spectrum.peak_Hz: {value: 6500.0, rel_tol: 0.08, class: prediction, note: "seed: a ripple peak at 6-7 kHz at 24 A (the band ±7.7 %); the q-axis saturation curve is assumed (fcs.py), not identified from this figure"}
+  spectrum.peak_Hz: {value: 6500.0, rel_tol: 0.077, over: "figE_2_fcs_runup_24A_q1_0_knee_0_30, figE_2_fcs_runup_24A_q1_0_knee_0_40", class: "prediction", note: "prediction over the assumed saturation knee: the seed gives no q-axis saturation curve (fcs.py assumes psi_knee = 0.35 Vs); the claim, a peak at 6-7 kHz (the band ±7.7 %), must hold for psi_knee 0.30-0.40 Vs (the rows over)"}

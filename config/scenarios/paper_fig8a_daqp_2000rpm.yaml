@@ -14,5 +14,5 @@ references:
   torque: [[0.0, 0.0], [0.005, 10.0]]
 metrics: {signal: torque, analysis: true}
 seed_values:
-  analysis.loss_reduction_pct: {value: 4.0, class: prediction, figure: "EPE paper, section V (2000 rpm)", note: "paper: losses decreased by about 4 % at 2000 rpm (the dissertation says 2.5 %, fig5_11c)"}
+  analysis.loss_reduction_pct: {value: 4.0, class: "misprint", figure: "EPE paper, section V (2000 rpm)", note: "paper: losses decreased by about 4 % at 2000 rpm (the dissertation says 2.5 %); (5.4) with Table B.1 and (F.6) give 1.3 % (ours is its equation)"}
   analysis.rated_copper_loss_W: {value: 43.0, class: misprint, figure: "EPE paper, section III (rated operation)", note: "paper: about 43 W copper loss in rated operation (the dissertation says 47 W); (5.1) with Table B.1 gives ours"}

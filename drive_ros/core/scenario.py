@@ -634,6 +634,8 @@ SCHEMA: dict[str, Any] = {
     },
     "seed_values": F("seed_values", {}, doc="what the seed reports, machine-readable, for the "
                      "report: label -> {value, class, ...} (SEED_VALUE_FIELDS, drive_ros.report)"),
+    "no_seed_number": F("str", "", doc="why the seed prints no number for this figure (what "
+                                       "it shows): the report lists it instead of a row"),
     "variant_of": F("str", "", doc="a variant of another scenario with one bench mechanism "
                                    "switched on (the report shows both)"),
     "protection": {  # bench protection: trips end the run with the inverter in its safe state
@@ -840,11 +842,15 @@ def _check_harmonics(path: str, v):
 SEED_VALUE_FIELDS = {
     "value": F("float", None, lo=-1e12, hi=1e12, unit="that of the summary entry",
                doc="the number the seed reports"),
-    "class": F("choice", None, choices=("prediction", "calibrated", "bound", "misprint"),
-               doc="prediction: nothing tuned to this figure; calibrated: a parameter was "
-                   "identified from it (named in calibrated); bound: the seed states at_least / "
-                   "at_most; misprint: the seed's number does not follow from its equations "
-                   "(model: where the summary has what they give)"),
+    "class": F("choice", None, choices=("prediction", "closed_form", "bound", "misprint",
+                                        "calibrated", "identity"),
+               doc="prediction: an emulation result, nothing tuned to this figure; closed_form: "
+                   "the seed's own equations evaluated (no emulation); bound: the seed states "
+                   "at_least / at_most of an emulation result; misprint: the seed's number does "
+                   "not follow from its equations (model: where the summary has what they give); "
+                   "calibrated: a parameter was identified from this or another figure (named in "
+                   "calibrated); identity: true by construction for any correct implementation "
+                   "(shown, never counted)"),
     "path": F("str", None, optional=True, doc="summary.json path", none="the entry's key"),
     "rel_tol": F("float", 0.1, lo=0.0, hi=100.0, unit="–",
                  doc="relative tolerance of the comparison (absolute for a seed value of 0)"),
@@ -852,8 +858,9 @@ SEED_VALUE_FIELDS = {
                doc="a value, or a bound the seed states (\"more than 100 mA\": at_least)"),
     "calibrated": F("str", "", doc="class calibrated: the parameter and what it was chosen to "
                                    "meet"),
-    "model": F("str", None, optional=True, doc="class misprint: summary path of the value its "
-                                               "equations give", none="none"),
+    "model": F("str", None, optional=True, doc="class misprint or prediction: summary path of "
+                                               "the value the seed's equations give, shown "
+                                               "beside ours", none="none"),
     "relative_to": F("str", None, optional=True,
                      doc="compare the ratio to the entry of the same key in that scenario",
                      none="an absolute comparison"),
@@ -861,6 +868,9 @@ SEED_VALUE_FIELDS = {
                                                "compared", none="no ordering"),
     "ordinal": F("bool", False, doc="value is only the seed's rank in its order group"),
     "figure": F("str", "", doc="the seed's figure/equation of this row if not the scenario's"),
+    "over": F("str", "", doc="comma-separated scenarios that move an assumed parameter of this "
+                             "one: the row is evaluated in each, shows the range and passes only "
+                             "if every one passes"),
     "note": F("str", "", doc="remark shown in the report"),
 }
 
