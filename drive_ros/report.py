@@ -21,7 +21,8 @@ shown, never counted). The check follows from the entry:
 - point: ✔ when ``|ours − seed| <= rel_tol·|seed|`` (seed 0: ``|ours| <= rel_tol``);
 - ``bound: at_least`` / ``at_most``: ✔ when ours is on the stated side of the seed's bound;
 - ``relative_to: OTHER``: the ratio ours/ours(OTHER) against the seed's value/value(OTHER), as a
-  point check (where only a ratio is comparable);
+  point check (where only a ratio is comparable; the seed's value is the ratio itself where
+  OTHER has no row of the key, "settling time doubled");
 - ``order: GROUP``: one row per group, ✔ when ours ranks the members as the seed's values (or
   ranks, ``ordinal``) do. A group of variants (all its members variants) is shown beside the
   group of their bases.
@@ -217,6 +218,13 @@ def compare(name: str, reproduces: str, key: str, entry: dict, summary: dict | N
     return row
 
 
+def ratio_other(entry: dict, key: str, other: dict) -> dict:
+    """The entry of ``key`` in the scenario ``other`` a ratio row divides by; where ``other``
+    has no such row, the seed's value is the ratio itself (other's value 1, same path)."""
+    return other["seed_values"].get(key) or {"value": 1.0, "order": None, "relative_to": None,
+                                             "path": entry_path(key, entry)}
+
+
 def compare_ratio(name: str, reproduces: str, key: str, entry: dict, summary: dict | None,
                   other: str, other_entry: dict, other_summary: dict | None) -> dict:
     """Ours(this)/ours(other) against the seed's value/value of ``other``'s entry of the same key
@@ -283,9 +291,11 @@ def check_seed_values(scenarios: list[dict]) -> None:
             raise scenario_mod.ScenarioError(f"{where}.{field}", text)
 
         cls, bound = e["class"], e["bound"]
-        if (cls == "bound") != (bound != "point") and cls not in ("calibrated", "closed_form"):
+        if (cls == "bound") != (bound != "point") and \
+                cls not in ("calibrated", "closed_form", "identity"):
             bad("class", "class bound goes with bound at_least/at_most (and only it, "
-                         f"calibrated or closed_form), got class {cls} with bound {bound}")
+                         f"calibrated, closed_form or identity), got class {cls} with bound "
+                         f"{bound}")
         if (cls == "calibrated") != bool(e["calibrated"]):
             bad("calibrated", "class calibrated must name the calibrated parameter here (and "
                               "only it)")
@@ -308,8 +318,8 @@ def check_seed_values(scenarios: list[dict]) -> None:
             other = by_name.get(e["relative_to"])
             if other is None:
                 bad("relative_to", f"no scenario named {e['relative_to']!r}")
-            oe = other["seed_values"].get(key)
-            if oe is None or oe["order"] is not None or oe["relative_to"] is not None:
+            oe = ratio_other(e, key, other)
+            if oe["order"] is not None or oe["relative_to"] is not None:
                 bad("relative_to", f"{e['relative_to']} needs a plain seed_values.{key}")
             if bound != "point" or e["order"] is not None or oe["value"] == 0.0:
                 bad("relative_to", "a ratio needs point values, no order, a non-zero other value")
@@ -351,7 +361,7 @@ def comparisons(scenarios: list[dict], results: dict[str, dict]) -> list[dict]:
         elif entry["relative_to"] is not None:
             other = by_name[entry["relative_to"]]
             row = compare_ratio(name, sc["reproduces"], key, entry, summary(name), other["name"],
-                                other["seed_values"][key], summary(other["name"]))
+                                ratio_other(entry, key, other), summary(other["name"]))
         else:
             over = {n.strip(): summary(n.strip()) for n in entry["over"].split(",") if n.strip()}
             row = compare(name, sc["reproduces"], key, entry, summary(name), over)

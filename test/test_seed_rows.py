@@ -80,7 +80,7 @@ def _ratio_rows():
 @pytest.mark.parametrize("sc, key, e", list(_ratio_rows()))
 def test_a_ratio_just_outside_its_tolerance_fails(sc, key, e):
     other = BY_NAME[e["relative_to"]]
-    oe = other["seed_values"][key]
+    oe = report.ratio_other(e, key, other)
     path = report.entry_path(key, e)
     seed_ratio = e["value"] / oe["value"]
     for ours, mark in ((seed_ratio, "✔"), (_outside(seed_ratio, e["rel_tol"], "point"), "✘")):
@@ -186,7 +186,7 @@ def _with_seed_values(values: dict, name="x") -> dict:
     ({"value": 1, "class": "identity", "model": "step.overshoot"}, "model"),
     ({"value": 1, "class": "prediction", "over": "nobody"}, "over"),
     ({"value": 1, "class": "prediction", "over": "x"}, "over"),
-    ({"value": 1, "class": "identity", "bound": "at_most"}, "class"),
+    ({"value": 1, "class": "misprint", "bound": "at_most"}, "class"),
     ({"value": 1, "class": "prediction", "relative_to": "nobody"}, "relative_to"),
     ({"value": 1, "class": "prediction", "ordinal": True}, "ordinal"),
     ({"value": 1, "class": "prediction", "order": "alone"}, "alone"),
@@ -289,3 +289,14 @@ def test_a_limit_the_readme_calls_not_reproduced_cannot_pass():
         row = report.compare("fig4_3b", "", "analysis.deadbeat_stability_limit", e,
                              _summary_with("analysis.deadbeat_stability_limit", ours))
         assert row["mark"] == mark, ours
+
+
+def test_every_figure_has_a_row_or_says_why_not():
+    """A scenario that is no variant has a seed row, or its no_seed_number says what the figure
+    shows instead of a number; the report lists those (and any without a reason, loudly)."""
+    bare = [sc["name"] for sc in ALL if not sc["seed_values"] and not sc["variant_of"]
+            and len(sc["no_seed_number"]) < 30]
+    assert bare == []
+    lines = report.no_number_lines([{**ALL[0], "seed_values": {}, "variant_of": "",
+                                     "no_seed_number": ""}])
+    assert "no row, and no reason given" in lines[-2]

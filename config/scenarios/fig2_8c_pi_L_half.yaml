@@ -11,3 +11,5 @@ controller: {type: pi, scale: {L_d: 0.5, L_q: 0.5}}
 references:
   i_q: [[0.0, 0.0], [0.002, 2.0]]
 metrics: {signal: i_q}
+seed_values:
+  step.settling_time: {value: 2.0, relative_to: "fig2_8a_pi_nominal", class: "prediction", note: "seed: the settling time doubled against the nominal Fig. 2.8 (a) (the ratio; the seed prints no settling times)"}

@@ -19,3 +19,5 @@ references:
   torque: [[0.0, 0.0], [0.002, 10.5]]
   i_d: [[0.0, 0.0], [0.002, -4.0]]
 metrics: {signal: torque}
+seed_values:
+  voltage.u_applied_max_V: {value: 215.0, bound: "at_least", class: "bound", note: "seed: u_Rq + ê_q at the maximum voltage during the transient (the step needs about 806 V); bound: the applied voltage reaches U_q = 215.6 V of the 220 V circle (215 V)"}

@@ -5,6 +5,7 @@ description: >
   The end point (1, sqrt(3)) A is rated torque of the model (1.67 N·m).
 reproduces: "Fig. 4.15 (d): SynRM, premagnetization and zero to maximum torque at 60°, 1000 rpm"
 seed_reports: "because of the strong saturation at rated current, the command voltage oscillates slightly"
+no_seed_number: "qualitative: as (c) at 1000 rpm; no number is printed"
 seed: 1
 T_s: 62.5e-6
 duration: 0.08

@@ -14,3 +14,5 @@ controller:
 references:
   i_q: [[0.0, 0.0], [0.002, 1.0]]
 metrics: {signal: i_q, oscillation: true, window: 0.001}
+seed_values:
+  step.rise_time: {value: 0.000125, bound: "at_most", class: "identity", note: "identity: with L̂ = L and R̂ = R the deadbeat law reaches the reference two sampling steps (2 T_s = 0.125 ms) after the step for any correct implementation of the two-step delay compensation"}

@@ -16,3 +16,5 @@ speed_control: {enabled: true, decimation: 8, tau_max: 10.5}
 references:
   speed_rpm: [[0.0, 0.0], [0.01, 1000.0], [0.15, 2000.0]]
 metrics: {signal: speed, t_step: 0.15}
+seed_values:
+  voltage.u_applied_max_V: {value: 280.0, bound: "at_most", class: "identity", note: "identity: the seed's 'high but feasible voltage peak': a constrained MPC keeps the voltage within its 280 V circle by construction"}

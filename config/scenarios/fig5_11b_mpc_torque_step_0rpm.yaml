@@ -13,4 +13,6 @@ load: {mode: speed, speed_rpm: 0}
 controller: {type: mpc, mpc: {solver: daqp}}
 references:
   torque: [[0.0, 0.0], [0.005, 10.0]]
-metrics: {signal: torque}
+metrics: {signal: torque, field_weakening: true}
+seed_values:
+  field_weakening.depth_A: {value: 0.1, bound: "at_most", class: "bound", note: "seed: the i_q step does not affect i_d at 0 rpm (no dip; bound 0.1 A, the metric's threshold)"}

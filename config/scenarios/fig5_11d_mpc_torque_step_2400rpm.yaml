@@ -13,4 +13,8 @@ load: {mode: speed, speed_rpm: 2400}
 controller: {type: mpc, mpc: {solver: daqp}}
 references:
   torque: [[0.0, 0.0], [0.005, 10.0]]
-metrics: {signal: torque}
+metrics: {signal: torque, field_weakening: true}
+seed_values:
+  field_weakening.depth_A: {value: 0.5, bound: "at_least", class: "bound", note: "seed: i_sd is reduced during the torque transient (dynamic field weakening; the seed gives no depth: bound 0.5 A below its final value)"}
+  voltage.u_applied_max_V: {value: 277.2, bound: "at_least", class: "bound", note: "seed: the voltage constraint is active (the most constraints of all cases): the applied voltage reaches 99 % of the assumed 280 V limit"}
+  step.rise_time: {value: 0.002, bound: "at_most", class: "bound", note: "seed: with the field weakening the reference torque is reached within the prediction horizon of 2 ms (without it, it would not be)"}

@@ -16,3 +16,5 @@ controller:
 references:
   torque: [[0.0, 0.0], [0.001, 10.0]]
 metrics: {signal: torque}
+seed_values:
+  step.rise_time: {value: 2, ordinal: true, order: "Fig. 5.9: rise time over the degree n (the seed's LP)", class: "prediction", note: "seed: n = 3 slower (rank 2 of 2)"}

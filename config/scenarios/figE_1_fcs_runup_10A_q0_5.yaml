@@ -9,6 +9,7 @@ description: >
   run-up 0 -> 3000 rpm with the current (torque) limit 10 A.
 reproduces: "Fig. E.1: FCS run-up 0 -> 3000 rpm, current limit 10 A, q = 0.5"
 seed_reports: "at 10 A the three q behave alike, not much difference"
+no_seed_number: "qualitative: at 10 A the three q behave alike; no spectrum value is printed"
 seed: 1
 T_s: 30.769e-6
 duration: 0.08

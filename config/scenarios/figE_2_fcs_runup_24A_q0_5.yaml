@@ -9,6 +9,7 @@ description: >
   run-up 0 -> 3000 rpm with the current (torque) limit 24 A.
 reproduces: "Fig. E.2: FCS run-up 0 -> 3000 rpm, current limit 24 A, q = 0.5"
 seed_reports: "at 24 A a ripple peak at 6-7 kHz in the i_q spectrum, which disappears at q = 0.2; step response unchanged"
+no_seed_number: "qualitative: at q = 0.5 the 6-7 kHz peak changes little (the number is the q = 1 peak, figE_2_fcs_runup_24A_q1_0)"
 seed: 1
 T_s: 30.769e-6
 duration: 0.04

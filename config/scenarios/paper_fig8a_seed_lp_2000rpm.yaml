@@ -4,6 +4,7 @@ description: >
   imposed at 2000 rpm, solver seed_lp, voltage circle 280 V (assumption, see fig5_11*).
 reproduces: "EPE paper Fig. 8 (a): torque step at 2000 rpm, solver seed_lp"
 seed_reports: "(a) 2000 rpm: no real difference between QP and LP; (b) 2400 rpm: with QP the dynamic field weakening is much more intense and of longer duration"
+no_seed_number: "qualitative: at 2000 rpm 'no real difference' between QP and LP (paper Fig. 8 a); no number is printed"
 seed: 1
 T_s: 125.0e-6
 duration: 0.015

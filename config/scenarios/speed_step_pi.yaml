@@ -5,6 +5,7 @@ description: >
   give the bench inertia), speed step 0 -> 500 rpm at 2 ms, torque limited to the rated 10.5 N·m.
 reproduces: "Fig. 5.8 cascade structure (speed PI over the current loop), with the PI current controller"
 seed_reports: "no figure with PI current control; the seed's speed steps (Fig. 5.11) use the MPC (later issue)"
+no_seed_number: "not a seed figure: a PI current loop under a speed PI, which the seed never shows (its speed steps, Fig. 5.11 a, use the MPC)"
 seed: 1
 T_s: 62.5e-6
 duration: 0.05
