@@ -39,6 +39,7 @@ import json
 import math
 import os
 import re
+import sys
 import time
 import traceback
 from pathlib import Path
@@ -733,9 +734,14 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     try:
         block = readme_block(json.loads(a.report_json.read_text()))
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+        print(f"drive_ros.report: {a.report_json}: not a full report's report.json "
+              f"({type(exc).__name__}: {exc})", file=sys.stderr)
+        return 2
+    try:
         text = readme_with(a.readme.read_text(), block)
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        print(f"drive_ros.report: {exc}")
+    except (OSError, ValueError) as exc:
+        print(f"drive_ros.report: {a.readme}: {exc}", file=sys.stderr)
         return 2
     a.readme.write_text(text)
     return 0

@@ -598,3 +598,21 @@ def test_interface_and_signals():
     assert ctrl2.observer.psi_r_ab == pytest.approx(obs.psi_r_ab, abs=1e-15)
     assert ctrl2.observer.i_s_ab_est == pytest.approx(obs.i_s_ab_est, abs=1e-15)
     assert ctrl2.signals()["psi_r_ab_est"] == pytest.approx(obs.psi_r_ab, abs=1e-15)
+
+
+def test_i_sq_limit_clips_the_torque_conversion_only_when_set():
+    """controller.im.i_sq_limit (Fig. 6.9, the seed's bench limits both axes): i*_sq from τ* by
+    (2.27) is clipped to ±limit; unset, the same τ* gives the unclipped i*_sq."""
+    refs = {}
+    for limit in (None, 3.0):
+        ctrl = IMFieldOrientedController(TABLE_B2, T_S, U_LIMIT, psi_r_ab0=(PSI_RATED, 0.0),
+                                         i_sq_limit=limit)
+        for tau in (20.0, -20.0):
+            ctrl.reset()
+            ctrl.step((0.0, 0.0), 0.0, 0.0, psi_r_ref=PSI_RATED, tau_ref=tau)
+            refs[limit, tau] = ctrl.signals()["i_s_dq_ref"][1]
+    assert abs(refs[None, 20.0]) > 3.0 and refs[None, -20.0] == -refs[None, 20.0]
+    assert (refs[3.0, 20.0], refs[3.0, -20.0]) == (3.0, -3.0)
+    for bad in (0.0, -1.0, math.inf, math.nan):
+        with pytest.raises(ValueError, match="i_sq_limit"):
+            IMFieldOrientedController(TABLE_B2, T_S, U_LIMIT, i_sq_limit=bad)

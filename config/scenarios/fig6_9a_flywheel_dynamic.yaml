@@ -8,7 +8,7 @@ description: >
   symmetric optimum K_p = Θ/(2 T_σ), T_i = 4 T_σ on the whole lag between τ* and the speed:
   T_σ = 1 ms (speed sampling) + 0.5 ms (current loop) + 1/λ = 5 ms (the optimizer's torque
   transient (6.23)), i.e. K_p = 3.385 N·m·s/rad, T_i = 26 ms (without the 5 ms the loop
-  limit-cycles at 40 Hz between the ±12 N·m limits); torque limit 12 N·m; dynamic flux
+  limit-cycles at 40 Hz between the ±12 N·m limits); torque limit 12 N·m; both current axes limited to ±7 A as on the seed's bench (i_sd by the flux controller, i_sq after the torque conversion (2.27)); dynamic flux
   (start at the 0.2 Vs lower limit), deadbeat flux and
   current control q = 0.5, 8 kHz, saturating Table B.2 machine. Sweep d with
   `drive-ros sweep fig6_9a_flywheel_dynamic --grid references.positioning.d=0,0.3,0.6`.
@@ -28,6 +28,7 @@ controller:
   deadbeat: {q: 0.5, T_LP: null}
   im:
     i_sd_limit: [-7.0, 7.0]
+    i_sq_limit: 7.0
     optimizer: {mode: dynamic, lam: 200.0}
 references:
   positioning: {revolutions: 41.6, time: 2.5, t0: 0.1, d: 0.3}

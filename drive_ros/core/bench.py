@@ -655,7 +655,7 @@ def _im_controller(sc: dict, p: IMParams, u_max: float):
         flux_control=im["flux_control"], i_sd_limit=tuple(im["i_sd_limit"]),
         flux_delay_compensation=im["flux_delay_compensation"], estimator=db["estimator"],
         delay_compensation=db["delay_compensation"], governor=db["governor"],
-        current_params=current, **common)
+        current_params=current, i_sq_limit=im["i_sq_limit"], **common)
 
 
 def synrm_current_for_torque(p: PMSMParams, tau: float,

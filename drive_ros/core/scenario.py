@@ -562,6 +562,9 @@ SCHEMA: dict[str, Any] = {
                               "only, else i_sd from references.i_d"),
             "i_sd_limit": F("floats2", [0.0, 7.0], lo=-1e4, hi=1e4, unit="A",
                             doc="[min, max] of i_sd from the flux controller"),
+            "i_sq_limit": _pos(None, "A", "|i_sq| limit after the torque conversion (deadbeat; "
+                               "the seed's bench limits both axes, Fig. 6.9)", optional=True,
+                               none="unlimited", lo=AMP, hi=1e4),
             "flux_delay_compensation": F("bool", True, doc="false: literal (4.13)/(4.14)"),
             "observer_psi_r0": F("float", None, lo=0.0, hi=100.0, optional=True, unit="Vs",
                                  doc="observer's rotor flux at t = 0, along α",

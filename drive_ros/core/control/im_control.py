@@ -357,6 +357,9 @@ class IMFieldOrientedController:
         i*_sd limit of the flux controller (A), ``I`` for ``[-I, I]`` or ``(lo, hi)``; default
         ``(0, 7)``, the rated peak current of Table B.2 (flux decreases then with the rotor time
         constant).
+    i_sq_limit : float or None
+        |i*_sq| limit (A) after the torque conversion (2.27), as the seed's bench limits both
+        current axes (Fig. 6.9); None: unlimited.
     flux_T_LP, flux_estimator, flux_delay_compensation
         :class:`IMDeadbeatFluxController` options.
     estimator, delay_compensation, governor
@@ -382,8 +385,11 @@ class IMFieldOrientedController:
                  flux_estimator: bool = True, flux_delay_compensation: bool = True,
                  estimator: bool = True, delay_compensation: bool = True, governor: bool = True,
                  angle_advance: float = 1.5, psi_min: float = 0.05, psi_r_ab0=(0.0, 0.0),
-                 current_params=None):
+                 current_params=None, i_sq_limit=None):
         self.consts = c = im_constants(params)
+        if i_sq_limit is not None and not (math.isfinite(i_sq_limit) and i_sq_limit > 0.0):
+            raise ValueError(f"i_sq_limit: need a finite I > 0 (A) or None, got {i_sq_limit!r}")
+        self.i_sq_limit = None if i_sq_limit is None else float(i_sq_limit)
         self.T_s = float(T_s)
         self.observer = RotorFluxObserver(params, T_s, xi=xi, psi_r_ab0=psi_r_ab0)
         self.current = IMDeadbeatCurrentController(current_params or params, T_s, u_limit, q=q,
@@ -459,6 +465,8 @@ class IMFieldOrientedController:
         cc.set_flux(psi_rd)
         # 3. references (Ψ_rd floored in the torque conversion)
         r_q = _i_sq_ref(c, tau_ref, i_sq_ref, cc.psi_rd)
+        if self.i_sq_limit is not None:
+            r_q = _clip(r_q, -self.i_sq_limit, self.i_sq_limit)
         cc.output(i_dq, (0.0, r_q), w_el)       # state-free; for i[k+1|k] (2.29), step 2 of it
         i_pred = cc.signals()["i_pred"]
         if self.flux_control:
