@@ -9,6 +9,7 @@ What the reproduction report puts next to the seed's analytical numbers (``metri
   for the scenario's q, estimator and T_LP, and without the estimator (the seed's "Δ = 1/q");
 - PMSM losses (5.1), (5.2) at the rated point with i_d = 0, and the loss reduction by the
   optimal i_d (F.6) at the scenario's final speed and torque reference;
+- MPC: the interlay constant Δ(N) of Appendix F.3 for the degrees of the seed's table;
 - induction machine (chapter 6, controller's linear Table B.2 model): the optimal flux (6.12) at
   the scenario's final torque reference and speed, the NR instant √(k3/k1) of (6.30) and the
   efficiencies of Fig. 6.1 (10 % rated torque, rated speed, rated and optimal flux).
@@ -33,6 +34,9 @@ __all__ = ["analysis_summary", "pi_overshoot_pct", "PLANT"]
 
 PLANT = "exact"  # the plant discretization of the values without suffix (the bench's)
 _STEP_SAMPLES = 4000
+
+
+INTERLAY_N = (2, 3, 4, 10, 20)  # the degrees of the seed's Δ(N) table (Appendix F.3)
 
 
 def pi_overshoot_pct(T_s: float, R: float, L: float, L_hat: float, two_dof: bool = False,
@@ -119,6 +123,10 @@ def analysis_summary(sc: dict) -> dict:
                     **args)
             out["deadbeat_stability_limit_no_estimator"] = deadbeat_loop.stability_limit(
                 "L_hat_over_L", estimator=False, plant=PLANT, **args)
+    elif kind == "mpc":  # the seed's interlay table (Appendix F.3) for the degrees it prints
+        from drive_ros.core.mpc.ritz import interlay_delta
+
+        out.update({f"mpc_interlay_delta_N{N}": interlay_delta(N) for N in INTERLAY_N})
     lc = loss_components(p, 0.0, p.i_q_for_torque(p.tau_rated), p.omega_rated)
     out["rated_copper_loss_W"] = lc.copper
     out["rated_hysteresis_loss_W"] = lc.hysteresis
