@@ -655,6 +655,29 @@ def no_number_lines(scenarios: list[dict]) -> list[str]:
             *lines, ""]
 
 
+def seed_figures() -> dict[str, str]:
+    """``config/seed_figures.yaml``: the seed's figures with numbers but no scenario -> why
+    there is no row (ScenarioError if it is not a mapping of non-empty texts)."""
+    f = paths.config_dir() / "seed_figures.yaml"
+    try:
+        data = yaml.safe_load(f.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise scenario_mod.ScenarioError(str(f), f"unreadable: {exc}") from None
+    if not isinstance(data, dict) or not all(isinstance(k, str) and isinstance(v, str) and
+                                             v.strip() for k, v in data.items()):
+        raise scenario_mod.ScenarioError(str(f), "expected a mapping of figure -> reason")
+    return data
+
+
+def no_scenario_lines(figures: dict[str, str]) -> list[str]:
+    """The seed's figures without a scenario, and why they have no row."""
+    if not figures:
+        return []
+    return ["### Seed numbers without a scenario", "",
+            "Figures, tables and equations of the seeds that have no scenario, and why.", "",
+            *(f"- {_cell(k)}: {_cell(v)}" for k, v in figures.items()), ""]
+
+
 def markdown(scenarios: list[dict], results: dict[str, dict], rows: list[dict],
              meta: dict) -> str:
     lines = [
@@ -680,6 +703,7 @@ def markdown(scenarios: list[dict], results: dict[str, dict], rows: list[dict],
         lines += _table(rows, cls)
     lines += _variant_table(scenarios, rows)
     lines += no_number_lines(scenarios)
+    lines += no_scenario_lines(seed_figures())
     lines += ["## Figures", ""]
     for sc in scenarios:
         res = results.get(sc["name"], {})

@@ -300,3 +300,13 @@ def test_every_figure_has_a_row_or_says_why_not():
     lines = report.no_number_lines([{**ALL[0], "seed_values": {}, "variant_of": "",
                                      "no_seed_number": ""}])
     assert "no row, and no reason given" in lines[-2]
+
+
+def test_figures_without_a_scenario_say_why_and_reach_the_report():
+    figures = report.seed_figures()
+    assert {"Tables 5.1, 5.2 (dissertation), Table I (paper)", "Fig. E.3", "(F.6), (F.8)"} \
+        <= set(figures)
+    assert all(len(why) > 60 for why in figures.values())
+    lines = report.no_scenario_lines(figures)
+    assert lines[0] == "### Seed numbers without a scenario"
+    assert sum(line.startswith("- ") for line in lines) == len(figures)
