@@ -733,7 +733,8 @@ def readme_block(report: dict) -> str:
              "|---|---|---|---|---|---|---|"]
     for cls in CLASSES:
         for r in (r for r in rows if r["class"] == cls):
-            lines.append(f"| {_cell(_figures(r))} | {_names(r)} | `{r['quantity']}` | "
+            figure = r["group"] if r["check"] == "order" else _figures(r)
+            lines.append(f"| {_cell(figure)} | {_names(r)} | `{r['quantity']}` | "
                          f"{cls.replace('_', ' ')} | {_cell(_seed(r))} | "
                          f"{_cell(_ours_side(r))} | {r['mark']} |")
     return "\n".join(lines + ["", README_END])
