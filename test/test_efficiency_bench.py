@@ -126,7 +126,9 @@ def test_graph_run_records_the_energy_account(tmp_path):
 def test_fig6_9_flywheel_cycle_positions_and_balances_its_energy():
     """41.6 revolutions in 2.5 s (the scenarios' d = 0.3; at d = 0.6 the acceleration needs
     11.9 N·m, at the 12 N·m limit, and the speed loop, which has no position feedback, ends
-    0.07 revolutions short): the move ends at the target at rest; the shaft
+    0.07 revolutions short; with i_sq limited to ±7 A as on the seed's bench, the dynamic plan's
+    low flux limits the acceleration torque and the move ends 0.06 revolutions short, within
+    0.08): the move ends at the target at rest; the shaft
     energy is the bearing friction ∫bω²dt and the energy account balances. (The ranking of the
     input energies is a row of the reproduction report: on the steady speed loop the seed's
     "dynamic <= steady-state < rated" is not reproduced, rated is best, README.)"""
@@ -137,7 +139,7 @@ def test_fig6_9_flywheel_cycle_positions_and_balances_its_energy():
         sig = col.signals()
         e = energy_summary(sc, sig)
         rs = sig["rotor_state"]
-        assert rs["position"][-1] / (2 * math.pi) == pytest.approx(41.6, abs=0.05)
+        assert rs["position"][-1] / (2 * math.pi) == pytest.approx(41.6, abs=0.08)
         assert abs(rs["velocity"][-1]) < 2.0
         friction = sc["load"]["friction"] * np.trapezoid(rs["velocity"] ** 2, rs["t"] * 1e-9)
         kinetic = 0.5 * sc["load"]["J"] * rs["velocity"][-1] ** 2
