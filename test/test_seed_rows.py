@@ -261,6 +261,10 @@ def test_a_selection_gets_the_scenarios_its_rows_need():
         == ["fig4_4_conv_2000rpm_harmonics", "fig4_4_conv_2000rpm_harmonics_dead_time"]
     assert [f.stem for f in report.select(SCENARIOS, "fig2_8b")] == [
         "fig2_8b_pi_L_double", "fig2_8b_pi_L_double_meas_filter"]
+    # a row's over range: the scenarios that move the assumed parameter come along
+    assert [f.stem for f in report.select(SCENARIOS, "figE_2_*_q1_0")] == [
+        "figE_2_fcs_runup_24A_q1_0", "figE_2_fcs_runup_24A_q1_0_knee_0_30",
+        "figE_2_fcs_runup_24A_q1_0_knee_0_40"]
 
 
 def test_headline_counts_predictions_and_never_calibrated_rows():
