@@ -45,14 +45,24 @@ def _single_rows():
             yield pytest.param(sc, key, e, id=f"{sc['name']}:{key}")
 
 
+def _over(e: dict, path: str, value: float) -> dict:
+    """Summaries of the entry's ``over`` scenarios, each with ``value`` at ``path``."""
+    return {n.strip(): _summary_with(path, value) for n in e["over"].split(",") if n.strip()}
+
+
 @pytest.mark.parametrize("sc, key, e", list(_single_rows()))
 def test_a_value_just_outside_the_tolerance_is_marked_a_failure(sc, key, e):
     path, ref, tol = report.entry_path(key, e), float(e["value"]), e["rel_tol"]
-    inside = report.compare(sc["name"], "", key, e, _summary_with(path, ref))
+    outside = _outside(ref, tol, e["bound"])
+    inside = report.compare(sc["name"], "", key, e, _summary_with(path, ref), _over(e, path, ref))
     assert inside["mark"] == "✔"
-    row = report.compare(sc["name"], "", key, e, _summary_with(path, _outside(ref, tol,
-                                                                           e["bound"])))
+    row = report.compare(sc["name"], "", key, e, _summary_with(path, outside),
+                         _over(e, path, ref))
     assert row["mark"] == "✘" and row["within"] is False
+    for name in _over(e, path, ref):  # one run of the assumption's range outside: ✘ too
+        over = {**_over(e, path, ref), name: _summary_with(path, outside)}
+        row = report.compare(sc["name"], "", key, e, _summary_with(path, ref), over)
+        assert row["mark"] == "✘" and row["range"] == tuple(sorted((ref, outside)))
     if e["model"]:  # the second mark, ours against the seed's own equations, can fail as well
         model = 2.0 * ref + 1.0
         summary = _summary_with(e["model"], model, _summary_with(path, model))
@@ -70,7 +80,7 @@ def _ratio_rows():
 @pytest.mark.parametrize("sc, key, e", list(_ratio_rows()))
 def test_a_ratio_just_outside_its_tolerance_fails(sc, key, e):
     other = BY_NAME[e["relative_to"]]
-    oe = other["seed_values"][key]
+    oe = report.ratio_other(e, key, other)
     path = report.entry_path(key, e)
     seed_ratio = e["value"] / oe["value"]
     for ours, mark in ((seed_ratio, "✔"), (_outside(seed_ratio, e["rel_tol"], "point"), "✘")):
@@ -131,7 +141,35 @@ def test_classes_carry_what_they_need():
             assert e["bound"] in ("at_least", "at_most")
         if e["class"] == "prediction":
             assert e["bound"] == "point" and not e["calibrated"]
+        if e["class"] in ("closed_form", "identity"):   # the note says why it is in its class
+            assert e["note"].startswith(e["class"].replace("_", " ")), (sc["name"], key)
     assert all(v >= 3 for v in n.values()), n
+
+
+# fitted on one figure, inherited by others: every row of a scenario that uses the fit is
+# calibrated and names the scenario it was fitted on (the issue's "calibration is inherited")
+INHERITED = {
+    "fig2_8d_pi_2000rpm_harmonics": ("psi_q: 0.00133", "ripple"),
+    "fig4_17a_im_pi_1500rpm_harmonics": ("psi_q: 0.0141", "ripple"),
+    "fig6_5c_im_rated_torque_step_1_0Nm": ("duration: 0.3", "energy"),
+    "fig6_9c_flywheel_rated": ("friction: 0.0037", "energy"),
+    "fig4_16a_im_conv_torque_step_0rpm": ("sigma_Ls_scale: 2", "oscillation"),
+}
+
+
+@pytest.mark.parametrize("fit", sorted(INHERITED))
+def test_a_row_that_uses_a_fit_is_calibrated_and_names_it(fit):
+    marker, metric = INHERITED[fit]
+    users = [f for f in SCENARIOS.glob("*.yaml") if marker in f.read_text()]
+    assert len(users) >= 2, fit
+    for f in users:
+        sc = BY_NAME[yaml.safe_load(f.read_text())["name"]]
+        for key, e in sc["seed_values"].items():
+            if not report.entry_path(key, e).startswith(metric) or e["class"] == "identity":
+                continue
+            assert e["class"] == "calibrated", (sc["name"], key)
+            assert fit in e["calibrated"] or fit in (sc["name"], sc["variant_of"]), \
+                (sc["name"], key)
 
 
 def _with_seed_values(values: dict, name="x") -> dict:
@@ -145,7 +183,10 @@ def _with_seed_values(values: dict, name="x") -> dict:
     ({"value": 1, "class": "bound"}, "class"),
     ({"value": 1, "class": "calibrated"}, "calibrated"),
     ({"value": 1, "class": "prediction", "calibrated": "L_q"}, "calibrated"),
-    ({"value": 1, "class": "prediction", "model": "step.overshoot"}, "model"),
+    ({"value": 1, "class": "identity", "model": "step.overshoot"}, "model"),
+    ({"value": 1, "class": "prediction", "over": "nobody"}, "over"),
+    ({"value": 1, "class": "prediction", "over": "x"}, "over"),
+    ({"value": 1, "class": "misprint", "bound": "at_most"}, "class"),
     ({"value": 1, "class": "prediction", "relative_to": "nobody"}, "relative_to"),
     ({"value": 1, "class": "prediction", "ordinal": True}, "ordinal"),
     ({"value": 1, "class": "prediction", "order": "alone"}, "alone"),
@@ -174,6 +215,8 @@ README_DISAGREEMENTS = [
     ("fig2_8a_pi_nominal", "step.overshoot"),                        # 40.4 % vs 31 %
     ("fig2_8b_pi_L_double", "analysis.pi_stability_limit"),          # 2.7 L vs 3.52 L
     ("fig4_3b_conv_L_1_7_fast_est", "oscillation.decay"),            # undamped vs decaying
+    ("fig4_3b_conv_L_1_7_fast_est", "analysis.deadbeat_stability_limit"),  # 1.7 L vs 1.76 L
+    ("figE_2_fcs_runup_24A_q1_0", "spectrum.peak_Hz"),               # 5.6-7.7 kHz over the knee
     ("fig4_10b_mixed_L_1_7_fast_est", "analysis.deadbeat_stability_limit"),  # 3 L vs 2.08 L
     ("fig4_4_conv_2000rpm_harmonics", "ripple.i_q_rms_A"),           # 50 vs 66 mA
     ("fig4_11a_mixed_2000rpm_fast_est", "ripple.i_q_rms_A"),         # 50 vs 85 mA
@@ -192,8 +235,14 @@ README_DISAGREEMENTS = [
 
 @pytest.mark.parametrize("name, key", README_DISAGREEMENTS)
 def test_every_disagreement_of_the_readme_has_a_row(name, key):
+    """A disagreement is a prediction, closed form, bound or misprint; calibrated only where the
+    calibration is inherited from another figure's scenario (named), never fitted on this one."""
     e = BY_NAME[name]["seed_values"][key]
-    assert e["class"] in ("prediction", "bound", "misprint"), "a disagreement is no calibration"
+    if e["class"] == "calibrated":
+        others = {n for n in BY_NAME if n in e["calibrated"] and n != name}
+        assert others, "a disagreement is no calibration on its own figure"
+    else:
+        assert e["class"] in ("prediction", "closed_form", "bound", "misprint")
 
 
 def test_a_selection_gets_the_scenarios_its_rows_need():
@@ -212,15 +261,72 @@ def test_a_selection_gets_the_scenarios_its_rows_need():
         == ["fig4_4_conv_2000rpm_harmonics", "fig4_4_conv_2000rpm_harmonics_dead_time"]
     assert [f.stem for f in report.select(SCENARIOS, "fig2_8b")] == [
         "fig2_8b_pi_L_double", "fig2_8b_pi_L_double_meas_filter"]
+    # a row's over range: the scenarios that move the assumed parameter come along
+    assert [f.stem for f in report.select(SCENARIOS, "figE_2_*_q1_0")] == [
+        "figE_2_fcs_runup_24A_q1_0", "figE_2_fcs_runup_24A_q1_0_knee_0_30",
+        "figE_2_fcs_runup_24A_q1_0_knee_0_40"]
 
 
 def test_headline_counts_predictions_and_never_calibrated_rows():
     rows = [{"class": c, "within": w, "variant_of": v, "model_within": m}
             for c, w, v, m in (("prediction", True, "", None), ("prediction", False, "", None),
                                ("prediction", True, "base", None), ("calibrated", True, "", None),
-                               ("bound", True, "", None), ("misprint", False, "", True))]
+                               ("bound", True, "", None), ("misprint", False, "", True),
+                               ("closed_form", True, "", None), ("identity", True, "", None),
+                               ("identity", True, "", None))]
     h = report.headline(copy.deepcopy(rows))
     assert h["prediction"] == {"total": 2, "within": 1}          # the variant is not counted
     assert h["calibrated"]["total"] == 1 and h["bound"]["total"] == 1
+    assert h["closed_form"] == {"total": 1, "within": 1}
+    assert h["identity"] == {"total": 2, "within": 2}
     assert h["misprint"]["with_model"] == 1 and h["misprint"]["ours_as_model"] == 1
-    assert "predictions reproduced 1 of 2" in report.headline_text(h)
+    text = report.headline_text(h)
+    assert text.startswith("emulation predictions reproduced 1 of 2;")
+    assert "closed-form checks agree 1 of 1" in text and "identities 2 (true by" in text
+
+
+def test_a_limit_the_readme_calls_not_reproduced_cannot_pass():
+    """Fig. 4.3 (b): the closed-form limit 1.76 L passed the old ±10 % band around 1.7 L; the
+    figure's question (undamped at 1.7 L) needs the limit at or below 1.7 L."""
+    e = BY_NAME["fig4_3b_conv_L_1_7_fast_est"]["seed_values"]["analysis.deadbeat_stability_limit"]
+    for ours, mark in ((1.76, "✘"), (1.7, "✔"), (1.69, "✔")):
+        row = report.compare("fig4_3b", "", "analysis.deadbeat_stability_limit", e,
+                             _summary_with("analysis.deadbeat_stability_limit", ours))
+        assert row["mark"] == mark, ours
+
+
+def test_every_figure_has_a_row_or_says_why_not():
+    """A scenario that is no variant has a seed row, or its no_seed_number says what the figure
+    shows instead of a number; the report lists those (and any without a reason, loudly)."""
+    bare = [sc["name"] for sc in ALL if not sc["seed_values"] and not sc["variant_of"]
+            and len(sc["no_seed_number"]) < 30]
+    assert bare == []
+    lines = report.no_number_lines([{**ALL[0], "seed_values": {}, "variant_of": "",
+                                     "no_seed_number": ""}])
+    assert "no row, and no reason given" in lines[-2]
+
+
+def test_figures_without_a_scenario_say_why_and_reach_the_report():
+    figures = report.seed_figures()
+    assert {"Tables 5.1, 5.2 (dissertation), Table I (paper)", "Fig. E.3", "(F.6), (F.8)"} \
+        <= set(figures)
+    assert all(len(why) > 60 for why in figures.values())
+    lines = report.no_scenario_lines(figures)
+    assert lines[0] == "### Seed numbers without a scenario"
+    assert sum(line.startswith("- ") for line in lines) == len(figures)
+
+
+@pytest.mark.parametrize("name", ["fig6_9a_flywheel_dynamic", "fig6_9b_flywheel_steady_state",
+                                  "fig6_9c_flywheel_rated"])
+def test_fig6_9_limits_both_current_axes_and_keeps_the_unlimited_case_as_a_variant(name):
+    """As the seed's bench (SEED_NOTES): i_sd and i_sq within ±7 A; the `_iq_unlimited`
+    variant is the same scenario with only i_sq unlimited (and its own rows)."""
+    base, var = BY_NAME[name], BY_NAME[f"{name}_iq_unlimited"]
+    im = base["controller"]["im"]
+    assert im["i_sq_limit"] == 7.0 and tuple(im["i_sd_limit"]) == (-7.0, 7.0)
+    assert BY_NAME[f"{name}_iron_loss"]["controller"]["im"]["i_sq_limit"] == 7.0
+    assert var["variant_of"] == name and var["controller"]["im"]["i_sq_limit"] is None
+    same = ("name", "description", "variant_of", "seed_values", "controller")
+    assert {k: v for k, v in var.items() if k not in same} == \
+        {k: v for k, v in base.items() if k not in same}
+    assert {**var["controller"]["im"], "i_sq_limit": 7.0} == im
