@@ -100,7 +100,9 @@ def test_a_forged_config_error_is_dropped_before_and_after_arming(tmp_path, mome
     assert summary["foreign_messages"].get("run_end", 0) >= 3, summary["foreign_messages"]
     assert "foreign message on run_end from participant" in run.stderr
     if moment == "before":
-        assert "(node /visitor)" in run.stderr  # the marker's sender, named
+        # the sender's node name, when the graph has it already: a transient-local marker can
+        # arrive with the match, before the visitor's node names (ros_discovery_info) do
+        assert "(node /visitor)" in run.stderr or "(node not in the graph yet)" in run.stderr
         run_cli("run", "demo", "--out", tmp_path / "ip", *ARGS, "--in-process")
         assert _messages(out / "bag") == _messages(tmp_path / "ip" / "bag")
 
@@ -117,11 +119,14 @@ def test_a_forged_config_error_that_ends_the_run_names_the_foreign_participant(t
     try:
         visitor = _visitor(dict(os.environ, **env), "plant", "before")
         me = visitor.stdout.readline().strip()
-        run = Run(out, *ARGS, "--domain-id", lease.domain, env=env)
+        # the run arms only once every node has the marker (the visitor then offers torque_ref)
+        run = Run(out, *ARGS, "--wait-for-publishers", "1", "--domain-id", lease.domain,
+                  env=env)
         code = run.finish()
-        visitor.communicate(input="", timeout=60)
     finally:
         lease.release()
+        visitor.kill()  # it may still wait for four readers of a run that has ended
+        visitor.communicate(timeout=60)
     summary = json.loads((out / "summary.json").read_text())
     if code == 0:
         assert summary["fault"] is None and summary["foreign_messages"].get("run_end", 0) > 0

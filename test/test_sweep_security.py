@@ -57,6 +57,15 @@ def _listening(pids) -> set[int]:
     return ports
 
 
+def _cmdline(p: psutil.Process) -> list[str]:
+    """The command line of a child, none for one that has exited meanwhile (a zombie of an
+    earlier test's subprocess, not yet reaped)."""
+    try:
+        return p.cmdline()
+    except (psutil.ZombieProcess, psutil.NoSuchProcess):
+        return []
+
+
 def test_the_embedded_cluster_runs_no_task_of_another_process(tmp_path):
     with Engine(2, None, ("drive_ros.sweep",)) as engine:
         scheduler = engine.cluster.scheduler_address
@@ -66,7 +75,7 @@ def test_the_embedded_cluster_runs_no_task_of_another_process(tmp_path):
                 *(d["services"]["dashboard"] for d in workers.values())]
         # every port the worker processes listen on is one attacked here
         pids = [p.pid for p in psutil.Process().children(recursive=True)
-                if "spawn_main" in " ".join(p.cmdline())]
+                if "spawn_main" in " ".join(_cmdline(p))]
         assert len(pids) == 2 and scheduler.startswith("tls://127.0.0.1:")
         ports = {int(a.rsplit(":", 1)[1]) for a in servers} | set(http)
         assert _listening(pids) <= ports
