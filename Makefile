@@ -1,4 +1,5 @@
-# Two entry points (README): `make demo` and `make test`. Each bootstraps .venv when missing.
+# Two entry points (README): `make demo` and `make test`; `make lint` runs ruff alone (.ci/run
+# does it before the tests). Each bootstraps .venv when missing.
 PY ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
@@ -7,7 +8,7 @@ STAMP := $(VENV)/.installed
 # upstream packages in the workplace's shared tools; skipped when a `ros2` is on PATH already.
 ROS2CLI ?= $(firstword $(wildcard $(DRIVE_ROS_ROS2CLI) ../shared/tools/ros2cli /work/shared/tools/ros2cli))
 
-.PHONY: demo test bench clean
+.PHONY: demo test lint bench clean
 
 $(STAMP): requirements.txt requirements-test.txt setup.py
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -23,6 +24,9 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q test
+
+lint: $(STAMP)
+	$(BIN)/ruff check
 
 bench: $(STAMP)
 	$(BIN)/python -m drive_ros.benchmark --controllers --plants --sweeps
