@@ -13,7 +13,7 @@ from scipy.integrate import solve_ivp
 from drive_ros.core import scenario
 from drive_ros.core.bench import PlantStage
 from drive_ros.core.inverter import CarrierPWM
-from drive_ros.core.mechanics import ImposedSpeed, InertiaLoad
+from drive_ros.core.mechanics import ImposedSpeed
 from drive_ros.core.params import FluxHarmonic, PMSMParams
 from drive_ros.core.pmsm import PMSMPlant
 from drive_ros.core.profiles import Profile

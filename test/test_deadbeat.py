@@ -69,17 +69,17 @@ def simulate(ctrl, n, ref, kind="exact", omega=0.0, psi=0.0, u_dist=(0.0, 0.0), 
     A, B, c = plant(kind, omega, psi, **plant_kw)
     d = B @ np.asarray(u_dist, dtype=float)
     i, u = np.zeros(2), np.zeros(2)
-    I, U = np.empty((n, 2)), np.zeros((n + 1, 2))
+    i_hist, U = np.empty((n, 2)), np.zeros((n + 1, 2))
     sig = {key: np.empty((n, 2)) for key in DeadbeatController.SIGNALS}
     for k in range(n):
-        I[k] = i
+        i_hist[k] = i
         u_next = ctrl.step(i, ref(k), omega)
         U[k + 1] = u_next
         for key, v in ctrl.signals().items():
             sig[key][k] = v
         i = A @ i + B @ u + c - d
         u = u_next
-    return I, U, sig
+    return i_hist, U, sig
 
 
 def step_ref(i_d=0.0, i_q=1.0, k0=K0):

@@ -196,9 +196,9 @@ def test_mpc_trajectories_stay_within_continuous_constraints():
                 if not ok:
                     continue
                 solved += 1
-                I, U = pr.trajectory(x, i0, w, t)
-                worst_i = max(worst_i, I[:, 0].max(), pr.i_d_bounds[0] - I[:, 0].min(),
-                              np.abs(I[:, 1]).max() - pr.i_max)
+                i_traj, U = pr.trajectory(x, i0, w, t)
+                worst_i = max(worst_i, i_traj[:, 0].max(), pr.i_d_bounds[0] - i_traj[:, 0].min(),
+                              np.abs(i_traj[:, 1]).max() - pr.i_max)
                 worst_u = max(worst_u, np.abs(U[:, 0]).max() - pr.u_limit[0],
                               np.abs(U[:, 1]).max() - pr.u_limit[1])
             print(f"u_max = {u_max:.0f} V, {method:9s}: {solved}/60 solved, worst excess "
@@ -222,13 +222,13 @@ def test_unconstrained_voltages_follow_model(i0, tau, w):
     x = np.linalg.solve(H, -f)
     t = np.linspace(1e-5, pr.T - 1e-5, 50)
     h = 1e-7
-    I, U = pr.trajectory(x, i0, w, t)
+    i_traj, U = pr.trajectory(x, i0, w, t)
     Ip, _ = pr.trajectory(x, i0, w, t + h)
     Im, _ = pr.trajectory(x, i0, w, t - h)
     dI = (Ip - Im) / (2 * h)
     we = P.n_p * w
-    ud = P.R_s * I[:, 0] + P.L_d * dI[:, 0] - we * P.L_q * I[:, 1]
-    uq = P.R_s * I[:, 1] + P.L_q * dI[:, 1] + we * P.L_d * I[:, 0] + we * P.psi_pm
+    ud = P.R_s * i_traj[:, 0] + P.L_d * dI[:, 0] - we * P.L_q * i_traj[:, 1]
+    uq = P.R_s * i_traj[:, 1] + P.L_q * dI[:, 1] + we * P.L_d * i_traj[:, 0] + we * P.psi_pm
     assert np.allclose(U[:, 0], ud, atol=1e-4 * (1 + abs(U).max()))
     assert np.allclose(U[:, 1], uq, atol=1e-4 * (1 + abs(U).max()))
     assert np.allclose(pr.voltage0(x, i0, w), pr.trajectory(x, i0, w, [0.0])[1][0])
@@ -239,7 +239,7 @@ def test_unconstrained_voltages_follow_model(i0, tau, w):
         return [(-P.R_s * i[0] + we * P.L_q * i[1] + u[0]) / P.L_d,
                 (-P.R_s * i[1] - we * P.L_d * i[0] - we * P.psi_pm + u[1]) / P.L_q]
     sol = solve_ivp(rhs, (0, pr.T), list(i0), t_eval=t, rtol=1e-10, atol=1e-10)
-    assert np.allclose(sol.y.T, I, atol=1e-6)
+    assert np.allclose(sol.y.T, i_traj, atol=1e-6)
 
 
 def test_quadratic_form_equals_cost_functional():
@@ -251,9 +251,9 @@ def test_quadratic_form_equals_cost_functional():
         i0 = rng.uniform([-3, -8], [0, 8])
         tau, w = rng.uniform(-11, 11), rng.uniform(-W_RATED, W_RATED)
         x = rng.normal(0, 3, pr.nx)
-        I, _ = pr.trajectory(x, i0, w, s * pr.T)
-        Pc = (C_TAU * I[:, 1] - tau) ** 2
-        Pl = np.array([loss_power(P, a, b, w) for a, b in I])
+        i_traj, _ = pr.trajectory(x, i0, w, s * pr.T)
+        Pc = (C_TAU * i_traj[:, 1] - tau) ** 2
+        Pl = np.array([loss_power(P, a, b, w) for a, b in i_traj])
         J = np.trapezoid(Pc + pr.w_L * Pl, s * pr.T) + pr.T * Pc[-1]
         assert pr.cost(x, i0, tau, w) == pytest.approx(J, rel=1e-7)
     H, _, _, _ = pr.qp((0, 0), 0, W_RATED)

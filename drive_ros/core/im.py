@@ -1137,8 +1137,10 @@ class IMPlant:
         p = self.params
         A = self._system(omega_m)
         n = 6
-        Ci = np.zeros((2, n)); Ci[0, 0] = Ci[1, 1] = 1.0            # i_s
-        Cu = np.zeros((2, n)); Cu[0, 4] = Cu[1, 5] = 1.0            # u_s
+        Ci = np.zeros((2, n))                                       # i_s
+        Ci[0, 0] = Ci[1, 1] = 1.0
+        Cu = np.zeros((2, n))                                       # u_s
+        Cu[0, 4] = Cu[1, 5] = 1.0
         Cr = np.zeros((2, n))                                       # i_r = Psi_r/L_r - L_m/L_r i_s
         Cr[0, 2] = Cr[1, 3] = 1.0 / p.L_r
         Cr[0, 0] = Cr[1, 1] = -p.L_m / p.L_r

@@ -386,7 +386,7 @@ class IMFieldOrientedController:
                  estimator: bool = True, delay_compensation: bool = True, governor: bool = True,
                  angle_advance: float = 1.5, psi_min: float = 0.05, psi_r_ab0=(0.0, 0.0),
                  current_params=None, i_sq_limit=None):
-        self.consts = c = im_constants(params)
+        self.consts = im_constants(params)
         if i_sq_limit is not None and not (math.isfinite(i_sq_limit) and i_sq_limit > 0.0):
             raise ValueError(f"i_sq_limit: need a finite I > 0 (A) or None, got {i_sq_limit!r}")
         self.i_sq_limit = None if i_sq_limit is None else float(i_sq_limit)
