@@ -6,9 +6,9 @@ of the bench-mechanism options against their base scenarios (:func:`mechanism_be
 ``--plants`` the compute time of one plant step (:data:`PLANT_CASES`).
 
 Each mode runs ``--repeat`` times; the report gives medians and the ratios to the in-process
-stepper, the machine, and writes ``out/benchmark/benchmark.json``. Loop rates exclude process start-up and
-DDS discovery (the plant times its loop from period 0 to the end). Benchmarks, not timed tests:
-these machines are shared and swing ±30 %.
+stepper, the machine, and writes ``out/benchmark/benchmark.json``. Loop rates exclude process
+start-up and DDS discovery (the plant times its loop from period 0 to the end). Benchmarks, not
+timed tests: these machines are shared and swing ±30 %.
 
 Controller step (``--controllers``): each case of :data:`CONTROLLER_CASES` runs ``--periods``
 periods in a fresh process (the in-process stepper, no bag), which returns the wall time of every
@@ -177,7 +177,7 @@ def controller_bench(repeat: int, periods: int, baseline: Path | None, work: Pat
     return report
 
 
-# -- bag path: in-process with and without the bag, per chunk compression (issue 12, item 2) --------
+# -- bag path: in-process with and without the bag, per chunk compression (issue 12, item 2) -------
 
 # Run in a fresh process with the code of a checkout (only APIs that older checkouts have too):
 # the in-process stepper alone ("off") or with its bag (DRIVE_ROS_BAG_COMPRESSION picks the
@@ -308,7 +308,7 @@ def rss_bench(repeat: int, scenario: Path, baseline: Path | None, work: Path,
     return report
 
 
-# -- the bare lockstep chain: the graph's reference (issue 12, item 5) ------------------------------
+# -- the bare lockstep chain: the graph's reference (issue 12, item 5) -----------------------------
 
 BARE_ROLES = ("plant", "current_sensor", "controller", "recorder")
 BARE_READY_TIMEOUT = 120.0  # s of wall time for discovery before the chain gives up

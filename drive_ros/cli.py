@@ -489,9 +489,9 @@ def make_summary(sc, bag_dir: Path, mode: str, wall: float, loop_s: float, compu
     failed handshake (kind ``handshake``), or None; ``faults``: the fault text of every node's
     end marker, and the launcher's (``run_faults``: nodes that died). ``foreign_messages``:
     messages from outside the run, dropped, per topic; ``wrong_stamps``: commands of the run's
-    controller with another stamp than the plant expected, dropped, per topic; ``references``: the external references
-    received, applied, rejected, dropped (``drive_ros.nodes.references``); ``overrides``: the
-    run's ``key=value`` (the plot titles)."""
+    controller with another stamp than the plant expected, dropped, per topic; ``references``: the
+    external references received, applied, rejected, dropped (``drive_ros.nodes.references``);
+    ``overrides``: the run's ``key=value`` (the plot titles)."""
     from drive_ros.core.summary import STREAM_FILE, load_stream_summary, summary_columns
     from drive_ros.core.topics import FAULT_CODES
     from drive_ros.report import build_summary

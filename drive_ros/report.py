@@ -53,7 +53,7 @@ from drive_ros.core.bench import compute_time_stats, n_periods
 PASS, FAIL = "✔", "✘"
 
 
-# -- the summary (summary.json layout) --------------------------------------------------------------
+# -- the summary (summary.json layout) -------------------------------------------------------------
 
 def build_summary(sc: dict, signals: dict, mode: str, wall: float, loop_s: float, compute: dict,
                   nodes: dict, code: int, bag) -> dict:
@@ -117,7 +117,7 @@ def _worker(task: tuple[str, dict]) -> dict:
                 "error": traceback.format_exc(), "seconds": time.monotonic() - t0}
 
 
-# -- looking up and comparing ------------------------------------------------------------------------
+# -- looking up and comparing ----------------------------------------------------------------------
 
 _MISSING = object()
 CLASSES = ("prediction", "closed_form", "bound", "misprint", "calibrated", "identity")

@@ -1,4 +1,5 @@
-"""An outside process that tries to run code on every server of a dask cluster (test_sweep_security).
+"""An outside process that tries to run code on every server of a dask cluster
+(test_sweep_security).
 
 ``python dask_attack.py MARKER PEMS SCHEDULER [SERVER ...]``: the scheduler is asked to run a task
 (a client), every other server (workers, nannies) to run a function (their ``run`` handler), each

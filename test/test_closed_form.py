@@ -20,7 +20,8 @@ T_S, R, L = 62.5e-6, 0.92, 7.2e-3
 
 
 def test_printed_2_37_loses_stability_at_seven_halves_without_resistance():
-    """(2.37) with R = 0: 32z³ − 64z² + (32 + 9r)z − 8r; the root pair crosses |z| = 1 at r = 7/2."""
+    """(2.37) with R = 0: 32z³ − 64z² + (32 + 9r)z − 8r; the root pair crosses |z| = 1 at
+    r = 7/2."""
     assert pi_loop.stability_limit_2_37(T_S, 0.0, L) == pytest.approx(3.5, abs=1e-8)
     assert pi_loop.stability_limit_2_37(T_S, R, L) == pytest.approx(3.50, abs=0.01)
 

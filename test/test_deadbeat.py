@@ -1,23 +1,24 @@
 """Deadbeat current control of seed chapters 2.5, 3 and 4 (DeadbeatController), against a small
 independent discrete plant written here.
 
-Plant: Table B.1 (R = 0.92 Ω, L_d = 4.8 mH, L_q = 7.2 mH, ψ_PM = 0.334 Vs), T_s = 62.5 µs, the dq model
-(2.8)/(2.9) with the back-EMF ``ω_el ψ_PM / L_q`` on the q axis (2.9 as printed drops the 1/L_q), held
-input over each period, either
+Plant: Table B.1 (R = 0.92 Ω, L_d = 4.8 mH, L_q = 7.2 mH, ψ_PM = 0.334 Vs), T_s = 62.5 µs, the dq
+model (2.8)/(2.9) with the back-EMF ``ω_el ψ_PM / L_q`` on the q axis (2.9 as printed drops the
+1/L_q), held input over each period, either
 
 - "exact": zero-order hold, ``exp`` per axis at speed 0 and ``scipy.linalg.expm`` of the augmented
   dq system at speed ≠ 0, or
 - "euler": the Euler-forward model (2.32)/(4.2)–(4.4) itself ("Euler-consistent"), on which a
   controller with correct parameters must be exactly deadbeat.
 
-Timing of Fig. 2.4: at ``t_k`` the controller gets ``i[k]`` and returns ``u[k+1]``; the plant applies
-``u[k]`` over ``[t_k, t_{k+1})``: ``i[k+1] = A i[k] + B u[k] + c``. So a reference first seen at the
-call of ``t_k0`` is reached at ``i[k0 + 2]`` (two-step delay).
+Timing of Fig. 2.4: at ``t_k`` the controller gets ``i[k]`` and returns ``u[k+1]``; the plant
+applies ``u[k]`` over ``[t_k, t_{k+1})``: ``i[k+1] = A i[k] + B u[k] + c``. So a reference first
+seen at the call of ``t_k0`` is reached at ``i[k0 + 2]`` (two-step delay).
 
-Stability limits (recomputed: ≈ 2.0, 1.8, 3.0, 4.05 L; seed text: 2 L, 1.7 L, 3 L, 4 L) are checked by
-simulation: growth or decay of a small step response, far from the voltage limit. Bisection with
-:func:`growth` on this exact plant gives L̂/L = 2.012 (q = 1, no estimator), 1.760 (q = 1, T_LP = 3 T_s),
-3.017 (q = 0.5, no estimator), 2.093 (q = 0.5, T_LP = 3 T_s), 4.016 (q = 0, T_LP = 3 T_s).
+Stability limits (recomputed: ≈ 2.0, 1.8, 3.0, 4.05 L; seed text: 2 L, 1.7 L, 3 L, 4 L) are checked
+by simulation: growth or decay of a small step response, far from the voltage limit. Bisection with
+:func:`growth` on this exact plant gives L̂/L = 2.012 (q = 1, no estimator), 1.760
+(q = 1, T_LP = 3 T_s), 3.017 (q = 0.5, no estimator), 2.093 (q = 0.5, T_LP = 3 T_s),
+4.016 (q = 0, T_LP = 3 T_s).
 """
 from __future__ import annotations
 
@@ -39,7 +40,7 @@ U_BIG = (1e9, 1e9)                                   # V, a limit the linear tes
 K0 = 5                                               # the call that first sees a reference step
 
 
-# -- independent plant ---------------------------------------------------------------------------------
+# -- independent plant -----------------------------------------------------------------------------
 
 def plant(kind="exact", omega=0.0, psi=0.0, L_d=L_D, L_q=L_Q, R_s=R):
     """``(A, B, c)`` of ``i[k+1] = A i[k] + B u[k] + c`` for the held input over one period."""
@@ -60,8 +61,8 @@ def plant(kind="exact", omega=0.0, psi=0.0, L_d=L_D, L_q=L_Q, R_s=R):
 
 
 def simulate(ctrl, n, ref, kind="exact", omega=0.0, psi=0.0, u_dist=(0.0, 0.0), **plant_kw):
-    """Run ``n`` periods. ``ref(k)`` is the reference given to the call at ``t_k``; ``u_dist`` (V) is
-    subtracted from the applied voltage in the plant (a disturbance ``e`` as in (3.7)).
+    """Run ``n`` periods. ``ref(k)`` is the reference given to the call at ``t_k``; ``u_dist`` (V)
+    is subtracted from the applied voltage in the plant (a disturbance ``e`` as in (3.7)).
 
     Returns ``i`` (n, 2) with ``i[k]`` at ``t_k``, ``u`` (n + 1, 2) with ``u[k]`` applied over
     ``[t_k, t_{k+1})`` (``u[0] = 0``), and the controller's signals of each call (n, 2) per key.
@@ -93,8 +94,9 @@ def db(L_ratio=1.0, u_limit=U_BIG, R_ratio=1.0, **kw):
 
 def growth(L_ratio, n=3000, h=1e-3, **kw):
     """Growth of a small q-axis step response (exact plant, speed 0, linear range): the largest
-    sample-to-sample change in the last 500 periods over that in the first 500 after the step; ``inf``
-    if the current exceeds 1000 step heights. < 1: decaying (stable), > 1: growing (unstable)."""
+    sample-to-sample change in the last 500 periods over that in the first 500 after the step;
+    ``inf`` if the current exceeds 1000 step heights. < 1: decaying (stable), > 1: growing
+    (unstable)."""
     ctrl = db(L_ratio, **kw)
     A, B, c = plant("exact")
     i, u = np.zeros(2), np.zeros(2)
@@ -111,21 +113,23 @@ def growth(L_ratio, n=3000, h=1e-3, **kw):
 
 
 def bisect_limit(lo, hi, tol=1e-3, **kw):
-    """Stability limit L̂/L between a stable ``lo`` and an unstable ``hi`` (used for the docstring)."""
+    """Stability limit L̂/L between a stable ``lo`` and an unstable ``hi`` (used for the
+    docstring)."""
     while hi - lo > tol:
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if growth(mid, **kw) < 1.0 else (lo, mid)
     return 0.5 * (lo + hi)
 
 
-# -- deadbeat response ---------------------------------------------------------------------------------
+# -- deadbeat response -----------------------------------------------------------------------------
 
 @pytest.mark.parametrize("estimator", [False, True])
 @pytest.mark.parametrize("q", [1.0, 0.5, 0.0])
 @pytest.mark.parametrize("omega", [0.0, OMEGA_2000])
 def test_reaches_reference_exactly_two_periods_after_step_on_euler_plant(q, omega, estimator):
     """Correct parameters, Euler-consistent plant (with cross-coupling at speed, no back-EMF):
-    i[k0+1] still the old value, i[k0+2] = i* and stays (3.2) — for q = 1 (3.31), 0.5 (3.44), 0 (3.37)."""
+    i[k0+1] still the old value, i[k0+2] = i* and stays (3.2) — for q = 1 (3.31), 0.5 (3.44),
+    0 (3.37)."""
     ref = (-2.0, 5.0)
     i, _, sig = simulate(db(q=q, estimator=estimator), 40, step_ref(*ref), "euler", omega)
     np.testing.assert_allclose(i[:K0 + 2], 0.0, atol=1e-12)
@@ -146,7 +150,7 @@ def test_exact_plant_two_period_error_is_the_euler_gain_error(q):
     assert np.all(np.abs(i[K0 + 2:] - ref) / ref < 1.1 * a_half)
 
 
-# -- stability limits ----------------------------------------------------------------------------------
+# -- stability limits ------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("kw, stable, unstable", [
     (dict(q=1.0, estimator=False), 1.9, 2.1),              # seed: L̂ = 2 L; measured limit 2.012
@@ -187,7 +191,7 @@ def test_estimator_without_low_pass_is_marginal_D42():
     assert np.max(np.abs(tail[6:] - tail[:-6])) < 1e-6 * np.max(np.abs(tail))   # period 6
 
 
-# -- disturbance estimator -----------------------------------------------------------------------------
+# -- disturbance estimator -------------------------------------------------------------------------
 
 @pytest.mark.parametrize("q", [1.0, 0.5, 0.0])
 def test_estimator_removes_back_emf_at_2000_rpm(q):
@@ -221,7 +225,7 @@ def test_resistance_error_compensated_no_steady_state_offset(q, R_ratio, e_sign)
         assert e_sign * e_q > 0.5 * abs(R_ratio - 1.0) * R * ref[1]    # ≈ (1 - R̂/R) R i_q
 
 
-# -- saturation (3.11)/(3.12), order of 3.1.3 ----------------------------------------------------------
+# -- saturation (3.11)/(3.12), order of 3.1.3 ------------------------------------------------------
 
 def test_saturation_order_disturbance_first_then_u_R():
     """A 500 V disturbance on q with a 300 V rectangle: ê_q saturates at U_q first, u_R,q is cut to
@@ -254,7 +258,7 @@ def test_saturation_u_R_gets_what_the_estimate_leaves():
     assert np.max(np.abs(u)) <= 300.0 * (1 + 1e-12)
 
 
-# -- reference governor --------------------------------------------------------------------------------
+# -- reference governor ----------------------------------------------------------------------------
 
 @pytest.mark.parametrize("kind", ["euler", "exact"])
 def test_governor_spreads_a_large_step_within_the_limit_without_overshoot(kind):
@@ -293,7 +297,7 @@ def test_governor_does_not_change_conventional_deadbeat_voltage():
     assert np.any(s1["i_ref_gov"][:, 1] < 8.0) and np.all(s2["i_ref_gov"][K0:, 1] == 8.0)
 
 
-# -- delay compensation (2.29), Fig. 2.5 -------------------------------------------------------------
+# -- delay compensation (2.29), Fig. 2.5 -----------------------------------------------------------
 
 def test_without_delay_compensation_the_step_oscillates_fig_2_5():
     """Fig. 2.5 a: the old measurement as feedback applies the step voltage twice (115 V here for
@@ -342,7 +346,7 @@ def test_prediction_is_the_next_sample_with_correct_parameters():
                                rtol=1e-12, atol=1e-12)
 
 
-# -- interface -------------------------------------------------------------------------------------------
+# -- interface -------------------------------------------------------------------------------------
 
 def test_output_update_split_signals_and_reset():
     ctrl = db(u_limit=(300.0, 300.0), q=(0.25, 0.125))
@@ -363,7 +367,8 @@ def test_output_update_split_signals_and_reset():
 
 
 def test_applied_voltage_from_update_is_what_the_prediction_uses():
-    """If a later stage applies less than commanded, update() with that voltage keeps (2.29) exact."""
+    """If a later stage applies less than commanded, update() with that voltage keeps (2.29)
+    exact."""
     A, B, c = plant("euler")
     ctrl = db(q=1.0, estimator=False)
     i, u = np.zeros(2), np.zeros(2)

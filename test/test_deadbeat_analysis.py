@@ -123,7 +123,8 @@ def test_limit_q1_without_estimator_is_2():
 
 
 def test_limit_q1_fast_estimator_between_1_7_and_1_8():
-    """Seed: 'the stability limit is now L̂ = 1.7L' with T_LP = 3T_s (recomputed ≈ 1.8); derived 1.753."""
+    """Seed: 'the stability limit is now L̂ = 1.7L' with T_LP = 3T_s (recomputed ≈ 1.8); derived
+    1.753."""
     lim = stability_limit(q=1.0, estimator=True, T_LP=FAST)
     assert 1.7 <= lim <= 1.8
     assert lim < stability_limit(q=1.0)          # "the sensitivity is slightly increased"
@@ -230,7 +231,7 @@ def test_steady_state_ratio_without_estimator_is_final_value(q, lr, rr):
         assert abs(ratio - 1.0) > 1e-3
 
 
-# --------------------------------------------------------------------------- printed lists vs derived
+# ------------------------------------------------------------------------- printed lists vs derived
 def _monic(tf):
     num, den = (np.asarray(x, dtype=float) for x in tf)
     return num / den[0], den / den[0]

@@ -6,8 +6,8 @@ constant speed, solved exactly per period by the matrix exponential of the augme
 αβ voltage held over the period. Parameters: Table B.2 (L_m = 245 mH, L_s = L_r = 255 mH,
 R_s = 2.66 Ω, R_r = 2.27 Ω, n_p = 1), T_s = 62.5 µs (T_LP = 3 T_s = 0.1875 ms, Fig. 4.16).
 
-Loop timing (Fig. 2.4, lockstep): at ``t_k`` the controller gets ``i[k]`` and returns ``u[k+1]``; the
-plant applies ``u[k]`` (the previous output) over ``[t_k, t_{k+1})``. Currents in the tests are
+Loop timing (Fig. 2.4, lockstep): at ``t_k`` the controller gets ``i[k]`` and returns ``u[k+1]``;
+the plant applies ``u[k]`` (the previous output) over ``[t_k, t_{k+1})``. Currents in the tests are
 evaluated in the *true* flux frame of the plant, not the controller's estimate.
 """
 from __future__ import annotations
@@ -36,7 +36,7 @@ U_LIMIT = (0.2 * U_MAX, math.sqrt(U_MAX ** 2 - (0.2 * U_MAX) ** 2))   # as the b
 U_BIG = (1e6, 1e6)
 
 
-# -- independent plant ------------------------------------------------------------------------------
+# -- independent plant -----------------------------------------------------------------------------
 
 def leakage_scaled(p, s: float) -> SimpleNamespace:
     """Plant parameters with both leakage inductances scaled by ``s`` (L_m unchanged)."""
@@ -49,7 +49,8 @@ def sigma_Ls(p) -> float:
 
 
 class Plant:
-    """Exact discretization of (2.16)–(2.19) with held αβ voltage: ``x[k+1] = Ad x[k] + Bd u[k]``."""
+    """Exact discretization of (2.16)–(2.19) with held αβ voltage:
+    ``x[k+1] = Ad x[k] + Bd u[k]``."""
 
     def __init__(self, p, omega_m: float, x0=(0.0, 0.0, 0.0, 0.0)):
         sLs = sigma_Ls(p)
@@ -92,7 +93,8 @@ class Plant:
 
 
 def magnetized(p, psi=PSI_RATED) -> tuple:
-    """Steady state at standstill-or-any-speed with i_sq = 0: flux ``psi`` along α, i_sd = psi/L_m."""
+    """Steady state at standstill-or-any-speed with i_sq = 0: flux ``psi`` along α,
+    i_sd = psi/L_m."""
     return (psi / p.L_m, 0.0, psi, 0.0)
 
 
@@ -130,7 +132,7 @@ def decay_metric(x: np.ndarray, w1: slice, w2: slice) -> float:
     return osc_amplitude(x[w2]) / osc_amplitude(x[w1])
 
 
-# -- constants and tuning -----------------------------------------------------------------------------
+# -- constants and tuning --------------------------------------------------------------------------
 
 def test_constants_table_b2():
     c = im_constants(TABLE_B2)
@@ -153,7 +155,7 @@ def test_pi_baseline_tuning():
     assert t.T_n == pytest.approx(8 * T_S)
 
 
-# -- observer -----------------------------------------------------------------------------------------
+# -- observer --------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("rpm", [0.0, 2840.0])
 def test_observer_eigenvalues_xi0(rpm):
@@ -255,7 +257,8 @@ def test_observer_converges_from_wrong_flux_xi0(rpm):
 
 
 def test_observer_converges_xi4_faster_at_rated_speed():
-    """ξ = 4 at 2840 rpm: slowest pair -28.8 ± 21.5j 1/s → ×100 in ≈ 0.15 s, 5× faster than ξ = 0."""
+    """ξ = 4 at 2840 rpm: slowest pair -28.8 ± 21.5j 1/s → ×100 in ≈ 0.15 s, 5× faster than
+    ξ = 0."""
     obs = RotorFluxObserver(TABLE_B2, T_S, xi=4.0)
     _, d4 = _observer_run(2840.0, 4.0, 0.3)
     t4 = _time_to(d4, 100.0)
@@ -265,7 +268,8 @@ def test_observer_converges_xi4_faster_at_rated_speed():
 
 
 def test_observer_converges_xi4_standstill_slower():
-    """ξ = 4 at standstill (printed sign): stable, but the slowest mode is -1.54 1/s, slower than ξ = 0."""
+    """ξ = 4 at standstill (printed sign): stable, but the slowest mode is -1.54 1/s, slower than
+    ξ = 0."""
     _, d4 = _observer_run(0.0, 4.0, 0.6)
     _, d0 = _observer_run(0.0, 0.0, 0.6)
     assert d4[-1] < d4[0] and d4[-1] > 5 * d0[-1]
@@ -287,7 +291,7 @@ def test_observer_euler_bias_at_speed():
     assert bias[2840.0, 4.0] < bias[2840.0, 0.0] / 10
 
 
-# -- current control --------------------------------------------------------------------------------
+# -- current control -------------------------------------------------------------------------------
 
 def _fo(q=0.5, u_limit=U_LIMIT, **kw) -> IMFieldOrientedController:
     return IMFieldOrientedController(TABLE_B2, T_S, u_limit, q=q, flux_control=False,
@@ -327,7 +331,8 @@ def test_q1_correct_parameters_also_two_periods():
 
 
 def test_slip_terms_in_f():
-    """f of (4.10): the slip terms with Ψ_rd, i.e. the PMSM f at the frame speed ω + ηL_m i_sq/Ψ_rd."""
+    """f of (4.10): the slip terms with Ψ_rd, i.e. the PMSM f at the frame speed 
+    ω + ηL_m i_sq/Ψ_rd."""
     cc = IMDeadbeatCurrentController(TABLE_B2, T_S, U_LIMIT)
     c = cc.consts
     cc.set_flux(0.6)
@@ -353,8 +358,9 @@ def _mismatch_plant(rpm: float, ratio: float = 1.8) -> Plant:
     smaller under saturation: L̂ > L. For ψ = Ψ tanh(i/i0) at i = i0 the ratio is sinh(2)/2 = 1.81,
     beyond the conventional deadbeat's stability limit (≈ 1.7 L with T_LP = 3 T_s, Fig. 4.2/4.3);
     the 1.8 used here. In the plant the stator leakage inductance is reduced; the rotor model
-    (L_m, L_r, R_r), and so the observer's rotor model, stay exact. σL_s of (2.16)/(2.17) is set by the leakages; L_m hardly
-    enters it (a 1.8× smaller L_m with the same leakages changes σL_s by 2 %, checked here)."""
+    (L_m, L_r, R_r), and so the observer's rotor model, stay exact. σL_s of (2.16)/(2.17) is set by
+    the leakages; L_m hardly enters it (a 1.8× smaller L_m with the same leakages changes σL_s by
+    2 %, checked here)."""
     p0 = TABLE_B2
     target = sigma_Ls(p0) / ratio
     p = SimpleNamespace(R_s=p0.R_s, R_r=p0.R_r, L_m=p0.L_m, n_p=p0.n_p, L_r=p0.L_r,
@@ -423,7 +429,7 @@ def test_governed_rated_step_without_model_error():
     assert np.abs(res["u_dq"][:, 1]).max() <= U_LIMIT[1] + 1e-9
 
 
-# -- flux control -----------------------------------------------------------------------------------
+# -- flux control ----------------------------------------------------------------------------------
 
 def _flux_run(q=1.0, i_sd_max=5.0, rpm=0.0, n=4000, ref=0.45, **kw):
     w = rpm * RPM
@@ -460,7 +466,8 @@ def test_flux_controller_limit_and_law():
     assert i == pytest.approx((0.45 + 0.5 * b - a * psi) / b)
     assert fc.step(psi, 0.9) == 4.0
     assert fc.step(psi, 0.0) == 0.0
-    # estimator: the plant's current lags the reference by 0.3 A; ê learns it, no windup at the limit
+    # estimator: the plant's current lags the reference by 0.3 A; ê learns it, no windup at the
+    # limit
     fc = IMDeadbeatFluxController(TABLE_B2, T_S, (0.0, 4.0), delay_compensation=False)
     psi, psi_ref = 0.2, 0.45
     for _ in range(20000):
@@ -571,7 +578,7 @@ def test_flux_literal_seed_law_oscillates():
     assert np.ptp(dc["i_ref"][late, 0]) < 1e-3
 
 
-# -- interface --------------------------------------------------------------------------------------
+# -- interface -------------------------------------------------------------------------------------
 
 def test_interface_and_signals():
     ctrl = IMFieldOrientedController(TABLE_B2, T_S, U_LIMIT)

@@ -198,7 +198,7 @@ def test_iron_loss_estimate_matches_reference_integral():
     assert e_fe > 0.0
 
 
-# --- the inverse maps -------------------------------------------------------------------------------
+# --- the inverse maps -----------------------------------------------------------------------------
 
 @pytest.mark.parametrize("which", ["s", "r"])
 def test_leakage_current_and_flux_round_trip(which):
@@ -273,7 +273,7 @@ def test_substep_rule_bounds_the_saturated_leakage_eigenvalue():
     assert n_p == pytest.approx(n_q / STRONG.ratio, rel=1e-12)
 
 
-# --- scenario wiring --------------------------------------------------------------------------------
+# --- scenario wiring ------------------------------------------------------------------------------
 
 BASE = "config/scenarios/fig4_16a_im_conv_torque_step_0rpm.yaml"
 KEY = "machine.im.leakage_saturation"

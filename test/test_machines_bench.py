@@ -180,7 +180,7 @@ def test_cli_rejects_a_bad_machine_combination_before_starting(tmp_path):
     assert not (tmp_path / "x" / "bag").exists()
 
 
-# -- Fig. 4.17: flux harmonics at 1500 rpm, PI vs deadbeat ------------------------------------------
+# -- Fig. 4.17: flux harmonics at 1500 rpm, PI vs deadbeat -----------------------------------------
 
 def test_fig4_17_deadbeat_halves_the_harmonic_ripple_of_the_pi():
     """The 6th harmonic (150 Hz at 25 Hz) calibrated to the seed's 0.2 A with the PI; the

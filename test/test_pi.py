@@ -1,4 +1,5 @@
-"""PI current loop of seed section 2.7 (symmetric optimum, two-step delay), 2DoF, speed PI, open loop.
+"""PI current loop of seed section 2.7 (symmetric optimum, two-step delay), 2DoF, speed PI, open
+loop.
 
 Plant: q axis of Table B.1 (R = 0.92 Ω, L = 7.2 mH), T_s = 62.5 µs, simulated here independently of
 the analysis module with the exact zero-order-hold discretization and the timing of Fig. 2.4:

@@ -87,7 +87,8 @@ def test_back_emf_feed_forward_makes_the_step_at_1000_rpm_that_of_standstill():
 
 
 def test_declared_signal_is_recorded_with_its_stamp_and_value():
-    """u_s_dq_ff (declared with stamp t_k+1) is the feed-forward of the measured current and speed."""
+    """u_s_dq_ff (declared with stamp t_k+1) is the feed-forward of the measured current and
+    speed."""
     sc, sig = _signals(EXAMPLE, [f"controller.custom.class={PI_CLASS}"])
     topic = next(t for t in topic_table(sc) if t.name == "u_s_dq_ff")
     assert (topic.publisher, topic.units) == ("controller", "V") and "t_k+1" in topic.description

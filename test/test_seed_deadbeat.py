@@ -190,8 +190,9 @@ def test_mixed_overestimated_inductance_is_much_better_damped_than_conventional_
 # -- high speed: ripple with the calibrated flux harmonics ----------------------------------------
 
 def test_ripple_ranking_at_2000_rpm():
-    """4.1.4: conventional deadbeat ≈ 50 mA RMS, mixed similar, feedforward > 100 mA, PI (Fig. 2.8 d)
-    ≈ 140 mA. Ours (q axis): conventional 66 mA, mixed 85 mA, feedforward 116 mA, PI 141 mA."""
+    """4.1.4: conventional deadbeat ≈ 50 mA RMS, mixed similar, feedforward > 100 mA, PI
+    (Fig. 2.8 d) ≈ 140 mA. Ours (q axis): conventional 66 mA, mixed 85 mA, feedforward 116 mA,
+    PI 141 mA."""
     r = {n: figure(n, "ripple")["i_q_rms_A"] for n in (
         "fig4_4_conv_2000rpm_harmonics", "fig4_11a_mixed_2000rpm_fast_est",
         "fig4_7_ff_2000rpm_harmonics")}

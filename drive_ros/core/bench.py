@@ -2,8 +2,8 @@
 
 Each stage turns its inputs of one sampling period into *records* ``(topic, stamp_ns, values)``
 (topics and value layout: :mod:`drive_ros.core.topics`). The nodes call exactly these methods on the
-values they receive, and the stepper calls them in the lockstep order of Fig. 2.4, so a graph run and
-an in-process run compute bit-identical numbers by construction.
+values they receive, and the stepper calls them in the lockstep order of Fig. 2.4, so a graph run
+and an in-process run compute bit-identical numbers by construction.
 
 Lockstep order of period k (t_k = k T_s):
 

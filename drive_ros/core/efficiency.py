@@ -73,16 +73,16 @@ Per-period use (:class:`EfficiencyOptimizer`)::
 once per sampling period: ``psi_obs`` the observed flux magnitude ψ_rd (Vs) at the trajectory's
 start instant (in the bench: the flux the deadbeat flux law (4.13) is applied to, the observer's
 flux predicted to the last instant the new reference cannot change, see
-:meth:`drive_ros.core.control.im_control.IMFieldOrientedController.step`), ``tau_ref`` the commanded final torque m1 (N·m), ``omega_m`` the speed (rad/s). The
-torque transient (6.23) starts at the optimizer's own previous torque reference (or at ``tau_now``,
-e.g. the torque from observed flux and measured current, the seed's m0), so for a constant command
-the recomputed and the open-loop trajectories coincide. It returns the flux and torque references
-one period ahead (t = T_s) and ``info`` (μ, NR iterations, end flux, and the current references
-i_sd, i_sq with the saturation law of 6.3.1, :func:`current_refs`). Modes: ``"dynamic"`` (the
-approximation), ``"steady_state"`` (ψ_ref = ψ_sat(τ_ref_next)) and ``"rated"`` (ψ_ref = ψ_max(ω),
-norm operation); the torque trajectory is (6.23) in all modes. One ``step`` takes ≈ 10–20 µs in
-CPython here (dynamic, 5–10 NR steps; ≈ 8 µs for the other modes; BENCHMARKS.md); the seed's DSP
-used ≈ 10 % of 125 µs.
+:meth:`drive_ros.core.control.im_control.IMFieldOrientedController.step`), ``tau_ref`` the commanded
+final torque m1 (N·m), ``omega_m`` the speed (rad/s). The torque transient (6.23) starts at the
+optimizer's own previous torque reference (or at ``tau_now``, e.g. the torque from observed flux and
+measured current, the seed's m0), so for a constant command the recomputed and the open-loop
+trajectories coincide. It returns the flux and torque references one period ahead (t = T_s) and
+``info`` (μ, NR iterations, end flux, and the current references i_sd, i_sq with the saturation law
+of 6.3.1, :func:`current_refs`). Modes: ``"dynamic"`` (the approximation), ``"steady_state"``
+(ψ_ref = ψ_sat(τ_ref_next)) and ``"rated"`` (ψ_ref = ψ_max(ω), norm operation); the torque
+trajectory is (6.23) in all modes. One ``step`` takes ≈ 10–20 µs in CPython here (dynamic, 5–10 NR
+steps; ≈ 8 µs for the other modes; BENCHMARKS.md); the seed's DSP used ≈ 10 % of 125 µs.
 """
 from __future__ import annotations
 

@@ -631,7 +631,7 @@ def _currents(p: IMParams, s_a, s_b, r_a, r_b):
             m_a, m_b, m)
 
 
-# --- leakage saturation kernels (LeakageSaturation) ------------------------------------------------
+# --- leakage saturation kernels (LeakageSaturation) -----------------------------------------------
 
 def _leak_const(p: IMParams, L0: float) -> tuple[float, float, float]:
     """``(1/L_0, 1/L_inf - 1/L_0, lambda_k)`` of a leakage branch with unsaturated ``L0`` (H);

@@ -20,7 +20,8 @@ def rms(x) -> float:
 
 
 def _first_crossing(t: np.ndarray, yn: np.ndarray, level: float) -> float:
-    """Time where ``yn`` first reaches ``level`` (linear interpolation between samples), else NaN."""
+    """Time where ``yn`` first reaches ``level`` (linear interpolation between samples), else
+    NaN."""
     idx = np.flatnonzero(yn >= level)
     if idx.size == 0:
         return float("nan")
@@ -62,11 +63,12 @@ def step_metrics(t, y, t_step: float, y_final: float, y_initial: float = 0.0,
     Returns
     -------
     dict
-        ``rise_time`` (s): 10 % to 90 % of the step height. ``overshoot`` (% of the step height; 0 if
-        the response never passes ``y_final``). ``settling_time`` (s, from ``t_step``): from then on
-        within ``±band``. ``steady_state_error`` (units of ``y``): ``y_final`` minus the mean of ``y``
-        over the last 20 % of the window ``[t_step, t_end]``. ``ripple_rms`` (units of ``y``): RMS of
-        ``y`` minus its mean over that last 20 %. Crossing times are interpolated linearly between samples.
+        ``rise_time`` (s): 10 % to 90 % of the step height. ``overshoot`` (% of the step height; 0
+        if the response never passes ``y_final``). ``settling_time`` (s, from ``t_step``): from then
+        on within ``±band``. ``steady_state_error`` (units of ``y``): ``y_final`` minus the mean of
+        ``y`` over the last 20 % of the window ``[t_step, t_end]``. ``ripple_rms`` (units of ``y``):
+        RMS of ``y`` minus its mean over that last 20 %. Crossing times are interpolated linearly
+        between samples.
     """
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)

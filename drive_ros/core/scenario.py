@@ -2,8 +2,9 @@
 
 A scenario (YAML) describes one experiment: machine, inverter, sensor, load, controller, references,
 duration and seed. Validation happens before anything starts; every error names the field by its
-dotted path (``controller.scale.L_q``) and raises :class:`ScenarioError`. The validated scenario is a
-plain nested dict with every default filled in, so it can be written back out and reloaded unchanged.
+dotted path (``controller.scale.L_q``) and raises :class:`ScenarioError`. The validated scenario is
+a plain nested dict with every default filled in, so it can be written back out and reloaded
+unchanged.
 
 Units are SI except where the key says otherwise (``*_rpm``).
 

@@ -1,9 +1,11 @@
-"""The topic table of a test bench graph: one place for names, kinds, publishers, subscribers, units.
+"""The topic table of a test bench graph: one place for names, kinds, publishers, subscribers,
+units.
 
 Kinds (mapped to ROS message types in ``drive_ros.nodes.messages``):
 ``vec3`` geometry_msgs/Vector3Stamped (x, y, z; the frame is in the topic name: x=d, y=q or
 x=α, y=β or x=a, y=b, z=c), ``joint`` sensor_msgs/JointState with one joint ``rotor`` (position rad,
-velocity rad/s, effort N·m), ``scalar`` std_msgs/Float64, ``status`` diagnostic_msgs/DiagnosticArray.
+velocity rad/s, effort N·m), ``scalar`` std_msgs/Float64, ``status``
+diagnostic_msgs/DiagnosticArray.
 
 Stamps follow the lockstep protocol (Fig. 2.4): everything measured or computed from the sample at
 ``t_k`` is stamped ``t_k``; a voltage command computed from it is stamped ``t_{k+1}``, the instant

@@ -12,10 +12,11 @@ the start (and stands there during ``delay``), as in rosbag2.
 Before playing, the player waits until discovery has settled: at least ``SETTLE_MIN`` after its
 publishers exist, the ROS graph it sees unchanged for ``SETTLE_QUIET``, and every subscription of
 a played topic (and of ``/clock`` if it publishes it) with a compatible QoS matched; so a
-subscriber that exists before the player gets every message. ``wait_for_subscribers`` N also waits for N matched subscriptions on the
-played topics together (a subscriber of three of them counts three), up to ``ready_timeout``.
-At the end it waits up to ``ACK_TIMEOUT`` for every subscriber to acknowledge every message.
-All of it runs in short timer steps, so SIGINT/SIGTERM stop it within a step (``spin_nodes``).
+subscriber that exists before the player gets every message. ``wait_for_subscribers`` N also waits
+for N matched subscriptions on the played topics together (a subscriber of three of them counts
+three), up to ``ready_timeout``. At the end it waits up to ``ACK_TIMEOUT`` for every subscriber to
+acknowledge every message. All of it runs in short timer steps, so SIGINT/SIGTERM stop it within a
+step (``spin_nodes``).
 """
 from __future__ import annotations
 

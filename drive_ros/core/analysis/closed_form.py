@@ -4,7 +4,8 @@ What the reproduction report puts next to the seed's analytical numbers (``metri
 
 - PI (symmetric optimum, section 2.7): step overshoot of the derived closed loop
   (:func:`~drive_ros.core.analysis.pi_loop.pi_closed_loop`) and its stability limit over L̂/L; the
-  limit of the printed (2.37) as well (:func:`~drive_ros.core.analysis.pi_loop.stability_limit_2_37`);
+  limit of the printed (2.37) as well
+  (:func:`~drive_ros.core.analysis.pi_loop.stability_limit_2_37`);
 - deadbeat family (Appendix D, derived from the block equations): the stability limit over L̂/L
   for the scenario's q, estimator and T_LP, and without the estimator (the seed's "Δ = 1/q");
 - PMSM losses (5.1), (5.2) at the rated point with i_d = 0, and the loss reduction by the
@@ -18,8 +19,9 @@ One discretization: every value without suffix uses the exact zero-order hold of
 is what the bench simulates (the PI values with the scenario's measurement filter
 ``sensor.filter_time_constant``, reported as ``measurement_filter_s``; the deadbeat limits and
 the ``*_euler``/``*_2_37`` values are without it); ``*_euler`` uses the seed's Euler plant
-(2.32)/(3.45), the discretization of its own analysis. The q axis of the machine (``machine.params``) is the plant,
-the controller's copy (``controller.params``/``scale``) the model.
+(2.32)/(3.45), the discretization of its own analysis. The q axis of the machine
+(``machine.params``) is the plant, the controller's copy (``controller.params``/``scale``) the
+model.
 """
 from __future__ import annotations
 

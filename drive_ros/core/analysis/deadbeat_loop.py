@@ -4,7 +4,8 @@ Scalar (one-axis) RL plant, Euler model (3.45)/(D.1): ``i[k+1] = (1-a) i[k] + b 
 ``a = T_s R/L``, ``b = T_s/L`` (3.46)/(D.2); the controller uses ``â = T_s R̂/L̂``, ``b̂ = T_s/L̂``.
 Indexing is the seed's: ``u[k]`` is computed during interval ``k-1`` from ``i[k-1]`` (computational
 delay) and acts on ``i[k+1]`` (plant delay), so the loop from measurement to effect has two steps.
-The reference ``i*[k]`` is the one used for ``u[k]``; at nominal parameters, ``q = 1``, ``I/I* = z⁻¹``.
+The reference ``i*[k]`` is the one used for ``u[k]``; at nominal parameters, ``q = 1``,
+``I/I* = z⁻¹``.
 
 The transfer functions are derived here from the block equations (no typed-in coefficient lists).
 Each block equation is one row of a linear system in the signals ``X = (I, I_pred, I_FB, U_R, Ê)``
@@ -16,14 +17,16 @@ with inputs ``W = (I*, E)``; entries are polynomials in the delay ``d = z⁻¹``
 (D.3)/(D.13)/(D.26)   ``i_FB[k] - q i[k|k-1] = (1-q) i*[k-1]``
 (D.5)/(D.15)/(D.28)   ``b̂ u_R[k] + (1-â) i_FB[k] = i*[k]``
 (D.16)/(D.29), (3.10) ``ê[k] - ê[k-1] - α(u_R[k-2] - i[k-1]/b̂ + (1-â) i[k-2]/b̂) = 0``
-                      (no estimator: ``ê = 0``), ``α = T_s/(T_s + T_LP)``; ``T_LP = None``: ``α = 1``
+                      (no estimator: ``ê = 0``), ``α = T_s/(T_s + T_LP)``; ``T_LP = None``:
+                      ``α = 1``
 ====================  ==================================================================
 
 Cramer's rule with polynomial determinants gives ``I = (Δ_I*/Δ) I* + (Δ_E/Δ) E``. Multiplying every
-row by ``z`` to its largest delay turns ``Δ`` into the characteristic polynomial of the loop in ``z``
-(order 2 without, 4 with the estimator); its roots are what :func:`poles` returns, including the
-poles at ``z = 0`` the seed counts in Fig. 4.2 ("one zero and two poles at the origin"). Transfer
-functions are returned unreduced over that polynomial (monic), exact with respect to simulation.
+row by ``z`` to its largest delay turns ``Δ`` into the characteristic polynomial of the loop in
+``z`` (order 2 without, 4 with the estimator); its roots are what :func:`poles` returns, including
+the poles at ``z = 0`` the seed counts in Fig. 4.2 ("one zero and two poles at the origin").
+Transfer functions are returned unreduced over that polynomial (monic), exact with respect to
+simulation.
 
 Derived results (``P = 1-â``, ``A = 1-a``):
 
@@ -41,14 +44,16 @@ Where the printed Appendix D lists (:func:`printed_tf`) disagree with this deriv
   the numerator is the derived cubic divided by ``z`` with its constant term ``-bα(1-â)(1-q)``
   dropped, right only for ``q = 1``; for ``q < 1`` the printed ``G_i*i(1) = 1/(â + q - âq) ≠ 1``.
 - (D.31)–(D.38), ``G_ei``: denominator ``-D'(z)`` (correct); numerator has the opposite overall sign
-  (the printed first sample is ``+b``, the plant gives ``-b``), and (D.37), (D.38) read ``b̂b̂`` where
-  the derivation has ``b̂b``; at ``z = 1`` the printed numerator is ``b̂(b̂-b)``, the derived one 0.
+  (the printed first sample is ``+b``, the plant gives ``-b``), and (D.37), (D.38) read ``b̂b̂``
+  where the derivation has ``b̂b``; at ``z = 1`` the printed numerator is ``b̂(b̂-b)``, the derived
+  one 0.
 - (D.47)/(D.48), steady state: substituting (D.45), (D.46) into (D.44) gives
-  ``ī(â + q - âq) = ī*(â + q - âq)``, i.e. ``ī*/ī = 1`` for all parameters: the estimator has integral
-  action. The printed left side ``ī(â + q)`` drops the ``-âq`` of ``(1-â)q``. See
+  ``ī(â + q - âq) = ī*(â + q - âq)``, i.e. ``ī*/ī = 1`` for all parameters: the estimator has
+  integral action. The printed left side ``ī(â + q)`` drops the ``-âq`` of ``(1-â)q``. See
   :func:`steady_state_ratio` and :func:`steady_state_ratio_printed_D48`.
 - (D.42)/(D.43): the poles are complex for ``α > 1/4``; the printed "complex for α ≥ 1/4" and "the
-  condition α ≥ 1/4 means T_LP ≥ 3T_s" have the inequality reversed (section 3.3 states ``α ≤ 1/4``).
+  condition α ≥ 1/4 means T_LP ≥ 3T_s" have the inequality reversed (section 3.3 states
+  ``α ≤ 1/4``).
 """
 from __future__ import annotations
 
@@ -69,7 +74,8 @@ __all__ = ["deadbeat_tf", "disturbance_tf", "poles", "characteristic_polynomial"
 
 #: Table B.1, q axis, 16 kHz.
 T_S_B1, R_Q_B1, L_Q_B1 = 62.5e-6, 0.92, 7.2e-3
-#: "Fast" estimator of chapter 4 (Fig. 4.2 b: "fast disturbance estimator T_LP = 3T_s") and slow one.
+#: "Fast" estimator of chapter 4 (Fig. 4.2 b: "fast disturbance estimator T_LP = 3T_s") and slow
+#: one.
 FAST_T_LP = 3.0 * T_S_B1
 SLOW_T_LP = 2e-3
 
@@ -88,7 +94,8 @@ def estimator_alpha(T_s: float, T_LP: float | None) -> float:
 
 
 def estimator_poles(T_s: float, T_LP: float | None) -> np.ndarray:
-    """Poles (D.42) ``z = (1 ± √(1-4α))/2``: roots of ``z² - z + α`` (ideal parameters, ``a = â = 0``).
+    """Poles (D.42) ``z = (1 ± √(1-4α))/2``: roots of ``z² - z + α`` (ideal parameters,
+    ``a = â = 0``).
 
     (D.39) factors as ``-(z² - z + α)(z - (1-q))``: these two poles plus the pole ``z = 1-q`` of the
     q-mix, for every ``q`` ((D.40): ``q = 1``, (D.41): ``q = 0``).
@@ -102,15 +109,17 @@ def estimator_poles_real(T_s: float, T_LP: float | None) -> bool:
 
 
 def critical_T_LP(T_s: float) -> float:
-    """The ``T_LP`` where the discriminant ``1 - 4α`` of (D.42) vanishes: ``α = 1/4 ⇔ T_LP = 3 T_s``."""
+    """The ``T_LP`` where the discriminant ``1 - 4α`` of (D.42) vanishes:
+    ``α = 1/4 ⇔ T_LP = 3 T_s``."""
     return T_s * (1.0 / 0.25 - 1.0)
 
 
 def lowpass_condition(T_s: float, T_LP_values: Sequence[float | None]) -> list[dict]:
-    """Condition (3.49)/(D.43) shown: per ``T_LP``, ``α``, the poles (D.42), their magnitude and realness.
+    """Condition (3.49)/(D.43) shown: per ``T_LP``, ``α``, the poles (D.42), their magnitude and
+    realness.
 
-    Real iff ``T_LP ≥ 3T_s`` (``α ≤ 1/4``); complex with magnitude ``√α`` otherwise; without low-pass
-    (``None``/0, ``α = 1``) at ``½ ± j√3/2`` on the unit circle.
+    Real iff ``T_LP ≥ 3T_s`` (``α ≤ 1/4``); complex with magnitude ``√α`` otherwise; without
+    low-pass (``None``/0, ``α = 1``) at ``½ ± j√3/2`` on the unit circle.
     """
     rows = []
     for T_LP in T_LP_values:
@@ -173,13 +182,15 @@ def _block_equations(T_s, R, L, R_hat, L_hat, q, estimator, T_LP, plant="euler")
 
 
 def _solve(T_s, R, L, R_hat, L_hat, q, estimator, T_LP, inp: str, plant: str = "euler"):
-    """``(num, den)`` in ``z`` (descending) of ``I/W_inp``; ``den`` = characteristic polynomial, monic."""
+    """``(num, den)`` in ``z`` (descending) of ``I/W_inp``; ``den`` = characteristic polynomial,
+    monic."""
     M, N = _block_equations(T_s, R, L, R_hat, L_hat, q, estimator, T_LP, plant)
     delta = _det(M)
     j = _INPUTS.index(inp)
     MI = [[N[r][j]] + M[r][1:] for r in range(len(M))]   # column of I replaced by the input column
     num = _det(MI)
-    # row r multiplied by z^(largest delay of the unknowns in row r): Δ(1/z) z^n is the char. polynomial
+    # row r multiplied by z^(largest delay of the unknowns in row r): Δ(1/z) z^n is the char.
+    # polynomial
     n = sum(max(len(_trim(e)) - 1 for e in row) for row in M)
     if len(_trim(delta)) - 1 > n:
         raise AssertionError("determinant degree exceeds the row degrees")
@@ -195,11 +206,12 @@ def _solve(T_s, R, L, R_hat, L_hat, q, estimator, T_LP, inp: str, plant: str = "
     return (num_z[first[0]:] if first.size else np.zeros(1)), den_z
 
 
-# --------------------------------------------------------------------------- public transfer functions
+# ------------------------------------------------------------------------ public transfer functions
 def deadbeat_tf(T_s: float, R: float, L: float, R_hat: float, L_hat: float, q: float = 1.0,
                 estimator: bool = False, T_LP: float | None = None,
                 plant: str = "euler") -> tuple[np.ndarray, np.ndarray]:
-    """``I(z)/I*(z)``: ``G_db`` (3.47)/(D.6) with ``estimator=False``, ``G_i*i`` (3.48)/(D.18) with it.
+    """``I(z)/I*(z)``: ``G_db`` (3.47)/(D.6) with ``estimator=False``, ``G_i*i`` (3.48)/(D.18) with
+    it.
 
     Parameters
     ----------
@@ -210,7 +222,8 @@ def deadbeat_tf(T_s: float, R: float, L: float, R_hat: float, L_hat: float, q: f
     R_hat, L_hat : float
         Resistance and inductance the controller (and estimator) assume.
     q : float
-        Feedback/feedforward mix (3.40), ``1``: conventional deadbeat, ``0``: feedforward linearization.
+        Feedback/feedforward mix (3.40), ``1``: conventional deadbeat, ``0``: feedforward
+        linearization.
     estimator : bool
         Disturbance estimator (3.10)/(D.16) in the loop.
     T_LP : float, optional
@@ -226,7 +239,8 @@ def deadbeat_tf(T_s: float, R: float, L: float, R_hat: float, L_hat: float, q: f
 
     Derived: ``G_db = b(z-(1-â)(1-q))/(b̂(z-(1-a))(z+(1-â)q) + b(1-â)²q)``. Printed (D.7)–(D.9) put
     ``1/b̂`` where this has ``1/b`` (no plant gain); printed (D.23)–(D.25) drop the constant
-    ``-bα(1-â)(1-q)`` of the numerator and the denominator's root ``z = 0`` (correct only for q = 1).
+    ``-bα(1-â)(1-q)`` of the numerator and the denominator's root ``z = 0`` (correct only for
+    q = 1).
     """
     return _solve(T_s, R, L, R_hat, L_hat, q, estimator, T_LP, "I_ref", plant)
 
@@ -234,14 +248,15 @@ def deadbeat_tf(T_s: float, R: float, L: float, R_hat: float, L_hat: float, q: f
 def disturbance_tf(T_s: float, R: float, L: float, R_hat: float, L_hat: float, q: float = 1.0,
                    estimator: bool = True, T_LP: float | None = None,
                    plant: str = "euler") -> tuple[np.ndarray, np.ndarray]:
-    """``G_ei = I(z)/E(z)`` (3.48)/(D.31), ``i* = 0``, disturbance entering the plant as ``-b e[k]``.
+    """``G_ei = I(z)/E(z)`` (3.48)/(D.31), ``i* = 0``, disturbance entering the plant as
+    ``-b e[k]``.
 
     Same arguments and conventions as :func:`deadbeat_tf` (``estimator`` defaults to True here, as
     in (D.31); ``False`` gives the deadbeat loop's disturbance response without estimator).
 
-    Derived with estimator: ``G_ei = -b b̂ z(z-1)(z+(1-â)q)/D(z)``, ``G_ei(1) = 0`` for any parameter
-    error. Printed (D.32)–(D.38): denominator ``-D(z)/z`` (correct), but the numerator has the opposite
-    overall sign and (D.37)/(D.38) read ``b̂b̂`` where the derivation has ``b̂b``.
+    Derived with estimator: ``G_ei = -b b̂ z(z-1)(z+(1-â)q)/D(z)``, ``G_ei(1) = 0`` for any
+    parameter error. Printed (D.32)–(D.38): denominator ``-D(z)/z`` (correct), but the numerator has
+    the opposite overall sign and (D.37)/(D.38) read ``b̂b̂`` where the derivation has ``b̂b``.
     """
     return _solve(T_s, R, L, R_hat, L_hat, q, estimator, T_LP, "E", plant)
 
@@ -249,13 +264,15 @@ def disturbance_tf(T_s: float, R: float, L: float, R_hat: float, L_hat: float, q
 def characteristic_polynomial(T_s: float, R: float, L: float, R_hat: float, L_hat: float,
                               q: float = 1.0, estimator: bool = False,
                               T_LP: float | None = None, plant: str = "euler") -> np.ndarray:
-    """Monic characteristic polynomial (descending ``z``) shared by ``G_db``/``G_i*i`` and ``G_ei``."""
+    """Monic characteristic polynomial (descending ``z``) shared by ``G_db``/``G_i*i`` and
+    ``G_ei``."""
     return _solve(T_s, R, L, R_hat, L_hat, q, estimator, T_LP, "I_ref", plant)[1]
 
 
 def poles(T_s: float, R: float, L: float, R_hat: float, L_hat: float, q: float = 1.0,
           estimator: bool = False, T_LP: float | None = None, plant: str = "euler") -> np.ndarray:
-    """Closed-loop poles: roots of :func:`characteristic_polynomial` (same for reference and disturbance).
+    """Closed-loop poles: roots of :func:`characteristic_polynomial` (same for reference and
+    disturbance).
 
     Without estimator (``R = 0``) the polynomial is ``z² - (1-q)z + q(L̂/L - 1)``: for ``q = 1``,
     ``|z|² = L̂/L - 1``, unstable from ``L̂ = 2L``; for ``0 < q < 1`` from ``L̂/L = 1 + 1/q``
@@ -275,9 +292,10 @@ def stability_limit(param: str = "L_hat_over_L", T_s: float = T_S_B1, R: float =
                     step: float = 0.01, tol: float = 1e-9, plant: str = "euler") -> float:
     """Ratio ``L̂/L`` (or ``R̂/R``) where the largest pole magnitude first crosses 1.
 
-    Starting at the ratio ``start`` (default: nominal, 1; the other ratio at its nominal ``R̂ = R`` /
-    ``L̂ = L`` unless given), the ratio is stepped by ``step`` up to ``hi`` (``direction="up"``) or
-    down towards 0 (``"down"``) until the largest pole magnitude reaches 1, then bisected to ``tol``.
+    Starting at the ratio ``start`` (default: nominal, 1; the other ratio at its nominal
+    ``R̂ = R`` / ``L̂ = L`` unless given), the ratio is stepped by ``step`` up to ``hi``
+    (``direction="up"``) or down towards 0 (``"down"``) until the largest pole magnitude reaches 1,
+    then bisected to ``tol``.
 
     ``plant``: the plant row Euler (3.45), as the seed's Appendix D, or ``"exact"`` ZOH, as the
     bench simulates (the limits differ by up to 0.4 %).
@@ -323,7 +341,8 @@ def stability_limit(param: str = "L_hat_over_L", T_s: float = T_S_B1, R: float =
 # --------------------------------------------------------------------------- steady state, D.4
 def steady_state_ratio(T_s: float, R: float, L: float, R_hat: float, L_hat: float, q: float = 1.0,
                        estimator: bool = True, T_LP: float | None = None) -> float:
-    """``ī*/ī`` of (3.50)/(D.48), from the derived transfer function: ``1/G(1)`` (final-value theorem).
+    """``ī*/ī`` of (3.50)/(D.48), from the derived transfer function: ``1/G(1)`` (final-value
+    theorem).
 
     This is the steady state of a step response only when the loop is stable (check :func:`poles`).
     With the estimator, ``G_i*i(1) = 1`` for every parameter error (the estimator integrates until
@@ -336,11 +355,12 @@ def steady_state_ratio(T_s: float, R: float, L: float, R_hat: float, L_hat: floa
 
 
 def steady_state_ratio_printed_D48(a_hat: float, q: float) -> float:
-    """(D.48) exactly as printed: ``(â + q)/(â + q - âq)`` — for comparison only (see module doc)."""
+    """(D.48) exactly as printed: ``(â + q)/(â + q - âq)`` — for comparison only (see module
+    doc)."""
     return (a_hat + q) / (a_hat + q - a_hat * q)
 
 
-# --------------------------------------------------------------------------- printed lists (comparison)
+# ----------------------------------------------------------------------- printed lists (comparison)
 def printed_tf(which: str, T_s: float, R: float, L: float, R_hat: float, L_hat: float, q: float = 1.0,
                T_LP: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Transfer function with the coefficients exactly as printed in the seed — for comparison only.
@@ -391,13 +411,15 @@ def _case_tf(case: dict, T_s, R, L, ratio: float):
 
 def pole_map_png(path, cases: list[dict], title: str, *, T_s: float = T_S_B1, R: float = R_Q_B1,
                  L: float = L_Q_B1, ratios: Sequence[float] | None = None) -> dict:
-    """Pole maps like Fig. 2.7 / 4.2 / 4.5 / 4.9: one panel per case, poles over a sweep of ``L̂/L``.
+    """Pole maps like Fig. 2.7 / 4.2 / 4.5 / 4.9: one panel per case, poles over a sweep of
+    ``L̂/L``.
 
     Each case is a dict: ``kind`` (``"deadbeat"``, default, or ``"pi"`` — symmetric-optimum PI of
     :mod:`~drive_ros.core.analysis.pi_loop`), for deadbeat ``q``, ``estimator``, ``T_LP``,
     ``response`` (``"reference"`` or ``"disturbance"``), optional ``R_hat_over_R``, ``ratios``,
-    ``label`` and ``plant`` (``"euler"``, default, as the seed's figures, or ``"exact"``). Poles are colored by ``L̂/L``; the nominal poles (``L̂ = L``) are marked ``×``, the
-    nominal zeros ``○``. The unit circle is drawn.
+    ``label`` and ``plant`` (``"euler"``, default, as the seed's figures, or ``"exact"``). Poles are
+    colored by ``L̂/L``; the nominal poles (``L̂ = L``) are marked ``×``, the nominal zeros ``○``.
+    The unit circle is drawn.
 
     Returns ``{"path", "panels": [{"label", "ratios", "max_radius"}]}``.
     """

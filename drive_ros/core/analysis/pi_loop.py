@@ -1,20 +1,23 @@
 """Closed-loop transfer functions of the PI current loop with the two-step delay (seed section 2.7).
 
-Polynomials are in ``z``, numpy descending powers; a transfer function is a pair ``(num, den)`` with a
-monic ``den``. The loop is assembled from its blocks by polynomial algebra (no typed-in coefficients):
+Polynomials are in ``z``, numpy descending powers; a transfer function is a pair ``(num, den)`` with
+a monic ``den``. The loop is assembled from its blocks by polynomial algebra (no typed-in
+coefficients):
 
 - controller PI (2.36), backward-Euler integrator ``T_s z/(z-1)``, gains from
   :meth:`PITuning.symmetric_optimum` with the assumed inductance L̂:
   ``C(z) = V_R (1 + (T_s/T_n) z/(z-1))``;
 - computational delay ``z⁻¹`` (``u[k+1]`` is computed from ``i[k]``, Fig. 2.4);
-- plant ``P(z) = b/(z - a)`` (one-step plant delay): Euler (2.32) ``a = 1 - T_s R/L``, ``b = T_s/L``,
-  or exact zero-order hold ``a = e^{-R T_s/L}``, ``b = (1 - a)/R``;
-- 2DoF: feedforward ``F(z) = (1 - â z⁻¹)/b̂`` (Euler model with L̂, R̂) on ``i*``, PI on ``z⁻² i* - i``;
+- plant ``P(z) = b/(z - a)`` (one-step plant delay): Euler (2.32) ``a = 1 - T_s R/L``,
+  ``b = T_s/L``, or exact zero-order hold ``a = e^{-R T_s/L}``, ``b = (1 - a)/R``;
+- 2DoF: feedforward ``F(z) = (1 - â z⁻¹)/b̂`` (Euler model with L̂, R̂) on ``i*``, PI on
+  ``z⁻² i* - i``;
 - optionally a first-order measurement filter ``T_f`` (not in the seed's analysis): the exact
   plant then becomes the ZOH discretization of ``1/((L s + R)(T_f s + 1))``.
 
-PI loop: ``I/I* = G C/(1 + G C)`` with ``G = z⁻¹ P``; 2DoF: ``I/I* = G (F + z⁻² C)/(1 + G C)``, so the
-2DoF loop has the same closed-loop poles as the PI loop plus poles at ``z = 0`` (the reference delay).
+PI loop: ``I/I* = G C/(1 + G C)`` with ``G = z⁻¹ P``; 2DoF: ``I/I* = G (F + z⁻² C)/(1 + G C)``, so
+the 2DoF loop has the same closed-loop poles as the PI loop plus poles at ``z = 0`` (the reference
+delay).
 
 With ``R = 0`` the PI loop gives ``I/I* = r(9z - 8)/(32z³ - 64z² + (32 + 9r)z - 8r)``, ``r = L̂/L``:
 the denominator of the seed's (2.37). The seed prints ``z(9rz - 8r)`` as numerator (one step less
@@ -61,7 +64,8 @@ class _Rational:
 
 
 def _plant_coefficients(T_s: float, R: float, L: float, plant: str) -> tuple[float, float]:
-    """``(a, b)`` of ``i[k+1] = a i[k] + b u[k]``: Euler (2.32) or exact ZOH of ``L di/dt = u - R i``."""
+    """``(a, b)`` of ``i[k+1] = a i[k] + b u[k]``: Euler (2.32) or exact ZOH of
+    ``L di/dt = u - R i``."""
     if plant == "euler":
         return 1.0 - T_s * R / L, T_s / L
     if plant == "exact":
@@ -170,10 +174,11 @@ def closed_loop_poles(T_s: float, R: float, L: float, L_hat: float, R_hat: float
 
 def stability_limit(T_s: float, R: float, L: float, lo: float = 0.1, hi: float = 10.0,
                     plant: str = "euler", tol: float = 1e-9, T_f: float = 0.0) -> float:
-    """Ratio ``L̂/L`` where the largest closed-loop pole magnitude crosses 1 (bisection on ``[lo, hi]``).
+    """Ratio ``L̂/L`` where the largest closed-loop pole magnitude crosses 1 (bisection on
+    ``[lo, hi]``).
 
-    Valid for the PI and the 2DoF loop alike (same poles apart from ``z = 0``). Raises ``ValueError``
-    if ``lo`` is not stable or ``hi`` not unstable.
+    Valid for the PI and the 2DoF loop alike (same poles apart from ``z = 0``). Raises
+    ``ValueError`` if ``lo`` is not stable or ``hi`` not unstable.
     """
     return _bisect_limit(
         lambda r: float(np.max(np.abs(closed_loop_poles(T_s, R, L, r * L, plant=plant,
@@ -193,10 +198,12 @@ def _bisect_limit(radius, lo: float, hi: float, tol: float) -> float:
 
 def characteristic_polynomial_2_37(L_hat_over_L: float, T_s: float = 62.5e-6, R: float = 0.0,
                                    L_hat: float = 7.2e-3) -> np.ndarray:
-    """Denominator ``[a_3, a_2, a_1, a_0]`` of (2.37) exactly as printed in the seed (not normalized).
+    """Denominator ``[a_3, a_2, a_1, a_0]`` of (2.37) exactly as printed in the seed (not
+    normalized).
 
-    ``a_3 = 32``, ``a_2 = -64 + 32 T_s R/L̂``, ``a_1 = -32 T_s R/L̂ + 9 L̂/L + 32``, ``a_0 = -8 L̂/L``.
-    Defaults: T_s of the seed, resistance aside (``R = 0``), L̂ = L_q of Table B.1 (only enters with R).
+    ``a_3 = 32``, ``a_2 = -64 + 32 T_s R/L̂``, ``a_1 = -32 T_s R/L̂ + 9 L̂/L + 32``,
+    ``a_0 = -8 L̂/L``. Defaults: T_s of the seed, resistance aside (``R = 0``), L̂ = L_q of
+    Table B.1 (only enters with R).
     """
     r, g = L_hat_over_L, T_s * R / L_hat
     return np.array([32.0, -64.0 + 32.0 * g, -32.0 * g + 9.0 * r + 32.0, -8.0 * r])

@@ -216,7 +216,8 @@ class DeadbeatController:
 
     # -- model -------------------------------------------------------------------------------------
     def f(self, i_dq, omega_el: float) -> np.ndarray:
-        """The controller's current dynamic vector ``f(i)`` (4.3) (A) at speed ``omega_el`` (rad/s)."""
+        """The controller's current dynamic vector ``f(i)`` (4.3) (A) at speed ``omega_el``
+        (rad/s)."""
         return np.array(self._f(*_pair(i_dq), float(omega_el)))
 
     def _f(self, i_d: float, i_q: float, w: float) -> tuple[float, float]:
@@ -225,7 +226,8 @@ class DeadbeatController:
 
     # -- state -------------------------------------------------------------------------------------
     def reset(self) -> None:
-        """Back to rest: zero estimate and history; the voltage before the first call is taken as 0."""
+        """Back to rest: zero estimate and history; the voltage before the first call is taken as
+        0."""
         self._e = (0.0, 0.0)          # ê of the previous call (part of u[k]) (V)
         self._uR1 = (0.0, 0.0)        # u_R[k]   applied over [t_k, t_{k+1}) (V)
         self._uR2 = (0.0, 0.0)        # u_R[k-1] applied over [t_{k-1}, t_k) (V)
@@ -321,7 +323,8 @@ class DeadbeatController:
         self._sig["u_r"] = uR
 
     def step(self, i_dq_meas, i_dq_ref, omega_el: float) -> np.ndarray:
-        """One control period: ``u[k+1]`` (V, dq) from ``i[k]``, ``i*[k]`` (A) and ``ω_el`` (rad/s)."""
+        """One control period: ``u[k+1]`` (V, dq) from ``i[k]``, ``i*[k]`` (A) and ``ω_el``
+        (rad/s)."""
         u = self._output(i_dq_meas, i_dq_ref, omega_el)
         self._update(*u)
         return np.array(u)
@@ -335,6 +338,7 @@ class DeadbeatController:
         ``i_fb``      mixed feedback value ``i_FB`` of (3.40) (A),
         ``i_pred``    delay-compensated prediction ``i[k+1|k]`` (2.29) (A; computed also with
                       ``delay_compensation=False``, when it is not used),
-        ``i_ref_gov`` governed reference ``i*_gov[k]`` (A; equals ``i*[k]`` unless the governor acted).
+        ``i_ref_gov`` governed reference ``i*_gov[k]`` (A; equals ``i*[k]`` unless the governor
+        acted).
         """
         return {k: np.array(v) for k, v in self._sig.items()}

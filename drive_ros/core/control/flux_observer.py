@@ -1,4 +1,5 @@
-"""Full-order rotor-flux observer of the induction machine in the stator frame (seed 4.2.3, (4.5)–(4.8)).
+"""Full-order rotor-flux observer of the induction machine in the stator frame (seed 4.2.3,
+(4.5)–(4.8)).
 
 Conventions: peak-valued space vectors, components ``[α, β]`` in the stator frame, SI units (A, V,
 Vs, H, Ω, s, rad/s). Parameters are "params-like": any object with the attributes ``R_s, R_r, L_s,
@@ -14,15 +15,16 @@ Model (2.16)–(2.19), with the constants of 2.3 (:func:`im_constants`)::
 
 with ``ω = n_p ω_M`` and ``J = [[0, -1], [1, 0]]`` (rotation by +90°).
 
-Observer (4.5)–(4.8), Euler forward, ``ĩ`` the observer's own current estimate, ``i`` the measurement::
+Observer (4.5)–(4.8), Euler forward, ``ĩ`` the observer's own current estimate, ``i`` the
+measurement::
 
     ψ̃[n] = ((1 - T_s η) I + T_s ω J) ψ̃[n-1] + T_s η L_m i[n-1]            + T_s ξ (ĩ[n-1] - i[n-1])
     ĩ[n] = (1 - T_s γ) ĩ[n-1] + T_s β (η I - ω J) ψ̃[n-1] + (T_s/(σL_s)) u[n-1] + T_s ξ (ĩ[n-1] - i[n-1])
 
 implemented exactly as printed, with one correction: (4.7)/(4.8) print the input term as
 ``u/(σ L_s)`` without ``T_s``; it must be ``T_s u/(σ L_s)`` (Euler of (2.16), and dimensionally).
-ξ is the seed's scalar feedback parameter (default 4, "for the machine of appendix B"), used with the
-same value (and the printed sign) in the flux and the current equations. Any real ξ is accepted;
+ξ is the seed's scalar feedback parameter (default 4, "for the machine of appendix B"), used with
+the same value (and the printed sign) in the flux and the current equations. Any real ξ is accepted;
 ``ξ < 0`` is the opposite sign of the correction, ``-|ξ| (ĩ - i)``.
 
 Error dynamics and eigenvalues
@@ -52,15 +54,16 @@ at ``ω = 0`` (ξ = 4 is just below it); at speed the term ``-ω J`` turns the l
 (faster than ξ = 0 above ≈ 1130 rpm). The opposite sign (ξ < 0 here) is faster at standstill but
 unstable at high speed (ξ = -4: eigenvalues +77.7 ± 377j at 2840 rpm). So the seed's "for positive
 values of ξ ... the observer will converge faster" holds with the printed sign only at speed; a
-scalar real ξ cannot do both, which is the usual reason for speed-dependent (complex) observer gains.
+scalar real ξ cannot do both, which is the usual reason for speed-dependent (complex) observer
+gains.
 
 Timing and what is predicted
 ----------------------------
 The seed: "the input signals i[k-1] and u[k-1] are all available at instant k" — the observer at
-seed instant n uses the sample ``i[n-1]`` and the voltage ``u[n-1]`` applied after it. In the lockstep
-bench (see :mod:`drive_ros.core.control.deadbeat` for the index map ``n = k + 1``), the call at
-``t_k`` has the sample ``i[k]`` and knows the voltage ``u[k]`` applied over ``[t_k, t_{k+1})`` (the
-controller's previous output), so::
+seed instant n uses the sample ``i[n-1]`` and the voltage ``u[n-1]`` applied after it. In the
+lockstep bench (see :mod:`drive_ros.core.control.deadbeat` for the index map ``n = k + 1``), the
+call at ``t_k`` has the sample ``i[k]`` and knows the voltage ``u[k]`` applied over
+``[t_k, t_{k+1})`` (the controller's previous output), so::
 
     update(i[k], u[k], ω_M[k])  ->  ψ̃[k+1|k]   (and ĩ[k+1|k])
 
@@ -137,12 +140,14 @@ class IMConstants:
         return 1.5 * self.n_p * self.L_m / self.L_r * (pa * ib - pb * ia)
 
     def i_sq_for_torque(self, tau: float, psi_rd: float) -> float:
-        """``i_sq`` giving the torque ``tau`` (N·m) at the flux magnitude ``psi_rd`` (Vs), (2.27)."""
+        """``i_sq`` giving the torque ``tau`` (N·m) at the flux magnitude ``psi_rd`` (Vs),
+        (2.27)."""
         return float(tau) / (1.5 * self.n_p * self.L_m / self.L_r * float(psi_rd))
 
 
 def im_constants(params) -> IMConstants:
-    """The constants σ, σL_s, η, β, γ of seed 2.3 from a params-like object (see module docstring)."""
+    """The constants σ, σL_s, η, β, γ of seed 2.3 from a params-like object (see module
+    docstring)."""
     R_s, R_r = float(params.R_s), float(params.R_r)
     L_s, L_r, L_m = float(params.L_s), float(params.L_r), float(params.L_m)
     n_p = int(params.n_p)
@@ -164,7 +169,8 @@ class RotorFluxObserver:
     Parameters
     ----------
     params : params-like
-        The observer's model parameters ``R_s, R_r, L_s, L_r, L_m, n_p`` (may differ from the plant's).
+        The observer's model parameters ``R_s, R_r, L_s, L_r, L_m, n_p`` (may differ from the
+        plant's).
     T_s : float
         Sampling period (s).
     xi : float
@@ -192,7 +198,8 @@ class RotorFluxObserver:
 
     @property
     def psi_r_ab(self) -> np.ndarray:
-        """The latest estimate ψ̃ (Vs): after :meth:`update` at ``t_k``, the prediction ψ̃[k+1|k]."""
+        """The latest estimate ψ̃ (Vs): after :meth:`update` at ``t_k``, the prediction
+        ψ̃[k+1|k]."""
         return np.array(self._psi)
 
     @property

@@ -18,8 +18,8 @@ The Euler model (4.9)–(4.11) in the flux frame, ``ω = n_p ω_M``::
 to the estimator as the seed says). This is the PMSM model of :class:`DeadbeatController` with
 ``L_d = L_q = σL_s``, ``R = σL_s γ = R_s + (L_m/L_r)² R_r`` (so ``1 - T_s R/L = 1 - T_s γ`` and the
 cross terms ``T_s ω i``), plus the slip terms, which make ``f`` nonlinear: together with ``T_s ω``
-they are ``T_s ω_s`` with the slip-including frame speed ``ω_s = ω + η L_m i_sq / Ψ_rd`` (2.26) of the
-*argument* ``i``. The class is therefore a subclass of :class:`DeadbeatController` that only
+they are ``T_s ω_s`` with the slip-including frame speed ``ω_s = ω + η L_m i_sq / Ψ_rd`` (2.26) of
+the *argument* ``i``. The class is therefore a subclass of :class:`DeadbeatController` that only
 replaces its model function ``f``; everything else — estimator (3.10) with ``T_LP`` (default 3 T_s),
 delay compensation (2.29)/(D.14) with the applied ``u_R``, mixed feedback value (3.40)/(3.44) with
 ``q`` (default 0.5, the seed's IM tuning), the two-step rectangular saturation of 3.1.3 and the
@@ -47,17 +47,18 @@ disturbance without bound.
 
 Ψ_rd is the observer output Ψ̂_rd[k+1|k] — the seed: "the value of the flux magnitude Ψ_rd[k] is
 available at the instant where the reference i*_sd[k] is computed". **Deviation (default
-``delay_compensation=True``):** (4.13) treats the current loop as instantaneous (``i_sd[n] = i*_sd[n]``),
-but the deadbeat current loop only reaches ``i*_sd`` one period later (``i[n+1] = i*[n]``, our
-``i[k+2] = i*[k]``). With that extra delay the literal (4.13) gives the flux loop ``z² - a z + a``
-(|z| = √a, an almost undamped period-6 oscillation, decaying with ≈ 3600 T_s = 0.22 s), and
-together with (4.14) a sustained oscillation; see the tests. The default therefore predicts the flux one step
-further with the current expected at ``t_{k+1}`` — the current controller's own prediction
-``i_sd[k+1|k]`` (2.29) —, ``Ψ_p = a Ψ̂_rd[k+1|k] + b i_sd[k+1|k]``, applies (4.13) to ``Ψ_p`` (so
-``Ψ_rd[k+3] = Ψ*`` with an exact model: deadbeat over current and flux delay) and compares in (4.14)
-the controller part issued two calls earlier (the one that produced the current now in the flux
-change); the estimator starts once that value exists (third call; literal: second call). With
-T_LP = 3 T_s its loop ``z² - z + α`` has the double pole z = 1/2 (tested).
+``delay_compensation=True``):** (4.13) treats the current loop as instantaneous
+(``i_sd[n] = i*_sd[n]``), but the deadbeat current loop only reaches ``i*_sd`` one period later
+(``i[n+1] = i*[n]``, our ``i[k+2] = i*[k]``). With that extra delay the literal (4.13) gives the
+flux loop ``z² - a z + a`` (|z| = √a, an almost undamped period-6 oscillation, decaying with
+≈ 3600 T_s = 0.22 s), and together with (4.14) a sustained oscillation; see the tests. The default
+therefore predicts the flux one step further with the current expected at ``t_{k+1}`` — the current
+controller's own prediction ``i_sd[k+1|k]`` (2.29) —, ``Ψ_p = a Ψ̂_rd[k+1|k] + b i_sd[k+1|k]``,
+applies (4.13) to ``Ψ_p`` (so ``Ψ_rd[k+3] = Ψ*`` with an exact model: deadbeat over current and flux
+delay) and compares in (4.14) the controller part issued two calls earlier (the one that produced
+the current now in the flux change); the estimator starts once that value exists (third call;
+literal: second call). With T_LP = 3 T_s its loop ``z² - z + α`` has the double pole z = 1/2
+(tested).
 ``delay_compensation=False`` is the seed's literal (4.13)/(4.14) (one-call-old ``i_sd,R``).
 
 A reference trajectory generated online (Fig. 6.4: the optimizer restarts its flux plan every
@@ -229,13 +230,15 @@ class IMDeadbeatCurrentController(DeadbeatController):
                 ag * i_q - T * w * i_d - s * i_d * i_q)
 
     def frame_speed(self, i_sq: float, omega_m: float) -> float:
-        """Flux-frame speed ``ω_s = n_p ω_M + η L_m i_sq / Ψ_rd`` (2.26) (rad/s) with the set Ψ_rd."""
+        """Flux-frame speed ``ω_s = n_p ω_M + η L_m i_sq / Ψ_rd`` (2.26) (rad/s) with the set
+        Ψ_rd."""
         c = self.consts
         return c.n_p * float(omega_m) + c.eta * c.L_m * float(i_sq) / self.psi_rd
 
 
 class IMDeadbeatFluxController:
-    """Deadbeat rotor-flux controller (4.12)–(4.14) giving the reference i*_sd; see module docstring.
+    """Deadbeat rotor-flux controller (4.12)–(4.14) giving the reference i*_sd; see module
+    docstring.
 
     Parameters
     ----------
@@ -291,7 +294,8 @@ class IMDeadbeatFluxController:
     def flux_start(self, psi_rd: float, i_sd_next: float | None = None) -> float:
         """The flux (Vs) the law (4.13) of :meth:`step` is applied to: the last one the new i*_sd
         cannot change, so the reference Ψ*_rd is reached one period after it. Delay
-        compensation: ``Ψ_p = a Ψ̂_rd[k+1|k] + b i_sd[k+1|k]`` (Ψ_rd[k+2]); literal: Ψ̂_rd[k+1|k]."""
+        compensation: ``Ψ_p = a Ψ̂_rd[k+1|k] + b i_sd[k+1|k]`` (Ψ_rd[k+2]); literal:
+        Ψ̂_rd[k+1|k]."""
         if not self.delay_compensation:
             return float(psi_rd)
         if i_sd_next is None:
@@ -506,12 +510,13 @@ class IMFieldOrientedController:
         """Signals of the last :meth:`step` (arrays are copies):
 
         ``psi_r_ab_est`` ψ̃[k+1|k] (Vs, αβ), ``psi_rd_est`` its magnitude, ``theta_psi`` its angle
-        ρ[k+1] (rad), ``theta_u`` the dq→αβ angle of the output, ``omega_s`` the frame speed used for
-        it (rad/s), ``i_s_dq`` the measured i[k] in the flux frame of t_k, ``i_s_dq_ref`` (i*_sd,
-        i*_sq) given to the current controller, ``i_s_dq_ref_gov``/``i_pred``/``i_fb``/``u_r``/
-        ``e_hat`` the :class:`DeadbeatController` signals (dq), ``u_s_dq``/``u_s_ab`` the output,
-        ``i_s_ab_est`` the observer's ĩ[k+1|k], ``tau_est`` (2.20) from ψ̃[k|k-1] and i[k] (N·m),
-        ``e_flux_hat`` ê of (4.14) (A), ``psi_flux_pred`` the flux (4.13) was applied to (Vs).
+        ρ[k+1] (rad), ``theta_u`` the dq→αβ angle of the output, ``omega_s`` the frame speed used
+        for it (rad/s), ``i_s_dq`` the measured i[k] in the flux frame of t_k, ``i_s_dq_ref``
+        (i*_sd, i*_sq) given to the current controller,
+        ``i_s_dq_ref_gov``/``i_pred``/``i_fb``/``u_r``/``e_hat`` the :class:`DeadbeatController`
+        signals (dq), ``u_s_dq``/``u_s_ab`` the output, ``i_s_ab_est`` the observer's ĩ[k+1|k],
+        ``tau_est`` (2.20) from ψ̃[k|k-1] and i[k] (N·m), ``e_flux_hat`` ê of (4.14) (A),
+        ``psi_flux_pred`` the flux (4.13) was applied to (Vs).
         """
         return {k: (np.array(v) if isinstance(v, tuple) else float(v)) for k, v in self._sig.items()}
 

@@ -11,7 +11,8 @@ FRAMES = ("dq", "ab")
 
 
 class OpenLoopVoltage:
-    """Voltage command from two scripted profiles, in rotor (``"dq"``) or stator (``"ab"``) coordinates.
+    """Voltage command from two scripted profiles, in rotor (``"dq"``) or stator (``"ab"``)
+    coordinates.
 
     Parameters
     ----------
@@ -31,7 +32,8 @@ class OpenLoopVoltage:
     def step(self, t_ns: int) -> np.ndarray:
         """Voltage (V, shape (2,)) for the period that starts at ``t_ns`` (ns), in :attr:`frame`.
 
-        In the lockstep loop the command computed at ``t_k`` is ``u[k+1]``, so pass ``t_{k+1}``; the value
-        at the period start is held over the period (zero-order hold, also for linear profiles).
+        In the lockstep loop the command computed at ``t_k`` is ``u[k+1]``, so pass ``t_{k+1}``; the
+        value at the period start is held over the period (zero-order hold, also for linear
+        profiles).
         """
         return np.array([self.u_1.value(t_ns), self.u_2.value(t_ns)])

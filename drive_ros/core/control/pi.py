@@ -1,9 +1,11 @@
-"""PI current controller in rotor (dq) coordinates, tuned by the symmetric optimum (seed section 2.7).
+"""PI current controller in rotor (dq) coordinates, tuned by the symmetric optimum (seed
+section 2.7).
 
 Conventions: peak-valued space vectors, components ``[d, q]`` in rotor coordinates, SI units.
-Timing (Fig. 2.4, lockstep): at ``t_k`` the current ``i[k]`` is measured, :meth:`PICurrentController.step`
-computes ``u[k+1]`` from it, and ``u[k+1]`` is applied over ``[t_{k+1}, t_{k+2})``; ``i[k+2]`` is the
-first sample that sees it (computational + plant delay = two steps).
+Timing (Fig. 2.4, lockstep): at ``t_k`` the current ``i[k]`` is measured,
+:meth:`PICurrentController.step` computes ``u[k+1]`` from it, and ``u[k+1]`` is applied over
+``[t_{k+1}, t_{k+2})``; ``i[k+2]`` is the first sample that sees it (computational + plant
+delay = two steps).
 
 Discretization of the PI (2.36), ``R(s) = V_R (1 + s T_n) / (s T_n)``: the integrator is replaced by
 backward Euler, ``1/s -> T_s z / (z - 1)``, i.e. the integral includes the current error::
@@ -11,10 +13,11 @@ backward Euler, ``1/s -> T_s z / (z - 1)``, i.e. the integral includes the curre
     x[k]   = x[k-1] + (V_R T_s / T_n) e[k]
     u[k+1] = V_R e[k] + x[k]
 
-so ``C(z) = V_R ((1 + T_s/T_n) z - 1) / (z - 1)``, which with ``T_n = 8 T_s`` is ``V_R (9z - 8) / (8(z - 1))``.
-With the two-step delay and the Euler plant (2.32) this closed loop has exactly the characteristic
-polynomial printed in (2.37), ``32z³ - 64z² + (32 + 9 L̂/L) z - 8 L̂/L`` (resistance terms aside);
-see :mod:`drive_ros.core.analysis.pi_loop`.
+so ``C(z) = V_R ((1 + T_s/T_n) z - 1) / (z - 1)``, which with ``T_n = 8 T_s`` is
+``V_R (9z - 8) / (8(z - 1))``. With the two-step delay and the Euler plant (2.32) this closed loop
+has exactly the characteristic polynomial printed in (2.37),
+``32z³ - 64z² + (32 + 9 L̂/L) z - 8 L̂/L`` (resistance terms aside); see
+:mod:`drive_ros.core.analysis.pi_loop`.
 """
 from __future__ import annotations
 
@@ -73,8 +76,8 @@ class PITuning:
     def symmetric_optimum(cls, L_d: float, L_q: float, T_s: float) -> "PITuning":
         """Symmetric-optimum tuning of section 2.7: ``T_n = 8 T_s``, ``V_R = L / (4 T_s)`` per axis.
 
-        This is the symmetric optimum ``T_n = 4 T_σ``, ``V_R = L / (2 T_σ)`` of the plant (2.35) with the
-        two-step delay approximated as a lag ``T_σ = 2 T_s`` and the resistance neglected.
+        This is the symmetric optimum ``T_n = 4 T_σ``, ``V_R = L / (2 T_σ)`` of the plant (2.35)
+        with the two-step delay approximated as a lag ``T_σ = 2 T_s`` and the resistance neglected.
 
         Parameters
         ----------
@@ -107,26 +110,28 @@ class PICurrentController:
         Add the cross-coupling/back-EMF feedforward from the model and the measured current,
         ``u_d += -ω_el L̂_q i_q[k]``, ``u_q += ω_el (L̂_d i_d[k] + ψ̂_PM)``.
     two_dof : bool
-        Two-degree-of-freedom structure (Fig. 2.9 text). A model feedforward makes the current follow
-        the reference delayed by two steps, ``i_traj[k+2] = i*[k]``: inverting the Euler model (2.32)
-        ``i[k+2] = (1 - T_s R̂/L̂) i[k+1] + (T_s/L̂) u[k+1]`` along that trajectory gives::
+        Two-degree-of-freedom structure (Fig. 2.9 text). A model feedforward makes the current
+        follow the reference delayed by two steps, ``i_traj[k+2] = i*[k]``: inverting the Euler
+        model (2.32) ``i[k+2] = (1 - T_s R̂/L̂) i[k+1] + (T_s/L̂) u[k+1]`` along that trajectory
+        gives::
 
             u_ff[k+1] = (L̂/T_s) (i*[k] - i*[k-1]) + R̂ i*[k-1]
 
-        and the PI acts on the deviation from the trajectory, ``e[k] = i*[k-2] - i[k]`` (the reference
-        is delayed by two steps for the PI only; the feedforward uses ``i*[k]`` and ``i*[k-1]``). At
-        nominal parameters ``e ≡ 0`` (up to the Euler/ZOH difference, O((R T_s/L)²)), so the step
-        response is the two-step deadbeat response ``i[k] = i*[k-2]`` and the PI has almost nothing to do.
+        and the PI acts on the deviation from the trajectory, ``e[k] = i*[k-2] - i[k]`` (the
+        reference is delayed by two steps for the PI only; the feedforward uses ``i*[k]`` and
+        ``i*[k-1]``). At nominal parameters ``e ≡ 0`` (up to the Euler/ZOH difference,
+        O((R T_s/L)²)), so the step response is the two-step deadbeat response ``i[k] = i*[k-2]``
+        and the PI has almost nothing to do.
 
     Notes
     -----
     Anti-windup is *conditional integration* on the voltage circle: :meth:`output` computes the
-    unsaturated voltage and clips it to ``u_max`` without changing the state; :meth:`update` advances
-    the integrator from the voltage actually applied (motulator-style split). If the applied voltage
-    differs from the computed one, the component of the integrator increment along the excess
-    ``u_unsat - u_applied`` (the direction that deepens saturation) is dropped; the tangential part
-    and any part that leads out of saturation are integrated. :meth:`step` = :meth:`output` followed by
-    :meth:`update` with the clipped output.
+    unsaturated voltage and clips it to ``u_max`` without changing the state; :meth:`update`
+    advances the integrator from the voltage actually applied (motulator-style split). If the
+    applied voltage differs from the computed one, the component of the integrator increment along
+    the excess ``u_unsat - u_applied`` (the direction that deepens saturation) is dropped; the
+    tangential part and any part that leads out of saturation are integrated.
+    :meth:`step` = :meth:`output` followed by :meth:`update` with the clipped output.
     """
 
     def __init__(self, L_d: float, L_q: float, R_s: float, psi_pm: float, T_s: float, u_max: float,
@@ -161,7 +166,8 @@ class PICurrentController:
                      ("e_dq", "u_i_dq", "u_ff_dq", "u_dq_unsat", "u_dq_cmd")}
 
     def output(self, i_dq_meas, i_dq_ref, omega_el: float) -> np.ndarray:
-        """Voltage ``u[k+1]`` (V, dq) from ``i[k]`` and ``i*[k]`` (A), clipped to ``u_max``; no state change.
+        """Voltage ``u[k+1]`` (V, dq) from ``i[k]`` and ``i*[k]`` (A), clipped to ``u_max``; no
+        state change.
 
         Parameters
         ----------
@@ -224,7 +230,8 @@ class PICurrentController:
         sig["u_dq_cmd"] = (a_d, a_q)
 
     def step(self, i_dq_meas, i_dq_ref, omega_el: float) -> np.ndarray:
-        """One control period: ``u[k+1]`` (V, dq) from ``i[k]``, ``i*[k]`` (A) and ``ω_el`` (rad/s)."""
+        """One control period: ``u[k+1]`` (V, dq) from ``i[k]``, ``i*[k]`` (A) and ``ω_el``
+        (rad/s)."""
         u = self._output(i_dq_meas, i_dq_ref, omega_el)
         self._update(*u)
         return np.array(u)
@@ -232,8 +239,8 @@ class PICurrentController:
     def signals(self) -> dict[str, np.ndarray]:
         """Internal signals of the last period (copies), for recording.
 
-        ``e_dq`` PI error (A; ``i*[k-2] - i[k]`` with 2DoF), ``u_i_dq`` integrator state after the update
-        (V), ``u_ff_dq`` feedforward part (2DoF + decoupling, V), ``u_dq_unsat`` output before the
-        voltage limit (V), ``u_dq_cmd`` applied output (V).
+        ``e_dq`` PI error (A; ``i*[k-2] - i[k]`` with 2DoF), ``u_i_dq`` integrator state after the
+        update (V), ``u_ff_dq`` feedforward part (2DoF + decoupling, V), ``u_dq_unsat`` output
+        before the voltage limit (V), ``u_dq_cmd`` applied output (V).
         """
         return {k: np.array(v) for k, v in self._sig.items()}

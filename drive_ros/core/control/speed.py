@@ -1,8 +1,8 @@
 """Speed PI controller of the cascade (outer loop over a torque-controlled drive), SI units.
 
-The speed loop runs every N current-loop periods; its own period ``T_s = N T_s,i`` is the one given here.
-Discretization as in :mod:`drive_ros.core.control.pi`: backward-Euler integrator (the integral includes
-the current error), ``x[k] = x[k-1] + K_p (T_s/T_i) e[k]``, ``τ*[k] = K_p e[k] + x[k]``.
+The speed loop runs every N current-loop periods; its own period ``T_s = N T_s,i`` is the one given
+here. Discretization as in :mod:`drive_ros.core.control.pi`: backward-Euler integrator (the integral
+includes the current error), ``x[k] = x[k-1] + K_p (T_s/T_i) e[k]``, ``τ*[k] = K_p e[k] + x[k]``.
 """
 from __future__ import annotations
 
@@ -43,7 +43,8 @@ class SpeedPI:
     @classmethod
     def symmetric_optimum(cls, J: float, T_sigma: float, T_s: float, tau_max: float,
                           a: float = 2.0) -> "SpeedPI":
-        """Symmetric-optimum tuning ``K_p = J / (a T_σ)``, ``T_i = a² T_σ`` for the plant ``J dω/dt = τ``.
+        """Symmetric-optimum tuning ``K_p = J / (a T_σ)``, ``T_i = a² T_σ`` for the plant
+        ``J dω/dt = τ``.
 
         Parameters
         ----------
@@ -53,8 +54,8 @@ class SpeedPI:
             Equivalent small time constant (s) of everything between ``τ*`` and the speed the loop
             sees: the equivalent lag of the closed current loop (≈ 2 current periods for a two-step
             deadbeat-like response, more for the SO-tuned PI) plus the speed loop's own sampling and
-            computation delay (≈ 1.5 ``T_s`` when ``τ*`` is computed from the sample at ``t_k`` and held
-            over the next speed period).
+            computation delay (≈ 1.5 ``T_s`` when ``τ*`` is computed from the sample at ``t_k`` and
+            held over the next speed period).
         T_s : float
             Period of the speed loop (s).
         tau_max : float
@@ -73,7 +74,8 @@ class SpeedPI:
         self._tau_unsat = 0.0
 
     def step(self, omega_ref: float, omega_meas: float) -> float:
-        """Torque reference τ* (N·m) from the speed reference and measurement (rad/s, mechanical)."""
+        """Torque reference τ* (N·m) from the speed reference and measurement (rad/s,
+        mechanical)."""
         e = float(omega_ref) - float(omega_meas)
         dx = self.K_p * self.T_s / self.T_i * e
         tau_unsat = self.K_p * e + self._x + dx
@@ -84,5 +86,6 @@ class SpeedPI:
         return tau
 
     def signals(self) -> dict[str, float]:
-        """Last speed error ``e`` (rad/s), integrator state ``tau_i`` and unclamped output ``tau_unsat`` (N·m)."""
+        """Last speed error ``e`` (rad/s), integrator state ``tau_i`` and unclamped output
+        ``tau_unsat`` (N·m)."""
         return {"e": self._e, "tau_i": self._x, "tau_unsat": self._tau_unsat}

@@ -52,10 +52,11 @@ grid and refines it by golden-section search. Values: Δ(2) = 0.125 (exactly 1/8
 So the seed's sampled constraints with interlay (the default here, ``method="interlay"``) are what
 the seed implements and are *approximately* sufficient for trajectories that do not swing hard
 between the samples (constrained MPC optima, Table B.1: no excess at u_max = 560 V; at 220 V,
-with many voltage rows active, up to 0.15 A and 2.6 V between the samples). ``method="bernstein"`` offers a sound alternative with the same number of
-affine rows: the Bernstein coefficients ``b_j = Σ_{i≤j} C(j,i)/C(N,i) c_i`` of ``P`` on [0, 1]
-bound it from above (``P(s) = Σ_j b_j B_{j,N}(s)``, ``B_{j,N} ≥ 0``, ``Σ_j B_{j,N} = 1``), so
-``b_j ≤ 0`` for all ``j`` is sufficient (``b_0 = P(0)``, ``b_N = P(1)``); it is more conservative.
+with many voltage rows active, up to 0.15 A and 2.6 V between the samples). ``method="bernstein"``
+offers a sound alternative with the same number of affine rows: the Bernstein coefficients
+``b_j = Σ_{i≤j} C(j,i)/C(N,i) c_i`` of ``P`` on [0, 1] bound it from above
+(``P(s) = Σ_j b_j B_{j,N}(s)``, ``B_{j,N} ≥ 0``, ``Σ_j B_{j,N} = 1``), so ``b_j ≤ 0`` for all ``j``
+is sufficient (``b_0 = P(0)``, ``b_N = P(1)``); it is more conservative.
 
 Units: currents A, voltages V, inductances H, resistance Ω, flux Vs, speed ω_M mechanical rad/s,
 times s.

@@ -88,8 +88,9 @@ Common conventions
       returned x (for OSQP the default ``active_tol`` is its ``eps_abs``).
     * ``Solution.objective`` is ½ xᵀHx + fᵀx at the returned x (``NaN`` if there is none),
       computed on first access.
-    * ``Solution.solve_time_s`` is the wall time of the whole ``solve`` call (``time.perf_counter``),
-      Python overhead and data copies included — what a Python controller would pay per sample.
+    * ``Solution.solve_time_s`` is the wall time of the whole ``solve`` call
+      (``time.perf_counter``), Python overhead and data copies included — what a Python controller
+      would pay per sample.
 
 No rclpy here (drive_ros/core is ROS-free).
 """
