@@ -946,7 +946,8 @@ def cmd_analyze(a) -> int:
                    "R_hat_over_R": a.R_ratio,
                    "plant_discretization": f"{PLANT} zero-order hold (as the bench simulates) "
                                            "for poles, limit and step response; "
-                                           "stability_limit_euler: the seed's Euler plant (no filter)",
+                                           "stability_limit_euler: the seed's Euler plant "
+                                           "(no filter)",
                    "poles": [str(complex(z)) for z in p],
                    "max_pole_radius": float(np.max(np.abs(p))),
                    "stability_limit_L_hat_over_L": limit,
@@ -1115,7 +1116,8 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--R-ratio", type=ratio, default=1.0, help="R̂/R")
     an.add_argument("--two-dof", action="store_true")
     an.add_argument("--T-f", dest="T_f", type=_number(float, 0.0, 1.0), default=0.0,
-                    help="pi: first-order current-measurement filter (s); output = measured current")
+                    help="pi: first-order current-measurement filter (s); "
+                         "output = measured current")
     an.add_argument("--T-s", dest="T_s", type=_number(float, 1e-6, 1e-2), default=62.5e-6)
     an.add_argument("--R", type=_number(float, 0.0, 1e6), default=0.92,
                     help="plant resistance (Ω), Table B.1")

@@ -684,7 +684,8 @@ def markdown(scenarios: list[dict], results: dict[str, dict], rows: list[dict],
         "# drive_ros reproduction report", "",
         f"{len(scenarios)} scenarios of `config/scenarios/`, each run in the in-process stepper "
         f"(bit-identical to the ROS graph), {meta['jobs']} parallel processes, "
-        f"{meta['wall_time_s']:.1f} s. Every number in the \"ours\" columns is read from that run's "
+        f"{meta['wall_time_s']:.1f} s. Every number in the \"ours\" columns is read from "
+        "that run's "
         "summary (`report.json` holds them all, in the layout of `summary.json`); the `analysis.*` "
         "numbers there are closed forms of the seed's equations for the scenario's parameters "
         "(exact zero-order-hold plant, as the bench simulates; `*_euler`: the seed's Euler "

@@ -105,7 +105,8 @@ def test_a_broken_controller_raises_controller_error_with_a_closed_bag(tmp_path)
     from drive_ros.bag.reader import bag_info
 
     (tmp_path / "bad.py").write_text("class Bad:\n    def __init__(self, setup):\n        pass\n"
-                                     "    def step(self, p):\n        return [p.k / (p.k - 7), 0]\n")
+                                     "    def step(self, p):\n"
+                                     "        return [p.k / (p.k - 7), 0]\n")
     bad = {"controller.type": "custom", "controller.custom.class": f"{tmp_path / 'bad.py'}:Bad"}
     with pytest.raises(drive_ros.ControllerError, match=r"Bad .* failed in period 7 .*"
                                                         r"ZeroDivisionError"):

@@ -285,7 +285,8 @@ CASES = {"demo": (), "fig4_4_conv_2000rpm_harmonics": (), "fig4_12b_mixed_ping":
                                       "references.positioning={revolutions: 5, time: 0.3, "
                                       "t0: 0.01, d: 0.3}"),
          "figE_2_fcs_runup_24A_q0_5": (), "paper_fig8b_daqp_2400rpm": (),
-         "speed_step_pi": (), "fig4_18a_im_conv_flux_step_0_45Vs": ("duration=0.1", "metrics.window=0.04"),
+         "speed_step_pi": (),
+         "fig4_18a_im_conv_flux_step_0_45Vs": ("duration=0.1", "metrics.window=0.04"),
          "demo overcurrent": ("duration=0.004", "references.torque=[[0,0],[0.001,5.0]]",
                               "protection.i_trip=3.0")}
 

@@ -133,7 +133,8 @@ def test_reaches_reference_exactly_two_periods_after_step_on_euler_plant(q, omeg
     ref = (-2.0, 5.0)
     i, _, sig = simulate(db(q=q, estimator=estimator), 40, step_ref(*ref), "euler", omega)
     np.testing.assert_allclose(i[:K0 + 2], 0.0, atol=1e-12)
-    np.testing.assert_allclose(i[K0 + 2:], np.broadcast_to(ref, i[K0 + 2:].shape), rtol=1e-9, atol=0)
+    np.testing.assert_allclose(i[K0 + 2:], np.broadcast_to(ref, i[K0 + 2:].shape),
+                               rtol=1e-9, atol=0)
     np.testing.assert_allclose(sig["e_hat"], 0.0, atol=1e-9)       # nothing to estimate
 
 
@@ -203,7 +204,8 @@ def test_estimator_removes_back_emf_at_2000_rpm(q):
     assert np.max(np.abs(i[-200:] - ref)) < 1e-6
     assert sig["e_hat"][-1, 1] == pytest.approx(OMEGA_2000 * PSI_PM, rel=0.01)
     assert np.all(np.abs(u) <= 400.0)
-    i_off, _, _ = simulate(db(u_limit=(400.0, 400.0), q=q, estimator=False), 4000, lambda k: ref, **kw)
+    i_off, _, _ = simulate(db(u_limit=(400.0, 400.0), q=q, estimator=False), 4000,
+                           lambda k: ref, **kw)
     assert np.max(np.abs(i_off[-200:] - ref)) > 1.0        # without it: a large offset
 
 
@@ -308,7 +310,8 @@ def test_without_delay_compensation_the_step_oscillates_fig_2_5():
                          step_ref(i_q=ref), "exact")
     i1, u1, _ = simulate(db(q=1.0, estimator=False), 200, step_ref(i_q=ref), "exact")
     step_voltage = L_Q / T_S * ref
-    assert u0[K0 + 1, 1] == pytest.approx(step_voltage) and u0[K0 + 2, 1] == pytest.approx(step_voltage)
+    assert (u0[K0 + 1, 1] == pytest.approx(step_voltage)
+            and u0[K0 + 2, 1] == pytest.approx(step_voltage))
     assert i0[:, 1].max() > 1.9 * ref
     assert np.max(np.abs(i0[100:, 1] - ref)) > 0.5 * ref
     assert u1[K0 + 1, 1] == pytest.approx(step_voltage) and abs(u1[K0 + 2, 1]) < 0.01 * step_voltage
@@ -342,7 +345,8 @@ def test_prediction_is_the_next_sample_with_correct_parameters():
     i, _, sig = simulate(db(q=0.5), 100, step_ref(i_d=1.0, i_q=3.0), "euler", omega=OMEGA_2000)
     np.testing.assert_allclose(sig["i_pred"][:-1], i[1:], rtol=1e-12, atol=1e-12)
     # i_FB = q i_pred + (1 - q) i*_gov[k-1]   (3.40)
-    np.testing.assert_allclose(sig["i_fb"][1:], 0.5 * sig["i_pred"][1:] + 0.5 * sig["i_ref_gov"][:-1],
+    np.testing.assert_allclose(sig["i_fb"][1:],
+                               0.5 * sig["i_pred"][1:] + 0.5 * sig["i_ref_gov"][:-1],
                                rtol=1e-12, atol=1e-12)
 
 

@@ -160,10 +160,12 @@ def test_q0_without_estimator_never_unstable_and_slow_estimator_more_robust():
 def test_estimator_without_lowpass_is_marginal_at_nominal_and_stable_only_below():
     """α = 1: nominal poles ½ ± j√3/2 on the unit circle (D.42); stable only for L̂ < L."""
     for q in (1.0, 0.5, 0.0):
-        assert np.max(np.abs(poles(T_S, R, L, R, L, q, True, None))) == pytest.approx(1.0, abs=1e-12)
+        assert (np.max(np.abs(poles(T_S, R, L, R, L, q, True, None)))
+                == pytest.approx(1.0, abs=1e-12))
         with pytest.raises(ValueError):
             stability_limit(q=q, estimator=True, T_LP=None)
-        assert stability_limit(q=q, estimator=True, T_LP=None, start=0.5) == pytest.approx(1.0, abs=1e-6)
+        assert (stability_limit(q=q, estimator=True, T_LP=None, start=0.5)
+                == pytest.approx(1.0, abs=1e-6))
 
 
 # --------------------------------------------------------------------------- T_LP condition, D.3
@@ -181,7 +183,8 @@ def test_estimator_poles_real_iff_T_LP_at_least_3_Ts():
 def test_estimator_without_lowpass_poles_on_unit_circle():
     p = estimator_poles(T_S, None)
     np.testing.assert_allclose(np.abs(p), 1.0, atol=1e-12)
-    np.testing.assert_allclose(np.sort_complex(p), [0.5 - 1j * math.sqrt(3) / 2, 0.5 + 1j * math.sqrt(3) / 2])
+    np.testing.assert_allclose(np.sort_complex(p),
+                               [0.5 - 1j * math.sqrt(3) / 2, 0.5 + 1j * math.sqrt(3) / 2])
     rows = lowpass_condition(T_S, [None, 2 * T_S, 3 * T_S, 5 * T_S])
     assert [r["real"] for r in rows] == [False, False, True, True]
     assert rows[1]["magnitude"] == pytest.approx(math.sqrt(1 / 3))     # |z| = √α when complex
@@ -201,7 +204,8 @@ def test_full_loop_nominal_poles_are_estimator_poles_plus_q_pole_D39(q, T_LP):
 @pytest.mark.parametrize("q, T_LP, lr, rr", [c for c in CASES if c[1] not in (NO_EST, NO_LP)])
 def test_steady_state_ratio_is_one_with_estimator_for_any_parameter_error(q, T_LP, lr, rr):
     est, tlp = _est_args(T_LP)
-    assert steady_state_ratio(T_S, R, L, rr * R, lr * L, q, est, tlp) == pytest.approx(1.0, abs=1e-9)
+    assert (steady_state_ratio(T_S, R, L, rr * R, lr * L, q, est, tlp)
+            == pytest.approx(1.0, abs=1e-9))
     n = 30000
     y = simulate(q, T_LP, lr, rr, np.ones(n), np.zeros(n))
     assert y[-1] == pytest.approx(1.0, abs=1e-6)
@@ -291,7 +295,8 @@ FIGS = {
         dict(q=0.5, ratios=np.linspace(0.2, 3.5, 34)), dict(q=0.5, estimator=True, T_LP=FAST),
         dict(q=0.5, estimator=True, T_LP=FAST, response="disturbance"),
         dict(q=0.5, estimator=True, T_LP=SLOW)]),
-    "fig2_7_pi": ("Fig. 2.7: PI, symmetric optimum", [dict(kind="pi", ratios=np.linspace(0.3, 4, 38))]),
+    "fig2_7_pi": ("Fig. 2.7: PI, symmetric optimum",
+                  [dict(kind="pi", ratios=np.linspace(0.3, 4, 38))]),
 }
 
 

@@ -32,7 +32,8 @@ RPM = math.pi / 30.0                 # rad/s per rpm
 W_RATED = 2840.0 * RPM               # rated speed, rad/s
 TAU_RATED = 7.4                      # N·m
 U_MAX = 560.0 / math.sqrt(3.0)       # V, a voltage circle for the rectangle below
-U_LIMIT = (0.2 * U_MAX, math.sqrt(U_MAX ** 2 - (0.2 * U_MAX) ** 2))   # as the bench's deadbeat_limit
+# as the bench's deadbeat_limit
+U_LIMIT = (0.2 * U_MAX, math.sqrt(U_MAX ** 2 - (0.2 * U_MAX) ** 2))
 U_BIG = (1e6, 1e6)
 
 
@@ -331,7 +332,7 @@ def test_q1_correct_parameters_also_two_periods():
 
 
 def test_slip_terms_in_f():
-    """f of (4.10): the slip terms with Ψ_rd, i.e. the PMSM f at the frame speed 
+    """f of (4.10): the slip terms with Ψ_rd, i.e. the PMSM f at the frame speed
     ω + ηL_m i_sq/Ψ_rd."""
     cc = IMDeadbeatCurrentController(TABLE_B2, T_S, U_LIMIT)
     c = cc.consts

@@ -243,7 +243,8 @@ def _flock_holders(path: Path) -> set[int]:
     """PIDs that /proc/locks names for flocks on ``path`` (the process that took the lock, even
     when it is gone and an inherited descriptor keeps the lock)."""
     inode = os.stat(path).st_ino
-    return {int(f[4]) for f in (line.split() for line in Path("/proc/locks").read_text().splitlines())
+    return {int(f[4])
+            for f in (line.split() for line in Path("/proc/locks").read_text().splitlines())
             if len(f) > 5 and f[1] == "FLOCK" and f[5].rsplit(":", 1)[-1] == str(inode)}
 
 

@@ -91,7 +91,8 @@ def test_flux_control_on_a_linear_plant_is_exact():
 
 # -- Fig. 4.15: SynRM ---------------------------------------------------------------------------
 
-@pytest.mark.parametrize("name", ["fig4_15a_synrm_iq_step_0rpm_id0", "fig4_15a_synrm_iq_step_0rpm_id2",
+@pytest.mark.parametrize("name", ["fig4_15a_synrm_iq_step_0rpm_id0",
+                                  "fig4_15a_synrm_iq_step_0rpm_id2",
                                   "fig4_15b_synrm_iq_step_1000rpm_id0",
                                   "fig4_15b_synrm_iq_step_1000rpm_id2"])
 def test_fig4_15_small_signal_steps_settle_fast(name):

@@ -35,13 +35,16 @@ def test_second_order_overshoot_and_settling_band():
     zeta, w_n = 0.3, 2 * np.pi * 500.0
     w_d = w_n * np.sqrt(1 - zeta**2)
     t = np.linspace(0.0, 0.04, 200001)
-    y = 1 - np.exp(-zeta * w_n * t) * (np.cos(w_d * t) + zeta / np.sqrt(1 - zeta**2) * np.sin(w_d * t))
+    y = 1 - np.exp(-zeta * w_n * t) * (np.cos(w_d * t)
+                                       + zeta / np.sqrt(1 - zeta**2) * np.sin(w_d * t))
     m = step_metrics(t, y, 0.0, 1.0, band=0.02)
-    assert m["overshoot"] == pytest.approx(100 * np.exp(-np.pi * zeta / np.sqrt(1 - zeta**2)), rel=1e-5)
+    assert m["overshoot"] == pytest.approx(100 * np.exp(-np.pi * zeta / np.sqrt(1 - zeta**2)),
+                                           rel=1e-5)
     t_s = m["settling_time"]
     after = t > t_s + 1e-9
     assert np.all(np.abs(y[after] - 1) <= 0.02)
-    assert np.abs(np.interp(t_s, t, y) - 1) == pytest.approx(0.02, abs=1e-5)   # leaves the band there
+    # leaves the band there
+    assert np.abs(np.interp(t_s, t, y) - 1) == pytest.approx(0.02, abs=1e-5)
     # the exponential envelope bounds the settling time from above
     assert t_s <= np.log(1 / (0.02 * np.sqrt(1 - zeta**2))) / (zeta * w_n)
 

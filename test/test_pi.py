@@ -59,7 +59,8 @@ def test_derived_characteristic_polynomial_is_2_37_without_resistance(r):
     num, den = pi_closed_loop(T_S, 0.0, L_Q, r * L_Q, plant="euler")
     expected = np.array([32.0, -64.0, 32.0 + 9.0 * r, -8.0 * r])
     np.testing.assert_allclose(den, expected / 32.0, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(den, characteristic_polynomial_2_37(r) / 32.0, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(den, characteristic_polynomial_2_37(r) / 32.0,
+                               rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(num, np.array([9.0 * r, -8.0 * r]) / 32.0, rtol=1e-12)
 
 
@@ -113,7 +114,7 @@ def test_anti_windup_keeps_integrator_bounded_and_recovery_without_overshoot():
 
     i_aw, x_aw = simulate_q(pi_q(L_Q, u_max=u_max), n, 10.0)
     i_wu, x_wu = simulate_q(WindingUpPI(), n, 10.0)
-    assert np.max(np.abs(x_wu)) > 100 * u_max          # the scenario does wind up a plain integrator
+    assert np.max(np.abs(x_wu)) > 100 * u_max   # the scenario does wind up a plain integrator
     assert np.max(np.abs(x_aw)) <= u_max
     m_aw, m_wu = metrics(i_aw, 10.0), metrics(i_wu, 10.0)
     assert m_wu["overshoot"] > 20.0
@@ -141,13 +142,14 @@ def test_2dof_is_two_step_deadbeat_at_nominal_and_oscillates_at_2L():
     i_pi, _ = simulate_q(pi_q(L_Q), n, 1.0)
     i_2, x_2 = simulate_q(pi_q(L_Q, two_dof=True), n, 1.0)
     m_pi, m_2 = metrics(i_pi), metrics(i_2)
-    assert m_2["overshoot"] < 5.0                                  # 0.13 %
+    assert m_2["overshoot"] < 5.0                               # 0.13 %
     assert m_2["rise_time"] < 0.5 * m_pi["rise_time"]
     assert m_2["settling_time"] < 0.25 * m_pi["settling_time"]
-    assert abs(i_2[2] - 1.0) < 0.01                                # i[2] = i*[0]
-    assert np.max(np.abs(x_2)) < 0.1                               # PI: < 0.1 V of 115 V feedforward
+    assert abs(i_2[2] - 1.0) < 0.01                             # i[2] = i*[0]
+    assert np.max(np.abs(x_2)) < 0.1                            # PI: < 0.1 V of 115 V feedforward
     np.testing.assert_allclose(
-        i_2, step_response(*pi_closed_loop(T_S, R, L_Q, L_Q, two_dof=True, plant="exact"), n), atol=0.01)
+        i_2, step_response(*pi_closed_loop(T_S, R, L_Q, L_Q, two_dof=True, plant="exact"), n),
+        atol=0.01)
 
     i_osc, _ = simulate_q(pi_q(2 * L_Q, two_dof=True), n, 1.0)
     np.testing.assert_allclose(
@@ -221,7 +223,8 @@ def test_speed_pi_clamp_anti_windup_and_zero_steady_state_error():
     args = (J, 1.5 * T_s, T_s, tau_max)
     n = 4000
     omega, tau = simulate_speed(SpeedPI.symmetric_optimum(*args), n, omega_ref, tau_load, J, T_s)
-    omega_wu, _ = simulate_speed(WindingUpSpeedPI.symmetric_optimum(*args), n, omega_ref, tau_load, J, T_s)
+    omega_wu, _ = simulate_speed(WindingUpSpeedPI.symmetric_optimum(*args), n, omega_ref,
+                                 tau_load, J, T_s)
     assert np.max(np.abs(tau)) == pytest.approx(tau_max)            # saturates, never beyond
     t = np.arange(n) * T_s
     m, m_wu = step_metrics(t, omega, 0.0, omega_ref), step_metrics(t, omega_wu, 0.0, omega_ref)

@@ -327,7 +327,8 @@ def test_bad_custom_section_is_bad_input(tmp_path):
              ("controller.type=custom", "controller.custom.class=not a spec"):
                  "controller.custom.class: expected 'package.module:ClassName'",
              ("controller.custom.params={1x: 1}",): "controller.custom.params.1x: parameter names",
-             ("controller.custom.params.gain=.nan",): "controller.custom.params.gain: must be finite",
+             ("controller.custom.params.gain=.nan",):
+                 "controller.custom.params.gain: must be finite",
              ("controller.custom.params.k=[1, .inf]",): r"controller.custom.params.k\[1\]: must"}
     for overrides, message in cases.items():
         with pytest.raises(scenario.ScenarioError, match=message):

@@ -88,7 +88,8 @@ def test_without_delay_compensation_the_voltage_is_applied_twice_and_the_step_os
     k0, h = q_step(sig)
     u_q = sig["u_s_dq_cmd"]["y"]          # u_q[j] is stamped t_{j+1}: computed from sample j
     first = L_Q * h / T_S                 # 138 V for 1.2 A (seed: 140 V)
-    assert u_q[k0] == pytest.approx(first, rel=0.01) and u_q[k0 + 1] == pytest.approx(first, rel=0.01)
+    assert (u_q[k0] == pytest.approx(first, rel=0.01)
+            and u_q[k0 + 1] == pytest.approx(first, rel=0.01))
     assert sig["i_s_dq"]["y"][k0 + 3] == pytest.approx(2 * h, rel=0.01)   # double duration
     m = osc("fig2_5a_deadbeat_no_delay_comp")
     assert m["decay"] > 0.85 and m["sign_changes"] >= 8                     # (nearly) undamped
@@ -199,7 +200,8 @@ def test_ripple_ranking_at_2000_rpm():
     sc, sig = simulate("fig2_8d_pi_2000rpm_harmonics", "metrics.ripple=true", "metrics.tail=0.01")
     pi = ripple_summary(sc, sig)["i_q_rms_A"]
     conv, mixed, ff = (r[n] for n in ("fig4_4_conv_2000rpm_harmonics",
-                                     "fig4_11a_mixed_2000rpm_fast_est", "fig4_7_ff_2000rpm_harmonics"))
+                                     "fig4_11a_mixed_2000rpm_fast_est",
+                                     "fig4_7_ff_2000rpm_harmonics"))
     assert conv < 0.08 and mixed < 1.5 * conv            # "a similar performance"
     assert ff > 0.1 and ff > 1.3 * mixed
     assert pi > ff and pi > 2 * conv

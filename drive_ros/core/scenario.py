@@ -404,8 +404,10 @@ SCHEMA: dict[str, Any] = {
                 "T": F("float", 2.0, lo=0.0, hi=20.0, unit="–", doc="q-axis saturation exponent"),
                 "a_dq": F("float", 11.0, lo=0.0, hi=1e6, unit="A/Vs^(U+V+3)",
                           doc="cross-saturation coefficient"),
-                "U": F("float", 1.0, lo=0.0, hi=20.0, unit="–", doc="cross-saturation exponent of ψ_d"),
-                "V": F("float", 0.0, lo=0.0, hi=20.0, unit="–", doc="cross-saturation exponent of ψ_q"),
+                "U": F("float", 1.0, lo=0.0, hi=20.0, unit="–",
+                       doc="cross-saturation exponent of ψ_d"),
+                "V": F("float", 0.0, lo=0.0, hi=20.0, unit="–",
+                       doc="cross-saturation exponent of ψ_q"),
                 "i_rated": _pos(2.0, "A", "rated current (peak)", lo=AMP),
                 "tau_rated": _pos(1.67, "N·m", "rated torque"),
                 "speed_rated_rpm": _pos(1500.0, "rpm", "rated speed"),
@@ -450,7 +452,8 @@ SCHEMA: dict[str, Any] = {
                                         "current sign"),
         "switching_period": _pos(None, "s", "PWM switching (carrier) period T_sw of the "
                                  "dead-time model and of modulation carrier (there T_s a "
-                                 "whole multiple of it, or it 2 T_s: double update)", optional=True, hi=1.0, none="T_s"),
+                                 "whole multiple of it, or it 2 T_s: double update)",
+                                 optional=True, hi=1.0, none="T_s"),
         "modulation": F("choice", "averaged", choices=("averaged", "carrier"),
                         doc="averaged: the period-mean voltage is held; carrier: the switching "
                             "states of regular-sampled symmetric PWM with min/max zero "
@@ -459,7 +462,8 @@ SCHEMA: dict[str, Any] = {
     },
     "sensor": {
         "conversion_time": F("float", 0.0, lo=0.0, hi=1e-2, unit="s",
-                             doc="A/D conversion time: shortens the compute budget, not the sample"),
+                             doc="A/D conversion time: shortens the compute budget, "
+                                 "not the sample"),
         "extra_delay": F("int", 0, lo=0, hi=1000, unit="T_s",
                          doc="extra whole-sample delay of the current measurement"),
         "gain": F("floats3", [1.0, 1.0, 1.0], unit="–", doc="per-phase gain a, b, c"),
@@ -512,7 +516,8 @@ SCHEMA: dict[str, Any] = {
                         doc="the controller's model ψ̂_PM", none="the machine's"),
         },
         "scale": {  # multiplicative model error: L_q: 2.0 means L̂_q = 2 L_q (Fig. 2.8 b)
-            "R_s": _pos(1.0, "–", "model error R̂_s / R_s (after controller.params)", lo=1e-3, hi=1e3),
+            "R_s": _pos(1.0, "–", "model error R̂_s / R_s (after controller.params)",
+                        lo=1e-3, hi=1e3),
             "L_d": _pos(1.0, "–", "model error L̂_d / L_d", lo=1e-3, hi=1e3),
             "L_q": _pos(1.0, "–", "model error L̂_q / L_q (2: Fig. 2.8 b)", lo=1e-3, hi=1e3),
             "psi_pm": F("float", 1.0, lo=1e-3, hi=100.0, unit="–",
@@ -549,7 +554,8 @@ SCHEMA: dict[str, Any] = {
             "i_max": _pos(None, "A", "current limit of the i_q box", optional=True,
                           none="the rated current", lo=AMP),
             "constraints": F("choice", "interlay", choices=("interlay", "bernstein"),
-                             doc="constraint sampling: the seed's interlay Δ, or Bernstein (sound)"),
+                             doc="constraint sampling: the seed's interlay Δ, "
+                                 "or Bernstein (sound)"),
             "q": F("float", 1.0, lo=0.0, hi=1.0, unit="–",
                    doc="mixed initial condition (5.2.4); 1: delay-compensated measurement"),
             "estimator": F("bool", True, doc="disturbance observer"),
@@ -633,7 +639,8 @@ SCHEMA: dict[str, Any] = {
         "decimation": F("int", 16, lo=1, hi=100000, unit="T_s", doc="speed PI period"),
         "K_p": _pos(None, "N·m·s/rad", "speed PI gain", optional=True,
                     none="symmetric optimum"),
-        "T_i": _pos(None, "s", "speed PI integral time", optional=True, none="symmetric optimum", lo=1e-6),
+        "T_i": _pos(None, "s", "speed PI integral time", optional=True,
+                    none="symmetric optimum", lo=1e-6),
         "tau_max": _pos(10.5, "N·m", "torque limit of the speed PI"),
     },
     "seed_values": F("seed_values", {}, doc="what the seed reports, machine-readable, for the "

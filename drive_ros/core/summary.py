@@ -205,7 +205,8 @@ def ping_summary(sc: dict, signals: dict) -> dict:
     U_d, U_q = _available_voltage(sc)
     return {"pings": pings, "window_s": w * T, "U_d_V": U_d, "U_q_V": U_q,
             "u_d_reaction_V": react["u_d"], "u_q_reaction_V": react["u_q"],
-            "u_d_reaction_fraction": react["u_d"] / U_d, "u_q_reaction_fraction": react["u_q"] / U_q,
+            "u_d_reaction_fraction": react["u_d"] / U_d,
+            "u_q_reaction_fraction": react["u_q"] / U_q,
             "i_d_reaction_A": react["i_d"], "i_q_reaction_A": react["i_q"]}
 
 

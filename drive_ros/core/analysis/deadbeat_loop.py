@@ -189,12 +189,12 @@ def _solve(T_s, R, L, R_hat, L_hat, q, estimator, T_LP, inp: str, plant: str = "
     j = _INPUTS.index(inp)
     MI = [[N[r][j]] + M[r][1:] for r in range(len(M))]   # column of I replaced by the input column
     num = _det(MI)
-    # row r multiplied by z^(largest delay of the unknowns in row r): Δ(1/z) z^n is the char.
-    # polynomial
+    # row r multiplied by z^(largest delay of the unknowns in row r): Δ(1/z) z^n is the
+    # char. polynomial
     n = sum(max(len(_trim(e)) - 1 for e in row) for row in M)
     if len(_trim(delta)) - 1 > n:
         raise AssertionError("determinant degree exceeds the row degrees")
-    n = max(n, len(_trim(num)) - 1)                   # an input delayed more than the loop: extra z⁻¹
+    n = max(n, len(_trim(num)) - 1)   # an input delayed more than the loop: extra z⁻¹
     den_z = np.zeros(n + 1)
     den_z[: len(_trim(delta))] = _trim(delta)
     num_z = np.zeros(n + 1)
@@ -316,7 +316,8 @@ def stability_limit(param: str = "L_hat_over_L", T_s: float = T_S_B1, R: float =
         return _radius(T_s, R, L, r * R, L_hat, q, estimator, T_LP, plant)
 
     if radius(start) >= 1.0 - 1e-12:
-        raise ValueError(f"the loop is not strictly stable at ratio {start}; no stability limit to find")
+        raise ValueError(f"the loop is not strictly stable at ratio {start}; "
+                         "no stability limit to find")
     sign = 1.0 if direction == "up" else -1.0
     if direction not in ("up", "down"):
         raise ValueError("direction must be 'up' or 'down'")
@@ -361,8 +362,8 @@ def steady_state_ratio_printed_D48(a_hat: float, q: float) -> float:
 
 
 # ----------------------------------------------------------------------- printed lists (comparison)
-def printed_tf(which: str, T_s: float, R: float, L: float, R_hat: float, L_hat: float, q: float = 1.0,
-               T_LP: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+def printed_tf(which: str, T_s: float, R: float, L: float, R_hat: float, L_hat: float,
+               q: float = 1.0, T_LP: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Transfer function with the coefficients exactly as printed in the seed — for comparison only.
 
     ``which``: ``"D6"`` (G_db, (D.6)–(D.11)), ``"D18"`` (G_i*i, (D.18)–(D.25)) or ``"D31"``
@@ -373,7 +374,8 @@ def printed_tf(which: str, T_s: float, R: float, L: float, R_hat: float, L_hat: 
     al = estimator_alpha(T_s, T_LP)
     A, P = 1.0 - a, 1.0 - ah
     if which == "D6":
-        den = [1 / bh, -(1 / bh) * A + q * (1 / bh) * P, q * (1 / bh) * P ** 2 - q * (1 / bh) * A * P]
+        den = [1 / bh, -(1 / bh) * A + q * (1 / bh) * P,
+               q * (1 / bh) * P ** 2 - q * (1 / bh) * A * P]
         num = [1 / bh, -(1 - q) * (1 / bh) * P]
     elif which == "D18":
         den = [bh, -bh - bh * A + bh * q * P,

@@ -48,10 +48,12 @@ class _Rational:
 
     @classmethod
     def of(cls, num, den=(1.0,)) -> "_Rational":
-        return cls(np.atleast_1d(np.asarray(num, dtype=float)), np.atleast_1d(np.asarray(den, dtype=float)))
+        return cls(np.atleast_1d(np.asarray(num, dtype=float)),
+                   np.atleast_1d(np.asarray(den, dtype=float)))
 
     def __add__(self, other: "_Rational") -> "_Rational":
-        return _Rational(np.polyadd(np.polymul(self.num, other.den), np.polymul(other.num, self.den)),
+        return _Rational(np.polyadd(np.polymul(self.num, other.den),
+                                    np.polymul(other.num, self.den)),
                          np.polymul(self.den, other.den))
 
     def __mul__(self, other: "_Rational") -> "_Rational":

@@ -26,16 +26,16 @@ The seed writes the same loop from the point of view of the voltage being comput
 at instant k" has the newest measurement ``i[k-1]`` and the last voltage ``u[k-1]`` and computes
 ``u[k]``. With seed index ``n`` and ours ``k``: ``n = k + 1``, so
 
-================================  ===================================================================
-seed                              this module (call at ``t_k``)
-================================  ===================================================================
-``i[n-1]``, ``i[n-2]``            ``i[k]`` (this call's measurement), ``i[k-1]`` (previous call's)
-``u[n]``, ``u_R[n]``, ``ê[n]``    output of this call, for ``[t_{k+1}, t_{k+2})``
-``u[n-1]``, ``u_R[n-1]``          output of the previous call, applied over ``[t_k, t_{k+1})``
-``u_R[n-2]``                      output of the call before, applied over ``[t_{k-1}, t_k)``
-``i[n|n-1]``                      ``i[k+1|k]``, prediction of the current at ``t_{k+1}``
-``i*[n]``, ``i*[n-1]``            reference given to this call, (governed) reference of the previous
-================================  ===================================================================
+==============================  ===================================================================
+seed                            this module (call at ``t_k``)
+==============================  ===================================================================
+``i[n-1]``, ``i[n-2]``          ``i[k]`` (this call's measurement), ``i[k-1]`` (previous call's)
+``u[n]``, ``u_R[n]``, ``ê[n]``  output of this call, for ``[t_{k+1}, t_{k+2})``
+``u[n-1]``, ``u_R[n-1]``        output of the previous call, applied over ``[t_k, t_{k+1})``
+``u_R[n-2]``                    output of the call before, applied over ``[t_{k-1}, t_k)``
+``i[n|n-1]``                    ``i[k+1|k]``, prediction of the current at ``t_{k+1}``
+``i*[n]``, ``i*[n-1]``          reference given to this call, (governed) reference of the previous
+==============================  ===================================================================
 
 and the deadbeat condition ``i[n+1] = i*[n]`` (3.2) reads ``i[k+2] = i*[k]``: with correct
 parameters the current reaches a reference step two periods after the sample at which the step is
@@ -49,10 +49,10 @@ One control period (call at ``t_k``)
        ê[k+1] = ê[k] + α (u_R[k-1] - B⁺ (i[k] - f(i[k-1])))
 
    where ``ê[k]`` is the estimate of the previous call (part of ``u[k]``), ``u_R[k-1]`` the
-   controller part of the voltage applied over ``[t_{k-1}, t_k)`` and ``f(i[k-1])`` uses the speed of
-   the previous call. Then ``ê`` is saturated to the rectangle (first saturation step of 3.1.3) and
-   the saturated value is stored (no estimator windup). With ``u = u_R + ê`` and the plant (3.7),
-   ``ê[k+1] = ê[k] + α (e - ê[k-1])``: the characteristic polynomial of the estimator loop is
+   controller part of the voltage applied over ``[t_{k-1}, t_k)`` and ``f(i[k-1])`` uses the speed
+   of the previous call. Then ``ê`` is saturated to the rectangle (first saturation step of 3.1.3)
+   and the saturated value is stored (no estimator windup). With ``u = u_R + ê`` and the plant
+   (3.7), ``ê[k+1] = ê[k] + α (e - ê[k-1])``: the characteristic polynomial of the estimator loop is
    ``z² - z + α`` (D.40), real poles for ``T_LP ≥ 3 T_s`` (3.49), and **marginally stable**
    (``|z| = 1``, period 6 T_s) for ``α = 1`` (``T_LP`` = None or 0) — as the seed says (D.42),
    the low-pass is needed even with perfect parameters. The first call has no ``i[k-1]`` and skips

@@ -18,8 +18,10 @@ with ``ω = n_p ω_M`` and ``J = [[0, -1], [1, 0]]`` (rotation by +90°).
 Observer (4.5)–(4.8), Euler forward, ``ĩ`` the observer's own current estimate, ``i`` the
 measurement::
 
-    ψ̃[n] = ((1 - T_s η) I + T_s ω J) ψ̃[n-1] + T_s η L_m i[n-1]            + T_s ξ (ĩ[n-1] - i[n-1])
-    ĩ[n] = (1 - T_s γ) ĩ[n-1] + T_s β (η I - ω J) ψ̃[n-1] + (T_s/(σL_s)) u[n-1] + T_s ξ (ĩ[n-1] - i[n-1])
+    ψ̃[n] = ((1 - T_s η) I + T_s ω J) ψ̃[n-1] + T_s η L_m i[n-1]
+           + T_s ξ (ĩ[n-1] - i[n-1])
+    ĩ[n] = (1 - T_s γ) ĩ[n-1] + T_s β (η I - ω J) ψ̃[n-1] + (T_s/(σL_s)) u[n-1]
+           + T_s ξ (ĩ[n-1] - i[n-1])
 
 implemented exactly as printed, with one correction: (4.7)/(4.8) print the input term as
 ``u/(σ L_s)`` without ``T_s``; it must be ``T_s u/(σ L_s)`` (Euler of (2.16), and dimensionally).

@@ -518,7 +518,8 @@ class IMFieldOrientedController:
         ``tau_est`` (2.20) from ψ̃[k|k-1] and i[k] (N·m), ``e_flux_hat`` ê of (4.14) (A),
         ``psi_flux_pred`` the flux (4.13) was applied to (Vs).
         """
-        return {k: (np.array(v) if isinstance(v, tuple) else float(v)) for k, v in self._sig.items()}
+        return {k: (np.array(v) if isinstance(v, tuple) else float(v))
+                for k, v in self._sig.items()}
 
 
 class IMPIController:
@@ -567,4 +568,5 @@ class IMPIController:
 
     def signals(self) -> dict[str, np.ndarray | float]:
         """Signals of the last :meth:`step` (see the class docstring)."""
-        return {k: (np.array(v) if isinstance(v, tuple) else float(v)) for k, v in self._sig.items()}
+        return {k: (np.array(v) if isinstance(v, tuple) else float(v))
+                for k, v in self._sig.items()}
