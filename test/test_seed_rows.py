@@ -319,8 +319,9 @@ def test_figures_without_a_scenario_say_why_and_reach_the_report():
 @pytest.mark.parametrize("name", ["fig6_9a_flywheel_dynamic", "fig6_9b_flywheel_steady_state",
                                   "fig6_9c_flywheel_rated"])
 def test_fig6_9_limits_both_current_axes_and_keeps_the_unlimited_case_as_a_variant(name):
-    """As the seed's bench (SEED_NOTES): i_sd and i_sq within ±7 A; the `_iq_unlimited`
-    variant is the same scenario with only i_sq unlimited (and its own rows)."""
+    """As the seed's bench (Fig. 6.9: both current axes saturated): i_sd and i_sq within ±7 A;
+    the `_iq_unlimited` variant is the same scenario with only i_sq unlimited (and its own
+    rows)."""
     base, var = BY_NAME[name], BY_NAME[f"{name}_iq_unlimited"]
     im = base["controller"]["im"]
     assert im["i_sq_limit"] == 7.0 and tuple(im["i_sd_limit"]) == (-7.0, 7.0)

@@ -48,6 +48,7 @@ caller (``param_guard``); accepted changes go into the end marker (``param/<name
 """
 from __future__ import annotations
 
+import atexit
 import ctypes
 import faulthandler
 import os
@@ -783,10 +784,12 @@ def spin_nodes(node_classes, args=None, clean_stop_exits_0: bool = False) -> int
 
 def node_main(node_classes, args=None) -> NoReturn:
     """Entry point of a bench node process: :func:`spin_nodes` (a clean stop exits 0, as ROS 2
-    launch expects), then the process exits at once with that code (stdout and stderr flushed):
-    its work is done, and the interpreter's and Fast DDS's exit-time destructors that would
-    follow took 1–3 s on a loaded machine."""
-    _exit(spin_nodes(node_classes, args, clean_stop_exits_0=True))
+    launch expects), then the process runs its ``atexit`` handlers (a plug-in's, say) and exits
+    at once with that code (stdout and stderr flushed): its work is done, and the interpreter's
+    and Fast DDS's exit-time destructors that would follow took 1–3 s on a loaded machine."""
+    code = spin_nodes(node_classes, args, clean_stop_exits_0=True)
+    atexit._run_exitfuncs()
+    _exit(code)
 
 
 def _exit(code: int) -> NoReturn:

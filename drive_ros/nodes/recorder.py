@@ -41,6 +41,10 @@ from .base import (PROGRESS_QOS, PROGRESS_TOPIC, BenchNode, ConfigError, Param, 
                    subscribe_with_sender)
 from .messages import DATA_QOS, MSG_TYPES, stamp
 
+# s (wall) the recorder waits for the others to acknowledge its end marker before it exits; a
+# dead node's reader stays matched (and never acknowledges) until its DDS lease expires
+END_ACK_WAIT = 5.0
+
 
 class RecorderNode(BenchNode):
     role = "recorder"
@@ -231,7 +235,9 @@ class RecorderNode(BenchNode):
         self.publish_run_end(self.watermark, values, level=2 if fault else 0, message=fault)
         self.ended_roles.setdefault(self.role, {**{k: str(v) for k, v in values.items()},
                                                 "_level": 2 if fault else 0, "_message": fault})
-        self._end_pub.wait_for_all_acked(Duration(seconds=2.0))
+        # the others end on this marker: it must reach them before this process exits (at
+        # once, node_main); on a quiet machine it is acknowledged within milliseconds
+        self._end_pub.wait_for_all_acked(Duration(seconds=END_ACK_WAIT))
         self.write_report()
         self.done = True
 
