@@ -208,7 +208,9 @@ def test_a_peer_in_another_network_namespace_sees_the_run_only_with_network_any(
         assert "/i_s_abc" in seen, seen
 
 
-def _node_pids(parent: int) -> list[int]:
+def _node_pids(parent: int, marker: bytes = b"drive_ros.nodes") -> list[int]:
+    """The processes whose parent is ``parent`` and whose command line holds ``marker`` (the
+    bench nodes that drive-ros run starts; ``b"drive_ros"`` also finds those of ros2 launch)."""
     pids = []
     for d in Path("/proc").iterdir():
         if d.name.isdigit():
@@ -217,7 +219,7 @@ def _node_pids(parent: int) -> list[int]:
                 cmd = (d / "cmdline").read_bytes()
             except OSError:
                 continue
-            if int(stat.rsplit(")", 1)[1].split()[1]) == parent and b"drive_ros.nodes" in cmd:
+            if int(stat.rsplit(")", 1)[1].split()[1]) == parent and marker in cmd:
                 pids.append(int(d.name))
     return pids
 

@@ -22,25 +22,15 @@ from drive_ros import launcher
 from drive_ros.launcher import DomainLease, LeaseError, lease_dir, supervise
 
 from conftest import CLI, REPO
-from test_integrity import _alive
+from test_integrity import _alive, _node_pids
 from test_ros2cli import UNTIL_STOPPED, Background, shell, ws  # noqa: F401 (fixtures)
 
 SIGHUP_BIT = 1 << (signal.SIGHUP - 1)
 
 
 def _children(pid: int) -> list[int]:
-    """The bench node processes whose parent is ``pid``."""
-    out = []
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                stat = (d / "stat").read_text()
-                cmd = (d / "cmdline").read_bytes()
-            except OSError:
-                continue
-            if int(stat.rsplit(")", 1)[1].split()[1]) == pid and b"drive_ros" in cmd:
-                out.append(int(d.name))
-    return out
+    """The bench node processes whose parent is ``pid`` (drive-ros run or ros2 launch)."""
+    return _node_pids(pid, b"drive_ros")
 
 
 def _handles_sighup(pid: int) -> bool:

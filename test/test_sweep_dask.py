@@ -346,15 +346,20 @@ def cluster(tmp_path):
             _wait("two workers", lambda: len(client.nthreads()) == 2, procs, logs)
         yield address()
     finally:
-        for p in procs:
-            if p.poll() is None:
-                os.killpg(p.pid, signal.SIGTERM)
-        for p in procs:
-            try:
-                p.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                os.killpg(p.pid, signal.SIGKILL)
-                p.wait()
+        _stop_group(procs)
+
+
+def _stop_group(procs) -> None:
+    """SIGTERM to each process group still running, SIGKILL to one still there 30 s later."""
+    for p in procs:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGTERM)
+    for p in procs:
+        try:
+            p.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
 
 
 def _worker_state():

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import subprocess
 import sys
 import urllib.error
@@ -21,7 +20,7 @@ import pytest
 
 from conftest import REPO, run_cli
 from drive_ros.engine import TLS_ENV, Engine
-from test_sweep_dask import BLAS_VARS, _table, _wait
+from test_sweep_dask import BLAS_VARS, _stop_group, _table, _wait
 
 ATTACK = Path(__file__).with_name("dask_attack.py")
 STUDY = ["fig2_8a_pi_nominal", "--grid", "controller.scale.L_q=1,1.5",
@@ -175,15 +174,7 @@ def tls_cluster(tmp_path):
         yield address(), cert, key, [a for w, d in workers.items() for a in (w, d.get("nanny"))
                                      if a]
     finally:
-        for p in procs:
-            if p.poll() is None:
-                os.killpg(p.pid, signal.SIGTERM)
-        for p in procs:
-            try:
-                p.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                os.killpg(p.pid, signal.SIGKILL)
-                p.wait()
+        _stop_group(procs)
 
 
 def test_a_tls_cluster_with_the_readme_certificate_gives_the_local_table(tls_cluster, tmp_path):
