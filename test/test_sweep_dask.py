@@ -17,6 +17,7 @@ import statistics
 import subprocess
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -310,25 +311,26 @@ def _wait(what, ready, procs, logs, timeout=180.0):
         time.sleep(0.1)
 
 
-@pytest.fixture
-def cluster(tmp_path):
+@contextmanager
+def hand_started_cluster(tmp_path, env, tls=(), security=None):
     """``dask scheduler`` and two ``dask worker`` (one with a nanny, one without) on 127.0.0.1,
-    started without any BLAS variable; always stopped, process group by process group."""
-    env = {k: v for k, v in os.environ.items() if k not in BLAS_VARS}
-    dask = [sys.executable, "-m", "dask"]
+    with the options ``tls`` (and ``--protocol tls`` then); yields the scheduler's address and
+    its workers' info once both are there; always stopped, process group by process group."""
     procs, logs = [], []
 
     def start(name, *args):
         log = tmp_path / f"{name}.log"
         logs.append(log)
         with open(log, "w") as f:
-            procs.append(subprocess.Popen([*dask, *args], env=env, cwd=REPO, stdout=f,
-                                          stderr=subprocess.STDOUT, start_new_session=True))
+            procs.append(subprocess.Popen([sys.executable, "-m", "dask", *args], env=env,
+                                          cwd=REPO, stdout=f, stderr=subprocess.STDOUT,
+                                          start_new_session=True))
 
     info = tmp_path / "scheduler.json"
+    protocol = ["--protocol", "tls"] if tls else []
     try:
-        start("scheduler", "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-              "--scheduler-file", str(info))
+        start("scheduler", "scheduler", *protocol, "--host", "127.0.0.1", "--port", "0",
+              "--no-dashboard", "--scheduler-file", str(info), *tls)
 
         def address():
             try:
@@ -339,14 +341,23 @@ def cluster(tmp_path):
         _wait("scheduler", address, procs, logs)
         for name, extra in (("worker-nanny", []), ("worker-plain", ["--no-nanny"])):
             start(name, "worker", address(), "--host", "127.0.0.1", "--nthreads", "1",
-                  "--no-dashboard", "--local-directory", str(tmp_path / name), *extra)
+                  "--no-dashboard", "--local-directory", str(tmp_path / name), *tls, *extra)
         from distributed import Client
 
-        with Client(address(), timeout=120, set_as_default=False) as client:
+        with Client(address(), security=security, timeout=120, set_as_default=False) as client:
             _wait("two workers", lambda: len(client.nthreads()) == 2, procs, logs)
-        yield address()
+            workers = client.scheduler_info()["workers"]
+        yield address(), workers
     finally:
         _stop_group(procs)
+
+
+@pytest.fixture
+def cluster(tmp_path):
+    """A hand-started cluster (:func:`hand_started_cluster`) without any BLAS variable."""
+    env = {k: v for k, v in os.environ.items() if k not in BLAS_VARS}
+    with hand_started_cluster(tmp_path, env) as (address, _):
+        yield address
 
 
 def _stop_group(procs) -> None:

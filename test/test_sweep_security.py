@@ -18,9 +18,9 @@ from pathlib import Path
 import psutil
 import pytest
 
-from conftest import REPO, run_cli
+from conftest import run_cli
 from drive_ros.engine import TLS_ENV, Engine
-from test_sweep_dask import BLAS_VARS, _stop_group, _table, _wait
+from test_sweep_dask import BLAS_VARS, _table, hand_started_cluster
 
 ATTACK = Path(__file__).with_name("dask_attack.py")
 STUDY = ["fig2_8a_pi_nominal", "--grid", "controller.scale.L_q=1,1.5",
@@ -138,43 +138,13 @@ def tls_cluster(tmp_path):
     cert, key = _openssl_certificate(tmp_path)
     tls = ["--tls-ca-file", str(cert), "--tls-cert", str(cert), "--tls-key", str(key)]
     env = {k: v for k, v in os.environ.items() if k not in BLAS_VARS and k not in TLS_ENV}
-    procs, logs = [], []
+    from distributed.security import Security
 
-    def start(name, *args):
-        log = tmp_path / f"{name}.log"
-        logs.append(log)
-        with open(log, "w") as f:
-            procs.append(subprocess.Popen([sys.executable, "-m", "dask", *args], env=env,
-                                          cwd=REPO, stdout=f, stderr=subprocess.STDOUT,
-                                          start_new_session=True))
-
-    info = tmp_path / "scheduler.json"
-    try:
-        start("scheduler", "scheduler", "--protocol", "tls", "--host", "127.0.0.1", "--port", "0",
-              "--no-dashboard", "--scheduler-file", str(info), *tls)
-
-        def address():
-            try:
-                return json.loads(info.read_text())["address"]
-            except (OSError, ValueError, KeyError):
-                return None
-
-        _wait("scheduler", address, procs, logs)
-        for name, extra in (("worker-nanny", []), ("worker-plain", ["--no-nanny"])):
-            start(name, "worker", address(), "--host", "127.0.0.1", "--nthreads", "1",
-                  "--no-dashboard", "--local-directory", str(tmp_path / name), *tls, *extra)
-        from distributed import Client
-        from distributed.security import Security
-
-        security = Security(tls_ca_file=str(cert), tls_client_cert=str(cert),
-                            tls_client_key=str(key), require_encryption=True)
-        with Client(address(), security=security, timeout=120, set_as_default=False) as client:
-            _wait("two workers", lambda: len(client.nthreads()) == 2, procs, logs)
-            workers = client.scheduler_info()["workers"]
-        yield address(), cert, key, [a for w, d in workers.items() for a in (w, d.get("nanny"))
-                                     if a]
-    finally:
-        _stop_group(procs)
+    security = Security(tls_ca_file=str(cert), tls_client_cert=str(cert),
+                        tls_client_key=str(key), require_encryption=True)
+    with hand_started_cluster(tmp_path, env, tls, security) as (address, workers):
+        yield address, cert, key, [a for w, d in workers.items() for a in (w, d.get("nanny"))
+                                   if a]
 
 
 def test_a_tls_cluster_with_the_readme_certificate_gives_the_local_table(tls_cluster, tmp_path):
