@@ -12,17 +12,18 @@ A run writes what ``drive-ros run`` writes (``scenario.yaml``, ``bag/``, ``summa
 """
 from __future__ import annotations
 
+import copy
 import json
 import shutil
 import tempfile
-import time
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from drive_ros import paths
+from drive_ros import paths, plot, service
+from drive_ros.bag.reader import read_signals
 from drive_ros.core import scenario as scenario_mod
-from drive_ros.core.control.contract import ControllerError, plugins_only
+from drive_ros.core.control.contract import plugins_only
 
 __all__ = ["run", "load_bag", "Result", "MODES"]
 
@@ -78,8 +79,6 @@ class Result:
         title : str, optional
             Replaces the generated title.
         """
-        from drive_ros import plot
-
         fig = plot.figure(self.signals, sc=self.scenario, overrides=self.overrides,
                           window=window, title=title)
         return fig if path is None else plot.save(fig, path)
@@ -99,8 +98,6 @@ def _overrides(overrides) -> list[str]:
 
 def _scenario(scenario, overrides: list[str], seed: int | None) -> dict:
     if isinstance(scenario, Mapping):
-        import copy
-
         raw = copy.deepcopy(dict(scenario))
         for assignment in overrides:
             scenario_mod.apply_override(raw, assignment)
@@ -139,9 +136,6 @@ def run(scenario, overrides: Mapping | Iterable[str] | None = None, seed: int | 
         The controller failed (a plug-in: names the class and the period); its ``bag``
         attribute is the closed bag of the run up to then.
     """
-    from drive_ros.cli import make_summary, output_holder
-    from drive_ros.core.bench import compute_time_stats
-
     mode = "multi-process" if mode == "graph" else mode
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES} or 'graph', got {mode!r}")
@@ -155,50 +149,23 @@ def run(scenario, overrides: Mapping | Iterable[str] | None = None, seed: int | 
     if out.exists() and any(out.iterdir()):
         if not overwrite:
             raise FileExistsError(f"{out} exists and is not empty (pass overwrite=True)")
-        holder = output_holder(out)
+        holder = paths.output_holder(out)
         if holder:
             raise FileExistsError(f"{out} is in use by a live drive-ros process ({holder})")
         shutil.rmtree(out)
     out.mkdir(parents=True, exist_ok=True)
-    resolved = out / "scenario.yaml"
-    resolved.write_text(scenario_mod.dump(sc))
-    from drive_ros import launcher
-
-    t0 = time.monotonic()
-    nodes, run_faults = {}, []
-    if mode == "in-process":
-        try:
-            bench = launcher.run_in_process(sc, out / "bag")
-        except ControllerError as exc:  # the bag is closed; it lives as long as the exception
-            exc.bag, exc._tmp = out / "bag", tmp
-            raise
-        loop_s = time.monotonic() - t0
-        code = 1 if bench.plant.fault is not None else 0
-        compute = compute_time_stats(bench.controller.compute_ns,
-                                     sc["T_s"] - sc["sensor"]["conversion_time"])
-    else:
-        code = launcher.run_graph(sc, resolved, out, single_process=mode == "single-process",
-                                  faults=run_faults)
-        report = out / "nodes.json"
-        nodes = json.loads(report.read_text()) if report.exists() else {}
-        roles = nodes.get("roles", {})
-        loop_s = float(roles.get("plant", {}).get("loop_wall_s", "nan"))
-        compute = {k.split("/", 1)[1]: float(v) for k, v in roles.get("controller", {}).items()
-                   if k.startswith("compute/")}
-        failed = roles.get("controller", {}).get("fault")
-        if failed:
-            exc = ControllerError(failed)
-            exc.bag, exc._tmp = out / "bag", tmp
-            raise exc
-        if not (out / "bag" / "metadata.yaml").exists():
-            raise RuntimeError(f"the {mode} run failed (exit {code}), bag not closed: "
-                               f"{'; '.join(run_faults) or 'see the node log above'}")
-    summary = make_summary(sc, out / "bag", mode, time.monotonic() - t0, loop_s, compute, nodes,
-                           code, run_faults=run_faults, overrides=given)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    from drive_ros.bag.reader import read_signals
-
-    return Result(sc, read_signals(out / "bag"), summary, out, tuple(given), code, _tmp=tmp)
+    res = service.run(sc, mode, out, overrides=given, collect=True)
+    if res.controller_error is not None:  # the bag is closed; it lives as long as the exception
+        exc = res.controller_error
+        exc.bag, exc._tmp = res.bag, tmp
+        raise exc
+    if res.summary is None:
+        raise RuntimeError(f"the {mode} run failed (exit {res.exit_code}), bag not closed: "
+                           f"{'; '.join(res.faults) or 'see the node log above'}")
+    if res.summary_error is not None:
+        raise res.summary_error
+    signals = res.signals if res.signals is not None else read_signals(res.bag)
+    return Result(sc, signals, res.summary, out, tuple(given), res.exit_code, _tmp=tmp)
 
 
 def load_bag(path) -> Result:
@@ -219,11 +186,9 @@ def load_bag(path) -> Result:
     drive_ros.core.scenario.ScenarioError
         ``scenario.yaml`` or ``summary.json`` is invalid (the field names the file).
     """
-    from drive_ros.bag.reader import read_signals
-
     path = Path(path)
     bag = path / "bag" if (path / "bag").is_dir() else path
-    run_dir = bag.parent
+    run_dir = service.run_files(bag)
     sc = summary = None
     for name in ("scenario.yaml", "summary.json"):
         file = run_dir / name

@@ -23,9 +23,9 @@ from pathlib import Path
 
 from drive_ros import paths
 from drive_ros.core import scenario as scenario_mod
+from drive_ros.paths import OUTPUT_MARKER, output_holder
 
 EXIT_BAD_INPUT = 2
-OUTPUT_MARKER = ".drive-ros-output"  # in every output directory drive-ros made (see --force)
 MARKER_TEXT = "made by drive-ros; drive-ros --force may replace it\n"
 _HELD: list[int] = []  # descriptors of the locked OUTPUT_MARKERs of this process (its outputs)
 MAX_JOBS = 64  # parallel processes of report and sweep
@@ -174,23 +174,6 @@ def _env_domain_id() -> None:
         _fail(f"ROS_DOMAIN_ID must be an integer 0..232, got {scenario_mod.quote(text)}")
 
 
-def output_holder(out: Path) -> str | None:
-    """Who holds ``out`` (a live process that writes there has its OUTPUT_MARKER locked):
-    ``pid N``, or None if no one does."""
-    try:
-        fd = os.open(out / OUTPUT_MARKER, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
-    except OSError:
-        return None
-    try:
-        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
-        return None
-    except BlockingIOError:
-        found = re.search(r"\bpid (\d+)", os.read(fd, 4096).decode(errors="replace"))
-        return f"pid {found.group(1)}" if found else "another process"
-    finally:
-        os.close(fd)
-
-
 def _check_out(out: Path, force: bool) -> None:
     """Refuse an output directory that may not be written or replaced; nothing is touched.
 
@@ -269,11 +252,9 @@ def cmd_run(a) -> int:
     if a.in_process and sc["controller"]["external"]:
         _fail("run: an external controller (--external, controller.external) needs a ROS graph "
               "(not --in-process)")
-    from drive_ros import launcher
-    from drive_ros.core.bench import compute_time_stats, n_periods
-    from drive_ros.core.control.contract import ControllerError
-
+    from drive_ros import launcher, service
     from drive_ros.bag.recording import bag_compression
+    from drive_ros.core.bench import n_periods
 
     try:
         launcher.timeouts()
@@ -292,96 +273,62 @@ def cmd_run(a) -> int:
                 _fail(f"run: {exc}: every domain is taken by a live run; nothing written")
     out = Path(a.out) if a.out else Path("out") / sc["name"]  # the name is one path component
     _prepare_out(out, a.force)
-    resolved = out / "scenario.yaml"
-    try:
-        resolved.write_text(scenario_mod.dump(sc))
-    except OSError as exc:
-        resolved.unlink(missing_ok=True)
-        print(f"drive-ros: run not started (exit 1): cannot write {resolved}: {exc.strerror}",
-              file=sys.stderr)
-        return 1
     mode = "in-process" if a.in_process else "single-process" if a.single_process else \
         "multi-process"
-    K = n_periods(sc)
-    length = (f"{K} periods of {sc['T_s'] * 1e6:g} µs ({sc['duration'] * 1e3:g} ms simulated)"
-              if K is not None else f"periods of {sc['T_s'] * 1e6:g} µs until stopped (Ctrl-C)")
-    print(f"drive-ros: {sc['name']}: {length}, {mode} graph -> {out}", file=sys.stderr)
-    _warn_disk_space(sc, out)
 
-    t0 = time.monotonic()
-    nodes = {}
-    run_faults = []  # process-level faults seen by the launcher (a node killed, ...)
-    if a.in_process:
-        def progress(k, n):
-            print(f"drive-ros: progress {k}/{n} periods", file=sys.stderr)
-        t_loop = time.monotonic()
-        stopped = _interrupt_between_writes()
-        try:
-            bench = launcher.run_in_process(sc, out / "bag", progress=progress)
-        except KeyboardInterrupt:  # Ctrl-C or SIGTERM: the bag was closed on the way out
-            bench = None
-        except OSError as exc:
-            from drive_ros.core.summary import STREAM_FILE
+    def announce():
+        K = n_periods(sc)
+        length = (f"{K} periods of {sc['T_s'] * 1e6:g} µs ({sc['duration'] * 1e3:g} ms "
+                  f"simulated)" if K is not None else
+                  f"periods of {sc['T_s'] * 1e6:g} µs until stopped (Ctrl-C)")
+        print(f"drive-ros: {sc['name']}: {length}, {mode} graph -> {out}", file=sys.stderr)
+        _warn_disk_space(sc, out)
 
-            cause = "disk full" if exc.errno == errno.ENOSPC else f"cannot write: {exc}"
-            lost = "summary.json"
-            if (out / "bag" / "metadata.yaml").exists():  # then saving STREAM_FILE failed
-                (out / STREAM_FILE).unlink(missing_ok=True)
-                lost = f"{STREAM_FILE} and summary.json"
-            print(f"drive-ros: run failed (exit 1): {cause}; {_bag_state(out / 'bag')}; "
-                  f"not written: {lost}", file=sys.stderr)
-            return 1
-        except ArithmeticError as exc:  # a state the plant cannot integrate (rk4_substeps)
-            print(f"drive-ros: run failed (exit 1): {exc}; bag {out / 'bag'} is complete up to "
-                  f"the failed period", file=sys.stderr)
-            return 1
-        except ControllerError as exc:  # a plug-in failed: the bag is closed before its period
-            bench, nodes = None, {"roles": {"controller": {"fault": str(exc)}}}
-        finally:
-            _restore_signals()
-        signum = stopped.get("signal")  # also a signal that came as the run was ending
-        if signum:
-            print(f"drive-ros: interrupted ({signal.Signals(signum).name}); "
-                  f"{_bag_state(out / 'bag')}", file=sys.stderr)
-            if not (out / "bag" / "metadata.yaml").exists():
-                return 128 + signum
-        loop_s = time.monotonic() - t_loop
-        # a protection trip or a failed controller is a run fault
-        code = 128 + signum if signum else 1 if bench is None or bench.plant.fault is not None \
-            else 0
-        budget = sc["T_s"] - sc["sensor"]["conversion_time"]
-        compute = compute_time_stats(bench.controller.compute_ns, budget) if bench else {}
-        ended_by = f"signal {signal.Signals(signum).name}" if signum else \
-            "fault" if code else "duration"
-    else:
-        code = launcher.run_graph(sc, resolved, out, single_process=a.single_process,
-                                  domain_id=a.domain_id, faults=run_faults,
-                                  wait_for_publishers=a.wait_for_publishers,
-                                  namespace=a.namespace, network=a.network, lease=lease)
-        try:
-            nodes = json.loads((out / "nodes.json").read_text())
-        except (OSError, ValueError):  # not written: the recorder died or the disk is full
-            nodes = {}
-        plant = nodes.get("roles", {}).get("plant", {})
-        loop_s = float(plant.get("loop_wall_s", "nan"))
-        ctrl = nodes.get("roles", {}).get("controller", {})
-        compute = {k.split("/", 1)[1]: float(v) for k, v in ctrl.items()
-                   if k.startswith("compute/")}
-        ended_by = plant.get("ended_by") or (
-            f"signal {signal.Signals(code - 128).name}" if code > 128 else "unknown")
-    wall = time.monotonic() - t0
-    if not (out / "bag" / "metadata.yaml").exists():
-        print(f"drive-ros: run failed (exit {code}), {_bag_state(out / 'bag')}; "
-              f"{'; '.join(run_faults)}", file=sys.stderr)
-        return code or 1
-    summary = make_summary(sc, out / "bag", mode, wall, loop_s, compute, nodes, code,
-                           run_faults=run_faults, ended_by=ended_by, overrides=a.set or [])
+    def progress(k, n):
+        print(f"drive-ros: progress {k}/{n} periods", file=sys.stderr)
+
+    graph = {} if a.in_process else {
+        "domain_id": a.domain_id, "wait_for_publishers": a.wait_for_publishers,
+        "namespace": a.namespace, "network": a.network, "lease": lease}
+    announced = []
     try:
-        (out / "summary.json").write_text(json.dumps(summary, indent=2))
+        res = service.run(sc, mode, out, overrides=a.set or [], progress=progress,
+                          handle_signals=True, before=lambda: announced.append(announce()),
+                          **graph)
     except OSError as exc:
-        (out / "summary.json").unlink(missing_ok=True)
-        print(f"drive-ros: summary.json not written ({exc.strerror}; the summary is on "
-              f"stdout); {_bag_state(out / 'bag')}", file=sys.stderr)
+        if not announced:  # scenario.yaml could not be written: nothing ran
+            (out / service.SCENARIO_FILE).unlink(missing_ok=True)
+            print(f"drive-ros: run not started (exit 1): cannot write "
+                  f"{out / service.SCENARIO_FILE}: {exc.strerror}", file=sys.stderr)
+            return 1
+        from drive_ros.core.summary import STREAM_FILE
+
+        cause = "disk full" if exc.errno == errno.ENOSPC else f"cannot write: {exc}"
+        lost = "summary.json"
+        if (out / "bag" / "metadata.yaml").exists():  # then saving STREAM_FILE failed
+            (out / STREAM_FILE).unlink(missing_ok=True)
+            lost = f"{STREAM_FILE} and summary.json"
+        print(f"drive-ros: run failed (exit 1): {cause}; {_bag_state(out / 'bag')}; "
+              f"not written: {lost}", file=sys.stderr)
+        return 1
+    except ArithmeticError as exc:  # a state the plant cannot integrate (rk4_substeps)
+        print(f"drive-ros: run failed (exit 1): {exc}; bag {out / 'bag'} is complete up to "
+              f"the failed period", file=sys.stderr)
+        return 1
+    code = res.exit_code
+    if a.in_process and code > 128:
+        print(f"drive-ros: interrupted ({signal.Signals(code - 128).name}); "
+              f"{_bag_state(out / 'bag')}", file=sys.stderr)
+        if res.summary is None:
+            return code
+    if res.summary is None:
+        print(f"drive-ros: run failed (exit {code}), {_bag_state(out / 'bag')}; "
+              f"{'; '.join(res.faults)}", file=sys.stderr)
+        return code or 1
+    summary = res.summary
+    if res.summary_error is not None:
+        print(f"drive-ros: summary.json not written ({res.summary_error.strerror}; the summary "
+              f"is on stdout); {_bag_state(out / 'bag')}", file=sys.stderr)
         code = code or 1
     print(json.dumps(summary, indent=2))
     if summary.get("fault") is not None or summary["faults"]:
@@ -400,39 +347,6 @@ def cmd_run(a) -> int:
         print(f"drive-ros: FAULT: {first}; exit {code or 1}; bag {out / 'bag'} is complete up "
               f"to the end of the run", file=sys.stderr)
     return code
-
-
-_WRITERS = (str(Path(__file__).parent / "bag"), str(Path(__file__).parent / "core" / "summary"))
-
-
-def _interrupt_between_writes() -> dict:
-    """SIGINT and SIGTERM raise KeyboardInterrupt in an in-process run, never inside the bag or
-    summary writers (from there it is tried again every millisecond), so the run's ``finally``
-    closes a whole bag; signals after the first are ignored. The returned dict gets the
-    ``signal``; :func:`_restore_signals` ends it."""
-    got: dict = {}
-
-    def handler(signum, frame):
-        if "raised" in got:
-            return
-        got.setdefault("signal", signum)
-        while frame is not None:
-            if frame.f_code.co_filename.startswith(_WRITERS):
-                signal.setitimer(signal.ITIMER_REAL, 0.001)
-                return
-            frame = frame.f_back
-        got["raised"] = True
-        raise KeyboardInterrupt
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGALRM):
-        signal.signal(sig, handler)
-    return got
-
-
-def _restore_signals() -> None:
-    signal.setitimer(signal.ITIMER_REAL, 0)
-    for sig in (signal.SIGTERM, signal.SIGALRM):
-        signal.signal(sig, signal.SIG_DFL)
-    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def _bag_state(bag: Path) -> str:
@@ -471,77 +385,6 @@ def _warn_disk_space(sc, out: Path) -> None:
         print(f"drive-ros: warning: {free / 1e6:.3g} MB free at {out}: a bag of "
               f"{per_s / 1e6:.3g} MB per simulated second fills it in "
               f"{free / per_s:.3g} s", file=sys.stderr)
-
-
-def make_summary(sc, bag_dir: Path, mode: str, wall: float, loop_s: float, compute: dict,
-                 nodes: dict, code: int, run_faults: list | None = None,
-                 ended_by: str = "duration", overrides=(), signals=None) -> dict:
-    """summary.json: wall time includes start-up and discovery; the loop rate excludes them.
-
-    The metrics come from ``signals`` (``read_signals`` layout), by default the columns the run
-    collected while it went (``drive_ros.core.summary.StreamSummary``, saved beside the bag as
-    ``summary_signals.npz`` by the recorder or the in-process run), not from reading the bag
-    back; only if that file is missing (its writer died after closing the bag) are those
-    columns read from the bag.
-    ``periods``, ``simulated_time_s`` and the rates come from what was recorded; ``ended_by``
-    says what ended the run (``duration``, ``fault``, a signal or stop request, ``handshake``).
-    ``fault``: the bag's ``fault`` record (kind, time, period, value, threshold, safe state), a
-    failed handshake (kind ``handshake``), or None; ``faults``: the fault text of every node's
-    end marker, and the launcher's (``run_faults``: nodes that died). ``foreign_messages``:
-    messages from outside the run, dropped, per topic; ``wrong_stamps``: commands of the run's
-    controller with another stamp than the plant expected, dropped, per topic; ``references``: the
-    external references received, applied, rejected, dropped (``drive_ros.nodes.references``);
-    ``overrides``: the run's ``key=value`` (the plot titles)."""
-    from drive_ros.core.summary import STREAM_FILE, load_stream_summary, summary_columns
-    from drive_ros.core.topics import FAULT_CODES
-    from drive_ros.report import build_summary
-
-    if signals is None:
-        stream = Path(bag_dir).parent / STREAM_FILE
-        if stream.is_file():
-            signals = load_stream_summary(stream)
-        else:
-            from drive_ros.bag.reader import read_signals
-
-            signals = read_signals(bag_dir, topics=summary_columns(sc))
-    summary = build_summary(sc, signals, mode, wall, loop_s, compute, nodes, code, bag_dir)
-    roles = nodes.get("roles", {})
-    summary["ended_by"] = ended_by
-    if run_faults:
-        summary["faults"]["launcher"] = "; ".join(run_faults)
-    foreign: dict[str, int] = {}
-    wrong: dict[str, int] = {}  # commands with wrong stamps (the plant's end marker)
-    for values in roles.values():
-        for key, n in values.items():
-            for prefix, counts in (("foreign/", foreign), ("wrong_stamps/", wrong)):
-                if key.startswith(prefix):
-                    counts[key[len(prefix):]] = counts.get(key[len(prefix):], 0) + int(n)
-    summary["foreign_messages"] = foreign
-    summary["wrong_stamps"] = wrong
-    refs = next(({k[len("refs/"):]: int(v) for k, v in r.items() if k.startswith("refs/")}
-                 for r in roles.values() if any(k.startswith("refs/") for k in r)), None)
-    if refs is not None:
-        summary["references"] = refs
-    fault = None
-    rec = signals.get("fault")
-    if rec is not None and len(rec["t"]):
-        kinds = {v: k for k, v in FAULT_CODES.items()}
-        t_ns = int(rec["t"][0])
-        kind = kinds.get(int(rec["x"][0]), "unknown")
-        unit = {"overcurrent": "A", "overvoltage": "V"}.get(kind)
-        fault = {"kind": kind, "t_s": t_ns * 1e-9, "period": t_ns // round(sc["T_s"] * 1e9),
-                 "value": float(rec["y"][0]) if unit else None,
-                 "threshold": float(rec["z"][0]) if unit else None, "unit": unit,
-                 "safe_state": sc["protection"]["safe_state"]}
-    else:
-        failed = [(r, v) for r, v in roles.items() if v.get("ended_by") == "handshake"]
-        if failed:
-            role, v = failed[0]
-            fault = {"kind": "handshake", "role": role, "message": v.get("fault", "")}
-            summary["ended_by"] = "handshake"
-    summary["fault"] = fault
-    summary["overrides"] = list(overrides)
-    return summary
 
 
 def _bag_or_fail(path) -> dict:
@@ -858,9 +701,10 @@ def cmd_regress(a) -> int:
     from drive_ros.bag.reader import BagError
     from drive_ros.core.control.contract import plugins_only
     from drive_ros.regress import regress
+    from drive_ros.service import SCENARIO_FILE, run_files
 
     bag = Path(a.bag)
-    beside = bag.parent / "scenario.yaml"
+    beside = run_files(bag) / SCENARIO_FILE
     path = Path(a.scenario) if a.scenario else beside
     given = [f"controller.custom.class={json.dumps(a.controller)}"] if a.controller else []
     with plugins_only(*([a.controller] if a.controller else [])):

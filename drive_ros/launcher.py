@@ -31,9 +31,11 @@ import time
 from pathlib import Path
 
 from drive_ros import paths
+from drive_ros.bag.recording import open_recording
 from drive_ros.core.bench import controller_params, period_ns, voltage_limit
 from drive_ros.core.scenario import quote
 from drive_ros.core.stepper import run as run_stepper
+from drive_ros.core.summary import STREAM_FILE, StreamSummary
 from drive_ros.core.topics import bench_roles, external_roles, topic_table
 
 DOMAIN_RANGE = range(1, 101)
@@ -423,10 +425,11 @@ def _signal_alive(procs, sig) -> None:
             p.send_signal(sig)
 
 
-def run_in_process(sc: dict, bag_dir: Path, progress=None):
+def run_in_process(sc: dict, bag_dir: Path, progress=None, sink=None):
     """Run the in-process stepper and write its records to a bag exactly as the recorder would;
     the columns of summary.json (``drive_ros.core.summary.StreamSummary``) go beside the bag
-    (``STREAM_FILE``), as the recorder writes them beside ``nodes.json``.
+    (``STREAM_FILE``), as the recorder writes them beside ``nodes.json``. ``sink``, if given,
+    gets every period's records too, after the bag (``drive_ros.core.stepper.SignalCollector``).
 
     A protection trip ends the run as in the graph (``drive_ros.core.stepper.run``). A scenario
     with an external controller needs the graph (ValueError).
@@ -434,14 +437,16 @@ def run_in_process(sc: dict, bag_dir: Path, progress=None):
     if external_roles(sc):
         raise ValueError("controller.external: a node of your own needs a ROS graph (not "
                          "in-process)")
-    from drive_ros.bag.recording import open_recording
-    from drive_ros.core.summary import STREAM_FILE, StreamSummary
-
     topics = [t for t in topic_table(sc) if not t.relay_of]
     collector = StreamSummary(sc)
     recording = open_recording(bag_dir, topics, 0, period_ns(sc), collector=collector)
     try:
-        bench = run_stepper(sc, sink=recording.add_records, progress=progress)
+        def both(recs):
+            recording.add_records(recs)
+            sink(recs)
+
+        bench = run_stepper(sc, sink=recording.add_records if sink is None else both,
+                            progress=progress)
     finally:
         recording.close()
         collector.save(Path(bag_dir).parent / STREAM_FILE)

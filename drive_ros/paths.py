@@ -1,13 +1,17 @@
-"""Where the package's data lives (source tree, pip install, or a colcon/ROS install)."""
+"""Where the package's data lives (source tree, pip install, or a colcon/ROS install), and
+which output directory a live drive-ros process holds (:func:`output_holder`)."""
 from __future__ import annotations
 
+import fcntl
 import os
+import re
 import sys
 from pathlib import Path
 
 from drive_ros.core.scenario import NAME
 
 PACKAGE = "drive_ros"
+OUTPUT_MARKER = ".drive-ros-output"  # in every output directory drive-ros made (see --force)
 
 
 def config_dir() -> Path:
@@ -34,3 +38,20 @@ def scenario(name_or_path: str) -> Path:
             or not NAME.fullmatch(name_or_path) or ".." in name_or_path):
         return p
     return config_dir() / "scenarios" / f"{name_or_path}.yaml"
+
+
+def output_holder(out: Path) -> str | None:
+    """Who holds ``out`` (a live process that writes there has its OUTPUT_MARKER locked):
+    ``pid N``, or None if no one does."""
+    try:
+        fd = os.open(out / OUTPUT_MARKER, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+    except OSError:
+        return None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        return None
+    except BlockingIOError:
+        found = re.search(r"\bpid (\d+)", os.read(fd, 4096).decode(errors="replace"))
+        return f"pid {found.group(1)}" if found else "another process"
+    finally:
+        os.close(fd)

@@ -4,7 +4,7 @@
 the same numbers bit for bit, see the README) as a task of :mod:`drive_ros.engine` (a local or a
 dask cluster); each task plots its scenario and returns the PNG and the summary, which has the
 layout of summary.json
-(:func:`build_summary`, shared with ``drive-ros run``). The comparison tables look every
+(:func:`drive_ros.service.run`, as ``drive-ros run``). The comparison tables look every
 ``seed_values`` entry of a scenario up in that summary by its dotted path: nothing in the report
 is typed in, every number on the "ours" side comes from the run (``analysis.*``: closed forms of
 the seed's equations for the scenario's parameters).
@@ -46,54 +46,19 @@ from pathlib import Path
 
 import yaml
 
-from drive_ros import paths
+from drive_ros import paths, service
 from drive_ros.core import scenario as scenario_mod
-from drive_ros.core.bench import compute_time_stats, n_periods
+from drive_ros.core.bench import n_periods
 
 PASS, FAIL = "✔", "✘"
 
 
-# -- the summary (summary.json layout) -------------------------------------------------------------
-
-def build_summary(sc: dict, signals: dict, mode: str, wall: float, loop_s: float, compute: dict,
-                  nodes: dict, code: int, bag) -> dict:
-    """summary.json of a run from its signals (``read_signals`` layout, or a SignalCollector's).
-
-    Wall time includes start-up and discovery; the loop rate excludes them. The period count is
-    what was recorded (the plant's ``i_s_abc``), not what the scenario planned."""
-    from drive_ros.core.summary import figure_summaries, step_summary, voltage_summary
-
-    periods = len(signals.get("i_s_abc", {}).get("t", ()))
-    sim = periods * sc["T_s"]
-    faults = {r: v.get("fault") for r, v in nodes.get("roles", {}).items() if v.get("fault")}
-    return {
-        "scenario": sc["name"], "reproduces": sc["reproduces"], "seed_reports": sc["seed_reports"],
-        "seed": sc["seed"], "mode": mode, "exit_code": code, "faults": faults,
-        "periods": periods, "T_s": sc["T_s"], "simulated_time_s": sim,
-        "wall_time_s": wall, "real_time_factor": sim / wall if wall > 0 else None,
-        "loop_periods_per_second": periods / loop_s if loop_s > 0 else None,
-        "controller_compute_time": compute,
-        "step": step_summary(sc, signals),
-        "voltage": voltage_summary(signals),
-        **figure_summaries(sc, signals),
-        "bag": None if bag is None else str(bag),
-    }
-
-
 def run_scenario(sc: dict):
     """Run a validated scenario in the stepper: ``(summary, signals)`` (no bag is written)."""
-    from drive_ros.core.stepper import SignalCollector, run
-
-    collect = SignalCollector(sc)
-    t0 = time.monotonic()
-    bench = run(sc, sink=collect)
-    loop_s = time.monotonic() - t0
-    compute = compute_time_stats(bench.controller.compute_ns,
-                                 sc["T_s"] - sc["sensor"]["conversion_time"])
-    signals = collect.signals()
-    summary = build_summary(sc, signals, "in-process", time.monotonic() - t0, loop_s, compute,
-                            {}, 0, None)
-    return summary, signals
+    res = service.run(sc)
+    if res.controller_error is not None:
+        raise res.controller_error
+    return res.summary, res.signals
 
 
 def _worker(task: tuple[str, dict]) -> dict:

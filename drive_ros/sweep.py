@@ -34,6 +34,7 @@ import math
 import os
 import re
 import statistics
+import tempfile
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -41,6 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drive_ros import api, service
 from drive_ros.core import scenario as scenario_mod
 from drive_ros.core.metrics import error_growth
 from drive_ros.core.summary import SIGNALS, step_summary, voltage_summary
@@ -225,11 +227,7 @@ class Study:
 
 def evaluate(sc: dict) -> dict:
     """Run one variant in the stepper; its step metrics, error growth and peak voltage."""
-    from drive_ros.core.stepper import SignalCollector, run
-
-    collect = SignalCollector(sc)
-    run(sc, sink=collect)
-    return metrics(sc, collect.signals())
+    return metrics(sc, service.run(sc).signals)
 
 
 def metrics(sc: dict, sig: dict) -> dict:
@@ -254,9 +252,6 @@ def _trip(kind: str, t_s: float, value, threshold, unit) -> str:
     return what + (f": {value:.6g} {unit} > {threshold:.6g} {unit}" if unit else "")
 
 
-_UNITS = {"overcurrent": "A", "overvoltage": "V"}
-
-
 def _where(exc: BaseException) -> str:
     """``Type: message (file:line)`` of an exception, on one line."""
     frames = traceback.extract_tb(exc.__traceback__)
@@ -264,23 +259,20 @@ def _where(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {' '.join(str(exc).split())[:300]}{at}"
 
 
-def _bag_run(raw: dict, sets: list[str], seed, out: Path) -> tuple[dict, str, str]:
-    """Run as ``drive-ros run --in-process`` into ``out`` (scenario.yaml, bag/, summary.json):
-    ``(metrics, status, reason)``."""
-    from drive_ros import api
-    from drive_ros.core.control.contract import ControllerError
-
+def _run(sc: dict, sets: list[str], out: Path | None) -> tuple[dict, str, str]:
+    """Run in the stepper, into the run directory ``out`` if given (as ``drive-ros run
+    --in-process`` writes it): ``(metrics, status, reason)``."""
     try:
-        res = api.run(raw, sets, seed, out=out)
-    except ControllerError as exc:
-        return {}, "fault", f"controller: {exc}"
+        res = service.run(sc, out=out, overrides=sets, collect=True)
     except ArithmeticError as exc:  # the plant cannot integrate: the bag up to that period
         return {}, "fault", f"plant: {exc}"
+    if res.controller_error is not None:
+        return {}, "fault", f"controller: {res.controller_error}"
     f = res.summary.get("fault")
     if f:
-        return (metrics(res.scenario, res.signals), "fault",
+        return (metrics(sc, res.signals), "fault",
                 _trip(f["kind"], f["t_s"], f["value"], f["threshold"], f["unit"]))
-    return metrics(res.scenario, res.signals), "ok", ""
+    return metrics(sc, res.signals), "ok", ""
 
 
 def run_point(task: dict) -> dict:
@@ -288,12 +280,6 @@ def run_point(task: dict) -> dict:
     ``reason`` and ``seconds``, and with ``bags`` all (or failed, for a failed point) the files of
     its run directory (``files``: relative path -> bytes; a failed point is run again with its
     bag, the same run)."""
-    import tempfile
-
-    from drive_ros import api
-    from drive_ros.core.control.contract import ControllerError
-    from drive_ros.core.stepper import SignalCollector, run
-
     t0 = time.monotonic()
     raw, sets, seed, bags = task["raw"], task["overrides"], task["seed"], task["bags"]
     row: dict = {}
@@ -303,28 +289,14 @@ def run_point(task: dict) -> dict:
         return {"status": "invalid", "reason": str(exc), "seconds": time.monotonic() - t0}
     files = None
     try:
-        if bags == "all":
+        if bags != "all":
+            row, status, reason = _run(sc, sets, None)
+        if bags == "all" or (bags == "failed" and status != "ok"):
             with tempfile.TemporaryDirectory(prefix="drive-ros-point-") as tmp:
-                row, status, reason = _bag_run(raw, sets, seed, Path(tmp))
+                bag_row = _run(sc, sets, Path(tmp))
                 files = _files(Path(tmp))
-        else:
-            collect = SignalCollector(sc)
-            try:
-                bench = run(sc, sink=collect)
-                status, reason = "ok", ""
-                if bench.plant.fault is not None:
-                    kind, t_ns, value, threshold = bench.plant.fault
-                    status, reason = "fault", _trip(kind, t_ns * 1e-9, value, threshold,
-                                                    _UNITS.get(kind))
-                row = metrics(sc, collect.signals())
-            except ControllerError as exc:
-                status, reason = "fault", f"controller: {exc}"
-            except ArithmeticError as exc:  # a state the plant cannot integrate (rk4_substeps)
-                status, reason = "fault", f"plant: {exc}"
-            if bags == "failed" and status != "ok":
-                with tempfile.TemporaryDirectory(prefix="drive-ros-point-") as tmp:
-                    _bag_run(raw, sets, seed, Path(tmp))
-                    files = _files(Path(tmp))
+            if bags == "all":
+                row, status, reason = bag_row
     except Exception as exc:  # reported in the table; the other points go on
         status, reason = "error", _where(exc)
     return {**row, "status": status, "reason": reason, "seconds": time.monotonic() - t0,

@@ -37,14 +37,13 @@ from drive_ros.bag.reader import read_raw, read_signals
 from drive_ros.bag.recording import COMPRESSION_ENV, open_recording
 from drive_ros.bag.schemas import canonical_cdr, msg_definition, type_hash
 from drive_ros.bag.writer import _dump
-from drive_ros.cli import make_summary
 from drive_ros.core import scenario, stepper
 from drive_ros.core.bench import period_ns
 from drive_ros.core.summary import (STREAM_FILE, StreamSummary, load_stream_summary,
                                     summary_columns)
 from drive_ros.core.topics import topic_table
 from drive_ros.launcher import run_in_process
-from drive_ros.report import build_summary
+from drive_ros.service import build_summary, make_summary
 
 from conftest import SCENARIOS, run_cli
 

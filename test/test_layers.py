@@ -43,3 +43,74 @@ def test_readme_topic_table_lists_every_topic():
         sc = scenario.load(REPO / "config" / "scenarios" / f"{name}.yaml", extra)
         for t in topic_table(sc):
             assert f"| `{t.name}` |" in readme, t.name
+
+
+# The README's layer order ("Imports go one way"): a module imports only modules of earlier
+# layers, and of its own package (core, bag, nodes).
+LAYERS = (("_threads",), ("core", "drive_ros"), ("bag", "paths", "plot", "engine"), ("launcher",),
+          ("nodes",), ("service",), ("api", "report", "regress", "soak", "efficiency_figures"),
+          ("sweep",), ("cli", "benchmark"))
+
+
+def _unit(module: str) -> str:
+    """The layer unit of a module: ``drive_ros.core.x`` -> ``core``, ``drive_ros`` itself."""
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else parts[0]
+
+
+def _imports(path, module: str):
+    """Every drive_ros module ``path`` imports, at module level or in a function: (line, name)."""
+    import ast
+
+    package = module.split(".") if path.name == "__init__.py" else module.split(".")[:-1]
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                base = ".".join(package[:len(package) - node.level + 1] + ([base] if base else []))
+            # "from drive_ros import api" imports drive_ros.api
+            names = [f"{base}.{a.name}" for a in node.names] if base == "drive_ros" else [base]
+        else:
+            continue
+        for name in names:
+            if name.split(".")[0] == "drive_ros":
+                yield node.lineno, name
+
+
+def _modules():
+    root = REPO / "drive_ros"
+    for path in sorted(root.rglob("*.py")):
+        parts = path.relative_to(REPO).with_suffix("").parts
+        yield path, ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def test_every_import_follows_the_readme_layer_order():
+    rank = {unit: i for i, layer in enumerate(LAYERS) for unit in layer}
+    unplaced = sorted({_unit(m) for _, m in _modules()} - set(rank))
+    assert unplaced == [], f"modules without a layer in the README: {unplaced}"
+    wrong = []
+    for path, module in _modules():
+        me = _unit(module)
+        for line, name in _imports(path, module):
+            other = _unit(name)
+            if other != me and rank[other] >= rank[me]:
+                wrong.append(f"{path.relative_to(REPO)}:{line} ({me}, layer {rank[me] + 1}) "
+                             f"imports {name} ({other}, layer {rank[other] + 1})")
+    assert wrong == []
+
+
+def test_the_layer_check_reads_function_local_and_relative_imports(tmp_path):
+    """The checker sees an import inside a function, and a relative one, as it must."""
+    p = tmp_path / "x.py"
+    p.write_text("from .bench import y\n\ndef f():\n    from drive_ros import cli\n")
+    assert list(_imports(p, "drive_ros.core.x")) == [(1, "drive_ros.core.bench"),
+                                                      (4, "drive_ros.cli")]
+
+
+def test_the_readme_states_this_layer_order():
+    readme = " ".join((REPO / "README.md").read_text().split())
+    listed = "; ".join(f"{i}. " + ", ".join(f"`{u}`" for u in layer)
+                       for i, layer in enumerate(LAYERS, 1))
+    assert f"Imports go one way, in these layers: {listed}." in readme

@@ -331,7 +331,7 @@ def test_scenario_runs_and_its_summary_carries_its_figure_metric(name):
 def test_cli_summary_includes_the_figure_metrics(tmp_path):
     """drive-ros run writes these summaries into summary.json (make_summary takes the columns the
     run collected; here the stepper's signals, which equal a bag's bit for bit)."""
-    from drive_ros.cli import make_summary
+    from drive_ros.service import make_summary
 
     sc, sig = simulate("fig4_12b_mixed_ping")
     out = make_summary(sc, tmp_path / "bag", "in-process", 1.0, 1.0, {}, {}, 0, signals=sig)
