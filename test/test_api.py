@@ -66,6 +66,31 @@ def test_run_gives_the_stepper_signals_and_the_cli_summary(tmp_path):
     _same_signals(back.signals, res.signals)
 
 
+@pytest.mark.parametrize("name", ["demo", "speed_step_pi", "fig4_16a_im_conv_torque_step_0rpm",
+                                  "figE_1_fcs_runup_10A_q1_0"])
+def test_in_process_signals_are_the_collected_ones_and_equal_the_bag_exactly(
+        name, tmp_path, monkeypatch):
+    """In-process, run() returns what it collected while it ran (the bag is not read back), and
+    that is exactly what load_bag reads from the run's bag: topics, fields, dtypes, values."""
+    import drive_ros.api
+    import drive_ros.bag.reader
+
+    def no_reading(*args, **kwargs):
+        raise AssertionError("run() read the bag back")
+
+    with monkeypatch.context() as m:
+        m.setattr(drive_ros.bag.reader, "read_signals", no_reading)
+        m.setattr(drive_ros.api, "read_signals", no_reading, raising=False)
+        res = drive_ros.run(name, overrides={"duration": 0.01}, out=tmp_path / "run")
+    back = drive_ros.load_bag(tmp_path / "run").signals
+    assert set(res.signals) == set(back) and len(back) >= 8
+    for topic, cols in back.items():
+        assert set(res.signals[topic]) == set(cols), topic
+        for field, values in cols.items():
+            ours = res.signals[topic][field]
+            assert ours.dtype == values.dtype and np.array_equal(ours, values), (topic, field)
+
+
 def test_overrides_as_list_or_dict_and_a_scenario_mapping_are_the_same_run():
     import yaml
 
