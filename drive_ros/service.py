@@ -319,6 +319,58 @@ def make_summary(sc, bag_dir: Path | None, mode: str, wall: float, loop_s: float
     return summary
 
 
+BAG_PREFIX = "drive_ros_bag_"  # + the local time, as rosbag2 names its bags
+
+
+def launch_bag_dir(bag_dir: str, namespace: str = "") -> Path:
+    """The bag directory of a ``ros2 launch`` run (relative ones below the namespace, as the
+    recorder places them), before anything starts.
+
+    ``bag_dir`` empty: a new ``drive_ros_bag_YYYY_MM_DD-HH_MM_SS`` (local time; ``_2``, ``_3``
+    ... appended when that one is taken), made here, empty, so that no other run takes it.
+    Given: it must not exist or be an empty directory (FileExistsError with one line saying
+    so); it is left to the recorder to make."""
+    ns = namespace.strip("/")
+    under = Path(ns) if ns else Path()
+    if bag_dir:
+        bag = Path(bag_dir) if Path(bag_dir).is_absolute() else under / bag_dir
+        if bag.exists() and (not bag.is_dir() or any(bag.iterdir())):
+            raise FileExistsError(f"bag directory {bag} exists and is not empty: give another "
+                                  f"bag_dir, or none for a new timestamped one")
+        return bag
+    stamp = BAG_PREFIX + time.strftime("%Y_%m_%d-%H_%M_%S")
+    under.mkdir(parents=True, exist_ok=True)
+    for n in range(1, 1000):
+        bag = under / (stamp if n == 1 else f"{stamp}_{n}")
+        try:
+            bag.mkdir()
+            return bag
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"bag directories {under / stamp}_2 .. _999 all exist")
+
+
+def conclude_launch(sc: dict, bag: Path, codes: list[int], wall: float, overrides=(),
+                    stopped=()) -> str:
+    """What ``ros2 launch`` writes when its nodes have exited: ``scenario.yaml`` and
+    ``summary.json`` (mode ``launch``) into the bag directory, beside the recorder's
+    ``nodes.json`` and ``summary_signals.npz``, by the code of ``drive-ros run``. ``codes``: the
+    nodes' exit codes (those in ``stopped``, a clean stop, count as 0). Returns the line to log."""
+    code = max((0 if c in stopped else 1 if c < 0 or c >= 128 else c) for c in codes)
+    if not (bag / "metadata.yaml").exists():
+        return f"bag {bag} was not closed: no scenario.yaml, no summary.json written"
+    try:
+        write_scenario(bag, sc)
+    except OSError as exc:
+        return f"cannot write {bag / SCENARIO_FILE}: {exc.strerror}"
+    nodes = read_nodes(bag)
+    _, unwritten = conclude(sc, bag, bag, "launch", wall, *graph_outcome(nodes), nodes, code,
+                            overrides=overrides)
+    if unwritten is not None:
+        return f"summary.json not written: {unwritten.strerror}"
+    return f"wrote {bag / SCENARIO_FILE} and {bag / SUMMARY_FILE} (exit code {code})"
+
+
 def run_files(bag: Path) -> Path:
     """The directory of a bag's ``scenario.yaml`` and ``summary.json``: the bag directory
     itself if they are in it (``ros2 launch``), else the run directory that holds the bag

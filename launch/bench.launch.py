@@ -11,6 +11,7 @@ this launch process dies, even by SIGKILL (``drive_ros.nodes.base.end_with_paren
 """
 import os
 import signal
+import time
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
@@ -30,8 +31,9 @@ ARGUMENTS = {
                                "`ros2 topic pub` meanwhile"),
     "namespace": ("", "ROS namespace of the drive: its topics, its clock (<ns>/clock) and its "
                       "bag directory (<ns>/<bag_dir>); several drives share a domain this way"),
-    "bag_dir": ("drive_ros_bag", "bag directory to create (must not exist); relative to the "
-                                 "working directory, below the namespace"),
+    "bag_dir": ("", "bag directory to create (must not exist, or be empty); relative to the "
+                    "working directory, below the namespace; default: a new "
+                    "drive_ros_bag_YYYY_MM_DD-HH_MM_SS (local time, as rosbag2 names bags)"),
     "wait_for_publishers": ("0", "start when this many publishers of the reference the graph "
                                  "reads (torque_ref, or speed_ref in speed control) have matched"),
     "network": ("host", "host: DDS stays on this host (shared memory and loopback only); any: "
@@ -56,11 +58,13 @@ def _fail_on_error(event, _context):
 
 
 def _nodes(context):
+    from drive_ros import service
     from drive_ros.core import scenario as scenario_mod
     from drive_ros.core.topics import bench_roles
     from drive_ros.launcher import HOST_PROFILE, PARENT_ENV, external_hint
     from drive_ros.paths import scenario as scenario_path
 
+    t0 = time.monotonic()
     arg = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
     overrides = [o for o in arg["overrides"].split(";") if o.strip()]
     if arg["until_stopped"].lower() == "true":
@@ -70,12 +74,21 @@ def _nodes(context):
     if arg["external"]:
         overrides.append("controller.external=true")
     path = str(scenario_path(arg["scenario"]))
-    sc = scenario_mod.load(path, overrides)  # a bad scenario fails here, naming the field
+    seed = int(arg["seed"])
+    # a bad scenario fails here, naming the field
+    sc = scenario_mod.load(path, overrides, seed if seed >= 0 else None)
     share = get_package_share_directory("drive_ros")
+    try:  # an existing bag directory fails here, before any node starts
+        bag = service.launch_bag_dir(arg["bag_dir"], arg["namespace"])
+    except FileExistsError as exc:
+        raise RunFailed(str(exc)) from None
+    ns = arg["namespace"].strip("/")
     params = [os.path.join(share, "config", "bench.params.yaml"),
-              {"scenario_file": path, "seed": int(arg["seed"]),
+              {"scenario_file": path, "seed": seed,
                "wait_for_publishers": int(arg["wait_for_publishers"]),
-               "bag_dir": arg["bag_dir"]}]
+               # the recorder puts a relative bag_dir below the namespace itself
+               "bag_dir": str(bag.relative_to(ns) if ns and not bag.is_absolute() else bag),
+               "report_file": str(bag.resolve() / service.NODES_FILE)}]
     if overrides:
         params.append({"overrides": overrides})
     env = {PARENT_ENV: str(os.getpid())}  # the nodes end when this launch process dies
@@ -87,8 +100,24 @@ def _nodes(context):
              for role in bench_roles(sc)]
     hint = external_hint(sc, {"ROS_DOMAIN_ID": os.environ.get("ROS_DOMAIN_ID", "0")},
                          arg["network"], arg["namespace"])
+    given = [o for o in arg["overrides"].split(";") if o.strip()]
+    codes: dict = {}
+
+    def on_exit(event, context):
+        """Record the node's exit; after the last one, write scenario.yaml and summary.json
+        into the bag directory (drive_ros.service.conclude_launch); a failed node fails the
+        launch."""
+        codes[event.action.node_name] = event.returncode
+        actions = []
+        if len(codes) == len(nodes):
+            line = service.conclude_launch(sc, bag, list(codes.values()), time.monotonic() - t0,
+                                           given, STOPPED)
+            actions.append(LogInfo(msg=f"drive-ros: {line}"))
+        _fail_on_error(event, context)
+        return actions
+
     return [*[LogInfo(msg=line) for line in hint], *nodes,
-            *[RegisterEventHandler(OnProcessExit(target_action=n, on_exit=_fail_on_error))
+            *[RegisterEventHandler(OnProcessExit(target_action=n, on_exit=on_exit))
               for n in nodes]]
 
 

@@ -129,3 +129,19 @@ def stop(p: subprocess.Popen, sig=signal.SIGINT, timeout: float = 30) -> int:
     except subprocess.TimeoutExpired:
         os.killpg(p.pid, signal.SIGKILL)
         return p.wait()
+
+
+def launched_bags(directory: Path) -> list[Path]:
+    """The bag directories ``ros2 launch`` made in ``directory`` by default
+    (``drive_ros_bag_YYYY_MM_DD-HH_MM_SS``, as rosbag2 names bags), oldest first."""
+    import re
+
+    return sorted(p for p in directory.iterdir() if re.fullmatch(
+        r"drive_ros_bag_\d{4}_\d\d_\d\d-\d\d_\d\d_\d\d(_\d+)?", p.name))
+
+
+def launched_bag(directory: Path) -> Path:
+    """The one bag directory ``ros2 launch`` made in ``directory`` by default."""
+    bags = launched_bags(directory)
+    assert len(bags) == 1, sorted(p.name for p in directory.iterdir())
+    return bags[0]

@@ -26,6 +26,7 @@ from drive_ros.core.topics import topic_table
 from drive_ros.launcher import DomainLease
 
 from conftest import CLI, REPO, run_cli
+from ros2cli import launched_bag
 
 EXAMPLE = REPO / "examples" / "external_controller.py"
 T = 62_500  # ns, T_s of the demo
@@ -371,5 +372,5 @@ def test_ros2_launch_with_an_external_controller(ros2_shell, colcon_install, tmp
         lease.release()
     assert "[reference_generator-" in bench.text and "[controller-" not in bench.text
     run_cli("run", "demo", "--in-process", "--out", tmp_path / "builtin")
-    _assert_common_topics_equal(tmp_path / "drive_ros_bag", tmp_path / "builtin" / "bag",
+    _assert_common_topics_equal(launched_bag(tmp_path), tmp_path / "builtin" / "bag",
                                 _external_topics())

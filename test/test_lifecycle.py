@@ -23,6 +23,7 @@ from drive_ros.launcher import DomainLease, LeaseError, lease_dir, supervise
 
 from conftest import CLI, REPO
 from test_integrity import _alive, _node_pids
+from ros2cli import launched_bag
 from test_ros2cli import UNTIL_STOPPED, Background, shell, ws  # noqa: F401 (fixtures)
 
 SIGHUP_BIT = 1 << (signal.SIGHUP - 1)
@@ -136,7 +137,7 @@ def test_killing_ros2_launch_ends_its_nodes_and_a_new_launch_works(shell, tmp_pa
         if first.proc.poll() is None:
             first.proc.kill()
     print(f"nodes gone {took:.2f} s after the SIGKILL of ros2 launch")
-    assert (tmp_path / "a" / "drive_ros_bag" / "metadata.yaml").exists()  # SIGHUP: bag closed
+    assert (launched_bag(tmp_path / "a") / "metadata.yaml").exists()  # SIGHUP: bag closed
     second = shell.run("ros2 launch drive_ros bench.launch.py overrides:=duration=0.01",
                        cwd=tmp_path / "b", timeout=300)
     assert second.returncode == 0, second.stdout[-3000:]
@@ -177,7 +178,11 @@ def test_ctrl_c_on_ros2_launch_exits_0_quietly_and_leaves_no_node(shell, tmp_pat
     assert "[ERROR]" not in bench.text, bench.text[-3000:]
     assert bench.text.count("process has finished cleanly") == 4, bench.text[-3000:]
     assert took < 60
-    assert (tmp_path / "drive_ros_bag" / "metadata.yaml").exists()
+    bag = launched_bag(tmp_path)
+    assert (bag / "metadata.yaml").exists()
+    # the launch wrote the run files after its nodes exited, Ctrl-C or not
+    assert json.loads((bag / "summary.json").read_text())["mode"] == "launch"
+    assert (bag / "scenario.yaml").is_file()
 
 
 def test_the_lease_directory_is_private_and_a_foreign_or_open_one_is_refused(tmp_path,

@@ -21,7 +21,7 @@ from drive_ros.bag.reader import read_raw, read_signals
 from drive_ros.launcher import DomainLease
 
 from conftest import REPO, run_cli
-from ros2cli import BIN, kill_daemon, stop
+from ros2cli import BIN, kill_daemon, launched_bag, launched_bags, stop
 
 SETUP = [
     "source .venv/bin/activate",
@@ -142,11 +142,11 @@ def test_launch_resolves_a_scenario_name_and_starts_speed_pi_when_it_has_speed_c
     proc = shell.run(LAUNCH_SPEED, cwd=tmp_path)
     assert proc.returncode == 0, proc.stdout[-3000:]
     assert "[speed_pi-" in proc.stdout  # started, without an argument saying so
-    sig = read_signals(tmp_path / "drive_ros_bag")
+    sig = read_signals(launched_bag(tmp_path))
     assert len(sig["rotor_ref"]["t"]) > 0 and sig["rotor_ref"]["velocity"].max() > 0
     ref = run_cli("run", "speed_step_pi", "--in-process", "--out", tmp_path / "ip")
     assert ref.returncode == 0
-    _assert_same_messages(tmp_path / "drive_ros_bag", tmp_path / "ip" / "bag")
+    _assert_same_messages(launched_bag(tmp_path), tmp_path / "ip" / "bag")
 
 
 def test_show_args_describes_every_argument(shell):
@@ -158,15 +158,62 @@ def test_show_args_describes_every_argument(shell):
 
 
 def test_launch_exits_nonzero_when_a_node_cannot_start(shell, tmp_path):
+    proc = shell.run("ros2 launch drive_ros bench.launch.py wait_for_publishers:=5000",
+                     cwd=tmp_path)
+    assert proc.returncode != 0, proc.stdout[-3000:]
+    assert "wait_for_publishers" in proc.stdout
+    # the others ended at once: told by the node's marker or stopped by the launch, whichever
+    # came first; never by their 60 s ready timeout
+    assert "graph not ready after" not in proc.stdout, proc.stdout[-3000:]
+
+
+def test_launch_into_an_existing_bag_directory_fails_before_any_node_starts(shell, tmp_path):
+    """An explicit bag_dir that exists and is not empty: one line naming it, exit 1, no node
+    started (so no cascade of node errors), the directory untouched."""
     (tmp_path / "drive_ros_bag").mkdir()
     (tmp_path / "drive_ros_bag" / "keep").write_text("not a bag")
-    proc = shell.run("ros2 launch drive_ros bench.launch.py", cwd=tmp_path)
-    assert proc.returncode != 0, proc.stdout[-3000:]
-    assert "exists and is not empty" in proc.stdout
-    # the others ended at once: told by the recorder's marker ("recorder could not start") or
-    # stopped by the launch, whichever came first; never by their 60 s ready timeout
-    assert "graph not ready after" not in proc.stdout, proc.stdout[-3000:]
+    proc = shell.run("ros2 launch drive_ros bench.launch.py bag_dir:=drive_ros_bag",
+                     cwd=tmp_path)
+    assert proc.returncode == 1, proc.stdout[-3000:]
+    errors = [line for line in proc.stdout.splitlines() if "ERROR" in line]
+    assert len(errors) == 1 and "bag directory drive_ros_bag exists and is not empty" in \
+        errors[0], proc.stdout[-3000:]
+    assert "process started" not in proc.stdout, proc.stdout[-3000:]
+    assert os.listdir(tmp_path) == ["drive_ros_bag"]
     assert (tmp_path / "drive_ros_bag" / "keep").read_text() == "not a bag"
+
+
+def test_launch_twice_in_one_directory_writes_two_bags_with_the_run_files_of_drive_ros_run(
+        shell, tmp_path):
+    """`ros2 launch` twice in a row in the same directory: two timestamped bag directories
+    (as rosbag2 names them), each with the scenario.yaml and summary.json that `drive-ros run`
+    writes (the same code), which `drive-ros regress` and load_bag then find."""
+    import json
+
+    from drive_ros import load_bag
+
+    for n in (1, 2):
+        proc = shell.run("ros2 launch drive_ros bench.launch.py", cwd=tmp_path)
+        assert proc.returncode == 0, proc.stdout[-3000:]
+        assert "wrote drive_ros_bag_" in proc.stdout and "(exit code 0)" in proc.stdout
+        assert len(launched_bags(tmp_path)) == n
+    ref = run_cli("run", "demo", "--in-process", "--out", tmp_path / "ip")
+    want = json.loads((tmp_path / "ip" / "summary.json").read_text())
+    volatile = {"mode", "bag", "wall_time_s", "real_time_factor", "loop_periods_per_second",
+                "controller_compute_time", "references"}
+    for bag in launched_bags(tmp_path):
+        assert (bag / "scenario.yaml").read_text() == \
+            (tmp_path / "ip" / "scenario.yaml").read_text()
+        got = json.loads((bag / "summary.json").read_text())
+        assert got["mode"] == "launch" and got["exit_code"] == 0 and got["ended_by"] == "duration"
+        assert [k for k in got if k != "references"] == list(want)  # graph runs count them
+        assert {k: v for k, v in got.items() if k not in volatile} == \
+            {k: v for k, v in want.items() if k not in volatile}
+        _assert_same_messages(bag, tmp_path / "ip" / "bag")
+        assert load_bag(bag).scenario == load_bag(tmp_path / "ip").scenario
+        regress = run_cli("regress", bag)
+        assert json.loads(regress.stdout)["identical"] is True
+    assert ref.returncode == 0
 
 
 def test_ros2_run_of_each_node_with_the_params_file(shell, tmp_path):
@@ -236,7 +283,7 @@ def test_topic_pub_once_is_applied_and_recorded_every_time(shell, tmp_path):
     finally:
         code = bench.stop()
     assert code == 0, bench.text[-3000:]
-    sig = read_signals(tmp_path / "drive_ros_bag")
+    sig = read_signals(launched_bag(tmp_path))
     got = list(sig["torque_ref"]["data"])
     order = sent["pub --once"] + sent["pub --once, 0.1 s"] + sent["at once"] + sent["acked"]
     assert got == [v for v in order if v in got]  # in order, each once
@@ -296,7 +343,7 @@ def test_echo_node_list_and_parameters_of_a_running_bench(shell, tmp_path):
     finally:
         code = bench.stop()
     assert code == 0, bench.text[-3000:]
-    assert "drive_ros_bag" in os.listdir(tmp_path)
+    assert (launched_bag(tmp_path) / "metadata.yaml").exists()
 
 
 def test_two_namespaced_drives_in_one_domain_do_not_see_each_other(shell, tmp_path):
