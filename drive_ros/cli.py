@@ -940,7 +940,8 @@ def build_parser() -> argparse.ArgumentParser:
     g2 = sub.add_parser("regress", help="replay a bag's measurements into a controller, open "
                                          "loop, and compare its commands with the recorded ones")
     g2.add_argument("bag", type=_directory)
-    g2.add_argument("--scenario", help="default: scenario.yaml beside the bag")
+    g2.add_argument("--scenario", help="default: scenario.yaml in the bag directory (ros2 "
+                                       "launch), else beside it")
     g2.add_argument("--set", action="append", metavar="KEY=VALUE", type=_assignment,
                     help="change the controller, e.g. controller.scale.L_q=1.1")
     g2.add_argument("--controller", metavar="FILE.py:Class", type=_plugin,

@@ -5,7 +5,10 @@ control (inferred from the scenario), with config/bench.params.yaml. With ``exte
 (or ``controller.external: true`` in the scenario) a node of your own is the controller: the
 launch starts the reference_generator instead and logs what to start (README, "A controller node
 of your own"). ``ros2 launch drive_ros
-bench.launch.py --show-args`` lists the arguments. The launch ends when the run ends; it exits
+bench.launch.py --show-args`` lists the arguments. The bag directory is a new
+``drive_ros_bag_<local time>`` unless ``bag_dir`` names one (which must not exist, or be empty:
+checked before any node starts). The launch ends when the run ends and then writes
+``scenario.yaml`` and ``summary.json`` into the bag directory (``drive_ros.service``); it exits
 non-zero when a node failed (a fault, a bad parameter, a failed handshake). The nodes end when
 this launch process dies, even by SIGKILL (``drive_ros.nodes.base.end_with_parent``).
 """
