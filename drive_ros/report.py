@@ -34,19 +34,23 @@ is a ✘, and the "ours" column says which.
 """
 from __future__ import annotations
 
+import argparse
 import fnmatch
 import json
 import math
 import os
 import re
 import sys
+import tempfile
 import time
 import traceback
+from contextlib import nullcontext
 from pathlib import Path
 
 import yaml
 
 from drive_ros import paths, service
+from drive_ros.plot import plot_signals
 from drive_ros.core import scenario as scenario_mod
 from drive_ros.core.bench import n_periods
 
@@ -63,13 +67,9 @@ def run_scenario(sc: dict):
 
 def _worker(task: tuple[str, dict]) -> dict:
     """Engine task: run one scenario and plot it; its summary and PNG (bytes), or the error."""
-    import tempfile
-
     path, sc = task
     t0 = time.monotonic()
     try:
-        from drive_ros.plot import plot_signals
-
         summary, signals = run_scenario(sc)
         png = f"{sc['name']}.png"
         with tempfile.TemporaryDirectory(prefix="drive-ros-report-") as tmp:
@@ -716,8 +716,6 @@ def readme_with(text: str, block: str) -> str:
 
 def main(argv=None) -> int:
     """``python -m drive_ros.report REPORT_JSON README``: write the generated block."""
-    import argparse
-
     ap = argparse.ArgumentParser(prog="python -m drive_ros.report",
                                  description="write a full report's seed table into the README")
     ap.add_argument("report_json", type=Path)
@@ -834,9 +832,7 @@ def run_report(files: list[Path], out: Path, jobs: int, progress=None, scheduler
     A scenario whose worker died each time it ran it is reported as failed.
 
     Returns the report dict (that of report.json)."""
-    from contextlib import nullcontext
-
-    from drive_ros.engine import Engine, Lost
+    from drive_ros.engine import Engine, Lost  # dask: loaded when a report runs
 
     t0 = time.monotonic()
     scenarios = load_all(files)

@@ -37,6 +37,7 @@ import statistics
 import tempfile
 import time
 import traceback
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -46,6 +47,7 @@ from drive_ros import api, service
 from drive_ros.core import scenario as scenario_mod
 from drive_ros.core.metrics import error_growth
 from drive_ros.core.summary import SIGNALS, step_summary, voltage_summary
+from drive_ros.plot import axis_label, describe, label, save
 from drive_ros.report import fmt
 
 METRICS = ("overshoot", "rise_time", "settling_time", "steady_state_error", "ripple_rms",
@@ -349,7 +351,7 @@ class Store:
         """``{point: outcome}`` of the rows stored so far (the table's other columns follow
         from the study)."""
         if self.fmt == "parquet":
-            import pyarrow.parquet as pq
+            import pyarrow.parquet as pq  # optional (--format csv works without it)
 
             for p in self.path.glob(".part-*"):  # a part cut short while it was written
                 p.unlink()
@@ -382,7 +384,7 @@ class Store:
         self.flushed = time.monotonic()
         if self.fmt != "parquet" or not self.buffer:
             return
-        import pyarrow as pa
+        import pyarrow as pa  # optional (--format csv works without it)
         import pyarrow.parquet as pq
 
         types = {"int": pa.int64(), "float": pa.float64(), "bool": pa.bool_(),
@@ -450,9 +452,7 @@ def run_study(study: Study, out: Path, jobs: int = 2, scheduler: str | None = No
 
     Returns study.json's record with ``rows`` (every point, in point order). On Ctrl-C the rows
     so far are stored, study.json says ``interrupted``, and KeyboardInterrupt is raised."""
-    from contextlib import nullcontext
-
-    from drive_ros.engine import Engine, Lost
+    from drive_ros.engine import Engine, Lost  # dask: loaded when a study runs
 
     if bags not in BAGS or fmt not in FORMATS:
         raise ValueError(f"bags must be one of {BAGS} and fmt one of {FORMATS}")
@@ -538,8 +538,6 @@ def write_tables(rows: list[dict], study: Study, out: Path, record: dict) -> Non
         w.writeheader()
         w.writerows(rows)
     title = study.path.stem
-    from drive_ros.plot import save
-
     if study.samples:
         (out / "sweep.md").write_text(study_markdown(rows, study, record))
         save(study_figure(rows, study, title), out / "sweep.png")
@@ -597,7 +595,7 @@ def distribution(rows: list[dict]) -> dict:
 
 def spearman(x, y) -> float | None:
     """Spearman's rank correlation (ties get their mean rank); None without variation."""
-    from scipy.stats import rankdata
+    from scipy.stats import rankdata  # scipy.stats (slow to import): a study with samples
 
     if len(x) < 3:
         return None
@@ -647,8 +645,6 @@ def _md(v) -> str:
 
 
 def _grid_label(g: dict) -> str:
-    from drive_ros.plot import label
-
     return ", ".join(label(k, v) for k, v in g.items()) or "all"
 
 
@@ -716,12 +712,10 @@ def sweep_figure(rows: list[dict], keys: list[str], title: str, overrides=()):
 
     Growth is drawn on a symmetric-log axis, so a point with zero growth (no error left) stays
     on the plot; null grid values (a default) are labelled with what they mean."""
-    import matplotlib
+    import matplotlib  # matplotlib (slow to import): only to draw
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from drive_ros.plot import axis_label, describe, label
 
     x_key, rest = keys[0], keys[1:]
     groups_: dict[tuple, list[dict]] = {}
@@ -759,12 +753,10 @@ def study_figure(rows: list[dict], study: Study, title: str):
     """A study with samples: histograms of overshoot, ripple and settling time over the runs
     ended ok (one per grid point, up to 6), and the error growth over each sampled key (up to
     4), stable and unstable runs and faults in their own colours."""
-    import matplotlib
+    import matplotlib  # matplotlib (slow to import): only to draw
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from drive_ros.plot import axis_label, describe
 
     keys = [k for k, _ in study.samples][:4]
     ncol = max(3, len(keys))
