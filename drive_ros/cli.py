@@ -276,7 +276,10 @@ def cmd_run(a) -> int:
     mode = "in-process" if a.in_process else "single-process" if a.single_process else \
         "multi-process"
 
+    announced = []  # set once scenario.yaml is written and the run starts
+
     def announce():
+        announced.append(True)
         K = n_periods(sc)
         length = (f"{K} periods of {sc['T_s'] * 1e6:g} µs ({sc['duration'] * 1e3:g} ms "
                   f"simulated)" if K is not None else
@@ -290,24 +293,20 @@ def cmd_run(a) -> int:
     graph = {} if a.in_process else {
         "domain_id": a.domain_id, "wait_for_publishers": a.wait_for_publishers,
         "namespace": a.namespace, "network": a.network, "lease": lease}
-    announced = []
     try:
         res = service.run(sc, mode, out, overrides=a.set or [], progress=progress,
-                          handle_signals=True, before=lambda: announced.append(announce()),
-                          **graph)
+                          handle_signals=True, before=announce, **graph)
     except OSError as exc:
         if not announced:  # scenario.yaml could not be written: nothing ran
             (out / service.SCENARIO_FILE).unlink(missing_ok=True)
             print(f"drive-ros: run not started (exit 1): cannot write "
                   f"{out / service.SCENARIO_FILE}: {exc.strerror}", file=sys.stderr)
             return 1
-        from drive_ros.core.summary import STREAM_FILE
-
         cause = "disk full" if exc.errno == errno.ENOSPC else f"cannot write: {exc}"
         lost = "summary.json"
         if (out / "bag" / "metadata.yaml").exists():  # then saving STREAM_FILE failed
-            (out / STREAM_FILE).unlink(missing_ok=True)
-            lost = f"{STREAM_FILE} and summary.json"
+            (out / service.STREAM_FILE).unlink(missing_ok=True)
+            lost = f"{service.STREAM_FILE} and summary.json"
         print(f"drive-ros: run failed (exit 1): {cause}; {_bag_state(out / 'bag')}; "
               f"not written: {lost}", file=sys.stderr)
         return 1
