@@ -219,7 +219,7 @@ def load_bag(path) -> Result:
     drive_ros.core.scenario.ScenarioError
         ``scenario.yaml`` or ``summary.json`` is invalid (the field names the file).
     """
-    from drive_ros.bag.reader import read_signals
+    from drive_ros.bag.reader import BagReader
 
     path = Path(path)
     bag = path / "bag" if (path / "bag").is_dir() else path
@@ -244,5 +244,7 @@ def load_bag(path) -> Result:
     if not (isinstance(overrides, list) and all(isinstance(o, str) for o in overrides)):
         raise scenario_mod.ScenarioError("summary.json", "overrides: expected a list of strings")
     code = summary.get("exit_code", 0)
-    return Result(sc, read_signals(bag), summary, run_dir, tuple(overrides),
+    with BagReader(bag) as reader:
+        signals = reader.signals()
+    return Result(sc, signals, summary, run_dir, tuple(overrides),
                   code if isinstance(code, int) else 0)

@@ -544,18 +544,18 @@ def make_summary(sc, bag_dir: Path, mode: str, wall: float, loop_s: float, compu
     return summary
 
 
-def _bag_or_fail(path) -> dict:
-    """``check_bag`` of a bag that play, plot, regress can use: its info; a warning for an
+def _bag_or_fail(path) -> None:
+    """A bag that play, plot, regress can use (``BagReader.warning``): a warning for an
     incomplete one; exit 2 with one line for a missing, damaged or unreadable one."""
-    from drive_ros.bag.reader import BagError, check_bag
+    from drive_ros.bag.reader import BagError, BagReader
 
     try:
-        info, warning = check_bag(path)
+        with BagReader(path) as bag:
+            warning = bag.warning()
     except BagError as exc:
         _fail(str(exc))
     if warning:
         print(f"drive-ros: warning: {warning}", file=sys.stderr)
-    return info
 
 
 def _text(value) -> str:
@@ -602,10 +602,10 @@ def _info_table(info: dict) -> str:
 def cmd_info(a) -> int:
     """Exit 0: the bag is complete, or incomplete and readable; 2: missing, damaged, or
     nothing in it readable."""
-    from drive_ros.bag.reader import BagError, bag_info
+    from drive_ros.bag.reader import BagError, BagReader
 
     try:
-        info = bag_info(a.bag)
+        info = BagReader(a.bag).check()
     except BagError as exc:
         _fail(str(exc))
     print(json.dumps(info, indent=2) if a.json else _info_table(info))

@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from drive_ros.bag.reader import read_signals
+from drive_ros.bag.reader import BagReader
 from drive_ros.core.bench import ControllerStage
 
 COMPARED = ("u_s_dq_cmd", "u_s_ab_cmd", "i_s_dq_ref", "i_s_dq_meas")
@@ -51,7 +51,8 @@ def regress(sc: dict, bag_dir, recorded: dict | None = None) -> dict:
     """Run the scenario's controller against the bag; per-topic max error and first divergence.
     ValueError if the bag is no bench bag or ``sc`` does not describe its run (:func:`mismatch`,
     ``recorded``: the run's own scenario, if known)."""
-    sig = read_signals(bag_dir)
+    with BagReader(bag_dir) as bag:
+        sig = bag.signals()
     for topic in ("i_s_abc_meas", "rotor_meas"):
         if topic not in sig:
             raise ValueError(f"bag {bag_dir} has no {topic}: not a drive_ros bench bag")

@@ -14,7 +14,7 @@ import sys
 
 import pytest
 from mcap.writer import Writer
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.rosbag2 import Reader
 from std_msgs.msg import Float64
 
@@ -25,7 +25,7 @@ from drive_ros.launcher import DomainLease
 from conftest import run_cli
 
 N_CHUNKS, PER_CHUNK = 8, 20
-CHUNK, MESSAGE_INDEX, DATA_END, FOOTER = 0x06, 0x07, 0x0F, 0x02
+HEADER, CHUNK, MESSAGE_INDEX, METADATA, DATA_END, FOOTER = 0x01, 0x06, 0x07, 0x0C, 0x0F, 0x02
 
 
 def _records(data: bytes) -> list[tuple[int, int, int]]:
@@ -88,19 +88,32 @@ def test_a_complete_bag_is_complete(good):
 
 def test_any_flipped_bit_is_found(good, tmp_path):
     """One bit flipped anywhere (every record header, and every 7th byte between): bag_info
-    reports damage and never calls the bag complete; every strict read raises BagError."""
+    reports damage and never calls the bag complete. A read never hands out a wrong message:
+    it raises BagError where the flip is in what it reads (the chunks, the summary, the footer,
+    the magic), and elsewhere (the header, message indexes, the rosbag2 metadata record, the
+    data end record: not read) returns exactly the bag's messages."""
     data = (good / "bag_0.mcap").read_bytes()
+    records = _records(data)
     positions = sorted({*range(0, len(data), 7), len(data) - 1,
-                        *(p + k for p, _, _ in _records(data) for k in range(9))})
+                        *(p + k for p, _, _ in records for k in range(9))})
+    unread = [(p, p + 9 + n) for p, op, n in records
+              if op in (HEADER, MESSAGE_INDEX, METADATA, DATA_END)]
+    want = [(log, bytes(d)) for _, _, log, _, _, d in read_raw(good)]
     bag = _copy(good, tmp_path)
+    raised = 0
     for pos in positions:
         flipped = bytearray(data)
         flipped[pos] ^= 1 << (pos % 8)
         (bag / "bag_0.mcap").write_bytes(flipped)
         info = bag_info(bag)
         assert info["problems"] and not info["complete"], pos
-        with pytest.raises(BagError):
-            list(read_raw(bag))
+        if any(a <= pos < b for a, b in unread):
+            assert [(log, bytes(d)) for _, _, log, _, _, d in read_raw(bag)] == want, pos
+        else:
+            with pytest.raises(BagError):
+                list(read_raw(bag))
+            raised += 1
+    assert raised > len(positions) // 2
 
 
 def test_a_corrupt_chunk_loses_only_its_messages(good, tmp_path):
@@ -259,8 +272,10 @@ def test_a_crafted_schema_name_imports_nothing(crafted, tmp_path):
     bag, marker = crafted
     assert bag_info(bag)["topics"] == {"/boom": {"type": "evil_pkg/msg/Boom",
                                                  "message_count": 3}}
-    with pytest.raises(BagError, match="evil_pkg/msg/Boom.* is not a message of"):
-        list(read_messages(bag))
+    # decoded from the schema text in the bag, by the project's CDR decoder: nothing imported
+    assert [(log, msg.data) for _, _, log, msg in read_messages(bag)] == [
+        (10 + k, deserialize_message(serialize_message(Float64(data=k)), Float64).data)
+        for k in range(3)]
     assert list(read_signals(bag)["boom"]) == ["t"]  # log times only
     lease = DomainLease()
     try:
@@ -288,8 +303,9 @@ def test_every_command_refuses_a_bag_it_cannot_read(run_dir, tmp_path, command, 
     shutil.copytree(run_dir, work)
     mcap = work / "bag" / "bag_0.mcap"
     data = bytearray(mcap.read_bytes())
-    if damage == "flipped bit":
-        data[len(data) // 2] ^= 0x04
+    if damage == "flipped bit":  # in the middle of the first chunk: what every command reads
+        p, _, n = next(r for r in _records(data) if r[1] == CHUNK)
+        data[p + 9 + n // 2] ^= 0x04
         mcap.write_bytes(data)
     elif damage == "missing":
         mcap.unlink()

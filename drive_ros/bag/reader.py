@@ -1,11 +1,19 @@
-"""Read rosbag2 MCAP bags: raw records, deserialized messages, numpy signal arrays, summaries.
+"""Read rosbag2 MCAP bags: ``BagReader`` (messages, decoded messages, numpy signals, the full
+check), and shorthands for one call (``read_raw``, ``read_messages``, ``read_signals``,
+``bag_info``).
 
-Every read checks the whole bag as it goes (``drive_ros.bag.scan``: every length, CRCs, message
-indexes, the summary; ``metadata.yaml`` and the ``rosbag2`` metadata record against the files)
-and raises ``BagError`` at the first damage. A file without footer (its writer was killed) is
-*incomplete*, not damaged: it is read up to its last complete record. ``bag_info`` reads a bag
-without raising and says what is damaged or missing. ``metadata.yaml`` is read with the
-scenario's bounded YAML loader (at most 256 KiB, 10 000 nodes). Message types come only from
+Reading goes through each file's summary (``drive_ros.bag.index``): only the chunks that hold
+the wanted topics are read, each checked whole before any of its messages is used (bounds,
+CRC, records, its chunk index entry), and ``metadata.yaml`` is checked against the summary's
+statistics; damage in what is read raises ``BagError``. A file without a usable summary (its
+writer was killed: no footer; or the summary is damaged) is read by the checked linear pass
+(``drive_ros.bag.scan``), which checks everything, so an unfinished file is read up to its last
+complete record. The full check of every byte (CRCs, message indexes, the summary against the
+data, the ``rosbag2`` record) runs only where asked: ``BagReader.check`` (``bag_info``: ``drive-ros
+info``) and ``recover``. ``metadata.yaml`` is read with the scenario's bounded YAML loader (at
+most 256 KiB, 10 000 nodes). Messages decode with the project's own CDR decoder from the
+``ros2msg`` schema the bag stores (``drive_ros.bag.ros2msg``): nothing is imported, rclpy is
+not needed. ``message_class`` (the player's rclpy classes) takes types only from
 ``MESSAGE_PACKAGES``: a type name found in a file is looked up there, never imported.
 """
 from __future__ import annotations
@@ -15,15 +23,19 @@ import math
 import posixpath
 import re
 from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
 from pathlib import Path, PurePath
+from typing import NamedTuple
 
 from drive_ros.core import scenario as _yaml  # the bounded YAML reader
 from drive_ros.core.scenario import ScenarioError
 
+from . import ros2msg
+from .index import IndexedFile
 from .scan import Damage, McapScan
 
-__all__ = ["BagError", "MESSAGE_PACKAGES", "bag_info", "check_bag", "drive_namespace",
-           "message_class", "read_messages", "read_raw", "read_signals"]
+__all__ = ["BagError", "BagReader", "MESSAGE_PACKAGES", "Message", "Topic", "bag_info",
+           "drive_namespace", "message_class", "read_messages", "read_raw", "read_signals"]
 
 MESSAGE_PACKAGES = ("builtin_interfaces", "diagnostic_msgs", "geometry_msgs", "rosgraph_msgs",
                     "sensor_msgs", "std_msgs")
@@ -113,13 +125,45 @@ def _bag_metadata(text: str, top: bool) -> dict:
             "custom_data": custom}
 
 
+class Message(NamedTuple):
+    """One recorded message (times in ns, ``data``: its CDR bytes as stored)."""
+
+    topic: str
+    type: str
+    log_ns: int
+    publish_ns: int
+    sequence: int
+    data: bytes
+
+
+@dataclass(frozen=True)
+class Topic:
+    """A topic of a bag: its type, how many messages it holds (in the readable part of an
+    unfinished bag), and its schema (``encoding`` ``ros2msg``: the definition text)."""
+
+    name: str
+    type: str
+    message_count: int
+    schema_encoding: str
+    schema: str
+
+
 def _split_index(path: Path) -> tuple[int, str]:
     match = re.search(r"_(\d+)\.mcap$", path.name)
     return (int(match.group(1)) if match else -1, path.name)
 
 
+def _file_topics(schemas: dict, channels: dict, counts) -> Iterator[Topic]:
+    """The topics of one file's schemas, channels and per-channel message counts."""
+    for channel in sorted(channels):
+        topic, schema_id, _, _ = channels[channel]
+        name, encoding, data = schemas.get(schema_id, ("", "", b""))
+        yield Topic(topic, name, counts.get(channel, 0), encoding,
+                    data.decode("utf-8", "replace"))
+
+
 class _Bag:
-    """One pass over a bag: its files in order, every check of ``scan.McapScan``, then
+    """One linear pass over a bag: its files in order, every check of ``scan.McapScan``, then
     ``metadata.yaml`` and each file's ``rosbag2`` record against what the files hold.
 
     ``strict``: raise BagError at the first problem; otherwise collect them in ``problems``.
@@ -153,17 +197,17 @@ class _Bag:
             raise BagError(f"bag {_shown(self.dir)} is damaged: {text}")
         self.problems.append(text)
 
-    def messages(self) -> Iterator[tuple[str, str, int, int, int, bytes, int]]:
-        """``(topic, type, log_ns, publish_ns, sequence, data, chunk)`` in file order; ``chunk``
-        numbers the chunks of the bag (recover keeps its boundaries)."""
+    def records(self) -> Iterator[tuple[int, Message]]:
+        """``(chunk, message)`` in file order; ``chunk`` numbers the chunks of the bag (recover
+        keeps its boundaries)."""
         return self._read(True)
 
     def check(self) -> None:
-        """The checks of ``messages`` without handing out the messages."""
+        """The checks of ``records`` without handing out the messages."""
         for _ in self._read(False):
             pass
 
-    def _read(self, wanted: bool) -> Iterator[tuple]:
+    def _read(self, wanted: bool) -> Iterator[tuple[int, Message]]:
         chunk_base = 0
         for path in self.files:
             if not path.exists():
@@ -180,7 +224,7 @@ class _Bag:
                         topic = names.get(channel)
                         if topic is None:
                             topic = names[channel] = scan.topic(channel)
-                        yield topic[0], topic[1], log, pub, seq, data, chunk_base + chunk
+                        yield chunk_base + chunk, Message(*topic, log, pub, seq, data)
             except Damage as exc:
                 self._problem(f"{path.name}: {exc}")
             self.problems += [f"{path.name}: {p}" for p in scan.problems]
@@ -191,7 +235,7 @@ class _Bag:
 
     def topics(self) -> dict[str, dict]:
         """``{topic: {"type", "message_count", "first_ns", "last_ns"}}`` of what was read
-        (after ``messages``)."""
+        (after ``records``)."""
         if self._topics is not None:
             return self._topics
         out: dict[str, dict] = {}
@@ -202,8 +246,7 @@ class _Bag:
                 entry = out.setdefault(topic, {"type": type_name, "message_count": 0,
                                                "first_ns": None, "last_ns": None})
                 if entry["type"] != type_name:
-                    self._problem(f"topic {_yaml.quote(topic)} has type {entry['type']} and "
-                                  f"{type_name} in different files")
+                    self._problem(_two_types(topic, entry["type"], type_name))
                 if scan.counts[channel]:
                     first, last = scan.times[channel]
                     entry["message_count"] += scan.counts[channel]
@@ -213,6 +256,15 @@ class _Bag:
                         max(entry["last_ns"], last)
         return out
 
+    def incomplete(self) -> list[str]:
+        """Why the bag is not complete, damage aside (after ``check`` or ``records``)."""
+        out = [f"{scan.path.name} has no footer (its writer did not finish it): it ends "
+               f"{scan.cut}, readable up to byte {scan.cut_at}"
+               for scan in self.scans if not scan.finished and scan.cut_at is not None]
+        if self.meta is None and not any(p.startswith("metadata.yaml") for p in self.problems):
+            out.append("no metadata.yaml (ros2 bag needs it)")
+        return out
+
     def _check_metadata(self) -> None:
         """metadata.yaml (when every file is finished) and a single file's ``rosbag2`` record
         must say what the files hold."""
@@ -220,10 +272,8 @@ class _Bag:
         count = sum(t["message_count"] for t in topics.values())
         firsts = [t["first_ns"] for t in topics.values() if t["message_count"]]
         lasts = [t["last_ns"] for t in topics.values() if t["message_count"]]
-        held = {"message_count": count, "topics": {n: (t["type"], t["message_count"])
-                                                   for n, t in topics.items()}}
-        if count:
-            held |= {"start_ns": min(firsts), "duration_ns": max(lasts) - min(firsts)}
+        held = _held(count, {n: (t["type"], t["message_count"]) for n, t in topics.items()},
+                     min(firsts, default=0), max(lasts, default=0))
         unfinished = [s.path.name for s in self.scans if not s.finished]
         damaged = len(self.scans) < len(self.files) or any(s.problems or s.more_problems
                                                             for s in self.scans)
@@ -245,20 +295,35 @@ class _Bag:
         if damaged:
             return  # the files' damage is reported; what they hold is not what was written
         for where, said in sources:
-            for key, value in held.items():
-                if said[key] != value:
-                    self._problem(f"{where}: {_difference(key, said[key], value)}")
-                    break
+            difference = _difference(said, held)
+            if difference:
+                self._problem(f"{where}: {difference}")
 
 
-def _difference(key: str, said, held) -> str:
-    if key != "topics":
-        return f"says {key} {said}, the files hold {held}"
-    for name in sorted(set(said) | set(held), key=str):
-        if said.get(name) != held.get(name):
-            return (f"says topic {_yaml.quote(name)} has "
-                    f"{_describe(said.get(name))}, the files hold {_describe(held.get(name))}")
-    return "topics differ"
+def _two_types(topic: str, first: str, second: str) -> str:
+    return f"topic {_yaml.quote(topic)} has type {first} and {second} in different files"
+
+
+def _held(count: int, topics: dict, start: int, end: int) -> dict:
+    """What the files hold, in the keys of ``_bag_metadata`` (times only if there are
+    messages)."""
+    held = {"message_count": count, "topics": topics}
+    return held | {"start_ns": start, "duration_ns": end - start} if count else held
+
+
+def _difference(said: dict, held: dict) -> str | None:
+    """The first thing ``said`` (metadata) says otherwise than ``held`` (None: nothing)."""
+    for key, value in held.items():
+        if said[key] == value:
+            continue
+        if key != "topics":
+            return f"says {key} {said[key]}, the files hold {value}"
+        for name in sorted(set(said[key]) | set(value), key=str):
+            if said[key].get(name) != value.get(name):
+                return (f"says topic {_yaml.quote(name)} has {_describe(said[key].get(name))}, "
+                        f"the files hold {_describe(value.get(name))}")
+        return "topics differ"
+    return None
 
 
 def _describe(entry) -> str:
@@ -271,81 +336,328 @@ def _topic_set(topics: Iterable[str] | str | None) -> frozenset[str] | None:
     return frozenset([topics] if isinstance(topics, str) else topics)
 
 
-def read_raw(bag_dir: str | Path, topics: Iterable[str] | None = None
-             ) -> Iterator[tuple[str, str, int, int, int, bytes]]:
-    """Serialized messages of a bag in file order, checked as they are read.
+def _namespace(names) -> str:
+    names = list(names)
+    if not names or not all(n.startswith("/") for n in names):
+        return ""
+    common = posixpath.commonpath([posixpath.dirname(n) for n in names])
+    return common.rstrip("/") + "/"
+
+
+class BagReader:
+    """A rosbag2 bag open for reading; a context manager (``close`` releases its files).
 
     Parameters
     ----------
     bag_dir : str or Path
         rosbag2 directory; ``metadata.yaml`` may be missing and a ``.mcap`` file unfinished
         (read up to its last complete record).
-    topics : iterable of str, optional
-        Only these topics (default: all).
-
-    Yields
-    ------
-    tuple
-        ``(topic, type_name, log_time_ns, publish_time_ns, sequence, data)``.
 
     Raises
     ------
     BagError
-        At the first damage (also after the last message: metadata that does not match).
+        The directory does not exist or holds no bag; every other problem is raised by the
+        first method that needs the part of the bag where it is (``check`` raises none: it
+        reports them).
+
+    Notes
+    -----
+    ``topics``, ``message_count``, ``start_ns``, ``end_ns`` and ``warning`` come from the
+    summaries (an unfinished bag: from one checked pass over it); ``messages`` reads only the
+    chunks that hold the topics asked for (``chunks_read`` counts them).
     """
-    wanted = _topic_set(topics)
-    for topic, type_name, log, pub, seq, data, _ in _Bag(bag_dir, strict=True).messages():
-        if wanted is None or topic in wanted:
-            yield topic, type_name, log, pub, seq, data
 
+    def __init__(self, bag_dir: str | Path):
+        self._survey = _Bag(bag_dir, strict=False)  # files and metadata.yaml, nothing read yet
+        self.path = self._survey.dir
+        self._files: list[IndexedFile] | None = None  # None: read by the linear pass
+        self._state: tuple | None = None  # topics, start, end, incomplete
 
-def _deserializer(bag_dir, topic: str, type_name: str):
-    """``data -> message`` for a topic's type (BagError if the type or a message is bad)."""
-    from rclpy.serialization import deserialize_message
+    def __enter__(self) -> BagReader:
+        return self
 
-    try:
-        cls = message_class(type_name)
-    except LookupError as exc:
-        raise BagError(f"bag {_shown(bag_dir)}: topic {_yaml.quote(topic)}: {exc}") from None
+    def __exit__(self, *exc_info) -> None:
+        self.close()
 
-    def decode(data: bytes, log_ns: int):
+    def close(self) -> None:
+        for file in self._files or ():
+            file.close()
+        self._files, self._state = None, None
+
+    # -- what the bag holds --------------------------------------------------------------
+    @property
+    def topics(self) -> dict[str, Topic]:
+        """``{name: Topic}`` in channel order."""
+        return self._open()[0]
+
+    @property
+    def message_count(self) -> int:
+        return sum(t.message_count for t in self.topics.values())
+
+    @property
+    def start_ns(self) -> int:
+        """Log time of the first message (0 without messages)."""
+        return self._open()[1]
+
+    @property
+    def end_ns(self) -> int:
+        """Log time of the last message (0 without messages)."""
+        return self._open()[2]
+
+    @property
+    def chunks_read(self) -> int:
+        """Chunks read through the summaries so far (a file read by the linear pass: none)."""
+        return sum(f.chunks_read for f in self._files or ())
+
+    def warning(self) -> str | None:
+        """None for a complete bag; for an incomplete one (a file without footer, no
+        ``metadata.yaml``) one line that says what it lacks and how much of it is read.
+
+        Raises
+        ------
+        BagError
+            Damaged, or nothing readable.
+        """
+        incomplete = self._open()[3]
+        if not incomplete:
+            return None
+        bag = _shown(self.path)
+        if not self.message_count:
+            raise BagError(f"bag {bag}: nothing readable ({'; '.join(incomplete)})")
+        return (f"bag {bag} is incomplete: {'; '.join(incomplete)}; using its "
+                f"{self.message_count} messages up to t = {self.end_ns / 1e9:.6f} s; "
+                f"`drive-ros recover {bag}` writes a complete copy")
+
+    def _open(self) -> tuple:
+        """Open the files through their summaries, or (if one has none that can be used) run
+        the checked pass; ``(topics, start_ns, end_ns, incomplete)``."""
+        if self._state is not None:
+            return self._state
+        if self._survey.problems:  # metadata.yaml
+            raise BagError(f"bag {_shown(self.path)} is damaged: {self._survey.problems[0]}")
+        files = []
+        for path in self._survey.files:
+            file = IndexedFile.open(path)
+            if file is None:
+                for f in files:
+                    f.close()
+                return self._open_linear()
+            files.append(file)
+        self._files = files
+        topics: dict[str, Topic] = {}
+        for file in files:
+            for topic in _file_topics(file.schemas, file.channels, file.counts):
+                self._add_topic(topics, topic)
+        spans = [f.span for f in files if f.message_count]
+        start, end = min((s[0] for s in spans), default=0), max((s[1] for s in spans), default=0)
+        count = sum(f.message_count for f in files)
+        if self._survey.meta is not None:
+            difference = _difference(self._survey.meta, _held(
+                count, {n: (t.type, t.message_count) for n, t in topics.items()}, start, end))
+            if difference:
+                raise BagError(f"bag {_shown(self.path)} is damaged: metadata.yaml: {difference}")
+        self._state = topics, start, end, self._survey.incomplete()
+        return self._state
+
+    def _open_linear(self) -> tuple:
+        bag = _Bag(self.path, strict=True)
+        bag.check()
+        topics: dict[str, Topic] = {}
+        for scan in bag.scans:
+            for topic in _file_topics(scan.schemas, scan.channels, scan.counts):
+                self._add_topic(topics, topic)
+        spans = [(t["first_ns"], t["last_ns"]) for t in bag.topics().values()
+                 if t["message_count"]]
+        self._state = (topics, min((s[0] for s in spans), default=0),
+                       max((s[1] for s in spans), default=0), bag.incomplete())
+        return self._state
+
+    def _add_topic(self, topics: dict[str, Topic], topic: Topic) -> None:
+        """Add one file's entry of a topic (a topic in several files adds up)."""
+        have = topics.get(topic.name)
+        if have is None:
+            topics[topic.name] = topic
+        elif have.type != topic.type:
+            raise BagError(f"bag {_shown(self.path)} is damaged: "
+                           f"{_two_types(topic.name, have.type, topic.type)}")
+        else:
+            topics[topic.name] = Topic(have.name, have.type,
+                                       have.message_count + topic.message_count,
+                                       have.schema_encoding, have.schema)
+
+    # -- reading -------------------------------------------------------------------------
+    def messages(self, topics: Iterable[str] | str | None = None) -> Iterator[Message]:
+        """The messages of ``topics`` (default: all) in file order, each chunk checked whole
+        before its first message is handed out.
+
+        Raises
+        ------
+        BagError
+            Damage in what is read (also, in an unfinished bag, anywhere in it).
+        """
+        self._open()
+        wanted = _topic_set(topics)
+        if self._files is None:
+            for _, message in _Bag(self.path, strict=True).records():
+                if wanted is None or message.topic in wanted:
+                    yield message
+            return
+        for file in self._files:
+            names = {ch: (c[0], file.schemas.get(c[1], ("",))[0])
+                     for ch, c in file.channels.items()}
+            ids = None if wanted is None else {ch for ch, n in names.items() if n[0] in wanted}
+            try:
+                for channel, seq, log, pub, data in file.messages(ids):
+                    yield Message(*names[channel], log, pub, seq, data)
+            except Damage as exc:
+                raise BagError(f"bag {_shown(self.path)} is damaged: {file.path.name}: {exc}"
+                               ) from None
+
+    def decoder(self, topic: str):
+        """``(data, log_ns) -> message`` for a topic of the bag, decoded from the schema it
+        stores (``ros2msg``; the message: a dataclass per type, see ``drive_ros.bag.ros2msg``).
+
+        Raises
+        ------
+        BagError
+            No such topic, a schema that does not define its type, or (by the function) a
+            message that is not valid CDR of it.
+        """
+        bag, quoted = _shown(self.path), _yaml.quote(topic)
+        info = self.topics.get(topic)
+        if info is None:
+            raise BagError(f"bag {bag}: no topic {quoted}")
         try:
-            return deserialize_message(data, cls)
-        except Exception as exc:  # rclpy raises RMWError (not exported) for malformed CDR
-            raise BagError(f"bag {_shown(bag_dir)}: topic {_yaml.quote(topic)}: the message "
-                           f"at t = {log_ns / 1e9:.6f} s is not a valid {type_name} "
-                           f"({str(exc).splitlines()[0][:100]})") from None
-    return decode
+            if info.schema_encoding != "ros2msg":
+                raise ValueError(f"schema encoding {_yaml.quote(info.schema_encoding)}, not "
+                                 f"ros2msg")
+            decode = ros2msg.decoder(info.type, info.schema)
+        except ValueError as exc:
+            raise BagError(f"bag {bag}: topic {quoted}: its schema does not define "
+                           f"{_yaml.quote(info.type)} ({exc})") from None
 
+        def checked(data: bytes, log_ns: int):
+            try:
+                return decode(data)
+            except ValueError as exc:
+                raise BagError(f"bag {bag}: topic {quoted}: the message at t = "
+                               f"{log_ns / 1e9:.6f} s is not a valid {info.type} "
+                               f"({str(exc)[:100]})") from None
+        return checked
 
-def read_messages(bag_dir: str | Path, topics: Iterable[str] | None = None
-                  ) -> Iterator[tuple[str, str, int, object]]:
-    """Deserialized messages of a bag in file order.
+    def decoded_messages(self, topics: Iterable[str] | str | None = None
+                         ) -> Iterator[tuple[Message, object]]:
+        """``(message, decoded)`` for ``messages(topics)`` (``decoder``); BagError as those."""
+        decoders = {}
+        for message in self.messages(topics):
+            decode = decoders.get(message.topic)
+            if decode is None:
+                decode = decoders[message.topic] = self.decoder(message.topic)
+            yield message, decode(message.data, message.log_ns)
 
-    Parameters
-    ----------
-    bag_dir : str or Path
-        rosbag2 directory; ``metadata.yaml`` may be missing and the ``.mcap`` unfinished
-        (then messages up to the last complete chunk are returned).
-    topics : iterable of str, optional
-        Only these topics (default: all).
+    def signals(self, topics: Iterable[str] | str | None = None) -> dict[str, dict]:
+        """The bag as numpy arrays per topic and field.
 
-    Yields
-    ------
-    tuple
-        ``(topic, type_name, log_time_ns, msg)`` with ``msg`` an rclpy message object.
+        Parameters
+        ----------
+        topics : iterable of str, optional
+            Only these topics (default: all), named relative to the drive's namespace or
+            fully.
 
-    Raises
-    ------
-    BagError
-        Damage, a type outside ``MESSAGE_PACKAGES``, or a message that does not deserialize.
-    """
-    decoders = {}
-    for topic, type_name, log_time, _, _, data in read_raw(bag_dir, topics):
-        decode = decoders.get(topic)
-        if decode is None:
-            decode = decoders[topic] = _deserializer(bag_dir, topic, type_name)
-        yield topic, type_name, log_time, decode(data, log_time)
+        Returns
+        -------
+        dict
+            ``{topic: {'t': int64 ns, field: float64 array, ...}}`` for each topic with
+            messages, in the order of their first messages, named relative to the drive's
+            namespace (``i_s_abc`` for ``/drive0/i_s_abc``: the namespace all of the bag's
+            topics share). ``t`` is the header stamp for types with a ``header``, else the
+            log time. Fields: Vector3Stamped ``x, y, z``; JointState ``position, velocity,
+            effort`` (first joint, NaN if empty); Float64 ``data``; DiagnosticArray
+            ``<status.name>/<key>`` for each value that parses as float (NaN in messages
+            without it); other types (e.g. Clock) ``t`` only (log times where their schema
+            cannot be decoded).
+
+        Raises
+        ------
+        BagError
+            Damage, or a message that is not valid CDR of its type.
+        """
+        import numpy as np
+
+        ns = _namespace(self.topics)
+        wanted = _topic_set(topics)
+        chosen = [t for t in self.topics if wanted is None or t in wanted
+                  or t.startswith(ns) and t[len(ns):] in wanted]
+        times: dict[str, list[int]] = {}
+        rows: dict[str, list[dict[str, float]]] = {}
+        decoders = {}
+        for message in self.messages(chosen):
+            topic, log_ns = message.topic, message.log_ns
+            decode = decoders.get(topic)
+            if decode is None:
+                try:
+                    decode = self.decoder(topic)
+                except BagError:
+                    decode = None  # a schema that cannot be decoded: its log times only
+                decoders[topic] = decode
+            msg = decode(message.data, log_ns) if decode else None
+            times.setdefault(topic, []).append(_stamp_ns(msg) if hasattr(msg, "header")
+                                               else log_ns)
+            extract = _FIELDS.get(message.type) if msg is not None else None
+            rows.setdefault(topic, []).append(extract(msg) if extract else {})
+        signals = {}
+        for topic, topic_rows in rows.items():
+            names = dict.fromkeys(key for row in topic_rows for key in row)
+            arrays = {"t": np.array(times[topic], dtype=np.int64)}
+            for key in names:
+                arrays[key] = np.array([row.get(key, math.nan) for row in topic_rows],
+                                       dtype=np.float64)
+            signals[topic[len(ns):] if topic.startswith(ns) else topic] = arrays
+        return signals
+
+    def check(self) -> dict:
+        """What the bag holds and what is wrong with it, like ``ros2 bag info`` with a check:
+        every file is read in full (CRCs, indexes, summary, metadata); raises nothing for
+        damage.
+
+        Returns
+        -------
+        dict
+            ``path``, ``files``, ``size_bytes``, ``complete`` (every file finished by its
+            writer, ``metadata.yaml`` there, nothing damaged), ``problems`` (damage: file, byte
+            offset, what is lost), ``incomplete`` (why it is not complete, damage aside: a file
+            without footer and where it ends, no ``metadata.yaml``), ``message_count``,
+            ``start_ns``, ``end_ns``, ``duration_ns`` (log times of the messages that can be
+            read; 0 if none), ``chunks``, ``lost_messages`` (in damaged chunks, where known),
+            ``topics`` = ``{name: {'type': str, 'message_count': int}}``, ``rates_hz`` =
+            ``{name: mean rate or None}``.
+        """
+        bag = _Bag(self.path, strict=False)
+        bag.check()
+        topics = bag.topics()
+        firsts = [t["first_ns"] for t in topics.values() if t["message_count"]]
+        lasts = [t["last_ns"] for t in topics.values() if t["message_count"]]
+        start, end = (min(firsts), max(lasts)) if firsts else (0, 0)
+        incomplete = bag.incomplete()
+        return {
+            "path": str(bag.dir),
+            "files": [p.name for p in bag.files],
+            "size_bytes": sum(s.size for s in bag.scans),
+            "complete": not bag.problems and not incomplete,
+            "problems": bag.problems,
+            "incomplete": incomplete,
+            "message_count": sum(t["message_count"] for t in topics.values()),
+            "start_ns": start,
+            "end_ns": end,
+            "duration_ns": end - start,
+            "chunks": sum(s.chunk_count for s in bag.scans),
+            "lost_messages": sum(s.lost_messages for s in bag.scans),
+            "topics": {n: {"type": t["type"], "message_count": t["message_count"]}
+                       for n, t in topics.items()},
+            "rates_hz": {n: (t["message_count"] - 1) / ((t["last_ns"] - t["first_ns"]) / 1e9)
+                         if t["message_count"] > 1 and t["last_ns"] > t["first_ns"] else None
+                         for n, t in topics.items()},
+        }
 
 
 def _stamp_ns(msg) -> int:
@@ -378,161 +690,35 @@ _FIELDS = {
 }
 
 
+# -- shorthands for one call ---------------------------------------------------------------
+
+def read_raw(bag_dir: str | Path, topics: Iterable[str] | None = None) -> Iterator[Message]:
+    """``BagReader(bag_dir).messages(topics)``, the bag closed at the end."""
+    with BagReader(bag_dir) as bag:
+        yield from bag.messages(topics)
+
+
+def read_messages(bag_dir: str | Path, topics: Iterable[str] | None = None
+                  ) -> Iterator[tuple[str, str, int, object]]:
+    """``(topic, type_name, log_time_ns, decoded)`` of ``BagReader.decoded_messages``."""
+    with BagReader(bag_dir) as bag:
+        for message, decoded in bag.decoded_messages(topics):
+            yield message.topic, message.type, message.log_ns, decoded
+
+
 def read_signals(bag_dir: str | Path, topics: Iterable[str] | None = None) -> dict[str, dict]:
-    """Bag contents as numpy arrays per topic and field.
-
-    Parameters
-    ----------
-    bag_dir : str or Path
-        rosbag2 directory (an unfinished file is read up to its last complete chunk).
-    topics : iterable of str, optional
-        Only these topics (default: all).
-
-    Returns
-    -------
-    dict
-        ``{topic: {'t': int64 ns, field: float64 array, ...}}``, topics named relative to the
-        drive's namespace (``i_s_abc`` for ``/drive0/i_s_abc``: the namespace all of the bag's
-        topics share; ``topics`` may be given either way). ``t`` is the header stamp for
-        types with a ``std_msgs/Header``, else the log time. Fields: Vector3Stamped ``x, y, z``;
-        JointState ``position, velocity, effort`` (first joint, NaN if empty); Float64 ``data``;
-        DiagnosticArray ``<status.name>/<key>`` for each value that parses as float (NaN in
-        messages without it); other types (e.g. Clock, or a type outside
-        ``MESSAGE_PACKAGES``, which is not deserialized) ``t`` only.
-
-    Raises
-    ------
-    BagError
-        Damage, or a message that does not deserialize.
-    """
-    import numpy as np
-
-    wanted = _topic_set(topics)
-    times: dict[str, list[int]] = {}
-    rows: dict[str, list[dict[str, float]]] = {}
-    decoders = {}
-    bag = _Bag(bag_dir, strict=True)
-    for topic, type_name, log_time, _, _, data, _ in bag.messages():
-        if wanted is not None and not any(topic == w or topic.endswith("/" + w.lstrip("/"))
-                                          for w in wanted):
-            continue  # which names are relative is known at the end: keep every candidate
-        decode = decoders.get(topic)
-        if decode is None:
-            try:
-                decode = _deserializer(bag_dir, topic, type_name)
-            except BagError:
-                decode = False  # outside MESSAGE_PACKAGES: its log times only
-            decoders[topic] = decode
-        msg = decode(data, log_time) if decode else None
-        times.setdefault(topic, []).append(_stamp_ns(msg) if hasattr(msg, "header")
-                                           else log_time)
-        extract = _FIELDS.get(type_name) if msg is not None else None
-        rows.setdefault(topic, []).append(extract(msg) if extract else {})
-    ns = _namespace(bag.topics())
-    signals = {}
-    for topic, topic_rows in rows.items():
-        name = topic[len(ns):] if topic.startswith(ns) else topic
-        if wanted is not None and name not in wanted and topic not in wanted:
-            continue
-        names = dict.fromkeys(key for row in topic_rows for key in row)
-        arrays = {"t": np.array(times[topic], dtype=np.int64)}
-        for key in names:
-            arrays[key] = np.array([row.get(key, math.nan) for row in topic_rows],
-                                   dtype=np.float64)
-        signals[name] = arrays
-    return signals
+    """``BagReader(bag_dir).signals(topics)``."""
+    with BagReader(bag_dir) as bag:
+        return bag.signals(topics)
 
 
-def _namespace(names) -> str:
-    names = list(names)
-    if not names or not all(n.startswith("/") for n in names):
-        return ""
-    common = posixpath.commonpath([posixpath.dirname(n) for n in names])
-    return common.rstrip("/") + "/"
+def bag_info(bag_dir: str | Path) -> dict:
+    """``BagReader(bag_dir).check()``: the full check (BagError only for no bag there)."""
+    return BagReader(bag_dir).check()
 
 
 def drive_namespace(bag_dir: str | Path) -> str:
     """The namespace (with a trailing ``/``) that every topic of the bag lies in: ``/drive0/``
     for a drive under ``/drive0``, ``/`` for the root; ``''`` for relative names."""
-    return _namespace(bag_info(bag_dir)["topics"])
-
-
-def bag_info(bag_dir: str | Path) -> dict:
-    """What a bag holds and what is wrong with it, like ``ros2 bag info`` with a check: every
-    file is read in full (CRCs, indexes, summary, metadata).
-
-    Returns
-    -------
-    dict
-        ``path``, ``files``, ``size_bytes``, ``complete`` (every file finished by its writer,
-        ``metadata.yaml`` there, nothing damaged), ``problems`` (damage: file, byte offset,
-        what is lost), ``incomplete`` (why it is not complete, damage aside: a file without
-        footer and where it ends, no ``metadata.yaml``), ``message_count``, ``start_ns``,
-        ``end_ns``, ``duration_ns`` (log times of the messages that can be read; 0 if none),
-        ``chunks``, ``lost_messages`` (in damaged chunks, where known), ``topics`` =
-        ``{name: {'type': str, 'message_count': int}}``, ``rates_hz`` = ``{name: mean rate or
-        None}``.
-
-    Raises
-    ------
-    BagError
-        The directory does not exist or holds no bag.
-    """
-    bag = _Bag(bag_dir, strict=False)
-    bag.check()
-    topics = bag.topics()
-    firsts = [t["first_ns"] for t in topics.values() if t["message_count"]]
-    lasts = [t["last_ns"] for t in topics.values() if t["message_count"]]
-    start, end = (min(firsts), max(lasts)) if firsts else (0, 0)
-    incomplete = []
-    for scan in bag.scans:
-        if not scan.finished and scan.cut_at is not None:
-            incomplete.append(f"{scan.path.name} has no footer (its writer did not finish it): "
-                              f"it ends {scan.cut}, readable up to byte {scan.cut_at}")
-    if bag.meta is None and not any(p.startswith("metadata.yaml") for p in bag.problems):
-        incomplete.append("no metadata.yaml (ros2 bag needs it)")
-    return {
-        "path": str(bag.dir),
-        "files": [p.name for p in bag.files],
-        "size_bytes": sum(s.size for s in bag.scans),
-        "complete": not bag.problems and not incomplete,
-        "problems": bag.problems,
-        "incomplete": incomplete,
-        "message_count": sum(t["message_count"] for t in topics.values()),
-        "start_ns": start,
-        "end_ns": end,
-        "duration_ns": end - start,
-        "chunks": sum(s.chunk_count for s in bag.scans),
-        "lost_messages": sum(s.lost_messages for s in bag.scans),
-        "topics": {n: {"type": t["type"], "message_count": t["message_count"]}
-                   for n, t in topics.items()},
-        "rates_hz": {n: (t["message_count"] - 1) / ((t["last_ns"] - t["first_ns"]) / 1e9)
-                     if t["message_count"] > 1 and t["last_ns"] > t["first_ns"] else None
-                     for n, t in topics.items()},
-    }
-
-
-def check_bag(bag_dir: str | Path) -> tuple[dict, str | None]:
-    """A bag that play, plot and regress can use: ``(bag_info, warning)``; the warning (one
-    line) says what an incomplete bag lacks and how much of it is read.
-
-    Raises
-    ------
-    BagError
-        Missing, damaged (the first problem), or nothing readable (one line).
-    """
-    info = bag_info(bag_dir)
-    bag = _shown(info["path"])
-    if info["problems"]:
-        more = len(info["problems"]) - 1
-        raise BagError(f"bag {bag} is damaged: {info['problems'][0]}"
-                       + (f" (and {more} more problems; drive-ros info lists them)" if more
-                          else ""))
-    if not info["message_count"] and info["incomplete"]:
-        raise BagError(f"bag {bag}: nothing readable ({'; '.join(info['incomplete'])})")
-    warning = None
-    if info["incomplete"]:
-        warning = (f"bag {bag} is incomplete: {'; '.join(info['incomplete'])}; using its "
-                   f"{info['message_count']} messages up to t = {info['end_ns'] / 1e9:.6f} s; "
-                   f"`drive-ros recover {bag}` writes a complete copy")
-    return info, warning
+    with BagReader(bag_dir) as bag:
+        return _namespace(bag.topics)

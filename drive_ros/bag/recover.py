@@ -23,15 +23,19 @@ from .writer import BagWriter
 __all__ = ["recover"]
 
 
-def _qos(metadata: dict) -> str | None:
-    """A channel's offered QoS profiles (YAML text) if they are a bounded YAML list."""
-    text = metadata.get("offered_qos_profiles", "")
+def _qos(metadata: dict) -> tuple[str, str | None]:
+    """A channel's offered QoS profiles (YAML text), or the default and what is wrong with
+    them (no ``offered_qos_profiles`` metadata; not a bounded YAML list of profiles)."""
+    text = metadata.get("offered_qos_profiles")
+    if text is None:
+        return qos_profile_yaml(), "its channel has no offered_qos_profiles metadata"
     try:
         profiles = _yaml.parse_yaml(text)
     except ScenarioError:
-        return None
-    ok = isinstance(profiles, list) and all(isinstance(p, dict) for p in profiles)
-    return text if ok else None
+        profiles = None
+    if isinstance(profiles, list) and all(isinstance(p, dict) for p in profiles):
+        return text, None
+    return qos_profile_yaml(), "its offered QoS is not a YAML list of profiles"
 
 
 def recover(bag_dir: str | Path, out_dir: str | Path) -> dict:
@@ -51,7 +55,8 @@ def recover(bag_dir: str | Path, out_dir: str | Path) -> dict:
         ``problems``: the damage found (``bag_info``; damaged chunks are not copied, indexes,
         summary and metadata are written anew), ``left_out``: what else is not in the copy
         (the cut part of an unfinished file, a topic whose type cannot be recorded, malformed
-        messages; a QoS that is not a list of profiles is replaced by the default).
+        messages; a channel's QoS that is missing or not a list of profiles is replaced by the
+        default).
 
     Raises
     ------
@@ -66,11 +71,11 @@ def recover(bag_dir: str | Path, out_dir: str | Path) -> dict:
     if not readable and (survey.problems or left_out):
         raise BagError(f"bag {_shown(survey.dir)}: nothing readable to recover "
                        f"({(survey.problems + left_out)[0]})")
-    channels: dict[str, tuple[str, str | None]] = {}  # topic -> (type, QoS), in channel order
+    channels: dict[str, tuple] = {}  # topic -> (type, QoS, what is wrong with it), in order
     for scan in survey.scans:
         for channel in sorted(scan.channels):
             topic, type_name = scan.topic(channel)
-            channels.setdefault(topic, (type_name, _qos(scan.channels[channel][3])))
+            channels.setdefault(topic, (type_name, *_qos(scan.channels[channel][3])))
     custom = survey.meta["custom_data"] if survey.meta is not None else {}
     if survey.meta is None and len(survey.scans) == 1:
         try:
@@ -81,24 +86,25 @@ def recover(bag_dir: str | Path, out_dir: str | Path) -> dict:
     writer = BagWriter(out_dir, custom_data=custom, chunk_size=MAX_CHUNK_BYTES)
     written, malformed = set(), {}
     try:
-        for topic, (type_name, qos) in channels.items():
-            if qos is None:
-                left_out.append(f"topic {_yaml.quote(topic)}: its offered QoS is not a YAML "
-                                f"list of profiles; recorded with the default")
+        for topic, (type_name, qos, wrong) in channels.items():
+            if wrong:
+                left_out.append(f"topic {_yaml.quote(topic)}: {wrong}; recorded with the "
+                                f"default")
             try:
-                writer.add_topic(topic, type_name, qos or qos_profile_yaml())
+                writer.add_topic(topic, type_name, qos)
                 written.add(topic)
             except (LookupError, ValueError) as exc:
                 left_out.append(f"topic {_yaml.quote(topic)}: {exc}")
         chunk, count, start, end = None, 0, None, 0
-        for topic, _, log, pub, _, data, k in _Bag(bag_dir, strict=False).messages():
+        for k, message in _Bag(bag_dir, strict=False).records():
+            topic, log = message.topic, message.log_ns
             if topic not in written:
                 continue
             if k != chunk and chunk is not None:
                 writer.end_chunk()
             chunk = k
             try:
-                writer.write(topic, data, log, pub)
+                writer.write(topic, message.data, log, message.publish_ns)
             except ValueError:
                 malformed[topic] = malformed.get(topic, 0) + 1
                 continue

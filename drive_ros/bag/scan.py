@@ -258,6 +258,13 @@ class McapScan:
         topic, schema_id, _, _ = self.channels[channel_id]
         return topic, self.schemas[schema_id][0] if schema_id in self.schemas else ""
 
+    def read_chunk(self, number: int, content: bytes, at: int, length: int) -> ChunkInfo:
+        """A chunk record read out of the pass (through the summary's chunk index: ``number``
+        is its place among the file's chunks; ``channels`` and ``schemas`` are set from the
+        summary), checked whole as the pass checks it; its messages: ``chunk_messages``."""
+        self.chunk_count = number
+        return self._chunk(content, at, length)
+
     # -- the pass --------------------------------------------------------------------------
     def messages(self) -> Iterator[tuple[int, int, int, int, int, bytes]]:
         """``(chunk number, channel id, sequence, log_time_ns, publish_time_ns, data)`` of every
@@ -374,7 +381,7 @@ class McapScan:
                 elif op == CHUNK:
                     pending = self._chunk(content, at, 9 + length)
                     if wanted and not pending.damaged:
-                        yield from self._chunk_messages(pending)
+                        yield from self.chunk_messages(pending)
                     pending.data = None
                 elif op == MESSAGE_INDEX:
                     self._message_index(content, at, pending, 9 + length)
@@ -595,7 +602,7 @@ class McapScan:
         info.messages = count
         return ({}, {}) if schemas is None else (schemas.maps[0], channels.maps[0])
 
-    def _chunk_messages(self, info: ChunkInfo) -> Iterator[tuple]:
+    def chunk_messages(self, info: ChunkInfo) -> Iterator[tuple]:
         """The messages of a checked chunk, in order."""
         data, pos, n = info.data, 0, len(info.data)
         unpack_head, unpack_msg = _OPLEN.unpack_from, _MSG.unpack_from

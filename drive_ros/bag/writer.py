@@ -325,7 +325,8 @@ class BagWriter:
     def close(self) -> None:
         """Finish the MCAP (metadata record, summary, footer) and write ``metadata.yaml``.
 
-        Idempotent. ``metadata.yaml`` is written atomically (temporary file + rename).
+        Idempotent. ``metadata.yaml`` is written atomically (temporary file + rename; the
+        temporary file is removed if that fails).
         """
         if self._closed:
             return
@@ -340,8 +341,12 @@ class BagWriter:
         self._finish_file()
         self._file.close()
         tmp = self.path / "metadata.yaml.tmp"
-        tmp.write_text(_dump({"rosbag2_bagfile_information": info}), encoding="utf-8")
-        os.replace(tmp, self.path / "metadata.yaml")
+        try:
+            tmp.write_text(_dump({"rosbag2_bagfile_information": info}), encoding="utf-8")
+            os.replace(tmp, self.path / "metadata.yaml")
+        except BaseException:  # disk full, say: no half-written file is left behind
+            tmp.unlink(missing_ok=True)
+            raise
 
     def abandon(self) -> None:
         """Stop writing without finishing the file (it could not be written: disk full); what

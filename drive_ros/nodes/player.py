@@ -31,7 +31,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSCompatibility, qos_check_compatible
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from drive_ros.bag.reader import BagError, check_bag, message_class, read_raw
+from drive_ros.bag.reader import BagError, BagReader, message_class
 from drive_ros.core.scenario import QUOTE, quote
 
 from .base import EXIT_CONFIG, EXIT_FAULT, ConfigError, node_main
@@ -67,25 +67,31 @@ class PlayerNode(Node):
             if not 0.0 <= value < float("inf"):
                 raise ConfigError(f"player: {name} must be finite and >= 0, got {value}")
         try:
-            info, warning = check_bag(self.bag_dir)
+            self.bag = BagReader(self.bag_dir)
+            warning, topics = self.bag.warning(), self.bag.topics
         except BagError as exc:
             raise ConfigError(str(exc)) from None
         if warning:
             self.get_logger().warning(warning)
-        missing = [t for t in wanted if t not in info["topics"]]
+        missing = [t for t in wanted if t not in topics]
         if missing:
             raise ConfigError(f"player: topics not in the bag: {', '.join(missing[:MAX_NAMED])}")
-        self.topics = [t for t in info["topics"] if not wanted or t in wanted]
-        self.t0_bag = info["start_ns"] + round(self.start_offset * 1e9)
-        if not any(info["topics"][t]["message_count"] for t in self.topics):
+        self.topics = [t for t in topics if not wanted or t in wanted]
+        self.t0_bag = self.bag.start_ns + round(self.start_offset * 1e9)
+        if not any(topics[t].message_count for t in self.topics):
             raise ConfigError(f"player: nothing to play: no messages on {self._named()}")
-        if self.t0_bag > info["end_ns"]:
+        if self.t0_bag > self.bag.end_ns:
             raise ConfigError(f"player: start_offset {self.start_offset} s is past the end of "
-                              f"the bag ({(info['end_ns'] - info['start_ns']) / 1e9:.6f} s)")
+                              f"the bag ({(self.bag.end_ns - self.bag.start_ns) / 1e9:.6f} s)")
+        try:  # every chunk it will play, checked before anything is published
+            for _ in self.bag.messages(self.topics):
+                pass
+        except BagError as exc:
+            raise ConfigError(str(exc)) from None
         self.pubs = {}
         for t in self.topics:
             try:
-                cls = message_class(info["topics"][t]["type"])
+                cls = message_class(topics[t].type)
             except LookupError as exc:
                 raise ConfigError(f"player: topic {quote(t)}: {exc}; choose other topics") \
                     from None
@@ -145,7 +151,7 @@ class PlayerNode(Node):
                 self._play(now)
             elif self.state == "acks":
                 self._acks(now)
-        except BagError as exc:  # the file changed since it was checked
+        except BagError as exc:  # the file changed since it was read
             self.fail(str(exc), EXIT_CONFIG)
 
     def _discover(self, now: float) -> None:
@@ -182,7 +188,7 @@ class PlayerNode(Node):
     def _start_loop(self, now: float) -> None:
         self.state, self._t0_wall, self._t_play = "playing", now, self.t0_bag
         self._fast.reset()
-        self._messages = read_raw(self.bag_dir, self.topics)
+        self._messages = self.bag.messages(self.topics)
         self._next = None
         self._last_clock = None
         self._play(now)
