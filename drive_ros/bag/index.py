@@ -6,10 +6,10 @@ chunk index) and uses them only if the summary CRC is set and matches, every rec
 chunks it indexes lie in the data section in order without overlap, and every channel they name
 is defined; otherwise it answers None and the caller reads the file with the linear pass
 (``scan.McapScan``), which says what is wrong. The summary is read whole, so it is used only up
-to ``MAX_SUMMARY_BYTES`` (about 500 000 chunks; a longer one is read by the pass, in bounded
-memory). A chunk is read at the offset the index gives and checked whole before any of its
-messages is used, exactly as the pass checks it (``McapScan.read_chunk``: the bounds of
-``scan``, its CRC, its records), and against its index entry (header fields, channels).
+to ``MAX_SUMMARY_BYTES`` (a longer one is read by the pass, in bounded memory). A chunk is read
+at the offset the index gives and checked whole before any of its messages is used, exactly as
+the pass checks it (``McapScan.read_chunk``: the bounds of ``scan``, its CRC, its records), and
+against its index entry (header fields, channels).
 
 Not read, so not checked, by this path: message index records, the data end record and its
 CRC, chunks of other channels, metadata and attachment records (``drive-ros info`` checks all).
@@ -29,7 +29,8 @@ from .scan import (CHANNEL, CHUNK, CHUNK_INDEX, DATA_END, FOOTER, MAGIC, MAX_REC
 
 __all__ = ["IndexedFile", "MAX_SUMMARY_BYTES"]
 
-MAX_SUMMARY_BYTES = 64 * 1024 * 1024
+MAX_SUMMARY_BYTES = 8 * 1024 * 1024  # ~90 000 chunk index records (a 23 GB bag of the
+# recorder's 256 KiB chunks), ~40 MB as Python objects
 _TAIL = struct.Struct("<BQQQI8s")  # footer (opcode, length, summary start, offsets, CRC), magic
 _DATA_ONLY = {1, 5, 6, 7, 9, 12, DATA_END}  # header, message, chunk, message index, attachment,
 # metadata: not in a summary
