@@ -84,9 +84,14 @@ def test_malformed_messages_and_schemas_are_refused():
     seq = decoder("pkg/msg/Many", "float64[] values\n")
     with pytest.raises(ValueError, match="runs past the end"):
         seq(b"\x00\x01\x00\x00\xff\xff\xff\x7f")  # 2**31 values announced, none there
+    empty = decoder("pkg/msg/Big", "pkg/Holder[1000000000] h\n" + "=" * 80 +
+                    "\nMSG: pkg/Holder\nuint8[0] x\n")  # elements of no bytes: not 10**9 loops
+    with pytest.raises(ValueError, match="runs past the end"):
+        empty(head + bytes(10))
     for name, text in [("pkg/msg/Loop", "pkg/Loop next\n" + "=" * 80 + "\nMSG: pkg/Loop\n"
                         "pkg/Loop next\n"), ("pkg/msg/Gone", "pkg/Missing m\n"),
-                       ("pkg/msg/Wide", "wstring w\n"), ("not a type", "int8 x\n")]:
+                       ("pkg/msg/Wide", "wstring w\n"), ("not a type", "int8 x\n"),
+                       ("pkg/msg/Long", "int8 x\n" * 40000)]:
         with pytest.raises(ValueError):
             decoder(name, text)
 

@@ -3,8 +3,9 @@ nothing else.
 
 ``IndexedFile.open`` reads the footer and the summary section (schemas, channels, statistics,
 chunk index) and uses them only if the summary CRC is set and matches, every record parses, the
-chunks it indexes lie in the data section in order without overlap, and every channel they name
-is defined; otherwise it answers None and the caller reads the file with the linear pass
+chunks it indexes lie in the data section in order without overlap, each at most as long as
+the pass reads a record (``scan.MAX_RECORD_BYTES``), and every channel they name is defined;
+otherwise it answers None and the caller reads the file with the linear pass
 (``scan.McapScan``), which says what is wrong. The summary is read whole, so it is used only up
 to ``MAX_SUMMARY_BYTES`` (a longer one is read by the pass, in bounded memory). A chunk is read
 at the offset the index gives and checked whole before any of its messages is used, exactly as
@@ -112,7 +113,8 @@ class IndexedFile:
             return None
         data_end = len(MAGIC)
         for _, _, offset, length, ids, *_ in chunks:
-            if offset < data_end or offset + length > start or not set(ids) <= set(channels):
+            if (offset < data_end or offset + length > start or length > 9 + MAX_RECORD_BYTES
+                    or not set(ids) <= set(channels)):
                 return None
             data_end = offset + length
         return schemas, channels, statistics, chunks

@@ -2,14 +2,18 @@
 
 A schema is the type's ``.msg`` text and then each dependency's, each after a line of 80 ``=``
 and ``MSG: pkg/Type`` (``schemas.msg_definition``, as rosbag2 writes it). ``decoder(type_name,
-text)`` parses it (bounded: ``MAX_TYPES`` types, ``MAX_DEPTH`` levels of nesting, no cycle) and
-gives ``data -> message``: plain CDR (XCDR1, either byte order, 4-byte encapsulation header)
-into a dataclass per type (slots; the class has ``__msgtype__`` = ``pkg/msg/Type``), with
-``bool``/``int``/``float``/``str`` fields, ``byte``/``char`` as ``int`` (as ``rosbags``; rclpy
-gives a 1-byte ``bytes`` for ``byte``) and arrays and sequences as tuples. Nothing is imported
-for a type: a name in a bag only names a dataclass made here. A message that does not fit its
-definition (a length or count past the end of the data, a string that is not UTF-8 or has no
-NUL) raises ValueError; bytes after its end are ignored, as rclpy does.
+text)`` parses it (bounded: ``MAX_TEXT`` characters, ``MAX_TYPES`` types, ``MAX_DEPTH`` levels
+of nesting, no cycle) and gives ``data -> message``: plain CDR (XCDR1, either byte order,
+4-byte encapsulation header) into a dataclass per type (slots; the class has ``__msgtype__`` =
+``pkg/msg/Type``), with ``bool``/``int``/``float``/``str`` fields, ``byte``/``char`` as ``int``
+(as ``rosbags``; rclpy gives a 1-byte ``bytes`` for ``byte``) and arrays and sequences as
+tuples. Nothing is imported for a type: a name in a bag only names a dataclass made here.
+
+A message that does not fit its definition (a length or count past the end of the data, a
+string that is not UTF-8 or has no NUL) raises ValueError; bytes after its end are ignored, as
+rclpy does. Every count (a sequence's, and a fixed array's of strings or messages) is checked
+against the bytes left at one byte an element at least, so decoding takes time linear in the
+data; the objects of a sequence of tiny messages can take ~100 times the bytes they come from.
 """
 from __future__ import annotations
 
@@ -19,9 +23,10 @@ import keyword
 import re
 import struct
 
-__all__ = ["decoder", "MAX_TYPES", "MAX_DEPTH"]
+__all__ = ["decoder", "MAX_DEPTH", "MAX_TEXT", "MAX_TYPES"]
 
 MAX_TYPES = 200  # definitions in one schema (sensor_msgs/JointState has 4)
+MAX_TEXT = 256 * 1024  # characters of one schema (diagnostic_msgs/DiagnosticArray: ~4 000)
 MAX_DEPTH = 32  # nesting of message fields
 _PRIMITIVES = {"bool": "?", "byte": "B", "char": "B", "int8": "b", "uint8": "B", "int16": "h",
                "uint16": "H", "int32": "i", "uint32": "I", "int64": "q", "uint64": "Q",
@@ -193,6 +198,9 @@ def _compile(types: dict[str, str], name: str, depth: int, building: tuple, made
                 if kind == _ARRAY:
                     values.append(r.array(arg, n))
                 else:
+                    if n > len(r.data) - r.p:
+                        raise ValueError(f"an array of {n} elements runs past the end of the "
+                                         f"data")
                     values.append(tuple(r.string() if kind == _STRING else arg(r)
                                         for _ in range(n)))
         return cls(*values)
@@ -201,10 +209,12 @@ def _compile(types: dict[str, str], name: str, depth: int, building: tuple, made
     return read
 
 
-@functools.lru_cache(maxsize=256)
+@functools.lru_cache(maxsize=64)
 def decoder(type_name: str, text: str):
     """``data -> message`` for CDR of ``type_name`` (``pkg/msg/Type``) defined by the
     ``ros2msg`` schema ``text``. ValueError if the text does not define the type."""
+    if len(text) > MAX_TEXT:
+        raise ValueError(f"a schema of {len(text)} characters (at most {MAX_TEXT})")
     types = _split(text, type_name)
     read = _compile(types, next(iter(types)), 0, (), {})
 
