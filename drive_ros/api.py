@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from drive_ros import paths, plot, service
-from drive_ros.bag.reader import read_signals
+from drive_ros.bag.reader import BagReader, read_signals
 from drive_ros.core import scenario as scenario_mod
 from drive_ros.core.control.contract import plugins_only
 
@@ -209,5 +209,7 @@ def load_bag(path) -> Result:
     if not (isinstance(overrides, list) and all(isinstance(o, str) for o in overrides)):
         raise scenario_mod.ScenarioError("summary.json", "overrides: expected a list of strings")
     code = summary.get("exit_code", 0)
-    return Result(sc, read_signals(bag), summary, run_dir, tuple(overrides),
+    with BagReader(bag) as reader:
+        signals = reader.signals()
+    return Result(sc, signals, summary, run_dir, tuple(overrides),
                   code if isinstance(code, int) else 0)
