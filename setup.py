@@ -21,6 +21,7 @@ setup(
         (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob("config/*.xml")),
         (f"share/{PACKAGE}/config/scenarios", glob("config/scenarios/*.yaml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.py")),
+        (f"share/{PACKAGE}/examples", glob("examples/*.py") + glob("examples/*.yaml")),
     ],
     python_requires=">=3.10",
     # what drive_ros imports at run time (tested with the exact pins of requirements.txt); ROS 2

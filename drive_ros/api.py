@@ -111,7 +111,8 @@ def _scenario(scenario, overrides: list[str], seed: int | None) -> dict:
 
 
 def run(scenario, overrides: Mapping | Iterable[str] | None = None, seed: int | None = None,
-        mode: str = "in-process", out=None, overwrite: bool = False) -> Result:
+        mode: str = "in-process", out=None, overwrite: bool = False,
+        real_time_factor: float | None = None) -> Result:
     """Run a scenario and return its :class:`Result`.
 
     Parameters
@@ -130,11 +131,16 @@ def run(scenario, overrides: Mapping | Iterable[str] | None = None, seed: int | 
     out : str or Path, optional
         Run directory (must not exist or be empty, unless ``overwrite``; never one a live
         ``drive-ros`` command holds); default a temporary directory, removed with the Result.
+    real_time_factor : float, optional
+        Simulated time advances at most this many times wall time (1: real time); None or 0
+        (default): as fast as possible. summary["pacing"] has the factor reached.
 
     Raises
     ------
     ScenarioError
         Bad scenario or override (names the field); nothing is written.
+    ValueError
+        A bad ``mode`` or ``real_time_factor``; nothing is written.
     ControllerError
         The controller failed (a plug-in: names the class and the period); its ``bag``
         attribute is the closed bag of the run up to then.
@@ -147,6 +153,9 @@ def run(scenario, overrides: Mapping | Iterable[str] | None = None, seed: int | 
         raise ValueError(f"mode must be one of {MODES} or 'graph', got {mode!r}")
     given = _overrides(overrides)
     sc = _scenario(scenario, given, seed)
+    from drive_ros.core.pacing import check_real_time_factor
+
+    pace = check_real_time_factor(real_time_factor, sc["T_s"])
     tmp = None
     if out is None:
         tmp = tempfile.TemporaryDirectory(prefix=f"drive_ros_{sc['name']}_")
@@ -168,7 +177,7 @@ def run(scenario, overrides: Mapping | Iterable[str] | None = None, seed: int | 
     nodes, run_faults = {}, []
     if mode == "in-process":
         try:
-            bench = launcher.run_in_process(sc, out / "bag")
+            bench = launcher.run_in_process(sc, out / "bag", real_time_factor=pace)
         except ControllerError as exc:  # the bag is closed; it lives as long as the exception
             exc.bag, exc._tmp = out / "bag", tmp
             raise
@@ -176,9 +185,11 @@ def run(scenario, overrides: Mapping | Iterable[str] | None = None, seed: int | 
         code = 1 if bench.plant.fault is not None else 0
         compute = compute_time_stats(bench.controller.compute_ns,
                                      sc["T_s"] - sc["sensor"]["conversion_time"])
+        pacing = bench.pacer.summary()
     else:
+        pacing = None  # from the plant's end marker
         code = launcher.run_graph(sc, resolved, out, single_process=mode == "single-process",
-                                  faults=run_faults)
+                                  faults=run_faults, real_time_factor=pace)
         report = out / "nodes.json"
         nodes = json.loads(report.read_text()) if report.exists() else {}
         roles = nodes.get("roles", {})
@@ -194,7 +205,7 @@ def run(scenario, overrides: Mapping | Iterable[str] | None = None, seed: int | 
             raise RuntimeError(f"the {mode} run failed (exit {code}), bag not closed: "
                                f"{'; '.join(run_faults) or 'see the node log above'}")
     summary = make_summary(sc, out / "bag", mode, time.monotonic() - t0, loop_s, compute, nodes,
-                           code, run_faults=run_faults, overrides=given)
+                           code, run_faults=run_faults, overrides=given, pacing=pacing)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     from drive_ros.bag.reader import read_signals
 

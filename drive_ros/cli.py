@@ -274,12 +274,14 @@ def cmd_run(a) -> int:
     from drive_ros.core.control.contract import ControllerError
 
     from drive_ros.bag.recording import bag_compression
+    from drive_ros.core.pacing import check_real_time_factor
 
     try:
         launcher.timeouts()
         bag_compression()
+        pace = check_real_time_factor(a.real_time_factor, sc["T_s"])
     except ValueError as exc:
-        _fail(str(exc))
+        _fail(str(exc).replace("real_time_factor", "--real-time-factor"))
     lease = None
     if not a.in_process and a.domain_id is None:
         _env_domain_id()
@@ -317,7 +319,8 @@ def cmd_run(a) -> int:
         t_loop = time.monotonic()
         stopped = _interrupt_between_writes()
         try:
-            bench = launcher.run_in_process(sc, out / "bag", progress=progress)
+            bench = launcher.run_in_process(sc, out / "bag", progress=progress,
+                                            real_time_factor=pace)
         except KeyboardInterrupt:  # Ctrl-C or SIGTERM: the bag was closed on the way out
             bench = None
         except OSError as exc:
@@ -357,7 +360,8 @@ def cmd_run(a) -> int:
         code = launcher.run_graph(sc, resolved, out, single_process=a.single_process,
                                   domain_id=a.domain_id, faults=run_faults,
                                   wait_for_publishers=a.wait_for_publishers,
-                                  namespace=a.namespace, network=a.network, lease=lease)
+                                  namespace=a.namespace, network=a.network, lease=lease,
+                                  real_time_factor=pace)
         try:
             nodes = json.loads((out / "nodes.json").read_text())
         except (OSError, ValueError):  # not written: the recorder died or the disk is full
@@ -375,7 +379,8 @@ def cmd_run(a) -> int:
               f"{'; '.join(run_faults)}", file=sys.stderr)
         return code or 1
     summary = make_summary(sc, out / "bag", mode, wall, loop_s, compute, nodes, code,
-                           run_faults=run_faults, ended_by=ended_by, overrides=a.set or [])
+                           run_faults=run_faults, ended_by=ended_by, overrides=a.set or [],
+                           pacing=bench.pacer.summary() if a.in_process and bench else None)
     try:
         (out / "summary.json").write_text(json.dumps(summary, indent=2))
     except OSError as exc:
@@ -475,7 +480,8 @@ def _warn_disk_space(sc, out: Path) -> None:
 
 def make_summary(sc, bag_dir: Path, mode: str, wall: float, loop_s: float, compute: dict,
                  nodes: dict, code: int, run_faults: list | None = None,
-                 ended_by: str = "duration", overrides=(), signals=None) -> dict:
+                 ended_by: str = "duration", overrides=(), signals=None,
+                 pacing: dict | None = None) -> dict:
     """summary.json: wall time includes start-up and discovery; the loop rate excludes them.
 
     The metrics come from ``signals`` (``read_signals`` layout), by default the columns the run
@@ -491,7 +497,11 @@ def make_summary(sc, bag_dir: Path, mode: str, wall: float, loop_s: float, compu
     messages from outside the run, dropped, per topic; ``wrong_stamps``: commands of the run's
     controller with another stamp than the plant expected, dropped, per topic; ``references``: the
     external references received, applied, rejected, dropped (``drive_ros.nodes.references``);
-    ``overrides``: the run's ``key=value`` (the plot titles)."""
+    ``overrides``: the run's ``key=value`` (the plot titles). ``pacing``: the real-time factor
+    requested and reached (``drive_ros.core.pacing.Pacer.summary``; by default from the plant's
+    end marker); ``external_controller_time``: with an external controller, the plant's wall
+    time per period from publishing t_k to its command (µs, like ``controller_compute_time``;
+    ``budget_us`` is the slow bound, ``slow_periods`` how many exceeded it)."""
     from drive_ros.core.summary import STREAM_FILE, load_stream_summary, summary_columns
     from drive_ros.core.topics import FAULT_CODES
     from drive_ros.report import build_summary
@@ -541,6 +551,15 @@ def make_summary(sc, bag_dir: Path, mode: str, wall: float, loop_s: float, compu
             summary["ended_by"] = "handshake"
     summary["fault"] = fault
     summary["overrides"] = list(overrides)
+    plant = roles.get("plant", {})
+    if pacing is None and "pace/real_time_factor" in plant:
+        pacing = {k: None if plant.get(f"pace/{k}", "None") == "None" else float(plant[f"pace/{k}"])
+                  for k in ("real_time_factor", "achieved_real_time_factor")}
+    summary["pacing"] = pacing
+    external = {k[len("external/"):]: float(v) for k, v in plant.items()
+                if k.startswith("external/")}
+    if external:
+        summary["external_controller_time"] = external
     return summary
 
 
@@ -998,6 +1017,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="start when N publishers of the reference the graph reads (torque_ref, "
                         "or speed_ref in speed control) have matched, e.g. a `ros2 topic pub` "
                         "started first")
+    r.add_argument("--real-time-factor", type=float, default=0.0, metavar="R",
+                   help="simulated time advances at most R times wall time (1: real time); "
+                        "default 0: as fast as possible")
     r.add_argument("--until-stopped", action="store_true",
                    help="run until Ctrl-C/SIGTERM (duration: null); send references with "
                         "`ros2 topic pub` meanwhile")

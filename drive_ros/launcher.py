@@ -22,6 +22,7 @@ from __future__ import annotations
 import fcntl
 import math
 import os
+import shlex
 import signal
 import stat
 import subprocess
@@ -177,20 +178,19 @@ def timeouts(env=None) -> dict[str, float]:
 
 
 def ros_args(scenario_file: Path, out_dir: Path, wait_for_publishers: int = 0,
-             namespace: str | None = None) -> list[str]:
+             namespace: str | None = None, real_time_factor: float | None = None) -> list[str]:
     args = ["--ros-args", "-p", f"scenario_file:={scenario_file}", "-p", "use_sim_time:=true",
             "-p", f"bag_dir:={out_dir.resolve() / 'bag'}",
             "-p", f"report_file:={out_dir.resolve() / 'nodes.json'}",
             "-p", f"wait_for_publishers:={wait_for_publishers}"]
     if namespace:
         args += ["-r", f"__ns:=/{namespace.strip('/')}"]
+    if real_time_factor:  # the plant paces the run
+        args += ["-p", f"real_time_factor:={float(real_time_factor)!r}"]
     for key, var in TIMEOUT_ENV.items():
         if os.environ.get(var):
             args += ["-p", f"{key}:={timeouts()[key]}"]
     return args
-
-
-EXAMPLE_CONTROLLER = "examples/external_controller.py"
 
 
 def external_parameters(sc: dict) -> dict:
@@ -216,22 +216,24 @@ def external_hint(sc: dict, env: dict, network: str = "host",
     writes = [t.name for t in table if t.publisher == "controller"]
     env_text = f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}" + (
         " ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST" if network == "host" else "")
+    script = shlex.quote(str(paths.example("external_controller.py")))
     args = " ".join(f"-p {k}:={v}" for k, v in external_parameters(sc).items())
     if namespace:
         args += f" -r __ns:=/{namespace.strip('/')}"
     return ["the controller is external: start your node in the run's domain within the "
             "ready timeout (60 s by default), e.g.",
-            f"  {env_text} python {EXAMPLE_CONTROLLER} --ros-args {args}",
+            f"  {env_text} python {script} --ros-args {args}",
             f"  it subscribes {', '.join(reads)} and publishes {', '.join(writes)} (command "
             "stamped t_k+1), then registers on graph_ready (README, \"A controller node of "
             "your own\")"]
 
 
 def node_commands(sc: dict, scenario_file: Path, out_dir: Path, single_process: bool,
-                  wait_for_publishers: int = 0, namespace: str | None = None):
+                  wait_for_publishers: int = 0, namespace: str | None = None,
+                  real_time_factor: float | None = None):
     """Command lines of the graph's processes (same interpreter as this one); the roles of
     the user's own nodes are not started."""
-    args = ros_args(scenario_file, out_dir, wait_for_publishers, namespace)
+    args = ros_args(scenario_file, out_dir, wait_for_publishers, namespace, real_time_factor)
     roles = list(bench_roles(sc))
     if single_process:
         return [[sys.executable, "-m", "drive_ros.nodes.graph", *roles, *args]]
@@ -241,7 +243,8 @@ def node_commands(sc: dict, scenario_file: Path, out_dir: Path, single_process: 
 def run_graph(sc: dict, scenario_file: Path, out_dir: Path, single_process: bool = False,
               domain_id: int | None = None, log=sys.stderr, faults: list | None = None,
               wait_for_publishers: int = 0, namespace: str | None = None,
-              network: str = "host", lease: DomainLease | None = None) -> int:
+              network: str = "host", lease: DomainLease | None = None,
+              real_time_factor: float | None = None) -> int:
     """Run the node processes to completion; forwards SIGINT/SIGTERM; returns the exit code.
 
     0: every node finished cleanly; 128 + n: interrupted by signal n; 2: a node rejected its
@@ -249,7 +252,8 @@ def run_graph(sc: dict, scenario_file: Path, out_dir: Path, single_process: bool
     node reported a fault, died, or had to be stopped). Process level faults (a node killed,
     stopped) are logged and appended to ``faults``. With ``wait_for_publishers`` N the run
     starts once N publishers of the external reference it reads (``torque_ref``, or
-    ``speed_ref`` in speed control) have matched.
+    ``speed_ref`` in speed control) have matched; ``real_time_factor``: the plant's pacing
+    (``drive_ros.core.pacing``).
 
     The nodes hold the domain lease themselves (the lock file descriptor is inherited), so the
     domain stays taken until the last of them is gone, and they end when the launcher dies
@@ -276,7 +280,7 @@ def run_graph(sc: dict, scenario_file: Path, out_dir: Path, single_process: bool
     old = {s: signal.signal(s, forward) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         cmds = node_commands(sc, scenario_file, out_dir, single_process, wait_for_publishers,
-                             namespace)
+                             namespace, real_time_factor)
         names = ["graph"] if single_process else list(bench_roles(sc))
         keep = (lease.fd,) if lease is not None else ()
         env[PARENT_ENV] = str(os.getpid())  # the nodes end when this process dies
@@ -423,12 +427,14 @@ def _signal_alive(procs, sig) -> None:
             p.send_signal(sig)
 
 
-def run_in_process(sc: dict, bag_dir: Path, progress=None):
+def run_in_process(sc: dict, bag_dir: Path, progress=None,
+                   real_time_factor: float | None = None):
     """Run the in-process stepper and write its records to a bag exactly as the recorder would;
     the columns of summary.json (``drive_ros.core.summary.StreamSummary``) go beside the bag
     (``STREAM_FILE``), as the recorder writes them beside ``nodes.json``.
 
-    A protection trip ends the run as in the graph (``drive_ros.core.stepper.run``). A scenario
+    A protection trip ends the run as in the graph (``drive_ros.core.stepper.run``, which also
+    paces it to ``real_time_factor``). A scenario
     with an external controller needs the graph (ValueError).
     """
     if external_roles(sc):
@@ -441,7 +447,8 @@ def run_in_process(sc: dict, bag_dir: Path, progress=None):
     collector = StreamSummary(sc)
     recording = open_recording(bag_dir, topics, 0, period_ns(sc), collector=collector)
     try:
-        bench = run_stepper(sc, sink=recording.add_records, progress=progress)
+        bench = run_stepper(sc, sink=recording.add_records, progress=progress,
+                            real_time_factor=real_time_factor)
     finally:
         recording.close()
         collector.save(Path(bag_dir).parent / STREAM_FILE)

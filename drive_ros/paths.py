@@ -13,15 +13,26 @@ PACKAGE = "drive_ros"
 def config_dir() -> Path:
     """The ``config/`` directory: the source checkout's, else ``<prefix>/share/drive_ros/config``
     of the first install prefix (``AMENT_PREFIX_PATH`` entries, then this Python's prefix)."""
+    return data_dir("config")
+
+
+def example(name: str) -> Path:
+    """An example of ``examples/`` (``external_controller.py``), found as :func:`config_dir`:
+    the source checkout's, else the installed ``share/drive_ros/examples`` (colcon build)."""
+    return data_dir("examples") / name
+
+
+def data_dir(sub: str) -> Path:
+    """The package's data directory ``sub`` (``config``, ``examples``): see :func:`config_dir`."""
     root = Path(__file__).resolve().parents[1]
-    if (root / "package.xml").is_file() and (root / "config").is_dir():
-        return root / "config"
+    if (root / "package.xml").is_file() and (root / sub).is_dir():
+        return root / sub
     prefixes = os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) + [sys.prefix]
     for prefix in filter(None, prefixes):
-        candidate = Path(prefix) / "share" / PACKAGE / "config"
+        candidate = Path(prefix) / "share" / PACKAGE / sub
         if candidate.is_dir():
             return candidate
-    raise FileNotFoundError("drive_ros config directory not found")
+    raise FileNotFoundError(f"drive_ros {sub} directory not found")
 
 
 def scenario(name_or_path: str) -> Path:

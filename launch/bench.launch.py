@@ -38,6 +38,8 @@ ARGUMENTS = {
                         "the ROS 2 defaults, for a graph spread over hosts"),
     "external": ("", "controller: a node of your own is the controller (not started here; "
                      "controller.external=true); empty: the scenario says"),
+    "real_time_factor": ("0", "simulated time advances at most this many times wall time "
+                              "(1: real time); 0: as fast as possible"),
 }
 EXTERNAL = ("", "controller")
 
@@ -76,6 +78,11 @@ def _nodes(context):
               {"scenario_file": path, "seed": int(arg["seed"]),
                "wait_for_publishers": int(arg["wait_for_publishers"]),
                "bag_dir": arg["bag_dir"]}]
+    try:  # the plant paces the run and checks the value (a bad one: exit 2, one line)
+        params.append({"real_time_factor": float(arg["real_time_factor"])})
+    except ValueError:
+        raise RunFailed(f"real_time_factor: must be a number, got "
+                        f"{arg['real_time_factor']!r}") from None
     if overrides:
         params.append({"overrides": overrides})
     env = {PARENT_ENV: str(os.getpid())}  # the nodes end when this launch process dies

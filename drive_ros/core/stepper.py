@@ -10,6 +10,7 @@ from collections.abc import Callable
 import numpy as np
 
 from .bench import (ControllerStage, PlantStage, Record, SensorStage, SpeedStage, n_periods)
+from .pacing import Pacer
 from .topics import topic_table
 
 # Random stream ids: each stochastic component draws from its own stream of the scenario seed.
@@ -22,14 +23,16 @@ def sensor_rng(seed: int) -> np.random.Generator:
 
 
 class Bench:
-    """All stages of one run, stepped period by period."""
+    """All stages of one run, stepped period by period; ``pacer`` holds it to a real-time
+    factor (:func:`run`)."""
 
-    def __init__(self, sc: dict):
+    def __init__(self, sc: dict, real_time_factor: float | None = None):
         self.sc = sc
         self.plant = PlantStage(sc)
         self.sensor = SensorStage(sc, sensor_rng(sc["seed"]))
         self.controller = ControllerStage(sc)
         self.speed = SpeedStage(sc) if sc["speed_control"]["enabled"] else None
+        self.pacer = Pacer(real_time_factor)
         self.k = 0
 
     def step(self) -> list[Record]:
@@ -54,19 +57,23 @@ class Bench:
 
 
 def run(sc: dict, sink: Callable[[list[Record]], None] | None = None,
-        progress: Callable[[int, int], None] | None = None) -> "Bench":
+        progress: Callable[[int, int], None] | None = None,
+        real_time_factor: float | None = None) -> "Bench":
     """Run a validated scenario; every period's records go to ``sink``. Returns the bench.
 
     As in the graph, a protection trip (``protection``) ends the run after
     ``PlantStage.post_fault_periods`` more periods in the safe state (``bench.plant.fault``).
+    ``real_time_factor``: simulated time advances at most that many times wall time
+    (``bench.pacer``, as the plant node paces a graph); None: as fast as possible.
     """
     K = n_periods(sc)
     if K is None:
         raise ValueError("duration: null (until stopped) needs a graph run")
-    bench = Bench(sc)
+    bench = Bench(sc, real_time_factor)
     step_progress = max(1, K // 10)
     tail = None
     while tail != 0 and (tail is not None or bench.k < K):
+        bench.pacer.wait(bench.plant.t_ns)
         recs = bench.step()
         if sink is not None:
             sink(recs)
@@ -76,6 +83,7 @@ def run(sc: dict, sink: Callable[[list[Record]], None] | None = None,
             tail = bench.plant.post_fault_periods
         elif progress is not None and bench.k % step_progress == 0:
             progress(bench.k, K)
+    bench.pacer.wait(bench.plant.t_ns)  # the end of the last period
     return bench
 
 

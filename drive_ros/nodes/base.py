@@ -316,7 +316,7 @@ class BenchNode(Node):
                 f"{names}: the run is armed, its parameters are fixed (set them at start, "
                 f"--ros-args -p name:=value)"))
         for prm in params:
-            if prm.name in ("command_timeout", "end_timeout"):
+            if prm.name in ("command_timeout", "end_timeout", "real_time_factor"):
                 setattr(self, prm.name, float(prm.value))
         return SetParametersResult(successful=True)
 

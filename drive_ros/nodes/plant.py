@@ -14,20 +14,35 @@ controller's from the ROS graph).
 
 A command with another stamp than t_k+1 is dropped, logged once with the node that sent it, and
 counted (``wrong_stamps/<topic>`` in the end marker); the plant goes on waiting for the right one.
+
+``real_time_factor`` R (parameter, 0: as fast as possible) paces the run: the plant publishes
+``/clock`` = t no earlier than t / R of wall time after period 0 (``drive_ros.core.pacing``). With
+an external controller the plant measures, every period, the wall time from publishing t_k to
+the command stamped t_k+1 (``external/*`` in its end marker) and warns when one takes longer
+than ``SLOW_COMMAND_S``.
 """
 from __future__ import annotations
 
 import time
+from array import array
 from collections import Counter
 
+from rcl_interfaces.msg import SetParametersResult
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from drive_ros.bag.recording import recording_bounds
-from drive_ros.core.bench import PlantStage, n_periods
+from drive_ros.core.bench import PlantStage, compute_time_stats, n_periods
+from drive_ros.core.pacing import Pacer, check_real_time_factor
 
-from .base import (EXIT_FAULT, PROGRESS_QOS, PROGRESS_TOPIC, BenchNode, node_main,
-                   subscribe_with_sender)
+from .base import (EXIT_FAULT, PROGRESS_QOS, PROGRESS_TOPIC, BenchNode, ConfigError, Param,
+                   node_main, subscribe_with_sender)
 from .messages import DATA_QOS, stamp
+
+# s (wall) from the plant's period start to an external controller's command, beyond which the
+# period is slow (logged once, counted). The bench's own multi-process graph closes a period in
+# 1-3 ms (BENCHMARKS.md), so a controller slower than 10 ms is what limits the run (a simulated
+# second at 16 kHz then takes more than 160 s), well before the watchdog (command_timeout).
+SLOW_COMMAND_S = 0.010
 
 
 def fault_text(fault: tuple, safe_state: str, T_s_ns: int, reason: str = "command missing") -> str:
@@ -45,6 +60,11 @@ def fault_text(fault: tuple, safe_state: str, T_s_ns: int, reason: str = "comman
 
 class PlantNode(BenchNode):
     role = "plant"
+    NODE_PARAMS = (
+        Param("real_time_factor", 0.0, "simulated time advances at most this many times wall "
+              "time (1: real time); 0: as fast as possible (may be set until the run is armed)",
+              range=(0.0, 1000.0), read_only=False),
+    )
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -74,6 +94,31 @@ class PlantNode(BenchNode):
             subscribe_with_sender(self, ClockMsg, PROGRESS_TOPIC, self.on_recorder_progress,
                                   PROGRESS_QOS)
         self.create_timer(0.1, self.watchdog, clock=self.steady)
+        self.pacer = Pacer()
+        self.command_ns = array("q")  # external controller: wall ns per period to its command
+        self.slow_commands = 0
+
+    def configure(self) -> None:
+        super().configure()
+        self.real_time_factor = self.params["real_time_factor"]
+        problem = self._check_pace(self.real_time_factor)
+        if problem:
+            raise ConfigError(f"parameter {problem}")
+
+    def _check_pace(self, value) -> str | None:
+        try:
+            check_real_time_factor(value, self.sc["T_s"])
+        except ValueError as exc:
+            return str(exc)
+        return None
+
+    def _on_set_parameters(self, params):
+        """``real_time_factor`` is checked against T_s first (``check_real_time_factor``)."""
+        for prm in params:
+            problem = self._check_pace(prm.value) if prm.name == "real_time_factor" else None
+            if problem and not self.is_armed:
+                return SetParametersResult(successful=False, reason=problem)
+        return super()._on_set_parameters(params)
 
     def inputs_ready(self) -> bool:
         """The plant arms (and starts period 0) once every other role is armed."""
@@ -88,6 +133,7 @@ class PlantNode(BenchNode):
             return
         self.running = self.started = True
         self.t_first_period = time.monotonic()
+        self.pacer = Pacer(check_real_time_factor(self.real_time_factor, self.sc["T_s"]))
         todo = f"{self.K} periods" if self.K is not None else "until stopped"
         self.get_logger().info(f"graph armed ({', '.join(self.roles)}); running {todo}")
         for role in self.external:
@@ -96,6 +142,7 @@ class PlantNode(BenchNode):
 
     def publish_period(self) -> None:
         t = self.stage.t_ns
+        self.pacer.wait(t)
         self.clock_pub.publish(ClockMsg(clock=stamp(t)))
         self.publish_records(self.stage.outputs())
         self.last_period_wall = time.monotonic()
@@ -133,6 +180,8 @@ class PlantNode(BenchNode):
                     f"{self.describe(self.commander)}; further ones are counted")
             self.last_wrong = t_ns
             return
+        if "controller" in self.external:
+            self.external_command_time(t_ns, time.monotonic() - self.last_period_wall)
         self.stage.command(values)
         self.last_command_ns = t_ns
         self.k += 1
@@ -148,6 +197,18 @@ class PlantNode(BenchNode):
             self.end(t_ns, ended_by="duration")
         else:
             self.next_period()
+
+    def external_command_time(self, t_ns: int, wall_s: float) -> None:
+        """Note how long the external controller took for the period before ``t_ns``."""
+        self.command_ns.append(round(wall_s * 1e9))
+        if wall_s > SLOW_COMMAND_S:
+            self.slow_commands += 1
+            if self.slow_commands == 1:
+                self.get_logger().warning(
+                    f"slow external controller: the command stamped {t_ns} ns came "
+                    f"{wall_s * 1e3:.3g} ms after its period started (more than "
+                    f"{SLOW_COMMAND_S * 1e3:g} ms) from {self.describe(self.commander)}; "
+                    f"further slow periods are counted")
 
     def _stop_reason(self) -> str:
         return "; ".join(f"{reason or 'stop'} ({role})"
@@ -188,7 +249,10 @@ class PlantNode(BenchNode):
         self.end(self.stage.t_ns, "fault", fault)
 
     def end(self, t_ns: int, ended_by: str, fault: str = "") -> None:
-        """The plant's end marker: the periods that ran and what ended the run."""
+        """The plant's end marker: the periods that ran and what ended the run, the pacing
+        (``pace/*``) and an external controller's time per period (``external/*``)."""
+        if self.started:
+            self.pacer.wait(t_ns)
         loop_s = time.monotonic() - self.t_first_period if self.started else 0.0
         # t_last_ns: the last period the plant published; the other nodes answer the end marker
         # once they have processed it (base.BenchNode.on_run_end)
@@ -196,7 +260,18 @@ class PlantNode(BenchNode):
         values = {"t_end_ns": t_ns, "t_last_ns": t_last if self.started else -1,
                   "t_command_ns": self.last_command_ns, "periods": self.k, "ended_by": ended_by,
                   "fault": fault, "loop_wall_s": loop_s,
-                  **{f"wrong_stamps/{k}": n for k, n in sorted(self.wrong_stamps.items())}}
+                  **{f"wrong_stamps/{k}": n for k, n in sorted(self.wrong_stamps.items())},
+                  **{f"pace/{k}": v for k, v in self.pacer.summary().items()}}
+        if "controller" in self.external and self.command_ns:
+            stats = compute_time_stats(self.command_ns, SLOW_COMMAND_S)
+            values.update({f"external/{k}": v for k, v in stats.items()})
+            values["external/slow_periods"] = self.slow_commands
+            if self.slow_commands:
+                self.get_logger().warning(
+                    f"slow external controller: {self.slow_commands} of {stats['n']} periods "
+                    f"took more than {SLOW_COMMAND_S * 1e3:g} ms (median "
+                    f"{stats['median_us'] / 1e3:.3g} ms, p99 {stats['p99_us'] / 1e3:.3g} ms, "
+                    f"max {stats['max_us'] / 1e3:.3g} ms)")
         if self.stage.fault is not None:
             kind, t_f, value, threshold = self.stage.fault
             values.update({"fault_kind": kind, "fault_t_ns": t_f, "fault_value": repr(value),
