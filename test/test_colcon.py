@@ -19,6 +19,7 @@ def test_colcon_installs_one_executable_per_node_and_the_data(colcon_install):
     assert (share / "package.xml").exists()
     assert (share / "config" / "scenarios" / "demo.yaml").exists()
     assert (share / "launch" / "bench.launch.py").exists()
+    assert (share / "examples" / "external_controller.py").exists()  # the start line names it
     assert (colcon_install / "drive_ros" / "share" / "ament_index" / "resource_index" /
             "packages" / "drive_ros").exists()
     # with the workspace sourced, the installed package (not the source tree) is used

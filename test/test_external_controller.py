@@ -16,6 +16,7 @@ import textwrap
 import threading
 import time
 from collections import defaultdict
+from pathlib import Path
 
 import pytest
 import yaml
@@ -85,12 +86,16 @@ class Bench:
             assert self.proc.poll() is None and time.monotonic() < deadline, self.text[-3000:]
             time.sleep(0.05)
 
-    def start_node(self, variant: str = "", timeout: float = 180) -> subprocess.Popen:
-        """The example (or a variant of it, VARIANT) as the printed line says."""
+    def start_node(self, variant: str = "", timeout: float = 180,
+                   installed: Path | None = None) -> subprocess.Popen:
+        """The example (or a variant of it, VARIANT) as the printed line says: at the path it
+        prints, the checkout's example, or that of the colcon install prefix ``installed``."""
         env, script, args = self.hint(timeout)
-        assert script == "examples/external_controller.py"
-        cmd = ([sys.executable, str(EXAMPLE)] if not variant else
-               [sys.executable, "-c", VARIANT, str(EXAMPLE), variant])
+        where = EXAMPLE if installed is None else \
+            installed / "drive_ros" / "share" / "drive_ros" / "examples" / EXAMPLE.name
+        assert Path(script) == where and where.read_bytes() == EXAMPLE.read_bytes(), script
+        cmd = ([sys.executable, script] if not variant else
+               [sys.executable, "-c", VARIANT, script, variant])
         return subprocess.Popen([*cmd, *args], env=dict(os.environ, **env), cwd=REPO,
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
@@ -133,6 +138,8 @@ VARIANT = textwrap.dedent("""
             k = t // 62_500
             if variant == "slow" and k == 20:
                 time.sleep(3600)  # a controller that stops answering in period 20
+            if variant == "sleepy" and 100 <= k < 105:
+                time.sleep(0.020)  # 20 ms in each of five periods
             if variant == "wrong_sometimes" and k % 100 == 50:
                 self.cmd.publish(vec(t, 1000.0))  # stamped t_k instead of t_k+1, 1000 V
             super().step(t, **inputs)
@@ -173,8 +180,33 @@ def test_the_example_node_gives_the_bag_of_the_built_in_pi_bit_for_bit(tmp_path)
     summary = json.loads((tmp_path / "ext" / "summary.json").read_text())
     assert summary["periods"] == 800 and summary["foreign_messages"] == {}
     assert summary["wrong_stamps"] == {} and summary["ended_by"] == "duration"
+    assert summary["external_controller_time"]["n"] == 800  # one per command applied
     sig = read_signals(tmp_path / "ext" / "bag")
     assert abs(sig["u_s_ab_applied"]["x"]).max() > 100.0  # the loop was driven, voltage limit
+
+
+def test_a_slow_external_controller_is_measured_and_named_in_a_warning(tmp_path):
+    """The example sleeps 20 ms in periods 100-104: the run completes (exit 0, the built-in PI's
+    bytes), summary.json external_controller_time counts at least those five periods as slow
+    (beyond the 10 ms bound; more on a loaded machine) with a maximum of at least 20 ms, and the
+    plant warns once, naming the node and the first slow command, and once more at the end."""
+    bench = Bench.run("demo", "--external", "controller", "--out", tmp_path / "ext")
+    node = bench.start_node("sleepy")
+    assert bench.wait() == 0, bench.text[-3000:]
+    assert node.wait(timeout=120) == 0
+    summary = json.loads((tmp_path / "ext" / "summary.json").read_text())
+    t = summary["external_controller_time"]
+    assert t["n"] == 800 and t["budget_us"] == 10_000.0, t
+    assert t["slow_periods"] >= 5 and t["max_us"] >= 20_000.0, t
+    first = re.findall(r"slow external controller: the command stamped (\d+) ns came \S+ ms "
+                       r"after its period started \(more than 10 ms\) from external controller "
+                       r"node /external_pi \(participant [0-9a-f]{24}\)", bench.text)
+    assert len(first) == 1 and int(first[0]) <= 105 * T, bench.text[-3000:]
+    assert re.search(rf"slow external controller: {int(t['slow_periods'])} of 800 periods took "
+                     r"more than 10 ms \(median", bench.text), bench.text[-3000:]
+    run_cli("run", "demo", "--in-process", "--out", tmp_path / "builtin")
+    _assert_common_topics_equal(tmp_path / "ext" / "bag", tmp_path / "builtin" / "bag",
+                                _external_topics())
 
 
 def test_speed_control_and_the_single_process_graph_with_the_example(tmp_path):
@@ -364,7 +396,7 @@ def test_ros2_launch_with_an_external_controller(ros2_shell, colcon_install, tmp
     lease = DomainLease()
     try:
         bench = Bench(ros2_shell.popen(LAUNCH, lease.domain, tmp_path))
-        node = bench.start_node()
+        node = bench.start_node(installed=colcon_install)  # share/drive_ros/examples
         assert bench.wait() == 0, bench.text[-3000:]
         assert node.wait(timeout=120) == 0
     finally:
