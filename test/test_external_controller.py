@@ -139,7 +139,7 @@ VARIANT = textwrap.dedent("""
             if variant == "slow" and k == 20:
                 time.sleep(3600)  # a controller that stops answering in period 20
             if variant == "sleepy" and 100 <= k < 105:
-                time.sleep(0.020)  # 20 ms in each of five periods
+                time.sleep(0.025)  # 25 ms in each of five periods
             if variant == "wrong_sometimes" and k % 100 == 50:
                 self.cmd.publish(vec(t, 1000.0))  # stamped t_k instead of t_k+1, 1000 V
             super().step(t, **inputs)
@@ -186,9 +186,9 @@ def test_the_example_node_gives_the_bag_of_the_built_in_pi_bit_for_bit(tmp_path)
 
 
 def test_a_slow_external_controller_is_measured_and_named_in_a_warning(tmp_path):
-    """The example sleeps 20 ms in periods 100-104: the run completes (exit 0, the built-in PI's
+    """The example sleeps 25 ms in periods 100-104: the run completes (exit 0, the built-in PI's
     bytes), summary.json external_controller_time counts at least those five periods as slow
-    (beyond the 10 ms bound; more on a loaded machine) with a maximum of at least 20 ms, and the
+    (beyond the 20 ms bound; more on a loaded machine) with a maximum of at least 25 ms, and the
     plant warns once, naming the node and the first slow command, and once more at the end."""
     bench = Bench.run("demo", "--external", "controller", "--out", tmp_path / "ext")
     node = bench.start_node("sleepy")
@@ -196,14 +196,14 @@ def test_a_slow_external_controller_is_measured_and_named_in_a_warning(tmp_path)
     assert node.wait(timeout=120) == 0
     summary = json.loads((tmp_path / "ext" / "summary.json").read_text())
     t = summary["external_controller_time"]
-    assert t["n"] == 800 and t["budget_us"] == 10_000.0, t
-    assert t["slow_periods"] >= 5 and t["max_us"] >= 20_000.0, t
+    assert t["n"] == 800 and t["budget_us"] == 20_000.0, t
+    assert t["slow_periods"] >= 5 and t["max_us"] >= 25_000.0, t
     first = re.findall(r"slow external controller: the command stamped (\d+) ns came \S+ ms "
-                       r"after its period started \(more than 10 ms\) from external controller "
+                       r"after its period started \(more than 20 ms\) from external controller "
                        r"node /external_pi \(participant [0-9a-f]{24}\)", bench.text)
     assert len(first) == 1 and int(first[0]) <= 105 * T, bench.text[-3000:]
-    assert re.search(rf"slow external controller: {int(t['slow_periods'])} of 800 periods took "
-                     r"more than 10 ms \(median", bench.text), bench.text[-3000:]
+    assert re.search(rf"\[WARN\] \[plant\]: external controller: {int(t['slow_periods'])} of "
+                     r"800 periods took more than 20 ms \(median", bench.text), bench.text[-3000:]
     run_cli("run", "demo", "--in-process", "--out", tmp_path / "builtin")
     _assert_common_topics_equal(tmp_path / "ext" / "bag", tmp_path / "builtin" / "bag",
                                 _external_topics())

@@ -40,9 +40,10 @@ from .messages import DATA_QOS, stamp
 
 # s (wall) from the plant's period start to an external controller's command, beyond which the
 # period is slow (logged once, counted). The bench's own multi-process graph closes a period in
-# 1-3 ms (BENCHMARKS.md), so a controller slower than 10 ms is what limits the run (a simulated
-# second at 16 kHz then takes more than 160 s), well before the watchdog (command_timeout).
-SLOW_COMMAND_S = 0.010
+# 2.6 ms idle (BENCHMARKS.md); with the example node the plant waited 6.2 ms (median), 16 ms
+# (p99) at load average 9 on 2 cores. Beyond 20 ms (50 periods/s: a simulated second at 16 kHz
+# takes more than 5 min) the node, not the machine, is what limits the run.
+SLOW_COMMAND_S = 0.020
 
 
 def fault_text(fault: tuple, safe_state: str, T_s_ns: int, reason: str = "command missing") -> str:
@@ -266,12 +267,11 @@ class PlantNode(BenchNode):
             stats = compute_time_stats(self.command_ns, SLOW_COMMAND_S)
             values.update({f"external/{k}": v for k, v in stats.items()})
             values["external/slow_periods"] = self.slow_commands
-            if self.slow_commands:
-                self.get_logger().warning(
-                    f"slow external controller: {self.slow_commands} of {stats['n']} periods "
-                    f"took more than {SLOW_COMMAND_S * 1e3:g} ms (median "
-                    f"{stats['median_us'] / 1e3:.3g} ms, p99 {stats['p99_us'] / 1e3:.3g} ms, "
-                    f"max {stats['max_us'] / 1e3:.3g} ms)")
+            log = self.get_logger().warning if self.slow_commands else self.get_logger().info
+            log(f"external controller: {self.slow_commands} of {stats['n']} periods took more "
+                f"than {SLOW_COMMAND_S * 1e3:g} ms (median {stats['median_us'] / 1e3:.3g} ms, "
+                f"p99 {stats['p99_us'] / 1e3:.3g} ms, max {stats['max_us'] / 1e3:.3g} ms from "
+                f"the period's start to its command)")
         if self.stage.fault is not None:
             kind, t_f, value, threshold = self.stage.fault
             values.update({"fault_kind": kind, "fault_t_ns": t_f, "fault_value": repr(value),
