@@ -39,22 +39,40 @@ NODE_LIST = "ros2 node list"
 DESCRIBE = "ros2 param describe /plant command_timeout"
 SET = "ros2 param set /plant command_timeout 2.0"
 NAMESPACED = "ros2 launch drive_ros bench.launch.py namespace:=drive0 bag_dir:=bag"
+PACED = "ros2 launch drive_ros bench.launch.py until_stopped:=true real_time_factor:=0.01"
 RUN_PLANT = ("ros2 run drive_ros plant --ros-args --params-file "
-             "install/drive_ros/share/drive_ros/config/bench.params.yaml")
+             "install/drive_ros/share/drive_ros/config/bench.params.yaml  # and current_sensor, "
+             "controller, recorder: every role, each in a shell")
 COMMANDS = [LAUNCH_SPEED, SHOW_ARGS, UNTIL_STOPPED, PUB, ECHO, NODE_LIST, DESCRIBE, SET,
-            NAMESPACED, RUN_PLANT]
+            NAMESPACED, PACED, RUN_PLANT]
+ECHO_ALL = ("ros2 topic echo --qos-reliability reliable --qos-history keep_all /i_s_dq "
+            "geometry_msgs/msg/Vector3Stamped")
+PLAY = "drive-ros play out/demo/bag --topics /i_s_dq --wait-for-subscribers 1"
 
 
 def _readme_block(marker: str) -> list[str]:
     text = (REPO / "README.md").read_text()
     block = re.search(re.escape(f"<!-- {marker} -->") + r"\s*```sh\n(.*?)```", text, re.S)
     assert block, f"README has no {marker} block"
-    return [line for line in block.group(1).splitlines() if line.strip()]
+    return [line.strip() for line in block.group(1).splitlines() if line.strip()]
 
 
 def test_the_readme_lists_exactly_the_commands_tested_here():
     assert _readme_block("ros2-setup") == SETUP
     assert _readme_block("ros2-commands") == COMMANDS
+    assert _readme_block("play-echo") == [ECHO_ALL, PLAY]
+
+
+def test_every_ros2_line_of_the_readme_is_one_tested_as_printed():
+    """Each line of a README shell block that types a `ros2` command is one that a test runs
+    exactly as printed (here, or test_external_controller's launch line)."""
+    from test_external_controller import LAUNCH as EXTERNAL_LAUNCH
+
+    tested = {*COMMANDS, ECHO_ALL, EXTERNAL_LAUNCH}
+    text = (REPO / "README.md").read_text()
+    lines = [line.strip() for block in re.findall(r"```sh\n(.*?)```", text, re.S)
+             for line in block.splitlines() if line.strip().startswith("ros2 ")]
+    assert lines and set(lines) <= tested, set(lines) - tested
 
 
 @pytest.fixture(scope="session")
@@ -297,6 +315,57 @@ def test_echo_node_list_and_parameters_of_a_running_bench(shell, tmp_path):
         code = bench.stop()
     assert code == 0, bench.text[-3000:]
     assert "drive_ros_bag" in os.listdir(tmp_path)
+
+
+def test_the_echo_line_gets_every_message_that_play_sends(shell, tmp_path):
+    """The README's two lines: the echo (reliable, keep-all, with the type) started first, then
+    `drive-ros play ... --wait-for-subscribers 1`: the echo prints all 800 messages of the
+    demo's i_s_dq, in order. Then the same play with the echo's default QoS (sensor_data:
+    best effort, keep last 5): how many of the 800 that one printed is measured (`pytest -s`)."""
+    run_cli("run", "demo", "--in-process", "--out", tmp_path / "out" / "demo")
+    want = [t for topic, _, t, *_ in read_raw(tmp_path / "out" / "demo" / "bag")
+            if topic == "/i_s_dq"]
+    got = {}
+    for name, echo_line in (("reliable, keep all", ECHO_ALL),
+                            ("default QoS", ECHO_ALL.replace(
+                                "--qos-reliability reliable --qos-history keep_all ", ""))):
+        echo = Background(shell.popen(echo_line, cwd=tmp_path))
+        try:
+            play = shell.run(PLAY, cwd=tmp_path)
+            assert play.returncode == 0, play.stdout[-3000:]
+            deadline = time.monotonic() + (60 if name == "reliable, keep all" else 3)
+            while len(_stamps(echo.text)) < len(want) and time.monotonic() < deadline:
+                time.sleep(0.1)
+        finally:
+            echo.stop()
+        got[name] = _stamps(echo.text)
+    assert got["reliable, keep all"] == want and len(want) == 800
+    print(f"ros2 topic echo with its default QoS: {len(got['default QoS'])} of {len(want)}")
+
+
+def _stamps(echo_text: str) -> list[int]:
+    """The header stamps (ns) of the messages a `ros2 topic echo` printed, in order."""
+    return [int(s) * 10**9 + int(ns) for s, ns in
+            re.findall(r"stamp:\n\s+sec: (\d+)\n\s+nanosec: (\d+)\n", echo_text)]
+
+
+def test_the_paced_launch_line_holds_the_drive_to_its_real_time_factor(shell, tmp_path):
+    """`ros2 launch ... until_stopped:=true real_time_factor:=0.01` as printed: the plant has the
+    parameter, and after a few seconds and Ctrl-C the bag holds at most 0.01 times the wall time
+    the launch ran, in simulated time (unpaced, the graph runs at 0.02-0.05)."""
+    t0 = time.monotonic()
+    bench = Background(shell.popen(PACED, cwd=tmp_path))
+    try:
+        bench.wait_for("graph armed")
+        assert "Double value is: 0.01" in _param(shell, "ros2 param get /plant real_time_factor")
+        time.sleep(2.0)  # the bound below holds for any duration
+    finally:
+        code = bench.stop()
+    wall = time.monotonic() - t0
+    assert code == 0, bench.text[-3000:]
+    sig = read_signals(tmp_path / "drive_ros_bag")
+    simulated = len(sig["i_s_abc"]["t"]) * 62.5e-6
+    assert 0 < simulated <= 0.01 * wall, (simulated, wall)
 
 
 def test_two_namespaced_drives_in_one_domain_do_not_see_each_other(shell, tmp_path):
