@@ -608,17 +608,49 @@ def machine() -> dict:
             "platform": platform.platform()}
 
 
-def run_once(mode: str, scenario: Path, duration: float | None, work: Path) -> dict:
+def run_once(mode: str, scenario: Path, duration: float | None, work: Path,
+             real_time_factor: float = 0.0) -> dict:
     out = work / f"{mode}-{len(list(work.iterdir()))}"
     cmd = [sys.executable, "-m", "drive_ros.cli", "run", str(scenario), "--out", str(out),
-           *(["--set", f"duration={duration}"] if duration else []), *MODES[mode]]
+           *(["--set", f"duration={duration}"] if duration else []), *MODES[mode],
+           "--real-time-factor", repr(real_time_factor)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=3600)
     if proc.returncode != 0:
         raise RuntimeError(f"{mode} run failed:\n{proc.stderr[-2000:]}")
     s = json.loads((out / "summary.json").read_text())
     return {"loop_periods_per_second": s["loop_periods_per_second"],
             "wall_time_s": s["wall_time_s"],
-            "controller_median_us": s["controller_compute_time"].get("median_us")}
+            "controller_median_us": s["controller_compute_time"].get("median_us"),
+            "achieved_real_time_factor": s["pacing"]["achieved_real_time_factor"]}
+
+
+SUSTAINED = 0.98  # a factor R is sustained when the run reaches at least this share of it
+CANDIDATES = (1.0, 0.9, 0.8, 0.7, 0.5)  # R tried, as shares of the unpaced run's factor
+
+
+def pacing_bench(repeat: int, scenario: Path, duration: float, work: Path) -> dict:
+    """The largest real-time factor each mode sustains: the unpaced runs' factor (median of
+    ``repeat``), then R = that times each of ``CANDIDATES`` (3 significant digits), largest
+    first, ``repeat`` paced runs each, until the median reached is ``SUSTAINED`` of R."""
+    out = {}
+    for mode in MODES:
+        free = [run_once(mode, scenario, duration, work)["achieved_real_time_factor"]
+                for _ in range(repeat)]
+        tried = {}
+        for share in CANDIDATES:
+            r = float(f"{statistics.median(free) * share:.3g}")
+            got = [run_once(mode, scenario, duration, work, r)["achieved_real_time_factor"]
+                   for _ in range(repeat)]
+            tried[repr(r)] = got
+            if statistics.median(got) >= SUSTAINED * r:
+                break
+        sustained = [float(r) for r, got in tried.items()
+                     if statistics.median(got) >= SUSTAINED * float(r)]
+        out[mode] = {"unpaced": free, "paced": tried,
+                     "largest_sustained": max(sustained, default=None)}
+        print(f"{mode:15s} unpaced {statistics.median(free):.4g}; largest sustained R "
+              f"{out[mode]['largest_sustained']} (tried {tried})", file=sys.stderr)
+    return out
 
 
 def main(argv=None) -> None:
@@ -651,6 +683,9 @@ def main(argv=None) -> None:
                     help="simulated s per sweep point (default 0.05)")
     ap.add_argument("--mechanisms", action="store_true",
                     help="also: cost per period of the bench-mechanism options (MECHANISM_CASES)")
+    ap.add_argument("--real-time", action="store_true",
+                    help="also: the largest --real-time-factor each mode sustains "
+                         "(pacing_bench, --duration s per run)")
     ap.add_argument("--bare-chain", default=None, help=argparse.SUPPRESS)  # ROLE,ROLE,...
     a = ap.parse_args(argv)
     if a.bare_chain is not None:  # one process of the bare chain (run_bare_chain starts it)
@@ -659,6 +694,7 @@ def main(argv=None) -> None:
             print(json.dumps(out))
         return
     results, controllers, plants, bag, rss, sweeps, mechanisms = {}, {}, {}, {}, {}, {}, {}
+    pacing = {}
     load = {"start": os.getloadavg()}
     with tempfile.TemporaryDirectory() as tmp:
         if a.controllers:
@@ -670,6 +706,8 @@ def main(argv=None) -> None:
             mechanisms = mechanism_bench(a.repeat)
         if a.sweeps:
             sweeps = sweep_bench(a.repeat, a.sweep_duration, (1, 2), Path(tmp))
+        if a.real_time:
+            pacing = pacing_bench(a.repeat, Path(a.scenario), a.duration, Path(tmp))
         if not a.skip_bag:
             bag = bag_bench(a.repeat, a.bag_duration, Path(a.scenario), a.baseline, Path(tmp))
             rss = rss_bench(a.repeat, Path(a.scenario), a.baseline, Path(tmp))
@@ -716,7 +754,7 @@ def main(argv=None) -> None:
               "cli_in_process_peak_rss": rss,
               "controller_periods_per_run": a.periods if a.controllers or a.plants else None,
               "baseline": str(a.baseline) if a.baseline else None, "sweeps": sweeps,
-              "mechanisms_in_process": mechanisms}
+              "mechanisms_in_process": mechanisms, "real_time_factor_sustained": pacing}
     Path(a.out).mkdir(parents=True, exist_ok=True)
     (Path(a.out) / "benchmark.json").write_text(json.dumps(report, indent=2))
     print(json.dumps(report, indent=2))

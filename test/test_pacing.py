@@ -22,6 +22,7 @@ from drive_ros.launcher import DomainLease
 
 from conftest import REPO, run_cli
 from test_faults import Run
+from test_param_guard import PARAM_CLIENT
 
 
 def test_the_factor_is_checked_against_the_period():
@@ -143,35 +144,12 @@ def test_the_plant_refuses_a_bad_factor_at_start_with_exit_2(tmp_path):
     assert "Traceback" not in proc.stderr
 
 
-SETTER = textwrap.dedent("""
-    import json, sys, rclpy
-    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-    from rcl_interfaces.srv import SetParameters
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from rosgraph_msgs.msg import Clock
-    from std_msgs.msg import Float64
-    rclpy.init()
-    node = rclpy.create_node("pace_setter")
-
-    def set_param(value):
-        cli = node.create_client(SetParameters, "/plant/set_parameters")
-        assert cli.wait_for_service(timeout_sec=120)
-        p = Parameter(name="real_time_factor", value=ParameterValue(
-            type=ParameterType.PARAMETER_DOUBLE, double_value=value))
-        future = cli.call_async(SetParameters.Request(parameters=[p]))
-        rclpy.spin_until_future_complete(node, future, timeout_sec=120)
-        r = future.result().results[0]
-        return {"value": value, "ok": r.successful, "reason": r.reason}
-
+SETTER = PARAM_CLIENT + textwrap.dedent("""
     # the run waits for a torque_ref publisher (--wait-for-publishers 1): not armed yet
-    before = [set_param(1e-6), set_param(0.002)]
-    ref = node.create_publisher(Float64, "/torque_ref", 10)  # now the run arms and starts
-    clock = []
-    node.create_subscription(Clock, "/clock", clock.append,
-                             QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
-    while not clock:
-        rclpy.spin_once(node, timeout_sec=0.1)
-    print(json.dumps({"before": before, "armed": set_param(0.0)}), flush=True)
+    before = [set_param("/plant", "real_time_factor", v) for v in (1e-6, 0.002)]
+    ref = arm()
+    armed = set_param("/plant", "real_time_factor", 0.0)
+    print(json.dumps({"before": before, "armed": armed}), flush=True)
     sys.stdin.read()
 """)
 

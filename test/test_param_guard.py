@@ -19,7 +19,11 @@ from drive_ros.launcher import DomainLease
 from conftest import run_cli
 from test_faults import Run, _rosbags_count
 
-ATTACKER = textwrap.dedent("""
+# A node that calls the bench nodes' parameter services: set_param(target, name, float value)
+# -> {target, name, value, ok, reason}; arm() creates the torque_ref publisher that a run with
+# --wait-for-publishers 1 waits for, and returns once the run's first /clock arrives. The script
+# then goes on with what the test appends.
+PARAM_CLIENT = textwrap.dedent("""
     import json, sys, rclpy
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
@@ -40,15 +44,20 @@ ATTACKER = textwrap.dedent("""
         return {"target": target, "name": name, "value": value, "ok": result.successful,
                 "reason": result.reason}
 
+    def arm():
+        ref = node.create_publisher(Float64, "/torque_ref", 10)  # now the run arms and starts
+        clock = []
+        node.create_subscription(Clock, "/clock", clock.append,
+                                 QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+        while not clock:
+            rclpy.spin_once(node, timeout_sec=0.1)
+        return ref
+""")
+ATTACKER = PARAM_CLIENT + textwrap.dedent("""
     # the run waits for a torque_ref publisher (--wait-for-publishers 1): not armed yet
     before = [set_param("/plant", "command_timeout", 2.0),     # within bounds: accepted
               set_param("/plant", "command_timeout", 3600.0)]  # beyond them: refused
-    ref = node.create_publisher(Float64, "/torque_ref", 10)   # now the run arms and starts
-    clock = []
-    node.create_subscription(Clock, "/clock", clock.append,
-                             QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
-    while not clock:
-        rclpy.spin_once(node, timeout_sec=0.1)
+    ref = arm()
     armed = [set_param(t, "command_timeout", v) for t in
              ("/plant", "/current_sensor", "/controller", "/recorder") for v in (3600.0, 2.0)]
     armed.append(set_param("/recorder", "end_timeout", 3600.0))
