@@ -34,7 +34,7 @@ SHOW_ARGS = "ros2 launch drive_ros bench.launch.py --show-args"
 UNTIL_STOPPED = "ros2 launch drive_ros bench.launch.py until_stopped:=true"
 PUB = 'ros2 topic pub --once --keep-alive 3 /torque_ref std_msgs/msg/Float64 "{data: 5.0}"'
 PUB_BARE = PUB.replace(" --keep-alive 3", "")  # stays 0.1 s after publishing (the default)
-ECHO = "ros2 topic echo --once /rotor_state"
+ECHO = "ros2 topic echo --once /rotor_state sensor_msgs/msg/JointState"
 NODE_LIST = "ros2 node list"
 DESCRIBE = "ros2 param describe /plant command_timeout"
 SET = "ros2 param set /plant command_timeout 2.0"
@@ -297,7 +297,7 @@ def test_echo_node_list_and_parameters_of_a_running_bench(shell, tmp_path):
                    and "/rotor_state" in shell.run("ros2 topic list").stdout.split()):
             assert time.monotonic() < deadline, shell.run(NODE_LIST).stdout
             time.sleep(0.5)
-        echo = shell.run(ECHO)  # finds the type of the topic through that daemon
+        echo = shell.run(ECHO)  # with its type: it need not wait for discovery of the topic
         assert echo.returncode == 0 and "name:" in echo.stdout and "- rotor" in echo.stdout
         assert "frame_id: ''" in echo.stdout  # a joint state; vectors carry their frame
         described = _param(shell, DESCRIBE)
