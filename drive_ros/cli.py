@@ -274,7 +274,7 @@ def cmd_run(a) -> int:
     from drive_ros.core.control.contract import ControllerError
 
     from drive_ros.bag.recording import bag_compression
-    from drive_ros.core.pacing import check_real_time_factor
+    from drive_ros.core.pacing import Pacer, check_real_time_factor
 
     try:
         launcher.timeouts()
@@ -380,7 +380,8 @@ def cmd_run(a) -> int:
         return code or 1
     summary = make_summary(sc, out / "bag", mode, wall, loop_s, compute, nodes, code,
                            run_faults=run_faults, ended_by=ended_by, overrides=a.set or [],
-                           pacing=bench.pacer.summary() if a.in_process and bench else None)
+                           pacing=(bench.pacer.summary() if bench else Pacer(pace).summary())
+                           if a.in_process else None)
     try:
         (out / "summary.json").write_text(json.dumps(summary, indent=2))
     except OSError as exc:
