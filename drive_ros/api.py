@@ -24,6 +24,7 @@ from drive_ros import paths, plot, service
 from drive_ros.bag.reader import BagReader, read_signals
 from drive_ros.core import scenario as scenario_mod
 from drive_ros.core.control.contract import plugins_only
+from drive_ros.core.pacing import check_real_time_factor
 
 __all__ = ["run", "load_bag", "Result", "MODES"]
 
@@ -108,7 +109,8 @@ def _scenario(scenario, overrides: list[str], seed: int | None) -> dict:
 
 
 def run(scenario, overrides: Mapping | Iterable[str] | None = None, seed: int | None = None,
-        mode: str = "in-process", out=None, overwrite: bool = False) -> Result:
+        mode: str = "in-process", out=None, overwrite: bool = False,
+        real_time_factor: float | None = None) -> Result:
     """Run a scenario and return its :class:`Result`.
 
     Parameters
@@ -127,11 +129,16 @@ def run(scenario, overrides: Mapping | Iterable[str] | None = None, seed: int | 
     out : str or Path, optional
         Run directory (must not exist or be empty, unless ``overwrite``; never one a live
         ``drive-ros`` command holds); default a temporary directory, removed with the Result.
+    real_time_factor : float, optional
+        Simulated time advances at most this many times wall time (1: real time); None or 0
+        (default): as fast as possible. summary["pacing"] has the factor reached.
 
     Raises
     ------
     ScenarioError
         Bad scenario or override (names the field); nothing is written.
+    ValueError
+        A bad ``mode`` or ``real_time_factor``; nothing is written.
     ControllerError
         The controller failed (a plug-in: names the class and the period); its ``bag``
         attribute is the closed bag of the run up to then.
@@ -141,6 +148,7 @@ def run(scenario, overrides: Mapping | Iterable[str] | None = None, seed: int | 
         raise ValueError(f"mode must be one of {MODES} or 'graph', got {mode!r}")
     given = _overrides(overrides)
     sc = _scenario(scenario, given, seed)
+    pace = check_real_time_factor(real_time_factor, sc["T_s"])
     tmp = None
     if out is None:
         tmp = tempfile.TemporaryDirectory(prefix=f"drive_ros_{sc['name']}_")
@@ -154,7 +162,7 @@ def run(scenario, overrides: Mapping | Iterable[str] | None = None, seed: int | 
             raise FileExistsError(f"{out} is in use by a live drive-ros process ({holder})")
         shutil.rmtree(out)
     out.mkdir(parents=True, exist_ok=True)
-    res = service.run(sc, mode, out, overrides=given, collect=True)
+    res = service.run(sc, mode, out, overrides=given, collect=True, real_time_factor=pace)
     if res.controller_error is not None:  # the bag is closed; it lives as long as the exception
         exc = res.controller_error
         exc.bag, exc._tmp = res.bag, tmp

@@ -255,12 +255,14 @@ def cmd_run(a) -> int:
     from drive_ros import launcher, service
     from drive_ros.bag.recording import bag_compression
     from drive_ros.core.bench import n_periods
+    from drive_ros.core.pacing import check_real_time_factor
 
     try:
         launcher.timeouts()
         bag_compression()
+        pace = check_real_time_factor(a.real_time_factor, sc["T_s"])
     except ValueError as exc:
-        _fail(str(exc))
+        _fail(str(exc).replace("real_time_factor", "--real-time-factor"))
     lease = None
     if not a.in_process and a.domain_id is None:
         _env_domain_id()
@@ -295,6 +297,7 @@ def cmd_run(a) -> int:
         "namespace": a.namespace, "network": a.network, "lease": lease}
     try:
         res = service.run(sc, mode, out, overrides=a.set or [], progress=progress,
+                          real_time_factor=pace,
                           handle_signals=True, before=announce, **graph)
     except OSError as exc:
         if not announced:  # scenario.yaml could not be written: nothing ran
@@ -841,6 +844,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="start when N publishers of the reference the graph reads (torque_ref, "
                         "or speed_ref in speed control) have matched, e.g. a `ros2 topic pub` "
                         "started first")
+    r.add_argument("--real-time-factor", type=float, default=0.0, metavar="R",
+                   help="simulated time advances at most R times wall time (1: real time); "
+                        "default 0: as fast as possible")
     r.add_argument("--until-stopped", action="store_true",
                    help="run until Ctrl-C/SIGTERM (duration: null); send references with "
                         "`ros2 topic pub` meanwhile")

@@ -24,6 +24,7 @@ from drive_ros.bag.reader import read_signals
 from drive_ros.core import scenario as scenario_mod
 from drive_ros.core.bench import compute_time_stats
 from drive_ros.core.control.contract import ControllerError
+from drive_ros.core.pacing import Pacer
 from drive_ros.core.stepper import SignalCollector
 from drive_ros.core.stepper import run as run_stepper
 from drive_ros.core.summary import (STREAM_FILE, figure_summaries, load_stream_summary,
@@ -79,7 +80,7 @@ def write_scenario(out: Path, sc: dict) -> Path:
 
 def run(sc: dict, mode: str = "in-process", out: Path | None = None, overrides=(),
         collect: bool = False, progress=None, handle_signals: bool = False,
-        before=None, **graph) -> RunResult:
+        before=None, real_time_factor: float | None = None, **graph) -> RunResult:
     """Run the validated scenario ``sc`` and write its run directory ``out``.
 
     Parameters
@@ -102,6 +103,9 @@ def run(sc: dict, mode: str = "in-process", out: Path | None = None, overrides=(
         the summary says ``ended_by: signal ...``, exit 128 + n).
     before : callable, optional
         Called once ``scenario.yaml`` is written, before the run starts.
+    real_time_factor : float, optional
+        Simulated time advances at most this many times wall time
+        (``drive_ros.core.pacing.check_real_time_factor`` checked); None or 0: as fast as possible.
 
     Raises
     ------
@@ -121,16 +125,18 @@ def run(sc: dict, mode: str = "in-process", out: Path | None = None, overrides=(
         before()
     t0 = time.monotonic()
     if mode != "in-process":
-        return _graph(sc, mode, out, scenario_file, t0, list(overrides), graph)
+        return _graph(sc, mode, out, scenario_file, t0, list(overrides),
+                      dict(graph, real_time_factor=real_time_factor))
     collector = SignalCollector(sc) if collect or out is None else None
     stopped = _interrupt_between_writes() if handle_signals else {}
     bench, failed, nodes = None, None, {}
     try:
         if out is None:
-            bench = run_stepper(sc, sink=collector, progress=progress)
+            bench = run_stepper(sc, sink=collector, progress=progress,
+                                real_time_factor=real_time_factor)
         else:
             bench = launcher.run_in_process(sc, out / "bag", progress=progress,
-                                            sink=collector)
+                                            sink=collector, real_time_factor=real_time_factor)
     except KeyboardInterrupt:  # Ctrl-C or SIGTERM: the bag was closed on the way out
         if not handle_signals:
             raise
@@ -153,7 +159,9 @@ def run(sc: dict, mode: str = "in-process", out: Path | None = None, overrides=(
         return RunResult(None, code, bag, signals, failed, "the bag was not closed")
     summary, unwritten = conclude(sc, out, bag, mode, time.monotonic() - t0, loop_s, compute,
                                   nodes, code, ended_by=ended_by, overrides=overrides,
-                                  signals=signals if out is None else None)
+                                  signals=signals if out is None else None,
+                                  pacing=(bench.pacer if bench else Pacer(real_time_factor))
+                                  .summary())
     return RunResult(summary, code, bag, signals, failed, summary_error=unwritten)
 
 
@@ -205,8 +213,8 @@ def graph_ended_by(nodes: dict, code: int) -> str:
 
 def conclude(sc: dict, out: Path, bag: Path | None, mode: str, wall: float, loop_s: float,
              compute: dict, nodes: dict, code: int, run_faults=(), ended_by: str | None = None,
-             overrides=(), signals=None, stream: Path | None = None
-             ) -> tuple[dict, OSError | None]:
+             overrides=(), signals=None, stream: Path | None = None,
+             pacing: dict | None = None) -> tuple[dict, OSError | None]:
     """The run's summary (:func:`make_summary`), written to ``out/summary.json`` when there is
     an ``out``: ``(summary, None)``, or ``(summary, the OSError)`` when it could not be written
     (a half-written one is removed). ``ended_by`` defaults to what the graph's end markers say
@@ -218,7 +226,7 @@ def conclude(sc: dict, out: Path, bag: Path | None, mode: str, wall: float, loop
         stream = Path(out) / STREAM_FILE
     summary = make_summary(sc, bag, mode, wall, loop_s, compute, nodes, code,
                            run_faults=list(run_faults), ended_by=ended_by, overrides=overrides,
-                           signals=signals, stream=stream)
+                           signals=signals, stream=stream, pacing=pacing)
     if out is not None:
         path = Path(out) / SUMMARY_FILE
         try:
@@ -256,7 +264,7 @@ def build_summary(sc: dict, signals: dict, mode: str, wall: float, loop_s: float
 def make_summary(sc, bag_dir: Path | None, mode: str, wall: float, loop_s: float,
                  compute: dict, nodes: dict, code: int, run_faults: list | None = None,
                  ended_by: str = "duration", overrides=(), signals=None,
-                 stream: Path | None = None) -> dict:
+                 stream: Path | None = None, pacing: dict | None = None) -> dict:
     """summary.json: wall time includes start-up and discovery; the loop rate excludes them.
 
     The metrics come from ``signals`` (``read_signals`` layout), by default the columns the run
@@ -272,7 +280,11 @@ def make_summary(sc, bag_dir: Path | None, mode: str, wall: float, loop_s: float
     messages from outside the run, dropped, per topic; ``wrong_stamps``: commands of the run's
     controller with another stamp than the plant expected, dropped, per topic; ``references``: the
     external references received, applied, rejected, dropped (``drive_ros.nodes.references``);
-    ``overrides``: the run's ``key=value`` (the plot titles)."""
+    ``overrides``: the run's ``key=value`` (the plot titles). ``pacing``: the real-time factor
+    requested and reached (``drive_ros.core.pacing.Pacer.summary``; by default from the plant's
+    end marker); ``external_controller_time``: with an external controller, the plant's wall
+    time per period from publishing t_k to its command (µs, like ``controller_compute_time``;
+    ``budget_us`` is the slow bound, ``slow_periods`` how many exceeded it)."""
     if signals is None:
         stream = Path(bag_dir).parent / STREAM_FILE if stream is None else Path(stream)
         if stream.is_file():
@@ -316,6 +328,15 @@ def make_summary(sc, bag_dir: Path | None, mode: str, wall: float, loop_s: float
             summary["ended_by"] = "handshake"
     summary["fault"] = fault
     summary["overrides"] = list(overrides)
+    plant = roles.get("plant", {})
+    if pacing is None and "pace/real_time_factor" in plant:
+        pacing = {k: None if plant.get(f"pace/{k}", "None") == "None" else float(plant[f"pace/{k}"])
+                  for k in ("real_time_factor", "achieved_real_time_factor")}
+    summary["pacing"] = pacing
+    external = {k[len("external/"):]: float(v) for k, v in plant.items()
+                if k.startswith("external/")}
+    if external:
+        summary["external_controller_time"] = external
     return summary
 
 
