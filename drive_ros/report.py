@@ -21,13 +21,15 @@ shown, never counted). The check follows from the entry:
 - point: ✔ when ``|ours − seed| <= rel_tol·|seed|`` (seed 0: ``|ours| <= rel_tol``);
 - ``bound: at_least`` / ``at_most``: ✔ when ours is on the stated side of the seed's bound;
 - ``relative_to: OTHER``: the ratio ours/ours(OTHER) against the seed's value/value(OTHER), as a
-  point check (where only a ratio is comparable; the seed's value is the ratio itself where
-  OTHER has no row of the key, "settling time doubled");
+  point check or a bound (where only a ratio is comparable; the seed's value is the ratio itself
+  where OTHER has no row of the key: "settling time doubled", "much stronger overshoot");
 - ``order: GROUP``: one row per group, ✔ when ours ranks the members as the seed's values (or
   ranks, ``ordinal``) do. A group of variants (all its members variants) is shown beside the
   group of their bases.
 - ``over: A, B``: the row is evaluated in this scenario and in A, B (which move a parameter
-  the seed does not give); "ours" is the range, ✔ only when every one passes.
+  the seed does not give); "ours" is the range, ✔ only when every one passes. A ratio row names
+  pairs, ``over: A/A_OTHER, B/B_OTHER``; in an ordering group every member names its own runs,
+  as many as the others, and the k-th runs of all members are ranked together.
 
 A metric that is null (the data did not determine it), missing from the summary or not a number
 is a ✘, and the "ours" column says which.
@@ -173,13 +175,23 @@ def within(ours: float, ref: float, tol: float, bound: str = "point") -> bool:
 def _row(name, reproduces, key: str, entry: dict, check: str) -> dict:
     return {"scenario": name, "reproduces": entry.get("figure") or reproduces, "key": key,
             "quantity": entry_path(key, entry), "class": entry["class"], "check": check,
+            "bound": entry.get("bound", "point"),
             "seed": float(entry["value"]), "rel_tol": float(entry["rel_tol"]),
             "note": entry["note"], "calibrated": entry.get("calibrated", ""),
             "ours": None, "ours_text": None, "deviation_pct": None,
             "model": None, "model_path": entry.get("model"), "model_text": None,
             "model_within": None, "seed_vs_model_pct": None, "within": False, "mark": FAIL,
-            "over": [n.strip() for n in entry.get("over", "").split(",") if n.strip()],
-            "range": None}
+            "over": over_items(entry), "range": None}
+
+
+def over_items(entry: dict) -> list[str]:
+    """The entry's ``over`` items as written (scenario names; ``A/A_OTHER`` pairs of a ratio)."""
+    return [n.strip() for n in entry.get("over", "").split(",") if n.strip()]
+
+
+def over_names(entry: dict) -> list[str]:
+    """Every scenario the entry's ``over`` names."""
+    return [n.strip() for item in over_items(entry) for n in item.split("/")]
 
 
 def compare(name: str, reproduces: str, key: str, entry: dict, summary: dict | None,
@@ -226,50 +238,86 @@ def ratio_other(entry: dict, key: str, other: dict) -> dict:
                                              "path": entry_path(key, entry)}
 
 
+def _ratio(num: dict | None, den: dict | None, path: str, den_path: str,
+           den_name: str) -> tuple[float | None, str | None]:
+    """``(num/den at their paths, None)``, else ``(None, why not)``."""
+    a, why_a = _number(num, path)
+    b, why_b = _number(den, den_path)
+    if a is None or b is None:
+        return None, why_a if a is None else f"{den_name}: {why_b}"
+    if b == 0.0:
+        return None, f"{den_name}: 0, no ratio"
+    return a / b, None
+
+
 def compare_ratio(name: str, reproduces: str, key: str, entry: dict, summary: dict | None,
-                  other: str, other_entry: dict, other_summary: dict | None) -> dict:
+                  other: str, other_entry: dict, other_summary: dict | None,
+                  over: dict | None = None) -> dict:
     """Ours(this)/ours(other) against the seed's value/value of ``other``'s entry of the same key
-    (``relative_to``: e.g. Fig. 4.12 (b)/(a), whose ping amplitude the seed does not give)."""
+    (``relative_to``: e.g. Fig. 4.12 (b)/(a), whose ping amplitude the seed does not give), as a
+    point or a bound. ``over``: ``{"A/A_OTHER": (summary of A, summary of A_OTHER)}`` of the
+    entry's pairs; ✔ only if every ratio passes, ``range`` = (min, max)."""
     row = _row(name, reproduces, key, entry, "ratio")
     row["relative_to"] = other
     row["seed"] = float(entry["value"]) / float(other_entry["value"])
-    a, why_a = _number(summary, row["quantity"])
-    b, why_b = _number(other_summary, entry_path(key, other_entry))
-    if a is None or b is None:
-        row["ours_text"] = why_a if a is None else f"{other}: {why_b}"
+    den_path = entry_path(key, other_entry)
+    ours, why = _ratio(summary, other_summary, row["quantity"], den_path, other)
+    if ours is None:
+        row["ours_text"] = why
         return row
-    if b == 0.0:
-        row["ours_text"] = f"{other}: 0, no ratio"
-        return row
-    row["ours"] = a / b
-    row["deviation_pct"] = (row["ours"] - row["seed"]) / abs(row["seed"]) * 100.0
-    row["within"] = within(row["ours"], row["seed"], row["rel_tol"])
+    values = [ours]
+    for item in row["over"]:
+        num, den = (over or {}).get(item, (None, None))
+        v, why = _ratio(num, den, row["quantity"], den_path, item.split("/")[-1].strip())
+        if v is None:
+            row["ours_text"] = f"{item}: {why}"
+            return row
+        values.append(v)
+    row["ours"] = ours
+    row["deviation_pct"] = (ours - row["seed"]) / abs(row["seed"]) * 100.0
+    row["within"] = all(within(v, row["seed"], row["rel_tol"], row["bound"]) for v in values)
     row["mark"] = PASS if row["within"] else FAIL
+    if row["over"]:
+        row["range"] = (min(values), max(values))
     return row
 
 
-def compare_order(group: str, members: list[tuple[str, str, str, dict, dict | None]]) -> dict:
+def _ranked_as(seed: list[float], ours: list[float]) -> bool:
+    """Ours ranks as the seed's values do (a tie is no ranking)."""
+    def rank(v):
+        return sorted(range(len(v)), key=lambda j: v[j])
+    return rank(seed) == rank(ours) and len(set(ours)) == len(ours)
+
+
+def compare_order(group: str, members: list[tuple[str, str, str, dict, dict | None]],
+                  over: list[tuple[list[str], list[dict | None]]] = ()) -> dict:
     """One row for an ordering group: ✔ if ours ranks the members as the seed's values do.
 
     ``members``: ``(scenario, reproduces, key, entry, summary)``; the seed's ``value`` is its
-    number, or only its rank (``ordinal``)."""
+    number, or only its rank (``ordinal``). ``over``: per moved assumption, the members' runs
+    ``(names, summaries)`` in the order of ``members``; ✔ only if every ranking agrees
+    (``over_ours``: their values)."""
     _, _, key, entry, _ = members[0]
     row = _row([m[0] for m in members], [m[1] for m in members], key, entry, "order")
     row["group"] = group
     row["note"] = "; ".join(dict.fromkeys(m[3]["note"] for m in members if m[3]["note"]))
     row["seed"] = [float(m[3]["value"]) for m in members]
     row["ordinal"] = [bool(m[3]["ordinal"]) for m in members]
-    ours = []
-    for m in members:
-        v, why = _number(m[4], entry_path(m[2], m[3]))
-        if v is None:
-            row["ours_text"] = f"{m[0]}: {why}"
-            return row
-        ours.append(v)
-    row["ours"] = ours
-    seed_rank = sorted(range(len(members)), key=lambda j: row["seed"][j])
-    our_rank = sorted(range(len(members)), key=lambda j: ours[j])
-    row["within"] = seed_rank == our_rank and len(set(ours)) == len(ours)
+    row["over"] = [", ".join(names) for names, _ in over]
+    row["over_scenarios"] = [list(names) for names, _ in over]
+    runs = [([m[0] for m in members], [m[4] for m in members]), *over]
+    values = []
+    for names, summaries in runs:
+        vs = []
+        for n, m, s in zip(names, members, summaries):
+            v, why = _number(s, entry_path(m[2], m[3]))
+            if v is None:
+                row["ours_text"] = f"{n}: {why}"
+                return row
+            vs.append(v)
+        values.append(vs)
+    row["ours"], row["over_ours"] = values[0], values[1:]
+    row["within"] = all(_ranked_as(row["seed"], vs) for vs in values)
     row["mark"] = PASS if row["within"] else FAIL
     return row
 
@@ -302,11 +350,14 @@ def check_seed_values(scenarios: list[dict]) -> None:
                               "only it)")
         if e["model"] is not None and cls not in ("misprint", "prediction"):
             bad("model", "only for class misprint or prediction")
-        for other in (n.strip() for n in e["over"].split(",") if n.strip()):
-            if other not in by_name or other == sc["name"]:
-                bad("over", f"no other scenario named {other!r}")
-            if e["order"] is not None or e["relative_to"] is not None:
-                bad("over", "a range goes with a single value or bound, no order or ratio")
+        for item in over_items(e):
+            names = [n.strip() for n in item.split("/")]
+            if len(names) != (2 if e["relative_to"] is not None else 1):
+                bad("over", f"{item!r}: a ratio row names pairs A/A_OTHER, any other row "
+                            "scenario names")
+            for other in names:
+                if other not in by_name or other in (sc["name"], e["relative_to"]):
+                    bad("over", f"no other scenario named {other!r}")
         if e["ordinal"] and e["order"] is None:
             bad("ordinal", "a rank needs an order group")
         if sc["variant_of"] and e["relative_to"] is not None:
@@ -322,8 +373,8 @@ def check_seed_values(scenarios: list[dict]) -> None:
             oe = ratio_other(e, key, other)
             if oe["order"] is not None or oe["relative_to"] is not None:
                 bad("relative_to", f"{e['relative_to']} needs a plain seed_values.{key}")
-            if bound != "point" or e["order"] is not None or oe["value"] == 0.0:
-                bad("relative_to", "a ratio needs point values, no order, a non-zero other value")
+            if e["order"] is not None or oe["value"] == 0.0:
+                bad("relative_to", "a ratio needs no order and a non-zero other value")
         if e["order"] is not None:
             if bound != "point":
                 bad("order", "an ordering compares point values")
@@ -338,6 +389,8 @@ def check_seed_values(scenarios: list[dict]) -> None:
             raise scenario_mod.ScenarioError(where, "the seed's values (ranks) must differ")
         if len({bool(m[0]["variant_of"]) for m in members}) != 1:
             raise scenario_mod.ScenarioError(where, "members are all variants or none")
+        if len({len(over_items(m[2])) for m in members}) != 1:
+            raise scenario_mod.ScenarioError(where, "members name as many over runs each")
 
 
 def comparisons(scenarios: list[dict], results: dict[str, dict]) -> list[dict]:
@@ -358,13 +411,17 @@ def comparisons(scenarios: list[dict], results: dict[str, dict]) -> list[dict]:
             members = sorted(((s["name"], s["reproduces"], k, e, summary(s["name"]))
                               for s, k, e in _entries(scenarios) if e["order"] == entry["order"]),
                              key=lambda m: m[3]["value"])
-            row = compare_order(entry["order"], members)
+            over = [(names, [summary(n) for n in names])
+                    for names in zip(*(over_items(m[3]) for m in members))]
+            row = compare_order(entry["order"], members, over)
         elif entry["relative_to"] is not None:
             other = by_name[entry["relative_to"]]
+            over = {item: tuple(summary(n.strip()) for n in item.split("/"))
+                    for item in over_items(entry)}
             row = compare_ratio(name, sc["reproduces"], key, entry, summary(name), other["name"],
-                                ratio_other(entry, key, other), summary(other["name"]))
+                                ratio_other(entry, key, other), summary(other["name"]), over)
         else:
-            over = {n.strip(): summary(n.strip()) for n in entry["over"].split(",") if n.strip()}
+            over = {n: summary(n) for n in over_items(entry)}
             row = compare(name, sc["reproduces"], key, entry, summary(name), over)
         row["variant_of"] = sc["variant_of"]
         rows.append(row)
@@ -492,12 +549,11 @@ def _ours(r: dict) -> str:
 
 def _seed(r: dict) -> str:
     """The seed's side as the report prints it: a value, a bound, a ratio or an ordering."""
-    if r["check"] == "at_least":
-        return f"≥ {fmt(r['seed'])}"
-    if r["check"] == "at_most":
-        return f"≤ {fmt(r['seed'])}"
+    side = {"at_least": "≥ ", "at_most": "≤ "}.get(r["bound"], "")
     if r["check"] == "ratio":
-        return f"{fmt(r['seed'])} (ratio to {r['relative_to']})"
+        return f"{side}{fmt(r['seed'])} (ratio to {r['relative_to']})"
+    if side:
+        return f"{side}{fmt(r['seed'])}"
     if r["check"] == "order":
         return " < ".join(f"{n} (rank {j + 1})" if o else f"{n} {fmt(v)}"
                           for j, (n, v, o) in enumerate(zip(r["scenario"], r["seed"],
@@ -508,12 +564,15 @@ def _seed(r: dict) -> str:
 def _ours_side(r: dict) -> str:
     if r["check"] != "order" or r["ours_text"] is not None:
         return _ours(r)
-    pairs = sorted(zip(r["ours"], r["scenario"]))
-    return " < ".join(f"{n} {fmt(v)}" for v, n in pairs)
+
+    def ranking(values, names):
+        return " < ".join(f"{n} {fmt(v)}" for v, n in sorted(zip(values, names)))
+    return "; ".join([ranking(r["ours"], r["scenario"])] + [
+        f"over {ranking(vs, names)}" for vs, names in zip(r["over_ours"], r["over_scenarios"])])
 
 
 def _tol(r: dict) -> str:
-    if r["check"] in ("at_least", "at_most"):
+    if r["bound"] != "point":
         return "bound"
     if r["check"] == "order":
         return "ranking"
@@ -568,7 +627,7 @@ def _table(rows: list[dict], cls: str) -> list[str]:
                   "mark | note |", "|---|---|---|---|---|---|---|---|---|"]
     for r in rs:
         head = f"| {_names(r)} | {_cell(_figures(r))} | `{r['quantity']}` | {_cell(_seed(r))} | "
-        dev = "–" if r["check"] in ("at_least", "at_most") else _signed_pct(r["deviation_pct"])
+        dev = "–" if r["bound"] != "point" else _signed_pct(r["deviation_pct"])
         if cls == "misprint":
             model = "ours is its equation" if r["model_path"] is None else (
                 fmt(r["model"]) if r["model_text"] is None else r["model_text"])
@@ -797,7 +856,7 @@ def _references(raw: dict) -> tuple[set[str], set[str]]:
             if isinstance(e.get("order"), str):
                 groups.add(e["order"])
             if isinstance(e.get("over"), str):
-                names |= {n.strip() for n in e["over"].split(",") if n.strip()}
+                names |= set(over_names(e))
     return names, groups
 
 

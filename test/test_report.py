@@ -16,11 +16,13 @@ from conftest import SCENARIOS, run_cli
 
 # a seed number its own equations do not give (PI overshoot 40.4 % vs 31 %) and its variants
 # (carrier PWM, dead time, measurement filter), an agreement (+70 % vs 69 %), the pings (a
-# calibrated, b a ratio to a) and their variants with the filter (b's ratio to the filtered a)
+# calibrated, b a ratio to a, over the ping amplitude) and their variants with the filter
+# (b's ratio to the filtered a)
 SUBSET = "fig2_8a_pi_nominal,fig4_6b_ff_L_1_7_fast_est,fig4_12?_*"
 NAMES = ["fig2_8a_pi_nominal", "fig2_8a_pi_nominal_carrier_pwm", "fig2_8a_pi_nominal_dead_time",
          "fig2_8a_pi_nominal_meas_filter", "fig4_6b_ff_L_1_7_fast_est", "fig4_12a_conv_ping",
-         "fig4_12a_conv_ping_meas_filter", "fig4_12b_mixed_ping",
+         "fig4_12a_conv_ping_0_25A", "fig4_12a_conv_ping_1_0A", "fig4_12a_conv_ping_meas_filter",
+         "fig4_12b_mixed_ping", "fig4_12b_mixed_ping_0_25A", "fig4_12b_mixed_ping_1_0A",
          "fig4_12b_mixed_ping_meas_filter"]  # natural order of the names
 
 

@@ -26,7 +26,7 @@ def _report(rows: list[dict]) -> dict:
 
 def _row(cls: str, ours: float, within: bool) -> dict:
     return {"scenario": "s", "reproduces": "Fig. 1", "key": "k", "quantity": "step.overshoot",
-            "class": cls, "check": "point", "seed": 1.0, "rel_tol": 0.1, "ours": ours,
+            "class": cls, "check": "point", "bound": "point", "seed": 1.0, "rel_tol": 0.1, "ours": ours,
             "ours_text": None, "within": within, "mark": "✔" if within else "✘",
             "variant_of": "", "model": None, "model_within": None, "range": None, "over": []}
 

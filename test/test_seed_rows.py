@@ -79,15 +79,27 @@ def _ratio_rows():
 
 @pytest.mark.parametrize("sc, key, e", list(_ratio_rows()))
 def test_a_ratio_just_outside_its_tolerance_fails(sc, key, e):
+    """A ratio (a point or a bound) just outside fails, in the base pair or in any pair of the
+    assumption's range (``over``)."""
     other = BY_NAME[e["relative_to"]]
     oe = report.ratio_other(e, key, other)
-    path = report.entry_path(key, e)
+    path, den = report.entry_path(key, e), report.entry_path(key, oe)
     seed_ratio = e["value"] / oe["value"]
-    for ours, mark in ((seed_ratio, "✔"), (_outside(seed_ratio, e["rel_tol"], "point"), "✘")):
-        row = report.compare_ratio(sc["name"], "", key, e, _summary_with(path, ours * 3.0),
-                                   other["name"], oe, _summary_with(report.entry_path(key, oe),
-                                                                    3.0))
+    outside = _outside(seed_ratio, e["rel_tol"], e["bound"])
+
+    def pair(ratio):
+        return _summary_with(path, ratio * 3.0), _summary_with(den, 3.0)
+    inside = {item: pair(seed_ratio) for item in report.over_items(e)}
+    for ours, mark in ((seed_ratio, "✔"), (outside, "✘")):
+        num, den_summary = pair(ours)
+        row = report.compare_ratio(sc["name"], "", key, e, num, other["name"], oe, den_summary,
+                                   inside)
         assert row["mark"] == mark
+    num, den_summary = pair(seed_ratio)
+    for item in inside:
+        row = report.compare_ratio(sc["name"], "", key, e, num, other["name"], oe, den_summary,
+                                   {**inside, item: pair(outside)})
+        assert row["mark"] == "✘" and row["range"] == pytest.approx(sorted((seed_ratio, outside)))
 
 
 def _groups():
@@ -100,15 +112,25 @@ def _groups():
 
 @pytest.mark.parametrize("group", sorted(_groups()))
 def test_an_ordering_fails_for_every_other_ranking(group):
+    """Every other ranking fails, in the base runs or in any run of the assumption's range."""
     members = _groups()[group]
     ranked = sorted(members, key=lambda m: m[3]["value"])
-    for perm in itertools.permutations(range(len(ranked))):
-        rows = [(*m, _summary_with(report.entry_path(m[2], m[3]), float(perm[j])))
+
+    def runs(perm):
+        return [_summary_with(report.entry_path(m[2], m[3]), float(perm[j]))
                 for j, m in enumerate(ranked)]
-        row = report.compare_order(group, rows)
-        assert row["mark"] == ("✔" if list(perm) == sorted(perm) else "✘"), perm
+    right = list(range(len(ranked)))
+    over = [(names, runs(right)) for names in zip(*(report.over_items(m[3]) for m in ranked))]
+    for perm in itertools.permutations(right):
+        row = report.compare_order(group, [(*m, s) for m, s in zip(ranked, runs(perm))], over)
+        assert row["mark"] == ("✔" if list(perm) == right else "✘"), perm
+        for k, (names, _) in enumerate(over):   # the base right, one run of the range not
+            moved = [*over[:k], (names, runs(perm)), *over[k + 1:]]
+            row = report.compare_order(group, [(*m, s) for m, s in zip(ranked, runs(right))],
+                                       moved)
+            assert row["mark"] == ("✔" if list(perm) == right else "✘"), (names, perm)
     tie = [(*m, _summary_with(report.entry_path(m[2], m[3]), 1.0)) for m in ranked]
-    assert report.compare_order(group, tie)["mark"] == "✘"     # a tie is no ordering
+    assert report.compare_order(group, tie, over)["mark"] == "✘"     # a tie is no ordering
 
 
 def test_tolerances_follow_the_figures_question():
@@ -186,6 +208,9 @@ def _with_seed_values(values: dict, name="x") -> dict:
     ({"value": 1, "class": "identity", "model": "step.overshoot"}, "model"),
     ({"value": 1, "class": "prediction", "over": "nobody"}, "over"),
     ({"value": 1, "class": "prediction", "over": "x"}, "over"),
+    ({"value": 1, "class": "prediction", "over": "fig2_8a_pi_nominal/x"}, "over"),
+    ({"value": 1, "class": "prediction", "relative_to": "fig2_8a_pi_nominal",
+      "over": "fig2_8a_pi_nominal"}, "over"),
     ({"value": 1, "class": "misprint", "bound": "at_most"}, "class"),
     ({"value": 1, "class": "prediction", "relative_to": "nobody"}, "relative_to"),
     ({"value": 1, "class": "prediction", "ordinal": True}, "ordinal"),
@@ -200,6 +225,16 @@ def test_inconsistent_rows_are_rejected_naming_the_field(entry, field):
 def test_an_entry_without_a_class_is_rejected():
     with pytest.raises(scenario.ScenarioError, match="class: is required"):
         _with_seed_values({"step.overshoot": {"value": 1}})
+
+
+def test_the_members_of_an_ordering_move_an_assumption_together():
+    a = _with_seed_values({"step.overshoot": {"value": 1, "class": "prediction", "order": "g",
+                                              "over": "z"}})
+    b = _with_seed_values({"step.overshoot": {"value": 2, "class": "prediction", "order": "g"}},
+                          "y")
+    z = _with_seed_values({}, "z")
+    with pytest.raises(scenario.ScenarioError, match="as many over runs"):
+        report.check_seed_values([a, b, z])
 
 
 def test_an_ordering_needs_distinct_seed_values():
@@ -246,21 +281,21 @@ def test_every_disagreement_of_the_readme_has_a_row(name, key):
 
 
 def test_a_selection_gets_the_scenarios_its_rows_need():
-    names = [f.stem for f in report.select(SCENARIOS, "fig4_12b")]
-    assert names == ["fig4_12a_conv_ping", "fig4_12a_conv_ping_meas_filter",
-                     "fig4_12b_mixed_ping", "fig4_12b_mixed_ping_meas_filter"]
-    names = [f.stem for f in report.select(SCENARIOS, "fig4_12b_mixed_ping_meas_filter")]
-    assert names == ["fig4_12a_conv_ping", "fig4_12a_conv_ping_meas_filter",
-                     "fig4_12b_mixed_ping", "fig4_12b_mixed_ping_meas_filter"]
+    ping = ["fig4_12a_conv_ping", "fig4_12a_conv_ping_0_25A", "fig4_12a_conv_ping_1_0A",
+            "fig4_12a_conv_ping_meas_filter", "fig4_12b_mixed_ping", "fig4_12b_mixed_ping_0_25A",
+            "fig4_12b_mixed_ping_1_0A", "fig4_12b_mixed_ping_meas_filter"]
+    assert [f.stem for f in report.select(SCENARIOS, "fig4_12b")] == ping
+    assert [f.stem for f in report.select(SCENARIOS, "fig4_12b_mixed_ping_meas_filter")] == ping
     trio = {"fig6_9a_flywheel_dynamic", "fig6_9b_flywheel_steady_state", "fig6_9c_flywheel_rated"}
-    assert {f.stem for f in report.select(SCENARIOS, "fig6_9a_*dynamic")} == trio
+    friction = {f"{n}_friction_{b}" for n in trio for b in ("0_0031", "0_0043")}
+    assert {f.stem for f in report.select(SCENARIOS, "fig6_9a_*dynamic")} == trio | friction
     # a variant brings its base and its own ordering group (the variants of the other members)
     names = {f.stem for f in report.select(SCENARIOS, "fig6_9a_flywheel_dynamic_iron_loss")}
-    assert names == trio | {f"{n}_iron_loss" for n in trio}
+    assert names == trio | friction | {f"{n}_iron_loss" for n in trio}
     assert [f.stem for f in report.select(SCENARIOS, "fig4_4_conv_2000rpm_harmonics_dead_time")] \
         == ["fig4_4_conv_2000rpm_harmonics", "fig4_4_conv_2000rpm_harmonics_dead_time"]
     assert [f.stem for f in report.select(SCENARIOS, "fig2_8b")] == [
-        "fig2_8b_pi_L_double", "fig2_8b_pi_L_double_meas_filter"]
+        "fig2_8a_pi_nominal", "fig2_8b_pi_L_double", "fig2_8b_pi_L_double_meas_filter"]
     # a row's over range: the scenarios that move the assumed parameter come along
     assert [f.stem for f in report.select(SCENARIOS, "figE_2_*_q1_0")] == [
         "figE_2_fcs_runup_24A_q1_0", "figE_2_fcs_runup_24A_q1_0_knee_0_30",

@@ -12,4 +12,5 @@ references:
   i_q: [[0.0, 0.0], [0.002, 2.0]]
 metrics: {signal: i_q, analysis: true}
 seed_values:
+  overshoot_relative_to_2_8a: {value: 1.5, path: step.overshoot, class: bound, bound: at_least, relative_to: fig2_8a_pi_nominal, figure: "Fig. 2.8 (b) vs (a): much stronger overshoot", note: "bound on a ratio: the seed says only \"much stronger overshoot\" than (a), read as at least 1.5 times (a)'s overshoot (both ours, so the ratio does not carry (a)'s 40.4 % vs 31 %)"}
   analysis.pi_stability_limit: {value: 2.7, class: misprint, model: analysis.pi_stability_limit_2_37, note: "seed: stability limit at Δ = 1.7, i.e. L̂ = 2.7 L; its printed (2.37) gives 3.50 (exactly 7/2 for R = 0), the derived loop with the exact plant 3.52 (the bench agrees, test_seed_pi)"}

@@ -16,4 +16,4 @@ references:
   i_q: [[0.0, 0.0], [0.002, 1.0]]
 metrics: {signal: i_q, ping: true, window: 0.001}
 seed_values:
-  ping.u_q_reaction_fraction: {value: 0.15, class: prediction, relative_to: fig4_12a_conv_ping, note: "seed: about 15 % vs 40 % of the available voltage, ratio 0.375, independent of the ping amplitude; the first reaction of the loop scales as (q + α)/(1 + α) = 0.6"}
+  ping.u_q_reaction_fraction: {value: 0.15, class: prediction, relative_to: fig4_12a_conv_ping, over: "fig4_12b_mixed_ping_0_25A/fig4_12a_conv_ping_0_25A, fig4_12b_mixed_ping_1_0A/fig4_12a_conv_ping_1_0A", note: "prediction over the assumed ping amplitude (the seed gives none; the base assumes ±0.5 A on phases b/c, the rows over ±0.25 and ±1 A): seed about 15 % vs 40 % of the available voltage, ratio 0.375; the first reaction of the loop scales as (q + α)/(1 + α) = 0.6"}
