@@ -124,22 +124,29 @@ def test_graph_run_records_the_energy_account(tmp_path):
 
 
 def test_fig6_9_flywheel_cycle_positions_and_balances_its_energy():
-    """41.6 revolutions in 2.5 s (the scenarios' d = 0.3; at d = 0.6 the acceleration needs
-    11.9 N·m, at the 12 N·m limit, and the speed loop, which has no position feedback, ends
-    0.07 revolutions short; with i_sq limited to ±7 A as on the seed's bench, the dynamic plan's
-    low flux limits the acceleration torque and the move ends 0.06 revolutions short, within
-    0.08): the move ends at the target at rest; the shaft
-    energy is the bearing friction ∫bω²dt and the energy account balances. (The ranking of the
-    input energies is a row of the reproduction report: on the steady speed loop the seed's
-    "dynamic <= steady-state < rated" is not reproduced, rated is best, README.)"""
+    """41.6 revolutions in 2.5 s (the scenarios' d = 0.3): the move ends at rest, short of the
+    target by exactly the distance the torque limit cost. With i_sq limited to ±7 A as on the
+    seed's bench the low-flux plans cannot deliver the ramp's torque, τ* runs into the speed PI's
+    12 N·m clamp (250 ms in both runs), whose anti-windup drops the integrator increments there;
+    the speed loop has no position feedback, so that distance, ∫(ω* − ω) dt over the clamped
+    speed periods, is never made up: 0.061 rev (dynamic) and 0.042 rev (steady-state), the
+    0.08 rev tolerance (measured: within 0.0001 rev of the shortfall; i_sq unlimited the clamp
+    is never reached and the move ends at 41.600). The shaft energy is the bearing friction
+    ∫bω²dt and the energy account balances. (The ranking of the input energies is a row of the
+    reproduction report: "dynamic <= steady-state < rated" is not reproduced, README.)"""
     for sub, mode in (("a", "dynamic"), ("b", "steady_state")):
         sc = scenario.load(SCENARIOS / f"fig6_9{sub}_flywheel_{mode}.yaml")
         col = SignalCollector(sc)
         run(sc, sink=col)
         sig = col.signals()
         e = energy_summary(sc, sig)
-        rs = sig["rotor_state"]
-        assert rs["position"][-1] / (2 * math.pi) == pytest.approx(41.6, abs=0.08)
+        rs, ref = sig["rotor_state"], sig["rotor_ref"]   # ref: the speed PI's ω*, τ*
+        clamped = np.abs(ref["effort"]) >= sc["speed_control"]["tau_max"]
+        T_speed = sc["speed_control"]["decimation"] * sc["T_s"]
+        lag = ref["velocity"] - np.interp(ref["t"], rs["t"], rs["velocity"])
+        lost = float(np.sum(lag[clamped])) * T_speed / (2 * math.pi)  # revolutions
+        assert clamped.sum() * T_speed > 0.1 and 0.0 < lost < 0.08
+        assert rs["position"][-1] / (2 * math.pi) == pytest.approx(41.6 - lost, abs=0.002)
         assert abs(rs["velocity"][-1]) < 2.0
         friction = sc["load"]["friction"] * np.trapezoid(rs["velocity"] ** 2, rs["t"] * 1e-9)
         kinetic = 0.5 * sc["load"]["J"] * rs["velocity"][-1] ** 2
