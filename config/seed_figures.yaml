@@ -20,11 +20,12 @@
   flux trajectories of the steady-state, exact and approximate optimum and the error function
   e(μ, t_s), drawn without printed values; test/test_efficiency_figures.py checks our exact BVP
   against the approximation (max flux error, loss excess, README)
-"Fig. 6.9 over d, panels (c), (d)": >-
-  the input energy over the duty cycle d and the cycle's trajectories, drawn without values;
-  the cycle numbers the text prints (280 J at d = 1, 70 J at d = 0.8) do not fit 41.6
-  revolutions in 2.5 s with Θ = 0.044 kg·m² (README), so the seed's d is not recoverable; ours
-  over d: drive-ros sweep fig6_9a_flywheel_dynamic --grid references.positioning.d=0,0.3,0.6
+"Fig. 6.9 (c), (d), and its cycle energies": >-
+  the cycle's trajectories (speed, torque, flux) drawn without values, and the input energy over
+  the duty cycle d drawn as curves; the ranking over d has rows (fig6_9*_d0, d = 0.3, fig6_9*_d0_6),
+  but the cycle numbers the text prints (280 J at d = 1, 70 J at d = 0.8) do not fit 41.6
+  revolutions in 2.5 s with Θ = 0.044 kg·m² (README), so the seed's d is not recoverable and
+  those joules have no row
 "Fig. E.3": >-
   zooms of the current step responses of Figs. E.1/E.2 (currents and voltage commands), drawn
   without values
