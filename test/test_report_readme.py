@@ -1,5 +1,6 @@
-"""The README's seed table is generated from a full report: a fresh full report regenerates it
-and the README must not differ; the generator replaces only its block and rejects bad input."""
+"""The README's seed table and key metrics are generated from a full report: a fresh full report
+regenerates them and the README must not differ; the generator replaces only its blocks and
+rejects bad input."""
 from __future__ import annotations
 
 import json
@@ -15,9 +16,9 @@ from conftest import REPO, run_cli
 README = REPO / "README.md"
 
 
-def _block(text: str) -> str:
-    i, j = text.index(report.README_BEGIN), text.index(report.README_END)
-    return text[i:j + len(report.README_END)]
+def _block(text: str, begin: str = report.README_BEGIN, end: str = report.README_END) -> str:
+    i, j = text.index(begin), text.index(end)
+    return text[i:j + len(end)]
 
 
 def _report(rows: list[dict]) -> dict:
@@ -26,8 +27,8 @@ def _report(rows: list[dict]) -> dict:
 
 def _row(cls: str, ours: float, within: bool) -> dict:
     return {"scenario": "s", "reproduces": "Fig. 1", "key": "k", "quantity": "step.overshoot",
-            "class": cls, "check": "point", "bound": "point", "seed": 1.0, "rel_tol": 0.1, "ours": ours,
-            "ours_text": None, "within": within, "mark": "✔" if within else "✘",
+            "class": cls, "check": "point", "bound": "point", "seed": 1.0, "rel_tol": 0.1,
+            "ours": ours, "ours_text": None, "within": within, "mark": "✔" if within else "✘",
             "variant_of": "", "model": None, "model_within": None, "range": None, "over": []}
 
 
@@ -42,6 +43,18 @@ def test_the_block_is_replaced_and_nothing_else():
     assert report.readme_with(new, block) == new
     with pytest.raises(ValueError, match="no block"):
         report.readme_with("no markers here", block)
+
+
+def test_the_key_metrics_block_is_every_scenario_of_the_report():
+    summary = {"reproduces": "Fig. 1", "seed_reports": "fast", "step": {"error": "no step"},
+               "voltage": {"u_applied_max_V": 138.2}}
+    rep = {"scenarios": [{"name": "s", "summary": summary}, {"name": "t", "summary": None}]}
+    block = report.metrics_block(rep)
+    assert "| s | Fig. 1 | fast | step: no step; \\|u\\| max 138.2 V |" in block
+    assert "| t | – | – | run failed |" in block
+    text = f"a\n{report.METRICS_BEGIN}\nold 0.52 ms\n{report.METRICS_END}\nb\n"
+    new = report.readme_with(text, block, report.METRICS_BEGIN, report.METRICS_END)
+    assert new == f"a\n{block}\nb\n"
 
 
 @pytest.mark.parametrize("content, message", [
@@ -69,3 +82,5 @@ def test_the_readme_table_is_that_of_a_fresh_full_report(tmp_path):
     assert rep["failed"] == []
     assert _block(README.read_text()) == report.readme_block(rep), (
         "README.md's seed table is stale: python -m drive_ros.report DIR/report.json README.md")
+    assert _block(README.read_text(), report.METRICS_BEGIN, report.METRICS_END) == \
+        report.metrics_block(rep), "README.md's key metrics are stale: the same command"

@@ -881,7 +881,8 @@ SEED_VALUE_FIELDS = {
     "figure": F("str", "", doc="the seed's figure/equation of this row if not the scenario's"),
     "over": F("str", "", doc="comma-separated scenarios that move an assumed parameter of this "
                              "one: the row is evaluated in each, shows the range and passes only "
-                             "if every one passes"),
+                             "if every one passes (a ratio row: pairs A/A_OTHER; an ordering: "
+                             "each member its own runs, ranked together)"),
     "note": F("str", "", doc="remark shown in the report"),
 }
 
