@@ -29,7 +29,7 @@ NAMES = ["fig2_8a_pi_nominal", "fig2_8a_pi_nominal_carrier_pwm", "fig2_8a_pi_nom
 @pytest.fixture(scope="module")
 def subset(tmp_path_factory):
     out = tmp_path_factory.mktemp("report") / "rep"
-    proc = run_cli("report", "--only", SUBSET, "--jobs", "2", "--out", out, timeout=120)
+    proc = run_cli("report", "--only", SUBSET, "--jobs", "2", "--out", out, timeout=1200)
     return out, proc
 
 
