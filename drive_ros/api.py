@@ -22,6 +22,7 @@ from pathlib import Path
 
 from drive_ros import paths
 from drive_ros.core import scenario as scenario_mod
+from drive_ros.core.model import Scenario, to_dict
 from drive_ros.core.control.contract import ControllerError, plugins_only
 
 __all__ = ["run", "load_bag", "Result", "MODES"]
@@ -35,9 +36,9 @@ class Result:
 
     Attributes
     ----------
-    scenario : dict or None
-        The validated scenario, every default filled in (None for a bag without
-        ``scenario.yaml`` beside it).
+    scenario : Scenario or None
+        The validated scenario (``drive_ros.core.model``: ``scenario.controller.type``), every
+        default filled in (None for a bag without ``scenario.yaml`` beside it).
     signals : dict
         ``{topic: {"t": int64 ns, field: float64 array}}``: the bag's contents
         (``drive_ros.bag.reader.read_signals``); fields ``x, y, z`` (Vector3Stamped) or
@@ -52,7 +53,7 @@ class Result:
         0, or 1 for a run fault (protection trip, watchdog): then ``summary["fault"]``.
     """
 
-    scenario: dict | None
+    scenario: Scenario | None
     signals: dict
     summary: dict
     out: Path | None
@@ -97,11 +98,11 @@ def _overrides(overrides) -> list[str]:
     return [str(o) for o in overrides]
 
 
-def _scenario(scenario, overrides: list[str], seed: int | None) -> dict:
-    if isinstance(scenario, Mapping):
+def _scenario(scenario, overrides: list[str], seed: int | None) -> Scenario:
+    if isinstance(scenario, (Mapping, Scenario)):
         import copy
 
-        raw = copy.deepcopy(dict(scenario))
+        raw = to_dict(scenario) if isinstance(scenario, Scenario) else copy.deepcopy(dict(scenario))
         for assignment in overrides:
             scenario_mod.apply_override(raw, assignment)
         if seed is not None:
@@ -149,7 +150,7 @@ def run(scenario, overrides: Mapping | Iterable[str] | None = None, seed: int | 
     sc = _scenario(scenario, given, seed)
     tmp = None
     if out is None:
-        tmp = tempfile.TemporaryDirectory(prefix=f"drive_ros_{sc['name']}_")
+        tmp = tempfile.TemporaryDirectory(prefix=f"drive_ros_{sc.name}_")
         out = Path(tmp.name)
     out = Path(out)
     if out.exists() and any(out.iterdir()):
@@ -175,7 +176,7 @@ def run(scenario, overrides: Mapping | Iterable[str] | None = None, seed: int | 
         loop_s = time.monotonic() - t0
         code = 1 if bench.plant.fault is not None else 0
         compute = compute_time_stats(bench.controller.compute_ns,
-                                     sc["T_s"] - sc["sensor"]["conversion_time"])
+                                     sc.T_s - sc.sensor.conversion_time)
     else:
         code = launcher.run_graph(sc, resolved, out, single_process=mode == "single-process",
                                   faults=run_faults)

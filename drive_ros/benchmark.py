@@ -75,9 +75,10 @@ PLANT_CASES = {
 _STEP_TIMES = """
 import json, resource, sys, time
 from drive_ros.core import scenario, stepper
+import yaml
 path, periods, *sets = sys.argv[1:]
-sc = scenario.load(path, sets)
-sc = scenario.load(path, [*sets, f"duration={int(periods) * sc['T_s']!r}"])
+T_s = yaml.safe_load(scenario.dump(scenario.load(path, sets)))["T_s"]  # a dict or a model
+sc = scenario.load(path, [*sets, f"duration={int(periods) * T_s!r}"])
 bench = stepper.Bench(sc)
 ctl, opt, preempted, opt_ns = bench.controller, bench.controller.optimizer, [], []
 plant_ns, plant_preempted = [], []

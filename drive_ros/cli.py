@@ -23,6 +23,7 @@ from pathlib import Path
 
 from drive_ros import paths
 from drive_ros.core import scenario as scenario_mod
+from drive_ros.core.model import HENRY
 
 EXIT_BAD_INPUT = 2
 OUTPUT_MARKER = ".drive-ros-output"  # in every output directory drive-ros made (see --force)
@@ -264,9 +265,9 @@ def cmd_run(a) -> int:
         sc = scenario_mod.load(path, overrides, a.seed)
     except scenario_mod.ScenarioError as exc:
         _scenario_fail(path, exc)
-    if a.in_process and sc["duration"] is None:
+    if a.in_process and sc.duration is None:
         _fail("run: duration null (--until-stopped) needs a ROS graph (not --in-process)")
-    if a.in_process and sc["controller"]["external"]:
+    if a.in_process and sc.controller.external:
         _fail("run: an external controller (--external, controller.external) needs a ROS graph "
               "(not --in-process)")
     from drive_ros import launcher
@@ -290,7 +291,7 @@ def cmd_run(a) -> int:
                 _fail(f"run: {exc}; nothing written")
             except RuntimeError as exc:
                 _fail(f"run: {exc}: every domain is taken by a live run; nothing written")
-    out = Path(a.out) if a.out else Path("out") / sc["name"]  # the name is one path component
+    out = Path(a.out) if a.out else Path("out") / sc.name  # the name is one path component
     _prepare_out(out, a.force)
     resolved = out / "scenario.yaml"
     try:
@@ -303,9 +304,9 @@ def cmd_run(a) -> int:
     mode = "in-process" if a.in_process else "single-process" if a.single_process else \
         "multi-process"
     K = n_periods(sc)
-    length = (f"{K} periods of {sc['T_s'] * 1e6:g} µs ({sc['duration'] * 1e3:g} ms simulated)"
-              if K is not None else f"periods of {sc['T_s'] * 1e6:g} µs until stopped (Ctrl-C)")
-    print(f"drive-ros: {sc['name']}: {length}, {mode} graph -> {out}", file=sys.stderr)
+    length = (f"{K} periods of {sc.T_s * 1e6:g} µs ({sc.duration * 1e3:g} ms simulated)"
+              if K is not None else f"periods of {sc.T_s * 1e6:g} µs until stopped (Ctrl-C)")
+    print(f"drive-ros: {sc.name}: {length}, {mode} graph -> {out}", file=sys.stderr)
     _warn_disk_space(sc, out)
 
     t0 = time.monotonic()
@@ -349,7 +350,7 @@ def cmd_run(a) -> int:
         # a protection trip or a failed controller is a run fault
         code = 128 + signum if signum else 1 if bench is None or bench.plant.fault is not None \
             else 0
-        budget = sc["T_s"] - sc["sensor"]["conversion_time"]
+        budget = sc.T_s - sc.sensor.conversion_time
         compute = compute_time_stats(bench.controller.compute_ns, budget) if bench else {}
         ended_by = f"signal {signal.Signals(signum).name}" if signum else \
             "fault" if code else "duration"
@@ -462,8 +463,8 @@ def _warn_disk_space(sc, out: Path) -> None:
 
     free = shutil.disk_usage(out).free
     K = n_periods(sc)
-    per_s = estimated_bag_bytes(topic_table(sc), round(1.0 / sc["T_s"]))
-    need = per_s * K * sc["T_s"] if K is not None else None
+    per_s = estimated_bag_bytes(topic_table(sc), round(1.0 / sc.T_s))
+    need = per_s * K * sc.T_s if K is not None else None
     if need is not None and need > free:
         print(f"drive-ros: warning: {free / 1e6:.3g} MB free at {out}, the bag needs about "
               f"{need / 1e6:.3g} MB: the run will stop with a full disk", file=sys.stderr)
@@ -529,10 +530,10 @@ def make_summary(sc, bag_dir: Path, mode: str, wall: float, loop_s: float, compu
         t_ns = int(rec["t"][0])
         kind = kinds.get(int(rec["x"][0]), "unknown")
         unit = {"overcurrent": "A", "overvoltage": "V"}.get(kind)
-        fault = {"kind": kind, "t_s": t_ns * 1e-9, "period": t_ns // round(sc["T_s"] * 1e9),
+        fault = {"kind": kind, "t_s": t_ns * 1e-9, "period": t_ns // round(sc.T_s * 1e9),
                  "value": float(rec["y"][0]) if unit else None,
                  "threshold": float(rec["z"][0]) if unit else None, "unit": unit,
-                 "safe_state": sc["protection"]["safe_state"]}
+                 "safe_state": sc.protection.safe_state}
     else:
         failed = [(r, v) for r, v in roles.items() if v.get("ended_by") == "handshake"]
         if failed:
@@ -673,7 +674,7 @@ def cmd_list(_a) -> int:
     bad = 0
     for p in sorted((paths.config_dir() / "scenarios").glob("*.yaml")):
         try:
-            print(f"{p.stem:32s} {scenario_mod.load(p)['reproduces']}")
+            print(f"{p.stem:32s} {scenario_mod.load(p).reproduces}")
         except scenario_mod.ScenarioError as exc:
             bad += 1
             print(f"{p.stem:32s} INVALID: {exc}")
@@ -874,13 +875,13 @@ def cmd_regress(a) -> int:
                 recorded = scenario_mod.load(beside)
             except scenario_mod.ScenarioError:
                 pass  # then only the bag's own facts are checked
-        kind = sc["controller"]["type"]
+        kind = sc.controller.type
         if a.controller and kind != "custom":
             _fail(f"regress: --controller names a plug-in class, but the run's controller is "
                   f"{kind} (controller.type)")
         if kind == "custom" and not a.controller:
             _fail(f"regress: the run's controller is a plug-in "
-                  f"({_text(sc['controller']['custom']['class'])}); a class named by a file "
+                  f"({_text(sc.controller.custom.class_)}); a class named by a file "
                   f"read is never imported: name it with --controller FILE.py:Class or "
                   f"module:Class")
         _bag_or_fail(bag)
@@ -1121,7 +1122,7 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--T-s", dest="T_s", type=_number(float, 1e-6, 1e-2), default=62.5e-6)
     an.add_argument("--R", type=_number(float, 0.0, 1e6), default=0.92,
                     help="plant resistance (Ω), Table B.1")
-    an.add_argument("--L", type=_number(float, scenario_mod.HENRY, 1e6), default=7.2e-3,
+    an.add_argument("--L", type=_number(float, HENRY, 1e6), default=7.2e-3,
                     help="plant inductance (H), q axis")
     an.add_argument("--samples", type=_number(int, 1, 100_000), default=20,
                     help="step response samples to print")

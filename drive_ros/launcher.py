@@ -30,6 +30,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from drive_ros.core.model import Scenario
 from drive_ros import paths
 from drive_ros.core.bench import controller_params, period_ns, voltage_limit
 from drive_ros.core.scenario import quote
@@ -193,20 +194,20 @@ def ros_args(scenario_file: Path, out_dir: Path, wait_for_publishers: int = 0,
 EXAMPLE_CONTROLLER = "examples/external_controller.py"
 
 
-def external_parameters(sc: dict) -> dict:
+def external_parameters(sc: Scenario) -> dict:
     """What an external controller needs to know, as ROS parameters: ``T_s`` (s), the
     controller's machine model (``n_p``, ``R_s`` Ω, ``L_d``/``L_q`` H, ``psi_pm`` Vs, with
     ``controller.params``/``scale``), ``u_max`` (V, the voltage circle the built-in controllers
     keep to), ``angle_advance`` (T_s) and the inverter's ``hold`` frame (``ab``/``dq``)."""
-    c, p = sc["controller"], controller_params(sc)
-    u_max = c["u_max"] if c["u_max"] is not None else voltage_limit(sc).inscribed_radius
-    return {"T_s": float(sc["T_s"]), "n_p": int(p.n_p), "R_s": float(p.R_s),
+    c, p = sc.controller, controller_params(sc)
+    u_max = c.u_max if c.u_max is not None else voltage_limit(sc).inscribed_radius
+    return {"T_s": float(sc.T_s), "n_p": int(p.n_p), "R_s": float(p.R_s),
             "L_d": float(p.L_d), "L_q": float(p.L_q), "psi_pm": float(p.psi_pm),
-            "u_max": float(u_max), "angle_advance": float(c["angle_advance"]),
-            "hold": sc["inverter"]["hold"]}
+            "u_max": float(u_max), "angle_advance": float(c.angle_advance),
+            "hold": sc.inverter.hold}
 
 
-def external_hint(sc: dict, env: dict, network: str = "host",
+def external_hint(sc: Scenario, env: dict, network: str = "host",
                   namespace: str | None = None) -> list[str]:
     """Lines that tell the user which node to start for each external role, and how."""
     if not external_roles(sc):
@@ -227,7 +228,7 @@ def external_hint(sc: dict, env: dict, network: str = "host",
             "your own\")"]
 
 
-def node_commands(sc: dict, scenario_file: Path, out_dir: Path, single_process: bool,
+def node_commands(sc: Scenario, scenario_file: Path, out_dir: Path, single_process: bool,
                   wait_for_publishers: int = 0, namespace: str | None = None):
     """Command lines of the graph's processes (same interpreter as this one); the roles of
     the user's own nodes are not started."""
@@ -238,7 +239,7 @@ def node_commands(sc: dict, scenario_file: Path, out_dir: Path, single_process: 
     return [[sys.executable, "-m", f"drive_ros.nodes.{role}", *args] for role in roles]
 
 
-def run_graph(sc: dict, scenario_file: Path, out_dir: Path, single_process: bool = False,
+def run_graph(sc: Scenario, scenario_file: Path, out_dir: Path, single_process: bool = False,
               domain_id: int | None = None, log=sys.stderr, faults: list | None = None,
               wait_for_publishers: int = 0, namespace: str | None = None,
               network: str = "host", lease: DomainLease | None = None) -> int:
@@ -423,7 +424,7 @@ def _signal_alive(procs, sig) -> None:
             p.send_signal(sig)
 
 
-def run_in_process(sc: dict, bag_dir: Path, progress=None):
+def run_in_process(sc: Scenario, bag_dir: Path, progress=None):
     """Run the in-process stepper and write its records to a bag exactly as the recorder would;
     the columns of summary.json (``drive_ros.core.summary.StreamSummary``) go beside the bag
     (``STREAM_FILE``), as the recorder writes them beside ``nodes.json``.

@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from drive_ros.core.model import Scenario
+
 __all__ = ["figure", "save", "plot_signals", "label", "axis_label", "describe", "step_window"]
 
 RPM = 60.0 / (2.0 * math.pi)
@@ -108,7 +110,7 @@ def describe(overrides) -> list[str]:
 
 # -- windows and decimation ----------------------------------------------------------------------
 
-def step_window(signals: dict, sc: dict | None) -> tuple[float, float]:
+def step_window(signals: dict, sc: Scenario | None) -> tuple[float, float]:
     """(t0, t1) in s around the reference step of ``metrics.signal``: from shortly before the
     step (15 % of the window, at most 20 periods) to three settling times after it (at least 40
     periods), within the record."""
@@ -118,7 +120,7 @@ def step_window(signals: dict, sc: dict | None) -> tuple[float, float]:
     if sc is None:
         return 0.0, t_end
     step = step_summary(sc, signals)
-    T_s = sc["T_s"]
+    T_s = sc.T_s
     if "t_step" not in step:  # no step: the whole record
         return 0.0, t_end
     t_step = step["t_step"]
@@ -161,20 +163,20 @@ def _markers(ax, t, y, color, window, label):
 
 # -- the figure ----------------------------------------------------------------------------------
 
-def _voltage_limit(sc: dict) -> tuple[float, str]:
-    inv = sc["inverter"]
-    if inv["limit"] == "circle":
-        return inv["u_max"], f"voltage limit u_max = {inv['u_max']:g} V"
-    u = inv["u_dc"] / math.sqrt(3.0)
+def _voltage_limit(sc: Scenario) -> tuple[float, str]:
+    inv = sc.inverter
+    if inv.limit == "circle":
+        return inv.u_max, f"voltage limit u_max = {inv.u_max:g} V"
+    u = inv.u_dc / math.sqrt(3.0)
     return u, f"linear limit u_dc/√3 = {u:.4g} V"
 
 
-def _torque_of_current_ref(sc: dict, ref: dict) -> np.ndarray | None:
+def _torque_of_current_ref(sc: Scenario, ref: dict) -> np.ndarray | None:
     """τ (N·m) that the current reference makes in the machine ((2.10), SynRM: its flux model);
     None for the IM."""
     from drive_ros.core.bench import machine_params
 
-    if sc["machine"]["type"] == "im":
+    if sc.machine.type == "im":
         return None
     from dataclasses import replace
 
@@ -205,7 +207,7 @@ def _legend(ax, title=None):
                   title_fontsize=8, frameon=False)
 
 
-def figure(signals: dict, sc: dict | None = None, overrides=(), window=None,
+def figure(signals: dict, sc: Scenario | None = None, overrides=(), window=None,
            title: str | None = None):
     """The run's figure (matplotlib Figure).
 
@@ -235,9 +237,9 @@ def figure(signals: dict, sc: dict | None = None, overrides=(), window=None,
     fig, axes = plt.subplots(n_panels, 1, figsize=(11, 2.9 * n_panels + 0.6), sharex=True,
                              layout="constrained")
     if title is None:
-        name = sc["name"] if sc else "run"
+        name = sc.name if sc else "run"
         title = (f"{name} with {', '.join(changes)}" if changes else
-                 f"{name}: {sc['reproduces']}" if sc and sc["reproduces"] else name)
+                 f"{name}: {sc.reproduces}" if sc and sc.reproduces else name)
     fig.suptitle(textwrap.fill(title, 110), fontsize=11)
     _current_panel(axes[0], signals, window, ", ".join(changes) or None)
     _voltage_panel(axes[1], signals, sc, window)
@@ -304,9 +306,9 @@ def _torque_panel(ax, signals, sc, window):
         s = signals["rotor_state"]
         _line(ax, s["t"], s["effort"], "#2a7d2e", window, label="torque τ_M (air gap)")
     ref = signals.get("rotor_ref")
-    speed_mode = sc["speed_control"]["enabled"] if sc else (
+    speed_mode = sc.speed_control.enabled if sc else (
         ref is not None and np.any(ref["velocity"] != 0))
-    i_q_mode = sc is not None and sc["references"]["i_q"] is not None and not speed_mode
+    i_q_mode = sc is not None and sc.references.i_q is not None and not speed_mode
     if i_q_mode and "i_s_dq_ref" in signals:
         tau = _torque_of_current_ref(sc, signals["i_s_dq_ref"])
         if tau is not None:
@@ -382,7 +384,7 @@ def _umask() -> int:
     return mask
 
 
-def plot_signals(signals: dict, out: Path, title: str | None = None, sc: dict | None = None,
+def plot_signals(signals: dict, out: Path, title: str | None = None, sc: Scenario | None = None,
                  overrides=(), window=None) -> Path:
     """Write the figure of a run (:func:`figure`) to the PNG ``out``."""
     return save(figure(signals, sc, overrides, window, title or None), out)

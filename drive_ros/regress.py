@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 
+from drive_ros.core.model import Scenario
 from drive_ros.bag.reader import read_signals
 from drive_ros.core.bench import ControllerStage
 
@@ -21,25 +22,25 @@ COMPARED = ("u_s_dq_cmd", "u_s_ab_cmd", "i_s_dq_ref", "i_s_dq_meas")
 MATCHED = ("machine.type", "T_s", "controller.type", "speed_control.enabled")
 
 
-def _get(sc: dict, key: str):
+def _get(sc: Scenario, key: str):
     for part in key.split("."):
-        sc = sc[part]
+        sc = getattr(sc, part)
     return sc
 
 
-def mismatch(sc: dict, sig: dict, recorded: dict | None = None) -> list[str]:
+def mismatch(sc: Scenario, sig: dict, recorded: dict | None = None) -> list[str]:
     """What keeps ``sc`` from describing the run of the bag (``read_signals`` layout): its T_s
     against the bag's measurement stamps, the machine (the induction machine records its rotor
     flux), and with the run's own scenario ``recorded`` the fields :data:`MATCHED`. Empty if
     they match."""
     out = []
     t = sig["i_s_abc_meas"]["t"]
-    T_ns = int(round(sc["T_s"] * 1e9))
+    T_ns = int(round(sc.T_s * 1e9))
     if len(t) > 1 and int(t[1] - t[0]) != T_ns:
         out.append(f"T_s: the bag's periods are {int(t[1] - t[0]) / 1e3:g} µs, the scenario's "
                    f"{T_ns / 1e3:g} µs")
-    if recorded is None and ("psi_r_ab" in sig) != (sc["machine"]["type"] == "im"):
-        out.append(f"machine.type: {sc['machine']['type']}, but the bag "
+    if recorded is None and ("psi_r_ab" in sig) != (sc.machine.type == "im"):
+        out.append(f"machine.type: {sc.machine.type}, but the bag "
                    f"{'has' if 'psi_r_ab' in sig else 'has no'} induction-machine rotor flux")
     for key in MATCHED if recorded is not None else ():
         if _get(sc, key) != _get(recorded, key):
@@ -47,7 +48,7 @@ def mismatch(sc: dict, sig: dict, recorded: dict | None = None) -> list[str]:
     return out
 
 
-def regress(sc: dict, bag_dir, recorded: dict | None = None) -> dict:
+def regress(sc: Scenario, bag_dir, recorded: dict | None = None) -> dict:
     """Run the scenario's controller against the bag; per-topic max error and first divergence.
     ValueError if the bag is no bench bag or ``sc`` does not describe its run (:func:`mismatch`,
     ``recorded``: the run's own scenario, if known)."""

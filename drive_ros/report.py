@@ -46,6 +46,7 @@ from pathlib import Path
 
 import yaml
 
+from drive_ros.core.model import Scenario
 from drive_ros import paths
 from drive_ros.core import scenario as scenario_mod
 from drive_ros.core.bench import compute_time_stats, n_periods
@@ -55,7 +56,7 @@ PASS, FAIL = "✔", "✘"
 
 # -- the summary (summary.json layout) -------------------------------------------------------------
 
-def build_summary(sc: dict, signals: dict, mode: str, wall: float, loop_s: float, compute: dict,
+def build_summary(sc: Scenario, signals: dict, mode: str, wall: float, loop_s: float, compute: dict,
                   nodes: dict, code: int, bag) -> dict:
     """summary.json of a run from its signals (``read_signals`` layout, or a SignalCollector's).
 
@@ -64,12 +65,12 @@ def build_summary(sc: dict, signals: dict, mode: str, wall: float, loop_s: float
     from drive_ros.core.summary import figure_summaries, step_summary, voltage_summary
 
     periods = len(signals.get("i_s_abc", {}).get("t", ()))
-    sim = periods * sc["T_s"]
+    sim = periods * sc.T_s
     faults = {r: v.get("fault") for r, v in nodes.get("roles", {}).items() if v.get("fault")}
     return {
-        "scenario": sc["name"], "reproduces": sc["reproduces"], "seed_reports": sc["seed_reports"],
-        "seed": sc["seed"], "mode": mode, "exit_code": code, "faults": faults,
-        "periods": periods, "T_s": sc["T_s"], "simulated_time_s": sim,
+        "scenario": sc.name, "reproduces": sc.reproduces, "seed_reports": sc.seed_reports,
+        "seed": sc.seed, "mode": mode, "exit_code": code, "faults": faults,
+        "periods": periods, "T_s": sc.T_s, "simulated_time_s": sim,
         "wall_time_s": wall, "real_time_factor": sim / wall if wall > 0 else None,
         "loop_periods_per_second": periods / loop_s if loop_s > 0 else None,
         "controller_compute_time": compute,
@@ -80,7 +81,7 @@ def build_summary(sc: dict, signals: dict, mode: str, wall: float, loop_s: float
     }
 
 
-def run_scenario(sc: dict):
+def run_scenario(sc: Scenario):
     """Run a validated scenario in the stepper: ``(summary, signals)`` (no bag is written)."""
     from drive_ros.core.stepper import SignalCollector, run
 
@@ -89,7 +90,7 @@ def run_scenario(sc: dict):
     bench = run(sc, sink=collect)
     loop_s = time.monotonic() - t0
     compute = compute_time_stats(bench.controller.compute_ns,
-                                 sc["T_s"] - sc["sensor"]["conversion_time"])
+                                 sc.T_s - sc.sensor.conversion_time)
     signals = collect.signals()
     summary = build_summary(sc, signals, "in-process", time.monotonic() - t0, loop_s, compute,
                             {}, 0, None)
@@ -106,14 +107,14 @@ def _worker(task: tuple[str, dict]) -> dict:
         from drive_ros.plot import plot_signals
 
         summary, signals = run_scenario(sc)
-        png = f"{sc['name']}.png"
+        png = f"{sc.name}.png"
         with tempfile.TemporaryDirectory(prefix="drive-ros-report-") as tmp:
-            plot_signals(signals, Path(tmp) / png, title=f"{sc['name']}: {sc['reproduces']}")
+            plot_signals(signals, Path(tmp) / png, title=f"{sc.name}: {sc.reproduces}")
             image = (Path(tmp) / png).read_bytes()
-        return {"name": sc["name"], "path": path, "figure": png, "png": image,
+        return {"name": sc.name, "path": path, "figure": png, "png": image,
                 "summary": summary, "error": None, "seconds": time.monotonic() - t0}
     except Exception:  # a failing scenario is reported, the others still run
-        return {"name": sc["name"], "path": path, "figure": None, "summary": None,
+        return {"name": sc.name, "path": path, "figure": None, "summary": None,
                 "error": traceback.format_exc(), "seconds": time.monotonic() - t0}
 
 
@@ -222,8 +223,8 @@ def compare(name: str, reproduces: str, key: str, entry: dict, summary: dict | N
 def ratio_other(entry: dict, key: str, other: dict) -> dict:
     """The entry of ``key`` in the scenario ``other`` a ratio row divides by; where ``other``
     has no such row, the seed's value is the ratio itself (other's value 1, same path)."""
-    return other["seed_values"].get(key) or {"value": 1.0, "order": None, "relative_to": None,
-                                             "path": entry_path(key, entry)}
+    return other.seed_values.get(key) or {"value": 1.0, "order": None, "relative_to": None,
+                                           "path": entry_path(key, entry)}
 
 
 def compare_ratio(name: str, reproduces: str, key: str, entry: dict, summary: dict | None,
@@ -276,17 +277,17 @@ def compare_order(group: str, members: list[tuple[str, str, str, dict, dict | No
 
 def _entries(scenarios: list[dict]):
     for sc in scenarios:
-        for key, entry in sc["seed_values"].items():
+        for key, entry in sc.seed_values.items():
             yield sc, key, entry
 
 
 def check_seed_values(scenarios: list[dict]) -> None:
     """What the schema cannot check alone: each class has what it needs, references name
     scenarios of the selection and groups hold two members or more (ScenarioError otherwise)."""
-    by_name = {sc["name"]: sc for sc in scenarios}
+    by_name = {sc.name: sc for sc in scenarios}
     groups: dict[str, list] = {}
     for sc, key, e in _entries(scenarios):
-        where = f"scenario {sc['name']}: seed_values.{key}"
+        where = f"scenario {sc.name}: seed_values.{key}"
 
         def bad(field, text):
             raise scenario_mod.ScenarioError(f"{where}.{field}", text)
@@ -303,16 +304,17 @@ def check_seed_values(scenarios: list[dict]) -> None:
         if e["model"] is not None and cls not in ("misprint", "prediction"):
             bad("model", "only for class misprint or prediction")
         for other in (n.strip() for n in e["over"].split(",") if n.strip()):
-            if other not in by_name or other == sc["name"]:
+            if other not in by_name or other == sc.name:
                 bad("over", f"no other scenario named {other!r}")
             if e["order"] is not None or e["relative_to"] is not None:
                 bad("over", "a range goes with a single value or bound, no order or ratio")
         if e["ordinal"] and e["order"] is None:
             bad("ordinal", "a rank needs an order group")
-        if sc["variant_of"] and e["relative_to"] is not None:
-            base = by_name.get(sc["variant_of"], {}).get("seed_values", {}).get(key) or {}
-            other = by_name.get(e["relative_to"], {})
-            if base.get("relative_to") is None or other.get("variant_of") != base["relative_to"]:
+        if sc.variant_of and e["relative_to"] is not None:
+            base = by_name[sc.variant_of].seed_values.get(key) if sc.variant_of in by_name else None
+            other = by_name.get(e["relative_to"])
+            if (base or {}).get("relative_to") is None or (
+                    other is None or other.variant_of != base["relative_to"]):
                 bad("relative_to", "a variant's ratio is to a variant of the scenario its "
                                    "base's ratio is to")
         if e["relative_to"] is not None:
@@ -331,42 +333,42 @@ def check_seed_values(scenarios: list[dict]) -> None:
     for group, members in groups.items():
         where = f"seed_values order group {group!r}"
         if len(members) < 2:
-            raise scenario_mod.ScenarioError(where, f"has only {members[0][0]['name']}")
+            raise scenario_mod.ScenarioError(where, f"has only {members[0][0].name}")
         if len({m[2]["class"] for m in members}) != 1 or len({m[1] for m in members}) != 1:
             raise scenario_mod.ScenarioError(where, "members need the same key and class")
         if len({m[2]["value"] for m in members}) != len(members):
             raise scenario_mod.ScenarioError(where, "the seed's values (ranks) must differ")
-        if len({bool(m[0]["variant_of"]) for m in members}) != 1:
+        if len({bool(m[0].variant_of) for m in members}) != 1:
             raise scenario_mod.ScenarioError(where, "members are all variants or none")
 
 
 def comparisons(scenarios: list[dict], results: dict[str, dict]) -> list[dict]:
     """Every ``seed_values`` row of every scenario, in scenario order (an ordering group at its
     first member; its members in the order of the seed's values)."""
-    by_name = {sc["name"]: sc for sc in scenarios}
+    by_name = {sc.name: sc for sc in scenarios}
 
     def summary(name):
         return results.get(name, {}).get("summary")
 
     rows, done = [], set()
     for sc, key, entry in _entries(scenarios):
-        name = sc["name"]
+        name = sc.name
         if entry["order"] is not None:
             if entry["order"] in done:
                 continue
             done.add(entry["order"])
-            members = sorted(((s["name"], s["reproduces"], k, e, summary(s["name"]))
+            members = sorted(((s.name, s.reproduces, k, e, summary(s.name))
                               for s, k, e in _entries(scenarios) if e["order"] == entry["order"]),
                              key=lambda m: m[3]["value"])
             row = compare_order(entry["order"], members)
         elif entry["relative_to"] is not None:
             other = by_name[entry["relative_to"]]
-            row = compare_ratio(name, sc["reproduces"], key, entry, summary(name), other["name"],
-                                ratio_other(entry, key, other), summary(other["name"]))
+            row = compare_ratio(name, sc.reproduces, key, entry, summary(name), other.name,
+                                ratio_other(entry, key, other), summary(other.name))
         else:
             over = {n.strip(): summary(n.strip()) for n in entry["over"].split(",") if n.strip()}
-            row = compare(name, sc["reproduces"], key, entry, summary(name), over)
-        row["variant_of"] = sc["variant_of"]
+            row = compare(name, sc.reproduces, key, entry, summary(name), over)
+        row["variant_of"] = sc.variant_of
         rows.append(row)
     return rows
 
@@ -590,12 +592,12 @@ def _table(rows: list[dict], cls: str) -> list[str]:
 
 def _variant_table(scenarios: list[dict], rows: list[dict]) -> list[str]:
     """Each variant's rows next to the same rows of its base scenario."""
-    variants = [sc for sc in scenarios if sc["variant_of"]]
+    variants = [sc for sc in scenarios if sc.variant_of]
     if not variants:
         return []
     base_rows = {(r["scenario"] if isinstance(r["scenario"], str) else tuple(sorted(r["scenario"])),
                   r["key"]): r for r in rows}
-    by_name = {sc["name"]: sc for sc in scenarios}
+    by_name = {sc.name: sc for sc in scenarios}
     lines = ["### With and without bench mechanisms", "",
              "Variants switch on one mechanism the seed's bench had and the emulation leaves out "
              "by default, or leave out one calibration (the variant's description names it, "
@@ -604,19 +606,19 @@ def _variant_table(scenarios: list[dict], rows: list[dict]) -> list[str]:
              "ours, variant | mark | mechanism |", "|---|---|---|---|---|---|---|---|---|"]
     for sc in variants:
         for r in rows:
-            if r["variant_of"] != sc["variant_of"] or r["scenario"] != sc["name"]:
+            if r["variant_of"] != sc.variant_of or r["scenario"] != sc.name:
                 continue
-            b = base_rows.get((sc["variant_of"], r["key"]))
-            lines.append(f"| {sc['variant_of']} | {sc['name']} | `{r['quantity']}` | "
+            b = base_rows.get((sc.variant_of, r["key"]))
+            lines.append(f"| {sc.variant_of} | {sc.name} | `{r['quantity']}` | "
                          f"{_cell(_seed(r))} | {_cell(_ours(b)) if b else 'no such row'} | "
                          f"{b['mark'] if b else '–'} | {_cell(_ours(r))} | {r['mark']} | "
-                         f"{_cell(sc['description'].split(' Base: ')[0])} |")
+                         f"{_cell(sc.description.split(' Base: ')[0])} |")
     for r in rows:  # variant ordering groups beside their bases' group
         if not r["variant_of"] or isinstance(r["scenario"], str):
             continue
-        bases = [by_name[n]["variant_of"] if n in by_name else n for n in r["scenario"]]
+        bases = [by_name[n].variant_of if n in by_name else n for n in r["scenario"]]
         b = base_rows.get((tuple(sorted(bases)), r["key"]))
-        mech = by_name[r["scenario"][0]]["description"].split(" Base: ")[0]
+        mech = by_name[r["scenario"][0]].description.split(" Base: ")[0]
         lines.append(f"| {', '.join(bases)} | {', '.join(r['scenario'])} | `{r['quantity']}` | "
                      f"{_cell(_seed(r))} | {_cell(_ours_side(b)) if b else 'no such row'} | "
                      f"{b['mark'] if b else '–'} | {_cell(_ours_side(r))} | {r['mark']} | "
@@ -644,10 +646,10 @@ def no_number_lines(scenarios: list[dict]) -> list[str]:
     """The scenarios that have no row: why (``no_seed_number``), or that nobody said why."""
     lines = []
     for sc in scenarios:
-        if sc["seed_values"] or sc["variant_of"]:
+        if sc.seed_values or sc.variant_of:
             continue
-        why = sc["no_seed_number"] or "**no row, and no reason given**"
-        lines.append(f"- {sc['name']} ({_cell(sc['reproduces'])}): {_cell(why)}")
+        why = sc.no_seed_number or "**no row, and no reason given**"
+        lines.append(f"- {sc.name} ({_cell(sc.reproduces)}): {_cell(why)}")
     if not lines:
         return []
     return ["### Figures without a seed number", "",
@@ -695,9 +697,9 @@ def markdown(scenarios: list[dict], results: dict[str, dict], rows: list[dict],
         "| scenario | reproduces | seed reports | our key metrics |", "|---|---|---|---|",
     ]
     for sc in scenarios:
-        res = results.get(sc["name"], {})
-        lines.append(f"| [{sc['name']}](#{sc['name']}) | {_cell(sc['reproduces'])} | "
-                     f"{_cell(sc['seed_reports'])} | {_cell(key_metrics(res.get('summary')))} |")
+        res = results.get(sc.name, {})
+        lines.append(f"| [{sc.name}](#{sc.name}) | {_cell(sc.reproduces)} | "
+                     f"{_cell(sc.seed_reports)} | {_cell(key_metrics(res.get('summary')))} |")
     lines += ["", "## Seed values side by side", "",
               "Each scenario's `seed_values`, by class. Deviation = (ours − seed) / |seed|.", ""]
     for cls in CLASSES:
@@ -707,14 +709,14 @@ def markdown(scenarios: list[dict], results: dict[str, dict], rows: list[dict],
     lines += no_scenario_lines(seed_figures())
     lines += ["## Figures", ""]
     for sc in scenarios:
-        res = results.get(sc["name"], {})
-        lines += [f"### {sc['name']}", "", f"{_cell(sc['reproduces'])}. Seed: "
-                  f"{_cell(sc['seed_reports'])}", ""]
+        res = results.get(sc.name, {})
+        lines += [f"### {sc.name}", "", f"{_cell(sc.reproduces)}. Seed: "
+                  f"{_cell(sc.seed_reports)}", ""]
         if res.get("error"):
             lines += ["Run failed:", "", "```", res["error"].rstrip(), "```", ""]
         else:
             lines += [f"Ours: {_cell(key_metrics(res.get('summary')))}.", "",
-                      f"![{sc['name']}]({res['figure']})", ""]
+                      f"![{sc.name}]({res['figure']})", ""]
     return "\n".join(lines)
 
 
@@ -848,18 +850,18 @@ def load_all(files: list[Path]) -> list[dict]:
             sc = scenario_mod.load(f)
         except scenario_mod.ScenarioError as exc:
             raise scenario_mod.ScenarioError("", f"scenario {f}: {exc}") from None
-        if sc["name"] in seen:
-            raise scenario_mod.ScenarioError("name", f"{f} and {seen[sc['name']]} are both named "
-                                                     f"{sc['name']!r}")
-        seen[sc["name"]] = f
+        if sc.name in seen:
+            raise scenario_mod.ScenarioError("name", f"{f} and {seen[sc.name]} are both named "
+                                                     f"{sc.name!r}")
+        seen[sc.name] = f
         out.append(sc)
     check_seed_values(out)
     return out
 
 
-def _cost(sc: dict) -> float:
+def _cost(sc: Scenario) -> float:
     """Rough run time, to start the long runs first (the MPC costs ~10x a period of the others)."""
-    return n_periods(sc) * (10.0 if sc["controller"]["type"] == "mpc" else 1.0)
+    return n_periods(sc) * (10.0 if sc.controller.type == "mpc" else 1.0)
 
 
 def run_report(files: list[Path], out: Path, jobs: int, progress=None, scheduler=None,
@@ -876,7 +878,7 @@ def run_report(files: list[Path], out: Path, jobs: int, progress=None, scheduler
     t0 = time.monotonic()
     scenarios = load_all(files)
     out.mkdir(parents=True, exist_ok=True)
-    by_name = {sc["name"]: (str(f), sc) for f, sc in zip(files, scenarios)}
+    by_name = {sc.name: (str(f), sc) for f, sc in zip(files, scenarios)}
     tasks = sorted(((str(f), sc) for f, sc in zip(files, scenarios)), key=lambda t: -_cost(t[1]))
     results: dict[str, dict] = {}
     with nullcontext(engine) if engine is not None else \
@@ -884,7 +886,7 @@ def run_report(files: list[Path], out: Path, jobs: int, progress=None, scheduler
         for k, (i, res) in enumerate(eng.map(_worker, tasks, name="scenario"), 1):
             if isinstance(res, Lost):
                 path, sc = tasks[i]
-                res = {"name": sc["name"], "path": path, "figure": None, "summary": None,
+                res = {"name": sc.name, "path": path, "figure": None, "summary": None,
                        "error": res.reason, "seconds": None}
             image = res.pop("png", None)
             if image is not None:
@@ -898,12 +900,12 @@ def run_report(files: list[Path], out: Path, jobs: int, progress=None, scheduler
     report = {
         **meta, "scenario_count": len(scenarios),
         "failed": sorted(n for n, r in results.items() if r["error"]),
-        "scenarios": [{"name": sc["name"], "path": by_name[sc["name"]][0],
-                       "figure": results[sc["name"]]["figure"],
-                       "run_seconds": results[sc["name"]]["seconds"],
-                       "error": results[sc["name"]]["error"],
-                       "seed_values": sc["seed_values"],
-                       "summary": results[sc["name"]]["summary"]} for sc in scenarios],
+        "scenarios": [{"name": sc.name, "path": by_name[sc.name][0],
+                       "figure": results[sc.name]["figure"],
+                       "run_seconds": results[sc.name]["seconds"],
+                       "error": results[sc.name]["error"],
+                       "seed_values": sc.seed_values,
+                       "summary": results[sc.name]["summary"]} for sc in scenarios],
         "headline": headline_text(headline(rows)), "counts": headline(rows),
         "comparisons": rows,
     }

@@ -28,6 +28,7 @@ import time
 from collections import Counter
 from pathlib import Path
 
+from drive_ros.core.model import Scenario
 from drive_ros import paths
 from drive_ros.core import scenario as scenario_mod
 from drive_ros.core.bench import DEADBEAT_SIGNALS, MPC_SIGNALS, period_ns
@@ -74,7 +75,7 @@ def _round(v, n):
     return None if v is None else round(v, n)
 
 
-def missed_periods(bag_dir: Path, sc: dict) -> dict:
+def missed_periods(bag_dir: Path, sc: Scenario) -> dict:
     """Per loop topic: periods without a message between 0 and the last complete period."""
     from drive_ros.bag.reader import read_raw
 
@@ -123,7 +124,7 @@ def main(argv=None) -> None:
     logs = {r: open(out / f"{r}.log", "w") for r in roles}
     procs = {}
     samples: dict[str, list[tuple[float, float]]] = {r: [] for r in roles}
-    print(f"drive_ros.soak: {sc['name']} at {1 / sc['T_s']:.0f} Hz for {a.minutes:g} min, "
+    print(f"drive_ros.soak: {sc.name} at {1 / sc.T_s:.0f} Hz for {a.minutes:g} min, "
           f"{len(roles)} node processes -> {out}", file=sys.stderr)
     try:
         for role, cmd in zip(roles, node_commands(sc, scenario_file, out, single_process=False)):
@@ -164,12 +165,12 @@ def main(argv=None) -> None:
     bag = out / "bag"
     miss = missed_periods(bag, sc)
     periods = miss["last_complete_period"] + 1
-    sim_s = periods * sc["T_s"]
+    sim_s = periods * sc.T_s
     size = sum(f.stat().st_size for f in bag.iterdir())
     text = "".join((out / f"{r}.log").read_text() for r in roles)
     loop_s = t_stop - (t_ready if t_ready is not None else t_start)
     report = {
-        "scenario": sc["name"], "rate_hz": 1 / sc["T_s"], "minutes": a.minutes,
+        "scenario": sc.name, "rate_hz": 1 / sc.T_s, "minutes": a.minutes,
         "roles": roles, "exit_codes_after_sigint": codes,
         "bag_closed": (bag / "metadata.yaml").exists(),
         "loop": {"periods": periods, "wall_s": round(loop_s, 1),

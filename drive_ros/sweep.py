@@ -41,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drive_ros.core.model import Scenario
 from drive_ros.core import scenario as scenario_mod
 from drive_ros.core.metrics import error_growth
 from drive_ros.core.summary import SIGNALS, step_summary, voltage_summary
@@ -223,7 +224,7 @@ class Study:
 
 # -- one point, on a worker -----------------------------------------------------------------------
 
-def evaluate(sc: dict) -> dict:
+def evaluate(sc: Scenario) -> dict:
     """Run one variant in the stepper; its step metrics, error growth and peak voltage."""
     from drive_ros.core.stepper import SignalCollector, run
 
@@ -232,11 +233,11 @@ def evaluate(sc: dict) -> dict:
     return metrics(sc, collect.signals())
 
 
-def metrics(sc: dict, sig: dict) -> dict:
+def metrics(sc: Scenario, sig: dict) -> dict:
     """The table's metrics of a run's signals (``read_signals`` layout)."""
     step = step_summary(sc, sig)
     row = {k: step.get(k) for k in METRICS[:5]}
-    topic, fld, ref_topic, ref_field, _ = SIGNALS[sc["metrics"]["signal"]]
+    topic, fld, ref_topic, ref_field, _ = SIGNALS[sc.metrics.signal]
     growth = float("nan")
     if "t_step" in step and topic in sig and ref_topic in sig:
         growth = error_growth(sig[topic]["t"] / 1e9, sig[topic][fld], sig[ref_topic][ref_field],

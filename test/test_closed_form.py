@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from drive_ros.core import scenario
+from drive_ros.core.model import Scenario
 from drive_ros.core.analysis import deadbeat_loop as dl
 from drive_ros.core.analysis import pi_loop
 from drive_ros.core.analysis.closed_form import analysis_summary
@@ -77,7 +78,7 @@ def test_field_weakening_summary_against_a_closed_form():
     i_d = -1.0 - np.concatenate([np.zeros(20), 2.0 * (1 - np.abs(np.arange(-5, 6)) / 5.5),
                                  np.zeros(20)])
     sig = {"i_s_dq": {"t": np.arange(i_d.size), "x": i_d}}
-    fw = field_weakening_summary({"T_s": T_s}, sig)
+    fw = field_weakening_summary(Scenario(T_s=T_s), sig)
     assert fw["i_d_final_A"] == -1.0
     assert fw["depth_A"] == pytest.approx(2.0 * (1 - 0 / 5.5))
     assert fw["duration_s"] == pytest.approx(np.count_nonzero(

@@ -72,7 +72,7 @@ def test_a_held_voltage_drives_the_current_of_the_voltage_minus_the_dead_time_er
     axis at θ = 0), and the applied voltage topic shows the error; compensated (the current
     never changes sign) the current is 40 V/R_s."""
     sc, sig = _held_voltage_run("inverter.dead_time=2e-6")
-    R = sc["machine"]["params"]["R_s"]
+    R = sc.machine.params.R_s
     assert sig["i_s_dq"]["x"][-1] == pytest.approx((40.0 - 4.0 / 3.0 * K) / R, rel=1e-3)
     assert sig["u_s_ab_applied"]["x"][-1] == pytest.approx(40.0 - 4.0 / 3.0 * K, rel=1e-9)
     assert abs(sig["i_s_dq"]["y"][-1]) < 1e-9

@@ -78,7 +78,7 @@ def test_energy_account_closes_and_torque_follows_6_23():
     t = sig["rotor_ref"]["t"] * 1e-9
     tau = sig["rotor_ref"]["effort"]
     k0 = int(np.flatnonzero(tau > 0)[0])
-    expected = 1.0 * (1.0 - np.exp(-200.0 * (t[k0:] - t[k0] + sc["T_s"])))
+    expected = 1.0 * (1.0 - np.exp(-200.0 * (t[k0:] - t[k0] + sc.T_s)))
     np.testing.assert_allclose(tau[k0:], expected, rtol=1e-9, atol=1e-12)
     assert t[k0] == pytest.approx(0.05, abs=1e-9)
     # the true torque follows it (observer error from saturation: seed "slightly larger")
@@ -141,7 +141,7 @@ def test_fig6_9_flywheel_cycle_positions_and_balances_its_energy():
         rs = sig["rotor_state"]
         assert rs["position"][-1] / (2 * math.pi) == pytest.approx(41.6, abs=0.08)
         assert abs(rs["velocity"][-1]) < 2.0
-        friction = sc["load"]["friction"] * np.trapezoid(rs["velocity"] ** 2, rs["t"] * 1e-9)
-        kinetic = 0.5 * sc["load"]["J"] * rs["velocity"][-1] ** 2
+        friction = sc.load.friction * np.trapezoid(rs["velocity"] ** 2, rs["t"] * 1e-9)
+        kinetic = 0.5 * sc.load.J * rs["velocity"][-1] ** 2
         assert e["shaft_J"] == pytest.approx(friction + kinetic, rel=0.01)
         assert abs(e["residual_J"]) < 1e-6 * e["input_J"]

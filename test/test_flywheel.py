@@ -13,6 +13,7 @@ import pytest
 from drive_ros.core import scenario
 from drive_ros.core.bench import SpeedStage
 from drive_ros.core.control.speed import SpeedPI
+from drive_ros.core.model import Metrics, Scenario
 from drive_ros.core.stepper import SignalCollector, run
 from drive_ros.core.summary import cruise_summary
 
@@ -25,13 +26,13 @@ CRUISE = "duration=1.3"  # to the middle of the d = 0.3 cruise (1.075 s ... 1.72
 @pytest.mark.parametrize("name", FLYWHEELS)
 def test_speed_gains_are_the_symmetric_optimum_on_the_whole_lag(name):
     sc = scenario.load(SCENARIOS / f"{name}.yaml")
-    c = sc["speed_control"]
-    T_speed = c["decimation"] * sc["T_s"]
-    lag = 1.0 / sc["controller"]["im"]["optimizer"]["lam"]                # (6.23)
-    T_sigma = T_speed + 4.0 * sc["T_s"] + lag   # speed sampling + current loop + torque transient
-    so = SpeedPI.symmetric_optimum(sc["load"]["J"], T_sigma, T_speed, c["tau_max"])
-    assert c["K_p"] == pytest.approx(so.K_p, rel=1e-12)
-    assert c["T_i"] == pytest.approx(so.T_i, rel=1e-12)
+    c = sc.speed_control
+    T_speed = c.decimation * sc.T_s
+    lag = 1.0 / sc.controller.im.optimizer.lam                # (6.23)
+    T_sigma = T_speed + 4.0 * sc.T_s + lag   # speed sampling + current loop + torque transient
+    so = SpeedPI.symmetric_optimum(sc.load.J, T_sigma, T_speed, c.tau_max)
+    assert c.K_p == pytest.approx(so.K_p, rel=1e-12)
+    assert c.T_i == pytest.approx(so.T_i, rel=1e-12)
     # the bench's default rule (gains left out) includes the lag too
     auto = SpeedStage(scenario.load(SCENARIOS / f"{name}.yaml",
                                     ["speed_control.K_p=null", "speed_control.T_i=null"])).pi
@@ -53,10 +54,10 @@ def test_cruise_is_steady_and_the_old_tuning_limit_cycles():
     assert good["ripple_to_mean"] < 0.1
     assert good["torque_ref_max_Nm"] < 0.2 * 12.0
     sc = scenario.load(SCENARIOS / "fig6_9c_flywheel_rated.yaml")
-    c = sc["speed_control"]
-    T_speed = c["decimation"] * sc["T_s"]
-    so = SpeedPI.symmetric_optimum(sc["load"]["J"], T_speed + 4.0 * sc["T_s"], T_speed,
-                                   c["tau_max"])              # the old tuning: 1/λ left out
+    c = sc.speed_control
+    T_speed = c.decimation * sc.T_s
+    so = SpeedPI.symmetric_optimum(sc.load.J, T_speed + 4.0 * sc.T_s, T_speed,
+                                   c.tau_max)              # the old tuning: 1/λ left out
     old = _cruise("fig6_9c_flywheel_rated", f"speed_control.K_p={so.K_p!r}",
                   f"speed_control.T_i={so.T_i!r}")
     assert old["ripple_to_mean"] > 3.0                        # ±5 N·m around 0.6 N·m
@@ -78,7 +79,7 @@ def test_cruise_summary_against_a_closed_form():
     t = np.arange(0, 1.0, T_s)
     w_ref = np.interp(t, [0, 0.2, 0.8, 1.0], [0, 100, 100, 0])
     tau = np.where((t >= 0.2) & (t <= 0.8), 2.0 + 0.5 * np.sin(2 * np.pi * 50 * t), 9.0)
-    sc = {"T_s": T_s, "metrics": {"window": 0.1}}
+    sc = Scenario(T_s=T_s, metrics=Metrics(window=0.1))
     c = cruise_summary(sc, _signals(t, w_ref, tau, T_s))
     assert c["window_s"] == pytest.approx([0.3, 0.8], abs=T_s)
     assert c["torque_mean_Nm"] == pytest.approx(2.0, abs=1e-3)

@@ -13,6 +13,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -122,7 +123,7 @@ def test_seed_selects_the_noise_realization(tmp_path):
 
     def meas(seed):
         c = SignalCollector(sc)
-        run(dict(sc, seed=seed), sink=c)
+        run(replace(sc, seed=seed), sink=c)
         return c.signals()["i_s_abc_meas"]["x"]
 
     a, b, c = meas(1), meas(1), meas(2)
@@ -133,9 +134,9 @@ def test_seed_selects_the_noise_realization(tmp_path):
 
 def test_bag_holds_every_period_of_every_topic(demo_runs):
     sc = scenario.load(demo_runs["mp1"] / "scenario.yaml")
-    K = round(sc["duration"] / sc["T_s"])
+    K = round(sc.duration / sc.T_s)
     sig = read_signals(demo_runs["mp1"] / "bag")
-    T = round(sc["T_s"] * 1e9)
+    T = round(sc.T_s * 1e9)
     for topic in ("i_s_abc", "i_s_dq", "rotor_state", "i_s_abc_meas", "rotor_meas",
                   "i_s_dq_ref", "rotor_ref"):
         np.testing.assert_array_equal(sig[topic]["t"], np.arange(K) * T, err_msg=topic)

@@ -429,11 +429,11 @@ def test_the_refused_plant_would_really_need_that_work(name, overrides, field, w
 
     for module in (pmsm, im, synrm, pmsm_saturated):
         monkeypatch.setattr(module, "rk4_substeps", spy)
-    inv = sc["inverter"]
-    u = inv["u_max"] if inv["limit"] == "circle" else inv["u_dc"] / math.sqrt(3.0)
+    inv = sc.inverter
+    u = inv.u_max if inv.limit == "circle" else inv.u_dc / math.sqrt(3.0)
     plant = PlantStage(sc).plant
     with pytest.raises(ArithmeticError, match="RK4 sub-steps"):
-        for _ in range(round(0.05 / sc["T_s"])):
+        for _ in range(round(0.05 / sc.T_s)):
             plant.step((0.0, u))  # the full voltage, along q at standstill
     assert max(asked) > mechanics.MAX_SUBSTEPS
 

@@ -80,7 +80,7 @@ def _reference(sc, sig):
     rs = sig["rotor_state"]
     th0, w = p.n_p * rs["position"][0], p.n_p * rs["velocity"][0]
     u_ab = np.column_stack([sig["u_s_ab_applied"]["x"], sig["u_s_ab_applied"]["y"]])
-    T_f = sc["sensor"]["filter_time_constant"]
+    T_f = sc.sensor.filter_time_constant
 
     def i_ab(t, x):
         th = th0 + w * t
@@ -213,7 +213,7 @@ def test_off_is_the_sensor_of_today():
     """T_f = 0 builds no filter, and a sensor given T_f = 0 samples bit for bit as one without
     the argument (noise, quantization, delay on)."""
     sc = scenario.load(SCENARIOS / "fig2_8a_pi_nominal.yaml")
-    assert sc["sensor"]["filter_time_constant"] == 0.0
+    assert sc.sensor.filter_time_constant == 0.0
     assert SensorStage(sc, np.random.default_rng(1)).current.filter is None
     kw = dict(noise_std=0.05, lsb=0.01, extra_delay=2)
     a = CurrentSensor(T_S, rng=np.random.default_rng(7), **kw)
@@ -268,12 +268,12 @@ def test_a_variant_ratio_is_to_the_variant_of_the_bases_other_side():
              "fig4_12b_mixed_ping_meas_filter")
     scs = [scenario.load(SCENARIOS / f"{n}.yaml") for n in names]
     report.check_seed_values(scs)
-    res = {sc["name"]: {"summary": {"ping": {"u_q_reaction_fraction": v}}}
+    res = {sc.name: {"summary": {"ping": {"u_q_reaction_fraction": v}}}
            for sc, v in zip(scs, (0.4, 0.24, 0.5, 0.2))}
     rows = {r["scenario"]: r for r in report.comparisons(scs, res)}
     assert rows["fig4_12b_mixed_ping_meas_filter"]["ours"] == pytest.approx(0.2 / 0.5)
     assert rows["fig4_12b_mixed_ping"]["ours"] == pytest.approx(0.24 / 0.4)
-    scs[3]["seed_values"]["ping.u_q_reaction_fraction"]["relative_to"] = "fig4_12a_conv_ping"
+    scs[3].seed_values["ping.u_q_reaction_fraction"]["relative_to"] = "fig4_12a_conv_ping"
     with pytest.raises(scenario.ScenarioError,
                        match=r"fig4_12b_mixed_ping_meas_filter: seed_values\..*relative_to"):
         report.check_seed_values(scs)

@@ -41,8 +41,8 @@ def test_example_pi_equals_an_independent_loop_at_standstill():
     alpha = 1500.0
     sc, sig = _signals(STEP, ["controller.type=custom", f"controller.custom.class={PI_CLASS}",
                               f"controller.custom.params.alpha_c={alpha}"])
-    p = sc["machine"]["params"]
-    R, L, T = p["R_s"], p["L_q"], sc["T_s"]
+    p = sc.machine.params
+    R, L, T = p.R_s, p.L_q, sc.T_s
     a = math.exp(-R * T / L)
     b = (1.0 - a) / R
     ref = sig["i_s_dq_ref"]["y"]
@@ -93,11 +93,11 @@ def test_declared_signal_is_recorded_with_its_stamp_and_value():
     topic = next(t for t in topic_table(sc) if t.name == "u_s_dq_ff")
     assert (topic.publisher, topic.units) == ("controller", "V") and "t_k+1" in topic.description
     ff, meas, rotor = sig["u_s_dq_ff"], sig["i_s_dq_meas"], sig["rotor_meas"]
-    np.testing.assert_array_equal(ff["t"], meas["t"] + round(sc["T_s"] * 1e9))
-    p = sc["machine"]["params"]
-    w = p["n_p"] * rotor["velocity"]
-    np.testing.assert_allclose(ff["x"], -w * p["L_q"] * meas["y"], rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(ff["y"], w * (p["L_d"] * meas["x"] + p["psi_pm"]), rtol=1e-12)
+    np.testing.assert_array_equal(ff["t"], meas["t"] + round(sc.T_s * 1e9))
+    p = sc.machine.params
+    w = p.n_p * rotor["velocity"]
+    np.testing.assert_allclose(ff["x"], -w * p.L_q * meas["y"], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(ff["y"], w * (p.L_d * meas["x"] + p.psi_pm), rtol=1e-12)
     assert w[0] == pytest.approx(3 * 1000 * math.pi / 30)
 
 

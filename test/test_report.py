@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import pytest
 
@@ -94,14 +95,14 @@ def test_each_ours_is_the_number_of_an_independent_run(subset):
     checks = set()
     for (name, key, entry), cmp in zip(expected, rep["comparisons"]):
         sc = scenario.load(SCENARIOS / f"{name}.yaml")
-        assert entry == sc["seed_values"][key] and cmp["key"] == key
+        assert entry == sc.seed_values[key] and cmp["key"] == key
         path = report.entry_path(key, entry)
         v = _independent(name, path)
         checks.add(cmp["check"])
         if cmp["check"] == "ratio":                          # ours(this) / ours(other)
             assert cmp["ours"] == v / _independent(entry["relative_to"], path)
             other = scenario.load(SCENARIOS / f"{entry['relative_to']}.yaml")
-            assert cmp["seed"] == entry["value"] / other["seed_values"][key]["value"]
+            assert cmp["seed"] == entry["value"] / other.seed_values[key]["value"]
         else:
             assert cmp["ours"] == v, (name, key)            # bit for bit
             assert cmp["seed"] == entry["value"]
@@ -176,7 +177,7 @@ def test_compare_handles_null_lists_missing_and_zero():
 
 def test_a_failed_run_is_reported_not_hidden():
     sc = scenario.load(SCENARIOS / "fig2_8a_pi_nominal.yaml")
-    results = {sc["name"]: {"name": sc["name"], "figure": None, "summary": None,
+    results = {sc.name: {"name": sc.name, "figure": None, "summary": None,
                             "error": "Traceback: boom\n", "seconds": 0.1}}
     rows = report.comparisons([sc], results)
     assert [(r["ours_text"], r["mark"]) for r in rows] == [("run failed", "✘")]
@@ -196,11 +197,11 @@ def test_every_seed_value_names_a_summary_the_scenario_produces():
     n = 0
     for p in sorted(SCENARIOS.glob("*.yaml")):
         sc = scenario.load(p)
-        for key, entry in sc["seed_values"].items():
+        for key, entry in sc.seed_values.items():
             for path in filter(None, (report.entry_path(key, entry), entry["model"])):
                 section = path.split(".")[0]
-                assert section in ("step", "voltage") or sc["metrics"].get(section) is True, \
-                    (p.stem, key, path)
+                assert section in ("step", "voltage") or \
+                    getattr(sc.metrics, section, None) is True, (p.stem, key, path)
             n += 1
     assert n >= 10
 
@@ -237,8 +238,8 @@ def test_bounds_are_marked_by_their_side():
 def test_a_variant_is_shown_beside_its_base_and_not_counted():
     base = scenario.load(SCENARIOS / "fig2_8a_pi_nominal.yaml")
     var = scenario.load(SCENARIOS / "fig2_8a_pi_nominal_dead_time.yaml")
-    assert var["variant_of"] == base["name"] and var["inverter"]["dead_time"] > 0
-    results = {sc["name"]: {"name": sc["name"], "figure": "x.png", "error": None, "seconds": 0,
+    assert var.variant_of == base.name and var.inverter.dead_time > 0
+    results = {sc.name: {"name": sc.name, "figure": "x.png", "error": None, "seconds": 0,
                             "summary": {"step": {"signal": "i_q", "overshoot": v},
                                         "analysis": {"pi_overshoot_euler_pct": 31.0}}}
                for sc, v in ((base, 31.0), (var, 40.0))}
@@ -247,7 +248,7 @@ def test_a_variant_is_shown_beside_its_base_and_not_counted():
     table = _table(md, "| base scenario | variant |", "### With and without bench mechanisms")
     assert len(table) == 1
     b, v, q, seed, ours_b, mark_b, ours_v, mark_v, mech = table[0]
-    assert (b, v, q, seed, ours_b, ours_v) == (base["name"], var["name"], "`step.overshoot`",
+    assert (b, v, q, seed, ours_b, ours_v) == (base.name, var.name, "`step.overshoot`",
                                                "40.4", "31 (its equations: 31)",
                                                "40 (its equations: 31)")
     assert (mark_b, mark_v) == ("✘", "✔") and "interlocking time" in mech
@@ -285,8 +286,8 @@ def test_a_variant_ordering_group_is_shown_beside_its_bases_group():
     assert len(order_rows) == 2 and sum(bool(r["variant_of"]) for r in order_rows) == 1
     assert report.headline(rows)["calibrated"]["total"] == 4  # 3 bases' losses_J + 1 ordering
     assert report.headline(rows)["prediction"]["total"] == 0  # the window is fitted on 6.5 (c)
-    entry = bases[2]["seed_values"]["energy.controllable_losses_J"]
+    entry = bases[2].seed_values["energy.controllable_losses_J"]
     mixed = [bases[0], bases[1],
-             {**variants[2], "seed_values": {"energy.controllable_losses_J": entry}}]
+             replace(variants[2], seed_values={"energy.controllable_losses_J": entry})]
     with pytest.raises(scenario.ScenarioError, match="all variants or none"):
         report.check_seed_values(mixed)

@@ -102,4 +102,4 @@ def test_exponent_without_decimal_point_is_a_number(scenario_file):
     p = scenario_file({"name": "x"})
     p.write_text("name: x\nT_s: 125e-6\nduration: 1e-2\n")
     sc = scenario.load(p)
-    assert sc["T_s"] == 125e-6 and sc["duration"] == 0.01
+    assert sc.T_s == 125e-6 and sc.duration == 0.01

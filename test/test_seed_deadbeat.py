@@ -24,6 +24,7 @@ import pytest
 
 from drive_ros.core import scenario
 from drive_ros.core.bench import deadbeat_limit
+from drive_ros.core.model import Scenario, to_dict
 from drive_ros.core.stepper import SignalCollector, run
 from drive_ros.core.summary import (figure_summaries, oscillation_summary,
                                     ripple_summary, step_summary)
@@ -32,7 +33,7 @@ from conftest import SCENARIOS
 
 T_S = 62.5e-6
 L_Q = 7.2e-3
-U_Q = deadbeat_limit({"controller": {"u_limit": None}}, 220.0)[1]   # 215.6 V
+U_Q = deadbeat_limit(Scenario(), 220.0)[1]   # 215.6 V (controller.u_limit null)
 
 
 @functools.lru_cache(maxsize=None)
@@ -307,23 +308,23 @@ def _prefix(name: str) -> str:
 
 def test_all_deadbeat_figures_have_a_scenario():
     assert {_prefix(n) for n in DEADBEAT_FILES} == set(METRIC)
-    bases = [n for n in DEADBEAT_FILES if not scenario.load(SCENARIOS / f"{n}.yaml")["variant_of"]]
+    bases = [n for n in DEADBEAT_FILES if not scenario.load(SCENARIOS / f"{n}.yaml").variant_of]
     assert len(bases) == 42   # and variants with one bench mechanism on (report, README)
 
 
 @pytest.mark.parametrize("name", DEADBEAT_FILES)
 def test_scenario_runs_and_its_summary_carries_its_figure_metric(name):
     sc, sig = simulate(name)
-    assert sc["name"] == name
-    assert sc["controller"]["type"] == ("pi" if "_pi_" in name else "deadbeat")
+    assert sc.name == name
+    assert sc.controller.type == ("pi" if "_pi_" in name else "deadbeat")
     fig = _prefix(name)[3:].replace("_", ".")
-    assert sc["reproduces"].startswith(f"Fig. {fig} ") and sc["seed_reports"] and sc["description"]
+    assert sc.reproduces.startswith(f"Fig. {fig} ") and sc.seed_reports and sc.description
     key, field = METRIC[_prefix(name)]
     summary = {"step": step_summary(sc, sig), **figure_summaries(sc, sig)}
     assert "error" not in summary[key], summary[key]
     assert isinstance(summary[key][field], float) and math.isfinite(summary[key][field])
-    if sc["load"]["speed_rpm"][0][1] == 2000:   # the calibrated harmonics of Fig. 2.8 d
-        assert sc["machine"]["harmonics"] == [
+    if sc.load.speed_rpm[0][1] == 2000:   # the calibrated harmonics of Fig. 2.8 d
+        assert [to_dict(h) for h in sc.machine.harmonics] == [
             {"order": 6, "psi_d": 0.0, "psi_q": 0.00133, "phase": 0.0},
             {"order": 12, "psi_d": 0.0, "psi_q": 0.0001, "phase": 0.0}]
 

@@ -17,7 +17,7 @@ from drive_ros.core.summary import step_summary
 from conftest import SCENARIOS
 
 MPC_SCENARIOS = sorted(p.stem for p in SCENARIOS.glob("*.yaml")
-                       if scenario.load(p)["controller"]["type"] == "mpc")
+                       if scenario.load(p).controller.type == "mpc")
 
 
 def simulate(name, *overrides):
@@ -31,16 +31,16 @@ def simulate(name, *overrides):
 def test_voltage_within_the_inverter_limit_and_currents_in_their_box(name):
     sc, sig = simulate(name)
     u = sig["u_s_ab_applied"]
-    assert np.hypot(u["x"], u["y"]).max() <= sc["inverter"]["u_max"] * (1 + 1e-12)
+    assert np.hypot(u["x"], u["y"]).max() <= sc.inverter.u_max * (1 + 1e-12)
     p = controller_params(sc)
-    i_max = sc["controller"]["mpc"]["i_max"] or p.i_rated
-    P = MPCProblem(p, sc["T_s"], u_max=sc["inverter"]["u_max"], i_max=i_max)
+    i_max = sc.controller.mpc.i_max or p.i_rated
+    P = MPCProblem(p, sc.T_s, u_max=sc.inverter.u_max, i_max=i_max)
     i = sig["i_s_dq"]
     # the seed's interlay sampling is not sound between samples (drive_ros.core.mpc.ritz), and the
     # plant holds u(0) over the period while the plan's voltage varies: allow 0.2 A. The seed's
     # LP, at 2400 rpm with many active constraints, overshoots the (soft, 2 x (5.12)) i_d bound
     # further: measured 0.59 A (README).
-    d_tol = 0.7 if sc["controller"]["mpc"]["solver"] == "seed_lp" else 0.2
+    d_tol = 0.7 if sc.controller.mpc.solver == "seed_lp" else 0.2
     assert i["x"].max() <= 0.2 and i["x"].min() >= P.i_d_bounds[0] - d_tol
     assert np.abs(i["y"]).max() <= i_max + 0.2
     assert sig["mpc_solver"]["z"].sum() == 0  # never fell back
@@ -76,7 +76,7 @@ def test_torque_offset_is_the_receding_horizon_equilibrium_not_quite_F8():
     sc, sig = simulate("fig5_11c_mpc_torque_step_2000rpm")
     p = controller_params(sc)
     w = 2000 * 2 * np.pi / 60
-    P = MPCProblem(p, sc["T_s"], u_max=sc["inverter"]["u_max"])
+    P = MPCProblem(p, sc.T_s, u_max=sc.inverter.u_max)
     tau_eq = 1.5 * p.n_p * p.psi_pm * P.equilibrium(10.0, w)[1]
     tau = sig["rotor_state"]["effort"][-1]
     # the plant keeps the reluctance torque the controller neglects: compare the model torque
@@ -112,7 +112,7 @@ def _field_weakening(name):
     sc, sig = simulate(name)
     i_d = sig["i_s_dq"]["x"]
     below = i_d < i_d[-1] - 0.1
-    return float(i_d[-1] - i_d.min()), float(below.sum() * sc["T_s"])
+    return float(i_d[-1] - i_d.min()), float(below.sum() * sc.T_s)
 
 
 def test_paper_fig8_qp_and_lp_agree_at_2000_rpm_and_differ_at_2400():

@@ -47,7 +47,7 @@ def test_pi_step_matches_discrete_closed_loop_2_37(name, ratio):
 def _metrics(name):
     sc, sig = simulate(name)
     y, k0, height = q_step(sig)
-    t = np.arange(len(y)) * sc["T_s"]
+    t = np.arange(len(y)) * sc.T_s
     return step_metrics(t, y, 0.0, y_final=height)
 
 
@@ -96,8 +96,8 @@ def test_pi_ripple_at_2000_rpm_is_at_six_times_the_electrical_frequency():
     t = sig["i_s_dq"]["t"] / 1e9
     i_q = sig["i_s_dq"]["y"][t >= 0.01]
     spec = np.abs(np.fft.rfft(i_q - i_q.mean()))
-    f = np.fft.rfftfreq(len(i_q), sc["T_s"])
-    assert f[np.argmax(spec)] == pytest.approx(600.0, abs=1.0 / (len(i_q) * sc["T_s"]) + 1)
+    f = np.fft.rfftfreq(len(i_q), sc.T_s)
+    assert f[np.argmax(spec)] == pytest.approx(600.0, abs=1.0 / (len(i_q) * sc.T_s) + 1)
 
 
 def test_every_scenario_file_is_valid_and_names_its_figure():
@@ -105,8 +105,8 @@ def test_every_scenario_file_is_valid_and_names_its_figure():
     assert len(files) >= 9
     for p in files:
         sc = scenario.load(p)
-        assert sc["name"] == p.stem
-        assert sc["reproduces"] and sc["seed_reports"], p.name
+        assert sc.name == p.stem
+        assert sc.reproduces and sc.seed_reports, p.name
 
 
 def _ripple(sig, t_from):

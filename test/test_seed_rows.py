@@ -5,17 +5,19 @@ from __future__ import annotations
 
 import copy
 import itertools
+from dataclasses import replace
 
 import pytest
 import yaml
 
 from drive_ros import report
 from drive_ros.core import scenario
+from drive_ros.core.model import to_dict
 
 from conftest import SCENARIOS
 
 ALL = report.load_all(report.select(SCENARIOS))
-BY_NAME = {sc["name"]: sc for sc in ALL}
+BY_NAME = {sc.name: sc for sc in ALL}
 EPS = 1e-9
 
 
@@ -42,7 +44,7 @@ def _outside(ref: float, tol: float, check: str) -> float:
 def _single_rows():
     for sc, key, e in report._entries(ALL):
         if e["order"] is None and e["relative_to"] is None:
-            yield pytest.param(sc, key, e, id=f"{sc['name']}:{key}")
+            yield pytest.param(sc, key, e, id=f"{sc.name}:{key}")
 
 
 def _over(e: dict, path: str, value: float) -> dict:
@@ -54,27 +56,27 @@ def _over(e: dict, path: str, value: float) -> dict:
 def test_a_value_just_outside_the_tolerance_is_marked_a_failure(sc, key, e):
     path, ref, tol = report.entry_path(key, e), float(e["value"]), e["rel_tol"]
     outside = _outside(ref, tol, e["bound"])
-    inside = report.compare(sc["name"], "", key, e, _summary_with(path, ref), _over(e, path, ref))
+    inside = report.compare(sc.name, "", key, e, _summary_with(path, ref), _over(e, path, ref))
     assert inside["mark"] == "✔"
-    row = report.compare(sc["name"], "", key, e, _summary_with(path, outside),
+    row = report.compare(sc.name, "", key, e, _summary_with(path, outside),
                          _over(e, path, ref))
     assert row["mark"] == "✘" and row["within"] is False
     for name in _over(e, path, ref):  # one run of the assumption's range outside: ✘ too
         over = {**_over(e, path, ref), name: _summary_with(path, outside)}
-        row = report.compare(sc["name"], "", key, e, _summary_with(path, ref), over)
+        row = report.compare(sc.name, "", key, e, _summary_with(path, ref), over)
         assert row["mark"] == "✘" and row["range"] == tuple(sorted((ref, outside)))
     if e["model"]:  # the second mark, ours against the seed's own equations, can fail as well
         model = 2.0 * ref + 1.0
         summary = _summary_with(e["model"], model, _summary_with(path, model))
-        assert report.compare(sc["name"], "", key, e, summary)["model_within"] is True
+        assert report.compare(sc.name, "", key, e, summary)["model_within"] is True
         _summary_with(path, _outside(model, tol, "point"), summary)
-        assert report.compare(sc["name"], "", key, e, summary)["model_within"] is False
+        assert report.compare(sc.name, "", key, e, summary)["model_within"] is False
 
 
 def _ratio_rows():
     for sc, key, e in report._entries(ALL):
         if e["relative_to"] is not None:
-            yield pytest.param(sc, key, e, id=f"{sc['name']}:{key}")
+            yield pytest.param(sc, key, e, id=f"{sc.name}:{key}")
 
 
 @pytest.mark.parametrize("sc, key, e", list(_ratio_rows()))
@@ -84,8 +86,8 @@ def test_a_ratio_just_outside_its_tolerance_fails(sc, key, e):
     path = report.entry_path(key, e)
     seed_ratio = e["value"] / oe["value"]
     for ours, mark in ((seed_ratio, "✔"), (_outside(seed_ratio, e["rel_tol"], "point"), "✘")):
-        row = report.compare_ratio(sc["name"], "", key, e, _summary_with(path, ours * 3.0),
-                                   other["name"], oe, _summary_with(report.entry_path(key, oe),
+        row = report.compare_ratio(sc.name, "", key, e, _summary_with(path, ours * 3.0),
+                                   other.name, oe, _summary_with(report.entry_path(key, oe),
                                                                     3.0))
         assert row["mark"] == mark
 
@@ -94,7 +96,7 @@ def _groups():
     groups: dict = {}
     for sc, key, e in report._entries(ALL):
         if e["order"] is not None:
-            groups.setdefault(e["order"], []).append((sc["name"], "", key, e))
+            groups.setdefault(e["order"], []).append((sc.name, "", key, e))
     return groups
 
 
@@ -117,12 +119,12 @@ def test_tolerances_follow_the_figures_question():
     pass a value on the wrong side of a compared case (the old ±50 % for 9/12/17 J could)."""
     for sc, key, e in report._entries(ALL):
         if e["order"] is None and e["bound"] == "point":
-            assert e["rel_tol"] <= 0.1, (sc["name"], key)
+            assert e["rel_tol"] <= 0.1, (sc.name, key)
     for group, members in _groups().items():
         paths = {report.entry_path(m[2], m[3]) for m in members}
         bands = []
         for name, _, _, _ in members:
-            for key, e in BY_NAME[name]["seed_values"].items():
+            for key, e in BY_NAME[name].seed_values.items():
                 if e["order"] is None and e["bound"] == "point" and \
                         report.entry_path(key, e) in paths:
                     bands.append((e["value"] * (1 - e["rel_tol"]), e["value"] * (1 + e["rel_tol"])))
@@ -136,13 +138,13 @@ def test_classes_carry_what_they_need():
     for sc, key, e in report._entries(ALL):
         n[e["class"]] += 1
         if e["class"] == "calibrated":
-            assert len(e["calibrated"]) > 20, (sc["name"], key)   # names the parameter
+            assert len(e["calibrated"]) > 20, (sc.name, key)   # names the parameter
         if e["class"] == "bound":
             assert e["bound"] in ("at_least", "at_most")
         if e["class"] == "prediction":
             assert e["bound"] == "point" and not e["calibrated"]
         if e["class"] in ("closed_form", "identity"):   # the note says why it is in its class
-            assert e["note"].startswith(e["class"].replace("_", " ")), (sc["name"], key)
+            assert e["note"].startswith(e["class"].replace("_", " ")), (sc.name, key)
     assert all(v >= 3 for v in n.values()), n
 
 
@@ -164,12 +166,12 @@ def test_a_row_that_uses_a_fit_is_calibrated_and_names_it(fit):
     assert len(users) >= 2, fit
     for f in users:
         sc = BY_NAME[yaml.safe_load(f.read_text())["name"]]
-        for key, e in sc["seed_values"].items():
+        for key, e in sc.seed_values.items():
             if not report.entry_path(key, e).startswith(metric) or e["class"] == "identity":
                 continue
-            assert e["class"] == "calibrated", (sc["name"], key)
-            assert fit in e["calibrated"] or fit in (sc["name"], sc["variant_of"]), \
-                (sc["name"], key)
+            assert e["class"] == "calibrated", (sc.name, key)
+            assert fit in e["calibrated"] or fit in (sc.name, sc.variant_of), \
+                (sc.name, key)
 
 
 def _with_seed_values(values: dict, name="x") -> dict:
@@ -237,7 +239,7 @@ README_DISAGREEMENTS = [
 def test_every_disagreement_of_the_readme_has_a_row(name, key):
     """A disagreement is a prediction, closed form, bound or misprint; calibrated only where the
     calibration is inherited from another figure's scenario (named), never fitted on this one."""
-    e = BY_NAME[name]["seed_values"][key]
+    e = BY_NAME[name].seed_values[key]
     if e["class"] == "calibrated":
         others = {n for n in BY_NAME if n in e["calibrated"] and n != name}
         assert others, "a disagreement is no calibration on its own figure"
@@ -288,7 +290,7 @@ def test_headline_counts_predictions_and_never_calibrated_rows():
 def test_a_limit_the_readme_calls_not_reproduced_cannot_pass():
     """Fig. 4.3 (b): the closed-form limit 1.76 L passed the old ±10 % band around 1.7 L; the
     figure's question (undamped at 1.7 L) needs the limit at or below 1.7 L."""
-    e = BY_NAME["fig4_3b_conv_L_1_7_fast_est"]["seed_values"]["analysis.deadbeat_stability_limit"]
+    e = BY_NAME["fig4_3b_conv_L_1_7_fast_est"].seed_values["analysis.deadbeat_stability_limit"]
     for ours, mark in ((1.76, "✘"), (1.7, "✔"), (1.69, "✔")):
         row = report.compare("fig4_3b", "", "analysis.deadbeat_stability_limit", e,
                              _summary_with("analysis.deadbeat_stability_limit", ours))
@@ -298,11 +300,11 @@ def test_a_limit_the_readme_calls_not_reproduced_cannot_pass():
 def test_every_figure_has_a_row_or_says_why_not():
     """A scenario that is no variant has a seed row, or its no_seed_number says what the figure
     shows instead of a number; the report lists those (and any without a reason, loudly)."""
-    bare = [sc["name"] for sc in ALL if not sc["seed_values"] and not sc["variant_of"]
-            and len(sc["no_seed_number"]) < 30]
+    bare = [sc.name for sc in ALL if not sc.seed_values and not sc.variant_of
+            and len(sc.no_seed_number) < 30]
     assert bare == []
-    lines = report.no_number_lines([{**ALL[0], "seed_values": {}, "variant_of": "",
-                                     "no_seed_number": ""}])
+    lines = report.no_number_lines([replace(ALL[0], seed_values={}, variant_of="",
+                                            no_seed_number="")])
     assert "no row, and no reason given" in lines[-2]
 
 
@@ -323,11 +325,11 @@ def test_fig6_9_limits_both_current_axes_and_keeps_the_unlimited_case_as_a_varia
     the `_iq_unlimited` variant is the same scenario with only i_sq unlimited (and its own
     rows)."""
     base, var = BY_NAME[name], BY_NAME[f"{name}_iq_unlimited"]
-    im = base["controller"]["im"]
-    assert im["i_sq_limit"] == 7.0 and tuple(im["i_sd_limit"]) == (-7.0, 7.0)
-    assert BY_NAME[f"{name}_iron_loss"]["controller"]["im"]["i_sq_limit"] == 7.0
-    assert var["variant_of"] == name and var["controller"]["im"]["i_sq_limit"] is None
+    im = base.controller.im
+    assert im.i_sq_limit == 7.0 and tuple(im.i_sd_limit) == (-7.0, 7.0)
+    assert BY_NAME[f"{name}_iron_loss"].controller.im.i_sq_limit == 7.0
+    assert var.variant_of == name and var.controller.im.i_sq_limit is None
     same = ("name", "description", "variant_of", "seed_values", "controller")
-    assert {k: v for k, v in var.items() if k not in same} == \
-        {k: v for k, v in base.items() if k not in same}
-    assert {**var["controller"]["im"], "i_sq_limit": 7.0} == im
+    assert {k: v for k, v in to_dict(var).items() if k not in same} == \
+        {k: v for k, v in to_dict(base).items() if k not in same}
+    assert replace(var.controller.im, i_sq_limit=7.0) == im

@@ -71,7 +71,7 @@ def test_reading_a_crafted_run_directory_never_imports_its_plug_in(recorded, tmp
         env = dict(os.environ, ROS_DOMAIN_ID=str(lease.domain))
         if args is None:  # the Python API
             proc = subprocess.run([sys.executable, "-c", "import sys, drive_ros; r = drive_ros."
-                                   "load_bag(sys.argv[1]); print(r.scenario['controller'])",
+                                   "load_bag(sys.argv[1]); print(r.scenario.controller)",
                                    str(work)], capture_output=True, text=True, timeout=120,
                                   env=env, cwd=REPO)
         else:

@@ -32,6 +32,7 @@ from .control.speed import SpeedPI
 from .efficiency import EfficiencyOptimizer
 from .inverter import CarrierPWM, DeadTime, VoltageLimit
 from .mechanics import ImposedSpeed, InertiaLoad
+from .model import Protection, Scenario, to_dict
 from .control.im_control import IMFieldOrientedController, IMPIController
 from .im import IMParams, IMPlant, LeakageSaturation, MagnetizingCurve
 from .params import FluxHarmonic, PMSMParams
@@ -46,50 +47,50 @@ RPM = 2.0 * math.pi / 60.0
 Record = tuple[str, int, tuple[float, ...]]
 
 
-def period_ns(sc: dict) -> int:
+def period_ns(sc: Scenario) -> int:
     """Sampling period T_s of a scenario in integer ns."""
-    return int(round(sc["T_s"] * 1e9))
+    return int(round(sc.T_s * 1e9))
 
 
-def n_periods(sc: dict) -> int | None:
+def n_periods(sc: Scenario) -> int | None:
     """Number of lockstep periods of a run (duration / T_s, rounded); None: until stopped."""
-    if sc["duration"] is None:
+    if sc.duration is None:
         return None
-    return max(1, int(round(sc["duration"] / sc["T_s"])))
+    return max(1, int(round(sc.duration / sc.T_s)))
 
 
-def _harmonics(sc: dict) -> tuple[FluxHarmonic, ...]:
-    return tuple(FluxHarmonic(**h) for h in sc["machine"]["harmonics"])
+def _harmonics(sc: Scenario) -> tuple[FluxHarmonic, ...]:
+    return tuple(FluxHarmonic(**to_dict(h)) for h in sc.machine.harmonics)
 
 
-def _rated(p: dict) -> dict:
-    p = dict(p)
+def _rated(section) -> dict:
+    p = to_dict(section)
     p["omega_rated"] = p.pop("speed_rated_rpm") * RPM
     return p
 
 
-def im_params(sc: dict) -> IMParams:
+def im_params(sc: Scenario) -> IMParams:
     """The true induction machine of a scenario (Table B.2, optional main-flux and leakage
     saturation)."""
-    m = sc["machine"]["im"]
-    sat, leak = m["saturation"], m["leakage_saturation"]
-    curve = MagnetizingCurve(a=sat["a"], k=sat["k"]) if sat["enabled"] else None
-    leakage = LeakageSaturation(leak["i_knee"], leak["ratio"]) if leak["enabled"] else None
+    m = sc.machine.im
+    sat, leak = m.saturation, m.leakage_saturation
+    curve = MagnetizingCurve(a=sat.a, k=sat.k) if sat.enabled else None
+    leakage = LeakageSaturation(leak.i_knee, leak.ratio) if leak.enabled else None
     return IMParams(saturation=curve, harmonics=_harmonics(sc), leakage=leakage,
-                    iron_loss=m["iron_loss"]["enabled"], **_rated(m["params"]))
+                    iron_loss=m.iron_loss.enabled, **_rated(m.params))
 
 
-def machine_params(sc: dict):
+def machine_params(sc: Scenario):
     """The true machine (plant) parameters of a scenario: PMSMParams, IMParams or SynRMParams."""
-    kind = sc["machine"]["type"]
+    kind = sc.machine.type
     if kind == "im":
         return im_params(sc)
     if kind == "synrm":
-        return SynRMParams(harmonics=_harmonics(sc), **_rated(sc["machine"]["synrm"]["params"]))
-    return PMSMParams(harmonics=_harmonics(sc), **_rated(sc["machine"]["params"]))
+        return SynRMParams(harmonics=_harmonics(sc), **_rated(sc.machine.synrm.params))
+    return PMSMParams(harmonics=_harmonics(sc), **_rated(sc.machine.params))
 
 
-def controller_params(sc: dict):
+def controller_params(sc: Scenario):
     """The controller's own model copy.
 
     PMSM: the machine values, absolute overrides ``controller.params``, then ``controller.scale``
@@ -99,96 +100,96 @@ def controller_params(sc: dict):
     the secant inductance at rated flux), then ``controller.im.scale`` (``L_sigma`` scales both
     leakage inductances).
     """
-    kind = sc["machine"]["type"]
+    kind = sc.machine.type
     if kind == "im":
-        p, f = im_params(sc), sc["controller"]["im"]["scale"]
-        L_m = p.L_m * f["L_m"]
+        p, f = im_params(sc), sc.controller.im.scale
+        L_m = p.L_m * f.L_m
         return replace(p, saturation=None, harmonics=(), leakage=None, iron_loss=False,
-                       R_s=p.R_s * f["R_s"],
-                       R_r=p.R_r * f["R_r"], L_m=L_m,
-                       L_s=L_m + p.L_s_sigma * f["L_sigma"], L_r=L_m + p.L_r_sigma * f["L_sigma"])
+                       R_s=p.R_s * f.R_s,
+                       R_r=p.R_r * f.R_r, L_m=L_m,
+                       L_s=L_m + p.L_s_sigma * f.L_sigma, L_r=L_m + p.L_r_sigma * f.L_sigma)
     if kind == "synrm":
         p = machine_params(sc).linear_model()
     else:
         p = replace(machine_params(sc), harmonics=())
-    c = sc["controller"]
-    overrides = {k: v for k, v in c["params"].items() if v is not None}
+    c = sc.controller
+    overrides = {k: v for k, v in to_dict(c.params).items() if v is not None}
     p = replace(p, **overrides)
-    return replace(p, **{k: getattr(p, k) * f for k, f in c["scale"].items()})
+    return replace(p, **{k: getattr(p, k) * f for k, f in to_dict(c.scale).items()})
 
 
-def voltage_limit(sc: dict) -> VoltageLimit:
-    inv = sc["inverter"]
-    if inv["limit"] == "circle":
-        return VoltageLimit("circle", u_max=inv["u_max"])
-    return VoltageLimit("hexagon", u_dc=inv["u_dc"])
+def voltage_limit(sc: Scenario) -> VoltageLimit:
+    inv = sc.inverter
+    if inv.limit == "circle":
+        return VoltageLimit("circle", u_max=inv.u_max)
+    return VoltageLimit("hexagon", u_dc=inv.u_dc)
 
 
 def _profile(sc_points, interp: str, scale: float = 1.0) -> Profile:
     return Profile.from_points(sc_points, interp=interp, scale=scale)
 
 
-def _dead_time(sc: dict) -> DeadTime | None:
+def _dead_time(sc: Scenario) -> DeadTime | None:
     """The inverter's interlocking-time model (``inverter.dead_time`` > 0), else None."""
-    inv = sc["inverter"]
-    if inv["dead_time"] == 0.0:
+    inv = sc.inverter
+    if inv.dead_time == 0.0:
         return None
-    if inv["u_dc"] is None:
+    if inv.u_dc is None:
         raise ValueError("inverter.u_dc: is required with inverter.dead_time")
-    T_sw = sc["T_s"] if inv["switching_period"] is None else inv["switching_period"]
-    return DeadTime(inv["dead_time"], T_sw, inv["u_dc"], inv["dead_time_compensation"])
+    T_sw = sc.T_s if inv.switching_period is None else inv.switching_period
+    return DeadTime(inv.dead_time, T_sw, inv.u_dc, inv.dead_time_compensation)
 
 
-def _carrier(sc: dict, T_s: float) -> CarrierPWM | None:
+def _carrier(sc: Scenario, T_s: float) -> CarrierPWM | None:
     """The inverter's carrier PWM (``inverter.modulation: carrier``) for the plant's period
     ``T_s`` (s), else None."""
-    inv = sc["inverter"]
-    if inv["modulation"] != "carrier":
+    inv = sc.inverter
+    if inv.modulation != "carrier":
         return None
-    T_sw = T_s if inv["switching_period"] is None else inv["switching_period"]
-    return CarrierPWM(inv["u_dc"], T_sw, T_s)
+    T_sw = T_s if inv.switching_period is None else inv.switching_period
+    return CarrierPWM(inv.u_dc, T_sw, T_s)
 
 
 def im_initial_state(params: IMParams, init: dict, omega_m: float):
     """(i_s0, psi_r0) αβ of the IM at t = 0: demagnetized with ``initial.psi_r = 0`` (then
     ``initial.i_d``/``i_q`` along α/β), else the steady state of that flux along α at
     ``initial.i_q`` (flux frame) and the initial speed (:meth:`IMParams.steady_state`)."""
-    if init["psi_r"] == 0.0:
-        return (init["i_d"], init["i_q"]), (0.0, 0.0)
-    ss = params.steady_state(init["psi_r"], init["i_q"], omega_m)
-    return (ss["i_sd"], ss["i_sq"]), (init["psi_r"], 0.0)
+    if init.psi_r == 0.0:
+        return (init.i_d, init.i_q), (0.0, 0.0)
+    ss = params.steady_state(init.psi_r, init.i_q, omega_m)
+    return (ss["i_sd"], ss["i_sq"]), (init.psi_r, 0.0)
 
 
 class PlantStage:
     """Machine + inverter + load drive: the owner of physical time."""
 
-    def __init__(self, sc: dict):
+    def __init__(self, sc: Scenario):
         self.params = machine_params(sc)
-        self.T_s = sc["T_s"]
-        load = sc["load"]
-        if load["mode"] == "speed":
-            mech = ImposedSpeed(_profile(load["speed_rpm"], load["interp"], RPM))
+        self.T_s = sc.T_s
+        load = sc.load
+        if load.mode == "speed":
+            mech = ImposedSpeed(_profile(load.speed_rpm, load.interp, RPM))
         else:
-            mech = InertiaLoad(load["J"], _profile(load["load_torque"], load["interp"]),
-                               friction=load["friction"])
-        init = sc["machine"]["initial"]
-        self.hold = sc["inverter"]["hold"]
-        self.kind = sc["machine"]["type"]
+            mech = InertiaLoad(load.J, _profile(load.load_torque, load.interp),
+                               friction=load.friction)
+        init = sc.machine.initial
+        self.hold = sc.inverter.hold
+        self.kind = sc.machine.type
         if self.kind == "im":
             i_s0, psi_r0 = im_initial_state(self.params, init, mech.omega_at(0) if mech.imposed
                                             else 0.0)
             self.plant = IMPlant(self.params, self.T_s, mech, hold=self.hold, i_s0=i_s0,
-                                 psi_r0=psi_r0, theta_m0=init["theta_m"])
-        elif sc["machine"]["saturation_q"]["enabled"]:
-            sat = sc["machine"]["saturation_q"]
+                                 psi_r0=psi_r0, theta_m0=init.theta_m)
+        elif sc.machine.saturation_q.enabled:
+            sat = sc.machine.saturation_q
             self.plant = SaturatedPMSMPlant(self.params, self.T_s, mech,
-                                            QAxisSaturation(sat["psi_knee"], sat["order"]),
-                                            i_dq0=(init["i_d"], init["i_q"]),
-                                            theta_m0=init["theta_m"])
+                                            QAxisSaturation(sat.psi_knee, sat.order),
+                                            i_dq0=(init.i_d, init.i_q),
+                                            theta_m0=init.theta_m)
         else:
             cls = SynRMPlant if self.kind == "synrm" else PMSMPlant
             self.plant = cls(self.params, self.T_s, mech, hold=self.hold,
-                             i_dq0=(init["i_d"], init["i_q"]), theta_m0=init["theta_m"])
+                             i_dq0=(init.i_d, init.i_q), theta_m0=init.theta_m)
         self.limit = voltage_limit(sc)
         self.dead_time = _dead_time(sc)
         self.pwm = _carrier(sc, self.plant.T_s)
@@ -196,7 +197,7 @@ class PlantStage:
         self._i_abc_prev = None  # phase currents at t_k-1 (A): what a dead-time compensation knew
         self.command_topic = "u_s_ab_cmd" if self.hold == "ab" else "u_s_dq_cmd"
         self.u_held = np.zeros(2)  # voltage held over the current period, in the hold frame (V)
-        self.set_protection(sc["protection"])
+        self.set_protection(sc.protection)
         self.energy = [0.0] * 5  # IM: e_in, e_cu_s, e_cu_r, e_mech, e_fe since t = 0 (J)
 
     @property
@@ -213,10 +214,10 @@ class PlantStage:
     safe_state = "short_circuit"
     post_fault_periods = 16  # periods simulated in the safe state after a fault, then the run ends
 
-    def set_protection(self, protection: dict) -> None:
+    def set_protection(self, protection: Protection) -> None:
         """Trip thresholds and safe state from a scenario's ``protection`` section."""
-        self.safe_state = protection["safe_state"]
-        i_trip, u_trip = protection["i_trip"], protection["u_trip"]
+        self.safe_state = protection.safe_state
+        i_trip, u_trip = protection.i_trip, protection.u_trip
         self.trips = None if i_trip is None and u_trip is None else (i_trip, u_trip)
 
     def trip_check(self, a: dict) -> tuple[str, float, float] | None:
@@ -353,17 +354,17 @@ class PlantStage:
 class SensorStage:
     """Current A/D converter and encoder (Fig. 2.4: sampled at the interrupt instant t_k)."""
 
-    def __init__(self, sc: dict, rng: np.random.Generator):
-        s = sc["sensor"]
-        self.current = CurrentSensor(sc["T_s"], conversion_time=s["conversion_time"],
-                                     extra_delay=s["extra_delay"], gain=tuple(s["gain"]),
-                                     offset=tuple(s["offset"]), noise_std=s["noise_std"],
-                                     lsb=s["lsb"], rng=rng, ping=tuple(s["ping"]),
-                                     ping_period=int(round(s["ping_period"] / sc["T_s"])),
-                                     ping_start=int(round(s["ping_start"] / sc["T_s"])),
-                                     filter_time_constant=s["filter_time_constant"])
-        self.encoder = Encoder(counts_per_rev=s["encoder_counts"], speed_window=s["speed_window"],
-                               T_s=sc["T_s"])
+    def __init__(self, sc: Scenario, rng: np.random.Generator):
+        s = sc.sensor
+        self.current = CurrentSensor(sc.T_s, conversion_time=s.conversion_time,
+                                     extra_delay=s.extra_delay, gain=tuple(s.gain),
+                                     offset=tuple(s.offset), noise_std=s.noise_std,
+                                     lsb=s.lsb, rng=rng, ping=tuple(s.ping),
+                                     ping_period=int(round(s.ping_period / sc.T_s)),
+                                     ping_start=int(round(s.ping_start / sc.T_s)),
+                                     filter_time_constant=s.filter_time_constant)
+        self.encoder = Encoder(counts_per_rev=s.encoder_counts, speed_window=s.speed_window,
+                               T_s=sc.T_s)
 
     def measure(self, t_ns: int, i_abc, theta_m: float, omega_m: float) -> list[Record]:
         i = self.current.sample(np.asarray(i_abc, dtype=float))
@@ -381,39 +382,39 @@ def _finite(value) -> bool:
 class SpeedStage:
     """Speed PI, run every ``decimation`` periods (Fig. 5.8 cascade)."""
 
-    def __init__(self, sc: dict):
-        c = sc["speed_control"]
-        self.decimation = c["decimation"]
-        T_s_speed = self.decimation * sc["T_s"]
-        if c["K_p"] is None or c["T_i"] is None:
+    def __init__(self, sc: Scenario):
+        c = sc.speed_control
+        self.decimation = c.decimation
+        T_s_speed = self.decimation * sc.T_s
+        if c.K_p is None or c.T_i is None:
             T_sigma = self.equivalent_delay(sc)
-            so = SpeedPI.symmetric_optimum(sc["load"]["J"], T_sigma, T_s_speed, c["tau_max"])
-            K_p = c["K_p"] if c["K_p"] is not None else so.K_p
-            T_i = c["T_i"] if c["T_i"] is not None else so.T_i
+            so = SpeedPI.symmetric_optimum(sc.load.J, T_sigma, T_s_speed, c.tau_max)
+            K_p = c.K_p if c.K_p is not None else so.K_p
+            T_i = c.T_i if c.T_i is not None else so.T_i
         else:
-            K_p, T_i = c["K_p"], c["T_i"]
-        self.pi = SpeedPI(K_p, T_i, T_s_speed, c["tau_max"])
-        refs = sc["references"]
-        pos = refs["positioning"]
-        self.profile = (_profile(refs["speed_rpm"], refs["interp"], RPM)
-                        if pos["revolutions"] is None else
-                        Profile.from_points(positioning_points(pos["revolutions"], pos["time"],
-                                                               pos["d"], pos["t0"]),
+            K_p, T_i = c.K_p, c.T_i
+        self.pi = SpeedPI(K_p, T_i, T_s_speed, c.tau_max)
+        refs = sc.references
+        pos = refs.positioning
+        self.profile = (_profile(refs.speed_rpm, refs.interp, RPM)
+                        if pos.revolutions is None else
+                        Profile.from_points(positioning_points(pos.revolutions, pos.time,
+                                                               pos.d, pos.t0),
                                             "linear", RPM))
         self.external: float | None = None
         self.pending: float | None = None
         self.k = 0
 
     @staticmethod
-    def equivalent_delay(sc: dict) -> float:
+    def equivalent_delay(sc: Scenario) -> float:
         """T_σ (s) of the symmetric optimum: speed sampling (``decimation`` T_s), the closed
         current loop (~4 T_s), and with the IM efficiency optimizer the first-order torque
         transient (6.23) of time constant 1/λ between τ* and the air-gap torque."""
-        T_sigma = sc["speed_control"]["decimation"] * sc["T_s"] + 4.0 * sc["T_s"]
-        if sc["machine"]["type"] == "im":
-            opt = sc["controller"]["im"]["optimizer"]
-            if opt["mode"] != "off":
-                T_sigma += 1.0 / opt["lam"]
+        T_sigma = sc.speed_control.decimation * sc.T_s + 4.0 * sc.T_s
+        if sc.machine.type == "im":
+            opt = sc.controller.im.optimizer
+            if opt.mode != "off":
+                T_sigma += 1.0 / opt.lam
         return T_sigma
 
     def external_speed(self, value) -> tuple[float | None, str | None]:
@@ -449,16 +450,16 @@ class ReferenceStage:
     graph whose controller is a node of the user's own (``controller.external``).
     """
 
-    def __init__(self, sc: dict, params=None):
+    def __init__(self, sc: Scenario, params=None):
         self.params = controller_params(sc) if params is None else params
-        refs = sc["references"]
-        self.machine = sc["machine"]["type"]
-        self.speed_mode = sc["speed_control"]["enabled"]
-        self.i_d_ref = _profile(refs["i_d"], refs["interp"])
-        self.i_q_ref = None if refs["i_q"] is None else _profile(refs["i_q"], refs["interp"])
-        self.torque_ref = _profile(refs["torque"] if refs["torque"] is not None else [[0.0, 0.0]],
-                                   refs["interp"])
-        self.psi_r_ref = _profile(refs["psi_r"], refs["interp"])
+        refs = sc.references
+        self.machine = sc.machine.type
+        self.speed_mode = sc.speed_control.enabled
+        self.i_d_ref = _profile(refs.i_d, refs.interp)
+        self.i_q_ref = None if refs.i_q is None else _profile(refs.i_q, refs.interp)
+        self.torque_ref = _profile(refs.torque if refs.torque is not None else [[0.0, 0.0]],
+                                   refs.interp)
+        self.psi_r_ref = _profile(refs.psi_r, refs.interp)
         self.tau_limit = 3.0 * self.params.tau_rated
         self.external: float | None = None
         self.pending: float | None = None
@@ -526,23 +527,23 @@ class ControllerStage:
     The references come from a :class:`ReferenceStage`.
     """
 
-    def __init__(self, sc: dict):
+    def __init__(self, sc: Scenario):
         self.params = controller_params(sc)
-        c = sc["controller"]
-        self.T_s = sc["T_s"]
+        c = sc.controller
+        self.T_s = sc.T_s
         self.T_s_ns = period_ns(sc)
-        self.type = c["type"]
-        self.advance = c["angle_advance"]
-        u_max = c["u_max"] if c["u_max"] is not None else voltage_limit(sc).inscribed_radius
+        self.type = c.type
+        self.advance = c.angle_advance
+        u_max = c.u_max if c.u_max is not None else voltage_limit(sc).inscribed_radius
         p = self.params
-        self.machine = sc["machine"]["type"]
+        self.machine = sc.machine.type
         self.optimizer = None
         if self.machine == "im":
             self.law = _im_controller(sc, p, u_max)
-            opt = c["im"]["optimizer"]
-            if opt["mode"] != "off":
-                self.optimizer = EfficiencyOptimizer(p, self.T_s, opt["mode"], lam=opt["lam"],
-                                                     psi_min=opt["psi_min"], i_max=opt["i_max"])
+            opt = c.im.optimizer
+            if opt.mode != "off":
+                self.optimizer = EfficiencyOptimizer(p, self.T_s, opt.mode, lam=opt.lam,
+                                                     psi_min=opt.psi_min, i_max=opt.i_max)
         else:  # the law of controller.type, from drive_ros.core.control.registry.LAWS
             self.law = build_law(sc, Setup(T_s=self.T_s, params=p, machine=self.machine,
                                            u_max=u_max, angle_advance=self.advance,
@@ -636,26 +637,26 @@ class ControllerStage:
         return out + opt_rec
 
 
-def _im_controller(sc: dict, p: IMParams, u_max: float):
+def _im_controller(sc: Scenario, p: IMParams, u_max: float):
     """The IM's field-oriented controller: deadbeat (4.9)-(4.14) or the PI baseline."""
-    c = sc["controller"]
-    im = c["im"]
-    psi0 = im["observer_psi_r0"]
-    psi0 = sc["machine"]["initial"]["psi_r"] if psi0 is None else psi0
-    common = {"xi": im["xi"], "angle_advance": c["angle_advance"], "psi_r_ab0": (psi0, 0.0)}
-    if c["type"] == "pi":
-        return IMPIController(p, sc["T_s"], u_max, **common)
-    db = c["deadbeat"]
-    f = im["sigma_Ls_scale"]  # σ'L_s' = f σL_s with L_m, L_r kept: L_s' = L_s + (f - 1) σL_s
+    c = sc.controller
+    im = c.im
+    psi0 = im.observer_psi_r0
+    psi0 = sc.machine.initial.psi_r if psi0 is None else psi0
+    common = {"xi": im.xi, "angle_advance": c.angle_advance, "psi_r_ab0": (psi0, 0.0)}
+    if c.type == "pi":
+        return IMPIController(p, sc.T_s, u_max, **common)
+    db = c.deadbeat
+    f = im.sigma_Ls_scale  # σ'L_s' = f σL_s with L_m, L_r kept: L_s' = L_s + (f - 1) σL_s
     current = replace(p, L_s=p.L_s + (f - 1.0) * p.sigma * p.L_s) if f != 1.0 else None
     return IMFieldOrientedController(
-        p, sc["T_s"], deadbeat_limit(sc, u_max),
-        q=tuple(db["q"]) if isinstance(db["q"], list) else db["q"],
-        T_LP=3.0 * sc["T_s"] if db["T_LP"] is None else db["T_LP"],
-        flux_control=im["flux_control"], i_sd_limit=tuple(im["i_sd_limit"]),
-        flux_delay_compensation=im["flux_delay_compensation"], estimator=db["estimator"],
-        delay_compensation=db["delay_compensation"], governor=db["governor"],
-        current_params=current, i_sq_limit=im["i_sq_limit"], **common)
+        p, sc.T_s, deadbeat_limit(sc, u_max),
+        q=tuple(db.q) if isinstance(db.q, list) else db.q,
+        T_LP=3.0 * sc.T_s if db.T_LP is None else db.T_LP,
+        flux_control=im.flux_control, i_sd_limit=tuple(im.i_sd_limit),
+        flux_delay_compensation=im.flux_delay_compensation, estimator=db.estimator,
+        delay_compensation=db.delay_compensation, governor=db.governor,
+        current_params=current, i_sq_limit=im.i_sq_limit, **common)
 
 
 def synrm_current_for_torque(p: PMSMParams, tau: float,

@@ -9,6 +9,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from .model import Scenario
 from .bench import (ControllerStage, PlantStage, Record, SensorStage, SpeedStage, n_periods)
 from .topics import topic_table
 
@@ -24,12 +25,12 @@ def sensor_rng(seed: int) -> np.random.Generator:
 class Bench:
     """All stages of one run, stepped period by period."""
 
-    def __init__(self, sc: dict):
+    def __init__(self, sc: Scenario):
         self.sc = sc
         self.plant = PlantStage(sc)
-        self.sensor = SensorStage(sc, sensor_rng(sc["seed"]))
+        self.sensor = SensorStage(sc, sensor_rng(sc.seed))
         self.controller = ControllerStage(sc)
-        self.speed = SpeedStage(sc) if sc["speed_control"]["enabled"] else None
+        self.speed = SpeedStage(sc) if sc.speed_control.enabled else None
         self.k = 0
 
     def step(self) -> list[Record]:
@@ -53,7 +54,7 @@ class Bench:
         return recs
 
 
-def run(sc: dict, sink: Callable[[list[Record]], None] | None = None,
+def run(sc: Scenario, sink: Callable[[list[Record]], None] | None = None,
         progress: Callable[[int, int], None] | None = None) -> "Bench":
     """Run a validated scenario; every period's records go to ``sink``. Returns the bench.
 
@@ -89,7 +90,7 @@ class SignalCollector:
     The layout equals ``drive_ros.bag.reader.read_signals`` of a recorded bag.
     """
 
-    def __init__(self, sc: dict):
+    def __init__(self, sc: Scenario):
         self.kinds = {t.name: t.kind for t in topic_table(sc)}
         self.rows: dict[str, list] = {}
 

@@ -12,6 +12,7 @@ from array import array
 
 import numpy as np
 
+from .model import Scenario
 from .inverter import switching_frequency
 from .metrics import iq_spectrum, rms, step_metrics
 from .stepper import FIELDS
@@ -31,9 +32,9 @@ def _finite_or_none(x):
     return None if x is None or not math.isfinite(x) else float(x)
 
 
-def step_summary(sc: dict, signals: dict) -> dict:
+def step_summary(sc: Scenario, signals: dict) -> dict:
     """Step metrics of ``metrics.signal`` against its reference (NaN → null)."""
-    name = sc["metrics"]["signal"]
+    name = sc.metrics.signal
     topic, field, ref_topic, ref_field, unit = SIGNALS[name]
     if topic not in signals or ref_topic not in signals:
         return {"signal": name, "error": "signal not recorded"}
@@ -41,7 +42,7 @@ def step_summary(sc: dict, signals: dict) -> dict:
     y = signals[topic][field]
     t_ref = signals[ref_topic]["t"] / 1e9
     ref = signals[ref_topic][ref_field]
-    t_step = sc["metrics"]["t_step"]
+    t_step = sc.metrics.t_step
     if t_step is None:
         change = np.flatnonzero(np.diff(ref) != 0.0)
         if change.size == 0:
@@ -70,17 +71,17 @@ def voltage_summary(signals: dict) -> dict:
 
 # -- figure metrics (chosen by the scenario's ``metrics`` flags) -----------------------------------
 
-def _tail(sc: dict, signals: dict, topic: str) -> slice:
+def _tail(sc: Scenario, signals: dict, topic: str) -> slice:
     """The last ``metrics.tail`` seconds of ``topic``: its last round(tail / T_s) samples (so a
     tail of whole harmonic periods holds whole periods)."""
-    n = max(1, int(round(sc["metrics"]["tail"] / sc["T_s"])))
+    n = max(1, int(round(sc.metrics.tail / sc.T_s)))
     return slice(max(0, signals[topic]["t"].size - n), None)
 
 
-def _t_step(sc: dict, signals: dict, ref_topic: str, ref_field: str):
+def _t_step(sc: Scenario, signals: dict, ref_topic: str, ref_field: str):
     """metrics.t_step, else the time of the first change of the reference (None: no step)."""
-    if sc["metrics"]["t_step"] is not None:
-        return float(sc["metrics"]["t_step"])
+    if sc.metrics.t_step is not None:
+        return float(sc.metrics.t_step)
     ref = signals[ref_topic][ref_field]
     change = np.flatnonzero(np.diff(ref) != 0.0)
     if change.size == 0:
@@ -88,7 +89,7 @@ def _t_step(sc: dict, signals: dict, ref_topic: str, ref_field: str):
     return float(signals[ref_topic]["t"][change[0] + 1]) / 1e9
 
 
-def ripple_summary(sc: dict, signals: dict) -> dict:
+def ripple_summary(sc: Scenario, signals: dict) -> dict:
     """Current ripple over the last ``metrics.tail`` seconds (Fig. 2.8 d, 4.4, 4.7, 4.11, 4.13 c).
 
     RMS of the true i_d and i_q about their own means and their peak-to-peak values (A), the
@@ -99,7 +100,7 @@ def ripple_summary(sc: dict, signals: dict) -> dict:
         return {"error": "signal not recorded"}
     tail = _tail(sc, signals, "i_s_dq")
     d, q = signals["i_s_dq"]["x"][tail], signals["i_s_dq"]["y"][tail]
-    out = {"tail_s": q.size * sc["T_s"]}
+    out = {"tail_s": q.size * sc.T_s}
     if q.size < 4:
         out["error"] = "tail window holds fewer than 4 samples"
         return out
@@ -107,14 +108,14 @@ def ripple_summary(sc: dict, signals: dict) -> dict:
                 "i_d_p2p_A": float(np.ptp(d)), "i_q_p2p_A": float(np.ptp(q)),
                 "i_d_mean_A": float(d.mean()), "i_q_mean_A": float(q.mean())})
     spec = np.abs(np.fft.rfft(q - q.mean()))
-    out["i_q_ripple_peak_Hz"] = float(np.fft.rfftfreq(q.size, sc["T_s"])[int(np.argmax(spec))])
+    out["i_q_ripple_peak_Hz"] = float(np.fft.rfftfreq(q.size, sc.T_s)[int(np.argmax(spec))])
     if "e_s_dq_est" in signals:
         e = signals["e_s_dq_est"]["y"][_tail(sc, signals, "e_s_dq_est")]
         out["e_q_rms_V"] = rms(e - e.mean())
     return out
 
 
-def oscillation_summary(sc: dict, signals: dict) -> dict:
+def oscillation_summary(sc: Scenario, signals: dict) -> dict:
     """Decay of the tracking error of ``metrics.signal`` after its reference step (Fig. 2.5, 4.3,
     4.6, 4.10).
 
@@ -126,14 +127,14 @@ def oscillation_summary(sc: dict, signals: dict) -> dict:
     within 5 % of the step height (0 or 1: no oscillation). ``end`` is max |y − y*| over the last
     window of the record (units of the signal).
     """
-    name = sc["metrics"]["signal"]
+    name = sc.metrics.signal
     topic, field, ref_topic, ref_field, unit = SIGNALS[name]
     if topic not in signals or ref_topic not in signals:
         return {"signal": name, "error": "signal not recorded"}
     t_step = _t_step(sc, signals, ref_topic, ref_field)
     if t_step is None:
         return {"signal": name, "unit": unit, "error": "reference has no step"}
-    W, T = sc["metrics"]["window"], sc["T_s"]
+    W, T = sc.metrics.window, sc.T_s
     t = signals[topic]["t"] / 1e9
     t_ref = signals[ref_topic]["t"] / 1e9
     ref = np.interp(t, t_ref, signals[ref_topic][ref_field])   # same stamps: ref itself
@@ -157,18 +158,18 @@ def oscillation_summary(sc: dict, signals: dict) -> dict:
     return out
 
 
-def _available_voltage(sc: dict) -> tuple[float, float]:
+def _available_voltage(sc: Scenario) -> tuple[float, float]:
     """(U_d, U_q) the current controller may command: the deadbeat's rectangle, else the circle."""
     from .bench import deadbeat_limit, voltage_limit
 
-    c = sc["controller"]
-    u_max = c["u_max"] if c["u_max"] is not None else voltage_limit(sc).inscribed_radius
-    if c["type"] == "deadbeat":
+    c = sc.controller
+    u_max = c.u_max if c.u_max is not None else voltage_limit(sc).inscribed_radius
+    if c.type == "deadbeat":
         return deadbeat_limit(sc, u_max)
     return u_max, u_max
 
 
-def ping_summary(sc: dict, signals: dict) -> dict:
+def ping_summary(sc: Scenario, signals: dict) -> dict:
     """Reaction to the measurement ping of ``sensor.ping`` (Fig. 4.12).
 
     A ping in sample n (``sensor.ping_start + j·ping_period``, seen ``sensor.extra_delay`` samples
@@ -179,21 +180,21 @@ def ping_summary(sc: dict, signals: dict) -> dict:
     available voltage U_q (the deadbeat's rectangle, else the voltage circle); likewise d.
     ``i_q_reaction_A`` is the largest deviation of the *true* i_q from its value at sample n.
     """
-    s, T = sc["sensor"], sc["T_s"]
-    period = int(round(s["ping_period"] / T))
-    if period == 0 or not any(s["ping"]):
+    s, T = sc.sensor, sc.T_s
+    period = int(round(s.ping_period / T))
+    if period == 0 or not any(s.ping):
         return {"error": "no ping configured (sensor.ping, sensor.ping_period)"}
     if "u_s_dq_cmd" not in signals or "i_s_dq" not in signals:
         return {"error": "signal not recorded"}
     T_ns = int(round(T * 1e9))
-    w = max(1, min(period, int(round(sc["metrics"]["window"] / T))))
+    w = max(1, min(period, int(round(sc.metrics.window / T))))
     u, i = signals["u_s_dq_cmd"], signals["i_s_dq"]
     u_at = {int(k): j for j, k in enumerate(u["t"] // T_ns)}
     i_at = {int(k): j for j, k in enumerate(i["t"] // T_ns)}
     react = {"u_d": 0.0, "u_q": 0.0, "i_d": 0.0, "i_q": 0.0}
     pings = 0
     last = int(i["t"][-1] // T_ns)
-    for n in range(int(round(s["ping_start"] / T)) + s["extra_delay"], last + 1, period):
+    for n in range(int(round(s.ping_start / T)) + s.extra_delay, last + 1, period):
         if not all(k in u_at for k in (n, n + w)) or not all(k in i_at for k in (n, n + w)):
             continue
         for key, sig, j in (("u_d", u["x"], u_at[n]), ("u_q", u["y"], u_at[n]),
@@ -210,7 +211,7 @@ def ping_summary(sc: dict, signals: dict) -> dict:
             "i_d_reaction_A": react["i_d"], "i_q_reaction_A": react["i_q"]}
 
 
-def estimate_summary(sc: dict, signals: dict) -> dict:
+def estimate_summary(sc: Scenario, signals: dict) -> dict:
     """Steady state of the deadbeat's voltage split u = u_R + ê over the last ``metrics.tail``
     seconds (Fig. 4.1, 4.8): means of ê and u_R per axis (V), and the steady-state error of both
     current components, reference minus mean true current (A)."""
@@ -219,7 +220,7 @@ def estimate_summary(sc: dict, signals: dict) -> dict:
         return {"error": "no disturbance estimate recorded (controller.type: deadbeat)"}
     if not all(k in signals for k in need[2:]):
         return {"error": "signal not recorded"}
-    out = {"tail_s": float(len(signals["i_s_dq"]["t"][_tail(sc, signals, "i_s_dq")]) * sc["T_s"])}
+    out = {"tail_s": float(len(signals["i_s_dq"]["t"][_tail(sc, signals, "i_s_dq")]) * sc.T_s)}
     for topic, key in (("e_s_dq_est", "e_hat"), ("u_r_dq_cmd", "u_R")):
         tail = _tail(sc, signals, topic)
         out[f"{key}_d_V"] = float(signals[topic]["x"][tail].mean())
@@ -231,7 +232,7 @@ def estimate_summary(sc: dict, signals: dict) -> dict:
     return out
 
 
-def energy_summary(sc: dict, signals: dict) -> dict:
+def energy_summary(sc: Scenario, signals: dict) -> dict:
     """Energy account of an induction-machine run (J) over the whole record (chapter 6):
     electrical input, shaft (air-gap) energy, stator/rotor copper and iron losses, the
     controllable losses (their sum, the quantity of (6.8)), the change of stored magnetic energy,
@@ -248,14 +249,14 @@ def energy_summary(sc: dict, signals: dict) -> dict:
     out = {"input_J": inp, "shaft_J": shaft, "copper_stator_J": cu_s, "copper_rotor_J": cu_r,
            "iron_J": fe, "controllable_losses_J": cu_s + cu_r + fe, "magnetic_change_J": d_mag,
            "residual_J": inp - cu_s - cu_r - shaft - d_mag
-           - (fe if sc["machine"]["im"]["iron_loss"]["enabled"] else 0.0)}
-    if sc["load"]["mode"] == "inertia" and "rotor_state" in signals:
+           - (fe if sc.machine.im.iron_loss.enabled else 0.0)}
+    if sc.load.mode == "inertia" and "rotor_state" in signals:
         w = signals["rotor_state"]["velocity"]
-        out["kinetic_end_J"] = 0.5 * sc["load"]["J"] * float(w[-1]) ** 2
+        out["kinetic_end_J"] = 0.5 * sc.load.J * float(w[-1]) ** 2
     return out
 
 
-def spectrum_summary(sc: dict, signals: dict) -> dict:
+def spectrum_summary(sc: Scenario, signals: dict) -> dict:
     """i_q ripple spectrum while the q reference is at its limit (Appendix E, Fig. E.1–E.3).
 
     The samples are the first run of periods with ``|i_q*| ≥ 0.999 max |i_q*|``, without its first
@@ -266,7 +267,7 @@ def spectrum_summary(sc: dict, signals: dict) -> dict:
     limit until i_q reaches 90 % of it."""
     if "i_s_dq" not in signals or "i_s_dq_ref" not in signals:
         return {"error": "signal not recorded"}
-    T = sc["T_s"]
+    T = sc.T_s
     ref, i_q = signals["i_s_dq_ref"]["y"], signals["i_s_dq"]["y"]
     lim = float(np.max(np.abs(ref)))
     at = np.flatnonzero(np.abs(ref) >= 0.999 * lim) if lim > 0 else np.array([], dtype=int)
@@ -275,7 +276,7 @@ def spectrum_summary(sc: dict, signals: dict) -> dict:
     start = int(at[0])
     gaps = np.flatnonzero(np.diff(at) > 1)
     end = int(at[gaps[0]]) + 1 if gaps.size else int(at[-1]) + 1
-    first = start + int(round(sc["metrics"]["window"] / T))
+    first = start + int(round(sc.metrics.window / T))
     out = {"limit_A": lim, "window_s": [first * T, end * T]}
     reach = np.flatnonzero(np.abs(i_q[start:end]) >= 0.9 * lim)
     out["rise_90_s"] = float(reach[0] * T) if reach.size else None
@@ -283,7 +284,7 @@ def spectrum_summary(sc: dict, signals: dict) -> dict:
         out["error"] = "fewer than 64 samples at the limit after metrics.window"
         return out
     f, mag = iq_spectrum(i_q[first:end], T)
-    lo, hi = sc["metrics"]["band"]
+    lo, hi = sc.metrics.band
     band = (f >= lo) & (f <= hi)
     j = int(np.argmax(np.where(band, mag, -1.0)))
     out.update({"peak_A": float(mag[j]), "peak_Hz": float(f[j]),
@@ -298,7 +299,7 @@ def spectrum_summary(sc: dict, signals: dict) -> dict:
 FW_THRESHOLD_A = 0.1  # i_d counts as field-weakened this far below its final value (A)
 
 
-def field_weakening_summary(sc: dict, signals: dict) -> dict:
+def field_weakening_summary(sc: Scenario, signals: dict) -> dict:
     """Transient field weakening after the reference step (Fig. 5.11 d, EPE paper Fig. 8): how
     far the true i_d goes below its final (last-sample) value, ``depth_A``, and for how long it
     stays more than ``FW_THRESHOLD_A`` below it, ``duration_s`` (sum of those periods)."""
@@ -307,10 +308,10 @@ def field_weakening_summary(sc: dict, signals: dict) -> dict:
     i_d = signals["i_s_dq"]["x"]
     final = float(i_d[-1])
     return {"i_d_final_A": final, "depth_A": final - float(i_d.min()),
-            "duration_s": float(np.count_nonzero(i_d < final - FW_THRESHOLD_A)) * sc["T_s"]}
+            "duration_s": float(np.count_nonzero(i_d < final - FW_THRESHOLD_A)) * sc.T_s}
 
 
-def cruise_summary(sc: dict, signals: dict) -> dict:
+def cruise_summary(sc: Scenario, signals: dict) -> dict:
     """Air-gap torque while the speed reference is constant and nonzero (Fig. 6.9 cruise): the
     longest such stretch of ``rotor_ref``, without its first ``metrics.window`` seconds. Mean,
     RMS about the mean and peak-to-peak (N·m), their ratio ``ripple_to_mean`` (RMS/|mean|), the
@@ -326,7 +327,7 @@ def cruise_summary(sc: dict, signals: dict) -> dict:
         return {"error": "no stretch of constant nonzero speed reference"}
     j = int(np.argmax(edges[1::2] - edges[::2]))
     t_ref = ref["t"] / 1e9
-    t0 = float(t_ref[edges[2 * j]]) + sc["metrics"]["window"]  # the stretch's first sample
+    t0 = float(t_ref[edges[2 * j]]) + sc.metrics.window  # the stretch's first sample
     t1 = float(t_ref[edges[2 * j + 1]])                          # and its last
     t = signals["rotor_state"]["t"] / 1e9
     m = (t >= t0) & (t <= t1)
@@ -341,10 +342,10 @@ def cruise_summary(sc: dict, signals: dict) -> dict:
             "torque_p2p_Nm": float(np.ptp(tau)),
             "ripple_to_mean": ripple / abs(mean) if mean != 0.0 else None,
             "torque_ref_max_Nm": float(np.abs(ref["effort"][mr]).max()),
-            "ripple_peak_Hz": float(np.fft.rfftfreq(tau.size, sc["T_s"])[int(np.argmax(spec))])}
+            "ripple_peak_Hz": float(np.fft.rfftfreq(tau.size, sc.T_s)[int(np.argmax(spec))])}
 
 
-def analysis_summary(sc: dict, signals: dict) -> dict:
+def analysis_summary(sc: Scenario, signals: dict) -> dict:
     """Closed forms of the seed's equations for the scenario (no signal is used):
     :func:`drive_ros.core.analysis.closed_form.analysis_summary`."""
     from .analysis.closed_form import analysis_summary as closed_form
@@ -358,12 +359,12 @@ FIGURE_SUMMARIES = {"ripple": ripple_summary, "oscillation": oscillation_summary
                     "cruise": cruise_summary, "analysis": analysis_summary}
 
 
-def figure_summaries(sc: dict, signals: dict) -> dict:
+def figure_summaries(sc: Scenario, signals: dict) -> dict:
     """The summaries that the scenario's ``metrics`` flags ask for, ``{flag: summary}``
     (non-finite numbers → null)."""
     out = {}
     for key, fn in FIGURE_SUMMARIES.items():
-        if sc["metrics"][key]:
+        if getattr(sc.metrics, key):
             out[key] = {k: _finite_or_none(v) if isinstance(v, float) else v
                         for k, v in fn(sc, signals).items()}
     return out
@@ -375,11 +376,11 @@ STREAM_FILE = "summary_signals.npz"
 """Where a run saves its :class:`StreamSummary` (in the run directory, beside ``nodes.json``)."""
 
 
-def summary_columns(sc: dict) -> dict[str, tuple[str, ...]]:
+def summary_columns(sc: Scenario) -> dict[str, tuple[str, ...]]:
     """The topics and fields that summary.json reads for this scenario (its ``metrics`` flags):
     ``{topic: fields}``; every topic also has its stamps ``t``. ``i_s_abc`` (stamps only) gives
     the period count, ``fault`` the fault record."""
-    name = sc["metrics"]["signal"]
+    name = sc.metrics.signal
     topic, field, ref_topic, ref_field, _ = SIGNALS[name]
     need: dict[str, set[str]] = {"i_s_abc": set(), "fault": {"x", "y", "z"},
                                  "u_s_ab_applied": {"x", "y"}}  # voltage_summary
@@ -389,22 +390,22 @@ def summary_columns(sc: dict) -> dict[str, tuple[str, ...]]:
             need.setdefault(t, set()).update(fields)
 
     use((topic, {field}), (ref_topic, {ref_field}))  # step_summary
-    m = sc["metrics"]
-    if m["ripple"]:
+    m = sc.metrics
+    if m.ripple:
         use(("i_s_dq", "xy"), ("e_s_dq_est", "y"))
-    if m["oscillation"]:
+    if m.oscillation:
         use((topic, {field}), (ref_topic, {ref_field}))
-    if m["ping"]:
+    if m.ping:
         use(("u_s_dq_cmd", "xy"), ("i_s_dq", "xy"))
-    if m["estimate"]:
+    if m.estimate:
         use(("e_s_dq_est", "xy"), ("u_r_dq_cmd", "xy"), ("i_s_dq", "xy"), ("i_s_dq_ref", "xy"))
-    if m["energy"]:
+    if m.energy:
         use(("energy_in", "xyz"), ("energy_loss", "xyz"), ("rotor_state", {"velocity"}))
-    if m["spectrum"]:
+    if m.spectrum:
         use(("i_s_dq_ref", "y"), ("i_s_dq", "y"), ("switch_state", "x"))
-    if m["field_weakening"]:
+    if m.field_weakening:
         use(("i_s_dq", "x"),)
-    if m["cruise"]:
+    if m.cruise:
         use(("rotor_ref", {"velocity", "effort"}), ("rotor_state", {"effort"}))
     return {t: tuple(sorted(fields)) for t, fields in need.items()}
 
@@ -416,7 +417,7 @@ class StreamSummary:
     same numbers as from the whole bag read back. The recorder (and the in-process run) feed it
     what they write to the bag (``drive_ros.bag.recording``)."""
 
-    def __init__(self, sc: dict):
+    def __init__(self, sc: Scenario):
         kinds = {t.name: t.kind for t in topic_table(sc)}
         self.columns = {t: f for t, f in summary_columns(sc).items() if t in kinds}
         self._t = {t: array("q") for t in self.columns}

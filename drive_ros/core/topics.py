@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from .model import Scenario
 from .control.contract import SIGNAL_NAME, ControllerError, Signal, load_class
 
 # Queue depth of the loop topics (reliable, keep-last): a lagging recorder loses nothing.
@@ -128,7 +129,7 @@ CONTROL_TOPICS = ("clock", "graph_ready", "run_end", "recorder_progress", "rosou
                   "parameter_events")
 
 
-def topic_table(sc: dict) -> list[Topic]:
+def topic_table(sc: Scenario) -> list[Topic]:
     """Data topics of the graph described by a validated scenario, in recording order.
 
     With ``controller.type: custom`` the plug-in's declared signals follow the controller's
@@ -137,19 +138,19 @@ def topic_table(sc: dict) -> list[Topic]:
     and the topics ``controller.external_topics`` lists (README, "A controller node of your
     own")."""
     topics = _bench_topics(sc)
-    c = sc["controller"]
-    if c["external"]:
-        own = [n for n in c["external_topics"] if n not in EXTERNAL_CONTROLLER_TOPICS]
+    c = sc.controller
+    if c.external:
+        own = [n for n in c.external_topics if n not in EXTERNAL_CONTROLLER_TOPICS]
         at = next(i for i, t in enumerate(topics) if t.publisher == "external")
         topics[at:at] = [Topic(name, "vec3", "controller", (), "T_s", "as the node defines",
                                "a topic of the external controller (controller.external_topics)")
                          for name in own]
-    elif c["type"] == "custom":
+    elif c.type == "custom":
         try:
             signals = plugin_signals(sc)
         except ControllerError:
             signals = {}
-        spec = sc["controller"]["custom"]["class"]
+        spec = sc.controller.custom.class_
         at = next(i for i, t in enumerate(topics) if t.publisher == "external")
         topics[at:at] = [Topic(name, "vec3", "controller", (), "T_s", s.units,
                                f"{s.description} (plug-in {spec}), stamped {s.stamp}")
@@ -157,11 +158,11 @@ def topic_table(sc: dict) -> list[Topic]:
     return topics
 
 
-def plugin_signals(sc: dict) -> dict[str, Signal]:
+def plugin_signals(sc: Scenario) -> dict[str, Signal]:
     """The signals the plug-in class of ``controller.custom.class`` declares (its ``signals``
     attribute), checked: snake_case names, no topic of the bench, :class:`Signal` values.
     Raises :class:`ControllerError`."""
-    spec = sc["controller"]["custom"]["class"]
+    spec = sc.controller.custom.class_
     declared = getattr(load_class(spec), "signals", {})
     if not isinstance(declared, dict):
         raise ControllerError(f"{spec}: `signals` must be a dict of name -> Signal, got "
@@ -180,7 +181,7 @@ def plugin_signals(sc: dict) -> dict[str, Signal]:
     return dict(declared)
 
 
-def reserved_names(sc: dict) -> set[str]:
+def reserved_names(sc: Scenario) -> set[str]:
     """Names a signal of a plug-in or of an external controller cannot have: the bench's topics
     (of any controller type) and the graph's control topics."""
     return {t.name for t in _bench_topics(sc)} | set(CONTROL_TOPICS) | set(
@@ -190,19 +191,19 @@ def reserved_names(sc: dict) -> set[str]:
                          *IM_CONTROLLER_TOPICS, *FCS_TOPICS)}
 
 
-def _bench_topics(sc: dict) -> list[Topic]:
+def _bench_topics(sc: Scenario) -> list[Topic]:
     """The bench's own data topics of a scenario (without a plug-in's)."""
-    speed = sc["speed_control"]["enabled"]
-    cmd_hold = sc["inverter"]["hold"]
-    ext = sc["controller"]["external"]
+    speed = sc.speed_control.enabled
+    cmd_hold = sc.inverter.hold
+    ext = sc.controller.external
     refs = "reference_generator" if ext else "controller"  # the role that makes i_s_dq_ref
     ref_pub = "speed_pi" if speed else refs
     ref_subs = (refs,) if speed else ()
-    dec = f"every {sc['speed_control']['decimation']} T_s" if speed else "T_s"
-    im = sc["machine"]["type"] == "im"
+    dec = f"every {sc.speed_control.decimation} T_s" if speed else "T_s"
+    im = sc.machine.type == "im"
     # of the controller's common topics, an external controller publishes the held command and
     # those controller.external_topics lists
-    published = ((f"u_s_{cmd_hold}_cmd", *sc["controller"]["external_topics"]) if ext
+    published = ((f"u_s_{cmd_hold}_cmd", *sc.controller.external_topics) if ext
                  else EXTERNAL_CONTROLLER_TOPICS)
     topics = [
         Topic("i_s_abc", "vec3", "plant", ("current_sensor",), "T_s", "A",
@@ -216,7 +217,7 @@ def _bench_topics(sc: dict) -> list[Topic]:
         Topic("u_s_dq_applied", "vec3", "plant", (), "T_s", "V",
               "period mean of the applied voltage in dq"),
         *(IM_PLANT_TOPICS if im else []),
-        *([CARRIER_RIPPLE_TOPIC] if sc["inverter"]["modulation"] == "carrier" else []),
+        *([CARRIER_RIPPLE_TOPIC] if sc.inverter.modulation == "carrier" else []),
         Topic("fault", "vec3", "plant", (), "once, at a fault", "–, A or V",
               "x = fault code (1 watchdog, 2 overcurrent, 3 overvoltage), y = value, "
               "z = threshold, stamped at the period the safe state starts; none in a normal run"),
@@ -237,10 +238,10 @@ def _bench_topics(sc: dict) -> list[Topic]:
         Topic("u_s_ab_cmd", "vec3", "controller", ("plant",) if cmd_hold == "ab" else (),
               "T_s", "V", "voltage command α, β (angle at application + advance), stamped t_k+1"),
         *(IM_CONTROLLER_TOPICS if im else []),
-        *(IM_OPTIMIZER_TOPICS if im and sc["controller"]["im"]["optimizer"]["mode"] != "off"
+        *(IM_OPTIMIZER_TOPICS if im and sc.controller.im.optimizer.mode != "off"
           else []),
         *({"deadbeat": DEADBEAT_TOPICS, "mpc": MPC_TOPICS, "fcs": FCS_TOPICS}.get(
-            sc["controller"]["type"], []) if not ext else []),
+            sc.controller.type, []) if not ext else []),
         *external_topics(speed, refs),
     ]
     return [t for t in topics if t.name not in EXTERNAL_CONTROLLER_TOPICS or t.name in published]
@@ -263,21 +264,21 @@ def external_topics(speed: bool, consumer: str = "controller") -> list[Topic]:
     return [ext, relay]
 
 
-def graph_roles(sc: dict) -> tuple[str, ...]:
+def graph_roles(sc: Scenario) -> tuple[str, ...]:
     """Roles of the graph of a scenario (its roster): the bench's nodes and the external ones.
 
     ``speed_pi`` with speed control; with ``controller.external`` the ``reference_generator``
     makes the controller's references and the ``controller`` is a node of the user's own."""
-    speed, ext = sc["speed_control"]["enabled"], sc["controller"]["external"]
+    speed, ext = sc.speed_control.enabled, sc.controller.external
     return tuple(r for r in ROLES if (r != "speed_pi" or speed)
                  and (r != "reference_generator" or ext))
 
 
-def external_roles(sc: dict) -> tuple[str, ...]:
+def external_roles(sc: Scenario) -> tuple[str, ...]:
     """Roles of the graph that the bench does not start: a user's node plays them."""
-    return ("controller",) if sc["controller"]["external"] else ()
+    return ("controller",) if sc.controller.external else ()
 
 
-def bench_roles(sc: dict) -> tuple[str, ...]:
+def bench_roles(sc: Scenario) -> tuple[str, ...]:
     """Roles of the graph whose nodes the bench starts."""
     return tuple(r for r in graph_roles(sc) if r not in external_roles(sc))

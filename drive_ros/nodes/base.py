@@ -290,13 +290,13 @@ class BenchNode(Node):
         self.roles = graph_roles(self.sc)
         if self.role not in self.roles:
             raise ConfigError(
-                f"{self.role} is not part of the graph of scenario {self.sc['name']!r} "
+                f"{self.role} is not part of the graph of scenario {self.sc.name!r} "
                 f"(its roles: {', '.join(self.roles)}; speed_pi runs only when "
                 f"speed_control.enabled is true)")
         self.external = external_roles(self.sc)
         if self.role in self.external:
             raise ConfigError(
-                f"the {self.role} of scenario {self.sc['name']!r} is external "
+                f"the {self.role} of scenario {self.sc.name!r} is external "
                 f"(controller.external: true): start your own node instead (README, \"A "
                 f"controller node of your own\")")
         self._external_subs: dict[str, Subscription] = {}  # topics of external roles read here

@@ -32,7 +32,7 @@ class ControllerNode(BenchNode):
         inputs = list(self.MEASURED)
         if self.stage.speed_mode:
             inputs.append("rotor_ref")
-            dec_ns = self.sc["speed_control"]["decimation"] * self.T_s_ns
+            dec_ns = self.sc.speed_control.decimation * self.T_s_ns
             with_ref = (*self.MEASURED, "rotor_ref")
             required = lambda t: with_ref if t % dec_ns == 0 else self.MEASURED  # noqa: E731
         else:
@@ -79,7 +79,7 @@ class ControllerNode(BenchNode):
         super().finish_run(t_end_ns)
 
     def end_values(self) -> dict:
-        budget = self.sc["T_s"] - self.sc["sensor"]["conversion_time"]
+        budget = self.sc.T_s - self.sc.sensor.conversion_time
         stats = compute_time_stats(self.stage.compute_ns, budget)
         values = {f"compute/{k}": v for k, v in stats.items()}
         if self.error:

@@ -12,7 +12,7 @@ class CurrentSensorNode(BenchNode):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.stage = SensorStage(self.sc, sensor_rng(self.sc["seed"]))
+        self.stage = SensorStage(self.sc, sensor_rng(self.sc.seed))
         self.make_publishers()
         self.joiner = StampJoiner(lambda t: ("i_s_abc", "rotor_state"), self.on_period)
         for topic in ("i_s_abc", "rotor_state"):

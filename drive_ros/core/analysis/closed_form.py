@@ -29,6 +29,7 @@ import math
 
 import numpy as np
 
+from ..model import Scenario
 from drive_ros.core.analysis import deadbeat_loop, pi_loop
 from drive_ros.core.mpc.losses import loss_components, loss_reduction
 
@@ -50,17 +51,17 @@ def pi_overshoot_pct(T_s: float, R: float, L: float, L_hat: float, two_dof: bool
     return 100.0 * max(0.0, float(np.max(y)) - 1.0)
 
 
-def _deadbeat_case(sc: dict) -> dict | None:
+def _deadbeat_case(sc: Scenario) -> dict | None:
     """(q, estimator, T_LP) of the analysis for the scenario's deadbeat; None if the analysis
     does not describe it (no delay compensation)."""
-    db = sc["controller"]["deadbeat"]
-    if not db["delay_compensation"]:
+    db = sc.controller.deadbeat
+    if not db.delay_compensation:
         return None
-    q = db["q"][1] if isinstance(db["q"], list) else db["q"]
-    T_LP = db["T_LP"]
-    T_LP = 3.0 * sc["T_s"] if T_LP is None else (None if T_LP == 0.0 else T_LP)  # 0: α = 1
-    return {"q": float(q), "estimator": bool(db["estimator"]),
-            "T_LP": T_LP if db["estimator"] else None}
+    q = db.q[1] if isinstance(db.q, list) else db.q
+    T_LP = db.T_LP
+    T_LP = 3.0 * sc.T_s if T_LP is None else (None if T_LP == 0.0 else T_LP)  # 0: α = 1
+    return {"q": float(q), "estimator": bool(db.estimator),
+            "T_LP": T_LP if db.estimator else None}
 
 
 def _final(points) -> float | None:
@@ -73,7 +74,7 @@ def _finite(out: dict) -> dict:
             for k, v in out.items()}
 
 
-def _im_summary(sc: dict) -> dict:
+def _im_summary(sc: Scenario) -> dict:
     from drive_ros.core.bench import RPM, controller_params
     from drive_ros.core import efficiency as eff
 
@@ -86,30 +87,30 @@ def _im_summary(sc: dict) -> dict:
                                                                              tau_10, w_n)),
            "im_efficiency_10pct_opt_flux_pct": 100.0 * float(eff.efficiency(c, psi_10, tau_10,
                                                                             w_n))}
-    tau = _final(sc["references"]["torque"])
-    if sc["load"]["mode"] == "speed" and tau:
-        out["im_psi_opt_Vs"] = float(eff.psi_opt(c, tau, _final(sc["load"]["speed_rpm"]) * RPM))
+    tau = _final(sc.references.torque)
+    if sc.load.mode == "speed" and tau:
+        out["im_psi_opt_Vs"] = float(eff.psi_opt(c, tau, _final(sc.load.speed_rpm) * RPM))
     return _finite(out)
 
 
-def analysis_summary(sc: dict) -> dict:
+def analysis_summary(sc: Scenario) -> dict:
     """The closed forms above for scenario ``sc`` (linear PMSM and IM; others get an
     ``error``)."""
     from drive_ros.core.bench import RPM, controller_params, machine_params
 
-    if sc["machine"]["type"] == "im":
+    if sc.machine.type == "im":
         return _im_summary(sc)
-    if sc["machine"]["type"] != "pmsm" or sc["machine"]["saturation_q"]["enabled"]:
+    if sc.machine.type != "pmsm" or sc.machine.saturation_q.enabled:
         return {"error": "closed forms for the linear PMSM and the IM only"}
-    p, c, T_s = machine_params(sc), controller_params(sc), sc["T_s"]
+    p, c, T_s = machine_params(sc), controller_params(sc), sc.T_s
     R, L = p.R_s, p.L_q
     out = {"plant": f"{PLANT} (zero-order hold, as the bench); *_euler: the seed's Euler"}
-    T_f = sc["sensor"]["filter_time_constant"]
+    T_f = sc.sensor.filter_time_constant
     if T_f > 0.0:
         out["measurement_filter_s"] = T_f  # in the PI values without suffix only
-    kind = sc["controller"]["type"]
+    kind = sc.controller.type
     if kind == "pi":
-        two_dof = sc["controller"]["pi"]["two_dof"]
+        two_dof = sc.controller.pi.two_dof
         out["pi_overshoot_pct"] = pi_overshoot_pct(T_s, R, L, c.L_q, two_dof, T_f=T_f)
         out["pi_overshoot_euler_pct"] = pi_overshoot_pct(T_s, R, L, c.L_q, two_dof, "euler")
         out["pi_stability_limit"] = pi_loop.stability_limit(T_s, R, L, plant=PLANT, T_f=T_f)
@@ -132,9 +133,9 @@ def analysis_summary(sc: dict) -> dict:
     lc = loss_components(p, 0.0, p.i_q_for_torque(p.tau_rated), p.omega_rated)
     out["rated_copper_loss_W"] = lc.copper
     out["rated_hysteresis_loss_W"] = lc.hysteresis
-    tau = _final(sc["references"]["torque"])
-    if sc["load"]["mode"] == "speed" and tau:
-        w = _final(sc["load"]["speed_rpm"]) * RPM
+    tau = _final(sc.references.torque)
+    if sc.load.mode == "speed" and tau:
+        w = _final(sc.load.speed_rpm) * RPM
         out["loss_reduction_pct"] = 100.0 * loss_reduction(p, w, tau)
         out["loss_reduction_speed_rpm"], out["loss_reduction_torque_Nm"] = w / RPM, tau
     return _finite(out)

@@ -29,6 +29,8 @@ from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
+from ..model import Scenario
+
 __all__ = ["Setup", "Period", "Signal", "Controller", "ControllerError", "FRAMES", "SIGNAL_NAME",
            "ENTRY_POINT_GROUP", "load_class", "plugins_only"]
 
@@ -64,8 +66,9 @@ class Setup:
     angle_advance : float
         ``controller.angle_advance``: a dq command is turned to αβ with
         ``θ_u = θ_el + angle_advance·ω_el·T_s`` (:attr:`Period.theta_u`).
-    scenario : dict
-        The whole validated scenario (a copy), for anything else.
+    scenario : Scenario
+        The whole validated scenario (a copy; ``drive_ros.core.model``, read as
+        ``scenario.inverter.u_dc``), for anything else.
     """
 
     T_s: float
@@ -73,7 +76,7 @@ class Setup:
     machine: str
     u_max: float
     angle_advance: float
-    scenario: dict
+    scenario: Scenario
 
 
 class Period(NamedTuple):

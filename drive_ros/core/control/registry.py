@@ -17,6 +17,7 @@ import traceback
 
 import numpy as np
 
+from ..model import Scenario
 from ..profiles import Profile
 from ..topics import plugin_signals
 from .contract import FRAMES, ControllerError, Period, Setup, load_class
@@ -39,11 +40,11 @@ MPC_SIGNALS = {"i_pred": ("i_s_dq_pred", 1), "e_hat": ("e_s_dq_est", 1),
                "i_plan_end": ("i_s_dq_plan_end", 1), "solver": ("mpc_solver", 1)}
 
 
-def deadbeat_limit(sc: dict, u_max: float) -> tuple[float, float]:
+def deadbeat_limit(sc: Scenario, u_max: float) -> tuple[float, float]:
     """(U_d, U_q) of the deadbeat's rectangle: configured, or U_d = 0.2 u_max with the corners on
     the controller's voltage circle (so the rectangle never asks the inverter for more)."""
-    if sc["controller"]["u_limit"] is not None:
-        return tuple(sc["controller"]["u_limit"])
+    if sc.controller.u_limit is not None:
+        return tuple(sc.controller.u_limit)
     U_d = 0.2 * u_max
     return U_d, math.sqrt(u_max * u_max - U_d * U_d)
 
@@ -63,10 +64,10 @@ class PILaw:
 
     frame = "dq"
 
-    def __init__(self, sc: dict, setup: Setup):
-        p, c = setup.params, sc["controller"]["pi"]
+    def __init__(self, sc: Scenario, setup: Setup):
+        p, c = setup.params, sc.controller.pi
         self.law = PICurrentController(p.L_d, p.L_q, p.R_s, p.psi_pm, setup.T_s, setup.u_max,
-                                       decoupling=c["decoupling"], two_dof=c["two_dof"])
+                                       decoupling=c.decoupling, two_dof=c.two_dof)
 
     def step(self, p: Period) -> np.ndarray:
         return self.law.step(p.i_dq, p.i_dq_ref, p.omega_el)
@@ -81,14 +82,14 @@ class DeadbeatLaw:
 
     frame = "dq"
 
-    def __init__(self, sc: dict, setup: Setup):
-        p, db, T_s = setup.params, sc["controller"]["deadbeat"], setup.T_s
+    def __init__(self, sc: Scenario, setup: Setup):
+        p, db, T_s = setup.params, sc.controller.deadbeat, setup.T_s
         self.T_s_ns = int(round(T_s * 1e9))
         self.law = DeadbeatController(
             p.L_d, p.L_q, p.R_s, T_s, deadbeat_limit(sc, setup.u_max),
-            q=tuple(db["q"]) if isinstance(db["q"], list) else db["q"],
-            T_LP=3.0 * T_s if db["T_LP"] is None else db["T_LP"], estimator=db["estimator"],
-            delay_compensation=db["delay_compensation"], governor=db["governor"])
+            q=tuple(db.q) if isinstance(db.q, list) else db.q,
+            T_LP=3.0 * T_s if db.T_LP is None else db.T_LP, estimator=db.estimator,
+            delay_compensation=db.delay_compensation, governor=db.governor)
 
     def step(self, p: Period) -> np.ndarray:
         return self.law.step(p.i_dq, p.i_dq_ref, p.omega_el)
@@ -102,13 +103,13 @@ class MPCLaw:
 
     frame = "dq"
 
-    def __init__(self, sc: dict, setup: Setup):
-        m = sc["controller"]["mpc"]
+    def __init__(self, sc: Scenario, setup: Setup):
+        m = sc.controller.mpc
         self.T_s_ns = int(round(setup.T_s * 1e9))
-        self.law = MPCController(setup.params, setup.T_s, setup.u_max, horizon=m["horizon"],
-                                 n=m["n"], w_L=m["w_L"], solver=m["solver"], q=m["q"],
-                                 estimator=m["estimator"], T_LP=m["T_LP"],
-                                 method=m["constraints"], i_max=m["i_max"])
+        self.law = MPCController(setup.params, setup.T_s, setup.u_max, horizon=m.horizon,
+                                 n=m.n, w_L=m.w_L, solver=m.solver, q=m.q,
+                                 estimator=m.estimator, T_LP=m.T_LP,
+                                 method=m.constraints, i_max=m.i_max)
 
     def step(self, p: Period) -> np.ndarray:
         return self.law.step(p.i_dq, p.tau_ref, p.omega_m)
@@ -122,11 +123,11 @@ class FCSLaw:
 
     frame = "ab"
 
-    def __init__(self, sc: dict, setup: Setup):
-        c = sc["controller"]["fcs"]
+    def __init__(self, sc: Scenario, setup: Setup):
+        c = sc.controller.fcs
         self.T_s_ns = int(round(setup.T_s * 1e9))
-        self.law = FCSController(setup.params, setup.T_s, sc["inverter"]["u_dc"], q=c["q"],
-                                 governor=c["governor"])
+        self.law = FCSController(setup.params, setup.T_s, sc.inverter.u_dc, q=c.q,
+                                 governor=c.governor)
 
     def step(self, p: Period) -> np.ndarray:
         i_d_ref, i_q_ref = p.i_dq_ref.tolist()
@@ -145,11 +146,11 @@ class FCSLaw:
 class OpenLoopLaw:
     """``openloop``: scripted voltage profiles in dq or αβ (identification, plant validation)."""
 
-    def __init__(self, sc: dict, setup: Setup):
-        ol = sc["controller"]["openloop"]
+    def __init__(self, sc: Scenario, setup: Setup):
+        ol = sc.controller.openloop
         self.T_s_ns = int(round(setup.T_s * 1e9))
-        self.law = OpenLoopVoltage(ol["frame"], Profile.from_points(ol["u_1"], ol["interp"]),
-                                   Profile.from_points(ol["u_2"], ol["interp"]))
+        self.law = OpenLoopVoltage(ol.frame, Profile.from_points(ol.u_1, ol.interp),
+                                   Profile.from_points(ol.u_2, ol.interp))
         self.frame = self.law.frame
 
     def step(self, p: Period) -> np.ndarray:
@@ -177,9 +178,9 @@ class PluginLaw:
     controller and ends with a closed bag in the same way.
     """
 
-    def __init__(self, sc: dict, setup: Setup):
-        c = sc["controller"]["custom"]
-        self.spec = c["class"]
+    def __init__(self, sc: Scenario, setup: Setup):
+        c = sc.controller.custom
+        self.spec = c.class_
         self.name = self.spec.rsplit(":", 1)[-1]
         self.T_s_ns = int(round(setup.T_s * 1e9))
         self.frame = "dq"
@@ -190,7 +191,7 @@ class PluginLaw:
             cls = load_class(self.spec)
             self.name = f"{cls.__qualname__} ({self.spec})"
             self.signals = plugin_signals(sc)
-            self.obj = cls(setup, **c["params"])
+            self.obj = cls(setup, **c.params)
             self.frame = getattr(self.obj, "frame", "dq")
             if self.frame not in FRAMES:
                 raise ControllerError(f"frame must be one of {FRAMES}, got {self.frame!r}")
@@ -263,6 +264,6 @@ LAWS = {"pi": PILaw, "deadbeat": DeadbeatLaw, "mpc": MPCLaw, "fcs": FCSLaw,
         "openloop": OpenLoopLaw, "custom": PluginLaw}
 
 
-def build_law(sc: dict, setup: Setup):
+def build_law(sc: Scenario, setup: Setup):
     """The law of ``controller.type`` for a PMSM or SynRM scenario."""
-    return LAWS[sc["controller"]["type"]](sc, setup)
+    return LAWS[sc.controller.type](sc, setup)
