@@ -28,6 +28,7 @@ import numbers
 
 import numpy as np
 
+from .model import Scenario, ScenarioError
 from .transforms import ab_to_abc, abc_to_ab, dq_to_ab
 
 KINDS = ("circle", "hexagon")
@@ -326,3 +327,32 @@ def switching_frequency(states, T_s: float) -> float:
     legs = np.array(TwoLevelInverter.SWITCHES)[s]
     n_comm = int(np.abs(np.diff(legs, axis=0)).sum())
     return n_comm / (6.0 * s.size * T_s)
+
+
+def check_carrier(sc: Scenario) -> None:
+    """What ``inverter.modulation: carrier`` needs and supports (ScenarioError naming the
+    field otherwise)."""
+    inv = sc.inverter
+    if inv.u_dc is None:
+        raise ScenarioError("inverter.u_dc", "is required with inverter.modulation carrier")
+    if inv.limit == "circle" and inv.u_max > inv.u_dc / math.sqrt(3.0) * (1 + 1e-12):
+        raise ScenarioError("inverter.u_max", f"must be <= u_dc/sqrt(3) = "
+                            f"{inv.u_dc / math.sqrt(3.0):.6g} V with inverter.modulation "
+                            f"carrier (the linear range of the PWM), got {inv.u_max:g}")
+    T_sw = inv.switching_period
+    if T_sw is not None and not (carrier_multiple_ok(sc.T_s, T_sw)
+                                 or double_update_ok(sc.T_s, T_sw)):
+        raise ScenarioError("inverter.switching_period", f"with inverter.modulation carrier T_s "
+                            f"= {sc.T_s:g} s must be a whole multiple of it, or it 2 T_s, got "
+                            f"{T_sw:g}")
+    if inv.dead_time > 0.0:
+        raise ScenarioError("inverter.dead_time", "is not modelled with inverter.modulation "
+                            "carrier (use the averaged dead-time model)")
+    if inv.hold != "ab":
+        raise ScenarioError("inverter.hold", "inverter.modulation carrier needs hold: ab")
+    if sc.controller.type == "fcs":
+        raise ScenarioError("inverter.modulation", "carrier does not apply to controller.type "
+                            "fcs (it applies switching states itself)")
+    if sc.machine.type != "pmsm" or sc.machine.saturation_q.enabled:
+        raise ScenarioError("inverter.modulation", "carrier is only modelled for machine.type "
+                            "pmsm without machine.saturation_q")

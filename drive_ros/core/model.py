@@ -49,6 +49,20 @@ def _interp(what: str) -> F:
              doc=f"interpolation between the points of {what}: held (step) or linear")
 
 
+QUOTE = 100  # characters of a value quoted in an error message
+
+
+class ScenarioError(ValueError):
+    """A scenario or override is invalid; ``field`` is the dotted path of the culprit (cut to
+    2 QUOTE characters: a path can be made of hostile keys)."""
+
+    def __init__(self, field: str, message: str):
+        if len(field) > 2 * QUOTE:
+            field = field[:2 * QUOTE - 3] + "..."
+        super().__init__(f"{field}: {message}" if field else message)
+        self.field = field
+
+
 # Floors of the physical parameters: far below any real machine (a 1 MW machine has R_s ≈ 1 mΩ
 # and L ≈ 100 µH), far above where the models' float arithmetic under- or overflows (an
 # inductance of 1e-300 H gives currents of 1e300 A within one period); scales of the

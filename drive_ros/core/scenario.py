@@ -29,12 +29,11 @@ from pathlib import Path
 
 import yaml
 
-from .model import F, Harmonic, Scenario, SeedValue, schema, to_dict
+from .model import QUOTE, F, Harmonic, Scenario, ScenarioError, SeedValue, schema, to_dict
 
 MAX_BYTES = 256 * 1024  # a scenario file, and all override values of one scenario together
 MAX_NODES = 10_000  # YAML nodes (scalars, lists, mappings) of a scenario, aliases expanded
 MAX_DEPTH = 32  # nesting of YAML nodes
-QUOTE = 100  # characters of a value quoted in an error message
 
 _repr = reprlib.Repr()
 _repr.maxstring = _repr.maxother = _repr.maxlong = QUOTE
@@ -272,18 +271,6 @@ def read_text(path: str | Path) -> str:
                             f"offset {exc.start})") from None
 
 
-class ScenarioError(ValueError):
-    """A scenario or override is invalid; ``field`` is the dotted path of the culprit (cut to
-    2 QUOTE characters: a path can be made of hostile keys)."""
-
-    def __init__(self, field: str, message: str):
-        if len(field) > 2 * QUOTE:
-            field = field[:2 * QUOTE - 3] + "..."
-        super().__init__(f"{field}: {message}" if field else message)
-        self.field = field
-
-
-
 # a scenario's name names its output directory (out/<name>) and its report figure: one plain
 # path component, never a path
 NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}")
@@ -508,7 +495,9 @@ def _check_consistency(sc: Scenario) -> None:
     if inv.dead_time > 0.0 and inv.u_dc is None:
         raise ScenarioError("inverter.u_dc", "is required with inverter.dead_time")
     if inv.modulation == "carrier":
-        _check_carrier(sc)
+        from .inverter import check_carrier  # numpy: not before the file is parsed
+
+        check_carrier(sc)
     refs = sc.references
     if refs.torque is not None and refs.i_q is not None:
         raise ScenarioError("references.i_q", "give either references.torque or references.i_q")
@@ -534,42 +523,13 @@ def _check_consistency(sc: Scenario) -> None:
     _check_machine(sc)
 
 
-def _check_carrier(sc: Scenario) -> None:
-    """What ``inverter.modulation: carrier`` needs and supports."""
-    from .inverter import carrier_multiple_ok, double_update_ok
-
-    inv = sc.inverter
-    if inv.u_dc is None:
-        raise ScenarioError("inverter.u_dc", "is required with inverter.modulation carrier")
-    if inv.limit == "circle" and inv.u_max > inv.u_dc / math.sqrt(3.0) * (1 + 1e-12):
-        raise ScenarioError("inverter.u_max", f"must be <= u_dc/sqrt(3) = "
-                            f"{inv.u_dc / math.sqrt(3.0):.6g} V with inverter.modulation "
-                            f"carrier (the linear range of the PWM), got {inv.u_max:g}")
-    T_sw = inv.switching_period
-    if T_sw is not None and not (carrier_multiple_ok(sc.T_s, T_sw)
-                                 or double_update_ok(sc.T_s, T_sw)):
-        raise ScenarioError("inverter.switching_period", f"with inverter.modulation carrier T_s "
-                            f"= {sc.T_s:g} s must be a whole multiple of it, or it 2 T_s, got "
-                            f"{T_sw:g}")
-    if inv.dead_time > 0.0:
-        raise ScenarioError("inverter.dead_time", "is not modelled with inverter.modulation "
-                            "carrier (use the averaged dead-time model)")
-    if inv.hold != "ab":
-        raise ScenarioError("inverter.hold", "inverter.modulation carrier needs hold: ab")
-    if sc.controller.type == "fcs":
-        raise ScenarioError("inverter.modulation", "carrier does not apply to controller.type "
-                            "fcs (it applies switching states itself)")
-    if sc.machine.type != "pmsm" or sc.machine.saturation_q.enabled:
-        raise ScenarioError("inverter.modulation", "carrier is only modelled for machine.type "
-                            "pmsm without machine.saturation_q")
-
-
 def _check_machine(sc: Scenario) -> None:
     """Combinations the machine types support, and the machine parameters themselves."""
     from .bench import controller_params, machine_params  # the builders own the validation
+    from .topics import check_external
 
     kind = sc.machine.type
-    _check_external(sc)
+    check_external(sc)
     if sc.controller.type == "custom" and sc.controller.custom.class_ is None:
         raise ScenarioError("controller.custom.class", "is required for controller.type custom")
     if kind != "pmsm":
@@ -628,27 +588,6 @@ def _check_machine(sc: Scenario) -> None:
                                 f"L_d > L_q (reluctance torque), got {c.L_d} <= {c.L_q}")
     _check_work(sc)
     _check_stages(sc)
-
-
-def _check_external(sc: Scenario) -> None:
-    """An external controller: PMSM or SynRM (the induction machine's dq frame comes from the
-    controller's own flux observer), and topics of its own that are no bench topics."""
-    from .topics import EXTERNAL_CONTROLLER_TOPICS, reserved_names
-
-    c = sc.controller
-    if c.external_topics and not c.external:
-        raise ScenarioError("controller.external_topics", "needs controller.external: true")
-    if not c.external:
-        return
-    if sc.machine.type == "im":
-        raise ScenarioError("controller.external", "not offered for machine.type im (its "
-                            "references come from the controller's own flux observer)")
-    taken = reserved_names(sc)
-    for i, name in enumerate(c.external_topics):
-        if name in taken and name not in EXTERNAL_CONTROLLER_TOPICS:
-            raise ScenarioError(f"controller.external_topics[{i}]", f"{name!r} is a topic of "
-                                f"the bench; an external controller may add "
-                                f"{', '.join(EXTERNAL_CONTROLLER_TOPICS)} or names of its own")
 
 
 MAX_FLUX = 100.0  # Vs, the largest initial stator flux linkage (the bound of psi_pm)

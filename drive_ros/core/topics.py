@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from .model import Scenario
+from .model import Scenario, ScenarioError
 from .control.contract import SIGNAL_NAME, ControllerError, Signal, load_class
 
 # Queue depth of the loop topics (reliable, keep-last): a lagging recorder loses nothing.
@@ -282,3 +282,22 @@ def external_roles(sc: Scenario) -> tuple[str, ...]:
 def bench_roles(sc: Scenario) -> tuple[str, ...]:
     """Roles of the graph whose nodes the bench starts."""
     return tuple(r for r in graph_roles(sc) if r not in external_roles(sc))
+
+
+def check_external(sc: Scenario) -> None:
+    """An external controller: PMSM or SynRM (the induction machine's dq frame comes from the
+    controller's own flux observer), and topics of its own that are no bench topics."""
+    c = sc.controller
+    if c.external_topics and not c.external:
+        raise ScenarioError("controller.external_topics", "needs controller.external: true")
+    if not c.external:
+        return
+    if sc.machine.type == "im":
+        raise ScenarioError("controller.external", "not offered for machine.type im (its "
+                            "references come from the controller's own flux observer)")
+    taken = reserved_names(sc)
+    for i, name in enumerate(c.external_topics):
+        if name in taken and name not in EXTERNAL_CONTROLLER_TOPICS:
+            raise ScenarioError(f"controller.external_topics[{i}]", f"{name!r} is a topic of "
+                                f"the bench; an external controller may add "
+                                f"{', '.join(EXTERNAL_CONTROLLER_TOPICS)} or names of its own")
