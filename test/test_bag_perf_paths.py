@@ -308,7 +308,7 @@ def test_summary_from_the_stream_equals_the_summary_of_the_bag_read_back(tmp_pat
     assert _metrics(ours) == _metrics(back)
     assert ours["periods"] == sum(1 for _ in read_raw(bag, ["/i_s_abc"])) > 0
     for key in METRICS[4:]:  # every summary the scenario asks for had its columns
-        if sc.metrics[key]:
+        if getattr(sc.metrics, key):
             assert "error" not in ours[key], (key, ours[key])
     if "overcurrent" in case:
         assert bench.plant.fault is not None
