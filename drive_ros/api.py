@@ -24,6 +24,7 @@ from drive_ros import paths, plot, service
 from drive_ros.bag.reader import BagReader, read_signals
 from drive_ros.core import scenario as scenario_mod
 from drive_ros.core.control.contract import plugins_only
+from drive_ros.core.model import Scenario, to_dict
 from drive_ros.core.pacing import check_real_time_factor
 
 __all__ = ["run", "load_bag", "Result", "MODES"]
@@ -37,9 +38,9 @@ class Result:
 
     Attributes
     ----------
-    scenario : dict or None
-        The validated scenario, every default filled in (None for a bag without
-        ``scenario.yaml`` beside it).
+    scenario : Scenario or None
+        The validated scenario (``drive_ros.core.model``: ``scenario.controller.type``), every
+        default filled in (None for a bag without ``scenario.yaml`` beside it).
     signals : dict
         ``{topic: {"t": int64 ns, field: float64 array}}``: the bag's contents
         (``drive_ros.bag.reader.read_signals``); fields ``x, y, z`` (Vector3Stamped) or
@@ -54,7 +55,7 @@ class Result:
         0, or 1 for a run fault (protection trip, watchdog): then ``summary["fault"]``.
     """
 
-    scenario: dict | None
+    scenario: Scenario | None
     signals: dict
     summary: dict
     out: Path | None
@@ -97,9 +98,9 @@ def _overrides(overrides) -> list[str]:
     return [str(o) for o in overrides]
 
 
-def _scenario(scenario, overrides: list[str], seed: int | None) -> dict:
-    if isinstance(scenario, Mapping):
-        raw = copy.deepcopy(dict(scenario))
+def _scenario(scenario, overrides: list[str], seed: int | None) -> Scenario:
+    if isinstance(scenario, (Mapping, Scenario)):
+        raw = to_dict(scenario) if isinstance(scenario, Scenario) else copy.deepcopy(dict(scenario))
         for assignment in overrides:
             scenario_mod.apply_override(raw, assignment)
         if seed is not None:
@@ -148,10 +149,10 @@ def run(scenario, overrides: Mapping | Iterable[str] | None = None, seed: int | 
         raise ValueError(f"mode must be one of {MODES} or 'graph', got {mode!r}")
     given = _overrides(overrides)
     sc = _scenario(scenario, given, seed)
-    pace = check_real_time_factor(real_time_factor, sc["T_s"])
+    pace = check_real_time_factor(real_time_factor, sc.T_s)
     tmp = None
     if out is None:
-        tmp = tempfile.TemporaryDirectory(prefix=f"drive_ros_{sc['name']}_")
+        tmp = tempfile.TemporaryDirectory(prefix=f"drive_ros_{sc.name}_")
         out = Path(tmp.name)
     out = Path(out)
     if out.exists() and any(out.iterdir()):

@@ -24,6 +24,7 @@ from pathlib import Path
 from drive_ros import paths
 from drive_ros.core import scenario as scenario_mod
 from drive_ros.paths import OUTPUT_MARKER, output_holder
+from drive_ros.core.model import HENRY
 
 EXIT_BAD_INPUT = 2
 MARKER_TEXT = "made by drive-ros; drive-ros --force may replace it\n"
@@ -247,9 +248,9 @@ def cmd_run(a) -> int:
         sc = scenario_mod.load(path, overrides, a.seed)
     except scenario_mod.ScenarioError as exc:
         _scenario_fail(path, exc)
-    if a.in_process and sc["duration"] is None:
+    if a.in_process and sc.duration is None:
         _fail("run: duration null (--until-stopped) needs a ROS graph (not --in-process)")
-    if a.in_process and sc["controller"]["external"]:
+    if a.in_process and sc.controller.external:
         _fail("run: an external controller (--external, controller.external) needs a ROS graph "
               "(not --in-process)")
     from drive_ros import launcher, service
@@ -260,7 +261,7 @@ def cmd_run(a) -> int:
     try:
         launcher.timeouts()
         bag_compression()
-        pace = check_real_time_factor(a.real_time_factor, sc["T_s"])
+        pace = check_real_time_factor(a.real_time_factor, sc.T_s)
     except ValueError as exc:
         _fail(str(exc).replace("real_time_factor", "--real-time-factor"))
     lease = None
@@ -273,7 +274,7 @@ def cmd_run(a) -> int:
                 _fail(f"run: {exc}; nothing written")
             except RuntimeError as exc:
                 _fail(f"run: {exc}: every domain is taken by a live run; nothing written")
-    out = Path(a.out) if a.out else Path("out") / sc["name"]  # the name is one path component
+    out = Path(a.out) if a.out else Path("out") / sc.name  # the name is one path component
     _prepare_out(out, a.force)
     mode = "in-process" if a.in_process else "single-process" if a.single_process else \
         "multi-process"
@@ -283,10 +284,10 @@ def cmd_run(a) -> int:
     def announce():
         announced.append(True)
         K = n_periods(sc)
-        length = (f"{K} periods of {sc['T_s'] * 1e6:g} µs ({sc['duration'] * 1e3:g} ms "
+        length = (f"{K} periods of {sc.T_s * 1e6:g} µs ({sc.duration * 1e3:g} ms "
                   f"simulated)" if K is not None else
-                  f"periods of {sc['T_s'] * 1e6:g} µs until stopped (Ctrl-C)")
-        print(f"drive-ros: {sc['name']}: {length}, {mode} graph -> {out}", file=sys.stderr)
+                  f"periods of {sc.T_s * 1e6:g} µs until stopped (Ctrl-C)")
+        print(f"drive-ros: {sc.name}: {length}, {mode} graph -> {out}", file=sys.stderr)
         _warn_disk_space(sc, out)
 
     def progress(k, n):
@@ -378,8 +379,8 @@ def _warn_disk_space(sc, out: Path) -> None:
 
     free = shutil.disk_usage(out).free
     K = n_periods(sc)
-    per_s = estimated_bag_bytes(topic_table(sc), round(1.0 / sc["T_s"]))
-    need = per_s * K * sc["T_s"] if K is not None else None
+    per_s = estimated_bag_bytes(topic_table(sc), round(1.0 / sc.T_s))
+    need = per_s * K * sc.T_s if K is not None else None
     if need is not None and need > free:
         print(f"drive-ros: warning: {free / 1e6:.3g} MB free at {out}, the bag needs about "
               f"{need / 1e6:.3g} MB: the run will stop with a full disk", file=sys.stderr)
@@ -518,7 +519,7 @@ def cmd_list(_a) -> int:
     bad = 0
     for p in sorted((paths.config_dir() / "scenarios").glob("*.yaml")):
         try:
-            print(f"{p.stem:32s} {scenario_mod.load(p)['reproduces']}")
+            print(f"{p.stem:32s} {scenario_mod.load(p).reproduces}")
         except scenario_mod.ScenarioError as exc:
             bad += 1
             print(f"{p.stem:32s} INVALID: {exc}")
@@ -720,13 +721,13 @@ def cmd_regress(a) -> int:
                 recorded = scenario_mod.load(beside)
             except scenario_mod.ScenarioError:
                 pass  # then only the bag's own facts are checked
-        kind = sc["controller"]["type"]
+        kind = sc.controller.type
         if a.controller and kind != "custom":
             _fail(f"regress: --controller names a plug-in class, but the run's controller is "
                   f"{kind} (controller.type)")
         if kind == "custom" and not a.controller:
             _fail(f"regress: the run's controller is a plug-in "
-                  f"({_text(sc['controller']['custom']['class'])}); a class named by a file "
+                  f"({_text(sc.controller.custom.class_)}); a class named by a file "
                   f"read is never imported: name it with --controller FILE.py:Class or "
                   f"module:Class")
         _bag_or_fail(bag)
@@ -971,7 +972,7 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--T-s", dest="T_s", type=_number(float, 1e-6, 1e-2), default=62.5e-6)
     an.add_argument("--R", type=_number(float, 0.0, 1e6), default=0.92,
                     help="plant resistance (Ω), Table B.1")
-    an.add_argument("--L", type=_number(float, scenario_mod.HENRY, 1e6), default=7.2e-3,
+    an.add_argument("--L", type=_number(float, HENRY, 1e6), default=7.2e-3,
                     help="plant inductance (H), q axis")
     an.add_argument("--samples", type=_number(int, 1, 100_000), default=20,
                     help="step response samples to print")

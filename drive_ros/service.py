@@ -22,6 +22,7 @@ from pathlib import Path
 from drive_ros import launcher
 from drive_ros.bag.reader import read_signals
 from drive_ros.core import scenario as scenario_mod
+from drive_ros.core.model import Scenario
 from drive_ros.core.bench import compute_time_stats
 from drive_ros.core.control.contract import ControllerError
 from drive_ros.core.pacing import Pacer
@@ -71,14 +72,14 @@ class RunResult:
     summary_error: OSError | None = None
 
 
-def write_scenario(out: Path, sc: dict) -> Path:
+def write_scenario(out: Path, sc: Scenario) -> Path:
     """``out/scenario.yaml``: the validated scenario, every default filled in."""
     path = Path(out) / SCENARIO_FILE
     path.write_text(scenario_mod.dump(sc))
     return path
 
 
-def run(sc: dict, mode: str = "in-process", out: Path | None = None, overrides=(),
+def run(sc: Scenario, mode: str = "in-process", out: Path | None = None, overrides=(),
         collect: bool = False, progress=None, handle_signals: bool = False,
         before=None, real_time_factor: float | None = None, **graph) -> RunResult:
     """Run the validated scenario ``sc`` and write its run directory ``out``.
@@ -149,7 +150,7 @@ def run(sc: dict, mode: str = "in-process", out: Path | None = None, overrides=(
     loop_s = time.monotonic() - t0
     code = 128 + signum if signum else 1 if bench is None or bench.plant.fault is not None \
         else 0
-    budget = sc["T_s"] - sc["sensor"]["conversion_time"]
+    budget = sc.T_s - sc.sensor.conversion_time
     compute = compute_time_stats(bench.controller.compute_ns, budget) if bench else {}
     ended_by = f"signal {signal.Signals(signum).name}" if signum else \
         "fault" if code else "duration"
@@ -165,7 +166,7 @@ def run(sc: dict, mode: str = "in-process", out: Path | None = None, overrides=(
     return RunResult(summary, code, bag, signals, failed, summary_error=unwritten)
 
 
-def _graph(sc: dict, mode: str, out: Path, scenario_file: Path, t0: float,
+def _graph(sc: Scenario, mode: str, out: Path, scenario_file: Path, t0: float,
            overrides: list, graph: dict) -> RunResult:
     """The graph part of :func:`run`: the node processes, then the summary from their end
     markers (``nodes.json``)."""
@@ -211,7 +212,7 @@ def graph_ended_by(nodes: dict, code: int) -> str:
         f"signal {signal.Signals(code - 128).name}" if code > 128 else "unknown")
 
 
-def conclude(sc: dict, out: Path, bag: Path | None, mode: str, wall: float, loop_s: float,
+def conclude(sc: Scenario, out: Path, bag: Path | None, mode: str, wall: float, loop_s: float,
              compute: dict, nodes: dict, code: int, run_faults=(), ended_by: str | None = None,
              overrides=(), signals=None, stream: Path | None = None,
              pacing: dict | None = None) -> tuple[dict, OSError | None]:
@@ -237,7 +238,7 @@ def conclude(sc: dict, out: Path, bag: Path | None, mode: str, wall: float, loop
     return summary, None
 
 
-def build_summary(sc: dict, signals: dict, mode: str, wall: float, loop_s: float, compute: dict,
+def build_summary(sc: Scenario, signals: dict, mode: str, wall: float, loop_s: float, compute: dict,
                   nodes: dict, code: int, bag) -> dict:
     """summary.json's metrics of a run from its signals (``read_signals`` layout, or a
     SignalCollector's).
@@ -245,12 +246,12 @@ def build_summary(sc: dict, signals: dict, mode: str, wall: float, loop_s: float
     Wall time includes start-up and discovery; the loop rate excludes them. The period count is
     what was recorded (the plant's ``i_s_abc``), not what the scenario planned."""
     periods = len(signals.get("i_s_abc", {}).get("t", ()))
-    sim = periods * sc["T_s"]
+    sim = periods * sc.T_s
     faults = {r: v.get("fault") for r, v in nodes.get("roles", {}).items() if v.get("fault")}
     return {
-        "scenario": sc["name"], "reproduces": sc["reproduces"], "seed_reports": sc["seed_reports"],
-        "seed": sc["seed"], "mode": mode, "exit_code": code, "faults": faults,
-        "periods": periods, "T_s": sc["T_s"], "simulated_time_s": sim,
+        "scenario": sc.name, "reproduces": sc.reproduces, "seed_reports": sc.seed_reports,
+        "seed": sc.seed, "mode": mode, "exit_code": code, "faults": faults,
+        "periods": periods, "T_s": sc.T_s, "simulated_time_s": sim,
         "wall_time_s": wall, "real_time_factor": sim / wall if wall > 0 else None,
         "loop_periods_per_second": periods / loop_s if loop_s > 0 else None,
         "controller_compute_time": compute,
@@ -316,10 +317,10 @@ def make_summary(sc, bag_dir: Path | None, mode: str, wall: float, loop_s: float
         t_ns = int(rec["t"][0])
         kind = kinds.get(int(rec["x"][0]), "unknown")
         unit = {"overcurrent": "A", "overvoltage": "V"}.get(kind)
-        fault = {"kind": kind, "t_s": t_ns * 1e-9, "period": t_ns // round(sc["T_s"] * 1e9),
+        fault = {"kind": kind, "t_s": t_ns * 1e-9, "period": t_ns // round(sc.T_s * 1e9),
                  "value": float(rec["y"][0]) if unit else None,
                  "threshold": float(rec["z"][0]) if unit else None, "unit": unit,
-                 "safe_state": sc["protection"]["safe_state"]}
+                 "safe_state": sc.protection.safe_state}
     else:
         failed = [(r, v) for r, v in roles.items() if v.get("ended_by") == "handshake"]
         if failed:
@@ -371,7 +372,7 @@ def launch_bag_dir(bag_dir: str, namespace: str = "") -> Path:
     raise FileExistsError(f"bag directories {under / stamp}_2 .. _999 all exist")
 
 
-def conclude_launch(sc: dict, bag: Path, codes: list[int], wall: float, overrides=(),
+def conclude_launch(sc: Scenario, bag: Path, codes: list[int], wall: float, overrides=(),
                     stopped=()) -> str:
     """What ``ros2 launch`` writes when its nodes have exited: ``scenario.yaml`` and
     ``summary.json`` (mode ``launch``) into the bag directory, beside the recorder's

@@ -78,7 +78,7 @@ def test_energy_account_closes_and_torque_follows_6_23():
     t = sig["rotor_ref"]["t"] * 1e-9
     tau = sig["rotor_ref"]["effort"]
     k0 = int(np.flatnonzero(tau > 0)[0])
-    expected = 1.0 * (1.0 - np.exp(-200.0 * (t[k0:] - t[k0] + sc["T_s"])))
+    expected = 1.0 * (1.0 - np.exp(-200.0 * (t[k0:] - t[k0] + sc.T_s)))
     np.testing.assert_allclose(tau[k0:], expected, rtol=1e-9, atol=1e-12)
     assert t[k0] == pytest.approx(0.05, abs=1e-9)
     # the true torque follows it (observer error from saturation: seed "slightly larger")
@@ -141,14 +141,14 @@ def test_fig6_9_flywheel_cycle_positions_and_balances_its_energy():
         sig = col.signals()
         e = energy_summary(sc, sig)
         rs, ref = sig["rotor_state"], sig["rotor_ref"]   # ref: the speed PI's ω*, τ*
-        clamped = np.abs(ref["effort"]) >= sc["speed_control"]["tau_max"]
-        T_speed = sc["speed_control"]["decimation"] * sc["T_s"]
+        clamped = np.abs(ref["effort"]) >= sc.speed_control.tau_max
+        T_speed = sc.speed_control.decimation * sc.T_s
         lag = ref["velocity"] - np.interp(ref["t"], rs["t"], rs["velocity"])
         lost = float(np.sum(lag[clamped])) * T_speed / (2 * math.pi)  # revolutions
         assert clamped.sum() * T_speed > 0.1 and 0.0 < lost < 0.08
         assert rs["position"][-1] / (2 * math.pi) == pytest.approx(41.6 - lost, abs=0.002)
         assert abs(rs["velocity"][-1]) < 2.0
-        friction = sc["load"]["friction"] * np.trapezoid(rs["velocity"] ** 2, rs["t"] * 1e-9)
-        kinetic = 0.5 * sc["load"]["J"] * rs["velocity"][-1] ** 2
+        friction = sc.load.friction * np.trapezoid(rs["velocity"] ** 2, rs["t"] * 1e-9)
+        kinetic = 0.5 * sc.load.J * rs["velocity"][-1] ** 2
         assert e["shaft_J"] == pytest.approx(friction + kinetic, rel=0.01)
         assert abs(e["residual_J"]) < 1e-6 * e["input_J"]

@@ -108,7 +108,7 @@ class PlantNode(BenchNode):
 
     def _check_pace(self, value) -> str | None:
         try:
-            check_real_time_factor(value, self.sc["T_s"])
+            check_real_time_factor(value, self.sc.T_s)
         except ValueError as exc:
             return str(exc)
         return None
@@ -134,7 +134,7 @@ class PlantNode(BenchNode):
             return
         self.running = self.started = True
         self.t_first_period = time.monotonic()
-        self.pacer = Pacer(check_real_time_factor(self.real_time_factor, self.sc["T_s"]))
+        self.pacer = Pacer(check_real_time_factor(self.real_time_factor, self.sc.T_s))
         todo = f"{self.K} periods" if self.K is not None else "until stopped"
         self.get_logger().info(f"graph armed ({', '.join(self.roles)}); running {todo}")
         for role in self.external:
