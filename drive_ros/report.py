@@ -52,11 +52,10 @@ from pathlib import Path
 import yaml
 
 from drive_ros import paths, service
-from drive_ros.plot import plot_signals
-from drive_ros.core.model import Scenario
-from drive_ros import paths
 from drive_ros.core import scenario as scenario_mod
 from drive_ros.core.bench import n_periods
+from drive_ros.core.model import Scenario
+from drive_ros.plot import plot_signals
 
 PASS, FAIL = "✔", "✘"
 
