@@ -708,7 +708,7 @@ def cmd_regress(a) -> int:
 
     bag = Path(a.bag)
     beside = run_files(bag) / SCENARIO_FILE
-    path = Path(a.scenario) if a.scenario else beside
+    path = paths.scenario(a.scenario) if a.scenario else beside
     given = [f"controller.custom.class={json.dumps(a.controller)}"] if a.controller else []
     with plugins_only(*([a.controller] if a.controller else [])):
         try:
@@ -946,8 +946,9 @@ def build_parser() -> argparse.ArgumentParser:
     g2 = sub.add_parser("regress", help="replay a bag's measurements into a controller, open "
                                          "loop, and compare its commands with the recorded ones")
     g2.add_argument("bag", type=_directory)
-    g2.add_argument("--scenario", help="default: scenario.yaml in the bag directory (ros2 "
-                                       "launch), else beside it")
+    g2.add_argument("--scenario", help="scenario file, or a name in config/scenarios (as run "
+                                       "takes it); default: scenario.yaml in the bag directory "
+                                       "(ros2 launch), else beside it")
     g2.add_argument("--set", action="append", metavar="KEY=VALUE", type=_assignment,
                     help="change the controller, e.g. controller.scale.L_q=1.1")
     g2.add_argument("--controller", metavar="FILE.py:Class", type=_plugin,

@@ -126,6 +126,19 @@ def test_regress_without_the_runs_scenario_checks_the_bag_itself(recorded, tmp_p
     assert proc.returncode == 2 and "machine.type" in _one_line(proc)
 
 
+def test_regress_takes_the_scenario_by_name_as_run_does(recorded, tmp_path):
+    """A bag without its run directory, regressed with ``--scenario NAME`` (config/scenarios):
+    the recorded commands come back bit for bit; a name that is no scenario exits 2."""
+    import shutil
+
+    shutil.copytree(recorded / "bag", tmp_path / "bag")
+    report = json.loads(run_cli("regress", tmp_path / "bag", "--scenario",
+                                "fig2_8a_pi_nominal").stdout)
+    assert report["identical"] and report["topics"]["u_s_dq_cmd"]["max_abs_error"] == 0.0
+    proc = run_cli("regress", tmp_path / "bag", "--scenario", "no_such_scenario", check=False)
+    assert proc.returncode == 2 and "no_such_scenario" in _one_line(proc)
+
+
 @pytest.mark.parametrize("scenario_name, topic, overrides", [
     ("demo", "torque_ref", ["--set", "duration=0.06", "--set", "references.torque=0",
                             "--set", "load.speed_rpm=0"]),
