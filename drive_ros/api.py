@@ -111,7 +111,7 @@ def _scenario(scenario, overrides: list[str], seed: int | None) -> Scenario:
 
 def run(scenario, overrides: Mapping | Iterable[str] | None = None, seed: int | None = None,
         mode: str = "in-process", out=None, overwrite: bool = False,
-        real_time_factor: float | None = None) -> Result:
+        real_time_factor: float | None = None, references_from=None) -> Result:
     """Run a scenario and return its :class:`Result`.
 
     Parameters
@@ -133,13 +133,18 @@ def run(scenario, overrides: Mapping | Iterable[str] | None = None, seed: int | 
     real_time_factor : float, optional
         Simulated time advances at most this many times wall time (1: real time); None or 0
         (default): as fast as possible. summary["pacing"] has the factor reached.
+    references_from : str or Path, optional
+        A bag whose recorded ``torque_ref`` (speed control: ``speed_ref``) messages become the
+        scenario's reference profile, at the periods they were applied (as ``drive-ros run
+        --references-from``).
 
     Raises
     ------
     ScenarioError
         Bad scenario or override (names the field); nothing is written.
     ValueError
-        A bad ``mode`` or ``real_time_factor``; nothing is written.
+        A bad ``mode`` or ``real_time_factor``, a ``references_from`` bag without references
+        (or unreadable: ``BagError``); nothing is written.
     ControllerError
         The controller failed (a plug-in: names the class and the period); its ``bag``
         attribute is the closed bag of the run up to then.
@@ -149,6 +154,8 @@ def run(scenario, overrides: Mapping | Iterable[str] | None = None, seed: int | 
         raise ValueError(f"mode must be one of {MODES} or 'graph', got {mode!r}")
     given = _overrides(overrides)
     sc = _scenario(scenario, given, seed)
+    if references_from is not None:
+        sc = service.references_from(sc, references_from)
     pace = check_real_time_factor(real_time_factor, sc.T_s)
     tmp = None
     if out is None:

@@ -248,6 +248,12 @@ def cmd_run(a) -> int:
         sc = scenario_mod.load(path, overrides, a.seed)
     except scenario_mod.ScenarioError as exc:
         _scenario_fail(path, exc)
+    if a.references_from:
+        from drive_ros.service import references_from
+        try:
+            sc = references_from(sc, a.references_from)
+        except ValueError as exc:
+            _fail(f"run: --references-from: {exc}")
     if a.in_process and sc.duration is None:
         _fail("run: duration null (--until-stopped) needs a ROS graph (not --in-process)")
     if a.in_process and sc.controller.external:
@@ -848,6 +854,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--real-time-factor", type=float, default=0.0, metavar="R",
                    help="simulated time advances at most R times wall time (1: real time); "
                         "default 0: as fast as possible")
+    r.add_argument("--references-from", type=_directory, metavar="BAG",
+                   help="the torque_ref (speed control: speed_ref) messages recorded in BAG "
+                        "as the scenario's reference profile, at the periods they were applied")
     r.add_argument("--until-stopped", action="store_true",
                    help="run until Ctrl-C/SIGTERM (duration: null); send references with "
                         "`ros2 topic pub` meanwhile")

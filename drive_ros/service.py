@@ -20,12 +20,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from drive_ros import launcher
-from drive_ros.bag.reader import read_signals
+from drive_ros.bag.reader import BagReader, read_signals
 from drive_ros.core import scenario as scenario_mod
 from drive_ros.core.model import Scenario
 from drive_ros.core.bench import compute_time_stats
 from drive_ros.core.control.contract import ControllerError
 from drive_ros.core.pacing import Pacer
+from drive_ros.core.references import with_references
 from drive_ros.core.stepper import SignalCollector
 from drive_ros.core.stepper import run as run_stepper
 from drive_ros.core.summary import (STREAM_FILE, figure_summaries, load_stream_summary,
@@ -70,6 +71,22 @@ class RunResult:
     error: str | None = None
     faults: list[str] = field(default_factory=list)  # process-level faults (the launcher's)
     summary_error: OSError | None = None
+
+
+def references_from(sc: Scenario, bag_dir) -> Scenario:
+    """``sc`` with the external references recorded in ``bag_dir`` (``torque_ref``, or
+    ``speed_ref`` in speed control) as its profile (:func:`references.with_references`).
+    ValueError (``BagError``) naming the bag if it has none or cannot be read."""
+    topic = "speed_ref" if sc.speed_control.enabled else "torque_ref"
+    with BagReader(bag_dir) as bag:
+        sig = bag.signals(topic).get(topic)
+    if sig is None:
+        raise ValueError(f"bag {bag_dir} has no {topic} (the references a run received from "
+                         f"outside): nothing to take references from")
+    try:
+        return with_references(sc, zip(sig["t"].tolist(), sig["data"].tolist()))
+    except ValueError as exc:
+        raise ValueError(f"references from {bag_dir}: {exc}") from None
 
 
 def write_scenario(out: Path, sc: Scenario) -> Path:
