@@ -47,8 +47,8 @@ def with_references(sc: Scenario, messages) -> Scenario:
     for t_ns, value in messages:
         value = float(value)
         if t_ns % step_ns:
-            raise ValueError(f"{topic} at {t_ns} ns: not a period of the scenario "
-                             f"(T_s {sc.T_s:g} s{', speed_control.decimation' if speed else ''})")
+            what = "speed PI update" if speed else "period"
+            raise ValueError(f"{topic} at {t_ns} ns: not a {what} of the scenario (T_s)")
         if stage is not None:
             value = stage.external_torque(value)[0]
         if value is not None and math.isfinite(value):
