@@ -89,6 +89,15 @@ def _topic(text: str) -> str:
     return text
 
 
+def _remap(text: str) -> str:
+    """An argparse type: ``FROM:=TO``, two ROS topic names."""
+    old, sep, new = text.partition(":=")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"expected FROM:=TO, got {scenario_mod.quote(text)}")
+    _topic(old), _topic(new)
+    return text
+
+
 def _plugin(text: str) -> str:
     """An argparse type: a plug-in class, as ``controller.custom.class`` names one."""
     try:
@@ -698,6 +707,8 @@ def cmd_play(a) -> int:
               "delay": a.delay, "clock": a.clock, "clock_topics_all": a.clock_topics_all}
     if a.topics:
         params["topics"] = a.topics
+    if a.remap:
+        params["remap"] = a.remap
     return spin_nodes([player(params)], ["drive-ros-play"])
 
 
@@ -932,6 +943,9 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--rate", type=_number(float, 0.0), default=1.0,
                     help="pace vs wall time; 0 = max speed")
     pl.add_argument("--topics", nargs="+", type=_topic, help="only these topics")
+    pl.add_argument("-m", "--remap", action="append", type=_remap, metavar="FROM:=TO",
+                    help="publish the bag's topic FROM (or /clock) as TO, e.g. "
+                         "/t1/torque_ref:=/d5/torque_ref (repeatable)")
     pl.add_argument("--loop", action="store_true",
                     help="play again from the start at the end, until stopped")
     pl.add_argument("--wait-for-subscribers", type=wait, default=0, metavar="N",

@@ -250,3 +250,38 @@ def test_clock_at_a_rate_stands_at_the_start_during_the_delay(short_bag, domain,
                      "--wait-for-subscribers", "1", env=domain, timeout=180)
     clocks = _result(sub, tmp_path / "got.json", played.stderr)["clocks"]
     assert clocks[:10] == [start] * 10
+
+
+def test_remap_plays_a_namespaced_bag_into_another_namespace(domain, tmp_path):
+    """`--remap FROM:=TO` (repeatable, /clock too): a /t1 bag feeds /d5; what is not remapped
+    keeps its name, and nothing is published under a remapped topic's old name."""
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Float64
+
+    from drive_ros.bag.schemas import qos_profile_yaml
+    from drive_ros.bag.writer import BagWriter
+
+    bag, T = tmp_path / "bag", 62_500
+    with BagWriter(bag) as w:
+        for name in ("/t1/torque_ref", "/t1/speed_ref"):
+            w.add_topic(name, "std_msgs/msg/Float64", qos_profile_yaml())
+        for k in range(5):
+            w.write("/t1/torque_ref", serialize_message(Float64(data=k + 0.5)), k * T, k * T)
+            w.write("/t1/speed_ref", serialize_message(Float64(data=-k)), k * T, k * T)
+    recorded = list(read_raw(bag))
+    topics = {"/d5/torque_ref": "std_msgs/msg/Float64", "/t1/speed_ref": "std_msgs/msg/Float64",
+              "/t1/torque_ref": "std_msgs/msg/Float64", "/d5/clock": "rosgraph_msgs/msg/Clock"}
+    sub = _subscriber(topics, len(recorded) + 5, tmp_path / "got.json", domain)
+    played = run_cli("play", bag, "--rate", "0", "--clock-topics-all", "--wait-for-subscribers",
+                     2, "--remap", "/t1/torque_ref:=/d5/torque_ref", "-m", "/clock:=/d5/clock",
+                     env=domain, timeout=180)
+    got = _result(sub, tmp_path / "got.json", played.stderr)["got"]
+    expected = {}
+    for m in recorded:
+        expected.setdefault(m.topic.replace("/t1/torque", "/d5/torque"), []).append(m.data.hex())
+    assert {t: got[t] for t in expected} == expected
+    assert len(got["/d5/clock"]) == 5 and "/t1/torque_ref" not in got
+    for rule, text in (("/t1/nothing:=/d5/x", "remap '/t1/nothing': not a played topic"),
+                       ("/t1/torque_ref", "expected FROM:=TO")):
+        proc = run_cli("play", bag, "--remap", rule, env=domain, check=False, timeout=180)
+        assert proc.returncode == 2 and text in proc.stderr, proc.stderr

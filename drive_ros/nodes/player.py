@@ -6,8 +6,9 @@ retransmission. Parameters, as ``ros2 bag play`` has them: ``rate`` (2.0 = twice
 as fast as possible), ``topics`` (string array, empty = all), ``loop``, ``start_offset`` (s into
 the bag), ``delay`` (s of wall time before each loop), ``clock`` (Hz: publish the playback time
 on ``/clock`` at this wall-clock rate; 0 = no ``/clock``), ``clock_topics_all`` (``/clock`` with
-the log time before each message that has a new one). At a loop's wrap ``/clock`` jumps back to
-the start (and stands there during ``delay``), as in rosbag2.
+the log time before each message that has a new one), ``remap`` (string array of ``FROM:=TO``:
+the bag's topic FROM, or ``/clock``, is published as TO, like ``ros2 bag play --remap``). At a
+loop's wrap ``/clock`` jumps back to the start (and stands there during ``delay``), as in rosbag2.
 
 Before playing, the player waits until discovery has settled: at least ``SETTLE_MIN`` after its
 publishers exist, the ROS graph it sees unchanged for ``SETTLE_QUIET``, and every subscription of
@@ -61,6 +62,7 @@ class PlayerNode(Node):
         self.delay = self._param("delay", Parameter.Type.DOUBLE, 0.0)
         self.clock_hz = self._param("clock", Parameter.Type.DOUBLE, 0.0)
         self.clock_all = self._param("clock_topics_all", Parameter.Type.BOOL, False)
+        remap = self._remap(self._param("remap", Parameter.Type.STRING_ARRAY, []))
         for name, value in (("rate", self.rate), ("start_offset", self.start_offset),
                             ("delay", self.delay), ("clock", self.clock_hz),
                             ("ready_timeout", self.ready_timeout)):
@@ -77,6 +79,10 @@ class PlayerNode(Node):
         if missing:
             raise ConfigError(f"player: topics not in the bag: {', '.join(missing[:MAX_NAMED])}")
         self.topics = [t for t in topics if not wanted or t in wanted]
+        unknown = [t for t in remap if t not in (*self.topics, "/clock")]
+        if unknown:
+            raise ConfigError(f"player: remap {quote(unknown[0])}: not a played topic (nor "
+                              f"/clock)")
         self.t0_bag = self.bag.start_ns + round(self.start_offset * 1e9)
         if not any(topics[t].message_count for t in self.topics):
             raise ConfigError(f"player: nothing to play: no messages on {self._named()}")
@@ -96,11 +102,12 @@ class PlayerNode(Node):
                 raise ConfigError(f"player: topic {quote(t)}: {exc}; choose other topics") \
                     from None
             try:
-                self.pubs[t] = self.create_publisher(cls, t, DATA_QOS)
+                self.pubs[t] = self.create_publisher(cls, remap.get(t, t), DATA_QOS)
             except InvalidTopicNameException:
                 raise ConfigError(f"player: the bag's topic {quote(t)} is not a valid ROS topic "
-                                  f"name; choose other topics (--topics)") from None
-        self.clock_pub = self.create_publisher(ClockMsg, "/clock", DATA_QOS) \
+                                  f"name; choose other topics (--topics) or --remap it") from None
+        self.clock_pub = self.create_publisher(ClockMsg, remap.get("/clock", "/clock"),
+                                               DATA_QOS) \
             if self.clock_hz or self.clock_all else None
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(CHECK, self.step, clock=steady)
@@ -124,6 +131,17 @@ class PlayerNode(Node):
         self._last_clock = None  # the last log time published on /clock (clock_topics_all)
         wait = f" and {self.wait_subs} subscription(s)" if self.wait_subs else ""
         self.get_logger().info(f"waiting for discovery to settle{wait} on {self._named()}")
+
+    @staticmethod
+    def _remap(rules) -> dict[str, str]:
+        """``["FROM:=TO", ...]`` -> ``{FROM: TO}``, FROM made absolute as the bag's names are."""
+        out = {}
+        for rule in rules:
+            old, sep, new = rule.partition(":=")
+            if not (sep and old and new):
+                raise ConfigError(f"player: remap {quote(rule)}: expected FROM:=TO")
+            out["/" + old.lstrip("/")] = new
+        return out
 
     def _param(self, name, ptype, default):
         self.declare_parameter(name, ptype)
@@ -158,7 +176,7 @@ class PlayerNode(Node):
         compatible, graph = {}, [tuple(sorted(self.get_node_names_and_namespaces()))]
         pubs = self.pubs | ({"/clock": self.clock_pub} if self.clock_pub is not None else {})
         for t, pub in pubs.items():
-            subs = [s for s in self.get_subscriptions_info_by_topic(t)
+            subs = [s for s in self.get_subscriptions_info_by_topic(pub.topic_name)
                     if qos_check_compatible(DATA_QOS, s.qos_profile)[0]
                     != QoSCompatibility.ERROR]
             compatible[t] = len(subs)
