@@ -654,6 +654,117 @@ def pacing_bench(repeat: int, scenario: Path, duration: float, work: Path) -> di
     return out
 
 
+# Stage by stage breakdown of one in-process period with its bag (``--profile``): the wrapped
+# methods and the label of their inclusive time; a label "a/b" is a part of "a".
+PROFILE_PARTS = (
+    ("plant.outputs", "plant", "outputs"), ("plant.outputs/analog", "plant.plant", "analog"),
+    ("sensor.measure", "sensor", "measure"), ("speed.step", "speed", "step"),
+    ("controller.step", "controller", "step"),
+    ("controller.step/references", "controller.refs", "values"),
+    ("controller.step/law", "controller.law", "step"),
+    ("controller.step/law records", "controller.law", "records"),
+    ("plant.command", "plant", "command"),
+    ("recording.add_records", "recording", "add_records"),
+    ("recording.add_records/advance", "recording", "advance"),
+    ("recording.add_records/advance/writer", "recording.writer", "write_sorted"),
+    ("recording.add_records/advance/summary", "recording", "_collect"),
+    ("recording.add_records/advance/chunk", "recording.writer", "end_chunk"),
+)
+
+
+def profile_breakdown(scenario: Path, duration: float, work: Path) -> dict:
+    """µs per period of each part of ``PROFILE_PARTS`` in one in-process run with its bag (as
+    ``drive-ros run --in-process`` writes it), timed with ``time.perf_counter_ns`` around each
+    call (about 0.1 µs of timing per wrapped call is included). "bench.step, rest" is the
+    stepper's own work (dicts of the records, list concatenation)."""
+    from drive_ros import launcher
+    from drive_ros.core import scenario as scenario_mod, stepper
+
+    sc = scenario_mod.load(scenario, [f"duration={duration}"])
+    totals = {label: 0 for label, _, _ in PROFILE_PARTS} | {"bench.step": 0}
+    perf = time.perf_counter_ns
+
+    def wrap(obj, name, label):
+        fn = getattr(obj, name)
+
+        def timed(*a, **kw):
+            t0 = perf()
+            out = fn(*a, **kw)
+            totals[label] += perf() - t0
+            return out
+        setattr(obj, name, timed)
+
+    def instrument(root: str, obj) -> None:
+        for label, path, name in PROFILE_PARTS:
+            head, *parts = path.split(".")
+            if head == root:
+                target = obj
+                for part in parts:
+                    target = getattr(target, part, None)
+                if target is not None:
+                    wrap(target, name, label)
+
+    bench_init, open_rec = stepper.Bench.__init__, launcher.open_recording
+
+    def init(self, *a, **kw):
+        bench_init(self, *a, **kw)
+        for root in ("plant", "sensor", "controller", "speed"):
+            instrument(root, getattr(self, root))
+        step = self.step
+
+        def timed_step():
+            t0 = perf()
+            out = step()
+            totals["bench.step"] += perf() - t0
+            return out
+        self.step = timed_step
+
+    def opening(*a, **kw):
+        recording = open_rec(*a, **kw)
+        instrument("recording", recording)
+        return recording
+
+    stepper.Bench.__init__, launcher.open_recording = init, opening
+    try:
+        t0 = perf()
+        bench = launcher.run_in_process(sc, work / "profile" / "bag")
+        wall = perf() - t0
+    finally:
+        stepper.Bench.__init__, launcher.open_recording = bench_init, open_rec
+    k = bench.k
+    stages = ("plant.outputs", "sensor.measure", "speed.step", "controller.step", "plant.command")
+    totals["bench.step, rest"] = totals["bench.step"] - sum(totals[s] for s in stages)
+    totals["run, rest (loop, open, close, summary columns saved)"] = (
+        wall - totals["bench.step"] - totals["recording.add_records"])
+    rows = {label: {"us_per_period": ns / k / 1e3, "share": ns / wall}
+            for label, ns in totals.items()}
+    print(f"profile: {k} periods, {wall / k / 1e3:.1f} µs per period "
+          f"({k / (wall / 1e9):.0f} periods/s)", file=sys.stderr)
+    print("| part | µs per period | share of the run |\n|---|---|---|", file=sys.stderr)
+    for label, r in rows.items():
+        print(f"| {label} | {r['us_per_period']:.2f} | {100 * r['share']:.1f} % |",
+              file=sys.stderr)
+    return {"periods": k, "wall_s": wall / 1e9, "parts": rows}
+
+
+def profile_cprofile(scenario: Path, duration: float, work: Path, top: int = 25) -> str:
+    """cProfile of one in-process run with its bag: the ``top`` functions by own time."""
+    import cProfile
+    import io
+    import pstats
+
+    from drive_ros import launcher
+    from drive_ros.core import scenario as scenario_mod
+
+    sc = scenario_mod.load(scenario, [f"duration={duration}"])
+    prof = cProfile.Profile()
+    prof.runcall(launcher.run_in_process, sc, work / "cprofile" / "bag")
+    text = io.StringIO()
+    pstats.Stats(prof, stream=text).sort_stats("tottime").print_stats(top)
+    print(text.getvalue(), file=sys.stderr)
+    return text.getvalue()
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default=str(paths.scenario("demo")))
@@ -687,12 +798,23 @@ def main(argv=None) -> None:
     ap.add_argument("--real-time", action="store_true",
                     help="also: the largest --real-time-factor each mode sustains "
                          "(pacing_bench, --duration s per run)")
+    ap.add_argument("--profile", action="store_true",
+                    help="only: the µs per period of each stage of one in-process run with its "
+                         "bag (PROFILE_PARTS, --bag-duration s), then cProfile of another")
     ap.add_argument("--bare-chain", default=None, help=argparse.SUPPRESS)  # ROLE,ROLE,...
     a = ap.parse_args(argv)
     if a.bare_chain is not None:  # one process of the bare chain (run_bare_chain starts it)
         out = bare_chain(a.bare_chain.split(","), Path(a.scenario), a.periods)
         if out is not None:
             print(json.dumps(out))
+        return
+    if a.profile:
+        with tempfile.TemporaryDirectory() as tmp:
+            out = {"date": time.strftime("%Y-%m-%d %H:%M"), "load_average": os.getloadavg(),
+                   "breakdown": profile_breakdown(Path(a.scenario), a.bag_duration, Path(tmp)),
+                   "cprofile": profile_cprofile(Path(a.scenario), a.bag_duration, Path(tmp))}
+        Path(a.out).mkdir(parents=True, exist_ok=True)
+        (Path(a.out) / "profile.json").write_text(json.dumps(out, indent=2))
         return
     results, controllers, plants, bag, rss, sweeps, mechanisms = {}, {}, {}, {}, {}, {}, {}
     pacing = {}
