@@ -27,3 +27,19 @@ def test_plant_step_times(tmp_path):
     assert 0 < s["p50_us"] <= s["p99_us"] and 0.0 <= s["preempted_fraction"] <= 1.0
     both = benchmark.step_times(REPO, name, sets, 40, tmp_path, ("controller", "plant"))
     assert set(both) == {"controller", "plant"}
+
+
+def test_profile_times_every_part_and_leaves_the_bag_unchanged(tmp_path):
+    from drive_ros import launcher, paths
+    from drive_ros.core import scenario
+
+    name = paths.scenario("speed_step_pi")  # speed PI on: every part of PROFILE_PARTS runs
+    r = benchmark.profile_breakdown(name, 0.02, tmp_path)
+    assert r["periods"] == 320
+    untimed = [label for label, _, _ in benchmark.PROFILE_PARTS
+               if not r["parts"][label]["us_per_period"] > 0]
+    assert untimed == []
+    plain = tmp_path / "plain" / "bag"
+    launcher.run_in_process(scenario.load(name, ["duration=0.02"]), plain)
+    profiled = tmp_path / "profile" / "bag"
+    assert (profiled / "bag_0.mcap").read_bytes() == (plain / "bag_0.mcap").read_bytes()
