@@ -131,11 +131,11 @@ class SortedRecording:
         stepper's, ``drive_ros.core.bench.Record``), encoded with ``drive_ros.bag.cdr.encoder``,
         and write, whenever they start a new chunk, everything before it: the bag is the one
         that ``add(topic, encode(...), t_ns)`` and an ``advance`` per period would give."""
-        pending, encoders = self.pending, self.encoders
+        append, encoders = self.pending.append, self.encoders
         lo = None
         for topic, t, values in recs:
             channel, encode = encoders[topic]
-            pending.append((t << _RANK_BITS | channel, t, channel, encode(t, values), values))
+            append((t << _RANK_BITS | channel, t, channel, encode(t, values), values))
             if lo is None or t < lo:
                 lo = t
         if lo is not None:

@@ -278,16 +278,24 @@ class PlantStage:
         else:
             u_dq = self._applied(a)
             u_ab = dq_to_ab(u_dq, theta_el)
-        i_abc, i_dq = a["i_abc"], a["i_dq"]
-        return [
-            ("i_s_abc", t, (float(i_abc[0]), float(i_abc[1]), float(i_abc[2]))),
-            ("i_s_dq", t, (float(i_dq[0]), float(i_dq[1]), 0.0)),
+        # the arrays are float64: tolist() gives the same floats as float() of each element
+        i_d, i_q = a["i_dq"].tolist()
+        u_a, u_b = u_ab.tolist()
+        u_d, u_q = u_dq.tolist()
+        out = [
+            ("i_s_abc", t, tuple(a["i_abc"].tolist())),
+            ("i_s_dq", t, (i_d, i_q, 0.0)),
             ("rotor_state", t, (float(a["theta_m"]), float(a["omega_m"]), float(a["torque"]))),
-            ("u_s_ab_applied", t, (float(u_ab[0]), float(u_ab[1]), 0.0)),
-            ("u_s_dq_applied", t, (float(u_dq[0]), float(u_dq[1]), 0.0)),
-        ] + (self._im_records(t, a) if self.kind == "im" else []) + (
-            [("i_s_dq_ripple", t, self.ripple)] if self.pwm is not None else []) + (
-            self._fault_record() if self.fault is not None and self.fault[1] == t else [])
+            ("u_s_ab_applied", t, (u_a, u_b, 0.0)),
+            ("u_s_dq_applied", t, (u_d, u_q, 0.0)),
+        ]
+        if self.kind == "im":
+            out += self._im_records(t, a)
+        if self.pwm is not None:
+            out.append(("i_s_dq_ripple", t, self.ripple))
+        if self.fault is not None and self.fault[1] == t:
+            out += self._fault_record()
+        return out
 
     def _applied(self, a: dict) -> np.ndarray:
         """The voltage the inverter applies over [t_k, t_k+1) in the hold frame (V): the held
@@ -577,10 +585,13 @@ class ControllerStage:
             u_dq, u_ab = u, dq_to_ab(u, theta_u)
         self.compute_ns.append(time.perf_counter_ns() - start)
         t_next = t_ns + self.T_s_ns
+        i_d, i_q = i_dq.tolist()  # float64 arrays: the floats float() of each element gives
+        u_d, u_q = u_dq.tolist()
+        u_a, u_b = u_ab.tolist()
         out = [
-            ("i_s_dq_meas", t_ns, (float(i_dq[0]), float(i_dq[1]), 0.0)),
-            ("u_s_dq_cmd", t_next, (float(u_dq[0]), float(u_dq[1]), 0.0)),
-            ("u_s_ab_cmd", t_next, (float(u_ab[0]), float(u_ab[1]), 0.0)),
+            ("i_s_dq_meas", t_ns, (i_d, i_q, 0.0)),
+            ("u_s_dq_cmd", t_next, (u_d, u_q, 0.0)),
+            ("u_s_ab_cmd", t_next, (u_a, u_b, 0.0)),
         ]
         return out + self.refs.records(t_ns, tau, i_d_ref, i_q_ref) + law.records(t_ns)
 

@@ -39,9 +39,8 @@ class Bench:
     def step(self) -> list[Record]:
         """One lockstep period k; returns its records."""
         recs = self.plant.outputs()
-        values = {topic: v for topic, _, v in recs}
         t = self.plant.t_ns
-        i_abc, rotor = values["i_s_abc"], values["rotor_state"]
+        i_abc, rotor = recs[0][2], recs[2][2]  # i_s_abc, rotor_state (PlantStage.outputs)
         meas = self.sensor.measure(t, i_abc, rotor[0], rotor[1])
         recs += meas
         i_meas, rotor_meas = meas[0][2], meas[1][2]
