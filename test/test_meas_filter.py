@@ -262,14 +262,16 @@ def test_filter_rejects_bad_time_constants():
 
 def test_a_variant_ratio_is_to_the_variant_of_the_bases_other_side():
     """The filtered Fig. 4.12 (b) compares with the filtered (a): its reaction ratio is its own
-    reaction over that variant's; a ratio to the unfiltered (a) is refused, naming the field."""
+    reaction over that variant's; a ratio to the unfiltered (a) is refused, naming the field.
+    (The ping-amplitude runs that (b)'s row is evaluated over are loaded too.)"""
     from drive_ros import report
     names = ("fig4_12a_conv_ping", "fig4_12b_mixed_ping", "fig4_12a_conv_ping_meas_filter",
-             "fig4_12b_mixed_ping_meas_filter")
+             "fig4_12b_mixed_ping_meas_filter", "fig4_12a_conv_ping_0_25A",
+             "fig4_12b_mixed_ping_0_25A", "fig4_12a_conv_ping_1_0A", "fig4_12b_mixed_ping_1_0A")
     scs = [scenario.load(SCENARIOS / f"{n}.yaml") for n in names]
     report.check_seed_values(scs)
     res = {sc.name: {"summary": {"ping": {"u_q_reaction_fraction": v}}}
-           for sc, v in zip(scs, (0.4, 0.24, 0.5, 0.2))}
+           for sc, v in zip(scs, (0.4, 0.24, 0.5, 0.2, 0.2, 0.12, 0.8, 0.48))}
     rows = {r["scenario"]: r for r in report.comparisons(scs, res)}
     assert rows["fig4_12b_mixed_ping_meas_filter"]["ours"] == pytest.approx(0.2 / 0.5)
     assert rows["fig4_12b_mixed_ping"]["ours"] == pytest.approx(0.24 / 0.4)
