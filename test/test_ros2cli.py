@@ -218,7 +218,7 @@ def test_launch_twice_in_one_directory_writes_two_bags_with_the_run_files_of_dri
     ref = run_cli("run", "demo", "--in-process", "--out", tmp_path / "ip")
     want = json.loads((tmp_path / "ip" / "summary.json").read_text())
     volatile = {"mode", "bag", "wall_time_s", "real_time_factor", "loop_periods_per_second",
-                "controller_compute_time", "references"}
+                "controller_compute_time", "references", "pacing"}  # pacing: the factor reached
     for bag in launched_bags(tmp_path):
         assert (bag / "scenario.yaml").read_text() == \
             (tmp_path / "ip" / "scenario.yaml").read_text()
@@ -227,6 +227,8 @@ def test_launch_twice_in_one_directory_writes_two_bags_with_the_run_files_of_dri
         assert [k for k in got if k != "references"] == list(want)  # graph runs count them
         assert {k: v for k, v in got.items() if k not in volatile} == \
             {k: v for k, v in want.items() if k not in volatile}
+        assert got["pacing"]["real_time_factor"] is None is want["pacing"]["real_time_factor"]
+        assert got["pacing"]["achieved_real_time_factor"] > 0
         _assert_same_messages(bag, tmp_path / "ip" / "bag")
         assert load_bag(bag).scenario == load_bag(tmp_path / "ip").scenario
         regress = run_cli("regress", bag)
