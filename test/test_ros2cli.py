@@ -412,7 +412,7 @@ def test_the_paced_launch_line_holds_the_drive_to_its_real_time_factor(shell, tm
         code = bench.stop()
     wall = time.monotonic() - t0
     assert code == 0, bench.text[-3000:]
-    sig = read_signals(tmp_path / "drive_ros_bag")
+    sig = read_signals(launched_bag(tmp_path))
     simulated = len(sig["i_s_abc"]["t"]) * 62.5e-6
     assert 0 < simulated <= 0.01 * wall, (simulated, wall)
 
