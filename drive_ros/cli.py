@@ -738,11 +738,13 @@ def cmd_regress(a) -> int:
                 recorded = scenario_mod.load(beside)
             except scenario_mod.ScenarioError:
                 pass  # then only the bag's own facts are checked
-        kind = sc.controller.type
-        if a.controller and kind != "custom":
+        from drive_ros.core.kinds import controller_kind
+
+        plugin = controller_kind(sc).plugin
+        if a.controller and not plugin:
             _fail(f"regress: --controller names a plug-in class, but the run's controller is "
-                  f"{kind} (controller.type)")
-        if kind == "custom" and not a.controller:
+                  f"{sc.controller.type} (controller.type)")
+        if plugin and not a.controller:
             _fail(f"regress: the run's controller is a plug-in "
                   f"({_text(sc.controller.custom.class_)}); a class named by a file "
                   f"read is never imported: name it with --controller FILE.py:Class or "

@@ -174,13 +174,14 @@ def _voltage_limit(sc: Scenario) -> tuple[float, str]:
 def _torque_of_current_ref(sc: Scenario, ref: dict) -> np.ndarray | None:
     """τ (N·m) that the current reference makes in the machine ((2.10), SynRM: its flux model);
     None for the IM."""
-    from drive_ros.core.bench import machine_params
-
-    if sc.machine.type == "im":
-        return None
     from dataclasses import replace
 
-    p = replace(machine_params(sc), harmonics=())  # the mean torque, not its ripple
+    from drive_ros.core.kinds import machine_kind
+
+    kind = machine_kind(sc)
+    if not kind.external_controller:  # the IM: its dq frame is the controller's flux estimate
+        return None
+    p = replace(kind.params(sc), harmonics=())  # the mean torque, not its ripple
     cache: dict = {}
     out = np.empty(ref["x"].size)
     for j, key in enumerate(zip(ref["x"].tolist(), ref["y"].tolist())):

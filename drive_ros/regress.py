@@ -17,6 +17,7 @@ import numpy as np
 from drive_ros.bag.reader import BagReader
 from drive_ros.core.model import Scenario
 from drive_ros.core.bench import ControllerStage
+from drive_ros.core.kinds import machine_kind
 
 COMPARED = ("u_s_dq_cmd", "u_s_ab_cmd", "i_s_dq_ref", "i_s_dq_meas")
 MATCHED = ("machine.type", "T_s", "controller.type", "speed_control.enabled")
@@ -39,7 +40,8 @@ def mismatch(sc: Scenario, sig: dict, recorded: dict | None = None) -> list[str]
     if len(t) > 1 and int(t[1] - t[0]) != T_ns:
         out.append(f"T_s: the bag's periods are {int(t[1] - t[0]) / 1e3:g} µs, the scenario's "
                    f"{T_ns / 1e3:g} µs")
-    if recorded is None and ("psi_r_ab" in sig) != (sc.machine.type == "im"):
+    flux = any(t.name == "psi_r_ab" for t in machine_kind(sc).plant_topics)
+    if recorded is None and ("psi_r_ab" in sig) != flux:
         out.append(f"machine.type: {sc.machine.type}, but the bag "
                    f"{'has' if 'psi_r_ab' in sig else 'has no'} induction-machine rotor flux")
     for key in MATCHED if recorded is not None else ():

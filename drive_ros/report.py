@@ -911,7 +911,9 @@ def load_all(files: list[Path]) -> list[dict]:
 
 def _cost(sc: Scenario) -> float:
     """Rough run time, to start the long runs first (the MPC costs ~10x a period of the others)."""
-    return n_periods(sc) * (10.0 if sc.controller.type == "mpc" else 1.0)
+    from drive_ros.core.kinds import controller_kind
+
+    return n_periods(sc) * controller_kind(sc).cost
 
 
 def run_report(files: list[Path], out: Path, jobs: int, progress=None, scheduler=None,

@@ -11,7 +11,7 @@ from scipy.linalg import expm
 
 from drive_ros.core.analysis.pi_loop import (characteristic_polynomial_2_37, closed_loop_poles,
                                              pi_closed_loop, stability_limit, step_response)
-from drive_ros.core.control.openloop import OpenLoopVoltage
+from drive_ros.core.kinds.openloop import OpenLoopVoltage
 from drive_ros.core.control.pi import PICurrentController, PITuning
 from drive_ros.core.control.speed import SpeedPI
 from drive_ros.core.metrics import step_metrics

@@ -22,29 +22,22 @@ import copy
 import math
 import time
 from array import array
-from dataclasses import replace
 
 import numpy as np
 
 from .control.contract import ControllerError, Period, Setup  # noqa: F401  (ControllerError: nodes)
-from .control.registry import DEADBEAT_SIGNALS, MPC_SIGNALS, build_law, deadbeat_limit  # noqa: F401
 from .control.speed import SpeedPI
-from .efficiency import EfficiencyOptimizer
 from .inverter import CarrierPWM, DeadTime, VoltageLimit
+from .kinds import controller_kind, machine_kind
+from .kinds.base import RPM, Record
+from .kinds.deadbeat import DEADBEAT_SIGNALS, deadbeat_limit  # noqa: F401  (soak, tests)
+from .kinds.im import params as im_params  # noqa: F401  (tests)
+from .kinds.mpc import MPC_SIGNALS  # noqa: F401  (soak)
 from .mechanics import ImposedSpeed, InertiaLoad
-from .model import Protection, Scenario, to_dict
-from .control.im_control import IMFieldOrientedController, IMPIController
-from .im import IMParams, IMPlant, LeakageSaturation, MagnetizingCurve
-from .params import FluxHarmonic, PMSMParams
-from .pmsm import PMSMPlant
-from .pmsm_saturated import QAxisSaturation, SaturatedPMSMPlant
+from .model import Protection, Scenario
 from .profiles import Profile, positioning_points
 from .sensor import CurrentSensor, Encoder
-from .synrm import SynRMParams, SynRMPlant
 from .transforms import ab_to_dq, abc_to_ab, dq_to_ab, rot
-
-RPM = 2.0 * math.pi / 60.0
-Record = tuple[str, int, tuple[float, ...]]
 
 
 def period_ns(sc: Scenario) -> int:
@@ -59,63 +52,15 @@ def n_periods(sc: Scenario) -> int | None:
     return max(1, int(round(sc.duration / sc.T_s)))
 
 
-def _harmonics(sc: Scenario) -> tuple[FluxHarmonic, ...]:
-    return tuple(FluxHarmonic(**to_dict(h)) for h in sc.machine.harmonics)
-
-
-def _rated(section) -> dict:
-    p = to_dict(section)
-    p["omega_rated"] = p.pop("speed_rated_rpm") * RPM
-    return p
-
-
-def im_params(sc: Scenario) -> IMParams:
-    """The true induction machine of a scenario (Table B.2, optional main-flux and leakage
-    saturation)."""
-    m = sc.machine.im
-    sat, leak = m.saturation, m.leakage_saturation
-    curve = MagnetizingCurve(a=sat.a, k=sat.k) if sat.enabled else None
-    leakage = LeakageSaturation(leak.i_knee, leak.ratio) if leak.enabled else None
-    return IMParams(saturation=curve, harmonics=_harmonics(sc), leakage=leakage,
-                    iron_loss=m.iron_loss.enabled, **_rated(m.params))
-
-
 def machine_params(sc: Scenario):
-    """The true machine (plant) parameters of a scenario: PMSMParams, IMParams or SynRMParams."""
-    kind = sc.machine.type
-    if kind == "im":
-        return im_params(sc)
-    if kind == "synrm":
-        return SynRMParams(harmonics=_harmonics(sc), **_rated(sc.machine.synrm.params))
-    return PMSMParams(harmonics=_harmonics(sc), **_rated(sc.machine.params))
+    """The true machine (plant) parameters of a scenario (its machine kind's ``params``)."""
+    return machine_kind(sc).params(sc)
 
 
 def controller_params(sc: Scenario):
-    """The controller's own model copy.
-
-    PMSM: the machine values, absolute overrides ``controller.params``, then ``controller.scale``
-    (harmonics are not part of the model). SynRM: the seed's linear model (L_d = 350 mH,
-    L_q = 280 mH, ψ_PM = 0, :meth:`SynRMParams.linear_model`), then the same overrides and scale.
-    IM: Table B.2 with the secant L_m and linear magnetics (section 2.6: the controller's L_m is
-    the secant inductance at rated flux), then ``controller.im.scale`` (``L_sigma`` scales both
-    leakage inductances).
-    """
-    kind = sc.machine.type
-    if kind == "im":
-        p, f = im_params(sc), sc.controller.im.scale
-        L_m = p.L_m * f.L_m
-        return replace(p, saturation=None, harmonics=(), leakage=None, iron_loss=False,
-                       R_s=p.R_s * f.R_s,
-                       R_r=p.R_r * f.R_r, L_m=L_m,
-                       L_s=L_m + p.L_s_sigma * f.L_sigma, L_r=L_m + p.L_r_sigma * f.L_sigma)
-    if kind == "synrm":
-        p = machine_params(sc).linear_model()
-    else:
-        p = replace(machine_params(sc), harmonics=())
-    c = sc.controller
-    overrides = {k: v for k, v in to_dict(c.params).items() if v is not None}
-    p = replace(p, **overrides)
-    return replace(p, **{k: getattr(p, k) * f for k, f in to_dict(c.scale).items()})
+    """The controller's own model copy of the machine (its machine kind's ``model``: the
+    machine's values with ``controller.params``/``scale``, or ``controller.im.scale``)."""
+    return machine_kind(sc).model(sc)
 
 
 def voltage_limit(sc: Scenario) -> VoltageLimit:
@@ -150,21 +95,12 @@ def _carrier(sc: Scenario, T_s: float) -> CarrierPWM | None:
     return CarrierPWM(inv.u_dc, T_sw, T_s)
 
 
-def im_initial_state(params: IMParams, init: dict, omega_m: float):
-    """(i_s0, psi_r0) αβ of the IM at t = 0: demagnetized with ``initial.psi_r = 0`` (then
-    ``initial.i_d``/``i_q`` along α/β), else the steady state of that flux along α at
-    ``initial.i_q`` (flux frame) and the initial speed (:meth:`IMParams.steady_state`)."""
-    if init.psi_r == 0.0:
-        return (init.i_d, init.i_q), (0.0, 0.0)
-    ss = params.steady_state(init.psi_r, init.i_q, omega_m)
-    return (ss["i_sd"], ss["i_sq"]), (init.psi_r, 0.0)
-
-
 class PlantStage:
     """Machine + inverter + load drive: the owner of physical time."""
 
     def __init__(self, sc: Scenario):
-        self.params = machine_params(sc)
+        kind = machine_kind(sc)
+        self.params = kind.params(sc)
         self.T_s = sc.T_s
         load = sc.load
         if load.mode == "speed":
@@ -172,24 +108,11 @@ class PlantStage:
         else:
             mech = InertiaLoad(load.J, _profile(load.load_torque, load.interp),
                                friction=load.friction)
-        init = sc.machine.initial
         self.hold = sc.inverter.hold
-        self.kind = sc.machine.type
-        if self.kind == "im":
-            i_s0, psi_r0 = im_initial_state(self.params, init, mech.omega_at(0) if mech.imposed
-                                            else 0.0)
-            self.plant = IMPlant(self.params, self.T_s, mech, hold=self.hold, i_s0=i_s0,
-                                 psi_r0=psi_r0, theta_m0=init.theta_m)
-        elif sc.machine.saturation_q.enabled:
-            sat = sc.machine.saturation_q
-            self.plant = SaturatedPMSMPlant(self.params, self.T_s, mech,
-                                            QAxisSaturation(sat.psi_knee, sat.order),
-                                            i_dq0=(init.i_d, init.i_q),
-                                            theta_m0=init.theta_m)
-        else:
-            cls = SynRMPlant if self.kind == "synrm" else PMSMPlant
-            self.plant = cls(self.params, self.T_s, mech, hold=self.hold,
-                             i_dq0=(init.i_d, init.i_q), theta_m0=init.theta_m)
+        self.plant = kind.plant(sc, self.params, mech)
+        self._angle, self._speed = kind.frame_angle, kind.frame_speed
+        self._induced_flux = kind.induced_flux
+        self.account = kind.account() if kind.account is not None else None  # IM: energy
         self.limit = voltage_limit(sc)
         self.dead_time = _dead_time(sc)
         self.pwm = _carrier(sc, self.plant.T_s)
@@ -198,7 +121,6 @@ class PlantStage:
         self.command_topic = "u_s_ab_cmd" if self.hold == "ab" else "u_s_dq_cmd"
         self.u_held = np.zeros(2)  # voltage held over the current period, in the hold frame (V)
         self.set_protection(sc.protection)
-        self.energy = [0.0] * 5  # IM: e_in, e_cu_s, e_cu_r, e_mech, e_fe since t = 0 (J)
 
     @property
     def t_ns(self) -> int:
@@ -235,23 +157,16 @@ class PlantStage:
             if i_pk > i_trip:
                 return "overcurrent", i_pk, float(i_trip)
         if u_trip is not None:
-            u_ind = self.params.n_p * abs(float(a["omega_m"])) * self._flux(a)
+            u_ind = self.params.n_p * abs(float(a["omega_m"])) * self._induced_flux(self.params,
+                                                                                    a)
             if u_ind > u_trip:
                 return "overvoltage", u_ind, float(u_trip)
         return None
 
-    def _flux(self, a: dict) -> float:
-        """Flux magnitude behind the induced voltage (Vs): ψ_PM, |Ψ_r| (IM) or |ψ_dq| (SynRM)."""
-        if self.kind == "im":
-            return float(a["psi_r"])
-        if self.kind == "synrm":
-            return math.hypot(*a["psi_dq"])
-        return self.params.psi_pm
-
     def frame_angle(self, a: dict) -> float:
         """Angle of the machine's dq frame (rad): the true rotor-flux angle for the IM, else
         the electrical rotor angle."""
-        return float(a["theta_psi"]) if self.kind == "im" else self.params.n_p * a["theta_m"]
+        return self._angle(self.params, a)
 
     def trip(self, kind: str, value: float = 0.0, threshold: float = 0.0) -> None:
         """Enter the safe state from the current instant t on (zero inverter voltage; open
@@ -270,7 +185,7 @@ class PlantStage:
                 self.trip(*hit)
         theta_el = self.frame_angle(a)
         # IM: the flux frame's speed is not a plant state; the dq voltage is that at t_k
-        w_el = 0.0 if self.kind == "im" else self.params.n_p * a["omega_m"]
+        w_el = self._speed(self.params, a)
         if self.hold == "ab":
             u_ab = self._applied(a)
             x = 0.5 * w_el * self.T_s  # mean of rot(-θ(t)) over the period: rot(-θ_mid)·sin(x)/x
@@ -289,8 +204,8 @@ class PlantStage:
             ("u_s_ab_applied", t, (u_a, u_b, 0.0)),
             ("u_s_dq_applied", t, (u_d, u_q, 0.0)),
         ]
-        if self.kind == "im":
-            out += self._im_records(t, a)
+        if self.account is not None:
+            out += self.account.records(t, a, self.plant)
         if self.pwm is not None:
             out.append(("i_s_dq_ripple", t, self.ripple))
         if self.fault is not None and self.fault[1] == t:
@@ -307,17 +222,6 @@ class PlantStage:
         if self.hold == "ab":
             return self.u_held + e_ab
         return self.u_held + rot(-self.frame_angle(a)) @ e_ab
-
-    def _im_records(self, t: int, a: dict) -> list[Record]:
-        """True rotor flux and the energy account over [0, t_k) (J): ``energy_in`` = (electrical
-        input ∫3/2 u·i, air-gap power to the shaft ∫τω, stored magnetic energy at t_k),
-        ``energy_loss`` = (stator copper, rotor copper, iron loss: the estimate with R_Fe, or
-        with ``machine.im.iron_loss`` the R_Fe branch's dissipation)."""
-        e = self.energy
-        return [("psi_r_ab", t, (float(a["psi_r_ab"][0]), float(a["psi_r_ab"][1]),
-                                 float(a["psi_r"]))),
-                ("energy_in", t, (e[0], e[3], float(self.plant.stored_energy()))),
-                ("energy_loss", t, (e[1], e[2], e[4]))]
 
     def _fault_record(self) -> list[Record]:
         from .topics import FAULT_CODES
@@ -342,10 +246,8 @@ class PlantStage:
             a = self.plant.analog()
             self.plant.step(self._applied(a))
             self._i_abc_prev = a["i_abc"]
-        if self.kind == "im":
-            b = self.plant.power_balance()
-            for j, key in enumerate(("e_in", "e_cu_s", "e_cu_r", "e_mech", "e_fe")):
-                self.energy[j] += b[key]
+        if self.account is not None:
+            self.account.update(self.plant)
         if self.fault is not None:
             if self.safe_state == "open_circuit":
                 self.plant.i_dq = np.zeros(2)
@@ -419,11 +321,7 @@ class SpeedStage:
         current loop (~4 T_s), and with the IM efficiency optimizer the first-order torque
         transient (6.23) of time constant 1/λ between τ* and the air-gap torque."""
         T_sigma = sc.speed_control.decimation * sc.T_s + 4.0 * sc.T_s
-        if sc.machine.type == "im":
-            opt = sc.controller.im.optimizer
-            if opt.mode != "off":
-                T_sigma += 1.0 / opt.lam
-        return T_sigma
+        return T_sigma + controller_kind(sc).speed_delay(sc)
 
     def external_speed(self, value) -> tuple[float | None, str | None]:
         """Queue an external speed reference (rad/s) for the next update: ``(value in effect or
@@ -444,12 +342,6 @@ class SpeedStage:
         return [("rotor_ref", t_ns, (0.0, float(w_ref), float(tau)))]
 
 
-# IMFieldOrientedController.signals() key -> (topic, stamp offset in periods)
-IM_DEADBEAT_SIGNALS = {"u_r": ("u_r_dq_cmd", 1), "e_hat": ("e_s_dq_est", 1),
-                       "i_pred": ("i_s_dq_pred", 1), "i_fb": ("i_s_dq_fb", 1),
-                       "i_s_dq_ref_gov": ("i_s_dq_ref_gov", 0)}
-
-
 class ReferenceStage:
     """The current controller's references of a period: τ*, i_d*, i_q* (A) from the scenario's
     profiles, an external ``torque_ref`` or the speed PI's torque, converted with the
@@ -461,13 +353,12 @@ class ReferenceStage:
     def __init__(self, sc: Scenario, params=None):
         self.params = controller_params(sc) if params is None else params
         refs = sc.references
-        self.machine = sc.machine.type
+        self._current_for_torque = machine_kind(sc).current_for_torque
         self.speed_mode = sc.speed_control.enabled
         self.i_d_ref = _profile(refs.i_d, refs.interp)
         self.i_q_ref = None if refs.i_q is None else _profile(refs.i_q, refs.interp)
         self.torque_ref = _profile(refs.torque if refs.torque is not None else [[0.0, 0.0]],
                                    refs.interp)
-        self.psi_r_ref = _profile(refs.psi_r, refs.interp)
         self.tau_limit = 3.0 * self.params.tau_rated
         self.external: float | None = None
         self.pending: float | None = None
@@ -492,7 +383,8 @@ class ReferenceStage:
         self.tau_from_speed = tau_ref
 
     def values(self, t_ns: int) -> tuple[float, float, float | None]:
-        """(τ*, i_d*, i_q*) for the period of t_ns (IM: i_q* None, from τ* in the controller)."""
+        """(τ*, i_d*, i_q*) for the period of t_ns (IM: i_q* NaN unless ``references.i_q``
+        applies: from τ* in the controller)."""
         if self.pending is not None:
             self.external, self.pending = self.pending, None
         if self.speed_mode:
@@ -504,13 +396,8 @@ class ReferenceStage:
         i_d = self.i_d_ref.value(t_ns)
         if self.i_q_ref is not None and self.external is None and not self.speed_mode:
             i_q = self.i_q_ref.value(t_ns)
-        elif self.machine == "im":
-            i_q = None  # from τ* by (2.27) with the observed flux, in the controller
-        elif self.machine == "synrm":
-            i_d_mtpa, i_q = synrm_current_for_torque(self.params, tau)
-            i_d = max(i_d, i_d_mtpa)  # premagnetization as a floor (Fig. 4.15 c, d)
-        else:
-            i_q = self.params.i_q_for_torque(tau)
+        else:  # the machine kind's conversion (SynRM: i_d as a floor, Fig. 4.15 c, d)
+            i_d, i_q = self._current_for_torque(self.params, tau, i_d)
         return tau, i_d, i_q
 
     def records(self, t_ns: int, tau: float, i_d: float, i_q: float) -> list[Record]:
@@ -528,11 +415,12 @@ class ReferenceStage:
 class ControllerStage:
     """Current controller with reference handling and the controller's frame transforms.
 
-    PMSM/SynRM: the law of ``controller.type`` (:data:`drive_ros.core.control.registry.LAWS`,
-    a user's plug-in among them) gets the period's inputs as a
+    The law of the scenario's controller kind (:func:`drive_ros.core.kinds.controller_kind`, a
+    user's plug-in among them) gets the period's inputs as a
     :class:`~drive_ros.core.control.contract.Period` and returns ``u[k+1]`` in its frame; the
-    stage turns it into the other frame and adds the common records. IM: field orientation.
-    The references come from a :class:`ReferenceStage`.
+    stage turns it into the other frame and adds the common records (a law whose dq frame is
+    not the encoder's, the IM's flux frame, gives those itself: ``common_records``). The
+    references come from a :class:`ReferenceStage`.
     """
 
     def __init__(self, sc: Scenario):
@@ -544,18 +432,11 @@ class ControllerStage:
         self.advance = c.angle_advance
         u_max = c.u_max if c.u_max is not None else voltage_limit(sc).inscribed_radius
         p = self.params
-        self.machine = sc.machine.type
-        self.optimizer = None
-        if self.machine == "im":
-            self.law = _im_controller(sc, p, u_max)
-            opt = c.im.optimizer
-            if opt.mode != "off":
-                self.optimizer = EfficiencyOptimizer(p, self.T_s, opt.mode, lam=opt.lam,
-                                                     psi_min=opt.psi_min, i_max=opt.i_max)
-        else:  # the law of controller.type, from drive_ros.core.control.registry.LAWS
-            self.law = build_law(sc, Setup(T_s=self.T_s, params=p, machine=self.machine,
-                                           u_max=u_max, angle_advance=self.advance,
-                                           scenario=copy.deepcopy(sc)))
+        self.law = controller_kind(sc).law(sc, Setup(
+            T_s=self.T_s, params=p, machine=sc.machine.type, u_max=u_max,
+            angle_advance=self.advance, scenario=copy.deepcopy(sc)))
+        self.optimizer = getattr(self.law, "optimizer", None)  # IM: the efficiency optimizer
+        self._common = getattr(self.law, "common_records", self._common_records)
         self.refs = ReferenceStage(sc, p)
         self.speed_mode = self.refs.speed_mode
         self.external_torque = self.refs.external_torque
@@ -573,113 +454,32 @@ class ControllerStage:
         i_ab = abc_to_ab(i_abc)
         i_dq = ab_to_dq(i_ab, theta_el)
         tau, i_d_ref, i_q_ref = self.refs.values(t_ns)
-        if self.machine == "im":
-            return self._step_im(t_ns, i_abc_meas, theta_m, omega_m, tau, i_q_ref, start)
         theta_u = theta_el + self.advance * w_el * self.T_s
         law = self.law
-        u = law.step(Period(t_ns // self.T_s_ns, t_ns / 1e9, t_ns, i_abc, i_ab, i_dq, theta_m,
-                            omega_m, theta_el, w_el, theta_u, tau, np.array([i_d_ref, i_q_ref])))
-        if law.frame == "ab":
-            u_ab, u_dq = u, ab_to_dq(u, theta_u)
-        else:
-            u_dq, u_ab = u, dq_to_ab(u, theta_u)
+        p = Period(t_ns // self.T_s_ns, t_ns / 1e9, t_ns, i_abc, i_ab, i_dq, theta_m, omega_m,
+                   theta_el, w_el, theta_u, tau, np.array([i_d_ref, i_q_ref]))
+        u = law.step(p)
+        out = self._common(p, u)
         self.compute_ns.append(time.perf_counter_ns() - start)
-        t_next = t_ns + self.T_s_ns
-        i_d, i_q = i_dq.tolist()  # float64 arrays: the floats float() of each element gives
+        return out + law.records(t_ns)
+
+    def _common_records(self, p: Period, u) -> list[Record]:
+        """The measured current in the encoder's dq frame, the command in both frames
+        (stamped t_k+1) and the references."""
+        if self.law.frame == "ab":
+            u_ab, u_dq = u, ab_to_dq(u, p.theta_u)
+        else:
+            u_dq, u_ab = u, dq_to_ab(u, p.theta_u)
+        t_next = p.t_ns + self.T_s_ns
+        i_d, i_q = p.i_dq.tolist()  # float64 arrays: the floats float() of each element gives
         u_d, u_q = u_dq.tolist()
         u_a, u_b = u_ab.tolist()
-        out = [
-            ("i_s_dq_meas", t_ns, (i_d, i_q, 0.0)),
+        tau, (i_d_ref, i_q_ref) = p.tau_ref, p.i_dq_ref.tolist()
+        return [
+            ("i_s_dq_meas", p.t_ns, (i_d, i_q, 0.0)),
             ("u_s_dq_cmd", t_next, (u_d, u_q, 0.0)),
             ("u_s_ab_cmd", t_next, (u_a, u_b, 0.0)),
-        ]
-        return out + self.refs.records(t_ns, tau, i_d_ref, i_q_ref) + law.records(t_ns)
-
-    def _step_im(self, t_ns, i_abc_meas, theta_m, omega_m, tau, i_q_ref, start) -> list[Record]:
-        """IM: field orientation from the flux observer (the frame of every dq record here).
-
-        With the efficiency optimizer (chapter 6, Fig. 6.4) the torque request τ* becomes the
-        transient (6.23) and the flux reference its (near-)optimal trajectory, started at the
-        observer's flux predicted to the instant the new reference cannot change any more (the
-        flux the deadbeat flux law (4.13) is applied to, Ψ_rd[k+2|k]; starting at ψ̃[k|k-1]
-        instead, three periods before the flux the reference sets, the loop splits into three
-        undamped interleaved ones: a period-3 i_sd chatter); both go to the deadbeat flux and
-        current controllers (the torque → i_sq conversion (2.27) with the observed flux raises
-        i_sq while the flux lags, the saturation law of 6.3.1)."""
-        i_ab = abc_to_ab(np.asarray(i_abc_meas, dtype=float))
-        if self.optimizer is not None:
-            opt, plan = self.optimizer, []
-            tau_opt = opt.torque_next(tau)
-
-            def psi_ref(psi_start: float) -> float:
-                plan.append(opt.step(psi_start, tau, omega_m))
-                return plan[0][0]
-
-            refs = {"tau_ref": tau_opt} if i_q_ref is None else {"i_sq_ref": i_q_ref}
-            u_ab = self.law.step(i_ab, theta_m, omega_m, psi_r_ref=psi_ref, **refs)
-            psi_ref, tau, info = plan[0]
-            opt_rec = [("psi_r_opt", t_ns, (info["mu"], float(info["n_iter"]),
-                                             info["psi_end"]))]
-        else:
-            psi_ref, opt_rec = self.refs.psi_r_ref.value(t_ns), []
-            refs = {"tau_ref": tau} if i_q_ref is None else {"i_sq_ref": i_q_ref}
-            u_ab = self.law.step(i_ab, theta_m, omega_m, psi_r_ref=psi_ref, **refs)
-        self.compute_ns.append(time.perf_counter_ns() - start)
-        sig = self.law.signals()
-        t1 = t_ns + self.T_s_ns
-
-        flux_loop = getattr(self.law, "flux", None) is not None  # deadbeat flux control on
-        e_flux = float(sig["e_flux_hat"]) if flux_loop else 0.0
-
-        def v3(key, z=0.0):
-            v = sig[key]
-            return (float(v[0]), float(v[1]), float(z))
-
-        out = [("i_s_dq_meas", t_ns, v3("i_s_dq")), ("i_s_dq_ref", t_ns, v3("i_s_dq_ref")),
-               ("u_s_dq_cmd", t1, v3("u_s_dq")),
-               ("u_s_ab_cmd", t1, (float(u_ab[0]), float(u_ab[1]), 0.0)),
-               ("psi_r_ab_est", t1, v3("psi_r_ab_est", sig["psi_rd_est"])),
-               ("psi_r_ref", t_ns, (float(psi_ref), e_flux, 0.0))]
-        if not self.speed_mode:
-            out.append(("rotor_ref", t_ns, (0.0, 0.0, float(tau))))
-        if self.type == "deadbeat":
-            for key, (topic, offset) in IM_DEADBEAT_SIGNALS.items():
-                out.append((topic, t_ns + offset * self.T_s_ns, v3(key)))
-        return out + opt_rec
-
-
-def _im_controller(sc: Scenario, p: IMParams, u_max: float):
-    """The IM's field-oriented controller: deadbeat (4.9)-(4.14) or the PI baseline."""
-    c = sc.controller
-    im = c.im
-    psi0 = im.observer_psi_r0
-    psi0 = sc.machine.initial.psi_r if psi0 is None else psi0
-    common = {"xi": im.xi, "angle_advance": c.angle_advance, "psi_r_ab0": (psi0, 0.0)}
-    if c.type == "pi":
-        return IMPIController(p, sc.T_s, u_max, **common)
-    db = c.deadbeat
-    f = im.sigma_Ls_scale  # σ'L_s' = f σL_s with L_m, L_r kept: L_s' = L_s + (f - 1) σL_s
-    current = replace(p, L_s=p.L_s + (f - 1.0) * p.sigma * p.L_s) if f != 1.0 else None
-    return IMFieldOrientedController(
-        p, sc.T_s, deadbeat_limit(sc, u_max),
-        q=tuple(db.q) if isinstance(db.q, list) else db.q,
-        T_LP=3.0 * sc.T_s if db.T_LP is None else db.T_LP,
-        flux_control=im.flux_control, i_sd_limit=tuple(im.i_sd_limit),
-        flux_delay_compensation=im.flux_delay_compensation, estimator=db.estimator,
-        delay_compensation=db.delay_compensation, governor=db.governor,
-        current_params=current, i_sq_limit=im.i_sq_limit, **common)
-
-
-def synrm_current_for_torque(p: PMSMParams, tau: float,
-                             angle: float = math.radians(60.0)) -> tuple[float, float]:
-    """(i_d, i_q) (A) for torque ``tau`` (N·m) at the current angle ``angle`` from the d axis
-    (seed: 60°, Fig. 4.15) with the controller's linear reluctance model
-    ``τ = 1.5 n_p (L_d - L_q) i_d i_q`` (ψ_PM = 0)."""
-    k = 1.5 * p.n_p * (p.L_d - p.L_q) * math.cos(angle) * math.sin(angle)
-    if not k > 0:
-        raise ValueError("controller L_d must exceed L_q for SynRM torque control")
-    i = math.sqrt(abs(tau) / k)
-    return i * math.cos(angle), math.copysign(i * math.sin(angle), tau)
+        ] + self.refs.records(p.t_ns, tau, i_d_ref, i_q_ref)
 
 
 def compute_time_stats(samples_ns, budget_s: float) -> dict:

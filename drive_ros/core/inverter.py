@@ -350,9 +350,11 @@ def check_carrier(sc: Scenario) -> None:
                             "carrier (use the averaged dead-time model)")
     if inv.hold != "ab":
         raise ScenarioError("inverter.hold", "inverter.modulation carrier needs hold: ab")
-    if sc.controller.type == "fcs":
-        raise ScenarioError("inverter.modulation", "carrier does not apply to controller.type "
-                            "fcs (it applies switching states itself)")
-    if sc.machine.type != "pmsm" or sc.machine.saturation_q.enabled:
+    from .kinds import controller_kind, machine_kind  # the kinds say what they model
+
+    if controller_kind(sc).switches:
+        raise ScenarioError("inverter.modulation", f"carrier does not apply to controller.type "
+                            f"{sc.controller.type} (it applies switching states itself)")
+    if not machine_kind(sc).carrier:
         raise ScenarioError("inverter.modulation", "carrier is only modelled for machine.type "
                             "pmsm without machine.saturation_q")

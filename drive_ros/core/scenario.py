@@ -514,78 +514,28 @@ def _check_consistency(sc: Scenario) -> None:
         raise ScenarioError("sensor.filter_time_constant",
                             f"must be <= 10 T_s = {10.0 * sc.T_s:g} s, got "
                             f"{sc.sensor.filter_time_constant:g}")
-    if sc.controller.type == "mpc" and not sc.controller.mpc.horizon >= sc.T_s:
-        raise ScenarioError("controller.mpc.horizon", f"must be >= T_s = {sc.T_s:g} s, got "
-                                                      f"{sc.controller.mpc.horizon:g}")
-    if sc.controller.type == "mpc" and sc.machine.params.k_fe == 0.0:
-        raise ScenarioError("machine.params.k_fe", "must be > 0 for controller.type mpc (its "
-                                                   "i_d bound (5.12) comes from the iron loss)")
     _check_machine(sc)
 
 
 def _check_machine(sc: Scenario) -> None:
-    """Combinations the machine types support, and the machine parameters themselves."""
-    from .bench import controller_params, machine_params  # the builders own the validation
+    """The checks of the scenario's kinds (:mod:`drive_ros.core.kinds`): the controller type
+    its machine supports, what each kind does not model, the machine parameters and the
+    controller's model of them."""
+    from .kinds import controller_kind, machine_kind  # numpy: not before the file is parsed
     from .topics import check_external
 
-    kind = sc.machine.type
     check_external(sc)
-    if sc.controller.type == "custom" and sc.controller.custom.class_ is None:
-        raise ScenarioError("controller.custom.class", "is required for controller.type custom")
-    if kind != "pmsm":
-        allowed = ("pi", "deadbeat") if kind == "im" else ("pi", "deadbeat", "openloop", "custom")
-        if sc.controller.type not in allowed:
-            raise ScenarioError("machine.type", f"{kind} supports controller.type "
-                                f"{' or '.join(allowed)}, got {sc.controller.type!r}")
-        if sc.protection.safe_state == "open_circuit":
-            raise ScenarioError("protection.safe_state", f"open_circuit is only modelled for "
-                                f"the PMSM (machine.type {kind})")
-    if sc.controller.type == "fcs":
-        if sc.inverter.limit != "hexagon" or sc.inverter.hold != "ab":
-            raise ScenarioError("controller.type", "fcs switches a two-level inverter: needs "
-                                "inverter.limit hexagon (u_dc) and hold ab")
-    if sc.machine.saturation_q.enabled:
-        if kind != "pmsm":
-            raise ScenarioError("machine.saturation_q.enabled", "only for machine.type pmsm")
-        if sc.machine.harmonics:
-            raise ScenarioError("machine.harmonics", "not modelled with machine.saturation_q")
-        if sc.inverter.hold != "ab":
-            raise ScenarioError("inverter.hold", "machine.saturation_q needs hold: ab")
-        if sc.protection.safe_state == "open_circuit":
-            raise ScenarioError("protection.safe_state", "open_circuit is not modelled with "
-                                "machine.saturation_q")
-    if kind != "im" and sc.machine.im.iron_loss.enabled:
-        raise ScenarioError("machine.im.iron_loss.enabled", "only for machine.type im")
-    if kind == "im":
-        m = sc.machine
-        if m.im.iron_loss.enabled and (m.harmonics
-                                                or m.im.leakage_saturation.enabled):
-            raise ScenarioError("machine.im.iron_loss.enabled", "is not modelled together with "
-                                "machine.harmonics or machine.im.leakage_saturation")
-        im = sc.controller.im
-        if im.optimizer.mode != "off" and not (sc.controller.type == "deadbeat"
-                                                     and im.flux_control):
-            raise ScenarioError("controller.im.optimizer.mode", "the efficiency optimizer needs "
-                                "controller.type deadbeat with controller.im.flux_control")
-        if sc.inverter.hold != "ab":
-            raise ScenarioError("inverter.hold", "the induction machine needs hold: ab")
-        if sc.machine.harmonics and sc.machine.initial.psi_r == 0.0:
-            raise ScenarioError("machine.initial.psi_r", "must be > 0 with machine.harmonics "
-                                "(the IM's harmonic flux is fixed to the rotor-flux angle)")
-    for build, where in ((machine_params, "machine.params" if kind == "pmsm"
-                          else f"machine.{kind}.params"),
-                         (controller_params, "controller.im.scale" if kind == "im"
-                          else "controller.params")):
+    machine, controller = machine_kind(sc), controller_kind(sc)
+    controller.check(sc)
+    machine.check(sc)
+    for build, where in ((machine.params, machine.params_field),
+                         (machine.model, machine.model_field)):
         try:
             build(sc)
         except ValueError as exc:
             field, _, text = str(exc).partition(": ")
             raise ScenarioError(f"{where}.{field}" if text else where, text or str(exc)) from None
-    if kind == "synrm":
-        c = controller_params(sc)
-        if not c.L_d > c.L_q:
-            raise ScenarioError("controller.params.L_d", f"the SynRM controller model needs "
-                                f"L_d > L_q (reluctance torque), got {c.L_d} <= {c.L_q}")
+    machine.check_model(sc, machine.model(sc))
     _check_work(sc)
     _check_stages(sc)
 
@@ -599,16 +549,10 @@ def _first_period(sc: Scenario) -> None:
     period from its initial state at zero voltage (a state that needs unbounded work from t = 0,
     say a large initial current on a small inertia, fails here)."""
     from .bench import PlantStage
-    from .im import IMPlant
-    from .pmsm import PMSMPlant
+    from .kinds import machine_kind
 
     plant = PlantStage(sc).plant
-    if isinstance(plant, IMPlant):
-        psi = plant.psi_s_ab
-    elif isinstance(plant, PMSMPlant):
-        psi = plant.params.flux(plant.i_dq, plant.theta_el)
-    else:  # SynRM, saturated PMSM: the flux is their state
-        psi = plant.psi_dq
+    psi = machine_kind(sc).stator_flux(plant)
     if not max(abs(float(x)) for x in psi) <= MAX_FLUX:
         raise ValueError(f"the stator flux {quote(tuple(float(x) for x in psi))} Vs is beyond "
                          f"{MAX_FLUX:g} Vs")
@@ -657,19 +601,13 @@ def _check_work(sc: Scenario) -> None:
     :func:`drive_ros.core.mechanics.rk4_substeps`). The speed is the imposed profile's bound (for
     a plant with an exact path for constant speed, over the periods where the speed changes), or
     for an inertia the speed change over one period at rated plus the largest load torque."""
-    from . import im, pmsm, pmsm_saturated, synrm
-    from .bench import RPM, machine_params
+    from .kinds import machine_kind
+    from .kinds.base import RPM
     from .mechanics import MAX_SUBSTEPS
 
-    T_s, kind, load, inv = sc.T_s, sc.machine.type, sc.load, sc.inverter
-    p = machine_params(sc)
-    m = sc.machine  # exact: the plant integrates a period of constant speed without RK4
-    if kind == "im":
-        exact = not (m.harmonics or m.im.saturation.enabled
-                     or m.im.leakage_saturation.enabled
-                     or m.im.iron_loss.enabled) and inv.hold == "ab"
-    else:
-        exact = kind == "pmsm" and not m.saturation_q.enabled
+    T_s, kind, load, inv, m = sc.T_s, machine_kind(sc), sc.load, sc.inverter, sc.machine
+    p = kind.params(sc)
+    exact = kind.exact(sc)  # the plant integrates a period of constant speed without RK4
     if load.mode == "speed":
         w_el = p.n_p * RPM * _speed_bound(load.speed_rpm, load.interp, T_s, exact)
         rotation = ("load.speed_rpm", f"the imposed speed (electrical {w_el:.3g} rad/s)")
@@ -680,37 +618,10 @@ def _check_work(sc: Scenario) -> None:
                               f"(electrical {w_el:.3g} rad/s)")
     u_field = "inverter.u_max" if inv.limit == "circle" else "inverter.u_dc"
     u = inv.u_max if inv.limit == "circle" else 2.0 / 3.0 * inv.u_dc
-    where = "machine.params"
     if exact and load.mode == "speed" and w_el == 0.0:
-        need = {}  # the speed is constant on every period: no period needs RK4
-    elif kind == "im":
-        need = im.period_substeps(p, T_s, w_el)
-        where = "machine.im.params"
-        tau_el = ("the leakage time constant (L_s + L_r - 2 L_m)/(R_s + R_r) = "
-                  f"{(p.L_s_sigma + p.L_r_sigma) / (p.R_s + p.R_r):.3g} s")
-        if p.leakage is not None:
-            where = "machine.im.leakage_saturation.ratio"
-            tau_el = ("the saturated leakage time constant ratio (L_s + L_r - 2 L_m)/(R_s + R_r) "
-                      f"= {p.leakage.ratio * (p.L_s_sigma + p.L_r_sigma) / (p.R_s + p.R_r):.3g} s")
-    elif kind == "synrm":
-        try:
-            need = synrm.period_substeps(p, T_s, w_el, u)
-        except ValueError as exc:
-            raise ScenarioError("machine.synrm.params",
-                                f"no flux for rated current: {exc}") from None
-        where = "machine.synrm.params"
-        tau_el = "R_s times the inverse inductance di/dpsi (up to rated current)"
+        need, where, tau_el = {}, "", ""  # the speed is constant on every period: no RK4
     else:
-        need = pmsm.period_substeps(p, T_s, w_el)
-        where += ".L_d" if p.L_d <= p.L_q else ".L_q"
-        tau_el = ("the electrical time constant min(L_d, L_q)/R_s = "
-                  f"{min(p.L_d, p.L_q) / p.R_s:.3g} s")
-        sat = m.saturation_q
-        if sat.enabled:
-            need = pmsm_saturated.period_substeps(
-                p, pmsm_saturated.QAxisSaturation(sat.psi_knee, sat.order), T_s, w_el, u)
-            where, tau_el = "machine.saturation_q", ("R_s times the inverse inductance di/dpsi "
-                                                     "(at rated current)")
+        need, where, tau_el = kind.substeps(sc, p, w_el, u)
     term, n = max(need.items(), key=lambda item: item[1], default=(None, 0.0))
     if not n > MAX_SUBSTEPS:
         return

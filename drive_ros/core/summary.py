@@ -160,13 +160,12 @@ def oscillation_summary(sc: Scenario, signals: dict) -> dict:
 
 def _available_voltage(sc: Scenario) -> tuple[float, float]:
     """(U_d, U_q) the current controller may command: the deadbeat's rectangle, else the circle."""
-    from .bench import deadbeat_limit, voltage_limit
+    from .bench import voltage_limit
+    from .kinds import controller_kind
 
     c = sc.controller
     u_max = c.u_max if c.u_max is not None else voltage_limit(sc).inscribed_radius
-    if c.type == "deadbeat":
-        return deadbeat_limit(sc, u_max)
-    return u_max, u_max
+    return controller_kind(sc).voltage(sc, u_max)
 
 
 def ping_summary(sc: Scenario, signals: dict) -> dict:

@@ -137,7 +137,7 @@ def topic_table(sc: Scenario) -> list[Topic]:
     ``controller.external`` the controller role publishes exactly the command the plant applies
     and the topics ``controller.external_topics`` lists (README, "A controller node of your
     own")."""
-    topics = _bench_topics(sc)
+    topics = _bench_topics(sc, controller=True)
     c = sc.controller
     if c.external:
         own = [n for n in c.external_topics if n not in EXTERNAL_CONTROLLER_TOPICS]
@@ -145,16 +145,6 @@ def topic_table(sc: Scenario) -> list[Topic]:
         topics[at:at] = [Topic(name, "vec3", "controller", (), "T_s", "as the node defines",
                                "a topic of the external controller (controller.external_topics)")
                          for name in own]
-    elif c.type == "custom":
-        try:
-            signals = plugin_signals(sc)
-        except ControllerError:
-            signals = {}
-        spec = sc.controller.custom.class_
-        at = next(i for i, t in enumerate(topics) if t.publisher == "external")
-        topics[at:at] = [Topic(name, "vec3", "controller", (), "T_s", s.units,
-                               f"{s.description} (plug-in {spec}), stamped {s.stamp}")
-                         for name, s in signals.items()]
     return topics
 
 
@@ -184,15 +174,18 @@ def plugin_signals(sc: Scenario) -> dict[str, Signal]:
 def reserved_names(sc: Scenario) -> set[str]:
     """Names a signal of a plug-in or of an external controller cannot have: the bench's topics
     (of any controller type) and the graph's control topics."""
-    return {t.name for t in _bench_topics(sc)} | set(CONTROL_TOPICS) | set(
+    return {t.name for t in _bench_topics(sc, controller=False)} | set(CONTROL_TOPICS) | set(
         EXTERNAL_CONTROLLER_TOPICS) | {
         t.name for t in (*DEADBEAT_TOPICS, *MPC_TOPICS, *IM_PLANT_TOPICS, CARRIER_RIPPLE_TOPIC,
                          *IM_OPTIMIZER_TOPICS,
                          *IM_CONTROLLER_TOPICS, *FCS_TOPICS)}
 
 
-def _bench_topics(sc: Scenario) -> list[Topic]:
-    """The bench's own data topics of a scenario (without a plug-in's)."""
+def _bench_topics(sc: Scenario, controller: bool) -> list[Topic]:
+    """The bench's data topics of a scenario; ``controller``: with those of its machine's and
+    controller's kinds (:mod:`drive_ros.core.kinds`, a plug-in's declared signals among them)."""
+    from .kinds import controller_kind, machine_kind  # the kinds name their topics from here
+
     speed = sc.speed_control.enabled
     cmd_hold = sc.inverter.hold
     ext = sc.controller.external
@@ -200,7 +193,7 @@ def _bench_topics(sc: Scenario) -> list[Topic]:
     ref_pub = "speed_pi" if speed else refs
     ref_subs = (refs,) if speed else ()
     dec = f"every {sc.speed_control.decimation} T_s" if speed else "T_s"
-    im = sc.machine.type == "im"
+    kinds = (machine_kind(sc), None if ext or not controller else controller_kind(sc))
     # of the controller's common topics, an external controller publishes the held command and
     # those controller.external_topics lists
     published = ((f"u_s_{cmd_hold}_cmd", *sc.controller.external_topics) if ext
@@ -216,7 +209,7 @@ def _bench_topics(sc: Scenario) -> list[Topic]:
               "inverter output α, β held over [t_k, t_k+1) (after the voltage limit)"),
         Topic("u_s_dq_applied", "vec3", "plant", (), "T_s", "V",
               "period mean of the applied voltage in dq"),
-        *(IM_PLANT_TOPICS if im else []),
+        *kinds[0].plant_topics,
         *([CARRIER_RIPPLE_TOPIC] if sc.inverter.modulation == "carrier" else []),
         Topic("fault", "vec3", "plant", (), "once, at a fault", "–, A or V",
               "x = fault code (1 watchdog, 2 overcurrent, 3 overvoltage), y = value, "
@@ -237,11 +230,7 @@ def _bench_topics(sc: Scenario) -> list[Topic]:
               "T_s", "V", "voltage command d, q, stamped t_k+1"),
         Topic("u_s_ab_cmd", "vec3", "controller", ("plant",) if cmd_hold == "ab" else (),
               "T_s", "V", "voltage command α, β (angle at application + advance), stamped t_k+1"),
-        *(IM_CONTROLLER_TOPICS if im else []),
-        *(IM_OPTIMIZER_TOPICS if im and sc.controller.im.optimizer.mode != "off"
-          else []),
-        *({"deadbeat": DEADBEAT_TOPICS, "mpc": MPC_TOPICS, "fcs": FCS_TOPICS}.get(
-            sc.controller.type, []) if not ext else []),
+        *(kinds[1].topics(sc) if kinds[1] is not None else []),
         *external_topics(speed, refs),
     ]
     return [t for t in topics if t.name not in EXTERNAL_CONTROLLER_TOPICS or t.name in published]
@@ -292,9 +281,12 @@ def check_external(sc: Scenario) -> None:
         raise ScenarioError("controller.external_topics", "needs controller.external: true")
     if not c.external:
         return
-    if sc.machine.type == "im":
-        raise ScenarioError("controller.external", "not offered for machine.type im (its "
-                            "references come from the controller's own flux observer)")
+    from .kinds import machine_kind
+
+    if not machine_kind(sc).external_controller:
+        raise ScenarioError("controller.external", f"not offered for machine.type "
+                            f"{sc.machine.type} (its references come from the controller's own "
+                            f"flux observer)")
     taken = reserved_names(sc)
     for i, name in enumerate(c.external_topics):
         if name in taken and name not in EXTERNAL_CONTROLLER_TOPICS:

@@ -97,10 +97,12 @@ def analysis_summary(sc: Scenario) -> dict:
     """The closed forms above for scenario ``sc`` (linear PMSM and IM; others get an
     ``error``)."""
     from drive_ros.core.bench import RPM, controller_params, machine_params
+    from drive_ros.core.kinds import controller_kind, deadbeat, im, machine_kind, mpc, pi, pmsm
 
-    if sc.machine.type == "im":
+    machine = machine_kind(sc)
+    if machine is im.KIND:
         return _im_summary(sc)
-    if sc.machine.type != "pmsm" or sc.machine.saturation_q.enabled:
+    if machine is not pmsm.KIND:
         return {"error": "closed forms for the linear PMSM and the IM only"}
     p, c, T_s = machine_params(sc), controller_params(sc), sc.T_s
     R, L = p.R_s, p.L_q
@@ -108,15 +110,15 @@ def analysis_summary(sc: Scenario) -> dict:
     T_f = sc.sensor.filter_time_constant
     if T_f > 0.0:
         out["measurement_filter_s"] = T_f  # in the PI values without suffix only
-    kind = sc.controller.type
-    if kind == "pi":
+    kind = controller_kind(sc)
+    if kind is pi.KIND:
         two_dof = sc.controller.pi.two_dof
         out["pi_overshoot_pct"] = pi_overshoot_pct(T_s, R, L, c.L_q, two_dof, T_f=T_f)
         out["pi_overshoot_euler_pct"] = pi_overshoot_pct(T_s, R, L, c.L_q, two_dof, "euler")
         out["pi_stability_limit"] = pi_loop.stability_limit(T_s, R, L, plant=PLANT, T_f=T_f)
         out["pi_stability_limit_euler"] = pi_loop.stability_limit(T_s, R, L, plant="euler")
         out["pi_stability_limit_2_37"] = pi_loop.stability_limit_2_37(T_s, R, L)
-    elif kind == "deadbeat":
+    elif kind is deadbeat.KIND:
         case = _deadbeat_case(sc)
         if case is not None:
             args = dict(T_s=T_s, R=R, L=L, R_hat=c.R_s, q=case["q"])
@@ -126,7 +128,7 @@ def analysis_summary(sc: Scenario) -> dict:
                     **args)
             out["deadbeat_stability_limit_no_estimator"] = deadbeat_loop.stability_limit(
                 "L_hat_over_L", estimator=False, plant=PLANT, **args)
-    elif kind == "mpc":  # the seed's interlay table (Appendix F.3) for the degrees it prints
+    elif kind is mpc.KIND:  # the seed's interlay table (Appendix F.3) for the degrees it prints
         from drive_ros.core.mpc.ritz import interlay_delta
 
         out.update({f"mpc_interlay_delta_N{N}": interlay_delta(N) for N in INTERLAY_N})

@@ -1,7 +1,8 @@
 """The per-period contract of a current controller: what a control law receives, what it returns.
 
-Every law of the bench, the built-in ones (:mod:`drive_ros.core.control.registry`) and a user's
-plug-in (``controller.type: custom``), is called through this contract, once per sampling period,
+Every law of the bench, the built-in ones (the controller kinds of :mod:`drive_ros.core.kinds`,
+the induction machine's included) and a user's plug-in (``controller.type: custom``), is called
+through this contract, once per sampling period,
 in the lockstep order of Fig. 2.4: at ``t_k`` it gets the A/D sample and the encoder reading of
 ``t_k`` and the references of ``t_k`` (:class:`Period`), and returns the voltage command ``u[k+1]``
 that the inverter applies over ``[t_k+1, t_k+2)``. A plug-in class is built once per run from a
@@ -59,7 +60,7 @@ class Setup:
         ``controller.params`` and ``controller.scale`` applied (a deliberately wrong copy is how
         parameter mismatch is studied). SynRM: the seed's linear model, ``psi_pm = 0``.
     machine : str
-        ``machine.type`` of the scenario (``"pmsm"`` or ``"synrm"``).
+        ``machine.type`` of the scenario (a plug-in: ``"pmsm"`` or ``"synrm"``).
     u_max : float
         Radius of the voltage circle the controller should keep to (V): ``controller.u_max``,
         else the inverter's linear range (``inverter.u_max``, or ``u_dc/√3`` for the hexagon).
@@ -107,9 +108,11 @@ class Period(NamedTuple):
         Torque reference (N·m): the scenario's profile, an external ``torque_ref`` or the speed PI.
     i_dq_ref : ndarray, shape (2,)
         Current reference d, q (A): ``references.i_d``/``i_q``, or from ``tau_ref`` by the
-        controller's model (PMSM ``i_q = τ*/(1.5 n_p ψ̂_PM)``; SynRM at 60°, Fig. 4.15).
+        controller's model (PMSM ``i_q = τ*/(1.5 n_p ψ̂_PM)``; SynRM at 60°, Fig. 4.15). IM (built-in
+        laws only): q is NaN unless ``references.i_q`` applies (the law converts τ* with its
+        observed flux).
 
-    The arrays are read-only.
+    The arrays are read-only (for a plug-in).
     """
 
     k: int
@@ -189,6 +192,12 @@ class Controller:
         """The voltage command ``u[k+1]`` (V, 2 finite numbers in :attr:`frame`) from the inputs
         of period k; with declared :attr:`signals`, ``(u, {name: values})``."""
         raise NotImplementedError
+
+    # A built-in law (drive_ros.core.kinds) returns the voltage alone and has ``records(t_ns)``:
+    # the extra records of the period. One whose dq frame is not the encoder's (the IM's
+    # rotor-flux frame) also has ``common_records(p, u)``: the bench's common records of the
+    # period (i_s_dq_meas, i_s_dq_ref, both commands, rotor_ref), which the bench then takes as
+    # they are instead of computing them in the encoder's frame.
 
 
 _ALLOWED: ContextVar[frozenset[str] | None] = ContextVar("drive_ros_plugins", default=None)
