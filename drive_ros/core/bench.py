@@ -351,7 +351,7 @@ class ReferenceStage:
     """
 
     def __init__(self, sc: Scenario, params=None):
-        self.params = controller_params(sc) if params is None else params
+        self.params = machine_kind(sc).model(sc) if params is None else params
         refs = sc.references
         self._current_for_torque = machine_kind(sc).current_for_torque
         self.speed_mode = sc.speed_control.enabled
@@ -424,7 +424,7 @@ class ControllerStage:
     """
 
     def __init__(self, sc: Scenario):
-        self.params = controller_params(sc)
+        self.params = machine_kind(sc).model(sc)
         c = sc.controller
         self.T_s = sc.T_s
         self.T_s_ns = period_ns(sc)
