@@ -100,6 +100,19 @@ def encoder(kind: str, frame_id: str = "", joint: str = "rotor"):
     return general
 
 
+def fixed_layout(kind: str, frame_id: str = "") -> tuple[bytes, int, tuple[int, int, int]]:
+    """The fixed layout of the bench's stamped messages of one kind and frame (``vec3``, or
+    ``joint`` with the one joint "rotor"), for bulk encoding: ``(template, stamp, values)``, the
+    bytes of ``encode(kind, 0, (0.0, 0.0, 0.0), frame_id)``, the offset of the header's (int32
+    sec, uint32 nanosec) and the offsets of the three float64 values. ValueError for others."""
+    if kind == "vec3":
+        template = encode(kind, 0, (0.0, 0.0, 0.0), frame_id)
+        return template, 4, tuple(len(template) - 24 + 8 * i for i in range(3))
+    if kind == "joint" and not frame_id:
+        return encode(kind, 0, (0.0, 0.0, 0.0)), 4, (44, 60, 76)  # _JOINT's three "d"
+    raise ValueError(f"no fixed layout for kind {kind!r} (frame {frame_id!r})")
+
+
 def encode(kind: str, t_ns: int, values, frame_id: str = "", joint: str = "rotor") -> bytes:
     """CDR bytes of a record ``(t_ns, values)`` of kind ``vec3``, ``joint`` or ``scalar``."""
     return encoder(kind, frame_id, joint)(t_ns, values)

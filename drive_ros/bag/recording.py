@@ -19,13 +19,17 @@ the bag back.
 from __future__ import annotations
 
 import os
+import struct
 from bisect import bisect_left, bisect_right
 from dataclasses import dataclass
+from itertools import chain
 from operator import itemgetter
+
+import numpy as np
 
 from drive_ros.core.topics import DATA_DEPTH
 
-from .cdr import TYPE_NAMES, decode, encode, encoder
+from .cdr import TYPE_NAMES, decode, encode, fixed_layout
 from .schemas import canonical_cdr, qos_profile_yaml
 from .writer import COMPRESSIONS, BagWriter
 
@@ -74,6 +78,7 @@ def bag_compression(env=None) -> str:
 
 
 _KEY = itemgetter(0)
+_TOPIC, _STAMP, _VALUES = itemgetter(0), itemgetter(1), itemgetter(2)  # of a record
 _RANK_BITS = 12  # sort key = log time << _RANK_BITS | channel id (fewer than 4096 channels)
 
 
@@ -109,8 +114,14 @@ class SortedRecording:
         self.late = 0
         self.closed = False
         self.canonical = canonical  # topics whose bytes come from drive_ros.bag.cdr.encode
-        self.encoders = {n: (self.channel[n], encoder(kinds[n], frames.get(n, "")))
-                         for n in topic_order if n in kinds and n in canonical}
+        for n in topic_order:  # add_records encodes these in bulk (writer.write_columns)
+            if n in kinds and n in canonical:
+                writer.set_layout(self.channel[n], *fixed_layout(kinds[n], frames.get(n, "")))
+        # add_records: the periods' records since the last advance, and what that one kept
+        # (channel ids, stamps, values: columns in arrival order)
+        self.periods: list[list] = []
+        self.kept = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)))
+        self.patterns: dict[tuple[str, ...], np.ndarray] = {}  # channel ids of a period's topics
         self.collector = collector
         self.collect = {self.channel[n]: (n, kinds.get(n)) for n in
                         (collector.columns if collector is not None else ()) if n in self.channel}
@@ -128,24 +139,26 @@ class SortedRecording:
 
     def add_records(self, recs) -> None:
         """Queue records ``(topic, t_ns, values)`` of topics in ``canonical`` (the in-process
-        stepper's, ``drive_ros.core.bench.Record``), encoded with ``drive_ros.bag.cdr.encoder``,
-        and write, whenever they start a new chunk, everything before it: the bag is the one
-        that ``add(topic, encode(...), t_ns)`` and an ``advance`` per period would give."""
-        append, encoders = self.pending.append, self.encoders
-        lo = None
-        for topic, t, values in recs:
-            channel, encode = encoders[topic]
-            append((t << _RANK_BITS | channel, t, channel, encode(t, values), values))
-            if lo is None or t < lo:
-                lo = t
-        if lo is not None:
-            if lo < self.written_until:
-                self.late += sum(1 for _, t, _ in recs if t < self.written_until)
+        stepper's, ``drive_ros.core.bench.Record``: three values each) and write, whenever a
+        period's records start a new chunk, everything before them: the bag is the one that
+        ``add(topic, encode(...), t_ns)`` and an ``advance`` per period would give. The records
+        are encoded in bulk, a chunk at a time (``writer.write_columns``)."""
+        if not recs:
+            return
+        self.periods.append(recs)
+        if recs[0][1] >= self.next_chunk_ns:  # the first stamp bounds the least from above
+            lo = min(t for _, t, _ in recs)
             if lo >= self.next_chunk_ns:
                 self.advance(lo - 1 + self.margin_ns)
 
     def advance(self, now_ns: int) -> None:
         """Write everything stamped at or before ``now_ns - margin_ns``."""
+        if self.periods or len(self.kept[0]):
+            if self.pending:
+                raise ValueError("a recording takes messages (add) or records (add_records), "
+                                 "not both")
+            self._advance_records(now_ns)
+            return
         pending = self.pending
         if not pending:
             return
@@ -159,9 +172,7 @@ class SortedRecording:
         while i < n:
             t = ready[i][1]
             if t >= self.next_chunk_ns:
-                self.writer.end_chunk()
-                self.flushed_until = self.written_until
-                self.next_chunk_ns = (t // self.chunk_ns + 1) * self.chunk_ns
+                self._end_chunk(t)
             j = bisect_left(ready, self.next_chunk_ns << _RANK_BITS, lo=i, key=_KEY)
             part = ready[i:j] if i or j < n else ready
             self.writer.write_sorted(part)
@@ -170,6 +181,63 @@ class SortedRecording:
             self.written_until = ready[j - 1][1]
             i = j
 
+    def _end_chunk(self, t: int) -> None:
+        """Complete the chunk in progress before a message stamped ``t`` of a later one."""
+        self.writer.end_chunk()
+        self.flushed_until = self.written_until
+        self.next_chunk_ns = (t // self.chunk_ns + 1) * self.chunk_ns
+
+    def _advance_records(self, now_ns: int) -> None:
+        """``advance`` for the records of ``add_records``: sorted and written as columns."""
+        channel, t, values = self._columns()
+        key = t << _RANK_BITS | channel
+        order = np.argsort(key, kind="stable")
+        n = int(np.searchsorted(key[order], (now_ns - self.margin_ns) << _RANK_BITS | 0xFFF,
+                                side="right"))
+        rest = order[n:]
+        self.kept = (channel[rest], t[rest], values[rest])
+        if n == 0:
+            return
+        ready = order[:n]
+        channel, t, values, key = channel[ready], t[ready], values[ready], key[ready]
+        i = 0
+        while i < n:
+            if int(t[i]) >= self.next_chunk_ns:
+                self._end_chunk(int(t[i]))
+            j = i + int(np.searchsorted(key[i:], self.next_chunk_ns << _RANK_BITS))
+            part = slice(i, j)
+            order, spans = self.writer.write_columns(channel[part], t[part], values[part])
+            if self.collect:
+                self._collect_columns(t[part], values[part], order, spans)
+            self.written_until = int(t[j - 1])
+            i = j
+
+    def _columns(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The kept records and those of ``periods`` (then emptied) as columns: channel ids,
+        stamps, values; counts the records stamped before what was written (``late``)."""
+        periods, self.periods = self.periods, []
+        if not periods:
+            return self.kept
+        flat = list(chain.from_iterable(periods))
+        n = len(flat)
+        t = np.fromiter(map(_STAMP, flat), np.int64, n)
+        values = np.frombuffer(struct.pack(f"<{3 * n}d", *chain.from_iterable(
+            map(_VALUES, flat))), np.float64).reshape(n, 3)
+        topics = list(map(_TOPIC, flat))
+        pattern = topics[:len(periods[0])]
+        if n == len(pattern) * len(periods) and topics == pattern * len(periods):
+            key = tuple(pattern)  # every period has the same topics, the common case
+            ids = self.patterns.get(key)
+            if ids is None:
+                ids = self.patterns[key] = np.array([self.channel[x] for x in key], np.int64)
+            channel = np.tile(ids, len(periods))
+        else:
+            channel = np.fromiter(map(self.channel.__getitem__, topics), np.int64, n)
+        self.late += int(np.count_nonzero(t < self.written_until))
+        kept_channel, kept_t, kept_values = self.kept
+        return (np.concatenate((kept_channel, channel)), np.concatenate((kept_t, t)),
+                np.concatenate((kept_values, values)))
+
     def _collect(self, messages) -> None:
         collect, add = self.collect, self.collector.add
         for _, t, channel, data, values in messages:
@@ -177,12 +245,23 @@ class SortedRecording:
                 topic, kind = collect[channel]
                 add(topic, t, values if values is not None else decode(kind, data)[1])
 
+    def _collect_columns(self, t, values, order, spans) -> None:
+        """The collector's columns of messages written by ``writer.write_columns``."""
+        for channel, (topic, _) in self.collect.items():
+            if channel in spans:
+                a, b = spans[channel]
+                rows = order[a:b]
+                self.collector.extend(topic, t[rows], values[rows])
+
     def close(self) -> None:
         if self.closed:
             return
         self.closed = True
         if self.pending:
             self.advance(max(item[1] for item in self.pending) + self.margin_ns)
+        if self.periods or len(self.kept[0]):
+            self.advance(max([t for recs in self.periods for _, t, _ in recs]
+                             + self.kept[1].tolist()) + self.margin_ns)
         self.writer.close()
 
     def abandon(self) -> None:

@@ -38,15 +38,18 @@ import functools
 import os
 import struct
 import zlib
+from array import array
+from itertools import chain
 from pathlib import Path
 
 import lz4.frame
+import numpy as np
 import yaml
 import zstandard
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
-from mcap.records import (Channel, ChunkIndex, DataEnd, Footer, Header, Metadata, MetadataIndex,
-                          Schema, Statistics, SummaryOffset)
+from mcap.records import (Channel, DataEnd, Footer, Header, Metadata, MetadataIndex, Schema,
+                          Statistics, SummaryOffset)
 
 from .schemas import canonical_cdr, msg_definition, type_hash
 
@@ -67,6 +70,8 @@ _MESSAGE = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence,
 _MESSAGE_HEAD = _MESSAGE.size - 9  # record length of a message without its data
 _CHUNK_HEAD = struct.Struct("<BQQQQII")  # ..., start, end, size, crc, len(compression)
 _INDEX_HEAD = struct.Struct("<BQHI")  # message index: opcode, length, channel, entries length
+_SEQ_AT, _LOG_AT, _PUB_AT = 11, 15, 23  # offsets of sequence, log and publish time in a message
+_STAMP_END = 2**31 * 1_000_000_000  # ns: a header stamp's int32 seconds end here
 
 
 class _Dumper(yaml.SafeDumper):
@@ -101,6 +106,18 @@ def _record(record) -> bytes:
     return builder.end()
 
 
+def _chunk_index(start: int, end: int, offset: int, length: int, index_offsets: dict[int, int],
+                 index_length: int, compression: str, compressed: int, uncompressed: int) -> bytes:
+    """Bytes of the chunk index record ``_record(mcap.records.ChunkIndex(...))`` gives (fields
+    in its order), packed at once."""
+    name = compression.encode()
+    body = struct.pack(f"<4QI{'HQ' * len(index_offsets)}QI", start, end, offset, length,
+                       10 * len(index_offsets), *chain.from_iterable(index_offsets.items()),
+                       index_length, len(name)) + name + struct.pack("<2Q", compressed,
+                                                                       uncompressed)
+    return struct.pack("<BQ", Opcode.CHUNK_INDEX, len(body)) + body
+
+
 def _compressor(compression: str):
     if compression == "none":
         return ""
@@ -109,6 +126,97 @@ def _compressor(compression: str):
     if compression == "lz4":
         return lz4.frame.compress
     raise ValueError(f"compression must be one of {COMPRESSIONS}, got {compression!r}")
+
+
+class _FixedLayouts:
+    """Message record templates of the channels whose messages have a fixed layout
+    (``BagWriter.set_layout``), as tables indexed by channel id, for ``write_columns``.
+
+    ``rows[c]``: the record of channel c with zero sequence, times, stamp and values, zero-padded
+    to ``width`` bytes; ``size[c]`` its length (0: no layout), ``mask[c]`` its bytes in the row.
+    Channels whose stamp and values lie at the same offsets form a class ``cls[c]``;
+    ``fields[g]`` views a row of class g (``stamp``: sec | nanosec << 32; the values as one
+    field ``v`` where they are adjacent, else ``v0``, ``v1``, ``v2``)."""
+
+    def __init__(self, layouts: dict[int, tuple[bytes, int, tuple[int, ...]]]):
+        n = max(layouts) + 1
+        self.width = width = max(_MESSAGE.size + len(template) for template, _, _ in
+                                 layouts.values())
+        self.rows = np.zeros((n, width), np.uint8)
+        self.size = np.zeros(n, np.int64)
+        self.mask = np.zeros((n, width), bool)
+        self.cls = np.zeros(n, np.int64)
+        classes: dict[tuple, int] = {}
+        for c, (template, stamp, values) in layouts.items():
+            record = _MESSAGE.pack(Opcode.MESSAGE, _MESSAGE_HEAD + len(template), c, 0, 0,
+                                   0) + template
+            self.rows[c, :len(record)] = np.frombuffer(record, np.uint8)
+            self.size[c] = len(record)
+            self.mask[c, :len(record)] = True
+            self.cls[c] = classes.setdefault((stamp, *values), len(classes))
+        self.head = np.dtype({"names": ["seq", "log", "pub"], "formats": ["<u4", "<u8", "<u8"],
+                              "offsets": [_SEQ_AT, _LOG_AT, _PUB_AT], "itemsize": width})
+        at = _MESSAGE.size
+        self.fields = []
+        for stamp, *values in classes:
+            if values == list(range(values[0], values[0] + 8 * len(values), 8)):
+                names, formats, offsets = ["v"], [("<f8", (len(values),))], values[:1]
+            else:
+                names, formats = [f"v{i}" for i in range(len(values))], ["<f8"] * len(values)
+                offsets = values
+            self.fields.append(np.dtype({
+                "names": ["stamp", *names], "formats": ["<u8", *formats],
+                "offsets": [at + stamp, *(at + v for v in offsets)], "itemsize": width}))
+        self.plans: dict[bytes, _Plan] = {}  # by the channel ids written, as bytes
+
+    def plan(self, channel: np.ndarray) -> _Plan:
+        """The plan of ``write_columns`` for this sequence of channel ids (cached: a recording
+        writes the same sequence chunk after chunk)."""
+        key = channel.tobytes()
+        plan = self.plans.get(key)
+        if plan is None:
+            if len(self.plans) >= _PLANS_KEPT:
+                self.plans.clear()
+            plan = self.plans[key] = _Plan(self, channel)
+        return plan
+
+
+_PLANS_KEPT = 16  # plans a writer keeps
+
+
+class _Plan:
+    """What ``write_columns`` does with one sequence of channel ids (``_FixedLayouts``): the
+    rows grouped by class, then channel (``order``: stable, so each channel's in the order
+    given), each channel's ``spans`` in it, the sequence numbers' increments (``rank``), the
+    rows' templates, ``classes`` (field view, first and end row), ``where`` each message's row
+    is, its record's bytes (``mask``) and offset in the written block."""
+
+    def __init__(self, tab: _FixedLayouts, channel: np.ndarray):
+        n = len(channel)
+        if channel.min() < 1 or channel.max() >= len(tab.size) or not tab.size[channel].all():
+            raise ValueError("write_columns: a channel without a layout (set_layout)")
+        self.order = order = np.argsort(tab.cls[channel] << 16 | channel, kind="stable")
+        self.by_channel = by_channel = channel[order]
+        counts = np.bincount(by_channel, minlength=len(tab.size))
+        present = np.flatnonzero(counts)
+        blocks = present[np.argsort(tab.cls[present] << 16 | present)]  # as in order
+        first = np.zeros_like(counts)
+        first[blocks] = np.cumsum(counts[blocks]) - counts[blocks]
+        self.rank = np.arange(1, n + 1) - first[by_channel]
+        self.rows = tab.rows[by_channel]
+        per_class = np.bincount(tab.cls[by_channel], minlength=len(tab.fields)).tolist()
+        ends = np.cumsum(per_class).tolist()
+        self.classes = [(dtype, end - k, end) for dtype, k, end in
+                        zip(tab.fields, per_class, ends) if k]
+        self.where = np.empty(n, np.int64)
+        self.where[order] = np.arange(n)
+        self.mask = tab.mask[channel]
+        size = tab.size[channel]
+        start = np.cumsum(size) - size
+        self.total = int(start[-1] + size[-1])
+        self.offsets = start[order]
+        firsts = sorted((int(order[first[c]]), c) for c in present.tolist())  # in time order
+        self.spans = {c: (int(first[c]), int(first[c] + counts[c])) for _, c in firsts}
 
 
 class BagWriter:
@@ -149,12 +257,14 @@ class BagWriter:
         self._channels: dict[str, Channel] = {}
         self._topics: dict[str, dict] = {}
         self._seq = [0]  # messages so far per channel id (index 0 unused)
+        self._layouts: dict[int, tuple[bytes, int, tuple[int, ...]]] = {}  # set_layout
+        self._tables: _FixedLayouts | None = None  # built from them when first needed
         self._counts: dict[int, int] = {}  # per channel, in the order of first messages
         self._chunk_indexes: list[bytes] = []  # records (~130 bytes a chunk, not ~1 kB objects)
         self._metadata_indexes: list[MetadataIndex] = []
         self._parts: list[bytes] = []  # records of the chunk in progress
         self._offset = 0  # its uncompressed length
-        self._index: dict[int, list[int]] = {}  # its message index: channel -> [t, offset, ...]
+        self._index: dict[int, array] = {}  # its message index: channel -> [t, offset, ...]
         self._chunk_start = self._chunk_end = 0
         self._chunk_messages = 0
         self._start_ns: int | None = None
@@ -220,6 +330,17 @@ class BagWriter:
         info = self._topics[name]
         return info["channel_id"], info["type"]
 
+    def set_layout(self, channel: int, template: bytes, stamp: int,
+                   values: tuple[int, ...]) -> None:
+        """Declare that every message of ``channel`` is ``template`` with the header stamp (int32
+        sec, uint32 nanosec) at byte offset ``stamp`` and float64 values at the offsets
+        ``values`` (``drive_ros.bag.cdr.fixed_layout``), for ``write_columns``."""
+        self._check_open()
+        if not 0 < channel < len(self._seq):
+            raise ValueError(f"no channel {channel}")
+        self._layouts[channel] = (bytes(template), stamp, tuple(values))
+        self._tables = None  # the tables and plans are built again when next needed
+
     def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int,
               canonical: bool = False) -> None:
         """Append one serialized message.
@@ -268,9 +389,9 @@ class BagWriter:
             seq[channel] += 1
             size = len(data)
             if channel in index:
-                index[channel] += (t, offset)
+                index[channel].extend((t, offset))
             else:
-                index[channel] = [t, offset]
+                index[channel] = array("Q", (t, offset))
             parts += (pack(5, _MESSAGE_HEAD + size, channel, seq[channel] & 0xFFFFFFFF, t, t),
                       data)
             offset += 31 + size
@@ -278,6 +399,56 @@ class BagWriter:
         self._note_times(messages[0][1], messages[-1][1], len(messages))
         if offset > self._chunk_size:
             self._finish_chunk()
+
+    def write_columns(self, channel: np.ndarray, t: np.ndarray, values: np.ndarray):
+        """Append messages of channels with a fixed layout (``set_layout``) in bulk, given as
+        columns: channel ids and stamps (int64, ns; log time = publish time = header stamp),
+        sorted by stamp, and ``values`` (float64, one row of the layout's values per message).
+        Equal to ``write_sorted`` of their ``drive_ros.bag.cdr.encode`` bytes.
+
+        Returns ``(order, spans)``: ``order`` lists the messages channel by channel, each in the
+        order written; ``spans[c]`` is the slice of ``order`` that holds channel c's."""
+        self._check_open()
+        n = len(t)
+        if n == 0:
+            return np.zeros(0, np.int64), {}
+        if t[0] < 0 or t[-1] >= _STAMP_END:
+            raise ValueError(f"write_columns: a stamp outside [0, {_STAMP_END}) ns")
+        if self._tables is None:
+            self._tables = _FixedLayouts(self._layouts)
+        plan = self._tables.plan(channel)
+        rows = plan.rows.copy()
+        head = rows.view(self._tables.head)[:, 0]
+        head["seq"] = (np.asarray(self._seq)[plan.by_channel] + plan.rank) & 0xFFFFFFFF
+        t_by = t[plan.order]
+        head["log"] = t_by
+        head["pub"] = t_by
+        sec, nsec = np.divmod(t_by, 1_000_000_000)
+        stamp = nsec << 32 | sec
+        v_by = values[plan.order]
+        for dtype, lo, hi in plan.classes:
+            f = rows[lo:hi].view(dtype)[:, 0]
+            f["stamp"] = stamp[lo:hi]
+            if "v" in dtype.names:
+                f["v"] = v_by[lo:hi]
+            else:
+                f["v0"], f["v1"], f["v2"] = v_by[lo:hi, 0], v_by[lo:hi, 1], v_by[lo:hi, 2]
+        self._parts.append(rows[plan.where][plan.mask].tobytes())
+        entries = np.empty((n, 2), "<u8")
+        entries[:, 0] = t_by
+        entries[:, 1] = plan.offsets + self._offset
+        entries = memoryview(entries.tobytes())
+        for c, (a, b) in plan.spans.items():
+            self._seq[c] += b - a
+            index = self._index.get(c)
+            if index is None:
+                index = self._index[c] = array("Q")
+            index.frombytes(entries[16 * a:16 * b])
+        self._offset += plan.total
+        self._note_times(int(t[0]), int(t[-1]), n)
+        if self._offset > self._chunk_size:
+            self._finish_chunk()
+        return plan.order, plan.spans
 
     def end_chunk(self) -> None:
         """Complete the chunk in progress (if any) and hand the file to the OS (a killed
@@ -371,7 +542,7 @@ class BagWriter:
 
     def _append(self, channel: int, log_time: int, publish_time: int, data: bytes) -> None:
         self._seq[channel] += 1
-        self._index.setdefault(channel, []).extend((log_time, self._offset))
+        self._index.setdefault(channel, array("Q")).extend((log_time, self._offset))
         self._parts += (_MESSAGE.pack(5, _MESSAGE_HEAD + len(data), channel,
                                       self._seq[channel] & 0xFFFFFFFF, log_time, publish_time),
                         data)
@@ -410,14 +581,11 @@ class BagWriter:
             self._counts[channel] = self._counts.get(channel, 0) + len(entries) // 2
             chunk += (_INDEX_HEAD.pack(Opcode.MESSAGE_INDEX, 6 + 8 * len(entries), channel,
                                        8 * len(entries)),
-                      struct.pack(f"<{len(entries)}Q", *entries))
+                      entries.tobytes())  # native = little endian (x86_64 only)
             at += 15 + 8 * len(entries)
-        self._chunk_indexes.append(_record(ChunkIndex(
-            message_start_time=self._chunk_start, message_end_time=self._chunk_end,
-            chunk_start_offset=self._pos, chunk_length=chunk_length,
-            message_index_offsets=offsets, message_index_length=at - self._pos - chunk_length,
-            compression=self.compression, compressed_size=len(stored),
-            uncompressed_size=len(data))))
+        self._chunk_indexes.append(_chunk_index(
+            self._chunk_start, self._chunk_end, self._pos, chunk_length, offsets,
+            at - self._pos - chunk_length, self.compression, len(stored), len(data)))
         self._emit(chunk)
         self._parts, self._offset, self._index, self._chunk_messages = [], 0, {}, 0
 

@@ -431,6 +431,12 @@ class StreamSummary:
         for i, _, col in self._v[topic]:
             col.append(values[i])
 
+    def extend(self, topic: str, t_ns: np.ndarray, values: np.ndarray) -> None:
+        """``add`` for many messages of a topic: stamps (int64 ns) and one row of values each."""
+        self._t[topic].frombytes(t_ns.astype(np.int64).tobytes())
+        for i, _, col in self._v[topic]:
+            col.frombytes(values[:, i].astype(np.float64).tobytes())
+
     def signals(self) -> dict[str, dict[str, np.ndarray]]:
         """``{topic: {"t": int64 ns, field: float64}}`` of the topics that had messages."""
         return {topic: {"t": np.frombuffer(t, dtype=np.int64),
