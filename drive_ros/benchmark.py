@@ -228,17 +228,18 @@ def bag_run(code: Path, scenario: Path, duration: float, variant: str, work: Pat
 def bag_bench(repeat: int, duration: float, scenario: Path, baseline: Path | None,
               work: Path) -> dict:
     """In-process periods/s without and with the bag for each chunk compression, interleaved
-    run by run (and the ``baseline`` checkout's, whose writer has no compression: ``none``).
-    Per variant: medians of periods/s, ratio to no bag, the bag's cost per message
-    ((wall with bag − wall without) / messages, whole path: encoding, sorting, MCAP records,
-    compression, the summary's columns, opening and closing), MB per simulated second."""
+    run by run with the ``baseline`` checkout's (a checkout without chunk compression writes
+    ``none`` for every variant). Per variant: medians of periods/s, ratio to no bag, the bag's
+    cost per message ((wall with bag − wall without) / messages, whole path: encoding, sorting,
+    MCAP records, compression, the summary's columns, opening and closing), MB per simulated
+    second."""
     codes = {"new": Path(__file__).resolve().parents[1]}
     if baseline is not None:
         codes["old"] = baseline.resolve()
     runs: dict[tuple[str, str], list[dict]] = {}
     for _ in range(repeat):
         for k, code in codes.items():
-            for variant in BAG_VARIANTS if k == "new" else ("off", "none"):
+            for variant in BAG_VARIANTS:
                 runs.setdefault((k, variant), []).append(
                     bag_run(code, scenario, duration, variant, work))
     report = {}
@@ -666,8 +667,9 @@ PROFILE_PARTS = (
     ("plant.command", "plant", "command"),
     ("recording.add_records", "recording", "add_records"),
     ("recording.add_records/advance", "recording", "advance"),
-    ("recording.add_records/advance/writer", "recording.writer", "write_sorted"),
-    ("recording.add_records/advance/summary", "recording", "_collect"),
+    ("recording.add_records/advance/columns", "recording", "_columns"),
+    ("recording.add_records/advance/writer", "recording.writer", "write_columns"),
+    ("recording.add_records/advance/summary", "recording", "_collect_columns"),
     ("recording.add_records/advance/chunk", "recording.writer", "end_chunk"),
 )
 

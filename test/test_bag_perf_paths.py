@@ -32,7 +32,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from drive_ros.bag import BagWriter, qos_profile_yaml
-from drive_ros.bag.cdr import encode
+from drive_ros.bag.cdr import TYPE_NAMES, encode, fixed_layout
 from drive_ros.bag.reader import read_raw, read_signals
 from drive_ros.bag.recording import COMPRESSION_ENV, open_recording
 from drive_ros.bag.schemas import canonical_cdr, msg_definition, type_hash
@@ -197,14 +197,94 @@ def test_bulk_writing_equals_writing_one_message_at_a_time(tmp_path):
     assert files[0] == files[1]
 
 
+# Every fixed layout of the bench's records (cdr.fixed_layout): vec3 with each frame and the
+# rotor's JointState; the message records are 75, 75, 75, 83 and 115 bytes long.
+LAYOUTS = {"/e": ("vec3", ""), "/dq": ("vec3", "dq"), "/abc": ("vec3", "abc"),
+           "/ab": ("vec3", "alpha_beta"), "/rotor": ("joint", "")}
+
+
+def _columns_bag(path: Path, compression: str, columns: bool, seed: int = 5):
+    """A bag of random messages of every layout, each chunk written in three pieces (the first
+    two with ``write_columns`` if ``columns``, else with ``write_sorted``; the last always with
+    ``write_sorted``, so both paths meet in one chunk); some stamps repeat."""
+    rng = np.random.default_rng(seed)
+    n = 4000
+    channel = rng.integers(1, len(LAYOUTS) + 1, n)
+    t = np.sort(rng.integers(0, 3 * 10**9, n))
+    t[100:140] = t[100]
+    values = rng.normal(size=(n, 3))
+    values[7] = (np.nan, -0.0, np.inf)
+    kinds = list(LAYOUTS.values())
+    with BagWriter(path, compression=compression) as w:
+        for topic, (kind, frame) in LAYOUTS.items():
+            w.set_layout(w.add_topic(topic, TYPE_NAMES[kind], QOS["/v"]),
+                         *fixed_layout(kind, frame))
+        for a in range(0, n, 1000):
+            for lo, hi, bulk in ((a, a + 300, columns), (a + 300, a + 600, columns),
+                                 (a + 600, a + 1000, False)):
+                if bulk:
+                    w.write_columns(channel[lo:hi], t[lo:hi], values[lo:hi])
+                else:
+                    w.write_sorted([(0, int(t[i]), int(channel[i]),
+                                     encode(kinds[channel[i] - 1][0], int(t[i]), values[i],
+                                            kinds[channel[i] - 1][1]), None)
+                                    for i in range(lo, hi)])
+            w.end_chunk()
+    return (path / f"{path.name}_0.mcap").read_bytes()
+
+
+@pytest.mark.parametrize("compression", ["none", "zstd"])
+def test_writing_columns_equals_writing_the_encoded_messages(tmp_path, compression):
+    """``write_columns`` (the in-process path: records laid out in bulk from their fixed
+    layouts) gives the bytes of ``write_sorted`` of the ``cdr.encode`` bytes, sequence numbers,
+    message indexes and chunk index included."""
+    got = _columns_bag(tmp_path / "columns" / "bag", compression, True)
+    want = _columns_bag(tmp_path / "sorted" / "bag", compression, False)
+    assert got == want
+    with open(tmp_path / "columns" / "bag" / "bag_0.mcap", "rb") as f:
+        reader = make_reader(f)
+        assert len(reader.get_summary().chunk_indexes) == 4
+        assert [m.sequence for _, c, m in reader.iter_messages() if c.topic == "/ab"][:3] == \
+            [1, 2, 3]
+
+
+def test_write_columns_refuses_a_channel_without_layout_and_bad_stamps(tmp_path):
+    with BagWriter(tmp_path / "bag") as w:
+        a = w.add_topic("/a", TYPES["/v"], QOS["/v"])
+        b = w.add_topic("/b", TYPES["/v"], QOS["/v"])
+        w.set_layout(a, *fixed_layout("vec3", "dq"))
+        values = np.zeros((2, 3))
+        with pytest.raises(ValueError, match="without a layout"):
+            w.write_columns(np.array([a, b]), np.array([0, 1]), values)
+        with pytest.raises(ValueError, match="stamp outside"):
+            w.write_columns(np.array([a, a]), np.array([-1, 1]), values)
+        with pytest.raises(ValueError, match="no channel"):
+            w.set_layout(7, *fixed_layout("vec3", "dq"))
+    with pytest.raises(ValueError, match="no fixed layout"):
+        fixed_layout("scalar")
+
+
+def test_a_recording_takes_messages_or_records_not_both(tmp_path):
+    sc = _demo()
+    topics = [t for t in topic_table(sc) if not t.relay_of]
+    rec = open_recording(tmp_path / "bag", topics, 0, period_ns(sc))
+    rec.add("i_s_dq", encode("vec3", 0, (1.0, 2.0, 0.0), "dq"), 0)
+    rec.add_records([("i_s_dq", 62_500, (1.0, 2.0, 0.0))])
+    with pytest.raises(ValueError, match="not both"):
+        rec.advance(10**9)
+
+
 def _demo(*sets):
     return scenario.load(SCENARIOS / "demo.yaml", ["duration=0.06", *sets])
 
 
-def test_in_process_bag_equals_the_recording_of_its_records_one_by_one(tmp_path):
-    """``add_records`` (encoded per topic, written once per chunk) gives the bag of ``add`` and
-    ``advance`` per period, the path of the recorder node with the stepper's records."""
-    sc = _demo("sensor.noise_std=0.02")
+@pytest.mark.parametrize("name, sets", [("demo", ("sensor.noise_std=0.02",)),
+                                        ("speed_step_pi", ())])
+def test_in_process_bag_equals_the_recording_of_its_records_one_by_one(tmp_path, name, sets):
+    """``add_records`` (encoded in bulk, written once per chunk) gives the bag of ``add`` and
+    ``advance`` per period, the path of the recorder node with the stepper's records; with the
+    speed PI the periods of a chunk differ in their topics."""
+    sc = scenario.load(SCENARIOS / f"{name}.yaml", ["duration=0.06", *sets])
     run_in_process(sc, tmp_path / "ip" / "bag")
     topics = [t for t in topic_table(sc) if not t.relay_of]
     kinds = {t.name: t for t in topics}
