@@ -138,11 +138,12 @@ class SortedRecording:
                              values))
 
     def add_records(self, recs) -> None:
-        """Queue records ``(topic, t_ns, values)`` of topics in ``canonical`` (the in-process
-        stepper's, ``drive_ros.core.bench.Record``: three values each) and write, whenever a
-        period's records start a new chunk, everything before them: the bag is the one that
-        ``add(topic, encode(...), t_ns)`` and an ``advance`` per period would give. The records
-        are encoded in bulk, a chunk at a time (``writer.write_columns``)."""
+        """Queue one period's records ``(topic, t_ns, values)`` of topics in ``canonical`` (the
+        in-process stepper's, ``drive_ros.core.bench.Record``: three values each, no stamp
+        before the least of the period before) and write, whenever they start a new chunk,
+        everything before them and complete the chunk: the bag is the one that ``add(topic,
+        encode(...), t_ns)`` and an ``advance`` per period would give. The records are encoded
+        in bulk, a chunk at a time (``writer.write_columns``)."""
         if not recs:
             return
         self.periods.append(recs)
@@ -150,6 +151,9 @@ class SortedRecording:
             lo = min(t for _, t, _ in recs)
             if lo >= self.next_chunk_ns:
                 self.advance(lo - 1 + self.margin_ns)
+                first = int(self.kept[1].min()) if len(self.kept[1]) else lo
+                if first >= self.next_chunk_ns:  # what comes next starts a chunk
+                    self._end_chunk(first)
 
     def advance(self, now_ns: int) -> None:
         """Write everything stamped at or before ``now_ns - margin_ns``."""
