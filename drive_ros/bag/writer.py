@@ -17,8 +17,10 @@ summary section with schemas, channels, statistics, chunk, attachment and metada
 summary offsets): with the same calls and no or ``lz4`` compression the file is byte-identical
 to that writer's (tested). The message records are packed here instead of by ``mcap``, because
 that library's per-message work (a record object and ten small stream writes) costs more than
-the simulation of a period: a message is one ``struct`` pack into the chunk in progress, and a
-chunk reaches the file with one ``write`` when it is completed. The other records are the
+the simulation of a period: a message is one ``struct`` pack into the chunk in progress
+(``write_sorted``), or, for messages of a fixed layout given as columns (``write_columns``, the
+in-process path), a row of a numpy array of record templates, and a chunk reaches the file with
+one ``write`` when it is completed. The other records are the
 ``mcap`` library's own (``mcap.records``).
 
 Determinism: the output depends only on the sequence of calls and their arguments (no wall-clock
