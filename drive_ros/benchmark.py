@@ -516,6 +516,85 @@ def run_bare_chain(single_process: bool, scenario: Path, periods: int) -> float:
     return next(json.loads(out)["periods_per_second"] for out, _ in outs if out.strip())
 
 
+SPIN_CALLS = ("spin_once", "spin_until_future_complete")  # what runs callbacks, in pstats
+
+
+def _profile_counts(prof: Path) -> dict:
+    """Totals of one cProfile dump of a graph or bare-chain process: Python function calls,
+    callbacks run by the executor (by function), messages constructed (``msg/_*.py``
+    ``__init__``), publish calls, and own time per function (s)."""
+    import pstats
+
+    stats = pstats.Stats(str(prof)).stats
+    out = {"calls": 0, "events": {}, "messages": 0, "publish": 0, "own_s": {}}
+    for (file, line, name), (_, calls, own, _, callers) in stats.items():
+        out["calls"] += calls
+        where = f"{Path(file).name}:{line}({name})" if line else name
+        out["own_s"][where] = own
+        from_executor = sum(c[1] for (_, _, caller), c in callers.items()
+                            if any(s in caller for s in SPIN_CALLS))
+        if from_executor:
+            out["events"][where] = from_executor
+        if name == "__init__" and "/msg/_" in file:
+            out["messages"] += calls
+        if name.startswith("<built-in method rclpy._rclpy_pybind11.publish"):
+            out["publish"] += calls  # publish and publish_raw
+    return out
+
+
+def _per_period(long: dict, short: dict, periods: int) -> dict:
+    """Per-period figures of a process: (long run - short run) / the periods between them."""
+    def diff(a, b):
+        return {k: (a.get(k, 0) - b.get(k, 0)) / periods for k in a}
+    own = diff(long["own_s"], short["own_s"])
+    return {"python_calls": (long["calls"] - short["calls"]) / periods,
+            "executor_events": round(sum(diff(long["events"], short["events"]).values()), 2),
+            "events": {k: round(v, 2) for k, v in diff(long["events"], short["events"]).items()
+                       if abs(v) >= 0.01},
+            "messages_constructed": (long["messages"] - short["messages"]) / periods,
+            "publish_calls": (long["publish"] - short["publish"]) / periods,
+            "own_us": {k: round(v * 1e6, 2) for k, v in
+                       sorted(own.items(), key=lambda kv: -kv[1])[:12]}}
+
+
+def graph_profile(scenario: Path, durations: tuple[float, float], work: Path) -> dict:
+    """cProfile of every process of the single- and the multi-process graph and of the bare
+    chain (``DRIVE_ROS_PROFILE_DIR``), each at two durations; per period and process the
+    difference of the two: Python calls, executor events by callback, messages constructed,
+    publish calls, own µs of the top functions (inflated by cProfile: read the shares)."""
+    from drive_ros.core import scenario as scenario_mod
+    from drive_ros.core.bench import n_periods
+    from drive_ros.nodes.base import PROFILE_ENV
+
+    periods = [n_periods(scenario_mod.load(scenario, [f"duration={d}"])) for d in durations]
+    report = {}
+    for mode in ("single-process", "multi-process", "bare single-process",
+                 "bare multi-process"):
+        dumps = []
+        for d, k in zip(durations, periods):
+            target = work / f"prof-{mode.replace(' ', '-')}-{k}"
+            target.mkdir(parents=True)
+            os.environ[PROFILE_ENV] = str(target)
+            try:
+                if mode.startswith("bare"):
+                    run_bare_chain(mode.endswith("single-process"), scenario, k)
+                else:
+                    run_once(mode, scenario, d, work)
+            finally:
+                del os.environ[PROFILE_ENV]
+            dumps.append({f.name.split("-")[0]: _profile_counts(f)
+                          for f in sorted(target.glob("*.prof"))})
+        short, long = dumps
+        report[mode] = {proc: _per_period(long[proc], short[proc], periods[1] - periods[0])
+                        for proc in long}
+        for proc, r in report[mode].items():
+            print(f"{mode} {proc}: {r['python_calls']:.0f} Python calls, "
+                  f"{r['executor_events']:.1f} executor events ({r['events']}), "
+                  f"{r['messages_constructed']:.1f} messages constructed, "
+                  f"{r['publish_calls']:.1f} publish calls per period", file=sys.stderr)
+    return report
+
+
 SWEEP_POINTS = 16  # points of the sweep benchmark (a grid over L̂_q/L_q)
 
 
@@ -801,12 +880,26 @@ def main(argv=None) -> None:
     ap.add_argument("--profile", action="store_true",
                     help="only: the µs per period of each stage of one in-process run with its "
                          "bag (PROFILE_PARTS, --bag-duration s), then cProfile of another")
+    ap.add_argument("--graph-profile", action="store_true",
+                    help="only: cProfile of each process of the graphs and of the bare chain, "
+                         "per period (graph_profile: runs of --duration and twice that)")
     ap.add_argument("--bare-chain", default=None, help=argparse.SUPPRESS)  # ROLE,ROLE,...
     a = ap.parse_args(argv)
     if a.bare_chain is not None:  # one process of the bare chain (run_bare_chain starts it)
-        out = bare_chain(a.bare_chain.split(","), Path(a.scenario), a.periods)
+        from drive_ros.nodes.base import profiled
+
+        roles = a.bare_chain.split(",")
+        out = profiled("+".join(roles), bare_chain, roles, Path(a.scenario), a.periods)
         if out is not None:
             print(json.dumps(out))
+        return
+    if a.graph_profile:
+        with tempfile.TemporaryDirectory() as tmp:
+            out = {"date": time.strftime("%Y-%m-%d %H:%M"), "load_average": os.getloadavg(),
+                   "per_period": graph_profile(Path(a.scenario), (a.duration, 2 * a.duration),
+                                               Path(tmp))}
+        Path(a.out).mkdir(parents=True, exist_ok=True)
+        (Path(a.out) / "graph_profile.json").write_text(json.dumps(out, indent=2))
         return
     if a.profile:
         with tempfile.TemporaryDirectory() as tmp:

@@ -83,7 +83,7 @@ from drive_ros.core.bench import period_ns
 from drive_ros.core.topics import external_roles, graph_roles, topic_table
 from drive_ros.launcher import PARENT_ENV, PROTECTION_RANGE
 
-from drive_ros.bag.cdr import decode, encode
+from drive_ros.bag.cdr import decode, encoder
 
 from .messages import CONTROL_QOS, DATA_QOS, MSG_TYPES, status_msg
 from .param_guard import ParameterAudit, participant_node_names, participant_nodes
@@ -100,6 +100,10 @@ STOP_DRAIN_MAX = 60.0  # s (wall)
 # the same end, but within this bound
 PARENT_DEATH_DRAIN = 1.5  # s (wall)
 PR_SET_PDEATHSIG = 1  # prctl(2)
+# s (wall): how often the spin loop of a process looks for signals and for its nodes' end. In
+# between, the executor runs callbacks without returning to Python (BENCHMARKS.md, "Graph
+# against a bare chain": spin_once per event cost 4 µs of each event).
+SPIN_TICK = 0.01
 # s (wall) the DDS teardown of a process may take once its work is done; then it exits anyway
 TEARDOWN_BOUND = 1.0
 # A repeated signal within this time is the same stop (a terminal's Ctrl-C reaches every process
@@ -111,6 +115,7 @@ CONFIG_ERROR_LINGER = 10.0  # s (wall) a node that cannot start waits, at most, 
 CONFIG_ERROR_RESOLVE = 10.0
 # The recorder's progress, read by the plant for back-pressure; graph control, not recorded.
 PROGRESS_TOPIC = "recorder_progress"
+PROFILE_ENV = "DRIVE_ROS_PROFILE_DIR"  # a directory: node_main profiles the process into it
 PROGRESS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                           reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -175,17 +180,24 @@ def subscribe_with_info(node: Node, msg_type, topic: str, callback, qos, raw: bo
     def cb(*args):
         callback(*(args[0] if len(args) == 1 else args))
 
-    sub = node.create_subscription(msg_type, topic, cb, qos, raw=raw, **kwargs)
-    sub._callback_type = Subscription.CallbackType.WithMessageInfo  # cb binds one argument too
-    return sub
+    return _subscribe_with_info(node, msg_type, topic, cb, qos, raw=raw, **kwargs)
 
 
 def subscribe_with_sender(node: Node, msg_type, topic: str, callback, qos, raw: bool = False,
                           **kwargs) -> Subscription:
-    """``node.create_subscription`` whose callback gets ``(msg, participant)``."""
-    return subscribe_with_info(node, msg_type, topic,
-                               lambda msg, info: callback(msg, participant(info)), qos, raw=raw,
-                               **kwargs)
+    """``node.create_subscription`` whose callback gets ``(msg, participant)``: one Python call
+    between rclpy and ``callback`` (the loop topics' hot path)."""
+    def cb(*args):
+        msg, info = args[0] if len(args) == 1 else args
+        callback(msg, bytes(info["publisher_gid"]["data"][:12]))  # participant(info)
+
+    return _subscribe_with_info(node, msg_type, topic, cb, qos, raw=raw, **kwargs)
+
+
+def _subscribe_with_info(node: Node, msg_type, topic: str, cb, qos, **kwargs) -> Subscription:
+    sub = node.create_subscription(msg_type, topic, cb, qos, **kwargs)
+    sub._callback_type = Subscription.CallbackType.WithMessageInfo  # cb binds one argument too
+    return sub
 
 
 class Roster:
@@ -221,6 +233,7 @@ class BenchNode(Node):
 
     role = ""
     NODE_PARAMS: tuple[Param, ...] = ()
+    joiner: StampJoiner | None = None  # a role that joins several inputs per period sets it
 
     def __init__(self, **kwargs):
         super().__init__(self.role, **kwargs)
@@ -306,6 +319,7 @@ class BenchNode(Node):
         self.T_s_ns = period_ns(self.sc)
         self.topics = {t.name: t for t in topic_table(self.sc)}
         self.pubs = {}
+        self._outputs = {}  # topic: (publish, canonical CDR encoder) of make_publishers
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         """Until the run is armed, a protection setting takes effect at once (ranges and
@@ -336,35 +350,41 @@ class BenchNode(Node):
         """Publishers of every data topic this role publishes in this graph."""
         for t in self.topics.values():
             if t.publisher == self.role:
-                self.pubs[t.name] = self.create_publisher(MSG_TYPES[t.kind], t.name, DATA_QOS)
+                pub = self.create_publisher(MSG_TYPES[t.kind], t.name, DATA_QOS)
+                self.pubs[t.name] = pub
+                self._outputs[t.name] = (pub.publish, encoder(t.kind, t.frame))
 
     def publish_records(self, recs) -> None:
+        """Publish records ``(topic, t_ns, values)`` of this role's topics as canonical CDR
+        (the others are skipped)."""
+        outputs, published = self._outputs, self.published
         for topic, t_ns, values in recs:
-            pub = self.pubs.get(topic)
-            if pub is not None:
-                t = self.topics[topic]
-                pub.publish(encode(t.kind, t_ns, values, t.frame))
-                self.published[topic] += 1
+            out = outputs.get(topic)
+            if out is not None:
+                out[0](out[1](t_ns, values))
+                published[topic] += 1
 
     def subscribe_data(self, topic: str, callback) -> None:
         """Raw subscription to a loop topic; ``callback(topic, t_ns, values)`` for messages from
         the participant the roster has for the topic's publisher. A malformed message is logged
         and dropped; the run goes on."""
         t = self.topics[topic]
+        kind, role, of = t.kind, t.publisher, self.roster.of
+        monotonic = time.monotonic
 
         def on_data(data: bytes, sender: bytes) -> None:
-            if not self.accept(topic, t.publisher, sender):
+            if of.get(role) != sender and not self.accept(topic, role, sender):
                 return
             try:
-                t_ns, values = decode(t.kind, data)
+                t_ns, values = decode(kind, data)
             except ValueError as exc:
                 self.get_logger().warning(f"malformed message on {topic} rejected: {exc}")
                 return
             callback(topic, t_ns, values)
-            joiner = getattr(self, "joiner", None)  # StampJoiner: done once the slot is complete
+            joiner = self.joiner  # StampJoiner: done once the slot is complete
             if t_ns > self.done_until and (joiner is None or t_ns not in joiner.pending):
                 self.done_until = t_ns
-            self._last_input_wall = time.monotonic()
+            self._last_input_wall = monotonic()
 
         self.watch_external(t, subscribe_with_sender(self, MSG_TYPES[t.kind], topic, on_data,
                                                      DATA_QOS, raw=True))
@@ -615,18 +635,21 @@ class BenchNode(Node):
 
 
 class StampJoiner:
-    """Collects the inputs of one period (by stamp) from several topics, then calls back."""
+    """Collects the inputs of one period (by stamp) from several topics, then calls back.
+    ``required(t_ns)``: the set of topics the period of ``t_ns`` needs."""
 
-    def __init__(self, required: Callable[[int], tuple[str, ...]],
+    def __init__(self, required: Callable[[int], frozenset[str]],
                  callback: Callable[[int, dict], None]):
         self.required = required
         self.callback = callback
         self.pending: dict[int, dict] = {}
 
     def add(self, topic: str, t_ns: int, values) -> None:
-        slot = self.pending.setdefault(t_ns, {})
+        slot = self.pending.get(t_ns)
+        if slot is None:
+            slot = self.pending[t_ns] = {}
         slot[topic] = values
-        if all(r in slot for r in self.required(t_ns)):
+        if slot.keys() >= self.required(t_ns):
             del self.pending[t_ns]
             self.callback(t_ns, slot)
 
@@ -713,6 +736,7 @@ def spin_nodes(node_classes, args=None, clean_stop_exits_0: bool = False) -> int
     nodes' own code (0 for a clean stop) unless the handshake was cut. The process ends when its
     parent dies (:func:`end_with_parent`), prints a Python stack on a crash (faulthandler), and
     does not wait more than ``TEARDOWN_BOUND`` s for DDS at the end (:func:`bounded_teardown`).
+    Signals and the nodes' ``done`` are looked at every ``SPIN_TICK`` s (a steady timer).
     """
     faulthandler.enable()
     stop = {"signal": None, "count": 0, "at": 0.0}
@@ -748,6 +772,13 @@ def spin_nodes(node_classes, args=None, clean_stop_exits_0: bool = False) -> int
         executor = rclpy.experimental.EventsExecutor()
         for n in nodes:
             executor.add_node(n)
+        tick = {"future": None}  # completed every SPIN_TICK: the loop below then looks around
+
+        def on_tick() -> None:
+            if tick["future"] is not None and not tick["future"].done():
+                tick["future"].set_result(None)
+
+        nodes[0].create_timer(SPIN_TICK, on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
         deadline = None
         cut = False  # the end handshake did not complete (a second signal, or too long)
         while not all(n.done for n in nodes):
@@ -768,7 +799,8 @@ def spin_nodes(node_classes, args=None, clean_stop_exits_0: bool = False) -> int
                       f"stopping", file=sys.stderr)
                 cut = True
                 break
-            executor.spin_once(timeout_sec=0.05)
+            tick["future"] = executor.create_future()
+            executor.spin_until_future_complete(tick["future"], timeout_sec=5 * SPIN_TICK)
         for n in nodes:
             n.shutdown(interrupted=stop["signal"] is not None)
         code = max(n.exit_code for n in nodes)
@@ -786,8 +818,10 @@ def node_main(node_classes, args=None) -> NoReturn:
     """Entry point of a bench node process: :func:`spin_nodes` (a clean stop exits 0, as ROS 2
     launch expects), then the process runs its ``atexit`` handlers (a plug-in's, say) and exits
     at once with that code (stdout and stderr flushed): its work is done, and the interpreter's
-    and Fast DDS's exit-time destructors that would follow took 1–3 s on a loaded machine."""
-    code = spin_nodes(node_classes, args, clean_stop_exits_0=True)
+    and Fast DDS's exit-time destructors that would follow took 1–3 s on a loaded machine.
+    With ``DRIVE_ROS_PROFILE_DIR`` set, the process runs under cProfile (:func:`profiled`)."""
+    code = profiled("+".join(cls.role for cls in node_classes), spin_nodes, node_classes, args,
+                    clean_stop_exits_0=True)
     atexit._run_exitfuncs()
     _exit(code)
 
@@ -799,3 +833,17 @@ def _exit(code: int) -> NoReturn:
         except (OSError, ValueError):
             pass
     os._exit(code)
+
+
+def profiled(label: str, fn, *args, **kwargs):
+    """``fn(*args, **kwargs)``; with ``DRIVE_ROS_PROFILE_DIR`` set, under cProfile, dumped to
+    ``<that directory>/<label>-<pid>.prof`` (``python -m drive_ros.benchmark --graph-profile``)."""
+    target = os.environ.get(PROFILE_ENV)
+    if not target:
+        return fn(*args, **kwargs)
+    import cProfile
+    profile = cProfile.Profile()
+    try:
+        return profile.runcall(fn, *args, **kwargs)
+    finally:
+        profile.dump_stats(os.path.join(target, f"{label}-{os.getpid()}.prof"))

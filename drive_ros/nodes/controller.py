@@ -30,13 +30,14 @@ class ControllerNode(BenchNode):
         self.error = ""  # the ControllerError that stopped this controller
         self.make_publishers()
         inputs = list(self.MEASURED)
+        measured = frozenset(self.MEASURED)
         if self.stage.speed_mode:
             inputs.append("rotor_ref")
             dec_ns = self.sc.speed_control.decimation * self.T_s_ns
-            with_ref = (*self.MEASURED, "rotor_ref")
-            required = lambda t: with_ref if t % dec_ns == 0 else self.MEASURED  # noqa: E731
+            with_ref = measured | {"rotor_ref"}
+            required = lambda t: with_ref if t % dec_ns == 0 else measured  # noqa: E731
         else:
-            required = lambda t: self.MEASURED  # noqa: E731
+            required = lambda t: measured  # noqa: E731
         self.joiner = StampJoiner(required, self.on_period)
         for topic in inputs:
             self.subscribe_data(topic, self.joiner.add)

@@ -14,8 +14,10 @@ class CurrentSensorNode(BenchNode):
         super().__init__(**kwargs)
         self.stage = SensorStage(self.sc, sensor_rng(self.sc.seed))
         self.make_publishers()
-        self.joiner = StampJoiner(lambda t: ("i_s_abc", "rotor_state"), self.on_period)
-        for topic in ("i_s_abc", "rotor_state"):
+        topics = ("i_s_abc", "rotor_state")
+        inputs = frozenset(topics)
+        self.joiner = StampJoiner(lambda t: inputs, self.on_period)
+        for topic in topics:
             self.subscribe_data(topic, self.joiner.add)
 
     def on_period(self, t_ns: int, inputs: dict) -> None:

@@ -6,6 +6,8 @@ objects on the hot path, and the bytes on the wire are exactly the bytes in the 
 """
 from __future__ import annotations
 
+import struct
+
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Vector3Stamped
@@ -13,6 +15,7 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
+from drive_ros.bag.cdr import ENCAPSULATION_LE
 from drive_ros.core.topics import DATA_DEPTH
 
 MSG_TYPES = {"vec3": Vector3Stamped, "joint": JointState, "scalar": Float64,
@@ -32,6 +35,15 @@ CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 
 def stamp(t_ns: int) -> Time:
     return Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
+
+
+_CLOCK = struct.Struct("<4siI")
+
+
+def clock_cdr(t_ns: int) -> bytes:
+    """A rosgraph_msgs/Clock of ``t_ns`` as CDR bytes, the bytes rclpy would serialize (published
+    raw: no message objects per period)."""
+    return _CLOCK.pack(ENCAPSULATION_LE, t_ns // 1_000_000_000, t_ns % 1_000_000_000)
 
 
 def status_msg(t_ns: int, name: str, values: dict, level: int = 0, message: str = ""):

@@ -36,7 +36,7 @@ from drive_ros.core.pacing import Pacer, check_real_time_factor
 
 from .base import (EXIT_FAULT, PROGRESS_QOS, PROGRESS_TOPIC, BenchNode, ConfigError, Param,
                    node_main, subscribe_with_sender)
-from .messages import DATA_QOS, stamp
+from .messages import DATA_QOS, clock_cdr
 
 # s (wall) from the plant's period start to an external controller's command, beyond which the
 # period is slow (logged once, counted). The bench's own multi-process graph closes a period in
@@ -144,7 +144,7 @@ class PlantNode(BenchNode):
     def publish_period(self) -> None:
         t = self.stage.t_ns
         self.pacer.wait(t)
-        self.clock_pub.publish(ClockMsg(clock=stamp(t)))
+        self.clock_pub.publish(clock_cdr(t))
         self.publish_records(self.stage.outputs())
         self.last_period_wall = time.monotonic()
         if self.stage.fault is not None and self.running:

@@ -25,6 +25,7 @@ import errno
 import json
 import time
 from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
 
 from rclpy.duration import Duration
@@ -39,7 +40,7 @@ from drive_ros.launcher import PROTECTION_RANGE
 
 from .base import (PROGRESS_QOS, PROGRESS_TOPIC, BenchNode, ConfigError, Param, node_main,
                    subscribe_with_sender)
-from .messages import DATA_QOS, MSG_TYPES, stamp
+from .messages import DATA_QOS, MSG_TYPES, clock_cdr
 
 # s (wall) the recorder waits for the others to acknowledge its end marker before it exits; a
 # dead node's reader stays matched (and never acknowledges) until its DDS lease expires
@@ -78,12 +79,6 @@ class RecorderNode(BenchNode):
         self.disk_error = ""
         self.end_wait_start = None  # wall time of the last progress while waiting for the end
         self._progress = 0
-        for t in self.topics.values():
-            if t.publisher != "external":
-                self.watch_external(t, subscribe_with_sender(
-                    self, MSG_TYPES[t.kind], t.name,
-                    lambda data, sender, t=t: self.on_message(t, data, sender), DATA_QOS,
-                    raw=True))
         self.progress_pub = self.create_publisher(ClockMsg, PROGRESS_TOPIC, PROGRESS_QOS)
         self._progress_sent = -1
         # per-period topics: (their next stamp - 1 after the last one received) is how far
@@ -92,35 +87,57 @@ class RecorderNode(BenchNode):
                             if t.publisher != "external" and t.rate == "T_s"}
         self.watermark = -1
         self._last_data_wall = time.monotonic()
+        for t in self.topics.values():
+            if t.publisher != "external":
+                self.watch_external(t, subscribe_with_sender(
+                    self, MSG_TYPES[t.kind], t.name, self.receiver(t), DATA_QOS, raw=True))
         self.create_timer(0.05, self.check_complete, clock=self.steady)
 
-    def on_message(self, topic, data: bytes, sender: bytes) -> None:
-        if self.recording.closed or not self.accept(topic.name, topic.publisher, sender):
-            return
-        try:
-            if topic.relay_of:  # an external reference as applied: recorded under its name
-                t_ns, (value, _, _) = decode("vec3", data)
-                name, data = topic.relay_of, encode("scalar", 0, (value,))
-            else:
-                t_ns, name = stamp_ns(data), topic.name
-                if topic.publisher in self.external:  # serialized by another library
-                    data = canonical_cdr(TYPE_NAMES[topic.kind], data)
-        except ValueError as exc:
-            self.get_logger().warning(f"malformed message on {topic.name} not recorded: {exc}")
-            return
-        self.received[topic.name] += 1
-        self._last_data_wall = time.monotonic()
-        try:
-            self.recording.add(name, data, t_ns)
-            if topic.name in self.complete_to and t_ns > self.complete_to[topic.name]:
-                self.complete_to[topic.name] = t_ns
-                mark = min(self.complete_to.values())
-                if mark >= self.watermark + self.bounds.progress_every * self.T_s_ns:
-                    self.watermark = mark
-                    self.recording.advance(mark)
-                    self.publish_progress()
-        except OSError as exc:
-            self.on_disk_error(exc)
+    def receiver(self, topic) -> Callable[[bytes, bytes], None]:
+        """The raw callback of ``topic``: the message, if from the run's publisher of the topic,
+        goes into the recording as it came (the bench's own canonical CDR) or as ``converted``;
+        the watermark advances."""
+        recording, add, received, complete_to = (self.recording, self.recording.add,
+                                                 self.received, self.complete_to)
+        of, role, topic_name = self.roster.of, topic.publisher, topic.name
+        as_is = not topic.relay_of and role not in self.external
+        step = self.bounds.progress_every * self.T_s_ns
+        monotonic = time.monotonic
+
+        def on_message(data: bytes, sender: bytes) -> None:
+            if recording.closed or (of.get(role) != sender
+                                    and not self.accept(topic_name, role, sender)):
+                return
+            try:
+                name, t_ns, data = ((topic_name, stamp_ns(data), data) if as_is
+                                    else self.converted(topic, data))
+            except ValueError as exc:
+                self.get_logger().warning(f"malformed message on {topic_name} not recorded: "
+                                          f"{exc}")
+                return
+            received[topic_name] += 1
+            self._last_data_wall = monotonic()
+            try:
+                add(name, data, t_ns)
+                if t_ns > complete_to.get(topic_name, t_ns):
+                    complete_to[topic_name] = t_ns
+                    mark = min(complete_to.values())
+                    if mark >= self.watermark + step:
+                        self.watermark = mark
+                        recording.advance(mark)
+                        self.publish_progress()
+            except OSError as exc:
+                self.on_disk_error(exc)
+        return on_message
+
+    def converted(self, topic, data: bytes) -> tuple[str, int, bytes]:
+        """(name in the bag, stamp, canonical CDR) of a message that is not recorded as it came:
+        an external reference as applied is recorded under its own name; an external role's
+        message, serialized by another library, in canonical form. ValueError if malformed."""
+        if topic.relay_of:
+            t_ns, (value, _, _) = decode("vec3", data)
+            return topic.relay_of, t_ns, encode("scalar", 0, (value,))
+        return topic.name, stamp_ns(data), canonical_cdr(TYPE_NAMES[topic.kind], data)
 
     def check_liveness(self) -> None:
         """A wall-clock check outside the plant's own loop: while the run goes on, no period for
@@ -151,7 +168,7 @@ class RecorderNode(BenchNode):
         """The watermark, if it moved (back-pressure for the plant)."""
         if self.watermark != self._progress_sent:
             self._progress_sent = self.watermark
-            self.progress_pub.publish(ClockMsg(clock=stamp(max(0, self.watermark))))
+            self.progress_pub.publish(clock_cdr(max(0, self.watermark)))
 
     def on_run_end(self, role: str) -> None:
         info = self.ended_roles[role]
