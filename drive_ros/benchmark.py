@@ -521,20 +521,21 @@ SPIN_CALLS = ("spin_once", "spin_until_future_complete")  # what runs callbacks,
 
 def _profile_counts(prof: Path) -> dict:
     """Totals of one cProfile dump of a graph or bare-chain process: Python function calls,
-    callbacks run by the executor (by function), messages constructed (``msg/_*.py``
+    callbacks run by the executor (the bench's, and rclpy's ``/clock`` callback), messages constructed (``msg/_*.py``
     ``__init__``), publish calls, and own time per function (s)."""
     import pstats
 
     stats = pstats.Stats(str(prof)).stats
-    out = {"calls": 0, "events": {}, "messages": 0, "publish": 0, "own_s": {}}
+    out = {"calls": 0, "events": {}, "messages": 0, "publish": 0, "own_s": {}, "ncalls": {}}
     for (file, line, name), (_, calls, own, _, callers) in stats.items():
         out["calls"] += calls
         where = f"{Path(file).name}:{line}({name})" if line else name
         out["own_s"][where] = own
+        out["ncalls"][where] = calls
         from_executor = sum(c[1] for (_, _, caller), c in callers.items()
                             if any(s in caller for s in SPIN_CALLS))
-        if from_executor:
-            out["events"][where] = from_executor
+        if from_executor and ("drive_ros" in file or name == "clock_callback"):
+            out["events"][where] = from_executor  # a callback (not rclpy's own helpers)
         if name == "__init__" and "/msg/_" in file:
             out["messages"] += calls
         if name.startswith("<built-in method rclpy._rclpy_pybind11.publish"):
@@ -554,7 +555,10 @@ def _per_period(long: dict, short: dict, periods: int) -> dict:
             "messages_constructed": (long["messages"] - short["messages"]) / periods,
             "publish_calls": (long["publish"] - short["publish"]) / periods,
             "own_us": {k: round(v * 1e6, 2) for k, v in
-                       sorted(own.items(), key=lambda kv: -kv[1])[:12]}}
+                       sorted(own.items(), key=lambda kv: -kv[1])[:12]},
+            "calls_of": {k: round(v, 2) for k, v in
+                         sorted(diff(long["ncalls"], short["ncalls"]).items(),
+                                key=lambda kv: -kv[1])[:25]}}
 
 
 def graph_profile(scenario: Path, durations: tuple[float, float], work: Path) -> dict:
