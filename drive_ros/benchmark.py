@@ -521,8 +521,8 @@ SPIN_CALLS = ("spin_once", "spin_until_future_complete")  # what runs callbacks,
 
 def _profile_counts(prof: Path) -> dict:
     """Totals of one cProfile dump of a graph or bare-chain process: Python function calls,
-    callbacks run by the executor (the bench's, and rclpy's ``/clock`` callback), messages constructed (``msg/_*.py``
-    ``__init__``), publish calls, and own time per function (s)."""
+    callbacks run by the executor (the bench's, and rclpy's ``/clock`` callback), messages
+    constructed (``msg/_*.py`` ``__init__``), publish calls, own time per function (s)."""
     import pstats
 
     stats = pstats.Stats(str(prof)).stats

@@ -100,10 +100,11 @@ STOP_DRAIN_MAX = 60.0  # s (wall)
 # the same end, but within this bound
 PARENT_DEATH_DRAIN = 1.5  # s (wall)
 PR_SET_PDEATHSIG = 1  # prctl(2)
-# s (wall): how often the spin loop of a process looks for signals and for its nodes' end. In
-# between, the executor runs callbacks without returning to Python (BENCHMARKS.md, "Graph
-# against a bare chain": spin_once per event cost 4 µs of each event).
-SPIN_TICK = 0.01
+# s (wall): how often a process runs its bench nodes' housekeeping (ready handshake, end) and
+# looks for signals and for its nodes' end: one steady timer per process. In between, the
+# executor runs callbacks without returning to Python (BENCHMARKS.md, "Graph against a bare
+# chain": spin_once per event cost 4 µs of each event, a timer event about 0.2 ms of CPU).
+SPIN_TICK = 0.02
 # s (wall) the DDS teardown of a process may take once its work is done; then it exits anyway
 TEARDOWN_BOUND = 1.0
 # A repeated signal within this time is the same stop (a terminal's Ctrl-C reaches every process
@@ -270,7 +271,6 @@ class BenchNode(Node):
         self.done_until = -1  # stamp of the latest period whose inputs this node has processed
         self._last_input_wall = time.monotonic()
         self._end_pending: int | None = None  # t_last_ns of the plant's end marker, not answered
-        self.create_timer(0.02, self._housekeeping, clock=self.steady)
         self._t_start = time.monotonic()
 
     # -- parameters and scenario --------------------------------------------------------------
@@ -449,9 +449,10 @@ class BenchNode(Node):
             if values.get("phase") == "armed":
                 self.armed_roles.add(s.name)
 
-    def _housekeeping(self) -> None:
+    def housekeeping(self) -> None:
         """Ready handshake until armed; after the end marker, give up waiting for the recorder
-        after ``END_LINGER`` s (it died or was killed): exit with a fault."""
+        after ``END_LINGER`` s (it died or was killed): exit with a fault. Run by
+        :func:`spin_nodes` every ``SPIN_TICK`` s."""
         if self.done:
             return
         if not self.is_armed and self._ended_at is None:
@@ -736,7 +737,8 @@ def spin_nodes(node_classes, args=None, clean_stop_exits_0: bool = False) -> int
     nodes' own code (0 for a clean stop) unless the handshake was cut. The process ends when its
     parent dies (:func:`end_with_parent`), prints a Python stack on a crash (faulthandler), and
     does not wait more than ``TEARDOWN_BOUND`` s for DDS at the end (:func:`bounded_teardown`).
-    Signals and the nodes' ``done`` are looked at every ``SPIN_TICK`` s (a steady timer).
+    Every ``SPIN_TICK`` s (one steady timer) it runs each bench node's ``housekeeping`` and
+    looks at signals and at the nodes' ``done``.
     """
     faulthandler.enable()
     stop = {"signal": None, "count": 0, "at": 0.0}
@@ -775,6 +777,9 @@ def spin_nodes(node_classes, args=None, clean_stop_exits_0: bool = False) -> int
         tick = {"future": None}  # completed every SPIN_TICK: the loop below then looks around
 
         def on_tick() -> None:
+            for n in nodes:
+                if isinstance(n, BenchNode):
+                    n.housekeeping()
             if tick["future"] is not None and not tick["future"].done():
                 tick["future"].set_result(None)
 
