@@ -102,8 +102,8 @@ PARENT_DEATH_DRAIN = 1.5  # s (wall)
 PR_SET_PDEATHSIG = 1  # prctl(2)
 # s (wall): how often a process runs its bench nodes' housekeeping (ready handshake, end) and
 # looks for signals and for its nodes' end: one steady timer per process. In between, the
-# executor runs callbacks without returning to Python (BENCHMARKS.md, "Graph against a bare
-# chain": spin_once per event cost 4 µs of each event, a timer event about 0.2 ms of CPU).
+# executor runs callbacks without returning to Python (BENCHMARKS.md, "The graph against its
+# bare chain": spin_once cost 4 µs more per event; a timer event costs about 0.2 ms of CPU).
 SPIN_TICK = 0.02
 # s (wall) the DDS teardown of a process may take once its work is done; then it exits anyway
 TEARDOWN_BOUND = 1.0
