@@ -94,3 +94,27 @@ def test_profiled_dumps_a_profile_only_when_asked(tmp_path, monkeypatch):
     assert dump.name == f"plant+recorder-{os.getpid()}.prof"
     names = {name for _, _, name in pstats.Stats(str(dump)).stats}
     assert "work" in names
+
+
+def test_graph_profile_counts_messages_per_period_from_two_runs(tmp_path):
+    """benchmark.graph_profile's arithmetic: (long run - short run) / periods between them."""
+    import cProfile
+
+    from builtin_interfaces.msg import Time
+
+    from drive_ros import benchmark
+
+    def period():
+        return [Time(sec=1), Time(sec=2), Time(sec=3)]  # three messages per "period"
+
+    dumps = []
+    for periods in (10, 30):
+        prof = cProfile.Profile()
+        prof.runcall(lambda n=periods: [period() for _ in range(n)])
+        prof.dump_stats(tmp_path / f"{periods}.prof")
+        dumps.append(benchmark._profile_counts(tmp_path / f"{periods}.prof"))
+    assert dumps[1]["messages"] - dumps[0]["messages"] == 60
+    r = benchmark._per_period(dumps[1], dumps[0], 20)
+    assert r["messages_constructed"] == 3 and r["publish_calls"] == 0
+    assert r["calls_of"][f"test_graph_loop.py:{period.__code__.co_firstlineno}(period)"] == 1
+    assert r["executor_events"] == 0  # nothing ran under an executor's spin
