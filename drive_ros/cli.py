@@ -556,16 +556,22 @@ def _scheduler(given: str | None) -> str | None:
 
 
 def _start_engine(jobs: int | None, scheduler: str | None, modules: tuple[str, ...]):
-    """A started :class:`drive_ros.engine.Engine` (the caller closes it); a cluster that cannot
-    be started or reached is a one-line error, exit 2, before anything is written."""
-    from drive_ros.engine import Engine, EngineError
+    """A :class:`drive_ros.engine.Engine` starting in a thread (the caller closes it, and
+    checks its input meanwhile); :func:`_engine_ready` waits for it."""
+    from drive_ros.engine import Engine
 
-    engine = Engine(jobs or 1, scheduler, modules)
+    return Engine(jobs or 1, scheduler, modules).start()
+
+
+def _engine_ready(engine):
+    """The started engine; a cluster that cannot be started or reached is a one-line error,
+    exit 2, before anything is written."""
+    from drive_ros.engine import EngineError
+
     try:
-        engine.__enter__()
+        return engine.ready()
     except EngineError as exc:
         _fail(str(exc))
-    return engine
 
 
 def _interruptible() -> None:
@@ -576,9 +582,9 @@ def _interruptible() -> None:
 
 
 def cmd_sweep(a) -> int:
-    """Run a study (grid and/or samples) on the engine; stream the rows, write the tables."""
-    from drive_ros import sweep
-
+    """Run a study (grid and/or samples) on the engine; stream the rows, write the tables.
+    The engine starts first, in a thread, while the study is checked and its output
+    prepared."""
     path = paths.scenario(a.scenario)
     if not a.grid and not a.sample:
         _fail("sweep: give --grid KEY=V1,V2,... and/or --sample KEY=DIST")
@@ -592,6 +598,16 @@ def cmd_sweep(a) -> int:
         _fail("sweep: --resume keeps the output directory, --force replaces it: give one")
     if a.format == "parquet" and importlib.util.find_spec("pyarrow") is None:
         _fail("sweep: --format parquet needs pyarrow (requirements.txt); or give --format csv")
+    engine = _start_engine(None if scheduler else (a.jobs or 2), scheduler, ("drive_ros.sweep",))
+    try:
+        return _sweep(a, path, scheduler, engine)
+    finally:
+        engine.close()
+
+
+def _sweep(a, path: Path, scheduler: str | None, engine) -> int:
+    from drive_ros import sweep
+
     out = Path(a.out) if a.out else Path("out") / f"sweep_{Path(path).stem}"
     try:
         grid = sweep.parse_grid(a.grid or [])
@@ -614,8 +630,7 @@ def cmd_sweep(a) -> int:
             _fail(str(exc))
     else:
         _check_out(out, a.force)
-    jobs = None if scheduler else (a.jobs or 2)
-    engine = _start_engine(jobs, scheduler, ("drive_ros.sweep",))
+    _engine_ready(engine)
     try:
         if not resume:
             _prepare_out(out, a.force)
@@ -670,7 +685,7 @@ def cmd_report(a) -> int:
     out = Path(a.out) if a.out else Path("out") / "report"
     _check_out(out, a.force)
     jobs = None if scheduler else min(a.jobs or report.default_jobs(), MAX_JOBS, len(files))
-    engine = _start_engine(jobs, scheduler, ("drive_ros.report",))
+    engine = _engine_ready(_start_engine(jobs, scheduler, ("drive_ros.report",)))
     try:
         _prepare_out(out, a.force)
         print(f"drive-ros: report of {len(files)} scenarios, {engine.where()} of "

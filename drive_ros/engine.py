@@ -27,6 +27,7 @@ from __future__ import annotations
 import logging
 import os
 import tempfile
+import threading
 import time
 import uuid
 from collections import deque
@@ -125,16 +126,37 @@ class Engine:
         self.jobs, self.scheduler, self.modules = max(1, int(jobs)), scheduler, modules
         self.client = self.cluster = None
         self._scratch = None
+        self._thread = self._error = None
         self.start_s = None  # s to start the cluster (or reach it) and set its workers up
 
     def __enter__(self) -> Engine:
+        return self.start().ready()
+
+    def start(self) -> Engine:
+        """Start the cluster (or reach it) in a thread, so the caller checks its input and
+        prepares its output meanwhile (the workers import drive_ros on the other cores);
+        :meth:`ready` waits for it."""
+        self._thread = threading.Thread(target=self._start_timed, name="drive-ros-engine",
+                                        daemon=True)
+        self._thread.start()
+        return self
+
+    def _start_timed(self) -> None:
         t0 = time.monotonic()
         try:
             self._start()
             self.start_s = time.monotonic() - t0
-        except BaseException:
+        except BaseException as exc:  # raised by ready(), in the caller's thread
+            self._error = exc
+
+    def ready(self) -> Engine:
+        """The started engine (:meth:`start` first); what its start raised is raised here,
+        the engine closed."""
+        self._thread.join()
+        if self._error is not None:
+            error, self._error = self._error, None
             self.close()
-            raise
+            raise error
         return self
 
     def __exit__(self, *exc) -> None:
@@ -183,6 +205,9 @@ class Engine:
                               f"({type(exc).__name__}: {exc})") from None
 
     def close(self) -> None:
+        """End the embedded cluster (after its start, if that is under way) and the client."""
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join()
         for thing in (self.client, self.cluster):
             if thing is not None:
                 try:
