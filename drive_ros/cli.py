@@ -719,7 +719,8 @@ def cmd_play(a) -> int:
 
     params = {"bag_dir": a.bag, "rate": a.rate, "loop": a.loop,
               "wait_for_subscribers": a.wait_for_subscribers, "start_offset": a.start_offset,
-              "delay": a.delay, "clock": a.clock, "clock_topics_all": a.clock_topics_all}
+              "delay": a.delay, "clock": a.clock, "clock_topics_all": a.clock_topics_all,
+              "clock_from_drive": a.clock_from_drive}
     if a.topics:
         params["topics"] = a.topics
     if a.remap:
@@ -974,6 +975,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="publish the playback time on /clock at HZ (default 40)")
     pl.add_argument("--clock-topics-all", action="store_true",
                     help="publish /clock (the log time) before each message with a new one")
+    pl.add_argument("--clock-from-drive", action="store_true",
+                    help="into a running drive: publish each message once the drive's /clock "
+                         "reaches its log time (not paced by wall time; README, play)")
     pl.set_defaults(func=cmd_play)
     rc = sub.add_parser("recover", help="write a complete bag (footer, summary, "
                                         "metadata.yaml) from what can be read of an "

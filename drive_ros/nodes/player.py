@@ -9,6 +9,12 @@ on ``/clock`` at this wall-clock rate; 0 = no ``/clock``), ``clock_topics_all`` 
 the log time before each message that has a new one), ``remap`` (string array of ``FROM:=TO``:
 the bag's topic FROM, or ``/clock``, is published as TO, like ``ros2 bag play --remap``). At a
 loop's wrap ``/clock`` jumps back to the start (and stands there during ``delay``), as in rosbag2.
+``clock_from_drive``: no pacing by wall time; a message is published once the ``/clock`` of a
+running drive (subscribed) has reached its log time (``rate`` does not apply).
+
+At the end of each loop the player says which share of the recorded rate it reached (log-time
+span over wall time): a player that cannot keep up is never silent (a warning below ``SLOW``
+of ``rate`` and ``LAG`` behind).
 
 Before playing, the player waits until discovery has settled: at least ``SETTLE_MIN`` after its
 publishers exist, the ROS graph it sees unchanged for ``SETTLE_QUIET``, and every subscription of
@@ -29,7 +35,8 @@ from rclpy.duration import Duration
 from rclpy.exceptions import InvalidTopicNameException, ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSCompatibility, qos_check_compatible
+from rclpy.qos import (QoSCompatibility, QoSProfile, ReliabilityPolicy,
+                       qos_check_compatible)
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from drive_ros.bag.reader import BagError, BagReader, message_class
@@ -45,6 +52,10 @@ TICK = 0.002  # s (wall) timer period while playing
 CHECK = 0.05  # s (wall) timer period while waiting (discovery, delay, acknowledgments)
 ACK_TIMEOUT = 10.0  # s (wall) to wait at the end for every acknowledgment
 MAX_NAMED = 20  # topics named in an error
+PRELOAD_BYTES = 256 * 2**20  # message data kept in memory to play (else read while playing)
+BATCH = 64  # messages published between two readings of the wall clock
+SLOW, LAG = 0.95, 0.25  # below this share of the asked rate and this many s (wall) behind
+# the recorded timing at the end of a loop, the rate reached is a warning
 
 
 class PlayerNode(Node):
@@ -63,6 +74,10 @@ class PlayerNode(Node):
         self.clock_hz = self._param("clock", Parameter.Type.DOUBLE, 0.0)
         self.clock_all = self._param("clock_topics_all", Parameter.Type.BOOL, False)
         remap = self._remap(self._param("remap", Parameter.Type.STRING_ARRAY, []))
+        self.follow = self._param("clock_from_drive", Parameter.Type.BOOL, False)
+        if self.follow and (self.clock_hz or self.clock_all):
+            raise ConfigError("player: clock_from_drive follows the drive's /clock; it cannot "
+                              "also publish /clock (clock, clock_topics_all)")
         for name, value in (("rate", self.rate), ("start_offset", self.start_offset),
                             ("delay", self.delay), ("clock", self.clock_hz),
                             ("ready_timeout", self.ready_timeout)):
@@ -90,8 +105,7 @@ class PlayerNode(Node):
             raise ConfigError(f"player: start_offset {self.start_offset} s is past the end of "
                               f"the bag ({(self.bag.end_ns - self.bag.start_ns) / 1e9:.6f} s)")
         try:  # every chunk it will play, checked before anything is published
-            for _ in self.bag.messages(self.topics):
-                pass
+            self._loaded = self._load()
         except BagError as exc:
             raise ConfigError(str(exc)) from None
         self.pubs = {}
@@ -115,6 +129,10 @@ class PlayerNode(Node):
         self._fast.cancel()
         if self.clock_hz:
             self.create_timer(1.0 / self.clock_hz, self.publish_clock, clock=steady)
+        self._drive_ns = -1  # the drive's /clock (ns), clock_from_drive
+        if self.follow:
+            self.create_subscription(ClockMsg, "/clock", self.on_drive_clock, QoSProfile(
+                depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))  # as rclpy's time source
         self.done = False
         self.exit_code = 0
         self.published = 0
@@ -124,13 +142,28 @@ class PlayerNode(Node):
         self._graph_seen = None
         self._graph_changed = self.t_created
         self._until = 0.0  # end of the delay (wall), or of the acknowledgment wait
-        self._messages = None  # the bag's messages of the loop in progress (a generator)
+        self._messages = None  # (topic, log ns, CDR bytes) of the loop in progress
         self._next = None  # the message waiting for its time
         self._t0_wall = 0.0
         self._t_play = None  # playback time (bag ns) once playing
         self._last_clock = None  # the last log time published on /clock (clock_topics_all)
         wait = f" and {self.wait_subs} subscription(s)" if self.wait_subs else ""
         self.get_logger().info(f"waiting for discovery to settle{wait} on {self._named()}")
+
+    def _load(self) -> list[tuple[str, int, bytes]] | None:
+        """Read every message to play once (each chunk checked): ``(topic, log ns, CDR
+        bytes)`` from ``start_offset`` on, kept for playing if their data take at most
+        ``PRELOAD_BYTES`` (else None: each loop reads the file again as it plays)."""
+        kept, size = [], 0
+        for m in self.bag.messages(self.topics):
+            if m.log_ns < self.t0_bag or kept is None:
+                continue
+            size += len(m.data)
+            if size > PRELOAD_BYTES:
+                kept = None
+            else:
+                kept.append((m.topic, m.log_ns, m.data))
+        return kept
 
     @staticmethod
     def _remap(rules) -> dict[str, str]:
@@ -205,40 +238,78 @@ class PlayerNode(Node):
 
     def _start_loop(self, now: float) -> None:
         self.state, self._t0_wall, self._t_play = "playing", now, self.t0_bag
+        self._published0 = self.published
         self._fast.reset()
-        self._messages = self.bag.messages(self.topics)
+        self._messages = iter(self._loaded) if self._loaded is not None else (
+            (m.topic, m.log_ns, m.data) for m in self.bag.messages(self.topics)
+            if m.log_ns >= self.t0_bag)
         self._next = None
         self._last_clock = None
         self._play(now)
 
-    def _play(self, now: float) -> None:
-        deadline = now + STEP
-        while True:
-            if self._next is None:
-                self._next = next(self._messages, None)
-                if self._next is None:
-                    return self._end_loop(now)
-            topic, _, log_ns, _, _, data = self._next
-            if log_ns < self.t0_bag:
-                self._next = None
-                continue
-            if self.rate > 0:
-                due = self._t0_wall + (log_ns - self.t0_bag) / 1e9 / self.rate
-                if due > now:
-                    self._t_play = self.t0_bag + round((now - self._t0_wall) * self.rate * 1e9)
-                    return
-            if self.clock_all and log_ns != self._last_clock:
-                self.clock_pub.publish(ClockMsg(clock=stamp(log_ns)))
-                self._last_clock = log_ns
-            self.pubs[topic].publish(data)
-            self.published += 1
-            self._t_play = log_ns
-            self._next = None
-            now = time.monotonic()
-            if now > deadline:
-                return
+    def _due(self, now: float) -> float:
+        """The latest log time (bag ns) due at wall time ``now``: the drive's ``/clock``
+        (clock_from_drive), the wall time since the loop began times ``rate``, or no limit."""
+        if self.follow:
+            return self._drive_ns
+        if self.rate > 0:
+            return self.t0_bag + round((now - self._t0_wall) * self.rate * 1e9)
+        return float("inf")
 
-    def _end_loop(self, now: float) -> None:
+    def _play(self, now: float) -> None:
+        """Publish the messages due (for at most ``STEP`` of wall time): their raw CDR bytes,
+        compared by log time as integers, the wall clock read every ``BATCH`` messages."""
+        deadline, due, n = now + STEP, self._due(now), 0
+        pubs, clock_all = self.pubs, self.clock_all
+        try:
+            while True:
+                message = self._next or next(self._messages, None)
+                if message is None:
+                    self.published, n = self.published + n, 0
+                    return self._end_loop()
+                log_ns = message[1]
+                if log_ns > due:
+                    self._next = message
+                    self._t_play = max(self._t_play, due)
+                    return
+                if clock_all and log_ns != self._last_clock:
+                    self.clock_pub.publish(ClockMsg(clock=stamp(log_ns)))
+                    self._last_clock = log_ns
+                pubs[message[0]].publish(message[2])
+                n += 1
+                self._t_play, self._next = log_ns, None
+                if n % BATCH == 0:
+                    now = time.monotonic()
+                    if now > deadline:
+                        return
+                    due = self._due(now)
+        finally:
+            self.published += n
+
+    def on_drive_clock(self, msg: ClockMsg) -> None:
+        """clock_from_drive: the drive's simulated time; what it has reached is published."""
+        self._drive_ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+        if self.state == "playing" and not self.done:
+            self.step()
+
+    def _reached(self) -> None:
+        """Log the share of the recorded rate this loop reached (a warning below ``SLOW``)."""
+        wall = time.monotonic() - self._t0_wall
+        span = (self._t_play - self.t0_bag) / 1e9
+        if self.follow or self.rate == 0 or wall <= 0 or span <= 0:
+            return
+        reached = span / wall
+        line = (f"play: {reached:.2f}x of the recorded rate reached (asked {self.rate:g}); "
+                f"{self.published - self._published0} messages in {wall:.3g} s of wall time")
+        if reached < SLOW * self.rate and wall - span / self.rate > LAG:
+            self.get_logger().warning(f"{line}: this player cannot publish faster here; "
+                                      f"play fewer topics (--topics) to keep the rate")
+        else:
+            self.get_logger().info(line)
+
+    def _end_loop(self) -> None:
+        now = time.monotonic()
+        self._reached()
         self.loops += 1
         self._fast.cancel()
         if self.loop:
@@ -275,7 +346,10 @@ class PlayerNode(Node):
         self.exit_code, self.done = code, True
 
     def request_stop(self, reason: str) -> None:
-        """SIGINT/SIGTERM: stop at once (spin_nodes calls this on every node)."""
+        """SIGINT/SIGTERM: stop at once (spin_nodes calls this on every node), saying the rate
+        reached so far."""
+        if self.state == "playing" and not self.done:
+            self._reached()
         self.done = True
 
     def shutdown(self, interrupted: bool) -> None:
