@@ -10,7 +10,9 @@ the log time before each message that has a new one), ``remap`` (string array of
 the bag's topic FROM, or ``/clock``, is published as TO, like ``ros2 bag play --remap``). At a
 loop's wrap ``/clock`` jumps back to the start (and stands there during ``delay``), as in rosbag2.
 ``clock_from_drive``: no pacing by wall time; a message is published once the ``/clock`` of a
-running drive (subscribed) has reached its log time (``rate`` does not apply).
+running drive (subscribed) has reached its log time (``rate`` does not apply; at once if the
+drive is past it), and discovery has settled once the subscriptions seen are matched (no
+``SETTLE_MIN``/``SETTLE_QUIET``: the drive's time runs meanwhile).
 
 At the end of each loop the player says which share of the recorded rate it reached (log-time
 span over wall time): a player that cannot keep up is never silent (a warning below ``SLOW``
@@ -217,9 +219,10 @@ class PlayerNode(Node):
         if graph != self._graph_seen:
             self._graph_seen, self._graph_changed = graph, now
         matched = sum(pub.get_subscription_count() for pub in self.pubs.values())
-        settled = (now - self.t_created >= SETTLE_MIN and now - self._graph_changed >=
-                   SETTLE_QUIET and all(pubs[t].get_subscription_count() >= n
-                                        for t, n in compatible.items()))
+        quiet = self.follow or (now - self.t_created >= SETTLE_MIN and
+                                now - self._graph_changed >= SETTLE_QUIET)  # drive's time
+        settled = quiet and all(pubs[t].get_subscription_count() >= n
+                                for t, n in compatible.items())
         if settled and matched >= self.wait_subs:
             self.get_logger().info(f"discovery settled: {matched} subscription(s) on the played "
                                    f"topics; playing {self.bag_dir}")
