@@ -109,12 +109,14 @@ def test_references_land_once_the_drive_reaches_their_log_time(source, tmp_path,
     assert max(late) <= LATE_MAX * 1e9 / T, late
 
 
-@pytest.mark.parametrize("option", [["--clock"], ["--clock-topics-all"]])
-def test_clock_from_drive_does_not_publish_a_clock_of_its_own(tmp_path, option):
-    """Following the drive's /clock and publishing one: exit 2, one line, nothing played."""
+@pytest.mark.parametrize("option, word", [(["--clock"], "/clock"),
+                                          (["--clock-topics-all"], "/clock"),
+                                          (["--loop"], "loop")])
+def test_clock_from_drive_refuses_a_clock_of_its_own_and_a_loop(tmp_path, option, word):
+    """Following the drive's /clock and publishing one, or looping: exit 2, one line."""
     run_cli("run", "demo", "--in-process", "--out", tmp_path / "r", "--set", "duration=0.002")
     proc = run_cli("play", tmp_path / "r" / "bag", "--clock-from-drive", *option, check=False,
                    timeout=120)
     assert proc.returncode == 2, proc.stderr
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1 and "clock_from_drive" in lines[0] and "/clock" in lines[0], lines
+    assert len(lines) == 1 and "clock_from_drive" in lines[0] and word in lines[0], lines

@@ -11,8 +11,8 @@ the bag's topic FROM, or ``/clock``, is published as TO, like ``ros2 bag play --
 loop's wrap ``/clock`` jumps back to the start (and stands there during ``delay``), as in rosbag2.
 ``clock_from_drive``: no pacing by wall time; a message is published once the ``/clock`` of a
 running drive (subscribed) has reached its log time (``rate`` does not apply; at once if the
-drive is past it), and discovery has settled once the subscriptions seen are matched (no
-``SETTLE_MIN``/``SETTLE_QUIET``: the drive's time runs meanwhile).
+drive is past it; no ``loop``), and discovery has settled once the subscriptions seen are
+matched (no ``SETTLE_MIN``/``SETTLE_QUIET``: the drive's time runs meanwhile).
 
 At the end of each loop the player says which share of the recorded rate it reached (log-time
 span over wall time): a player that cannot keep up is never silent (a warning below ``SLOW``
@@ -80,6 +80,9 @@ class PlayerNode(Node):
         if self.follow and (self.clock_hz or self.clock_all):
             raise ConfigError("player: clock_from_drive follows the drive's /clock; it cannot "
                               "also publish /clock (clock, clock_topics_all)")
+        if self.follow and self.loop:
+            raise ConfigError("player: clock_from_drive cannot loop (the drive's time does not "
+                              "go back)")
         for name, value in (("rate", self.rate), ("start_offset", self.start_offset),
                             ("delay", self.delay), ("clock", self.clock_hz),
                             ("ready_timeout", self.ready_timeout)):
@@ -138,6 +141,7 @@ class PlayerNode(Node):
         self.done = False
         self.exit_code = 0
         self.published = 0
+        self._published0 = 0  # self.published when the loop in progress began
         self.loops = 0
         self.state = "discovery"
         self.t_created = time.monotonic()
@@ -220,7 +224,7 @@ class PlayerNode(Node):
             self._graph_seen, self._graph_changed = graph, now
         matched = sum(pub.get_subscription_count() for pub in self.pubs.values())
         quiet = self.follow or (now - self.t_created >= SETTLE_MIN and
-                                now - self._graph_changed >= SETTLE_QUIET)  # drive's time
+                                now - self._graph_changed >= SETTLE_QUIET)  # a drive's time runs on
         settled = quiet and all(pubs[t].get_subscription_count() >= n
                                 for t, n in compatible.items())
         if settled and matched >= self.wait_subs:
