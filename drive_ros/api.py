@@ -20,7 +20,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from drive_ros import paths, plot, service
+from drive_ros import launcher, paths, plot, service
 from drive_ros.bag.reader import BagReader, read_signals
 from drive_ros.core import scenario as scenario_mod
 from drive_ros.core.control.contract import plugins_only
@@ -155,7 +155,7 @@ def run(scenario, overrides: Mapping | Iterable[str] | None = None, seed: int | 
     given = _overrides(overrides)
     sc = _scenario(scenario, given, seed)
     if references_from is not None:
-        sc = service.references_from(sc, references_from)
+        sc = launcher.references_from(sc, references_from)
     pace = check_real_time_factor(real_time_factor, sc.T_s)
     tmp = None
     if out is None:
@@ -184,40 +184,48 @@ def run(scenario, overrides: Mapping | Iterable[str] | None = None, seed: int | 
     return Result(sc, signals, res.summary, out, tuple(given), res.exit_code, _tmp=tmp)
 
 
-def load_bag(path) -> Result:
-    """A recorded run: the bag's signals, and the ``scenario.yaml`` and ``summary.json`` of
-    its run directory if they are there (both read as a scenario is: bounded). A run directory
-    is untrusted data: a plug-in class its ``scenario.yaml`` names is never imported.
+def load_bag(path, scenario=None) -> Result:
+    """A recorded run: the bag's signals, its scenario, and the ``summary.json`` of its run
+    directory if there is one (both read as a scenario is: bounded). A bag is untrusted data:
+    a plug-in class its ``scenario.yaml`` names is never imported.
 
     Parameters
     ----------
     path : str or Path
-        The bag directory (``metadata.yaml`` + ``.mcap``; an unfinished one is read up to its
-        last complete chunk), or the run directory that holds ``bag/``.
+        The bag directory (``metadata.yaml`` + ``.mcap`` + ``scenario.yaml``; an unfinished
+        one is read up to its last complete chunk), the run directory that holds ``bag/``, or
+        one ``.mcap`` file (then ``scenario`` is needed).
+    scenario : str or Path, optional
+        The scenario of the run (a file or a name in config/scenarios); by default the one the
+        bag carries: its run directory's ``scenario.yaml``, else the bag directory's.
 
     Raises
     ------
     drive_ros.bag.BagError
         The bag is missing or damaged.
     drive_ros.core.scenario.ScenarioError
-        ``scenario.yaml`` or ``summary.json`` is invalid (the field names the file).
+        No scenario (the bag carries none and none is given), or ``scenario.yaml`` or
+        ``summary.json`` is invalid (the field names the file).
     """
     path = Path(path)
     bag = path / "bag" if (path / "bag").is_dir() else path
     run_dir = service.run_files(bag)
-    sc = summary = None
-    for name in ("scenario.yaml", "summary.json"):
-        file = run_dir / name
-        if not (file.exists() or file.is_symlink()):
-            continue
+    file = paths.scenario(str(scenario)) if scenario is not None else \
+        service.carried_scenario(bag)
+    if file is None:
+        raise scenario_mod.ScenarioError("", service.no_scenario(bag, "scenario=NAME|FILE"))
+    try:
+        with plugins_only():
+            sc = scenario_mod.load(file)
+    except (scenario_mod.ScenarioError, RecursionError) as exc:
+        raise scenario_mod.ScenarioError(str(file), str(exc) or "nested too deeply") from None
+    summary = None
+    if (run_dir / service.SUMMARY_FILE).exists() or (run_dir / service.SUMMARY_FILE).is_symlink():
         try:
-            if name == "scenario.yaml":
-                with plugins_only():
-                    sc = scenario_mod.load(file)
-            else:
-                summary = json.loads(scenario_mod.read_text(file))
+            summary = json.loads(scenario_mod.read_text(run_dir / service.SUMMARY_FILE))
         except (scenario_mod.ScenarioError, ValueError, RecursionError) as exc:
-            raise scenario_mod.ScenarioError(name, str(exc) or "nested too deeply") from None
+            raise scenario_mod.ScenarioError("summary.json", str(exc) or "nested too deeply") \
+                from None
     if summary is not None and not isinstance(summary, dict):
         raise scenario_mod.ScenarioError("summary.json", "expected a JSON object")
     summary = summary or {}

@@ -34,6 +34,9 @@ MAX_VARIANTS = 1000  # grid points of one sweep
 MAX_POINTS = 100_000  # points of one sweep (grid points × samples)
 SCHEDULER_ENV = "DRIVE_ROS_SCHEDULER"  # the cluster of sweep and report (default: local)
 MAX_WAIT = 1000  # publishers/subscribers to wait for
+SCENARIO_HELP = ("the scenario of the recorded run: a file, or a name in config/scenarios (as "
+                 "run takes it); default: the one the bag carries, its run directory's "
+                 "scenario.yaml, else the bag directory's")
 
 
 def _fail(msg: str, code: int = EXIT_BAD_INPUT):
@@ -142,10 +145,11 @@ def _address(text: str) -> str:
     return text.strip()
 
 
-def _directory(text: str) -> str:
-    """An argparse type: an existing directory (a bag)."""
-    if not os.path.isdir(text):
-        raise argparse.ArgumentTypeError(f"not a directory: {scenario_mod.quote(text)}")
+def _bag(text: str) -> str:
+    """An argparse type: a bag, an existing directory or one ``.mcap`` file (read alone)."""
+    if not (os.path.isdir(text) or text.endswith(".mcap") and os.path.isfile(text)):
+        raise argparse.ArgumentTypeError(f"not a directory nor a .mcap file: "
+                                         f"{scenario_mod.quote(text)}")
     return text
 
 
@@ -258,7 +262,7 @@ def cmd_run(a) -> int:
     except scenario_mod.ScenarioError as exc:
         _scenario_fail(path, exc)
     if a.references_from:
-        from drive_ros.service import references_from
+        from drive_ros.launcher import references_from
         try:
             sc = references_from(sc, a.references_from)
         except ValueError as exc:
@@ -427,6 +431,23 @@ def _text(value) -> str:
         scenario_mod.quote(text)
 
 
+def _carried(bag: Path) -> dict:
+    """``info``'s scenario: the file the bag carries, its name and seed, read as regress and
+    plot read it (bounded, nothing imported), or why there is none (``error``)."""
+    from drive_ros.core.control.contract import plugins_only
+    from drive_ros.service import carried_scenario, no_scenario
+
+    file = carried_scenario(bag)
+    if file is None:
+        return {"file": None, "error": no_scenario(bag)}
+    try:
+        with plugins_only():
+            sc = scenario_mod.load(file)
+    except (scenario_mod.ScenarioError, RecursionError) as exc:
+        return {"file": str(file), "error": str(exc) or "nested too deeply"}
+    return {"file": str(file), "name": sc.name, "seed": sc.seed}
+
+
 def _info_table(info: dict) -> str:
     """``drive-ros info``: the bag's state, time span and topics (durations in s, rates in Hz),
     then its problems."""
@@ -445,7 +466,13 @@ def _info_table(info: dict) -> str:
     lines += [f"messages   {info['message_count']}",
               f"start      {info['start_ns'] / 1e9:.6f} s",
               f"end        {info['end_ns'] / 1e9:.6f} s",
-              f"duration   {info['duration_ns'] / 1e9:.6f} s", ""]
+              f"duration   {info['duration_ns'] / 1e9:.6f} s"]
+    sc = info["scenario"]
+    error = sc.get("error", "")
+    lines += [f"scenario   {_text(sc['name'])} (seed {sc['seed']}), {_text(sc['file'])}"
+              if "name" in sc else f"scenario   invalid: {_text(sc['file'])}: "
+              f"{error if error.isprintable() else _text(error)}" if sc["file"] else
+              "scenario   none carried (regress and plot need --scenario NAME|FILE)", ""]
     rows = [(_text(t), _text(v["type"]), str(v["message_count"]),
              "-" if info["rates_hz"][t] is None else f"{info['rates_hz'][t]:.6g}")
             for t, v in info["topics"].items()]
@@ -469,6 +496,7 @@ def cmd_info(a) -> int:
         info = BagReader(a.bag).check()
     except BagError as exc:
         _fail(str(exc))
+    info["scenario"] = _carried(Path(a.bag))
     print(json.dumps(info, indent=2) if a.json else _info_table(info))
     if info["problems"]:
         _fail(f"bag {_text(a.bag)} is damaged: {len(info['problems'])} problem(s)")
@@ -481,6 +509,7 @@ def cmd_plot(a) -> int:
     """PNG of a bag; the scenario and the overrides come from its run directory."""
     from drive_ros.api import load_bag
     from drive_ros.bag.reader import BagError
+    from drive_ros.service import carried_scenario, no_scenario
 
     window = a.window
     if window not in (None, "step"):
@@ -493,10 +522,12 @@ def cmd_plot(a) -> int:
     path = Path(a.bag)
     bag = path / "bag" if (path / "bag").is_dir() else path
     _bag_or_fail(bag)
+    if a.scenario is None and carried_scenario(bag) is None:
+        _fail(f"plot: {no_scenario(bag)}")
     try:
-        res = load_bag(path)
+        res = load_bag(path, a.scenario)
     except scenario_mod.ScenarioError as exc:
-        _fail(f"{_text(bag.parent)}: {exc}")
+        _fail(str(exc))
     except BagError as exc:
         _fail(str(exc))
     out = res.plot(Path(a.out), window=window, title=a.title)
@@ -509,6 +540,7 @@ def cmd_recover(a) -> int:
     or damaged one; the bag itself is not touched."""
     from drive_ros.bag.reader import BagError
     from drive_ros.bag.recover import recover
+    from drive_ros.service import SCENARIO_FILE, carried_scenario
 
     bag = Path(a.bag).resolve()
     out = Path(a.out) if a.out else bag.with_name(bag.name + "_recovered")
@@ -518,6 +550,12 @@ def cmd_recover(a) -> int:
         report = recover(a.bag, out)
     except BagError as exc:
         _fail(str(exc))
+    carried = carried_scenario(Path(a.bag))  # the copy carries the bag's scenario too
+    if carried is not None:
+        try:
+            (out / SCENARIO_FILE).write_text(scenario_mod.read_text(carried))
+        except (scenario_mod.ScenarioError, OSError) as exc:
+            print(f"drive-ros: warning: {_text(carried)} not copied: {exc}", file=sys.stderr)
     for kind in ("problems", "left_out"):
         for text in report[kind]:
             print(f"drive-ros: {'damage' if kind == 'problems' else 'left out'}: "
@@ -721,11 +759,13 @@ def cmd_regress(a) -> int:
     from drive_ros.bag.reader import BagError
     from drive_ros.core.control.contract import plugins_only
     from drive_ros.regress import regress
-    from drive_ros.service import SCENARIO_FILE, run_files
+    from drive_ros.service import carried_scenario, no_scenario
 
     bag = Path(a.bag)
-    beside = run_files(bag) / SCENARIO_FILE
-    path = paths.scenario(a.scenario) if a.scenario else beside
+    carried = carried_scenario(bag)
+    if not (a.scenario or carried):
+        _fail(f"regress: {no_scenario(bag)}")
+    path = paths.scenario(a.scenario) if a.scenario else carried
     given = [f"controller.custom.class={json.dumps(a.controller)}"] if a.controller else []
     with plugins_only(*([a.controller] if a.controller else [])):
         try:
@@ -733,9 +773,9 @@ def cmd_regress(a) -> int:
         except scenario_mod.ScenarioError as exc:
             _scenario_fail(path, exc)
         recorded = None
-        if a.scenario and (beside.exists() or beside.is_symlink()):
+        if a.scenario and carried:
             try:
-                recorded = scenario_mod.load(beside)
+                recorded = scenario_mod.load(carried)
             except scenario_mod.ScenarioError:
                 pass  # then only the bag's own facts are checked
         kind = sc.controller.type
@@ -865,7 +905,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--real-time-factor", type=float, default=0.0, metavar="R",
                    help="simulated time advances at most R times wall time (1: real time); "
                         "default 0: as fast as possible")
-    r.add_argument("--references-from", type=_directory, metavar="BAG",
+    r.add_argument("--references-from", type=_bag, metavar="BAG",
                    help="the torque_ref (speed control: speed_ref) messages recorded in BAG "
                         "as the scenario's reference profile, at the periods they were applied")
     r.add_argument("--until-stopped", action="store_true",
@@ -884,12 +924,13 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(func=cmd_run)
     i = sub.add_parser("info", help="check a bag: its state (complete, incomplete, damaged: "
                                     "where), topics, counts, rates and duration")
-    i.add_argument("bag", type=_directory)
+    i.add_argument("bag", type=_bag)
     i.add_argument("--json", action="store_true", help="print JSON instead of the table")
     i.set_defaults(func=cmd_info)
     p = sub.add_parser("plot", help="plot a bag to PNG")
-    p.add_argument("bag", type=_directory)
+    p.add_argument("bag", type=_bag)
     p.add_argument("--out", required=True, type=_file_out)
+    p.add_argument("--scenario", help=SCENARIO_HELP)
     p.add_argument("--title", help="replaces the title (default: scenario and what was changed)")
     p.add_argument("--window", metavar="T0,T1",
                    help="zoom to t0..t1 (s), or 'step': around the reference step")
@@ -939,7 +980,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="output directory for fig6_1.png, fig6_2.png, fig6_3.png, efficiency.json")
     e.set_defaults(func=cmd_efficiency)
     pl = sub.add_parser("play", help="republish a bag, like ros2 bag play")
-    pl.add_argument("bag", type=_directory)
+    pl.add_argument("bag", type=_bag)
     pl.add_argument("--rate", type=_number(float, 0.0), default=1.0,
                     help="pace vs wall time; 0 = max speed")
     pl.add_argument("--topics", nargs="+", type=_topic, help="only these topics")
@@ -963,15 +1004,13 @@ def build_parser() -> argparse.ArgumentParser:
     rc = sub.add_parser("recover", help="write a complete bag (footer, summary, "
                                         "metadata.yaml) from what can be read of an "
                                         "unfinished or damaged one")
-    rc.add_argument("bag", type=_directory)
+    rc.add_argument("bag", type=_bag)
     rc.add_argument("--out", type=_dir_out, help="new bag directory (default BAG_recovered)")
     rc.set_defaults(func=cmd_recover)
     g2 = sub.add_parser("regress", help="replay a bag's measurements into a controller, open "
                                          "loop, and compare its commands with the recorded ones")
-    g2.add_argument("bag", type=_directory)
-    g2.add_argument("--scenario", help="scenario file, or a name in config/scenarios (as run "
-                                       "takes it); default: scenario.yaml in the bag directory "
-                                       "(ros2 launch), else beside it")
+    g2.add_argument("bag", type=_bag)
+    g2.add_argument("--scenario", help=SCENARIO_HELP)
     g2.add_argument("--set", action="append", metavar="KEY=VALUE", type=_assignment,
                     help="change the controller, e.g. controller.scale.L_q=1.1")
     g2.add_argument("--controller", metavar="FILE.py:Class", type=_plugin,

@@ -33,8 +33,11 @@ from pathlib import Path
 
 from drive_ros.core.model import Scenario
 from drive_ros import paths
+from drive_ros.bag.reader import BagReader
 from drive_ros.bag.recording import open_recording
 from drive_ros.core.bench import controller_params, period_ns, voltage_limit
+from drive_ros.core import scenario as scenario_mod
+from drive_ros.core.references import with_references
 from drive_ros.core.scenario import quote
 from drive_ros.core.stepper import run as run_stepper
 from drive_ros.core.summary import STREAM_FILE, StreamSummary
@@ -53,6 +56,31 @@ STOP_REPEAT = 3.0  # s after the launcher's own SIGTERM before the second one (s
 # set for a node process: the pid of the process it must not outlive (its parent)
 PARENT_ENV = "DRIVE_ROS_PARENT_PID"
 EXIT_GRACE = 5.0  # s after the run ended (bag closed) before a node still alive is killed
+SCENARIO_FILE = "scenario.yaml"  # the validated scenario, in the run and in the bag directory
+
+
+def write_scenario(directory: Path, sc: Scenario) -> Path:
+    """``directory/scenario.yaml``: the validated scenario, every default filled in (the one
+    writer of the run directory's and of the bag directory's copy)."""
+    path = Path(directory) / SCENARIO_FILE
+    path.write_text(scenario_mod.dump(sc))
+    return path
+
+
+def references_from(sc: Scenario, bag_dir) -> Scenario:
+    """``sc`` with the external references recorded in ``bag_dir`` (``torque_ref``, or
+    ``speed_ref`` in speed control) as its profile (:func:`references.with_references`).
+    ValueError (``BagError``) naming the bag if it has none or cannot be read."""
+    topic = "speed_ref" if sc.speed_control.enabled else "torque_ref"
+    with BagReader(bag_dir) as bag:
+        sig = bag.signals(topic).get(topic)
+    if sig is None:
+        raise ValueError(f"bag {bag_dir} has no {topic} (the references a run received from "
+                         f"outside): nothing to take references from")
+    try:
+        return with_references(sc, zip(sig["t"].tolist(), sig["data"].tolist()))
+    except ValueError as exc:
+        raise ValueError(f"references from {bag_dir}: {exc}") from None
 
 
 class LeaseError(RuntimeError):
@@ -448,6 +476,7 @@ def run_in_process(sc: Scenario, bag_dir: Path, progress=None, sink=None,
     collector = StreamSummary(sc)
     recording = open_recording(bag_dir, topics, 0, period_ns(sc), collector=collector)
     try:
+        write_scenario(bag_dir, sc)  # the bag carries its scenario, as the recorder's does
         def both(recs):
             recording.add_records(recs)
             sink(recs)

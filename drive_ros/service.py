@@ -4,8 +4,11 @@
 the in-process stepper (with a bag, or without one: then only the signals are collected) or
 the ROS 2 graph in one or several processes (also with a controller node of the user's own).
 The run directory it writes (``scenario.yaml``, ``bag/``, ``summary.json``) is the one
-``ros2 launch`` writes too (:func:`write_scenario`, :func:`conclude`), and summary.json is
-assembled here only (:func:`build_summary`, :func:`make_summary`).
+``ros2 launch`` writes too (:func:`conclude`), and summary.json is assembled here only
+(:func:`build_summary`, :func:`make_summary`). The bag directory carries the same
+``scenario.yaml`` (``drive_ros.launcher.write_scenario``, called by the in-process run and by
+the recorder node), so a bag out of its run directory still has its scenario
+(:func:`carried_scenario`).
 
 The scenario is read here only for the run's time base and its name (``T_s``,
 ``sensor.conversion_time``, ``protection.safe_state``, ``name``, ``reproduces``,
@@ -20,13 +23,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from drive_ros import launcher
-from drive_ros.bag.reader import BagReader, read_signals
+from drive_ros.launcher import SCENARIO_FILE, write_scenario
+from drive_ros.bag.reader import read_signals
 from drive_ros.core import scenario as scenario_mod
 from drive_ros.core.model import Scenario
 from drive_ros.core.bench import compute_time_stats
 from drive_ros.core.control.contract import ControllerError
 from drive_ros.core.pacing import Pacer
-from drive_ros.core.references import with_references
 from drive_ros.core.stepper import SignalCollector
 from drive_ros.core.stepper import run as run_stepper
 from drive_ros.core.summary import (STREAM_FILE, figure_summaries, load_stream_summary,
@@ -36,7 +39,6 @@ from drive_ros.core.topics import FAULT_CODES
 MODES = ("in-process", "single-process", "multi-process")
 NODES_FILE = "nodes.json"  # the end markers of every role, written by the recorder
 SUMMARY_FILE = "summary.json"
-SCENARIO_FILE = "scenario.yaml"
 
 
 @dataclass
@@ -71,29 +73,6 @@ class RunResult:
     error: str | None = None
     faults: list[str] = field(default_factory=list)  # process-level faults (the launcher's)
     summary_error: OSError | None = None
-
-
-def references_from(sc: Scenario, bag_dir) -> Scenario:
-    """``sc`` with the external references recorded in ``bag_dir`` (``torque_ref``, or
-    ``speed_ref`` in speed control) as its profile (:func:`references.with_references`).
-    ValueError (``BagError``) naming the bag if it has none or cannot be read."""
-    topic = "speed_ref" if sc.speed_control.enabled else "torque_ref"
-    with BagReader(bag_dir) as bag:
-        sig = bag.signals(topic).get(topic)
-    if sig is None:
-        raise ValueError(f"bag {bag_dir} has no {topic} (the references a run received from "
-                         f"outside): nothing to take references from")
-    try:
-        return with_references(sc, zip(sig["t"].tolist(), sig["data"].tolist()))
-    except ValueError as exc:
-        raise ValueError(f"references from {bag_dir}: {exc}") from None
-
-
-def write_scenario(out: Path, sc: Scenario) -> Path:
-    """``out/scenario.yaml``: the validated scenario, every default filled in."""
-    path = Path(out) / SCENARIO_FILE
-    path.write_text(scenario_mod.dump(sc))
-    return path
 
 
 def run(sc: Scenario, mode: str = "in-process", out: Path | None = None, overrides=(),
@@ -391,33 +370,58 @@ def launch_bag_dir(bag_dir: str, namespace: str = "") -> Path:
 
 def conclude_launch(sc: Scenario, bag: Path, codes: list[int], wall: float, overrides=(),
                     stopped=()) -> str:
-    """What ``ros2 launch`` writes when its nodes have exited: ``scenario.yaml`` and
-    ``summary.json`` (mode ``launch``) into the bag directory, beside the recorder's
-    ``nodes.json`` and ``summary_signals.npz``, by the code of ``drive-ros run``. ``codes``: the
+    """What ``ros2 launch`` writes when its nodes have exited: ``summary.json`` (mode
+    ``launch``) into the bag directory, beside the recorder's ``scenario.yaml``, ``nodes.json``
+    and ``summary_signals.npz``, by the code of ``drive-ros run``. ``codes``: the
     nodes' exit codes (those in ``stopped``, a clean stop, count as 0). Returns the line to log."""
     code = max((0 if c in stopped else 1 if c < 0 or c >= 128 else c) for c in codes)
     if not (bag / "metadata.yaml").exists():
-        return f"bag {bag} was not closed: no scenario.yaml, no summary.json written"
-    try:
-        write_scenario(bag, sc)
-    except OSError as exc:
-        return f"cannot write {bag / SCENARIO_FILE}: {exc.strerror}"
+        return f"bag {bag} was not closed: no summary.json written"
     nodes = read_nodes(bag)
     _, unwritten = conclude(sc, bag, bag, "launch", wall, *graph_outcome(nodes), nodes, code,
                             overrides=overrides)
     if unwritten is not None:
         return f"summary.json not written: {unwritten.strerror}"
-    return f"wrote {bag / SCENARIO_FILE} and {bag / SUMMARY_FILE} (exit code {code})"
+    return f"wrote {bag / SUMMARY_FILE} beside {bag / SCENARIO_FILE} (exit code {code})"
+
+
+def _present(path: Path) -> bool:
+    return path.exists() or path.is_symlink()
 
 
 def run_files(bag: Path) -> Path:
-    """The directory of a bag's ``scenario.yaml`` and ``summary.json``: the bag directory
-    itself if they are in it (``ros2 launch``), else the run directory that holds the bag
-    (``drive-ros run``)."""
+    """The run directory of a bag (its ``summary.json``, ``scenario.yaml``): the bag directory
+    itself when the run's files are in it (``ros2 launch``: ``summary.json``, ``nodes.json``),
+    the directory around it when it is the ``bag/`` of a ``drive-ros run`` (``scenario.yaml``
+    or ``summary.json`` beside it), else the bag directory (a bag out of its run directory)."""
     bag = Path(bag)
-    inside = any((bag / name).exists() or (bag / name).is_symlink()
-                 for name in (SCENARIO_FILE, SUMMARY_FILE))
-    return bag if inside else bag.parent
+    if any(_present(bag / name) for name in (SUMMARY_FILE, NODES_FILE)):
+        return bag
+    if bag.name == "bag" and any(_present(bag.parent / name)
+                                 for name in (SCENARIO_FILE, SUMMARY_FILE)):
+        return bag.parent
+    return bag
+
+
+def carried_scenario(bag: Path) -> Path | None:
+    """The ``scenario.yaml`` a bag carries: its run directory's (:func:`run_files`), else the
+    bag directory's; None if there is neither (or ``bag`` is one ``.mcap`` file)."""
+    bag = Path(bag)
+    for directory in dict.fromkeys((run_files(bag), bag)):
+        if directory.is_dir() and _present(directory / SCENARIO_FILE):
+            return directory / SCENARIO_FILE
+    return None
+
+
+def no_scenario(bag: Path, option: str = "--scenario NAME|FILE") -> str:
+    """The one line for a bag that carries no scenario: what is missing, how to give it."""
+    shown = scenario_mod.quote(str(bag))[1:-1]
+    if Path(bag).is_file():
+        return (f"{shown} is a .mcap file alone: it does not carry its scenario (its bag "
+                f"directory does: metadata.yaml, the .mcap, scenario.yaml); give the bag "
+                f"directory, or the scenario of its run with {option}")
+    return (f"bag {shown} carries no scenario.yaml (neither in the bag directory nor in its "
+            f"run directory): give the scenario of its run with {option}")
 
 
 _WRITERS = (str(Path(__file__).parent / "bag"), str(Path(__file__).parent / "core" / "summary"))

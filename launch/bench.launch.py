@@ -7,10 +7,10 @@ launch starts the reference_generator instead and logs what to start (README, "A
 of your own"). ``ros2 launch drive_ros
 bench.launch.py --show-args`` lists the arguments. The bag directory is a new
 ``drive_ros_bag_<local time>`` unless ``bag_dir`` names one (which must not exist, or be empty:
-checked before any node starts). The launch ends when the run ends and then writes
-``scenario.yaml`` and ``summary.json`` into the bag directory (``drive_ros.service``); it exits
-non-zero when a node failed (a fault, a bad parameter, a failed handshake). The nodes end when
-this launch process dies, even by SIGKILL (``drive_ros.nodes.base.end_with_parent``).
+checked before any node starts), where the recorder writes the validated ``scenario.yaml``. The
+launch ends when the run ends and then writes ``summary.json`` beside it (``drive_ros.service``);
+it exits non-zero when a node failed (a fault, a bad parameter, a failed handshake). The nodes end
+when this launch process dies, even by SIGKILL (``drive_ros.nodes.base.end_with_parent``).
 """
 import os
 import signal
@@ -114,8 +114,8 @@ def _nodes(context):
     codes: dict = {}
 
     def on_exit(event, context):
-        """Record the node's exit; after the last one, write scenario.yaml and summary.json
-        into the bag directory (drive_ros.service.conclude_launch); a failed node fails the
+        """Record the node's exit; after the last one, write summary.json into the bag
+        directory (drive_ros.service.conclude_launch); a failed node fails the
         launch."""
         codes[event.action.node_name] = event.returncode
         actions = []

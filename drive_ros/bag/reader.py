@@ -176,6 +176,10 @@ class _Bag:
         self.scans: list[McapScan] = []
         self.meta = None
         self._topics = None
+        self.lone = self.dir.suffix == ".mcap" and self.dir.is_file()  # one file, as ros2 bag
+        if self.lone:  # info takes it: no metadata.yaml, nothing beside it
+            self.files = [self.dir]
+            return
         if not self.dir.is_dir():
             raise BagError(f"bag {_shown(self.dir)} does not exist (not a directory)")
         path = self.dir / "metadata.yaml"
@@ -261,7 +265,8 @@ class _Bag:
         out = [f"{scan.path.name} has no footer (its writer did not finish it): it ends "
                f"{scan.cut}, readable up to byte {scan.cut_at}"
                for scan in self.scans if not scan.finished and scan.cut_at is not None]
-        if self.meta is None and not any(p.startswith("metadata.yaml") for p in self.problems):
+        if self.meta is None and not self.lone and \
+                not any(p.startswith("metadata.yaml") for p in self.problems):
             out.append("no metadata.yaml (ros2 bag needs it)")
         return out
 
@@ -351,7 +356,7 @@ class BagReader:
     ----------
     bag_dir : str or Path
         rosbag2 directory; ``metadata.yaml`` may be missing and a ``.mcap`` file unfinished
-        (read up to its last complete record).
+        (read up to its last complete record). Or one ``.mcap`` file, read alone.
 
     Raises
     ------

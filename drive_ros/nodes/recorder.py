@@ -17,7 +17,8 @@ a node of the user's own (``controller.external``) sends no end marker: its topi
 when they have arrived up to the stamp of the last command the plant applied (``t_command_ns``),
 and its messages are brought into canonical CDR before they are written. Parameter
 ``bag_dir`` (string): output directory (must not exist or be empty); a relative one lies below
-the node's namespace (``drive0/<bag_dir>`` for ``/drive0``).
+the node's namespace (``drive0/<bag_dir>`` for ``/drive0``); the bag directory gets the run's
+validated scenario as ``scenario.yaml`` when it is made.
 """
 from __future__ import annotations
 
@@ -35,7 +36,7 @@ from drive_ros.bag.recording import open_recording, recording_bounds
 from drive_ros.bag.schemas import canonical_cdr
 from drive_ros.core.summary import STREAM_FILE, StreamSummary
 
-from drive_ros.launcher import PROTECTION_RANGE
+from drive_ros.launcher import PROTECTION_RANGE, write_scenario
 
 from .base import (PROGRESS_QOS, PROGRESS_TOPIC, BenchNode, ConfigError, Param, node_main,
                    subscribe_with_sender)
@@ -71,7 +72,8 @@ class RecorderNode(BenchNode):
             self.summary = StreamSummary(self.sc)  # summary.json's columns, as written
             self.recording = open_recording(self.bag_dir, topics, self.bounds.hold * self.T_s_ns,
                                             self.T_s_ns, names=self.fq, collector=self.summary)
-        except FileExistsError as exc:
+            write_scenario(self.bag_dir, self.sc)  # the bag carries its validated scenario
+        except OSError as exc:  # the bag directory exists, or cannot be written
             self._tell_config_error(str(exc))
             raise ConfigError(str(exc)) from None
         self.received = Counter()
