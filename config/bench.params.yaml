@@ -7,6 +7,7 @@
     use_sim_time: true
     scenario_file: ""        # a file or a scenario name (e.g. speed_step_pi); empty: demo
     seed: -1                 # -1: the scenario's seed
+    references_from: ""      # a bag: its torque_ref/speed_ref become the reference profile
     ready_timeout: 60.0      # s (wall clock) to wait for the graph to connect
     command_timeout: 10.0    # s (wall clock) the plant waits for a period's command (watchdog)
 /**/recorder:

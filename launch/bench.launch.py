@@ -45,6 +45,9 @@ ARGUMENTS = {
                      "controller.external=true); empty: the scenario says"),
     "real_time_factor": ("0", "simulated time advances at most this many times wall time "
                               "(1: real time); 0: as fast as possible"),
+    "references_from": ("", "a bag: the external references it recorded (torque_ref, or "
+                            "speed_ref) become the reference profile at their recorded periods, "
+                            "as drive-ros run --references-from; empty: none"),
 }
 EXTERNAL = ("", "controller")
 
@@ -66,7 +69,7 @@ def _nodes(context):
     from drive_ros import service
     from drive_ros.core import scenario as scenario_mod
     from drive_ros.core.topics import bench_roles
-    from drive_ros.launcher import HOST_PROFILE, PARENT_ENV, external_hint
+    from drive_ros.launcher import HOST_PROFILE, PARENT_ENV, external_hint, references_from
     from drive_ros.paths import scenario as scenario_path
 
     t0 = time.monotonic()
@@ -82,6 +85,12 @@ def _nodes(context):
     seed = int(arg["seed"])
     # a bad scenario fails here, naming the field
     sc = scenario_mod.load(path, overrides, seed if seed >= 0 else None)
+    refs = os.path.abspath(arg["references_from"]) if arg["references_from"] else ""
+    if refs:  # a bag without references fails here, before any node starts; each node
+        try:  # makes the same profile from it (parameter references_from)
+            sc = references_from(sc, refs)
+        except ValueError as exc:
+            raise RunFailed(f"references_from: {exc}") from None
     share = get_package_share_directory("drive_ros")
     try:  # an existing bag directory fails here, before any node starts
         bag = service.launch_bag_dir(arg["bag_dir"], arg["namespace"])
@@ -89,7 +98,7 @@ def _nodes(context):
         raise RunFailed(str(exc)) from None
     ns = arg["namespace"].strip("/")
     params = [os.path.join(share, "config", "bench.params.yaml"),
-              {"scenario_file": path, "seed": seed,
+              {"scenario_file": path, "seed": seed, "references_from": refs,
                "wait_for_publishers": int(arg["wait_for_publishers"]),
                # the recorder puts a relative bag_dir below the namespace itself
                "bag_dir": str(bag.relative_to(ns) if ns and not bag.is_absolute() else bag),

@@ -81,7 +81,7 @@ from drive_ros import paths
 from drive_ros.core import scenario as scenario_mod
 from drive_ros.core.bench import period_ns
 from drive_ros.core.topics import external_roles, graph_roles, topic_table
-from drive_ros.launcher import PARENT_ENV, PROTECTION_RANGE
+from drive_ros.launcher import PARENT_ENV, PROTECTION_RANGE, references_from
 
 from drive_ros.bag.cdr import decode, encode
 
@@ -149,6 +149,8 @@ PARAMS = (
           "config/scenarios (e.g. speed_step_pi); empty: demo"),
     Param("overrides", STRING_ARRAY, "scenario overrides key.path=value, as drive-ros run --set"),
     Param("seed", -1, "random seed; -1 keeps the scenario's", range=(-1, 2**31 - 1)),
+    Param("references_from", "", "a bag whose recorded external references (torque_ref, or "
+          "speed_ref) become the reference profile, as drive-ros run --references-from"),
     Param("ready_timeout", 60.0, "wall-clock time to wait for the graph to connect", "s",
           (0.1, 3600.0)),
     Param("command_timeout", 10.0, "watchdog: wall-clock time the plant waits for a period's "
@@ -287,6 +289,11 @@ class BenchNode(Node):
             self.sc = scenario_mod.load(path, p["overrides"], None if p["seed"] < 0 else p["seed"])
         except scenario_mod.ScenarioError as exc:
             raise ConfigError(f"scenario {path}: {exc}") from None
+        if p["references_from"]:
+            try:
+                self.sc = references_from(self.sc, p["references_from"])
+            except ValueError as exc:  # BagError too
+                raise ConfigError(f"references_from: {exc}") from None
         self.roles = graph_roles(self.sc)
         if self.role not in self.roles:
             raise ConfigError(
