@@ -36,20 +36,25 @@ def recorded(tmp_path_factory):
     return rec
 
 
-def _crafted(recorded: Path, tmp_path: Path, spec_of) -> tuple[Path, Path]:
+def _crafted(recorded: Path, tmp_path: Path, spec_of, where: str = "run directory"
+             ) -> tuple[Path, Path]:
     """A copy of the run directory whose scenario.yaml names a plug-in that, if imported,
-    writes a marker file and raises; returns (run directory, marker)."""
+    writes a marker file and raises; returns (run directory, marker). ``where``: the run
+    directory's scenario.yaml, or the bag directory's of a bag copied out of its run
+    directory (the bag alone in ``work/bag``)."""
     import shutil
 
     work, marker = tmp_path / "crafted", tmp_path / "IMPORTED"
-    shutil.copytree(recorded, work)
+    shutil.copytree(recorded if where == "run directory" else recorded / "bag",
+                    work if where == "run directory" else work / "bag")
     evil = tmp_path / "evil.py"
     evil.write_text(f"import pathlib\npathlib.Path({str(marker)!r}).write_text('imported')\n"
                     f"raise RuntimeError('the crafted plug-in ran')\n")
-    sc = yaml.safe_load((work / "scenario.yaml").read_text())
+    file = work / "scenario.yaml" if where == "run directory" else work / "bag" / "scenario.yaml"
+    sc = yaml.safe_load(file.read_text())
     sc["controller"]["type"] = "custom"
     sc["controller"]["custom"]["class"] = spec_of(evil)
-    (work / "scenario.yaml").write_text(yaml.safe_dump(sc))
+    file.write_text(yaml.safe_dump(sc))
     return work, marker
 
 
@@ -57,11 +62,12 @@ SPECS = {"absolute path": lambda f: f"{f}:Evil",
          "relative path": lambda f: f"{os.path.relpath(f, REPO)}:Evil"}  # the CLI runs in REPO
 
 
+@pytest.mark.parametrize("where", ["run directory", "bag directory"])
 @pytest.mark.parametrize("spec", sorted(SPECS))
 @pytest.mark.parametrize("verb", ["info", "plot", "play", "recover", "regress", "load_bag"])
 def test_reading_a_crafted_run_directory_never_imports_its_plug_in(recorded, tmp_path, verb,
-                                                                   spec):
-    work, marker = _crafted(recorded, tmp_path, SPECS[spec])
+                                                                   spec, where):
+    work, marker = _crafted(recorded, tmp_path, SPECS[spec], where)
     args = {"info": ["info", work / "bag"], "plot": ["plot", work, "--out", tmp_path / "p.png"],
             "play": ["play", work / "bag", "--rate", "0"],
             "recover": ["recover", work / "bag", "--out", tmp_path / "copy"],
@@ -78,7 +84,9 @@ def test_reading_a_crafted_run_directory_never_imports_its_plug_in(recorded, tmp
             proc = run_cli(*args, env=env, check=False, timeout=180)
     finally:
         lease.release()
-    assert not marker.exists(), f"{verb} imported the plug-in the run directory names"
+    assert not marker.exists(), f"{verb} imported the plug-in the {where} names"
+    if args is None:  # it is the crafted scenario that was read
+        assert "type='custom'" in proc.stdout, proc.stdout[-2000:] + proc.stderr[-2000:]
     if verb == "regress":  # the class must be named by the user
         assert proc.returncode == 2
         line = _one_line(proc)
