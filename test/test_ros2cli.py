@@ -170,7 +170,7 @@ def test_launch_resolves_a_scenario_name_and_starts_speed_pi_when_it_has_speed_c
 def test_show_args_describes_every_argument(shell):
     out = shell.run(SHOW_ARGS).stdout
     for arg in ("scenario", "overrides", "seed", "until_stopped", "namespace", "bag_dir",
-                "wait_for_publishers", "network"):
+                "wait_for_publishers", "network", "references_from"):
         assert f"'{arg}':" in out, arg
     assert "no description given" not in out
 
@@ -234,6 +234,49 @@ def test_launch_twice_in_one_directory_writes_two_bags_with_the_run_files_of_dri
         regress = run_cli("regress", bag)
         assert json.loads(regress.stdout)["identical"] is True
     assert ref.returncode == 0
+
+
+def test_launch_with_references_from_a_bag_reproduces_the_recorded_run(shell, tmp_path):
+    """`ros2 launch ... references_from:=BAG`: the torque_ref messages another process
+    published into a graph run (one rejected, one clamped) become the launched run's profile.
+    Every topic of the launched bag equals the recorded one message for message (log time,
+    sequence, CDR bytes), and it has no torque_ref; its scenario.yaml is the one of `drive-ros
+    run --references-from`; its bag, moved out of its directory, regresses bit for bit. A bag
+    without torque_ref fails before any node starts: one line, exit 1."""
+    import json
+    import shutil
+
+    from test_faults import _fuzz_run
+    from test_references_from import TORQUE, _messages
+
+    values = [2.0, "nan", -1e308, 1.5, -0.5]
+    out, _, (floats, _) = _fuzz_run(tmp_path, "demo", "torque_ref", values, TORQUE)
+    assert min(floats["matched"]) == 1 and out == tmp_path / "fuzz"
+    sets = ";".join(TORQUE[1::2])
+    proc = shell.run(f"ros2 launch drive_ros bench.launch.py overrides:='{sets}' "
+                     f"references_from:=fuzz/bag", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stdout[-3000:]
+    bag = launched_bag(tmp_path)
+    recorded, replayed = _messages(out / "bag"), _messages(bag)
+    assert len(recorded["torque_ref"]) == len(values)
+    assert set(replayed) == set(recorded) - {"torque_ref"}
+    for name, messages in replayed.items():
+        assert messages == recorded[name], name
+    run_cli("run", "demo", "--in-process", "--out", tmp_path / "ip", *TORQUE,
+            "--references-from", out / "bag")
+    assert (bag / "scenario.yaml").read_bytes() == (tmp_path / "ip" / "scenario.yaml").read_bytes()
+    moved = tmp_path / "moved"
+    moved.mkdir()
+    for name in ("metadata.yaml", "bag_0.mcap", "scenario.yaml"):  # the rosbag2 unit alone
+        shutil.copy(bag / name, moved / name)
+    assert json.loads(run_cli("regress", moved).stdout)["identical"] is True
+    proc = shell.run("ros2 launch drive_ros bench.launch.py references_from:=ip/bag",
+                     cwd=tmp_path)
+    assert proc.returncode == 1, proc.stdout[-3000:]
+    errors = [line for line in proc.stdout.splitlines() if "ERROR" in line]
+    assert len(errors) == 1 and "references_from: bag " in errors[0] and \
+        "has no torque_ref" in errors[0], proc.stdout[-3000:]
+    assert "process started" not in proc.stdout and launched_bags(tmp_path) == [bag]
 
 
 def test_ros2_run_of_each_node_with_the_params_file(shell, tmp_path):
