@@ -288,6 +288,9 @@ def test_ros2_run_of_each_node_with_the_params_file(shell, tmp_path):
     ref = run_cli("run", "demo", "--in-process", "--out", tmp_path / "ip")
     assert ref.returncode == 0
     _assert_same_messages(tmp_path / "drive_ros_bag", tmp_path / "ip" / "bag")
+    # the recorder's bag carries the scenario, the text drive-ros run writes
+    assert (tmp_path / "drive_ros_bag" / "scenario.yaml").read_bytes() == \
+        (tmp_path / "ip" / "scenario.yaml").read_bytes()
 
 
 def test_ros2_run_of_a_role_the_scenario_lacks_exits_2_at_once(shell, tmp_path):
