@@ -267,8 +267,8 @@ def test_launch_with_references_from_a_bag_reproduces_the_recorded_run(shell, tm
     assert (bag / "scenario.yaml").read_bytes() == (tmp_path / "ip" / "scenario.yaml").read_bytes()
     moved = tmp_path / "moved"
     moved.mkdir()
-    for name in ("metadata.yaml", "bag_0.mcap", "scenario.yaml"):  # the rosbag2 unit alone
-        shutil.copy(bag / name, moved / name)
+    for file in (bag / "metadata.yaml", *bag.glob("*.mcap"), bag / "scenario.yaml"):
+        shutil.copy(file, moved / file.name)  # the rosbag2 unit and its scenario alone
     assert json.loads(run_cli("regress", moved).stdout)["identical"] is True
     proc = shell.run("ros2 launch drive_ros bench.launch.py references_from:=ip/bag",
                      cwd=tmp_path)

@@ -63,7 +63,7 @@ def test_points_are_the_in_process_runs_bag_for_bag(local, tmp_path):
         run_cli("run", "fig2_8a_pi_nominal", "--in-process", "--set", "duration=0.004", "--set",
                 "sensor.noise_std=0.02", *sets, "--seed", r["seed"], "--out", tmp_path / f"p{i}")
         point = out / "runs" / f"p{i:05d}"
-        for f in ("bag/metadata.yaml", "bag/bag_0.mcap", "scenario.yaml"):
+        for f in ("bag/metadata.yaml", "bag/bag_0.mcap", "bag/scenario.yaml", "scenario.yaml"):
             assert (point / f).read_bytes() == (tmp_path / f"p{i}" / f).read_bytes(), (i, f)
         summary = json.loads((tmp_path / f"p{i}" / "summary.json").read_text())
         for m in ("overshoot", "rise_time", "settling_time", "steady_state_error", "ripple_rms"):
