@@ -173,7 +173,8 @@ import numpy as np
 from scipy.linalg import expm
 
 from .integrate import rk4
-from .mechanics import finite_pair, held_voltage, initial_speed, plant_period_ns, rk4_substeps
+from .mechanics import (finite_pair, held_voltage, initial_speed, plant_period_ns, rk4_substeps,
+                        step_pieces)
 from .params import FluxHarmonic, _finite, _require
 
 HOLDS = ("ab", "dq")
@@ -1087,17 +1088,13 @@ class IMPlant:
         if (self._linear and not self._leak and not self._harm and not self._fe
                 and self.hold == "ab" and mech.speed_constant_on(t0, t1)):
             self._step_exact(u0, u1, mech.omega_at(t0))
+            self.t_ns = t1
         else:
-            edges = (t0, *mech.breakpoints(t0, t1), t1)
             acc = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
             segment = self._fe_segment if self._fe else self._rk4_segment
-            for ta, tb in zip(edges, edges[1:]):
-                segment(u0, u1, ta, tb, acc)
-            if mech.imposed:
-                self.omega_m = mech.omega_at(t1)
+            step_pieces(self, lambda ta, tb: segment(u0, u1, ta, tb, acc))
             self._last = ("done", tuple(acc))
             self.last_path = "exprb" if self._fe else "rk4"
-        self.t_ns = t1
 
     # --- exact path (linear, no harmonics, αβ hold, constant speed) ---------------------------
 

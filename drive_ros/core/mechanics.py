@@ -178,6 +178,20 @@ def finite_pair(x, field: str, unit: str = "") -> tuple[float, float]:
     return a, b
 
 
+def step_pieces(plant, segment) -> None:
+    """One period ``[t_k, t_k + T_s)`` of ``plant`` (its ``t_ns``, ``T_s_ns``, ``mechanics``):
+    ``segment(ta, tb)`` on each piece (ns) between the load's speed breakpoints, then the imposed
+    speed at ``t_k + T_s`` into ``plant.omega_m``, and ``plant.t_ns`` advanced."""
+    t0, t1 = plant.t_ns, plant.t_ns + plant.T_s_ns
+    mech = plant.mechanics
+    edges = (t0, *mech.breakpoints(t0, t1), t1)
+    for ta, tb in zip(edges, edges[1:]):
+        segment(ta, tb)
+    if mech.imposed:
+        plant.omega_m = mech.omega_at(t1)
+    plant.t_ns = t1
+
+
 def held_voltage(u, name: str = "u") -> tuple[float, float]:
     """A plant's held voltage as two finite floats (V); ValueError naming ``name``."""
     return finite_pair(u, name, "V")

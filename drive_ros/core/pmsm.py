@@ -38,16 +38,16 @@ import numpy as np
 from scipy.linalg import expm
 
 from .integrate import rk4
-from .mechanics import finite_pair, held_voltage, initial_speed, plant_period_ns, rk4_substeps
+from .mechanics import (finite_pair, held_voltage, initial_speed, plant_period_ns, rk4_substeps,
+                        step_pieces)
 from .params import PMSMParams
-from .transforms import ab_to_abc, dq_to_ab
+from .transforms import ab_to_abc, dq_to_ab, dq_to_abc
 
 HOLDS = ("ab", "dq")
 _RK4_H_FUND = 0.005  # max omega_el * h and R/L * h of an RK4 substep
 _RK4_H_HARM = 0.02  # max order * omega_el * h (harmonic back-EMF terms are small)
 _CACHE_SIZE = 256
 _RK4 = rk4(4, grouped=False)  # (i_d, i_q, theta_m, omega_m)
-_HALF_SQRT3 = 0.5 * math.sqrt(3.0)
 
 
 def period_substeps(params: PMSMParams, T_s: float, w_el: float) -> dict[str, float]:
@@ -160,13 +160,10 @@ class PMSMPlant:
         mech = self.mechanics
         if mech.speed_constant_on(t0, t1):
             self._step_exact(u, mech.omega_at(t0))
+            self.t_ns = t1
         else:
-            edges = (t0, *mech.breakpoints(t0, t1), t1)
-            for ta, tb in zip(edges, edges[1:]):
-                self._rk4_segment(((0.0, (tb - ta) * 1e-9, u),), ta, tb)
-            if mech.imposed:
-                self.omega_m = mech.omega_at(t1)
-        self.t_ns = t1
+            step_pieces(self, lambda ta, tb: self._rk4_segment(((0.0, (tb - ta) * 1e-9, u),),
+                                                               ta, tb))
 
     def step_switched(self, times, volts) -> tuple[float, float, float]:
         """Advance one period through the inverter's switching intervals (hold ``"ab"``).
@@ -196,17 +193,16 @@ class PMSMPlant:
         path = [(*self._current(), self._n_p * self.theta_m)]
         if mech.speed_constant_on(t0, t1):
             self._switched_exact(times, volts, mech.omega_at(t0), path)
+            self.t_ns = t1
         else:
             pieces = [(ta, tb, held_voltage(u)) for ta, tb, u in zip(times, times[1:], volts)]
-            edges = (t0, *mech.breakpoints(t0, t1), t1)
-            for ta, tb in zip(edges, edges[1:]):
+
+            def segment(ta: int, tb: int) -> None:  # the intervals within [ta, tb)
                 a, b = (ta - t0) * 1e-9, (tb - t0) * 1e-9
                 self._rk4_segment(tuple((max(pa, a) - a, min(pb, b) - a, u)
                                         for pa, pb, u in pieces if min(pb, b) > max(pa, a)),
                                   ta, tb, path)
-            if mech.imposed:
-                self.omega_m = mech.omega_at(t1)
-        self.t_ns = t1
+            step_pieces(self, segment)
         return _peak_to_peak(path)
 
     def analog(self) -> dict:
@@ -214,11 +210,8 @@ class PMSMPlant:
         ``omega_m`` rad/s, ``torque`` N·m (air-gap torque, (2.10) with harmonics)."""
         th = self._n_p * self.theta_m
         i_d, i_q = self._current()
-        c, s = math.cos(th), math.sin(th)
-        i_a, i_b = c * i_d - s * i_q, s * i_d + c * i_q  # dq_to_ab, then ab_to_abc
-        h_a, h_b = -0.5 * i_a, _HALF_SQRT3 * i_b
         return {
-            "i_abc": np.array([i_a, h_a + h_b, h_a - h_b]),
+            "i_abc": dq_to_abc(i_d, i_q, th),
             "i_dq": np.array([i_d, i_q]),
             "theta_m": self.theta_m,
             "omega_m": self.omega_m,

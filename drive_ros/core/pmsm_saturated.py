@@ -34,8 +34,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .integrate import rk4
-from .mechanics import finite_pair, held_voltage, initial_speed, plant_period_ns, rk4_substeps
+from .mechanics import (finite_pair, held_voltage, initial_speed, plant_period_ns, rk4_substeps,
+                        step_pieces)
 from .params import PMSMParams
+from .transforms import dq_to_abc
 
 RPM = 2.0 * math.pi / 60.0
 
@@ -44,7 +46,6 @@ MT4_0530 = PMSMParams(R_s=2.2, L_d=10e-3, L_q=14e-3, psi_pm=1.0 / 4.5, n_p=3, k_
 """Merkes MT4 0530 (seed Appendix E; ``psi_pm``, ``tau_rated``, ``u_rated``, ``k_fe`` chosen, see
 the module docstring)."""
 
-_HALF_SQRT3 = 0.5 * math.sqrt(3.0)
 
 
 @dataclass(frozen=True)
@@ -203,14 +204,7 @@ class SaturatedPMSMPlant:
     def step(self, u_ab) -> None:
         """Advance one period ``[t_k, t_k + T_s)`` with the αβ voltage ``u_ab`` (V) held."""
         u = held_voltage(u_ab, "u_ab")
-        t0, t1 = self.t_ns, self.t_ns + self.T_s_ns
-        mech = self.mechanics
-        edges = (t0, *mech.breakpoints(t0, t1), t1)
-        for ta, tb in zip(edges, edges[1:]):
-            self._rk4_segment(u, ta, tb)
-        if mech.imposed:
-            self.omega_m = mech.omega_at(t1)
-        self.t_ns = t1
+        step_pieces(self, lambda ta, tb: self._rk4_segment(u, ta, tb))
 
     def analog(self) -> dict:
         """Analog signals at ``t_ns``: ``i_abc`` (3,) A, ``i_dq`` (2,) A, ``theta_m`` rad,
@@ -219,11 +213,8 @@ class SaturatedPMSMPlant:
         th = n_p * self.theta_m
         p_d, p_q = self.psi_dq.tolist()
         i_d, i_q = self._current(p_d, p_q)
-        c, s = math.cos(th), math.sin(th)
-        i_a, i_b = c * i_d - s * i_q, s * i_d + c * i_q
-        h_a, h_b = -0.5 * i_a, _HALF_SQRT3 * i_b
         return {
-            "i_abc": np.array([i_a, h_a + h_b, h_a - h_b]),
+            "i_abc": dq_to_abc(i_d, i_q, th),
             "i_dq": np.array([i_d, i_q]),
             "theta_m": self.theta_m,
             "omega_m": self.omega_m,

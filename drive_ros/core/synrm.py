@@ -116,8 +116,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .integrate import rk4
-from .mechanics import finite_pair, held_voltage, initial_speed, plant_period_ns, rk4_substeps
+from .mechanics import (finite_pair, held_voltage, initial_speed, plant_period_ns, rk4_substeps,
+                        step_pieces)
 from .params import FluxHarmonic, PMSMParams, _finite, _require
+from .transforms import dq_to_abc
 
 SEED_LINEAR_L_D = 0.350  # H, the seed's controller model of the SynRM (section 4.2.2)
 SEED_LINEAR_L_Q = 0.280  # H
@@ -129,7 +131,6 @@ _RK4_H_HARM = 0.04  # max order * omega_el * h (harmonic terms are small)
 _RK4_DPSI = 4e-3  # max flux change (Vs) per substep: keeps the polynomial i(psi) resolved
 _MARGIN = 1.25  # on the start-of-segment bounds (the state moves during the segment)
 _RK4 = rk4(4, 4)  # (psi_d, psi_q, theta_m, omega_m) and the four energies of SynRMPlant.energy
-_HALF_SQRT3 = 0.5 * math.sqrt(3.0)
 
 
 @dataclass(frozen=True)
@@ -507,14 +508,7 @@ class SynRMPlant:
             Held voltage (V): αβ for ``hold="ab"``, dq for ``hold="dq"``.
         """
         u = held_voltage(u)
-        t0, t1 = self.t_ns, self.t_ns + self.T_s_ns
-        mech = self.mechanics
-        edges = (t0, *mech.breakpoints(t0, t1), t1)
-        for ta, tb in zip(edges, edges[1:]):
-            self._rk4_segment(u, ta, tb)
-        if mech.imposed:
-            self.omega_m = mech.omega_at(t1)
-        self.t_ns = t1
+        step_pieces(self, lambda ta, tb: self._rk4_segment(u, ta, tb))
 
     def analog(self) -> dict:
         """Analog signals at ``t_ns``: ``i_abc`` (3,) A, ``i_dq`` (2,) A, ``theta_m`` rad,
@@ -523,11 +517,8 @@ class SynRMPlant:
         th = self._n_p * self.theta_m
         p_d, p_q = self.psi_dq.tolist()
         i_d, i_q = self.params._current(*self._psi_i())
-        c, s = math.cos(th), math.sin(th)
-        i_a, i_b = c * i_d - s * i_q, s * i_d + c * i_q
-        h_a, h_b = -0.5 * i_a, _HALF_SQRT3 * i_b
         return {
-            "i_abc": np.array([i_a, h_a + h_b, h_a - h_b]),
+            "i_abc": dq_to_abc(i_d, i_q, th),
             "i_dq": np.array([i_d, i_q]),
             "theta_m": self.theta_m,
             "omega_m": self.omega_m,

@@ -58,6 +58,15 @@ def ab_to_dq(x_ab, theta_el: float) -> np.ndarray:
     return np.array([c * al + s * be, -s * al + c * be])
 
 
+def dq_to_abc(d: float, q: float, theta_el: float) -> np.ndarray:
+    """Rotor dq -> phases abc (zero sequence 0), shape (3,): ``ab_to_abc(dq_to_ab(...))`` in one
+    step, the same arithmetic (the plants' analog currents)."""
+    c, s = math.cos(theta_el), math.sin(theta_el)
+    al, be = c * d - s * q, s * d + c * q
+    h_a, h_b = -0.5 * al, _HALF_SQRT3 * be
+    return np.array([al, h_a + h_b, h_a - h_b])
+
+
 def dq_to_ab(x_dq, theta_el: float) -> np.ndarray:
     """Rotor dq -> stationary αβ: ``rot(theta_el) @ x_dq``, shape (2,)."""
     c, s = math.cos(theta_el), math.sin(theta_el)
