@@ -173,11 +173,9 @@ import numpy as np
 from scipy.linalg import expm
 
 from .integrate import rk4
-from .mechanics import (finite_pair, held_voltage, initial_speed, plant_period_ns, rk4_substeps,
-                        step_pieces)
+from .mechanics import finite_pair, held_voltage, rk4_substeps, start_plant, step_pieces
 from .params import FluxHarmonic, _finite, _require
 
-HOLDS = ("ab", "dq")
 _RK4_H = 0.004  # max lambda * h of an RK4 substep
 _RK4_H_HARM = 0.02  # max (order + 1) * rho' * h (the harmonic flux is small), as in pmsm.py
 _RK4 = rk4(5, 7)  # (Psi_s, Psi_r, omega_m); theta_m and the six energy integrals of a period
@@ -881,31 +879,15 @@ class IMPlant:
     def __init__(self, params: IMParams, T_s: float, mechanics, hold: str = "ab",
                  i_s0=(0.0, 0.0), psi_r0=(0.0, 0.0), theta_m0: float = 0.0,
                  omega_m0: float | None = None, psi_m0=None):
-        if not isinstance(params, IMParams):
-            raise ValueError("params: must be an IMParams")
-        T_s_ns = plant_period_ns(T_s)
-        w0 = initial_speed(mechanics, omega_m0)
-        if hold not in HOLDS:
-            raise ValueError(f"hold: must be one of {HOLDS}, got {hold!r}")
+        start_plant(self, params, IMParams, T_s, mechanics, theta_m0, omega_m0, hold)
         i_a, i_b = finite_pair(i_s0, "i_s0")
         r_a, r_b = finite_pair(psi_r0, "psi_r0")
         if params.harmonics and r_a == 0.0 and r_b == 0.0:
             raise ValueError("psi_r0: must be nonzero with harmonics (the flux frame is undefined)")
-        if not _finite(theta_m0):
-            raise ValueError("theta_m0: must be finite")
         if params.iron_loss and hold != "ab":
             raise ValueError("hold: the iron-loss branch (params.iron_loss) needs hold='ab'")
         if psi_m0 is not None and not params.iron_loss:
             raise ValueError("psi_m0: is a state only with the iron-loss branch (params.iron_loss)")
-
-        self.params = params
-        self.mechanics = mechanics
-        self.hold = hold
-        self.T_s_ns = int(T_s_ns)
-        self.T_s = self.T_s_ns * 1e-9
-        self.t_ns = 0
-        self.theta_m = float(theta_m0)
-        self.omega_m = w0
         self._n_p = params.n_p
         self._linear = params.linear
         if psi_m0 is None:  # no iron current: i_s + i_r = i_mag(Psi_m)

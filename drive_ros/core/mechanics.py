@@ -19,6 +19,7 @@ import numbers
 
 import numpy as np
 
+from .params import _finite
 from .profiles import Profile
 
 
@@ -176,6 +177,31 @@ def finite_pair(x, field: str, unit: str = "") -> tuple[float, float]:
     if not (math.isfinite(a) and math.isfinite(b)):
         raise ValueError(f"{field}: must be two finite numbers{f' ({unit})' if unit else ''}")
     return a, b
+
+
+HOLDS = ("ab", "dq")  # the frame a plant's held voltage is given in
+
+
+def start_plant(plant, params, kind: type, T_s, mechanics, theta_m0, omega_m0,
+                hold: str | None = None) -> None:
+    """What every plant checks and sets first: ``params`` (of class ``kind``), ``T_s_ns`` and
+    ``T_s`` (:func:`plant_period_ns`), ``omega_m`` (rad/s, :func:`initial_speed`), ``hold`` (one
+    of :data:`HOLDS`, if the plant has one), ``theta_m`` (rad, finite), ``mechanics`` and
+    ``t_ns = 0``; ValueError naming the field."""
+    if not isinstance(params, kind):
+        article = "an" if kind.__name__[0] in "AEIOU" else "a"
+        raise ValueError(f"params: must be {article} {kind.__name__}")
+    plant.T_s_ns = plant_period_ns(T_s)
+    plant.T_s = plant.T_s_ns * 1e-9
+    plant.omega_m = initial_speed(mechanics, omega_m0)
+    if hold is not None:
+        if hold not in HOLDS:
+            raise ValueError(f"hold: must be one of {HOLDS}, got {hold!r}")
+        plant.hold = hold
+    if not _finite(theta_m0):
+        raise ValueError("theta_m0: must be finite")
+    plant.theta_m = float(theta_m0)
+    plant.params, plant.mechanics, plant.t_ns = params, mechanics, 0
 
 
 def step_pieces(plant, segment) -> None:

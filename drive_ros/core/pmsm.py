@@ -38,12 +38,10 @@ import numpy as np
 from scipy.linalg import expm
 
 from .integrate import rk4
-from .mechanics import (finite_pair, held_voltage, initial_speed, plant_period_ns, rk4_substeps,
-                        step_pieces)
+from .mechanics import finite_pair, held_voltage, rk4_substeps, start_plant, step_pieces
 from .params import PMSMParams
 from .transforms import ab_to_abc, dq_to_ab, dq_to_abc
 
-HOLDS = ("ab", "dq")
 _RK4_H_FUND = 0.005  # max omega_el * h and R/L * h of an RK4 substep
 _RK4_H_HARM = 0.02  # max order * omega_el * h (harmonic back-EMF terms are small)
 _CACHE_SIZE = 256
@@ -108,25 +106,8 @@ class PMSMPlant:
 
     def __init__(self, params: PMSMParams, T_s: float, mechanics, hold: str = "ab",
                  i_dq0=(0.0, 0.0), theta_m0: float = 0.0, omega_m0: float | None = None):
-        if not isinstance(params, PMSMParams):
-            raise ValueError("params: must be a PMSMParams")
-        T_s_ns = plant_period_ns(T_s)
-        w0 = initial_speed(mechanics, omega_m0)
-        if hold not in HOLDS:
-            raise ValueError(f"hold: must be one of {HOLDS}, got {hold!r}")
-        i0 = np.array(finite_pair(i_dq0, "i_dq0", "A"))
-        if not math.isfinite(theta_m0):
-            raise ValueError("theta_m0: must be finite")
-
-        self.params = params
-        self.mechanics = mechanics
-        self.hold = hold
-        self.T_s_ns = int(T_s_ns)
-        self.T_s = self.T_s_ns * 1e-9
-        self.t_ns = 0
-        self.i_dq = i0
-        self.theta_m = float(theta_m0)
-        self.omega_m = w0
+        start_plant(self, params, PMSMParams, T_s, mechanics, theta_m0, omega_m0, hold)
+        self.i_dq = np.array(finite_pair(i_dq0, "i_dq0", "A"))
         self._harm = tuple((h.order, h.psi_d, h.psi_q, h.phase) for h in params.harmonics)
         self._harm_phase = tuple((h, ph) for h, _, _, ph in self._harm)
         self._max_order = max([1] + [h[0] for h in self._harm])

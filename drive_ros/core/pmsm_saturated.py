@@ -34,8 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .integrate import rk4
-from .mechanics import (finite_pair, held_voltage, initial_speed, plant_period_ns, rk4_substeps,
-                        step_pieces)
+from .mechanics import finite_pair, held_voltage, rk4_substeps, start_plant, step_pieces
 from .params import PMSMParams
 from .transforms import dq_to_abc
 
@@ -167,22 +166,12 @@ class SaturatedPMSMPlant:
     def __init__(self, params: PMSMParams, T_s: float, mechanics,
                  saturation: QAxisSaturation = MT4_Q_SATURATION, i_dq0=(0.0, 0.0),
                  theta_m0: float = 0.0, omega_m0: float | None = None):
-        if not isinstance(params, PMSMParams):
-            raise ValueError("params: must be a PMSMParams")
+        start_plant(self, params, PMSMParams, T_s, mechanics, theta_m0, omega_m0)
         if params.harmonics:
             raise ValueError("params: flux harmonics are not supported by this plant")
         if not isinstance(saturation, QAxisSaturation):
             raise ValueError("saturation: must be a QAxisSaturation")
-        T_s_ns = plant_period_ns(T_s)
-        w0 = initial_speed(mechanics, omega_m0)
-        self.params = params
         self.saturation = saturation
-        self.mechanics = mechanics
-        self.T_s_ns = int(T_s_ns)
-        self.T_s = self.T_s_ns * 1e-9
-        self.t_ns = 0
-        self.theta_m = float(theta_m0)
-        self.omega_m = w0
         i_d, i_q = finite_pair(i_dq0, "i_dq0", "A")
         self.psi_dq = np.array([params.L_d * i_d + params.psi_pm,
                                 saturation.flux(i_q, params.L_q)])

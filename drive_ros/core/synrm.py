@@ -116,8 +116,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .integrate import rk4
-from .mechanics import (finite_pair, held_voltage, initial_speed, plant_period_ns, rk4_substeps,
-                        step_pieces)
+from .mechanics import finite_pair, held_voltage, rk4_substeps, start_plant, step_pieces
 from .params import FluxHarmonic, PMSMParams, _finite, _require
 from .transforms import dq_to_abc
 
@@ -125,7 +124,6 @@ SEED_LINEAR_L_D = 0.350  # H, the seed's controller model of the SynRM (section 
 SEED_LINEAR_L_Q = 0.280  # H
 RPM = 2.0 * math.pi / 60.0
 
-HOLDS = ("ab", "dq")
 _RK4_H_FUND = 0.005  # max omega_el * h and R_s * lambda_max(di/dpsi) * h of an RK4 substep
 _RK4_H_HARM = 0.04  # max order * omega_el * h (harmonic terms are small)
 _RK4_DPSI = 4e-3  # max flux change (Vs) per substep: keeps the polynomial i(psi) resolved
@@ -450,24 +448,8 @@ class SynRMPlant:
 
     def __init__(self, params: SynRMParams, T_s: float, mechanics, hold: str = "ab",
                  i_dq0=(0.0, 0.0), theta_m0: float = 0.0, omega_m0: float | None = None):
-        if not isinstance(params, SynRMParams):
-            raise ValueError("params: must be a SynRMParams")
-        T_s_ns = plant_period_ns(T_s)
-        w0 = initial_speed(mechanics, omega_m0)
-        if hold not in HOLDS:
-            raise ValueError(f"hold: must be one of {HOLDS}, got {hold!r}")
+        start_plant(self, params, SynRMParams, T_s, mechanics, theta_m0, omega_m0, hold)
         i0 = np.array(finite_pair(i_dq0, "i_dq0", "A"))
-        if not (isinstance(theta_m0, numbers.Real) and math.isfinite(theta_m0)):
-            raise ValueError("theta_m0: must be finite")
-
-        self.params = params
-        self.mechanics = mechanics
-        self.hold = hold
-        self.T_s_ns = int(T_s_ns)
-        self.T_s = self.T_s_ns * 1e-9
-        self.t_ns = 0
-        self.theta_m = float(theta_m0)
-        self.omega_m = w0
         self._n_p = params.n_p
         self._harm = tuple((h.order, h.psi_d, h.psi_q, h.phase) for h in params.harmonics)
         self._max_order = max([1] + [h[0] for h in self._harm])
