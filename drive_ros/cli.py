@@ -506,7 +506,8 @@ def cmd_info(a) -> int:
 
 
 def cmd_plot(a) -> int:
-    """PNG of a bag; the scenario and the overrides come from its run directory."""
+    """PNG of a bag; its scenario is ``--scenario`` or the one the bag carries, the overrides
+    come from its run directory's summary.json."""
     from drive_ros.api import load_bag
     from drive_ros.bag.reader import BagError
     from drive_ros.service import carried_scenario, no_scenario
