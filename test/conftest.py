@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -13,6 +14,18 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = REPO / "config" / "scenarios"
 CLI = [sys.executable, "-m", "drive_ros.cli"]
+
+# A suite started under `nohup`, or as a background job of a script (`cmd &` without job
+# control), hands an ignored SIGHUP / SIGINT to every process it starts: a bench node with
+# SIGHUP ignored is meant to outlive its parent (nodes/base.end_with_parent), and a Python
+# process that starts with SIGINT ignored never turns Ctrl-C into KeyboardInterrupt, so the
+# parent-death and Ctrl-C tests would test the runner, not the code. Python-level handlers are
+# reset by exec, ignored signals are not: with these, the processes the tests start get both
+# signals at their default, and pytest itself stays as immune as it was started.
+if signal.getsignal(signal.SIGHUP) == signal.SIG_IGN:
+    signal.signal(signal.SIGHUP, lambda signum, frame: None)
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, lambda signum, frame: None)
 
 
 def run_cli(*args, timeout=300, env=None, check=True) -> subprocess.CompletedProcess:

@@ -123,7 +123,7 @@ def test_a_full_disk_is_reported_as_it_left_the_run(tmp_path):
     mnt = tmp_path / "small"
     mnt.mkdir()
     seen = set()
-    for kib in range(44, 76, 4):
+    for kib in range(44, 88, 4):  # the bag directory carries scenario.yaml too
         proc = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={kib}k", "tmpfs", str(mnt)],
                               capture_output=True, text=True)
         if proc.returncode != 0:

@@ -257,20 +257,25 @@ def test_resume_runs_only_the_points_not_stored(local, tmp_path):
 
 
 def test_an_interrupted_sweep_keeps_its_rows_and_resumes(local, tmp_path):
-    out = tmp_path / "study"
-    args = [*CLI, "sweep", *STUDY, "--jobs", "1", "--out", str(out)]
-    proc = subprocess.Popen(args, cwd=REPO, stderr=subprocess.PIPE, text=True)
-    try:
-        for line in proc.stderr:  # the handshake: three points done
-            if "progress 3/8" in line:
-                proc.send_signal(signal.SIGINT)
-                break
-        rest = proc.stderr.read()
-        assert proc.wait(timeout=120) == 130, rest
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+    for attempt in range(3):  # a loaded machine can read the handshake after the last point
+        out = tmp_path / f"study{attempt}"
+        args = [*CLI, "sweep", *STUDY, "--jobs", "1", "--out", str(out)]
+        proc = subprocess.Popen(args, cwd=REPO, stderr=subprocess.PIPE, text=True)
+        try:
+            for line in proc.stderr:  # the handshake: three points done
+                if "progress 3/8" in line:
+                    proc.send_signal(signal.SIGINT)
+                    break
+            rest = proc.stderr.read()
+            code = proc.wait(timeout=120)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        if code == 0 and "8 ok" in rest:
+            continue  # the study ended before the signal came: nothing to resume, try again
+        break
+    assert code == 130, rest
     assert "--resume" in rest
     rec = json.loads((out / "study.json").read_text())
     assert rec["state"] == "interrupted" and rec["points_run"] >= 3
