@@ -6,6 +6,8 @@ Usage: python tools/bench/play_rate.py BAG ROUNDS [TOPIC ...]"""
 
 import json, os, re, subprocess, sys, textwrap
 
+from _play import TREES, play_wall, tree_env
+
 SUB = textwrap.dedent("""
     import sys, json, rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -27,8 +29,6 @@ SUB = textwrap.dedent("""
 """)
 from drive_ros.bag.reader import BagReader
 
-HERE = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-TREES = os.environ.get("DRIVE_ROS_TREES", HERE).split(":")
 bag, rounds, topics = sys.argv[1], int(sys.argv[2]), sys.argv[3:]
 b = BagReader(bag)
 span = (b.end_ns - b.start_ns) / 1e9
@@ -36,12 +36,7 @@ sel = {t: m.type for t, m in b.topics.items() if (not topics or t in topics) and
 n = sum(b.topics[t].message_count for t in sel)
 for r in range(rounds):
     for wt in TREES:
-        env = dict(
-            os.environ,
-            ROS_DOMAIN_ID=os.environ.get("ROS_DOMAIN_ID", "94"),
-            ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-            PYTHONPATH=wt,
-        )
+        env = tree_env(wt, "94")
         sub = subprocess.Popen(
             [sys.executable, "-c", SUB, json.dumps(sel), str(n)],
             env=env,
@@ -67,12 +62,8 @@ for r in range(rounds):
             text=True,
         ).stderr
         got = sub.communicate(timeout=300)[0].strip()
-        ts = {
-            k: float(re.search(r"\[(\d+\.\d+)\] \[player\]: " + k, out).group(1))
-            for k in ("discovery settled", "played")
-        }
-        wall = ts["played"] - ts["discovery settled"]
-        m = re.search(r"play: (\S+) of the recorded", out)
+        wall, line = play_wall(out)
+        m = re.search(r"play: (\S+) of the recorded", line or "")
         print(
             f"{wt.split('/')[-1]:10s} load {os.getloadavg()[0]:4.1f} {len(sel)} topics: "
             f"wall {wall:5.2f} s -> {span / wall:.3f}x"
