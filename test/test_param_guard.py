@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -61,7 +62,9 @@ ATTACKER = PARAM_CLIENT + textwrap.dedent("""
     armed = [set_param(t, "command_timeout", v) for t in
              ("/plant", "/current_sensor", "/controller", "/recorder") for v in (3600.0, 2.0)]
     armed.append(set_param("/recorder", "end_timeout", 3600.0))
-    print(json.dumps({"before": before, "armed": armed}), flush=True)
+    me = next(bytes(i.endpoint_gid[:12]).hex() for i in node.get_publishers_info_by_topic("/rosout")
+              if i.node_name == "attacker")  # this process's DDS participant
+    print(json.dumps({"before": before, "armed": armed, "participant": me}), flush=True)
     sys.stdin.read()
 """)
 
@@ -109,11 +112,17 @@ def test_a_foreign_process_cannot_switch_the_watchdog_off(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["fault"]["kind"] == "watchdog", summary["fault"]
     assert "after 2.0 s (watchdog)" in run.stderr  # the accepted change took effect
-    assert "parameter command_timeout set to 2.0 by /attacker (participant" in run.stderr
-    assert "parameter command_timeout = 3600.0 from /attacker (participant" in run.stderr
+    # the caller is named by its participant, and by its node name once the graph knows it (on
+    # a loaded machine discovery can take longer than the run: then "(name not in the graph)")
+    caller = rf"(/attacker|\(name not in the graph\)) \(participant {report['participant']}\)"
+    lines = "\n".join(line for line in run.stderr.splitlines() if "command_timeout" in line)
+    assert re.search(rf"\[plant\]: parameter command_timeout set to 2\.0 by {caller}", lines), lines
+    assert re.search(rf"\[plant\]: parameter command_timeout = 3600\.0 from {caller} refused",
+                     lines), lines
     meta = yaml.safe_load((out / "bag" / "metadata.yaml").read_text())
     custom = meta["rosbag2_bagfile_information"]["custom_data"]
-    assert custom["parameter/plant/command_timeout"].startswith("2.0 (set by /attacker"), custom
+    assert re.fullmatch(rf"2\.0 \(set by {caller}\)", custom["parameter/plant/command_timeout"]), \
+        custom
     assert len(custom) == 1, custom  # the refused ones changed nothing
     assert run_cli("info", out / "bag").returncode == 0  # the bag's own checks accept it
     assert _rosbags_count(out / "bag") > 0  # and so does an independent reader

@@ -41,10 +41,13 @@ def participant_nodes(node: Node, part: bytes, topics=NODE_TOPICS) -> str:
 
 class ParameterAudit:
     """Logs every ``set_parameters`` call on ``node`` with its caller and result, once the graph
-    names the caller's node (at most ``NAME_WAIT`` s later); ``changes``: the accepted ones,
-    ``{name: "value (set by caller)"}``."""
+    names the caller's node (at most ``NAME_WAIT`` s later; at the end of the run at most
+    ``END_NAME_WAIT`` s); ``changes``: the accepted ones, ``{name: "value (set by caller)"}``.
+    The caller's participant is always given; its node name is what the graph knows by then
+    (discovery on a loaded machine can take seconds)."""
 
-    NAME_WAIT = 5.0  # s (wall)
+    NAME_WAIT = 30.0  # s (wall)
+    END_NAME_WAIT = 2.0  # s (wall)
 
     def __init__(self, node: Node):
         self.node = node
@@ -102,7 +105,12 @@ class ParameterAudit:
                                 f"{result.reason}; further refusals of this caller are counted")
 
     def end_values(self) -> dict:
-        """For the node's end marker: ``param/<name>`` per accepted change, refusals."""
+        """For the node's end marker: ``param/<name>`` per accepted change, refusals. Waits up
+        to ``END_NAME_WAIT`` s for the graph to name callers it does not name yet."""
+        deadline = time.monotonic() + self.END_NAME_WAIT
+        while time.monotonic() < deadline and any(
+                not participant_node_names(self.node, part) for part, _, _ in self._answered):
+            time.sleep(0.05)  # the graph cache is filled by the middleware's own threads
         self._report(now=True)
         values = {f"param/{name}": text for name, text in sorted(self.changes.items())}
         return values | ({"param_refused": self.refused} if self.refused else {})
