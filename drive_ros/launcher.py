@@ -439,9 +439,20 @@ def supervise(procs, names, received: dict, limits: dict, log, faults: list,
                     killed.add(i)
                     text = f"node {names[i]} did not {verb}; killed"
                     faults.append(text)
-                    print(f"drive-ros: {text}", file=log, flush=True)
-                    p.kill()
+                    print(f"drive-ros: {text} (its Python stack follows)", file=log, flush=True)
+                    _dump_stack_and_kill(p)
     return [p.wait() for p in procs]
+
+
+def _dump_stack_and_kill(p, wait: float = 0.5) -> None:
+    """SIGUSR1 (a bench node's faulthandler prints every thread's Python stack, with or without
+    the GIL), ``wait`` s for it to be written, then SIGKILL."""
+    try:
+        p.send_signal(signal.SIGUSR1)
+        p.wait(timeout=wait)
+    except subprocess.TimeoutExpired:
+        pass
+    p.kill()
 
 
 def _written_since(path: Path | None, t0: float) -> bool:

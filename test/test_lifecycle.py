@@ -250,6 +250,25 @@ def test_a_teardown_that_does_not_return_ends_the_process_with_its_code():
     assert proc.stderr.strip().endswith("drive_ros: DDS teardown did not return in 0.5 s; exiting")
 
 
+def test_a_teardown_stuck_with_the_gil_taken_ends_the_process_with_its_code():
+    """The teardown seen in CI: Fast DDS spins in ``destroy_participant`` inside a C++ call that
+    keeps the GIL, so no Python timer can run. Here a C call that holds the GIL for 600 s (a
+    ``PyDLL`` call); the C library timer exits with the node's code once bound + TEARDOWN_HARD
+    have passed, with what was printed before the teardown flushed."""
+    code = textwrap.dedent("""
+        import ctypes
+        from drive_ros.nodes.base import bounded_teardown
+        print("bag closed")  # block-buffered: a pipe
+        with bounded_teardown(3, bound=0.5):
+            ctypes.PyDLL(None).sleep(600)  # libc sleep(3) with the GIL held
+    """)
+    t0 = time.monotonic()
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=300, cwd=REPO)
+    print(f"exited {time.monotonic() - t0:.2f} s after the start (bound 0.5 + 1 s)")
+    assert proc.returncode == 3 and proc.stdout == "bag closed\n", proc.stderr[-3000:]
+
+
 def test_a_node_whose_parent_is_gone_before_it_armed_the_signal_does_not_start(tmp_path):
     """The parent (DRIVE_ROS_PARENT_PID, as drive-ros run and bench.launch.py pass it) died
     before the node armed its parent-death signal: the node exits 1 at once instead of running

@@ -106,7 +106,11 @@ PR_SET_PDEATHSIG = 1  # prctl(2)
 # bare chain": spin_once cost 4 µs more per event; a timer event costs about 0.2 ms of CPU).
 SPIN_TICK = 0.02
 # s (wall) the DDS teardown of a process may take once its work is done; then it exits anyway
+# (a Python timer; if the GIL stays taken, a C library timer TEARDOWN_HARD s later)
 TEARDOWN_BOUND = 1.0
+TEARDOWN_HARD = 1.0
+SIGEV_THREAD = 2  # timer_create(2)
+CLOCK_MONOTONIC = 1
 # A repeated signal within this time is the same stop (a terminal's Ctrl-C reaches every process
 # of the group, and ros2 launch forwards it once more); a later one stops at once.
 SIGNAL_REPEAT = 1.0  # s (wall)
@@ -704,23 +708,67 @@ def end_with_parent() -> bool:
     return True
 
 
+class _SigEvent(ctypes.Structure):
+    """``struct sigevent`` of Linux (64 bytes) for ``SIGEV_THREAD``: ``function(value)``."""
+    _fields_ = [("value", ctypes.c_void_p), ("signo", ctypes.c_int), ("notify", ctypes.c_int),
+                ("function", ctypes.c_void_p), ("attribute", ctypes.c_void_p),
+                ("pad", ctypes.c_int * 8)]
+
+
+def _exit_timer(code: int, after: float):
+    """A C library timer (``timer_create``, ``SIGEV_THREAD``) that calls ``_exit(code)`` after
+    ``after`` s from a thread of its own, without the GIL; None where there is none. Returns
+    its ``timer_delete`` (a callable)."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        create, settime, delete = libc.timer_create, libc.timer_settime, libc.timer_delete
+    except (OSError, AttributeError):
+        return None
+    create.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p]
+    settime.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p]
+    delete.argtypes = [ctypes.c_void_p]
+    event = _SigEvent(value=code, notify=SIGEV_THREAD,
+                      function=ctypes.cast(libc._exit, ctypes.c_void_p).value)
+    timer = ctypes.c_void_p()
+    if create(CLOCK_MONOTONIC, ctypes.byref(event), ctypes.byref(timer)) != 0:
+        return None
+    whole = int(after)
+    spec = (ctypes.c_long * 4)(0, 0, whole, int((after - whole) * 1e9))  # struct itimerspec
+    if settime(timer, 0, spec, None) != 0:
+        delete(timer)
+        return None
+    return lambda: delete(timer)
+
+
 @contextmanager
 def bounded_teardown(code: int, bound: float = TEARDOWN_BOUND):
     """Run the DDS teardown (node destruction, ``rclpy.shutdown``) for at most ``bound`` s, then
     exit the process with ``code``: the node's work is done by then (bag closed, end marker
-    acknowledged), and a Fast DDS participant can spin forever in ``destroy_participant``."""
+    acknowledged), and a Fast DDS participant can spin forever in ``destroy_participant``
+    (seen: ``DomainParticipant::set_listener`` waiting for a discovery thread that is blocked,
+    while the other participants of the run go away). That spin holds the GIL, so a Python
+    timer cannot end it: ``TEARDOWN_HARD`` s later a C library timer does (``_exit_timer``,
+    stdout and stderr flushed before the teardown starts)."""
     def give_up():
         print(f"drive_ros: DDS teardown did not return in {bound:g} s; exiting",
               file=sys.stderr)
         _exit(code)
 
+    for f in (sys.stdout, sys.stderr):
+        try:
+            f.flush()
+        except (OSError, ValueError):
+            pass
     timer = threading.Timer(bound, give_up)
     timer.daemon = True
     timer.start()
+    hard = _exit_timer(code, bound + TEARDOWN_HARD)
     try:
         yield
     finally:
         timer.cancel()
+        if hard is not None:
+            hard()
 
 
 def _before_start(node) -> bool:
@@ -742,12 +790,14 @@ def spin_nodes(node_classes, args=None, clean_stop_exits_0: bool = False) -> int
     Before the run has started (some role not armed) a signal ends the process at once. After a
     signal the exit code is 128 + signal, or with ``clean_stop_exits_0`` (:func:`node_main`) the
     nodes' own code (0 for a clean stop) unless the handshake was cut. The process ends when its
-    parent dies (:func:`end_with_parent`), prints a Python stack on a crash (faulthandler), and
-    does not wait more than ``TEARDOWN_BOUND`` s for DDS at the end (:func:`bounded_teardown`).
+    parent dies (:func:`end_with_parent`), prints a Python stack on a crash and on SIGUSR1
+    (faulthandler; the launcher sends it to a node that does not exit), and does not wait more
+    than ``TEARDOWN_BOUND`` s for DDS at the end (:func:`bounded_teardown`).
     Every ``SPIN_TICK`` s (one steady timer) it runs each bench node's ``housekeeping`` and
     looks at signals and at the nodes' ``done``.
     """
     faulthandler.enable()
+    faulthandler.register(signal.SIGUSR1, all_threads=True)  # the launcher's "did not exit"
     stop = {"signal": None, "count": 0, "at": 0.0}
 
     def on_signal(signum, _frame):
@@ -770,6 +820,7 @@ def spin_nodes(node_classes, args=None, clean_stop_exits_0: bool = False) -> int
         print(f"drive_ros: bad ROS arguments: {str(exc).split(', at ')[0]}", file=sys.stderr)
         return EXIT_CONFIG
     nodes = []
+    executor = None
     code = EXIT_FAULT  # unless the nodes end normally
     try:
         try:
@@ -821,6 +872,9 @@ def spin_nodes(node_classes, args=None, clean_stop_exits_0: bool = False) -> int
         return code
     finally:
         with bounded_teardown(code):
+            if executor is not None:
+                executor.shutdown()  # it holds the node handles: they go when it does
+                executor = None
             for n in nodes:
                 n.destroy_node()
             rclpy.try_shutdown()
