@@ -79,7 +79,9 @@ def test_supervise_kills_a_node_still_alive_after_the_recorder_closed_the_bag(tm
         procs[2].kill()
         t.join()
     log.close()
-    assert result["codes"] == [0, 0, -signal.SIGKILL] and took < 120
+    # SIGUSR1 (a bench node prints its stack) ends a process without that handler; else SIGKILL
+    assert result["codes"][:2] == [0, 0] and took < 120, result
+    assert result["codes"][2] in (-signal.SIGUSR1, -signal.SIGKILL), result
     assert faults == ["node current_sensor did not exit; killed"]
     assert took > 3 + launcher.EXIT_GRACE - 1  # counted from the report, not the first exit
     print(f"killed {took:.2f} s after the start (report at 3 s, EXIT_GRACE "

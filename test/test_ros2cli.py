@@ -375,9 +375,11 @@ def test_topic_pub_once_is_applied_and_recorded_every_time(shell, tmp_path):
 
 def _param(shell, command: str) -> str:
     """The output of a ``ros2 param`` command line, typed again while the CLI's own wait for the
-    node's parameter services (1 s by default) runs out, as it can on a busy machine."""
+    node's parameter services (1 s by default) runs out, or its daemon has not discovered the
+    node yet (``Node not found``), as can happen on a busy machine."""
     deadline = time.monotonic() + 120
-    while "Wait for service timed out" in (out := shell.run(command).stdout):
+    while any(s in (out := shell.run(command).stdout)
+              for s in ("Wait for service timed out", "Node not found")):
         assert time.monotonic() < deadline, out
     return out
 
