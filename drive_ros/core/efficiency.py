@@ -91,7 +91,6 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from scipy.integrate import solve_bvp
 
 __all__ = ["PSI_MIN", "LAMBDA_DEFAULT", "LossSplit", "LossCoefficients", "flat_currents",
            "controllable_losses", "loss_coefficients", "psi_opt", "psi_max", "psi_sat",
@@ -369,6 +368,9 @@ def solve_flux_bvp(k: LossCoefficients, psi0: float, psi_end: float, m0: float, 
     :func:`default_horizon` and is extended to T_e if that is later. Raises RuntimeError if
     solve_bvp fails.
     """
+    from scipy.integrate import solve_bvp  # here: scipy.integrate (with scipy.optimize) costs
+    # 0.3 s of every process's start (node, sweep worker) and only this reference needs it
+
     T = default_horizon(k, lam) if T is None else T
     clipped = not math.isclose(psi_end, k.psi_opt(m1), rel_tol=1e-9)
 
