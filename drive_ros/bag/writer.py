@@ -229,7 +229,8 @@ class BagWriter:
     bag_dir : str or Path
         Bag directory to create; it may exist only if it is empty.
     custom_data : dict of str to str, optional
-        rosbag2 ``custom_data`` entries for ``metadata.yaml`` (e.g. scenario name and seed).
+        rosbag2 ``custom_data`` entries for ``metadata.yaml`` (the run writes the parameter
+        changes it accepted, ``parameter/<role>/<name>``).
     chunk_size : int
         Uncompressed chunk size (bytes) after which a chunk is completed.
     compression : str
