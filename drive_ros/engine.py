@@ -126,7 +126,7 @@ class Engine:
         self.jobs, self.scheduler, self.modules = max(1, int(jobs)), scheduler, modules
         self.client = self.cluster = None
         self._scratch = None
-        self._thread = self._error = None
+        self._thread = self._error = self._closing = None
         self.start_s = None  # s to start the cluster (or reach it) and set its workers up
 
     def __enter__(self) -> Engine:
@@ -204,8 +204,22 @@ class Engine:
             raise EngineError(f"{self.where()}: a worker cannot import drive_ros "
                               f"({type(exc).__name__}: {exc})") from None
 
+    def close_in_background(self) -> None:
+        """Begin :meth:`close` in a thread: the cluster's teardown (0.2-0.5 s) then overlaps
+        what the caller writes after its last task; :meth:`close` waits for it."""
+        if self._closing is None:
+            self._closing = threading.Thread(target=self._close, name="drive-ros-engine-close",
+                                             daemon=True)
+            self._closing.start()
+
     def close(self) -> None:
-        """End the embedded cluster (after its start, if that is under way) and the client."""
+        """End the embedded cluster (after its start, if that is under way) and the client;
+        wait for a :meth:`close_in_background` under way."""
+        if self._closing is not None and self._closing is not threading.current_thread():
+            self._closing.join()
+        self._close()
+
+    def _close(self) -> None:
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join()
         for thing in (self.client, self.cluster):

@@ -449,7 +449,9 @@ def run_study(study: Study, out: Path, jobs: int = 2, scheduler: str | None = No
     """Run every point of ``study`` not yet in ``out`` (all of them unless ``resume``) on
     ``engine`` (default: an :class:`~drive_ros.engine.Engine` of ``jobs`` processes, or on
     ``scheduler``); stream the rows into ``points.*``, then write the tables, the plot and
-    ``study.json``. ``progress(done, total, failed, eta_s)`` after every point.
+    ``study.json``. ``progress(done, total, failed, eta_s)`` after every point. Once the last
+    point is in, the engine (the caller's too) closes in the background while the tables are
+    written (``Engine.close_in_background``; ``close()`` waits for it).
 
     Returns study.json's record with ``rows`` (every point, in point order). On Ctrl-C the rows
     so far are stored, study.json says ``interrupted``, and KeyboardInterrupt is raised."""
@@ -509,18 +511,19 @@ def run_study(study: Study, out: Path, jobs: int = 2, scheduler: str | None = No
             record_file.write_text(json.dumps(record, indent=2))
             raise
         store.flush()
-    run_s = time.monotonic() - t_run
-    rows = [{**study.point(i)[0], **done[i]} for i in range(study.n_points)]
-    counts = {s: sum(r["status"] == s for r in rows) for s in STATUSES}
-    record.update(state="complete", points_run=len(todo), counts=counts,
-                  timing={"run_s": run_s, "points_per_second": len(todo) / run_s
-                          if run_s > 0 and todo else None})
-    if study.samples:
-        record["groups"] = [{"grid": g, **distribution(rs), "sensitivity":
-                             sensitivity(rs, study)} for g, rs in groups(rows, study)]
-    write_tables(rows, study, out, record)
-    record_file.write_text(json.dumps(record, indent=2, default=str))
-    return {**record, "rows": rows}
+        eng.close_in_background()  # its teardown overlaps the tables and the figure
+        run_s = time.monotonic() - t_run
+        rows = [{**study.point(i)[0], **done[i]} for i in range(study.n_points)]
+        counts = {s: sum(r["status"] == s for r in rows) for s in STATUSES}
+        record.update(state="complete", points_run=len(todo), counts=counts,
+                      timing={"run_s": run_s, "points_per_second": len(todo) / run_s
+                              if run_s > 0 and todo else None})
+        if study.samples:
+            record["groups"] = [{"grid": g, **distribution(rs), "sensitivity":
+                                 sensitivity(rs, study)} for g, rs in groups(rows, study)]
+        write_tables(rows, study, out, record)
+        record_file.write_text(json.dumps(record, indent=2, default=str))
+        return {**record, "rows": rows}
 
 
 def _write_run(d: Path, files: dict[str, bytes], out: Path) -> str:
