@@ -299,6 +299,10 @@ IMPOSTOR = textwrap.dedent("""
     node.create_subscription(Clock, "/clock", lambda m: clock.append(
         m.clock.sec * 10**9 + m.clock.nanosec), QoSProfile(
         depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+    t0 = time.monotonic()  # the plant and the recorder have discovered the commands (or 60 s)
+    while cmd.get_subscription_count() < 2 and time.monotonic() - t0 < 60:
+        rclpy.spin_once(node, timeout_sec=0.01)
+    print("matched", flush=True)
     while clock[-1] < 0:  # the run is armed: claim the controller's role, then command
         rclpy.spin_once(node, timeout_sec=0.01)
     ready.publish(DiagnosticArray(status=[DiagnosticStatus(
@@ -329,7 +333,8 @@ def test_an_unregistered_commander_stays_foreign_and_declared_topics_are_recorde
     env, _, _ = bench.hint()
     impostor = subprocess.Popen([sys.executable, "-c", IMPOSTOR], env=dict(os.environ, **env),
                                 stdout=subprocess.PIPE, text=True)
-    node = bench.start_node("own_topic")
+    assert impostor.stdout.readline() == "matched\n"  # before the run can start (a short run
+    node = bench.start_node("own_topic")  # could otherwise end before the impostor is seen)
     assert bench.wait() == 0, bench.text[-3000:]
     assert node.wait(timeout=120) == 0
     assert json.loads(impostor.communicate(timeout=120)[0])["sent"] == 200
