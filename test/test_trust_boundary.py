@@ -148,14 +148,16 @@ def test_regress_takes_the_scenario_by_name_as_run_does(recorded, tmp_path):
 
 
 @pytest.mark.parametrize("scenario_name, topic, overrides", [
-    ("demo", "torque_ref", ["--set", "duration=0.06", "--set", "references.torque=0",
+    ("demo", "torque_ref", ["--set", "duration=0.2", "--set", "references.torque=0",
                             "--set", "load.speed_rpm=0"]),
-    ("speed_step_pi", "speed_ref", ["--set", "duration=0.06", "--single-process"]),
+    ("speed_step_pi", "speed_ref", ["--set", "duration=0.2", "--single-process"]),
 ])
 def test_regress_reproduces_a_run_with_external_references(tmp_path, scenario_name, topic,
                                                           overrides):
     """References published from another process during a graph run (one clamped, one
-    rejected) are replayed from the bag: the commands are bit-identical."""
+    rejected) are replayed from the bag: the commands are bit-identical. 0.2 s (3200 periods):
+    the fuzzer, paced by the drive's /clock, publishes its 5 values within the first 257 periods
+    even when it is starved (at 0.06 s the run once ended before its last value)."""
     values = [2.0, "nan", -1e308, 1.5, -0.5]
     out, _, (floats, _) = _fuzz_run(tmp_path, scenario_name, topic, values, overrides)
     assert min(floats["matched"]) == 1
@@ -163,7 +165,7 @@ def test_regress_reproduces_a_run_with_external_references(tmp_path, scenario_na
     assert proc.returncode == 0, proc.stdout[-3000:]
     report = json.loads(proc.stdout)
     assert report["identical"] and report["max_abs_error"] == 0.0
-    assert report["topics"]["u_s_dq_cmd"]["samples"] == 960
+    assert report["topics"]["u_s_dq_cmd"]["samples"] == 3200
 
 
 def test_a_closed_stdout_ends_a_command_silently(recorded):
