@@ -754,11 +754,7 @@ def bounded_teardown(code: int, bound: float = TEARDOWN_BOUND):
               file=sys.stderr)
         _exit(code)
 
-    for f in (sys.stdout, sys.stderr):
-        try:
-            f.flush()
-        except (OSError, ValueError):
-            pass
+    _flush()
     timer = threading.Timer(bound, give_up)
     timer.daemon = True
     timer.start()
@@ -893,12 +889,17 @@ def node_main(node_classes, args=None) -> NoReturn:
 
 
 def _exit(code: int) -> NoReturn:
+    _flush()
+    os._exit(code)
+
+
+def _flush() -> None:
+    """Flush stdout and stderr (a closed or broken one is skipped)."""
     for f in (sys.stdout, sys.stderr):
         try:
             f.flush()
         except (OSError, ValueError):
             pass
-    os._exit(code)
 
 
 def profiled(label: str, fn, *args, **kwargs):
