@@ -273,13 +273,14 @@ def cmd_run(a) -> int:
         _fail("run: an external controller (--external, controller.external) needs a ROS graph "
               "(not --in-process)")
     from drive_ros import launcher, service
-    from drive_ros.bag.recording import bag_compression
+    from drive_ros.bag.recording import bag_compression, bag_writer
     from drive_ros.core.bench import n_periods
     from drive_ros.core.pacing import check_real_time_factor
 
     try:
         launcher.timeouts()
         bag_compression()
+        bag_writer()
         pace = check_real_time_factor(a.real_time_factor, sc.T_s)
     except ValueError as exc:
         _fail(str(exc).replace("real_time_factor", "--real-time-factor"))
@@ -645,7 +646,7 @@ def cmd_sweep(a) -> int:
 
 
 def _sweep(a, path: Path, scheduler: str | None, engine) -> int:
-    from drive_ros import sweep
+    from drive_ros import plot, sweep
 
     out = Path(a.out) if a.out else Path("out") / f"sweep_{Path(path).stem}"
     try:
@@ -669,6 +670,7 @@ def _sweep(a, path: Path, scheduler: str | None, engine) -> int:
             _fail(str(exc))
     else:
         _check_out(out, a.force)
+    plot.import_pyplot_meanwhile()  # for sweep.png, while this process waits for the cluster
     _engine_ready(engine)
     try:
         if not resume:

@@ -29,6 +29,7 @@ import numpy as np
 
 from drive_ros.core import efficiency as E
 from drive_ros.core.im import RPM, TABLE_B2
+from drive_ros.plot import pyplot
 
 __all__ = ["LOADS", "CASES", "N_GRID", "fig6_1", "fig6_2", "fig6_3", "compute_all",
            "cmd_efficiency", "main"]
@@ -43,18 +44,8 @@ N_GRID = 100001
 _COLORS = {"steady": "tab:red", "bvp": "tab:green", "approx": "tab:blue"}
 
 
-def _pyplot():
-    """matplotlib.pyplot with the Agg backend, imported on first use (keeps the CLI start fast)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def _save(fig, out_png) -> Path:
-    plt = _pyplot()
+    plt = pyplot()
     out = Path(out_png)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
@@ -72,7 +63,7 @@ def fig6_1(out_png, params=TABLE_B2, loads=LOADS) -> dict:
     ``eta_10pct_rated_flux``, ``eta_10pct_opt`` (seed ≈ 60 % / 90 %) and ``psi_opt_0rpm_1Nm``
     (seed 0.47 Vs).
     """
-    plt = _pyplot()
+    plt = pyplot()
     w = params.omega_rated
     k = E.loss_coefficients(params, w)
     psi = np.linspace(0.2, 1.0, 401)
@@ -152,7 +143,7 @@ def fig6_2(out_png, lam: float = E.LAMBDA_DEFAULT, params=TABLE_B2, cases=CASES,
     ``J_bvp``, ``J_approx``, ``J_steady_state`` (J), their relative excess over the BVP, the BVP's
     entry time onto the 0.9 Vs limit (s, None if none) and horizon (s).
     """
-    plt = _pyplot()
+    plt = pyplot()
     w = params.omega_rated
     k = E.loss_coefficients(params, w)
     n = len(cases)

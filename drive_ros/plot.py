@@ -15,6 +15,7 @@ import math
 import os
 import tempfile
 import textwrap
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -225,11 +226,7 @@ def figure(signals: dict, sc: Scenario | None = None, overrides=(), window=None,
     title : str, optional
         Replaces the generated title.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     if window == "step":
         window = step_window(signals, sc)
     changes = describe(overrides)
@@ -355,6 +352,25 @@ def _flux_panel(ax, signals, window):
     ax.set_ylabel("rotor flux (Vs)")
     _min_span(ax, 0.01)
     _legend(ax)
+
+
+def pyplot():
+    """matplotlib.pyplot with the Agg backend, imported on first use (0.4 s: the commands that
+    draw nothing start without it)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def import_pyplot_meanwhile() -> None:
+    """Begin :func:`pyplot`'s import in a thread, for a command that draws once other
+    processes are done (``sweep`` while its cluster starts and runs the points: the wait
+    leaves this process's core idle); the drawing thread waits for the import if it is not
+    done."""
+    threading.Thread(target=pyplot, name="drive-ros-pyplot", daemon=True).start()
 
 
 def save(fig, out) -> Path:

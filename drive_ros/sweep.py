@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drive_ros import api, service
+from drive_ros import api, plot, service
 from drive_ros.core.model import Scenario
 from drive_ros.core import scenario as scenario_mod
 from drive_ros.core.metrics import error_growth
@@ -716,10 +716,7 @@ def sweep_figure(rows: list[dict], keys: list[str], title: str, overrides=()):
 
     Growth is drawn on a symmetric-log axis, so a point with zero growth (no error left) stays
     on the plot; null grid values (a default) are labelled with what they mean."""
-    import matplotlib  # matplotlib (slow to import): only to draw
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = plot.pyplot()
 
     x_key, rest = keys[0], keys[1:]
     groups_: dict[tuple, list[dict]] = {}
@@ -757,10 +754,7 @@ def study_figure(rows: list[dict], study: Study, title: str):
     """A study with samples: histograms of overshoot, ripple and settling time over the runs
     ended ok (one per grid point, up to 6), and the error growth over each sampled key (up to
     4), stable and unstable runs and faults in their own colours."""
-    import matplotlib  # matplotlib (slow to import): only to draw
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = plot.pyplot()
 
     keys = [k for k, _ in study.samples][:4]
     ncol = max(3, len(keys))

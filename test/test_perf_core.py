@@ -24,6 +24,8 @@ from drive_ros.core.zoh import rl_step, rotating_input
 # A sitecustomize (imported by every Python process before its main module) that writes, at exit,
 # the thread pools the process had: so the real node processes, the CLI and the sweep workers
 # report themselves, without any hook in the code under test. threadpoolctl does not import numpy.
+# A sweep worker is forked from the engine's fork server and ends with os._exit (no atexit): it
+# reports right after its fork, with the pools it inherited from the server and keeps.
 SITECUSTOMIZE = """
 import atexit, json, os, sys
 
@@ -35,6 +37,7 @@ def _report():
                    "pools": threadpoolctl.threadpool_info()}}, f)
 
 atexit.register(_report)
+os.register_at_fork(after_in_child=_report)
 """
 
 
@@ -86,8 +89,8 @@ def test_in_process_run_and_sweep_workers_have_one_blas_thread(tmp_path):
     run_cli("sweep", SCENARIOS / "demo.yaml", "--grid", "controller.scale.L_q=1,2", "--set",
             "duration=0.001", "--jobs", "2", "--out", tmp_path / "sweep", env=env)
     reps = _numpy_reports(out)
-    workers = [r for r in reps if "--multiprocessing-fork" in r["argv"]]
-    assert len(reps) >= 3 and workers, [r["argv"] for r in reps]
+    workers = [r for r in reps if "multiprocessing.forkserver" in " ".join(r["argv"])]
+    assert len(reps) >= 3 and len(workers) >= 2, [r["argv"] for r in reps]
     assert all(_blas_threads(r) == [1] for r in reps), [(r["argv"], r["pools"]) for r in reps]
 
 

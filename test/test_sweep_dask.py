@@ -415,6 +415,34 @@ def test_a_real_cluster_gives_the_local_table_with_one_blas_thread_per_worker(lo
     assert _outcomes(out2) == _outcomes(local[0])
 
 
+def _worker_origin():
+    with open(f"/proc/{os.getppid()}/cmdline", "rb") as f:
+        parent = f.read().replace(b"\0", b" ").decode()
+    return {**_worker_state(), "parent": parent, "hashseed": os.environ.get("PYTHONHASHSEED")}
+
+
+def test_embedded_workers_are_forked_from_a_server_that_imported_drive_ros():
+    """The embedded cluster's workers come from this process's fork server (``Engine.start``),
+    not spawned from it, with the environment a spawned worker gets (dask's PYTHONHASHSEED)
+    and drive_ros's one BLAS thread."""
+    from drive_ros.engine import Engine
+
+    import cloudpickle
+
+    module = sys.modules[__name__]
+    cloudpickle.register_pickle_by_value(module)
+    try:
+        with Engine(2, None, ("drive_ros.sweep",)) as eng:
+            states = eng.client.run(_worker_origin)
+    finally:
+        cloudpickle.unregister_pickle_by_value(module)
+    assert len(states) == 2
+    for s in states.values():
+        assert "multiprocessing.forkserver" in s["parent"], states
+        assert s["pid"] != os.getpid() and s["hashseed"] == "6640", states
+        assert s["blas"] == [1] and s["drive_ros_imported"], states
+
+
 # -- the sampler ----------------------------------------------------------------------------------
 
 def _draws(dist: str, n: int, seed: int = 3) -> list:

@@ -56,15 +56,6 @@ def _listening(pids) -> set[int]:
     return ports
 
 
-def _cmdline(p: psutil.Process) -> list[str]:
-    """The command line of a child, none for one that has exited meanwhile (a zombie of an
-    earlier test's subprocess, not yet reaped)."""
-    try:
-        return p.cmdline()
-    except (psutil.ZombieProcess, psutil.NoSuchProcess):
-        return []
-
-
 def test_the_embedded_cluster_runs_no_task_of_another_process(tmp_path):
     with Engine(2, None, ("drive_ros.sweep",)) as engine:
         scheduler = engine.cluster.scheduler_address
@@ -72,12 +63,14 @@ def test_the_embedded_cluster_runs_no_task_of_another_process(tmp_path):
         servers = [a for w, d in workers.items() for a in (w, d["nanny"])]
         http = [engine.cluster.scheduler.http_server.port,
                 *(d["services"]["dashboard"] for d in workers.values())]
-        # every port the worker processes listen on is one attacked here
-        pids = [p.pid for p in psutil.Process().children(recursive=True)
-                if "spawn_main" in " ".join(_cmdline(p))]
+        # every port the worker processes listen on is one attacked here; the fork server
+        # they come from (Engine.start) listens on none
+        pids = sorted(set(engine.client.run(os.getpid).values()))
+        forkserver = {psutil.Process(pid).ppid() for pid in pids}
         assert len(pids) == 2 and scheduler.startswith("tls://127.0.0.1:")
+        assert len(forkserver) == 1 and forkserver != {os.getpid()}
         ports = {int(a.rsplit(":", 1)[1]) for a in servers} | set(http)
-        assert _listening(pids) <= ports
+        assert _listening(pids) <= ports and not _listening(forkserver)
 
         tries, ran = _attack(tmp_path, "foreign", None, [scheduler, *servers])
         assert ran == 0, tries
@@ -101,7 +94,7 @@ def test_the_embedded_cluster_runs_no_task_of_another_process(tmp_path):
 
         # the key is on no command line, in no environment and in no file of the cluster
         key = engine.cluster.security.tls_client_key.splitlines()[1]
-        for pid in pids:
+        for pid in [*pids, *forkserver]:
             p = psutil.Process(pid)
             assert key not in " ".join(p.cmdline())
             assert not any(key in v for v in p.environ().values())

@@ -1,6 +1,6 @@
 #!/bin/bash
 # Wall of a one-point sweep against the point alone, and of a 64 x 0.2 s study with --jobs 1
-# and 2, for the trees given (BENCHMARKS.md, Sweep start-up). Usage:
+# and 2, for the trees given (BENCHMARKS.md, Sweeps). Usage:
 #   tools/bench/sweep_wall.sh point|study OUTDIR TREE...     (TREE: a worktree of drive_ros)
 # Each tree runs with this checkout's venv; the study's sweep.csv of every run are compared.
 set -u
