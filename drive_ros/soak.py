@@ -76,23 +76,25 @@ def _round(v, n):
 
 
 def missed_periods(bag_dir: Path, sc: Scenario) -> dict:
-    """Per loop topic: periods without a message between 0 and the last complete period."""
+    """Per loop topic: periods without a message between 0 and the last complete period, the
+    last period that every loop topic that has messages reached. A loop topic without any
+    message misses all of them (``last_complete_period`` + 1)."""
     from drive_ros.bag.reader import read_raw
 
     T = period_ns(sc)
     stamps: dict[str, Counter] = {}
     n_msgs = 0
     for topic, _, log_time, _, _, _ in read_raw(bag_dir):
-        n_msgs += 1
-        stamps.setdefault(topic, Counter())[log_time] += 1
+        n_msgs += 1  # the bag's names are fully qualified (/ns/i_s_abc); the table's are not
+        stamps.setdefault(topic.rsplit("/", 1)[-1], Counter())[log_time] += 1
     loop = [t for t in topic_table(sc)
             if t.stamped and t.rate == "T_s" and t.publisher != "external"]
     # stamp offset in periods: commands and the controller's predictions are stamped t_k+1
     shifted = {topic: off for topic, off in [*DEADBEAT_SIGNALS.values(), *MPC_SIGNALS.values()]}
     offsets = {t.name: 1 if t.name.endswith("_cmd") else shifted.get(t.name, 0) for t in loop}
     # the last period every loop topic reached (messages in flight at the stop do not count)
-    last = min((max(stamps[t.name]) // T - offsets[t.name]) if t.name in stamps else -1
-               for t in loop)
+    last = min((max(stamps[t.name]) // T - offsets[t.name] for t in loop if t.name in stamps),
+               default=-1)
     report = {}
     for t in loop:
         c = stamps.get(t.name, Counter())
