@@ -41,6 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from drive_ros import paths
+from drive_ros.bag.recording import WRITER_ENV
 
 MODES = {"in-process": ["--in-process"], "single-process": ["--single-process"],
          "multi-process": []}
@@ -205,7 +206,9 @@ with tempfile.TemporaryDirectory() as tmp:
         out["bag_bytes"] = sum(f.stat().st_size for f in (Path(tmp) / "bag").iterdir())
 print(json.dumps(out))
 """
-BAG_VARIANTS = ("off", "none", "zstd", "lz4")  # no bag, then the chunk compressions
+# no bag, then the chunk compressions (the bag path in a child process for runs of 0.25 s and
+# more, drive_ros.bag.recording.ChildRecording), then zstd in the loop's own process
+BAG_VARIANTS = ("off", "none", "zstd", "lz4", "zstd-inline")
 
 
 def _code_env(code: Path, extra: dict | None = None) -> dict:
@@ -216,7 +219,9 @@ def _code_env(code: Path, extra: dict | None = None) -> dict:
 
 def bag_run(code: Path, scenario: Path, duration: float, variant: str, work: Path) -> dict:
     """One fresh in-process run of ``variant`` (``BAG_VARIANTS``) with the code of ``code``."""
-    env = _code_env(code, {} if variant == "off" else {"DRIVE_ROS_BAG_COMPRESSION": variant})
+    compression, _, writer = variant.partition("-")
+    env = _code_env(code, ({} if variant == "off" else {"DRIVE_ROS_BAG_COMPRESSION": compression})
+                    | ({"DRIVE_ROS_BAG_WRITER": writer} if writer else {}))
     proc = subprocess.run([sys.executable, "-c", _BAG_RUN, str(scenario), repr(duration),
                            variant], capture_output=True, text=True, env=env, cwd=work,
                           timeout=3600)
@@ -908,6 +913,7 @@ def main(argv=None) -> None:
         (Path(a.out) / "graph_profile.json").write_text(json.dumps(out, indent=2))
         return
     if a.profile:
+        os.environ[WRITER_ENV] = "inline"  # the bag path is timed in the loop's own process
         with tempfile.TemporaryDirectory() as tmp:
             out = {"date": time.strftime("%Y-%m-%d %H:%M"), "load_average": os.getloadavg(),
                    "breakdown": profile_breakdown(Path(a.scenario), a.bag_duration, Path(tmp)),

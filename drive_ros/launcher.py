@@ -34,8 +34,8 @@ from pathlib import Path
 from drive_ros.core.model import Scenario
 from drive_ros import paths
 from drive_ros.bag.reader import BagReader
-from drive_ros.bag.recording import open_recording
-from drive_ros.core.bench import controller_params, period_ns, voltage_limit
+from drive_ros.bag.recording import open_child_recording, open_recording
+from drive_ros.core.bench import controller_params, n_periods, period_ns, voltage_limit
 from drive_ros.core import scenario as scenario_mod
 from drive_ros.core.references import with_references
 from drive_ros.core.scenario import quote
@@ -475,26 +475,37 @@ def run_in_process(sc: Scenario, bag_dir: Path, progress=None, sink=None,
     the columns of summary.json (``drive_ros.core.summary.StreamSummary``) go beside the bag
     (``STREAM_FILE``), as the recorder writes them beside ``nodes.json``. ``sink``, if given,
     gets every period's records too, after the bag (``drive_ros.core.stepper.SignalCollector``).
+    A run long enough writes its bag in a child process on the other core
+    (``drive_ros.bag.recording.ChildRecording``: the same bytes).
 
     A protection trip ends the run as in the graph (``drive_ros.core.stepper.run``, which also
-    paces it to ``real_time_factor``). A scenario
-    with an external controller needs the graph (ValueError).
+    paces it to ``real_time_factor``). A scenario with an external controller or without an
+    end (``duration: null``) needs the graph (ValueError, before anything is written).
     """
     if external_roles(sc):
         raise ValueError("controller.external: a node of your own needs a ROS graph (not "
                          "in-process)")
+    periods = n_periods(sc)
+    if periods is None:
+        raise ValueError("duration: null (until stopped) needs a graph run")
     topics = [t for t in topic_table(sc) if not t.relay_of]
     collector = StreamSummary(sc)
+    stream_file = Path(bag_dir).parent / STREAM_FILE
     recording = open_recording(bag_dir, topics, 0, period_ns(sc), collector=collector)
+    rec, child = recording, None
     try:
         write_scenario(bag_dir, sc)  # the bag carries its scenario, as the recorder's does
+        child = open_child_recording(recording, stream_file, periods)
+        rec = child or recording  # a child process writes the bag and saves the columns
+
         def both(recs):
-            recording.add_records(recs)
+            rec.add_records(recs)
             sink(recs)
 
-        bench = run_stepper(sc, sink=recording.add_records if sink is None else both,
+        bench = run_stepper(sc, sink=rec.add_records if sink is None else both,
                             progress=progress, real_time_factor=real_time_factor)
     finally:
-        recording.close()
-        collector.save(Path(bag_dir).parent / STREAM_FILE)
+        rec.close()
+        if child is None:
+            collector.save(stream_file)
     return bench

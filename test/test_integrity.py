@@ -53,6 +53,12 @@ INTRUDER = textwrap.dedent("""
     t0 = time.monotonic()
     while clock[-1] < 0 and time.monotonic() - t0 < 120:
         rclpy.spin_once(node, timeout_sec=0.01)
+    # the run's readers of both topics (plant or controller, and the recorder) have matched
+    # these writers, so every forged message reaches them (on a busy machine matching can
+    # come later than the first /clock)
+    while (cmd.get_subscription_count() < 2 or meas.get_subscription_count() < 2) and \
+            time.monotonic() - t0 < 120:
+        rclpy.spin_once(node, timeout_sec=0.01)
 
     def vec(t_ns, x):
         m = Vector3Stamped()
@@ -87,7 +93,7 @@ def test_forged_commands_measurements_and_end_markers_change_nothing(tmp_path):
     measurements of the current period, a forged end marker of the plant and a stop request in
     the controller's name. All are dropped and counted; the run goes to its end and its bag is
     byte-identical to the in-process bag of the same scenario."""
-    args = ["--set", "duration=0.15", "--set", "references.torque=[[0,0],[0.01,5.0]]"]
+    args = ["--set", "duration=0.3", "--set", "references.torque=[[0,0],[0.01,5.0]]"]
     lease = DomainLease()
     try:
         env = dict(os.environ, ROS_DOMAIN_ID=str(lease.domain),

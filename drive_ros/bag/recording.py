@@ -18,11 +18,17 @@ the bag back.
 """
 from __future__ import annotations
 
+import fcntl
 import os
+import pickle
+import select
+import signal
 import struct
+import threading
 from bisect import bisect_left, bisect_right
 from dataclasses import dataclass
 from itertools import chain
+from pathlib import Path
 from operator import itemgetter
 
 import numpy as np
@@ -62,6 +68,14 @@ def recording_bounds(T_s_ns: int) -> RecordingBounds:
                            chunk=step)
 
 
+# the in-process stepper's bag path in a child process (ChildRecording)
+WRITER_ENV = "DRIVE_ROS_BAG_WRITER"
+WRITER_MODES = ("auto", "child", "inline")  # auto: the child for runs of CHILD_MIN_PERIODS
+CHILD_MIN_PERIODS = 4000  # 0.25 s at 16 kHz: the fork and the child's start cost ~5 ms
+CHILD_BATCH = 64  # periods per message to the child
+CHILD_PIPE_BYTES = 1 << 20  # the pipe to the child: about 35 batches of the demo
+_CHILD_IGNORES = (signal.SIGINT, signal.SIGTERM)  # the child ends when the pipe closes
+
 COMPRESSION_ENV = "DRIVE_ROS_BAG_COMPRESSION"
 DEFAULT_COMPRESSION = "zstd"  # BENCHMARKS.md, "Bag path": 3.8 times smaller than none
 
@@ -73,6 +87,19 @@ def bag_compression(env=None) -> str:
     value = (os.environ if env is None else env).get(COMPRESSION_ENV) or DEFAULT_COMPRESSION
     if value not in COMPRESSIONS:
         raise ValueError(f"{COMPRESSION_ENV} must be one of {', '.join(COMPRESSIONS)}, got "
+                         f"{value!r}")
+    return value
+
+
+def bag_writer(env=None) -> str:
+    """Where the in-process stepper's bag path runs: ``DRIVE_ROS_BAG_WRITER`` ``auto`` (the
+    default: a child process for runs of :data:`CHILD_MIN_PERIODS` periods and more), ``child``
+    (for every run) or ``inline`` (in the loop's own process). A process with more than one
+    thread always writes inline (:func:`open_child_recording`). ValueError naming the variable
+    for any other value (the CLI checks it before anything starts)."""
+    value = (os.environ if env is None else env).get(WRITER_ENV) or "auto"
+    if value not in WRITER_MODES:
+        raise ValueError(f"{WRITER_ENV} must be one of {', '.join(WRITER_MODES)}, got "
                          f"{value!r}")
     return value
 
@@ -272,6 +299,143 @@ class SortedRecording:
         """Stop without finishing the file (it cannot be written)."""
         self.closed = True
         self.writer.abandon()
+
+
+class ChildRecording:
+    """The in-process stepper's recording on the other core: a forked child process owns the
+    :class:`SortedRecording` (and its collector) and makes every ``add_records`` call the parent
+    would have made, in the same order, so the bag is byte for byte the one written in place.
+    The parent only pickles its periods' records, :data:`CHILD_BATCH` at a time, into a pipe
+    (about 3 µs a period in a run, against 13–20 µs for the whole bag path, BENCHMARKS.md).
+
+    - ``close`` sends what is left and waits for the child: it closes the bag, saves the
+      collector to ``stream_file`` and exits. An error of the child (disk full, say) is raised
+      in the parent as OSError with the child's message, at the next batch or at ``close``.
+    - The child ignores SIGINT and SIGTERM (Ctrl-C reaches the whole process group): it ends
+      when the parent closes the pipe, also when the parent dies, and always closes the bag
+      with everything that reached it, so an interrupted or killed run leaves a complete bag.
+    - Made by :func:`open_child_recording` only where forking is safe: one thread in this
+      process, and a run long enough to repay the fork."""
+
+    def __init__(self, recording: SortedRecording, stream_file: Path):
+        recording.writer.flush()  # nothing buffered that both processes would write
+        data_r, data_w = os.pipe()
+        err_r, err_w = os.pipe()
+        # Ctrl-C held until the child ignores it and the parent has its own again
+        held = signal.pthread_sigmask(signal.SIG_BLOCK, _CHILD_IGNORES)
+        pid = os.fork()
+        if pid == 0:  # the child: never returns
+            os.close(data_w)
+            os.close(err_r)
+            _child_main(recording, stream_file, data_r, err_w, held)
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)
+        os.close(data_r)
+        os.close(err_w)
+        try:  # room for a few batches, so that the loop waits for the child only if it lags
+            fcntl.fcntl(data_w, fcntl.F_SETPIPE_SZ, CHILD_PIPE_BYTES)
+        except OSError:  # above /proc/sys/fs/pipe-max-size: the default 64 kB
+            pass
+        self.pid, self._w, self._err = pid, data_w, err_r
+        self._batch: list = []
+        self.closed = False
+
+    def add_records(self, recs) -> None:
+        """As :meth:`SortedRecording.add_records`, in the child."""
+        self._batch.append(recs)
+        if len(self._batch) >= CHILD_BATCH:
+            self._send()
+
+    def _send(self) -> None:
+        batch, self._batch = self._batch, []
+        data = memoryview(pickle.dumps(batch, protocol=pickle.HIGHEST_PROTOCOL))
+        try:
+            while data:  # a signal can cut a write short
+                data = data[os.write(self._w, data):]
+        except BrokenPipeError:  # the child stopped: its reason is on the error pipe
+            self._raise_child_error()
+        if select.select([self._err], [], [], 0)[0]:
+            self._raise_child_error()
+
+    def _raise_child_error(self) -> None:
+        """The child stopped early: raise its error (an OSError with its errno)."""
+        text = os.read(self._err, 65536).decode(errors="replace")
+        code = self._reap()
+        os.close(self._err)
+        raise _child_error(text, code)
+
+    def _reap(self) -> int:
+        if self.closed:
+            return 0
+        self.closed = True
+        os.close(self._w)
+        _, status = os.waitpid(self.pid, 0)
+        return os.waitstatus_to_exitcode(status)
+
+    def close(self) -> None:
+        """Send the last records, let the child close the bag and save the collector, wait."""
+        if self.closed:
+            return
+        try:
+            if self._batch:
+                self._send()  # an error of the child is raised here, the child reaped
+        finally:
+            if not self.closed:
+                code = self._reap()
+                text = os.read(self._err, 65536).decode(errors="replace")
+                os.close(self._err)
+                if code != 0:
+                    raise _child_error(text, code)
+
+
+def _child_error(text: str, code: int) -> OSError:
+    """The OSError of the child's report ``errno\ntext`` (or of its exit code, without one)."""
+    number, _, message = text.partition("\n")
+    if not message:
+        return OSError(f"the bag writer process ended with exit code {code}")
+    return OSError(int(number), message) if int(number) else OSError(message)
+
+
+def _child_main(recording: SortedRecording, stream_file: Path, data_r: int, err_w: int,
+                held) -> None:
+    """The child of :class:`ChildRecording`: replay the parent's batches, close, exit."""
+    for sig in _CHILD_IGNORES:
+        signal.signal(sig, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_SETMASK, held)
+    code = 0
+    try:
+        with os.fdopen(data_r, "rb") as f:
+            while True:
+                try:
+                    batch = pickle.load(f)
+                except (EOFError, pickle.UnpicklingError):  # closed, or cut by an interrupt
+                    break
+                for recs in batch:
+                    recording.add_records(recs)
+        recording.close()
+        if recording.collector is not None:
+            recording.collector.save(stream_file)
+    except BaseException as exc:  # noqa: BLE001 (told to the parent, then this process ends)
+        code = 1
+        try:
+            recording.abandon()
+            text = (exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+                    ) or type(exc).__name__
+            os.write(err_w, f"{getattr(exc, 'errno', None) or 0}\n{text}".encode()[:65000])
+        except BaseException:  # noqa: BLE001
+            pass
+    os._exit(code)
+
+
+def open_child_recording(recording: SortedRecording, stream_file: Path,
+                         periods: int) -> ChildRecording | None:
+    """``recording`` moved into a :class:`ChildRecording`, as :func:`bag_writer` says for a run
+    of ``periods``, if this process has one thread (forking one with more could copy a lock
+    another thread holds); else None: the caller writes inline and saves the collector."""
+    mode = bag_writer()
+    if mode == "inline" or threading.active_count() > 1 or \
+            (mode == "auto" and periods < CHILD_MIN_PERIODS):
+        return None
+    return ChildRecording(recording, stream_file)
 
 
 RECORD_OVERHEAD = 31 + 16  # bytes per message beside its data: MCAP record and message index

@@ -323,6 +323,11 @@ class BagWriter:
                               "hash": digest}
         return channel.id
 
+    def flush(self) -> None:
+        """Hand every byte written so far to the operating system (none is left buffered in
+        this process: ``ChildRecording`` forks with the file open)."""
+        self._file.flush()
+
     def set_custom_data(self, key: str, value: str) -> None:
         """Add a ``custom_data`` entry; it is written at ``close``."""
         self._check_open()
