@@ -308,3 +308,51 @@ def test_speed_cascade_graph_with_speed_pi_node(tmp_path):
     assert w[-1] == pytest.approx(500 * 2 * math.pi / 60, rel=0.02)
     s = json.loads((runs["mp"] / "summary.json").read_text())
     assert s["step"]["signal"] == "speed" and abs(s["step"]["steady_state_error"]) < 0.5
+
+
+SHARED_CLOCK = textwrap.dedent("""
+    import json, time, rclpy, rclpy.experimental
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from builtin_interfaces.msg import Time
+    from rosgraph_msgs.msg import Clock
+    from drive_ros.nodes.base import share_clock
+    rclpy.init()
+    sim = [Node(f"sim{i}", parameter_overrides=[Parameter("use_sim_time", value=True)])
+           for i in range(3)]
+    wall = Node("wall")  # use_sim_time false
+    share_clock(sim + [wall])
+    clock = sim[0].create_publisher(Clock, "/clock", QoSProfile(
+        depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+    executor = rclpy.experimental.EventsExecutor()
+    for n in sim + [wall]:
+        executor.add_node(n)
+    while sim[2].get_clock().now().nanoseconds != 1_234_500_000:
+        clock.publish(Clock(clock=Time(sec=1, nanosec=234_500_000)))
+        executor.spin_once(timeout_sec=0.05)
+    subs = sorted(i.node_name for i in sim[0].get_subscriptions_info_by_topic("/clock"))
+    print(json.dumps({"sim_ns": [n.get_clock().now().nanoseconds for n in sim],
+                      "wall_s": wall.get_clock().now().nanoseconds * 1e-9 - time.time(),
+                      "clock_subscribers": subs}))
+""")
+
+
+def test_the_nodes_of_one_process_share_one_clock_subscription():
+    """``share_clock`` (the single-process graph): of three use_sim_time nodes in one process
+    only the first subscribes to ``/clock`` (each of the others would take every /clock message
+    itself: one executor event per node and period), and all three clocks read the published
+    simulated time; a node without use_sim_time keeps wall time."""
+    lease = DomainLease()
+    try:
+        env = dict(os.environ, ROS_DOMAIN_ID=str(lease.domain),
+                   ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+        proc = subprocess.run([sys.executable, "-c", SHARED_CLOCK], env=env, text=True,
+                              capture_output=True, timeout=300)
+    finally:
+        lease.release()
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    got = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert got["sim_ns"] == [1_234_500_000] * 3
+    assert got["clock_subscribers"] == ["sim0"]
+    assert abs(got["wall_s"]) < 60.0  # wall time, not the simulated 1.2345 s

@@ -102,8 +102,8 @@ PARENT_DEATH_DRAIN = 1.5  # s (wall)
 PR_SET_PDEATHSIG = 1  # prctl(2)
 # s (wall): how often a process runs its bench nodes' housekeeping (ready handshake, end) and
 # looks for signals and for its nodes' end: one steady timer per process. In between, the
-# executor runs callbacks without returning to Python (BENCHMARKS.md, "The graph against its
-# bare chain": spin_once cost 4 µs more per event; a timer event costs about 0.2 ms of CPU).
+# executor runs callbacks without returning to Python (measured 2026-12-25, one process:
+# spin_once cost 4 µs more per event; a timer event costs about 0.2 ms of CPU).
 SPIN_TICK = 0.02
 # s (wall) the DDS teardown of a process may take once its work is done; then it exits anyway
 # (a Python timer; if the GIL stays taken, a C library timer TEARDOWN_HARD s later)
@@ -173,6 +173,14 @@ def participant(info: dict) -> bytes:
     """The sender's DDS participant: the GUID prefix (12 bytes) of the publisher's GID, shared
     by every entity of one process."""
     return bytes(info["publisher_gid"]["data"][:12])
+
+
+def publish_cdr(pub) -> Callable[[bytes], None]:
+    """``pub``'s call that publishes serialized CDR: rclpy's own ``publish_raw``, which
+    ``Publisher.publish`` calls after its type checks (1.1 µs less per message, BENCHMARKS.md).
+    Safe here: a bench node's publishers live until the executor and the node are destroyed,
+    after the loop (``spin_nodes``)."""
+    return pub.handle.publish_raw
 
 
 def subscribe_with_info(node: Node, msg_type, topic: str, callback, qos, raw: bool = False,
@@ -363,7 +371,7 @@ class BenchNode(Node):
             if t.publisher == self.role:
                 pub = self.create_publisher(MSG_TYPES[t.kind], t.name, DATA_QOS)
                 self.pubs[t.name] = pub
-                self._outputs[t.name] = (pub.publish, encoder(t.kind, t.frame))
+                self._outputs[t.name] = (publish_cdr(pub), encoder(t.kind, t.frame))
 
     def publish_records(self, recs) -> None:
         """Publish records ``(topic, t_ns, values)`` of this role's topics as canonical CDR
@@ -777,6 +785,21 @@ def _before_start(node) -> bool:
     return not set(roles) <= armed
 
 
+def share_clock(nodes) -> None:
+    """One ``/clock`` subscription per process: every node's ROS clock follows the first node's
+    time source. Each node of a process would otherwise take each ``/clock`` message itself,
+    one executor event and one deserialized message per node and period (4 of the 21 events
+    of the single-process graph's period). A node whose ``use_sim_time`` is false keeps its own
+    clock."""
+    source = nodes[0]._time_source
+    if not source.ros_time_is_active:
+        return
+    for n in nodes[1:]:
+        if n._time_source.ros_time_is_active:
+            n._time_source.detach_node()  # destroys its /clock subscription
+            source.attach_clock(n.get_clock())
+
+
 def spin_nodes(node_classes, args=None, clean_stop_exits_0: bool = False) -> int:
     """Create the nodes (one process), spin until all are done; exit code.
 
@@ -825,6 +848,7 @@ def spin_nodes(node_classes, args=None, clean_stop_exits_0: bool = False) -> int
             print(f"drive_ros: {exc}", file=sys.stderr)
             code = EXIT_CONFIG
             return code
+        share_clock(nodes)
         executor = rclpy.experimental.EventsExecutor()
         for n in nodes:
             executor.add_node(n)

@@ -35,7 +35,7 @@ from drive_ros.core.bench import PlantStage, compute_time_stats, n_periods
 from drive_ros.core.pacing import Pacer, check_real_time_factor
 
 from .base import (EXIT_FAULT, PROGRESS_QOS, PROGRESS_TOPIC, BenchNode, ConfigError, Param,
-                   node_main, subscribe_with_sender)
+                   node_main, publish_cdr, subscribe_with_sender)
 from .messages import DATA_QOS, clock_cdr
 
 # s (wall) from the plant's period start to an external controller's command, beyond which the
@@ -73,7 +73,7 @@ class PlantNode(BenchNode):
         self.K = n_periods(self.sc)  # None: until stopped
         self.k = 0
         self.make_publishers()
-        self.clock_pub = self.create_publisher(ClockMsg, "/clock", DATA_QOS)
+        self.publish_clock = publish_cdr(self.create_publisher(ClockMsg, "/clock", DATA_QOS))
         self.subscribe_data(self.stage.command_topic, self.on_command)
         self.commander = self.topics[self.stage.command_topic].publisher  # the controller
         self.last_command_ns = -1  # stamp of the last command applied
@@ -144,7 +144,7 @@ class PlantNode(BenchNode):
     def publish_period(self) -> None:
         t = self.stage.t_ns
         self.pacer.wait(t)
-        self.clock_pub.publish(clock_cdr(t))
+        self.publish_clock(clock_cdr(t))
         self.publish_records(self.stage.outputs())
         self.last_period_wall = time.monotonic()
         if self.stage.fault is not None and self.running:
