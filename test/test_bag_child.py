@@ -15,8 +15,10 @@ import types
 import numpy as np
 import pytest
 
-from conftest import CLI, REPO, run_cli
+from conftest import CLI, REPO, SCENARIOS, run_cli
 from drive_ros.bag import recording
+from drive_ros.core import scenario, stepper
+from drive_ros.core.topics import topic_table
 from drive_ros.bag.reader import read_signals
 
 T = 62_500  # ns, the demo's period
@@ -117,3 +119,91 @@ def test_the_childs_error_reaches_the_parent_with_its_errno(when, tmp_path):
         rec.close()
     assert err.value.errno == errno.ENOSPC and "No space left" in str(err.value)
     rec.close()  # closing again changes nothing
+
+
+
+class _Replay:
+    """A recording that writes what reached it, each value's type and bits, to ``path``."""
+
+    def __init__(self, path):
+        self.path, self.got, self.collector = path, [], None
+        self.writer = types.SimpleNamespace(flush=lambda: None)
+
+    def add_records(self, recs) -> None:
+        self.got.append([(t, k, [(type(v).__name__, v.hex()) for v in values])
+                         for t, k, values in recs])
+
+    def close(self) -> None:
+        self.path.write_text(repr(self.got))
+
+    def abandon(self) -> None:
+        pass
+
+
+def test_the_child_gets_every_record_bit_for_bit(tmp_path):
+    """Every period, in order, in full batches and the last part batch; NaN, −0, a
+    subnormal and the extremes keep their bits; periods of several layouts."""
+    rng = np.random.default_rng(7)
+    odd = (float("nan"), -0.0, 5e-324, 1.7976931348623157e308)
+    periods = [[("i_s_abc", k, tuple(float(x) for x in rng.standard_normal(3)))]
+               + ([("sig", k + 62_500, odd[k % 2:k % 2 + 3])] if k % 7 == 3 else [])
+               for k in range(3 * recording.CHILD_BATCH + 5)]
+    rec = recording.ChildRecording(_Replay(tmp_path / "got.txt"), tmp_path / "stream.npz")
+    for recs in periods:
+        rec.add_records(recs)
+    rec.close()
+    want = _Replay(tmp_path / "want.txt")
+    for recs in periods:
+        want.add_records(recs)
+    want.close()
+    assert (tmp_path / "got.txt").read_text() == (tmp_path / "want.txt").read_text()
+
+
+def test_a_record_of_numpy_scalars_fails_the_run_loudly(tmp_path):
+    """marshal hands a numpy scalar over as its bytes: the child's writer refuses them, and the
+    parent raises, instead of writing a wrong bag (no stage makes one: the test below)."""
+    topics = [t for t in topic_table(scenario.load(SCENARIOS / "demo.yaml"))
+              if t.name == "i_s_abc"]
+    bag = recording.open_recording(tmp_path / "bag", topics, 0, T)
+    rec = recording.ChildRecording(bag, tmp_path / "stream.npz")
+    with pytest.raises(OSError, match="float"):
+        for k in range(2 * recording.CHILD_BATCH):
+            rec.add_records([("i_s_abc", k * T, (np.float32(1.0), 0.0, 0.0))])
+        rec.close()
+    rec.close()
+
+
+def _exact(periods) -> set:
+    """What in ``periods`` is not a list of (str, int, tuple of float) records exactly."""
+    odd = set()
+    for recs in periods:
+        if type(recs) is not list:
+            odd.add(("period", type(recs).__name__))
+            continue
+        for r in recs:
+            if type(r) is not tuple or len(r) != 3 or type(r[0]) is not str or \
+                    type(r[1]) is not int or type(r[2]) is not tuple:
+                odd.add((str(r[0]), "record", repr(r)[:80]))
+            else:
+                odd |= {(r[0], type(v).__name__) for v in r[2] if type(v) is not float}
+    return odd
+
+
+def test_every_stage_makes_records_of_python_types_exactly():
+    """What the child's marshal carries bit for bit, for every shipped scenario (a trip and
+    its safe state included) and a plug-in whose values are numpy scalars and arrays."""
+    probe = SCENARIOS.parent.parent / "examples" / "pi_backemf.py"
+    runs = {f.name: scenario.load(f, ["duration=0.02"])
+            for f in sorted(SCENARIOS.glob("*.yaml"))}
+    runs["plug-in"] = scenario.load(SCENARIOS / "fig2_8a_pi_nominal.yaml", [
+        "duration=0.005", "controller.type=custom", f"controller.custom.class={probe}:PIBackEMF"])
+    runs["trip"] = scenario.load(SCENARIOS / "demo.yaml", [
+        "duration=0.02", "references.torque=[[0,0],[0.001,5.0]]", "protection.i_trip=3.0"])
+    odd = {}
+    for name, sc in runs.items():
+        periods = []
+        bench = stepper.run(sc, sink=periods.append)
+        assert (bench.plant.fault is not None) == (name == "trip"), name
+        if _exact(periods):
+            odd[name] = _exact(periods)
+    assert len(runs) > 100 and not odd, odd

@@ -19,8 +19,8 @@ the bag back.
 from __future__ import annotations
 
 import fcntl
+import marshal
 import os
-import pickle
 import select
 import signal
 import struct
@@ -74,6 +74,7 @@ WRITER_MODES = ("auto", "child", "inline")  # auto: the child for runs of CHILD_
 CHILD_MIN_PERIODS = 4000  # 0.25 s at 16 kHz: the fork and the child's start cost ~5 ms
 CHILD_BATCH = 64  # periods per message to the child
 CHILD_PIPE_BYTES = 1 << 20  # the pipe to the child: about 35 batches of the demo
+_FRAME = struct.Struct("<I")  # a batch to the child: the length of its marshal bytes
 _CHILD_IGNORES = (signal.SIGINT, signal.SIGTERM)  # the child ends when the pipe closes
 
 COMPRESSION_ENV = "DRIVE_ROS_BAG_COMPRESSION"
@@ -305,8 +306,12 @@ class ChildRecording:
     """The in-process stepper's recording on the other core: a forked child process owns the
     :class:`SortedRecording` (and its collector) and makes every ``add_records`` call the parent
     would have made, in the same order, so the bag is byte for byte the one written in place.
-    The parent only pickles its periods' records, :data:`CHILD_BATCH` at a time, into a pipe
-    (about 3 µs a period in a run, against 13–20 µs for the whole bag path, BENCHMARKS.md).
+    The parent only marshals its periods' records, :data:`CHILD_BATCH` at a time, into a
+    pipe (about 2 µs a period, against 3–4 µs with ``pickle`` and 13–20 µs for the whole bag
+    path, BENCHMARKS.md). Parent and child are one interpreter, so ``marshal``'s format is
+    theirs. A record is ``(str, int, tuple of float)`` exactly (every stage makes Python
+    floats, a plug-in's values included: ``kinds.custom``); ``marshal`` would turn a numpy
+    scalar into its bytes, which the child's writer refuses (an OSError at the next batch).
 
     - ``close`` sends what is left and waits for the child: it closes the bag, saves the
       collector to ``stream_file`` and exits. An error of the child (disk full, say) is raised
@@ -347,7 +352,8 @@ class ChildRecording:
 
     def _send(self) -> None:
         batch, self._batch = self._batch, []
-        data = memoryview(pickle.dumps(batch, protocol=pickle.HIGHEST_PROTOCOL))
+        data = marshal.dumps(batch)
+        data = memoryview(_FRAME.pack(len(data)) + data)
         try:
             while data:  # a signal can cut a write short
                 data = data[os.write(self._w, data):]
@@ -405,11 +411,14 @@ def _child_main(recording: SortedRecording, stream_file: Path, data_r: int, err_
     try:
         with os.fdopen(data_r, "rb") as f:
             while True:
-                try:
-                    batch = pickle.load(f)
-                except (EOFError, pickle.UnpicklingError):  # closed, or cut by an interrupt
+                head = f.read(_FRAME.size)
+                if len(head) < _FRAME.size:  # closed
                     break
-                for recs in batch:
+                (n,) = _FRAME.unpack(head)
+                data = f.read(n)
+                if len(data) < n:  # cut short: the parent was killed while it wrote
+                    break
+                for recs in marshal.loads(data):
                     recording.add_records(recs)
         recording.close()
         if recording.collector is not None:
