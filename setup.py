@@ -39,6 +39,6 @@ setup(
     license_files=["LICENSE"],
     entry_points={
         "console_scripts": [f"{n} = {PACKAGE}.nodes.{n}:main" for n in NODES]
-        + ["drive-ros = drive_ros.cli:main"],
+        + ["drive-ros = drive_ros.cli:entry"],
     },
 )

@@ -20,8 +20,10 @@ import signal
 import sys
 import time
 from pathlib import Path
+from typing import NoReturn
 
 from drive_ros import paths
+from drive_ros._exit import finish
 from drive_ros.core import scenario as scenario_mod
 from drive_ros.paths import OUTPUT_MARKER, output_holder
 from drive_ros.core.model import HENRY
@@ -1090,5 +1092,21 @@ def main(argv=None) -> None:
     raise SystemExit(code)
 
 
+def entry() -> NoReturn:
+    """The ``drive-ros`` command (and ``python -m drive_ros.cli``): :func:`main`, then the exit
+    without the interpreter's teardown (``drive_ros._exit.finish``: 0.3–0.5 s after a sweep).
+    An exception that escapes :func:`main` is reported and exits 1, as Python does."""
+    try:
+        main()
+    except SystemExit as stop:
+        code = stop.code
+    if code is None:
+        code = 0
+    elif not isinstance(code, int):
+        print(code, file=sys.stderr)
+        code = 1
+    finish(code)
+
+
 if __name__ == "__main__":
-    main()
+    entry()

@@ -597,13 +597,24 @@ def distribution(rows: list[dict]) -> dict:
     return out
 
 
+def ranks(x) -> np.ndarray:
+    """Ranks 1..n of the finite values ``x``, ties given their mean rank (``method='average'``
+    of ``scipy.stats.rankdata``, without its 0.5 s import at the end of every study)."""
+    x = np.asarray(x, dtype=float)
+    order = np.argsort(x, kind="stable")
+    xs = x[order]
+    first = np.flatnonzero(np.r_[True, xs[1:] != xs[:-1]])  # where each group of ties starts
+    ends = np.r_[first[1:], len(x)]
+    out = np.empty(len(x))
+    out[order] = np.repeat((first + ends + 1) / 2, ends - first)  # mean of ranks first+1..end
+    return out
+
+
 def spearman(x, y) -> float | None:
     """Spearman's rank correlation (ties get their mean rank); None without variation."""
-    from scipy.stats import rankdata  # scipy.stats (slow to import): a study with samples
-
     if len(x) < 3:
         return None
-    rx, ry = rankdata(x), rankdata(y)
+    rx, ry = ranks(x), ranks(y)
     if np.ptp(rx) == 0 or np.ptp(ry) == 0:
         return None
     return float(np.corrcoef(rx, ry)[0, 1])

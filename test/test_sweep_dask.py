@@ -90,6 +90,19 @@ def test_the_parquet_stream_holds_every_row_of_the_table(local):
         assert s["seconds"] > 0
 
 
+@pytest.mark.parametrize("n", [1, 2, 3, 10, 64, 1001])
+def test_ranks_are_scipys_average_ranks_exactly(n):
+    """sweep.ranks against scipy.stats.rankdata (method 'average'), with and without ties,
+    ties of 0/1 values (``stable``) included."""
+    from scipy.stats import rankdata
+
+    rng = np.random.default_rng(n)
+    for x in (rng.standard_normal(n), rng.integers(0, max(2, n // 5), n).astype(float),
+              rng.integers(0, 2, n).astype(float), np.zeros(n)):
+        got = sweep.ranks(x)
+        assert got.dtype == np.float64 and got.tolist() == rankdata(x).tolist()
+
+
 def test_the_summary_follows_from_the_table(local):
     """Shares, percentiles and rank correlations recomputed from sweep.csv."""
     from scipy.stats import spearmanr

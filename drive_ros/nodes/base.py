@@ -48,7 +48,6 @@ caller (``param_guard``); accepted changes go into the end marker (``param/<name
 """
 from __future__ import annotations
 
-import atexit
 import ctypes
 import faulthandler
 import os
@@ -78,6 +77,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 
 from drive_ros import paths
+from drive_ros._exit import finish, flush, now as exit_now
 from drive_ros.core import scenario as scenario_mod
 from drive_ros.core.bench import period_ns
 from drive_ros.core.topics import external_roles, graph_roles, topic_table
@@ -760,9 +760,9 @@ def bounded_teardown(code: int, bound: float = TEARDOWN_BOUND):
     def give_up():
         print(f"drive_ros: DDS teardown did not return in {bound:g} s; exiting",
               file=sys.stderr)
-        _exit(code)
+        exit_now(code)
 
-    _flush()
+    flush()
     timer = threading.Timer(bound, give_up)
     timer.daemon = True
     timer.start()
@@ -908,22 +908,7 @@ def node_main(node_classes, args=None) -> NoReturn:
     With ``DRIVE_ROS_PROFILE_DIR`` set, the process runs under cProfile (:func:`profiled`)."""
     code = profiled("+".join(cls.role for cls in node_classes), spin_nodes, node_classes, args,
                     clean_stop_exits_0=True)
-    atexit._run_exitfuncs()
-    _exit(code)
-
-
-def _exit(code: int) -> NoReturn:
-    _flush()
-    os._exit(code)
-
-
-def _flush() -> None:
-    """Flush stdout and stderr (a closed or broken one is skipped)."""
-    for f in (sys.stdout, sys.stderr):
-        try:
-            f.flush()
-        except (OSError, ValueError):
-            pass
+    finish(code, join_threads=False)
 
 
 def profiled(label: str, fn, *args, **kwargs):
