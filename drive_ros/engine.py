@@ -290,7 +290,9 @@ class Engine:
         did not return gives ``(i, Lost(reason))``.
 
         Tasks are submitted as threads free up, at most one in flight per worker thread (so
-        ``tasks`` may be a long generator, and a worker holds only the task it runs). A task
+        ``tasks`` may be a long generator, and a worker holds only the task it runs): the next
+        one as soon as a task has finished, before its result is fetched, which halves the
+        thread's idle time between tasks (22–25 ms to 10–14 ms, BENCHMARKS.md). A task
         whose worker died is submitted again, before the others, up to :data:`RETRIES` times."""
         from distributed import KilledWorker, as_completed
         from distributed.client import FutureCancelledError
@@ -318,6 +320,7 @@ class Engine:
         for f in done:
             i, task = index.pop(f.key)
             if f.status == "finished":
+                top_up()  # the next task starts while this one's result comes over
                 result = f.result()
             else:
                 try:
@@ -333,7 +336,7 @@ class Engine:
                               f"the {tries[i]} times it ran it" if isinstance(exc, KilledWorker)
                               else f"not run: {type(exc).__name__}: "
                                    f"{' '.join(str(exc).split())[:300]}")
+                top_up()
             f.release()
             tries.pop(i, None)
-            top_up()  # the next task runs while the caller handles this result
             yield i, result
