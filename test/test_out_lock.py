@@ -8,6 +8,7 @@ import os
 import signal
 import subprocess
 import threading
+import time
 
 import pytest
 
@@ -41,6 +42,14 @@ def _start(args, until: str, **kwargs) -> tuple[subprocess.Popen, list[str]]:
     return proc, lines
 
 
+def _live_messages(bag) -> int:
+    """Messages in the complete chunks of a bag being written (0 before its file exists)."""
+    try:
+        return bag_info(bag)["message_count"]
+    except (OSError, ValueError):
+        return 0
+
+
 def _finish(proc) -> str:
     """Wait for a process of :func:`_start`; its stdout (small: the summary)."""
     proc.wait(timeout=300)
@@ -63,6 +72,12 @@ def test_a_second_run_refuses_the_output_directory_of_a_live_run(tmp_path):
             assert f"in use by a live drive-ros process (pid {holder.pid})" in line, line
         with pytest.raises(FileExistsError, match=f"in use .*pid {holder.pid}"):
             drive_ros.run("fig2_8a_pi_nominal", out=out, overwrite=True)
+        # the holder has recorded a chunk (its live bag is readable up to its last one) before
+        # it is stopped: the refused commands can end before its graph has started
+        deadline = time.monotonic() + 180
+        while _live_messages(out / "bag") == 0 and holder.poll() is None:
+            assert time.monotonic() < deadline, "".join(log)[-3000:]
+            time.sleep(0.05)
     finally:
         os.killpg(holder.pid, signal.SIGINT)
         stdout = _finish(holder)

@@ -166,6 +166,13 @@ class RecorderNode(BenchNode):
         self.request_stop("disk full" if exc.errno == errno.ENOSPC else "bag write error")
         self.close_and_end(self.disk_error)
 
+    def publishers_matched(self) -> bool:
+        """Ready once the plant's back-pressure reads the progress topic too: a plant that saw
+        no progress would wait for the recorder from its first periods on (seen once under
+        load: that one endpoint matched more than 10 s after the others, a watchdog fault)."""
+        return super().publishers_matched() and (
+            "plant" not in self.roles or self.progress_pub.get_subscription_count() >= 1)
+
     def publish_progress(self) -> None:
         """The watermark, if it moved (back-pressure for the plant)."""
         if self.watermark != self._progress_sent:
