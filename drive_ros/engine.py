@@ -11,7 +11,8 @@ address is reached with the certificate files of dask's configuration (``distrib
 - Workers are long-lived processes: drive_ros is imported once per worker, when it joins
   (:class:`_Setup`, a worker plugin), never per task. An embedded cluster forks its workers from
   a fork server that imported drive_ros once, started before anything else
-  (:func:`start_forkserver`); a worker that replaces a dead one is spawned and imports it itself.
+  (:func:`drive_ros.forkserver.start`; the CLI starts it before it imports this module); a
+  worker that replaces a dead one is spawned and imports it itself.
 - One BLAS thread per worker: importing drive_ros limits the pools (``drive_ros._threads``); an
   embedded cluster's workers inherit this process's ``OPENBLAS_NUM_THREADS`` and its kin (through
   the fork server, or the nanny for a spawned one; ``DRIVE_ROS_BLAS_THREADS`` chooses another
@@ -39,15 +40,13 @@ from dataclasses import dataclass
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
+from drive_ros import forkserver
+
 # the embedded cluster's HTTP servers answer /health only (no worker pages, logs or metrics)
 HTTP_ROUTES = ["distributed.http.health"]
 RETRIES = 2  # runs of a task after the first whose worker died, on an embedded cluster
 CONNECT_TIMEOUT_S = 30.0  # to reach an existing scheduler
 WORKER_TIMEOUT_S = 120.0  # for its first worker to join
-# what a nanny sets before it spawns a worker (distributed.yaml, nanny.pre-spawn-environ, and
-# nanny.py's PYTHONHASHSEED): a forked worker gets it from the fork server
-SPAWN_ENV = {"MALLOC_TRIM_THRESHOLD_": "65536", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-             "OPENBLAS_NUM_THREADS": "1", "PYTHONHASHSEED": "6640"}
 TLS_ENV = tuple(f"DASK_DISTRIBUTED__COMM__TLS__{k}" for k in
                 ("CA_FILE", "CLIENT__CERT", "CLIENT__KEY"))  # a client's TLS files
 
@@ -122,33 +121,6 @@ def _client_security(scheduler: str):
     return security
 
 
-def start_forkserver(modules: tuple[str, ...]) -> None:
-    """Start this process's multiprocessing fork server, which an embedded cluster's nannies
-    fork their workers from: it imports drive_ros, ``distributed`` and ``modules`` once, on
-    another core, while this process goes on with its own imports, so a worker is ready when
-    forked (a spawned one imports them itself: about 1 s of CPU per worker, BENCHMARKS.md).
-
-    The server starts with the environment a spawned worker gets from its nanny (dask's
-    ``distributed.nanny.pre-spawn-environ`` defaults and its fixed ``PYTHONHASHSEED``), since a
-    forked worker inherits the server's, not the nanny's. Once running it serves every later
-    cluster of this process. It listens on a Unix socket in a directory only this user can
-    enter (``multiprocessing``'s temporary directory, mode 0700)."""
-    from multiprocessing import forkserver
-
-    forkserver.set_forkserver_preload(["drive_ros", "distributed", "distributed.nanny",
-                                       *modules])
-    saved = dict(os.environ)
-    for k, v in SPAWN_ENV.items():  # as the nanny does: a variable already set is kept
-        os.environ.setdefault(k, v)
-    if os.environ["PYTHONHASHSEED"] == "0":
-        os.environ["PYTHONHASHSEED"] = SPAWN_ENV["PYTHONHASHSEED"]
-    try:
-        forkserver.ensure_running()
-    finally:
-        os.environ.clear()
-        os.environ.update(saved)
-
-
 class Engine:
     """A dask.distributed client, on an embedded LocalCluster of ``jobs`` processes or on the
     cluster at ``scheduler``; a context manager (the embedded cluster ends with it).
@@ -169,10 +141,10 @@ class Engine:
     def start(self) -> Engine:
         """Start the cluster (or reach it) in a thread, so the caller checks its input and
         prepares its output meanwhile (the workers import drive_ros on the other cores);
-        :meth:`ready` waits for it. An embedded cluster's fork server starts first
-        (:func:`start_forkserver`)."""
+        :meth:`ready` waits for it. An embedded cluster's fork server starts first, unless it
+        runs (:func:`drive_ros.forkserver.start`)."""
         if self.scheduler is None:
-            start_forkserver(self.modules)
+            forkserver.start(self.modules)
         self._thread = threading.Thread(target=self._start_timed, name="drive-ros-engine",
                                         daemon=True)
         self._thread.start()
@@ -206,7 +178,7 @@ class Engine:
         if self.scheduler is None:
             import distributed.utils
 
-            # the fork server has its modules (start_forkserver): dask's own preload, which
+            # the fork server has its modules (forkserver.start): dask's own preload, which
             # would import pandas and the like into this process, is skipped
             distributed.utils._forkserver_preload_set = True
             security = local_security()

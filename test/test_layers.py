@@ -47,8 +47,8 @@ def test_readme_topic_table_lists_every_topic():
 
 # The README's layer order ("Imports go one way"): a module imports only modules of earlier
 # layers, and of its own package (core, bag, nodes).
-LAYERS = (("_threads", "_exit"), ("core", "drive_ros"), ("bag", "paths", "plot", "engine"),
-          ("launcher",), ("nodes",), ("service",),
+LAYERS = (("_threads", "_exit", "forkserver"), ("core", "drive_ros"),
+          ("bag", "paths", "plot", "engine"), ("launcher",), ("nodes",), ("service",),
           ("api", "report", "regress", "soak", "efficiency_figures"), ("sweep",),
           ("cli", "benchmark"))
 

@@ -456,6 +456,28 @@ def test_embedded_workers_are_forked_from_a_server_that_imported_drive_ros():
         assert s["blas"] == [1] and s["drive_ros_imported"], states
 
 
+_EARLY_SERVER = """
+import sys
+from multiprocessing import forkserver
+from drive_ros import cli
+seen = []
+ensure = forkserver.ensure_running
+forkserver.ensure_running = lambda: (seen.append("distributed" in sys.modules), ensure())[1]
+engine = cli._start_engine(1, None, ("drive_ros.sweep",)).ready()
+print(seen[0], forkserver._forkserver._forkserver_pid is not None)
+engine.close()
+"""
+
+
+def test_the_command_starts_the_fork_server_before_it_imports_dask():
+    """The server's imports overlap the command's own import of dask (BENCHMARKS.md, Sweeps):
+    when it starts, dask is not in the command's process yet."""
+    out = subprocess.run([sys.executable, "-c", _EARLY_SERVER], cwd=REPO, capture_output=True,
+                         text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split("\n")[0] == "False True", out.stdout
+
+
 # -- the sampler ----------------------------------------------------------------------------------
 
 def _draws(dist: str, n: int, seed: int = 3) -> list:
