@@ -356,3 +356,25 @@ def test_the_nodes_of_one_process_share_one_clock_subscription():
     assert got["sim_ns"] == [1_234_500_000] * 3
     assert got["clock_subscribers"] == ["sim0"]
     assert abs(got["wall_s"]) < 60.0  # wall time, not the simulated 1.2345 s
+
+
+def test_a_recorder_without_its_plant_names_the_unmatched_progress_topic(tmp_path):
+    """The recorder reports ready only once the plant reads its progress topic
+    (``RecorderNode.unmatched_topics``); when the graph's ready timeout ends the run, its
+    message names that topic with the roles that never came."""
+    lease = DomainLease()
+    try:
+        env = dict(os.environ, ROS_DOMAIN_ID=str(lease.domain),
+                   ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+        proc = subprocess.run(
+            [sys.executable, "-m", "drive_ros.nodes.recorder", "--ros-args",
+             "-p", f"scenario_file:={SCENARIOS / 'demo.yaml'}", "-p", "ready_timeout:=3.0",
+             "-p", f"bag_dir:={tmp_path / 'bag'}"],
+            env=env, text=True, capture_output=True, timeout=300, cwd=REPO)
+    finally:
+        lease.release()
+    text = proc.stdout + proc.stderr
+    assert proc.returncode == 1, text[-3000:]
+    assert "graph not ready after 3.0 s; unmatched topics: ['recorder_progress']" in text, \
+        text[-3000:]
+    assert "roles not ready: ['plant'" in text, text[-3000:]

@@ -451,9 +451,10 @@ class BenchNode(Node):
         return len(readers) + (1 if "recorder" in self.roles else 0)
 
     # -- ready handshake ----------------------------------------------------------------------
-    def publishers_matched(self) -> bool:
-        return all(pub.get_subscription_count() >= self.expected_readers(name)
-                   for name, pub in self.pubs.items())
+    def unmatched_topics(self) -> list[str]:
+        """The topics this node publishes that not every reader of the run has matched yet."""
+        return [name for name, pub in self.pubs.items()
+                if pub.get_subscription_count() < self.expected_readers(name)]
 
     def _on_ready_marker(self, msg, sender: bytes) -> None:
         for s in msg.status:
@@ -485,7 +486,7 @@ class BenchNode(Node):
             self.fail(f"no end marker from the recorder {END_LINGER} s after the run ended")
 
     def _check_ready(self) -> None:
-        if not self.is_ready and self.publishers_matched():
+        if not self.is_ready and not self.unmatched_topics():
             self.is_ready = True
             self._ready_pub.publish(status_msg(0, self.role, {"phase": "ready"}))
         if (self.is_ready and self.roster.complete() and self.inputs_ready()
@@ -494,8 +495,7 @@ class BenchNode(Node):
             self._ready_pub.publish(status_msg(0, self.role, {"phase": "armed"}))
             self.on_armed()
         elif time.monotonic() - self._t_start > self.ready_timeout:
-            missing = [n for n, pub in self.pubs.items()
-                       if pub.get_subscription_count() < self.expected_readers(n)]
+            missing = self.unmatched_topics()
             text = f"graph not ready after {self.ready_timeout} s"
             if missing:
                 text += f"; unmatched topics: {missing}"

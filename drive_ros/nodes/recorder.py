@@ -166,12 +166,12 @@ class RecorderNode(BenchNode):
         self.request_stop("disk full" if exc.errno == errno.ENOSPC else "bag write error")
         self.close_and_end(self.disk_error)
 
-    def publishers_matched(self) -> bool:
-        """Ready once the plant's back-pressure reads the progress topic too: a plant that saw
+    def unmatched_topics(self) -> list[str]:
+        """The progress topic too, until the plant's back-pressure reads it: a plant that saw
         no progress would wait for the recorder from its first periods on (seen once under
         load: that one endpoint matched more than 10 s after the others, a watchdog fault)."""
-        return super().publishers_matched() and (
-            "plant" not in self.roles or self.progress_pub.get_subscription_count() >= 1)
+        late = ("plant" in self.roles and self.progress_pub.get_subscription_count() < 1)
+        return super().unmatched_topics() + ([PROGRESS_TOPIC] if late else [])
 
     def publish_progress(self) -> None:
         """The watermark, if it moved (back-pressure for the plant)."""
