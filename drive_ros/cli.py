@@ -600,7 +600,7 @@ def _scheduler(given: str | None) -> str | None:
 def _start_engine(jobs: int | None, scheduler: str | None, modules: tuple[str, ...]):
     """A :class:`drive_ros.engine.Engine` starting in a thread (the caller closes it, and
     checks its input meanwhile); :func:`_engine_ready` waits for it. An embedded cluster's fork
-    server starts before dask is imported here (0.4–0.6 s), so both import at once."""
+    server starts before dask is imported here (0.3–0.5 s), so both import at once."""
     from drive_ros import forkserver
 
     if scheduler is None:

@@ -1,7 +1,7 @@
 """The process an embedded cluster's workers are forked from (``drive-ros sweep`` and ``report``).
 
 Imports only the standard library, so a command starts it before its own imports of dask and
-the rest (0.5–0.8 s); the two then import on both cores at once (BENCHMARKS.md, Sweeps).
+the rest (0.3–0.5 s); the two then import on both cores at once (BENCHMARKS.md, Sweeps).
 """
 from __future__ import annotations
 
@@ -39,4 +39,3 @@ def start(modules: tuple[str, ...]) -> None:
     finally:
         os.environ.clear()
         os.environ.update(saved)
-
