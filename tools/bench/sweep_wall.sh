@@ -1,7 +1,8 @@
 #!/bin/bash
-# Wall of a one-point sweep against the point alone, and of a 64 x 0.2 s study with --jobs 1
-# and 2, for the trees given (BENCHMARKS.md, Sweeps). Usage:
-#   tools/bench/sweep_wall.sh point|study OUTDIR TREE...     (TREE: a worktree of drive_ros)
+# Wall of a one-point sweep against the point alone (point), of the one-point sweep alone
+# (sweep), and of a 64 x 0.2 s study with --jobs 1 and 2 (study), for the trees given
+# (BENCHMARKS.md, Sweeps). Usage:
+#   tools/bench/sweep_wall.sh point|sweep|study OUTDIR TREE...   (TREE: a worktree of drive_ros)
 # Each tree runs with this checkout's venv; the study's sweep.csv of every run are compared.
 set -u
 what=$1; out=$2; shift 2
@@ -11,12 +12,13 @@ wall() { local s e; s=$(date +%s.%N); "$@" >/dev/null 2>&1; e=$(date +%s.%N)
 for tree in "$@"; do
   cd "$tree" || exit 2
   name=$(basename "$tree"); export PYTHONPATH=$tree
-  if [ "$what" = point ]; then
-    a=$(wall "$py" -m drive_ros.cli run demo --in-process --set duration=0.05 \
-        --out "$out/pt-$name" --force)
+  if [ "$what" = point ] || [ "$what" = sweep ]; then
+    a=
+    [ "$what" = point ] && a="point-alone $(wall "$py" -m drive_ros.cli run demo --in-process \
+        --set duration=0.05 --out "$out/pt-$name" --force) "
     b=$(wall "$py" -m drive_ros.cli sweep demo --set duration=0.05 \
         --grid controller.scale.L_q=1.0 --jobs 1 --format csv --out "$out/sw-$name" --force)
-    echo "$name load $(cut -d' ' -f1 /proc/loadavg) point-alone $a one-point-sweep $b"
+    echo "$name load $(cut -d' ' -f1 /proc/loadavg) ${a}one-point-sweep $b"
   else
     for j in 1 2; do
       w=$(wall "$py" -m drive_ros.cli sweep demo --set duration=0.2 \
