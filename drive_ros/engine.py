@@ -262,10 +262,11 @@ class Engine:
         did not return gives ``(i, Lost(reason))``.
 
         Tasks are submitted as threads free up, at most one in flight per worker thread (so
-        ``tasks`` may be a long generator, and a worker holds only the task it runs): the next
-        one as soon as a task has finished, before its result is fetched, which halves the
-        thread's idle time between tasks (22–25 ms to 10–14 ms, BENCHMARKS.md). A task
-        whose worker died is submitted again, before the others, up to :data:`RETRIES` times."""
+        ``tasks`` may be a long generator, and a worker holds only the task it runs), the next
+        one once the finished task's result is fetched (submitted earlier, a task that kills
+        its worker took the result of the task before with it: seen in CI, BENCHMARKS.md). A
+        task whose worker died is submitted again, before the others, up to :data:`RETRIES`
+        times."""
         from distributed import KilledWorker, as_completed
         from distributed.client import FutureCancelledError
 
@@ -292,8 +293,8 @@ class Engine:
         for f in done:
             i, task = index.pop(f.key)
             if f.status == "finished":
-                top_up()  # the next task starts while this one's result comes over
-                result = f.result()
+                result = f.result()  # first: its worker holds it until it is fetched
+                top_up()
             else:
                 try:
                     exc = f.exception()
